@@ -1,0 +1,32 @@
+# The two commands of the README. Each creates .venv when it is missing and installs
+# what it needs, so that a fresh machine with Python >= 3.11 needs nothing else.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+OUT ?= out
+
+.PHONY: test reproduce bench clean
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+
+$(VENV)/.installed-test: pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install --quiet -e ".[test]"
+	touch $@
+
+$(VENV)/.installed: pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install --quiet -e .
+	touch $@
+
+test: $(VENV)/.installed-test
+	$(BIN)/python -m pytest
+
+reproduce: $(VENV)/.installed
+	$(BIN)/famsim reproduce --out $(OUT)
+
+bench: $(VENV)/.installed-test
+	$(BIN)/python benchmarks/bench_open_loop.py
+
+clean:
+	rm -rf $(VENV) $(OUT) .pytest_cache
