@@ -24,7 +24,7 @@ def njit(function: Callable[..., Any] | None = None, **options: Any) -> Any:
             return inner
         import numba
 
-        settings = {"cache": True}
+        settings = {"cache": True, "error_model": "numpy", "inline": "always"}
         settings.update(options)
         return numba.njit(**settings)(inner)
 

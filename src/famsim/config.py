@@ -1,0 +1,439 @@
+"""Presets and user files: TOML with unit strings, validated and converted to SI once.
+
+Every dimensional value is a string with its unit (``"150 mm"``, ``"7 MPa"``); it is
+checked against the field's dimension and converted with pint. Unknown keys, keys the
+chosen model does not use, missing keys and unrealizable geometry are errors that name the
+field, the value and the fix [DESIGN.md principle 5]. Pressures are gauge, except
+``fluid.atmospheric_pressure`` (absolute).
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from dataclasses import dataclass
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from famsim.geometry import NEUTRAL_BRAID_ANGLE, BraidGeometry
+from famsim.params import (
+    BraidParameters, FluidKind, FluidParameters, FrictionModel, FrictionParameters, LoadParameters, Mounting,
+    PlantParameters, StiffnessModel, TubeParameters, ValveModel, ValveParameters,
+)
+
+
+class ConfigError(ValueError):
+    """A configuration problem, worded for the person who wrote the file."""
+
+
+@dataclass(frozen=True)
+class Spec:
+    """One key of a table: ``unit`` is the SI unit it converts to (``""`` dimensionless,
+    ``None`` for text, choices and flags); ``minimum`` with ``strict`` bounds it below."""
+
+    unit: str | None
+    example: str
+    minimum: float | None = None
+    strict: bool = False
+    choices: tuple[str, ...] = ()
+    is_flag: bool = False
+    is_list: bool = False
+
+
+POSITIVE = {"minimum": 0.0, "strict": True}
+NON_NEGATIVE = {"minimum": 0.0, "strict": False}
+
+SCHEMA: dict[str, dict[str, Spec]] = {
+    "preset": {
+        "name": Spec(None, '"my-muscle"'),
+        "description": Spec(None, '"what this actuator is"'),
+    },
+    "geometry": {
+        "relaxed_length": Spec("m", '"150 mm"', **POSITIVE),
+        "relaxed_diameter": Spec("m", '"23 mm"', **POSITIVE),
+        "braid_angle": Spec("rad", '"25 deg"', **POSITIVE),
+        "braid_length": Spec("m", '"165 mm"', **POSITIVE),
+        "dead_volume": Spec("m^3", '"5 cm^3"', **NON_NEGATIVE),
+    },
+    "load": {
+        "moving_mass": Spec("kg", '"0.5 kg"', **POSITIVE),
+        "damping": Spec("N*s/m", '"20 N*s/m"', **NON_NEGATIVE),
+        "mounting": Spec(None, '"horizontal"', choices=("horizontal", "hanging", "standing")),
+        "environment_stiffness": Spec("N/m", '"0.876 N/mm"', **NON_NEGATIVE),
+        "environment_rest_contraction": Spec("m", '"0 mm"'),
+        "disturbance_times": Spec("s", '["0 s", "1 s"]', is_list=True),
+        "disturbance_tensions": Spec("N", '["0 N", "20 N"]', is_list=True),
+    },
+    "tube": {
+        "model": Spec(None, '"mooney-rivlin"', choices=("linear", "mooney-rivlin", "piecewise")),
+        "stiffness": Spec("N/m", '"3 N/mm"', **NON_NEGATIVE),
+        "c1": Spec("Pa", '"0.2 MPa"', **NON_NEGATIVE),
+        "c2": Spec("Pa", '"0.02 MPa"', **NON_NEGATIVE),
+        "c3": Spec("", "0.5", **NON_NEGATIVE),
+        "wall_thickness": Spec("m", '"1.5 mm"', **POSITIVE),
+        "extension_stiffness": Spec("N/m", '"260 N/mm"', **POSITIVE),
+        "extension_damping": Spec("N*s/m", '"500 N*s/m"', **NON_NEGATIVE),
+    },
+    "friction": {
+        "model": Spec(None, '"seed"', choices=("none", "seed", "coulomb")),
+        "coefficient": Spec(None, '"0.05 s/m" (seed) or 0.3 (coulomb)', **NON_NEGATIVE),
+        "contact_points": Spec("", "48", **POSITIVE),
+        "contact_area": Spec("m^2", '"1 mm^2"', **POSITIVE),
+        "smoothing_velocity": Spec("m/s", '"1 mm/s"', **POSITIVE),
+    },
+    "braid": {
+        "deformation": Spec(None, "true", is_flag=True),
+        "fiber_count": Spec("", "48", **POSITIVE),
+        "fiber_area": Spec("m^2", '"0.25 mm^2"', **POSITIVE),
+        "fiber_modulus": Spec("Pa", '"70 GPa"', **POSITIVE),
+    },
+    "fluid": {
+        "kind": Spec(None, '"pneumatic"', choices=("pneumatic", "hydraulic")),
+        "supply_pressure": Spec("Pa", '"620 kPa"', **POSITIVE),
+        "rated_pressure": Spec("Pa", '"620 kPa"', **POSITIVE),
+        "atmospheric_pressure": Spec("Pa", '"101.325 kPa"', **POSITIVE),
+        "polytropic_index": Spec("", "1.0", minimum=1.0),
+        "gas_constant": Spec("J/(kg*K)", '"287.058 J/(kg*K)"', **POSITIVE),
+        "temperature": Spec("K", '"293.15 K"', **POSITIVE),
+        "bulk_modulus": Spec("Pa", '"1 GPa"', **POSITIVE),
+        "density": Spec("kg/m^3", '"870 kg/m^3"', **POSITIVE),
+        "tank_pressure": Spec("Pa", '"0 kPa"', **NON_NEGATIVE),
+    },
+    "valve": {
+        "model": Spec(None, '"orifice"', choices=("linear", "orifice", "servo")),
+        "max_command": Spec("V", '"10 V"', **POSITIVE),
+        "flow_gain": Spec("kg/(s*V)", '"0.25 g/(s*V)"', **POSITIVE),
+        "limit_band": Spec("Pa", '"10 kPa"', **POSITIVE),
+        "max_area": Spec("m^2", '"5 mm^2"', **POSITIVE),
+        "discharge_coefficient": Spec("", "0.61", **POSITIVE),
+        "laminar_pressure_drop": Spec("Pa", '"50 kPa"', **POSITIVE),
+    },
+}
+
+# which keys each model needs; keys of a table not in its model's set are errors
+REQUIRED_BY_CHOICE: dict[tuple[str, str], tuple[str, ...]] = {
+    ("tube", "linear"): ("stiffness",),
+    ("tube", "mooney-rivlin"): ("c1", "c2", "c3", "wall_thickness"),
+    ("tube", "piecewise"): ("c1", "c2", "c3", "wall_thickness", "extension_stiffness", "extension_damping"),
+    ("friction", "none"): (),
+    ("friction", "seed"): ("coefficient", "contact_points", "contact_area"),
+    ("friction", "coulomb"): ("coefficient", "contact_points", "contact_area", "smoothing_velocity"),
+    ("fluid", "pneumatic"): ("supply_pressure", "rated_pressure", "atmospheric_pressure", "polytropic_index",
+                             "temperature"),
+    ("fluid", "hydraulic"): ("supply_pressure", "rated_pressure", "atmospheric_pressure", "bulk_modulus",
+                             "density", "tank_pressure"),
+    ("valve", "linear"): ("max_command", "flow_gain", "limit_band"),
+    ("valve", "orifice"): ("max_command", "max_area", "discharge_coefficient"),
+    ("valve", "servo"): ("max_command", "max_area", "discharge_coefficient", "laminar_pressure_drop"),
+}
+OPTIONAL_BY_CHOICE: dict[tuple[str, str], tuple[str, ...]] = {
+    ("fluid", "pneumatic"): ("gas_constant",),
+}
+VALVES_FOR_FLUID = {"pneumatic": ("linear", "orifice"), "hydraulic": ("servo",)}
+REQUIRED_TABLES = ("geometry", "load", "tube", "fluid", "valve")
+
+
+@lru_cache(maxsize=1)
+def _units() -> Any:
+    import pint
+
+    return pint.UnitRegistry()
+
+
+def _suggest(word: str, known: list[str]) -> str:
+    close = difflib.get_close_matches(word, known, n=1)
+    return f"did you mean `{close[0]}`? " if close else ""
+
+
+def _dimension_name(unit: str) -> str:
+    return {"m": "a length", "m^2": "an area", "m^3": "a volume", "kg": "a mass", "Pa": "a pressure",
+            "rad": "an angle", "s": "a time", "N": "a force", "V": "a voltage", "K": "a temperature",
+            "N/m": "a stiffness", "N*s/m": "a damping coefficient", "m/s": "a velocity",
+            "kg/(s*V)": "a mass flow per volt", "kg/m^3": "a density",
+            "J/(kg*K)": "a specific gas constant", "s/m": "a friction coefficient in s/m"}.get(unit, unit)
+
+
+def to_si(value: Any, unit: str, where: str, example: str) -> float:
+    """Convert ``value`` (a unit string, or a plain number for dimensionless fields) to SI."""
+    if isinstance(value, bool):
+        raise ConfigError(f"`{where}`: {value!r} is a flag; give a value such as {example}")
+    if isinstance(value, (int, float)):
+        if unit == "":
+            return float(value)
+        raise ConfigError(f"`{where}`: {value!r} has no unit; write it as a string with its unit, e.g. {example}")
+    if not isinstance(value, str):
+        raise ConfigError(f"`{where}`: {value!r} is not a quantity; write e.g. {example}")
+    registry = _units()
+    try:
+        quantity = registry.Quantity(value.strip())
+    except Exception:
+        raise ConfigError(f"`{where}`: cannot read {value!r} as a quantity with a unit; write e.g. {example}") from None
+    try:
+        converted = quantity.to(unit if unit else "dimensionless")
+    except Exception:
+        wanted = "a plain number" if unit == "" else _dimension_name(unit)
+        raise ConfigError(
+            f"`{where}`: {value!r} is not {wanted}; give it in {unit or 'no unit'} or a compatible unit, e.g. {example}"
+        ) from None
+    magnitude = float(converted.magnitude)
+    if not math.isfinite(magnitude):
+        raise ConfigError(f"`{where}`: {value!r} is not finite; give a finite value, e.g. {example}")
+    return magnitude
+
+
+class _Table:
+    """Read access to one TOML table that records what was used and reports errors by path."""
+
+    def __init__(self, data: dict[str, Any], name: str) -> None:
+        self.data = data
+        self.name = name
+
+    def has(self, key: str) -> bool:
+        return key in self.data
+
+    def _spec(self, key: str) -> Spec:
+        return SCHEMA[self.name][key]
+
+    def number(self, key: str, unit: str | None = None) -> float:
+        spec = self._spec(key)
+        where = f"{self.name}.{key}"
+        if key not in self.data:
+            raise ConfigError(f"`{where}` is missing; add it, e.g. {key} = {spec.example}")
+        value = to_si(self.data[key], spec.unit if unit is None else unit, where, spec.example)
+        if spec.minimum is not None:
+            bad = value <= spec.minimum if spec.strict else value < spec.minimum
+            if bad:
+                bound = "greater than" if spec.strict else "at least"
+                raise ConfigError(f"`{where}` ({self.data[key]!r}) must be {bound} {spec.minimum:g}; correct it")
+        return value
+
+    def optional(self, key: str, default: float, unit: str | None = None) -> float:
+        return self.number(key, unit) if key in self.data else default
+
+    def numbers(self, key: str) -> tuple[float, ...]:
+        spec = self._spec(key)
+        where = f"{self.name}.{key}"
+        values = self.data.get(key, [])
+        if not isinstance(values, list):
+            raise ConfigError(f"`{where}` must be a list, e.g. {key} = {spec.example}")
+        return tuple(to_si(v, spec.unit or "", f"{where}[{i}]", spec.example) for i, v in enumerate(values))
+
+    def choice(self, key: str) -> str:
+        spec = self._spec(key)
+        where = f"{self.name}.{key}"
+        if key not in self.data:
+            raise ConfigError(f"`{where}` is missing; add it, one of: {', '.join(spec.choices)}")
+        value = self.data[key]
+        if value not in spec.choices:
+            hint = _suggest(str(value), list(spec.choices))
+            raise ConfigError(f"`{where}` ({value!r}) is not one of {', '.join(spec.choices)}; {hint}choose one")
+        return value
+
+    def flag(self, key: str) -> bool:
+        value = self.data.get(key, False)
+        if not isinstance(value, bool):
+            raise ConfigError(f"`{self.name}.{key}` ({value!r}) must be true or false")
+        return value
+
+    def text(self, key: str, default: str) -> str:
+        value = self.data.get(key, default)
+        if not isinstance(value, str):
+            raise ConfigError(f"`{self.name}.{key}` ({value!r}) must be a string")
+        return value
+
+
+def _check_keys(document: dict[str, Any]) -> None:
+    """Unknown tables and keys, and keys the chosen model does not use, are errors."""
+    for table, content in document.items():
+        if table not in SCHEMA:
+            raise ConfigError(f"`{table}` is not a known table; {_suggest(table, list(SCHEMA))}"
+                              f"known tables: {', '.join(SCHEMA)}")
+        if not isinstance(content, dict):
+            raise ConfigError(f"`{table}` must be a table ([{table}])")
+        for key in content:
+            if key not in SCHEMA[table]:
+                raise ConfigError(f"`{table}.{key}` is not a known key; {_suggest(key, list(SCHEMA[table]))}"
+                                  f"known keys: {', '.join(SCHEMA[table])}")
+    for table in REQUIRED_TABLES:
+        if table not in document:
+            raise ConfigError(f"the [{table}] table is missing; add it (see the presets for an example)")
+    for table, selector in (("tube", "model"), ("friction", "model"), ("fluid", "kind"), ("valve", "model")):
+        content = document.get(table, {})
+        chosen = content.get(selector, "none" if table == "friction" else None)
+        if (table, chosen) not in REQUIRED_BY_CHOICE:
+            continue  # the choice itself is reported when it is read
+        allowed = set(REQUIRED_BY_CHOICE[(table, chosen)]) | set(OPTIONAL_BY_CHOICE.get((table, chosen), ()))
+        for key in content:
+            if key != selector and key not in allowed:
+                raise ConfigError(f"`{table}.{key}` is not used by the {chosen} {selector}; remove it "
+                                  f"(the {chosen} {selector} takes: {', '.join(sorted(allowed)) or 'nothing more'})")
+        for key in REQUIRED_BY_CHOICE[(table, chosen)]:
+            if key not in content:
+                spec = SCHEMA[table][key]
+                raise ConfigError(f"`{table}.{key}` is missing; the {chosen} {selector} needs it, "
+                                  f"e.g. {key} = {spec.example}")
+
+
+def _geometry(table: _Table) -> BraidGeometry:
+    length = table.number("relaxed_length")
+    diameter = table.number("relaxed_diameter")
+    if table.has("braid_angle") == table.has("braid_length"):
+        raise ConfigError("give exactly one of `geometry.braid_angle` and `geometry.braid_length` "
+                          "(the other follows from `relaxed_length`)")
+    if table.has("braid_length"):
+        braid = table.number("braid_length")
+        if length >= braid:
+            raise ConfigError(
+                f"`geometry.relaxed_length` ({table.data['relaxed_length']}) must be shorter than the braid length "
+                f"`geometry.braid_length` ({table.data['braid_length']}); lengthen the braid or shorten the muscle")
+        geometry = BraidGeometry.from_braid_length(length, diameter, braid)
+    else:
+        angle = table.number("braid_angle")
+        if angle >= math.pi / 2:
+            raise ConfigError(f"`geometry.braid_angle` ({table.data['braid_angle']}) must be below 90 deg")
+        geometry = BraidGeometry.from_angle(length, diameter, angle)
+    if geometry.relaxed_braid_angle >= NEUTRAL_BRAID_ANGLE:
+        raise ConfigError(
+            f"the relaxed braid angle ({math.degrees(geometry.relaxed_braid_angle):.2f} deg) must be below "
+            f"54.74 deg, where the muscle stops pulling; use a smaller `geometry.braid_angle` or a braid "
+            f"length above {length * math.sqrt(3):.4g} m")
+    return geometry
+
+
+def parse_plant(document: dict[str, Any], source: str = "<document>") -> PlantParameters:
+    """Validate a TOML document (already parsed) and return the plant's parameters in SI."""
+    try:
+        return _parse(document)
+    except ConfigError as error:
+        raise ConfigError(f"{source}: {error}") from None
+
+
+def _parse(document: dict[str, Any]) -> PlantParameters:
+    _check_keys(document)
+    tables = {name: _Table(document.get(name, {}), name) for name in SCHEMA}
+    preset, geo, load, tube, fric, braid, fluid, valve = (
+        tables[k] for k in ("preset", "geometry", "load", "tube", "friction", "braid", "fluid", "valve"))
+    geometry = _geometry(geo)
+    dead_volume = geo.number("dead_volume")
+
+    tube_model = tube.choice("model")
+    tube_parameters = TubeParameters(
+        model={"linear": StiffnessModel.LINEAR, "mooney-rivlin": StiffnessModel.MOONEY_RIVLIN,
+               "piecewise": StiffnessModel.PIECEWISE}[tube_model],
+        stiffness=tube.optional("stiffness", 0.0), c1=tube.optional("c1", 0.0), c2=tube.optional("c2", 0.0),
+        c3=tube.optional("c3", 0.0), wall_thickness=tube.optional("wall_thickness", 0.0),
+        extension_stiffness=tube.optional("extension_stiffness", 0.0),
+        extension_damping=tube.optional("extension_damping", 0.0),
+    )
+    if tube_model != "linear" and tube_parameters.c1 + tube_parameters.c2 <= 0.0:
+        raise ConfigError("`tube.c1` + `tube.c2` must be positive: the tube needs some stiffness")
+    if tube_model != "linear" and tube_parameters.wall_thickness >= geometry.relaxed_diameter / 2:
+        raise ConfigError(f"`tube.wall_thickness` ({tube.data['wall_thickness']}) must be less than half of "
+                          f"`geometry.relaxed_diameter` ({geo.data['relaxed_diameter']})")
+
+    friction_model = fric.choice("model") if fric.has("model") else "none"
+    friction_unit = {"seed": "s/m", "coulomb": "", "none": ""}[friction_model]
+    friction = FrictionParameters(
+        model={"none": FrictionModel.NONE, "seed": FrictionModel.SEED, "coulomb": FrictionModel.COULOMB}[friction_model],
+        coefficient=fric.optional("coefficient", 0.0, friction_unit),
+        contact_points=fric.optional("contact_points", 0.0), contact_area=fric.optional("contact_area", 0.0),
+        smoothing_velocity=fric.optional("smoothing_velocity", 0.0),
+    )
+
+    deformation = braid.flag("deformation")
+    if deformation:
+        for key in ("fiber_count", "fiber_area", "fiber_modulus"):
+            braid.number(key)
+    elif any(braid.has(k) for k in ("fiber_count", "fiber_area", "fiber_modulus")):
+        raise ConfigError("`braid` fibre properties are given but `braid.deformation` is false; "
+                          "set deformation = true or remove them")
+    braid_parameters = BraidParameters(
+        deformation=deformation, fiber_count=braid.optional("fiber_count", 0.0),
+        fiber_area=braid.optional("fiber_area", 0.0), fiber_modulus=braid.optional("fiber_modulus", 0.0),
+    )
+
+    kind = fluid.choice("kind")
+    fluid_parameters = FluidParameters(
+        kind=FluidKind.PNEUMATIC if kind == "pneumatic" else FluidKind.HYDRAULIC,
+        supply_pressure=fluid.number("supply_pressure"), rated_pressure=fluid.number("rated_pressure"),
+        atmospheric_pressure=fluid.number("atmospheric_pressure"),
+        polytropic_index=fluid.optional("polytropic_index", 1.0),
+        gas_constant=fluid.optional("gas_constant", 287.058), temperature=fluid.optional("temperature", 293.15),
+        bulk_modulus=fluid.optional("bulk_modulus", 0.0), density=fluid.optional("density", 0.0),
+        tank_pressure=fluid.optional("tank_pressure", 0.0),
+    )
+    if fluid_parameters.rated_pressure > fluid_parameters.supply_pressure:
+        raise ConfigError(f"`fluid.rated_pressure` ({fluid.data['rated_pressure']}) must not exceed "
+                          f"`fluid.supply_pressure` ({fluid.data['supply_pressure']}); lower it or raise the supply")
+    if kind == "hydraulic" and fluid_parameters.tank_pressure >= fluid_parameters.supply_pressure:
+        raise ConfigError("`fluid.tank_pressure` must be below `fluid.supply_pressure`")
+
+    valve_model = valve.choice("model")
+    if valve_model not in VALVES_FOR_FLUID[kind]:
+        raise ConfigError(f"`valve.model` ({valve_model!r}) does not fit a {kind} chamber; "
+                          f"use {' or '.join(repr(v) for v in VALVES_FOR_FLUID[kind])}")
+    max_command = valve.number("max_command")
+    valve_parameters = ValveParameters(
+        model={"linear": ValveModel.LINEAR, "orifice": ValveModel.ORIFICE, "servo": ValveModel.SERVO}[valve_model],
+        max_command=max_command, flow_gain=valve.optional("flow_gain", 0.0),
+        limit_band=valve.optional("limit_band", 0.0),
+        area_gain=valve.optional("max_area", 0.0) / max_command,
+        discharge_coefficient=valve.optional("discharge_coefficient", 0.0),
+        laminar_pressure_drop=valve.optional("laminar_pressure_drop", 0.0),
+    )
+
+    times = load.numbers("disturbance_times")
+    tensions = load.numbers("disturbance_tensions")
+    if len(times) != len(tensions):
+        raise ConfigError(f"`load.disturbance_times` has {len(times)} entries but `load.disturbance_tensions` "
+                          f"has {len(tensions)}; give one tension per time")
+    if any(b <= a for a, b in zip(times, times[1:])):
+        raise ConfigError("`load.disturbance_times` must increase strictly; sort them")
+    load_parameters = LoadParameters(
+        moving_mass=load.number("moving_mass"), damping=load.number("damping"),
+        mounting={"horizontal": Mounting.HORIZONTAL, "hanging": Mounting.HANGING,
+                  "standing": Mounting.STANDING}[load.choice("mounting")],
+        environment_stiffness=load.optional("environment_stiffness", 0.0),
+        environment_rest_contraction=load.optional("environment_rest_contraction", 0.0),
+        disturbance_times=times, disturbance_tensions=tensions,
+    )
+    return PlantParameters(
+        name=preset.text("name", "unnamed"), description=preset.text("description", ""),
+        geometry=geometry, dead_volume=dead_volume, tube=tube_parameters, friction=friction,
+        braid=braid_parameters, fluid=fluid_parameters, valve=valve_parameters, load=load_parameters,
+    )
+
+
+def preset_names() -> list[str]:
+    """Names of the built-in presets."""
+    folder = resources.files("famsim") / "presets"
+    return sorted(item.name[:-5] for item in folder.iterdir() if item.name.endswith(".toml"))
+
+
+def load_plant(preset_or_path: str | Path) -> PlantParameters:
+    """A built-in preset by name, or a TOML file by path, validated and in SI units."""
+    text_name = str(preset_or_path)
+    path = Path(text_name)
+    if text_name in preset_names():
+        source = f"preset {text_name}"
+        text = (resources.files("famsim") / "presets" / f"{text_name}.toml").read_text(encoding="utf-8")
+    elif path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise ConfigError(f"{text_name}: no such file; give a preset name ({', '.join(preset_names())}) "
+                              f"or the path of a TOML file")
+        source = str(path)
+        text = path.read_text(encoding="utf-8")
+    else:
+        hint = _suggest(text_name, preset_names())
+        raise ConfigError(f"{text_name!r} is neither a preset nor a file; {hint}presets: {', '.join(preset_names())}")
+    try:
+        document = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise ConfigError(f"{source}: not valid TOML ({error})") from None
+    parameters = parse_plant(document, source)
+    if parameters.name == "unnamed":
+        parameters = parameters.replace(name=path.stem if source == str(path) else text_name)
+    return parameters

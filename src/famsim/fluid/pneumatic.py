@@ -1,0 +1,112 @@
+"""Pneumatic chamber and valves [standard; seed 6.20-6.23 is the isothermal linear-valve case].
+
+Chamber: a polytropic gas in the total volume ``V_t = V(L, b) + V_d``:
+
+    Pd_abs = (gamma / V_t) (R T mdot - P_abs Vd_t)
+
+``gamma = 1`` is isothermal (the seed), ``1.4`` adiabatic. ``P`` in force equations is gauge;
+``P_abs = P + P_atm`` here. When the braid stretches with pressure the volume depends on
+``P`` too, ``Vd_t = V_x xd + V_P Pd``, which this module folds in exactly:
+
+    Pd (1 + gamma P_abs V_P / V_t) = (gamma / V_t) (R T mdot - P_abs V_x xd)
+
+Valves return the mass flow per volt of command on one side of the valve (``side = +1``
+filling from the supply, ``-1`` venting to the atmosphere), so that ``mdot = gain * u`` is
+affine in ``u`` on each side, which is what the model-based control laws need.
+"""
+
+from __future__ import annotations
+
+import math
+
+from famsim._jit import njit
+
+CRITICAL_PRESSURE_RATIO: float = 0.528
+"""Downstream/upstream ratio at which an orifice chokes (air, k = 1.4)."""
+CHOKED_FLOW_CONSTANT: float = 0.0404  # C1 [sqrt(K) s/m], ISO 6358 / Richer-Hurmuzlu, SI
+SUBSONIC_FLOW_CONSTANT: float = 0.156  # C2 [sqrt(K) s/m]
+HEAT_CAPACITY_RATIO: float = 1.4  # k of air, in the orifice equation
+SUBSONIC_LINEAR_RATIO: float = 0.995
+"""Above this pressure ratio the subsonic orifice flow is continued linearly to zero at
+ratio 1. The exact law has an infinite slope there (``sqrt(1 - r^(2/7))``), which would make
+the right-hand side non-Lipschitz as a chamber fills to its supply; the linear piece changes
+the flow only within 0.5% of pressure equalization."""
+
+
+@njit
+def chamber_pressure_coefficients(
+    pressure_abs: float, total_volume: float, volume_contraction_rate: float, volume_pressure_rate: float,
+    velocity: float, polytropic_index: float, gas_constant: float, temperature: float,
+):
+    """``(drift [Pa/s], per_flow [Pa/kg])`` with ``Pd = drift + per_flow * mdot``.
+
+    Parameters
+    ----------
+    pressure_abs : absolute pressure [Pa]
+    total_volume : ``V_t`` [m^3]
+    volume_contraction_rate : ``V_x = dV/dx`` [m^2]; equals ``A_G`` for a rigid braid, so it
+        is positive below the neutral angle (contracting grows the volume)
+    volume_pressure_rate : ``V_P = dV/dP`` [m^3/Pa] (braid stretch; zero for a rigid braid)
+    velocity : ``xd`` [m/s]
+    """
+    scale = polytropic_index / total_volume / (
+        1.0 + polytropic_index * pressure_abs * volume_pressure_rate / total_volume
+    )
+    return -scale * pressure_abs * volume_contraction_rate * velocity, scale * gas_constant * temperature
+
+
+@njit
+def linear_valve_gain(pressure: float, side: float, flow_gain: float, supply_pressure: float, limit_band: float) -> float:
+    """Mass flow per volt [kg/(s V)] of the seed's linear valve ``mdot = Psi u`` [seed 6.23].
+
+    [reconstructed limits] A real valve cannot fill above its supply nor vent below the
+    atmosphere; the seed's linear law ignores both, so an open-loop square wave would drive
+    the pressure without bound. The flow fades linearly to zero over ``limit_band`` [Pa]
+    before either limit. Inside the working range it is exactly the seed's ``Psi``.
+    """
+    if side > 0.0:
+        margin = supply_pressure - pressure
+    else:
+        margin = pressure
+    fraction = min(max(margin / limit_band, 0.0), 1.0)
+    return flow_gain * fraction
+
+
+@njit
+def orifice_flow_function(upstream_abs: float, downstream_abs: float, temperature: float) -> float:
+    """Mass flux per effective area [kg/(s m^2)] through an orifice, ISO 6358 form.
+
+    Choked (``P_down / P_up <= 0.528``): ``C1 P_up / sqrt(T)``; subsonic:
+    ``C2 (P_up / sqrt(T)) r^(1/k) sqrt(1 - r^((k-1)/k))``, continued linearly to zero above
+    :data:`SUBSONIC_LINEAR_RATIO`. Flow reverses (negative) when downstream is higher.
+    """
+    direction = 1.0
+    if downstream_abs > upstream_abs:
+        direction = -1.0
+        upstream_abs, downstream_abs = downstream_abs, upstream_abs
+    scale = direction * upstream_abs / math.sqrt(temperature)
+    ratio = downstream_abs / upstream_abs
+    if ratio <= CRITICAL_PRESSURE_RATIO:
+        return CHOKED_FLOW_CONSTANT * scale
+    exponent = (HEAT_CAPACITY_RATIO - 1.0) / HEAT_CAPACITY_RATIO
+    if ratio <= SUBSONIC_LINEAR_RATIO:
+        return SUBSONIC_FLOW_CONSTANT * scale * ratio ** (1.0 / HEAT_CAPACITY_RATIO) * math.sqrt(1.0 - ratio**exponent)
+    edge = SUBSONIC_LINEAR_RATIO
+    edge_value = SUBSONIC_FLOW_CONSTANT * edge ** (1.0 / HEAT_CAPACITY_RATIO) * math.sqrt(1.0 - edge**exponent)
+    return scale * edge_value * (1.0 - ratio) / (1.0 - edge)
+
+
+@njit
+def orifice_valve_gain(
+    pressure: float, side: float, area_gain: float, discharge_coefficient: float, supply_pressure: float,
+    atmospheric_pressure: float, temperature: float,
+) -> float:
+    """Mass flow per volt [kg/(s V)] of a proportional valve whose effective area is
+    ``area_gain |u|`` [m^2]: filling from ``supply_pressure`` (gauge) for ``side = +1``,
+    venting to the atmosphere for ``side = -1``. ``mdot = gain * u`` on either side."""
+    chamber = pressure + atmospheric_pressure
+    if side > 0.0:
+        flux = orifice_flow_function(supply_pressure + atmospheric_pressure, chamber, temperature)
+    else:
+        flux = orifice_flow_function(chamber, atmospheric_pressure, temperature)
+    return discharge_coefficient * area_gain * flux

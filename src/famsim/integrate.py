@@ -1,0 +1,116 @@
+"""Explicit Runge-Kutta integration, methods as data [DESIGN.md principle 4].
+
+A method is a Butcher tableau ``(A, b, c)`` of arrays; :data:`METHODS` maps names to them.
+The two rhs-free pieces, :func:`stage_state` and :func:`combine_stages`, are shared by the
+plant's compiled stepper (:func:`plant_step`, which calls :func:`famsim.plant.rhs_into`
+directly so that numba can cache it) and by :func:`make_stepper`, which builds a stepper for
+any other ``rhs_into(t, z, u, p, out)`` (a user's model, or the linear systems the tests
+integrate against matrix exponentials).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from famsim._jit import JIT_ENABLED, njit
+from famsim.plant import rhs_into
+
+
+@dataclass(frozen=True)
+class Tableau:
+    """An explicit Runge-Kutta method: ``A`` (s x s, strictly lower), weights ``b``, nodes ``c``."""
+
+    name: str
+    order: int
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+
+    @property
+    def stages(self) -> int:
+        return int(self.b.shape[0])
+
+
+def _tableau(name: str, order: int, a: list[list[float]], b: list[float]) -> Tableau:
+    a_array = np.array(a, dtype=float)
+    return Tableau(name, order, a_array, np.array(b, dtype=float), a_array.sum(axis=1))
+
+
+METHODS: dict[str, Tableau] = {
+    "euler": _tableau("euler", 1, [[0.0]], [1.0]),
+    "heun": _tableau("heun", 2, [[0.0, 0.0], [1.0, 0.0]], [0.5, 0.5]),
+    "rk3": _tableau("rk3", 3, [[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [-1.0, 2.0, 0.0]], [1 / 6, 2 / 3, 1 / 6]),
+    "rk4": _tableau(
+        "rk4", 4,
+        [[0.0, 0.0, 0.0, 0.0], [0.5, 0.0, 0.0, 0.0], [0.0, 0.5, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]],
+        [1 / 6, 1 / 3, 1 / 3, 1 / 6],
+    ),
+}
+"""Fixed-step methods by name. ``rk4`` is the fast path."""
+
+
+def method(name: str) -> Tableau:
+    """The tableau called ``name``; a clear error listing the choices otherwise."""
+    try:
+        return METHODS[name]
+    except KeyError:
+        raise ValueError(f"unknown integration method {name!r}; choose one of {', '.join(METHODS)}") from None
+
+
+def work_array(tableau: Tableau, state_count: int) -> np.ndarray:
+    """Scratch space for one stepper: a row per stage plus one for the stage state."""
+    return np.empty((tableau.stages + 1, state_count))
+
+
+@njit
+def stage_state(z: np.ndarray, work: np.ndarray, a: np.ndarray, stage: int, dt: float, out: np.ndarray) -> None:
+    """``out = z + dt sum_k a[stage, k] k_k`` over the stages already computed."""
+    for j in range(z.shape[0]):
+        total = z[j]
+        for k in range(stage):
+            total += dt * a[stage, k] * work[k, j]
+        out[j] = total
+
+
+@njit
+def combine_stages(z: np.ndarray, work: np.ndarray, b: np.ndarray, dt: float, out: np.ndarray) -> None:
+    """``out = z + dt sum_i b_i k_i``."""
+    for j in range(z.shape[0]):
+        total = z[j]
+        for i in range(b.shape[0]):
+            total += dt * b[i] * work[i, j]
+        out[j] = total
+
+
+@njit
+def plant_step(
+    time: float, z: np.ndarray, command: float, p: np.ndarray, dt: float, a: np.ndarray, b: np.ndarray,
+    c: np.ndarray, work: np.ndarray, out: np.ndarray,
+) -> None:
+    """One explicit RK step of the famsim plant, command held over the step."""
+    stages = b.shape[0]
+    for i in range(stages):
+        stage_state(z, work, a, i, dt, work[stages])
+        rhs_into(time + c[i] * dt, work[stages], command, p, work[i])
+    combine_stages(z, work, b, dt, out)
+
+
+def make_stepper(rhs: Callable[..., None]) -> Callable[..., None]:
+    """A compiled explicit RK step, same signature as :func:`plant_step`, for any
+    ``rhs(t, z, u, p, out)``. Not cached on disk (numba cannot cache closures)."""
+
+    def step(time, z, command, p, dt, a, b, c, work, out):  # noqa: ANN001 - mirrors plant_step
+        stages = b.shape[0]
+        for i in range(stages):
+            stage_state(z, work, a, i, dt, work[stages])
+            rhs(time + c[i] * dt, work[stages], command, p, work[i])
+        combine_stages(z, work, b, dt, out)
+
+    if not JIT_ENABLED:
+        return step
+    import numba
+
+    return numba.njit(step)

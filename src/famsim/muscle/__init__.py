@@ -1,0 +1,1 @@
+"""Forces of the muscle itself: Gaylord force, tube stiffness, friction, braid deformation."""

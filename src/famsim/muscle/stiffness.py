@@ -1,0 +1,80 @@
+"""Elastic force of the rubber tube, ``F_s`` [N], resisting contraction (MODEL.md section 3).
+
+Three models, chosen by :class:`famsim.params.StiffnessModel`:
+
+1. **Linear** [seed 6.19]: ``F_s = k x``.
+2. **Mooney-Rivlin tube with C3** [reconstructed; the seed's equation 4.22 is in a chapter we
+   do not have]. An incompressible rubber tube of mean diameter ``D0`` and wall ``t`` has
+   volume ``V_r = pi D0 t L0``. Its stretches follow the braid: axial ``lam_a = L / L0``,
+   hoop ``lam_h = D(L) / D0``, radial ``lam_r = 1 / (lam_a lam_h)``. With the two-term
+   strain energy density ``W = C1 (I1 - 3) + C2 (I2 - 3)`` the stored energy is
+   ``U = V_r W`` and the force it exerts on the end caps against contraction is
+   ``F_MR = dU/dx = -dU/dL``. The seed adds a fitted "force constraint constant" C3 that
+   makes the model "not fully analytical" and grows with ``D0``; famsim's form is a hoop
+   constraint ``F_C3 = C3 P pi D(L) t`` (C3 dimensionless), proportional to the pressure and
+   to the tube's wall section. ``F_s = F_MR + F_C3``.
+3. **Piecewise** [seed 9.1]: ``F_MR + F_C3`` for ``x > 0`` and ``k_linear x + F_C3`` for
+   ``x <= 0``, so heavy loads can stretch the muscle past ``L0`` instead of meeting a hard
+   stop. The C3 term is kept on both sides so that the force is continuous at ``x = 0``
+   (the seed's equation 9.1 lists the elastic term only).
+"""
+
+from __future__ import annotations
+
+import math
+
+from famsim._jit import njit
+from famsim.geometry import diameter
+
+
+@njit
+def linear_tube_force(contraction: float, stiffness: float) -> float:
+    """``k x`` [N] for contraction [m] and stiffness [N/m]."""
+    return stiffness * contraction
+
+
+@njit
+def _stretches(length: float, braid_length: float, turns: float, relaxed_length: float, relaxed_diameter: float):
+    """Axial, hoop and radial stretches [-] and their derivatives with respect to L [1/m]."""
+    root = math.sqrt(braid_length * braid_length - length * length)
+    axial = length / relaxed_length
+    hoop = root / (turns * math.pi * relaxed_diameter)
+    radial = 1.0 / (axial * hoop)
+    axial_rate = 1.0 / relaxed_length
+    hoop_rate = -length / (root * turns * math.pi * relaxed_diameter)
+    radial_rate = -radial * (axial_rate / axial + hoop_rate / hoop)
+    return axial, hoop, radial, axial_rate, hoop_rate, radial_rate
+
+
+@njit
+def mooney_rivlin_energy(
+    length: float, braid_length: float, turns: float, relaxed_length: float, relaxed_diameter: float,
+    wall_thickness: float, c1: float, c2: float,
+) -> float:
+    """Stored elastic energy of the tube ``U = V_r W`` [J] at ``length`` [m]."""
+    a, h, r, _, _, _ = _stretches(length, braid_length, turns, relaxed_length, relaxed_diameter)
+    first = a * a + h * h + r * r
+    second = 1.0 / (a * a) + 1.0 / (h * h) + 1.0 / (r * r)
+    rubber_volume = math.pi * relaxed_diameter * wall_thickness * relaxed_length
+    return rubber_volume * (c1 * (first - 3.0) + c2 * (second - 3.0))
+
+
+@njit
+def mooney_rivlin_force(
+    length: float, braid_length: float, turns: float, relaxed_length: float, relaxed_diameter: float,
+    wall_thickness: float, c1: float, c2: float,
+) -> float:
+    """``F_MR = -dU/dL`` [N]: the tube's elastic force resisting contraction."""
+    a, h, r, da, dh, dr = _stretches(length, braid_length, turns, relaxed_length, relaxed_diameter)
+    first_rate = 2.0 * (a * da + h * dh + r * dr)
+    second_rate = -2.0 * (da / (a * a * a) + dh / (h * h * h) + dr / (r * r * r))
+    rubber_volume = math.pi * relaxed_diameter * wall_thickness * relaxed_length
+    return -rubber_volume * (c1 * first_rate + c2 * second_rate)
+
+
+@njit
+def c3_constraint_force(
+    pressure: float, length: float, braid_length: float, turns: float, wall_thickness: float, c3: float,
+) -> float:
+    """``F_C3 = C3 P pi D(L) t`` [N] [reconstructed, see the module docstring]."""
+    return c3 * pressure * math.pi * diameter(length, braid_length, turns) * wall_thickness

@@ -1,0 +1,276 @@
+"""Assembled actuators: state layout, right-hand side and affine form (MODEL.md sections 3-5).
+
+One plant function serves every actuator; the models it combines are chosen by the slots of
+the parameter vector (:mod:`famsim.params`). The state is
+
+    z = (contraction x [m], velocity xd [m/s], gauge pressure P [Pa])
+
+and the equation of motion along the contraction ``x = L0 - L``:
+
+    M xdd = F_G(P, L) - F_s(x, P) - c xd - F_f(v_rel, P) - F_ext(t, x)
+
+``F_ext`` is the external tension on the muscle: gravity by mounting, the environment spring
+``k_env (x - x_env)`` and the scripted disturbance. Unless the piecewise stiffness is chosen,
+``x = 0`` is a hard stop: the seed's integrators are limited to ``0 <= x``.
+
+The command ``u`` [V] is clipped to ``[-u_max, u_max]`` by the valve.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from famsim._jit import njit
+from famsim.fluid import hydraulic, pneumatic
+from famsim.geometry import (
+    gaylord_area, minimum_length, volume, volume_braid_derivative, volume_length_derivative,
+)
+from famsim.muscle.braid import braid_axial_stiffness, stretched_braid_length, stretched_braid_sensitivities
+from famsim.muscle.friction import friction_force, relative_braid_velocity
+from famsim.muscle.stiffness import c3_constraint_force, linear_tube_force, mooney_rivlin_force
+from famsim.params import (
+    ATMOSPHERIC_PRESSURE, BRAID_DEFORMATION, BRAID_LENGTH, BULK_MODULUS, C1, C2, C3, CONTACT_AREA,
+    CONTACT_POINTS, DAMPING, DEAD_VOLUME, DENSITY, DISCHARGE_COEFFICIENT, DISTURBANCE_COUNT,
+    DISTURBANCE_TABLE, ENVIRONMENT_REST_CONTRACTION, ENVIRONMENT_STIFFNESS, EXTENSION_DAMPING,
+    EXTENSION_STIFFNESS, FIBER_AREA, FIBER_COUNT, FIBER_MODULUS, FLOW_GAIN, FLUID_KIND,
+    FRICTION_COEFFICIENT, FRICTION_MODEL, GAS_CONSTANT, GRAVITY_FORCE, LAMINAR_PRESSURE_DROP,
+    LIMIT_BAND, MASS, MAX_COMMAND, ORIFICE_AREA_GAIN, POLYTROPIC_INDEX, RELAXED_DIAMETER,
+    RELAXED_LENGTH, SMOOTHING_VELOCITY, STIFFNESS, STIFFNESS_MODEL, SUPPLY_PRESSURE, TANK_PRESSURE,
+    TEMPERATURE, TURNS, VALVE_MODEL, WALL_THICKNESS,
+)
+
+STATE_NAMES: tuple[str, ...] = ("contraction", "velocity", "pressure")
+STATE_UNITS: tuple[str, ...] = ("m", "m/s", "Pa")
+CONTRACTION, VELOCITY, PRESSURE = 0, 1, 2
+STATE_COUNT = 3
+
+# model codes as plain ints, for the compiled dispatch (same values as the enums in params)
+_LINEAR_TUBE, _MOONEY_RIVLIN, _PIECEWISE = 0, 1, 2
+_PNEUMATIC, _HYDRAULIC = 0, 1
+_LINEAR_VALVE, _ORIFICE_VALVE, _SERVO_VALVE = 0, 1, 2
+
+# central-difference steps for the affine form's partial derivatives, relative to the
+# natural scale of each variable: about eps^(1/3), the step that balances truncation
+# against round-off for a smooth function
+_RELATIVE_STEP = 1e-6
+_VELOCITY_STEP = 1e-7  # m/s; far below any friction smoothing velocity
+_TIME_STEP = 1e-7  # s
+
+
+@njit
+def braid_state(contraction: float, pressure: float, p: np.ndarray):
+    """``(L [m], b [m])``: current length and (possibly stretched) fibre length."""
+    length = p[RELAXED_LENGTH] - contraction
+    braid_length = p[BRAID_LENGTH]
+    if p[BRAID_DEFORMATION] > 0.0:
+        stiffness = braid_axial_stiffness(p[TURNS], p[FIBER_COUNT], p[FIBER_AREA], p[FIBER_MODULUS])
+        braid_length = stretched_braid_length(pressure, length, braid_length, stiffness)
+    return length, braid_length
+
+
+@njit
+def tube_force(contraction: float, pressure: float, length: float, braid_length: float, p: np.ndarray) -> float:
+    """Tube stiffness force ``F_s`` [N] resisting contraction, by the chosen model."""
+    model = int(p[STIFFNESS_MODEL])
+    if model == _LINEAR_TUBE:
+        return linear_tube_force(contraction, p[STIFFNESS])
+    constraint = c3_constraint_force(pressure, length, braid_length, p[TURNS], p[WALL_THICKNESS], p[C3])
+    if model == _PIECEWISE and contraction <= 0.0:
+        return linear_tube_force(contraction, p[EXTENSION_STIFFNESS]) + constraint
+    elastic = mooney_rivlin_force(
+        length, braid_length, p[TURNS], p[RELAXED_LENGTH], p[RELAXED_DIAMETER], p[WALL_THICKNESS], p[C1], p[C2],
+    )
+    return elastic + constraint
+
+
+@njit
+def muscle_force(contraction: float, velocity: float, pressure: float, p: np.ndarray) -> float:
+    """Force of the muscle on its load along the contraction [N]: ``F_G - F_s - c xd - F_f``."""
+    length, braid_length = braid_state(contraction, pressure, p)
+    turns = p[TURNS]
+    actuation = pressure * gaylord_area(length, braid_length, turns)
+    damping = p[DAMPING]
+    if int(p[STIFFNESS_MODEL]) == _PIECEWISE and contraction < 0.0:
+        damping = p[EXTENSION_DAMPING]
+    sliding = relative_braid_velocity(velocity, length, braid_length)
+    friction = friction_force(
+        int(p[FRICTION_MODEL]), pressure, sliding, p[FRICTION_COEFFICIENT], p[CONTACT_POINTS],
+        p[CONTACT_AREA], p[SMOOTHING_VELOCITY],
+    )
+    return actuation - tube_force(contraction, pressure, length, braid_length, p) - damping * velocity - friction
+
+
+@njit
+def disturbance_tension(time: float, p: np.ndarray) -> float:
+    """Scripted external tension [N] at ``time`` [s]: linear between points, held outside."""
+    count = int(p[DISTURBANCE_COUNT])
+    if count == 0:
+        return 0.0
+    times = p[DISTURBANCE_TABLE:DISTURBANCE_TABLE + count]
+    tensions = p[DISTURBANCE_TABLE + count:DISTURBANCE_TABLE + 2 * count]
+    if time <= times[0]:
+        return tensions[0]
+    if time >= times[count - 1]:
+        return tensions[count - 1]
+    index = np.searchsorted(times, time) - 1
+    weight = (time - times[index]) / (times[index + 1] - times[index])
+    return tensions[index] + weight * (tensions[index + 1] - tensions[index])
+
+
+@njit
+def interaction_force(time: float, contraction: float, p: np.ndarray) -> float:
+    """Force through the load cell [N], tension positive: environment spring plus disturbance."""
+    spring = p[ENVIRONMENT_STIFFNESS] * (contraction - p[ENVIRONMENT_REST_CONTRACTION])
+    return spring + disturbance_tension(time, p)
+
+
+@njit
+def net_force(time: float, contraction: float, velocity: float, pressure: float, p: np.ndarray) -> float:
+    """Net force on the moving mass along the contraction [N], ignoring the hard stop."""
+    external = p[GRAVITY_FORCE] + interaction_force(time, contraction, p)
+    return muscle_force(contraction, velocity, pressure, p) - external
+
+
+@njit
+def acceleration(time: float, contraction: float, velocity: float, pressure: float, p: np.ndarray) -> float:
+    """``xdd`` [m/s^2], held at zero while the mass rests on the hard stop at ``x = 0``."""
+    force = net_force(time, contraction, velocity, pressure, p)
+    if int(p[STIFFNESS_MODEL]) != _PIECEWISE and contraction <= 0.0 and velocity <= 0.0 and force < 0.0:
+        return 0.0
+    return force / p[MASS]
+
+
+@njit
+def chamber_volume(contraction: float, pressure: float, p: np.ndarray):
+    """``(V_t [m^3], dV/dx [m^2], dV/dP [m^3/Pa])`` of the chamber, dead volume included."""
+    length, braid_length = braid_state(contraction, pressure, p)
+    turns = p[TURNS]
+    total = volume(length, braid_length, turns) + p[DEAD_VOLUME]
+    along_length = volume_length_derivative(length, braid_length, turns)
+    if p[BRAID_DEFORMATION] > 0.0:
+        stiffness = braid_axial_stiffness(turns, p[FIBER_COUNT], p[FIBER_AREA], p[FIBER_MODULUS])
+        braid_per_pressure, braid_per_length = stretched_braid_sensitivities(pressure, length, braid_length, stiffness)
+        along_braid = volume_braid_derivative(length, braid_length, turns)
+        return total, -(along_length + along_braid * braid_per_length), along_braid * braid_per_pressure
+    return total, -along_length, 0.0
+
+
+@njit
+def valve_gain(pressure: float, side: float, p: np.ndarray) -> float:
+    """Flow per volt on one side of the valve: kg/(s V) pneumatic, m^3/(s V) hydraulic."""
+    model = int(p[VALVE_MODEL])
+    if model == _LINEAR_VALVE:
+        return pneumatic.linear_valve_gain(pressure, side, p[FLOW_GAIN], p[SUPPLY_PRESSURE], p[LIMIT_BAND])
+    if model == _ORIFICE_VALVE:
+        return pneumatic.orifice_valve_gain(
+            pressure, side, p[ORIFICE_AREA_GAIN], p[DISCHARGE_COEFFICIENT], p[SUPPLY_PRESSURE],
+            p[ATMOSPHERIC_PRESSURE], p[TEMPERATURE],
+        )
+    return hydraulic.servo_valve_gain(
+        pressure, side, p[ORIFICE_AREA_GAIN], p[DISCHARGE_COEFFICIENT], p[SUPPLY_PRESSURE], p[TANK_PRESSURE],
+        p[DENSITY], p[LAMINAR_PRESSURE_DROP],
+    )
+
+
+@njit
+def pressure_rate_coefficients(contraction: float, velocity: float, pressure: float, side: float, p: np.ndarray):
+    """``(a [Pa/s], b [Pa/(s V)])`` with ``Pd = a + b u`` on the given side of the valve."""
+    total, per_contraction, per_pressure = chamber_volume(contraction, pressure, p)
+    if int(p[FLUID_KIND]) == _PNEUMATIC:
+        drift, per_flow = pneumatic.chamber_pressure_coefficients(
+            pressure + p[ATMOSPHERIC_PRESSURE], total, per_contraction, per_pressure, velocity,
+            p[POLYTROPIC_INDEX], p[GAS_CONSTANT], p[TEMPERATURE],
+        )
+    else:
+        drift, per_flow = hydraulic.chamber_pressure_coefficients(
+            total, per_contraction, per_pressure, velocity, p[BULK_MODULUS],
+        )
+    return drift, per_flow * valve_gain(pressure, side, p)
+
+
+@njit
+def saturate_command(command: float, p: np.ndarray) -> float:
+    """The command [V] the valve acts on: clipped to ``[-u_max, u_max]``."""
+    limit = p[MAX_COMMAND]
+    return min(max(command, -limit), limit)
+
+
+@njit
+def rhs_into(time: float, z: np.ndarray, command: float, p: np.ndarray, out: np.ndarray) -> None:
+    """Write ``zdot`` for state ``z`` and command ``command`` [V] into ``out`` (no allocation)."""
+    contraction, velocity, pressure = z[CONTRACTION], z[VELOCITY], z[PRESSURE]
+    command = saturate_command(command, p)
+    side = 1.0 if command >= 0.0 else -1.0
+    drift, gain = pressure_rate_coefficients(contraction, velocity, pressure, side, p)
+    out[CONTRACTION] = velocity
+    out[VELOCITY] = acceleration(time, contraction, velocity, pressure, p)
+    out[PRESSURE] = drift + gain * command
+
+
+@njit
+def rhs(time: float, z: np.ndarray, command: float, p: np.ndarray) -> np.ndarray:
+    """``zdot = rhs(t, z, u, p)``: the plant as a pure function."""
+    out = np.empty(STATE_COUNT)
+    rhs_into(time, z, command, p, out)
+    return out
+
+
+@njit
+def enforce_stop(z: np.ndarray, p: np.ndarray) -> None:
+    """Apply the hard stop at ``x = 0`` to a state after an integrator step (in place)."""
+    if int(p[STIFFNESS_MODEL]) != _PIECEWISE and z[CONTRACTION] < 0.0:
+        z[CONTRACTION] = 0.0
+        if z[VELOCITY] < 0.0:
+            z[VELOCITY] = 0.0
+
+
+# status codes shared with famsim.simulate.Status
+STATUS_SUCCESS, STATUS_NON_FINITE, STATUS_NEGATIVE_PRESSURE, STATUS_BRAID_LIMIT = 0, 1, 2, 3
+
+
+@njit
+def check_state(z: np.ndarray, p: np.ndarray) -> int:
+    """0 when ``z`` is physical, otherwise the code of the first limit it breaks."""
+    for value in z:
+        if not math.isfinite(value):
+            return STATUS_NON_FINITE
+    if z[PRESSURE] + p[ATMOSPHERIC_PRESSURE] < 0.0:
+        return STATUS_NEGATIVE_PRESSURE
+    length, braid_length = braid_state(z[CONTRACTION], z[PRESSURE], p)
+    if not math.isfinite(braid_length):
+        return STATUS_NON_FINITE
+    if length <= minimum_length(braid_length):
+        return STATUS_BRAID_LIMIT
+    return STATUS_SUCCESS
+
+
+@njit
+def affine_form(time: float, contraction: float, velocity: float, accel: float, pressure: float, side: float, p: np.ndarray):
+    """``(f [m/s^3], g [m/(s^3 V)])`` with ``xddd = f + g u`` [MODEL.md section 5].
+
+    Differentiating ``M xdd = F(t, x, xd, P)`` and substituting ``Pd = a + b u``:
+
+        M xddd = F_t + F_x xd + F_xd xdd + F_P (a + b u)
+
+    The partial derivatives of the plant's own force are taken by central differences, so
+    every model (and any a user adds) gets its affine form without hand-typed formulas.
+    ``accel`` is the acceleration the caller has (measured, estimated, or the model's own);
+    ``side`` picks the valve side (the sign of the unconstrained command). The hard stop and
+    the command saturation are outside this form.
+    """
+    scale_x = _RELATIVE_STEP * p[RELAXED_LENGTH]
+    scale_p = _RELATIVE_STEP * max(abs(p[SUPPLY_PRESSURE]), p[ATMOSPHERIC_PRESSURE])
+    d_time = (net_force(time + _TIME_STEP, contraction, velocity, pressure, p)
+              - net_force(time - _TIME_STEP, contraction, velocity, pressure, p)) / (2.0 * _TIME_STEP)
+    d_contraction = (net_force(time, contraction + scale_x, velocity, pressure, p)
+                     - net_force(time, contraction - scale_x, velocity, pressure, p)) / (2.0 * scale_x)
+    d_velocity = (net_force(time, contraction, velocity + _VELOCITY_STEP, pressure, p)
+                  - net_force(time, contraction, velocity - _VELOCITY_STEP, pressure, p)) / (2.0 * _VELOCITY_STEP)
+    d_pressure = (net_force(time, contraction, velocity, pressure + scale_p, p)
+                  - net_force(time, contraction, velocity, pressure - scale_p, p)) / (2.0 * scale_p)
+    drift, gain = pressure_rate_coefficients(contraction, velocity, pressure, side, p)
+    mass = p[MASS]
+    f = (d_time + d_contraction * velocity + d_velocity * accel + d_pressure * drift) / mass
+    return f, d_pressure * gain / mass

@@ -1,0 +1,122 @@
+"""Quasi-static behaviour: the force balance at rest, and the free-contraction curve.
+
+At rest (``xd = 0``) the contraction ``x`` [m] at gauge pressure ``P`` [Pa] solves
+
+    F_G(P, L) - F_s(x, P) - s F_f,max(P) - F_ext = 0
+
+where ``s = +1`` on the pressurizing branch (the muscle is contracting, friction holds it
+back), ``s = -1`` on the depressurizing branch, and ``F_f,max`` is the Coulomb friction
+magnitude (zero for the seed's viscous friction, whose branches therefore coincide). With
+the hard stop, a negative force at ``x = 0`` leaves the muscle at ``x = 0``.
+
+The residual falls with ``x`` over the valid range (the Gaylord area shrinks and the tube
+stiffens), so a bracketing root finder (Brent) is used.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+from scipy.optimize import brentq
+
+from famsim._jit import njit
+from famsim.muscle.friction import friction_force_limit
+from famsim.params import (
+    CONTACT_AREA, CONTACT_POINTS, FRICTION_COEFFICIENT, FRICTION_MODEL, GRAVITY_FORCE, RELAXED_LENGTH,
+    STIFFNESS_MODEL, StiffnessModel,
+)
+from famsim.geometry import minimum_length
+from famsim.plant import braid_state, interaction_force, muscle_force
+
+
+class Branch(str, Enum):
+    PRESSURIZING = "pressurizing"
+    DEPRESSURIZING = "depressurizing"
+
+    @property
+    def friction_sign(self) -> float:
+        return 1.0 if self is Branch.PRESSURIZING else -1.0
+
+
+@njit
+def static_residual(contraction: float, pressure: float, friction_sign: float, external_tension: float, p: np.ndarray) -> float:
+    """Net static force on the end cap along the contraction [N] (see the module docstring)."""
+    force = muscle_force(contraction, 0.0, pressure, p)
+    holding = friction_force_limit(int(p[FRICTION_MODEL]), pressure, p[FRICTION_COEFFICIENT], p[CONTACT_POINTS],
+                                   p[CONTACT_AREA])
+    return force - friction_sign * holding - external_tension
+
+
+def _upper_bracket(pressure: float, p: np.ndarray) -> float:
+    """A contraction just short of the braid limit, where the residual is negative."""
+    low, high = 0.0, p[RELAXED_LENGTH]
+    # the limit moves with a stretching braid: bisect on "L above b/sqrt(3)"
+    for _ in range(80):
+        middle = 0.5 * (low + high)
+        length, braid_length = braid_state(middle, pressure, p)
+        if length > minimum_length(braid_length) * (1.0 + 1e-9):
+            low = middle
+        else:
+            high = middle
+    return low
+
+
+def equilibrium_contraction(
+    p: np.ndarray, pressure: float, branch: Branch = Branch.PRESSURIZING, external_tension: float | None = None,
+) -> float:
+    """Contraction [m] at rest at gauge ``pressure`` [Pa].
+
+    ``external_tension`` [N] defaults to the plant's own static load: gravity by mounting
+    plus the environment spring and the disturbance at ``t = 0``; pass ``0.0`` for free
+    contraction. A constant tension is meant; the environment spring is then ignored.
+    """
+    sign = branch.friction_sign
+    if external_tension is None:
+        def residual(x: float) -> float:
+            return static_residual(x, pressure, sign, p[GRAVITY_FORCE] + interaction_force(0.0, x, p), p)
+    else:
+        tension = float(external_tension)
+
+        def residual(x: float) -> float:
+            return static_residual(x, pressure, sign, tension, p)
+
+    high = _upper_bracket(pressure, p)
+    at_rest = residual(0.0)
+    if at_rest <= 0.0:
+        if int(p[STIFFNESS_MODEL]) != StiffnessModel.PIECEWISE:
+            return 0.0  # held at the hard stop
+        low = -1e-3 * p[RELAXED_LENGTH]
+        while residual(low) < 0.0:
+            low *= 2.0
+            if low < -p[RELAXED_LENGTH]:
+                raise ValueError(f"no equilibrium: the muscle would be stretched past twice its length at {pressure:g} Pa")
+        return float(brentq(residual, low, 0.0, xtol=1e-13, rtol=1e-12))
+    if residual(high) > 0.0:
+        raise ValueError(f"no equilibrium below the braid limit at {pressure:g} Pa")
+    return float(brentq(residual, 0.0, high, xtol=1e-13, rtol=1e-12))
+
+
+@dataclass(frozen=True)
+class FreeContraction:
+    """A quasi-static sweep 0 -> rated -> 0: ``pressure`` [Pa], ``contraction`` [m], ``branch``."""
+
+    pressure: np.ndarray
+    contraction: np.ndarray
+    branch: tuple[Branch, ...]
+
+
+def free_contraction_curve(p: np.ndarray, rated_pressure: float, points_per_branch: int = 41) -> FreeContraction:
+    """Free contraction (no external load) pressurizing to ``rated_pressure`` [Pa] and back."""
+    up = np.linspace(0.0, rated_pressure, points_per_branch)
+    down = up[::-1]
+    pressures = np.concatenate((up, down))
+    branches = (Branch.PRESSURIZING,) * points_per_branch + (Branch.DEPRESSURIZING,) * points_per_branch
+    contraction = np.array([equilibrium_contraction(p, P, b, external_tension=0.0) for P, b in zip(pressures, branches)])
+    return FreeContraction(pressures, contraction, branches)
+
+
+def max_stroke(p: np.ndarray, rated_pressure: float) -> float:
+    """Free contraction [m] at the rated pressure, no load, pressurizing."""
+    return equilibrium_contraction(p, rated_pressure, Branch.PRESSURIZING, external_tension=0.0)

@@ -1,0 +1,265 @@
+"""Open-loop simulation of a plant under a sampled command, with one result type.
+
+The command is a sequence of samples held for ``command_period`` each (zero-order hold);
+the integrator takes a whole number of steps per sample (DESIGN.md principle 3: a grid that
+does not divide is refused, not resampled). Two integrators stand behind the same
+:class:`SimulationResult`: the compiled fixed-step methods of :mod:`famsim.integrate` (the
+fast path) and scipy's adaptive ``solve_ivp`` (the accuracy reference).
+
+A run that leaves the physical range stops there with a status, the time, the state and a
+message [DESIGN.md principle 6]; ``raise_on_failure=True`` turns that into an exception.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+import numpy as np
+
+from famsim import plant as plant_model
+from famsim._jit import njit
+from famsim.integrate import method as integration_method
+from famsim.integrate import plant_step, work_array
+from famsim.params import MAX_COMMAND
+
+
+class Status(IntEnum):
+    """How a run ended."""
+
+    SUCCESS = plant_model.STATUS_SUCCESS
+    NON_FINITE = plant_model.STATUS_NON_FINITE  #: a state became NaN or infinite
+    NEGATIVE_PRESSURE = plant_model.STATUS_NEGATIVE_PRESSURE  #: absolute pressure below zero
+    BRAID_LIMIT = plant_model.STATUS_BRAID_LIMIT  #: contraction reached the neutral braid angle
+    SOLVER_FAILED = 10  #: the adaptive reference solver gave up
+
+    def describe(self) -> str:
+        return {
+            Status.SUCCESS: "completed",
+            Status.NON_FINITE: "a state became non-finite",
+            Status.NEGATIVE_PRESSURE: "the absolute pressure fell below zero",
+            Status.BRAID_LIMIT: "the contraction reached the braid's limit (54.74 deg, zero Gaylord force)",
+            Status.SOLVER_FAILED: "the adaptive solver failed",
+        }[self]
+
+
+class SimulationError(RuntimeError):
+    """Raised for a failed run when ``raise_on_failure=True``; carries the result."""
+
+    def __init__(self, result: "SimulationResult") -> None:
+        super().__init__(result.message)
+        self.result = result
+
+
+@dataclass
+class SimulationResult:
+    """Time series of one run and how it ended.
+
+    Attributes
+    ----------
+    time : (N,) [s] sample times (the run's own start at 0)
+    states : (N, 3) [m, m/s, Pa] contraction, velocity, gauge pressure at those times
+    command : (N,) [V] command applied from each time on (after valve saturation)
+    status : how the run ended; ``failure_time`` [s] and ``failure_state`` say where
+    message : one line for a person
+    """
+
+    time: np.ndarray
+    states: np.ndarray
+    command: np.ndarray
+    status: Status
+    message: str
+    failure_time: float = math.nan
+    failure_state: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    method: str = "rk4"
+
+    @property
+    def ok(self) -> bool:
+        return self.status == Status.SUCCESS
+
+    @property
+    def contraction(self) -> np.ndarray:
+        return self.states[:, plant_model.CONTRACTION]
+
+    @property
+    def velocity(self) -> np.ndarray:
+        return self.states[:, plant_model.VELOCITY]
+
+    @property
+    def pressure(self) -> np.ndarray:
+        return self.states[:, plant_model.PRESSURE]
+
+
+def _failure_message(status: Status, time: float, state: np.ndarray) -> str:
+    if status == Status.SUCCESS:
+        return "completed"
+    return (
+        f"stopped at t = {time:.6g} s: {status.describe()} "
+        f"(x = {state[0]:.6g} m, xd = {state[1]:.6g} m/s, P = {state[2]:.6g} Pa)"
+    )
+
+
+@njit
+def _run_fixed_step(
+    p: np.ndarray, z0: np.ndarray, commands: np.ndarray, steps_per_command: int, dt: float,
+    a: np.ndarray, b: np.ndarray, c: np.ndarray, record_every: int,
+):
+    """Integrate under held commands; record every ``record_every`` steps.
+
+    Returns ``(states (M+1, 3), status, failed_step, failed_state)``.
+    """
+    total_steps = commands.shape[0] * steps_per_command
+    records = total_steps // record_every + 1
+    states = np.empty((records, z0.shape[0]))
+    z = z0.copy()
+    plant_model.enforce_stop(z, p)
+    states[0] = z
+    nxt = np.empty_like(z)
+    work = np.empty((b.shape[0] + 1, z.shape[0]))
+    status = plant_model.check_state(z, p)
+    if status != 0:
+        return states[:1], status, 0, z
+    for step in range(total_steps):
+        command = commands[step // steps_per_command]
+        plant_step(step * dt, z, command, p, dt, a, b, c, work, nxt)
+        plant_model.enforce_stop(nxt, p)
+        status = plant_model.check_state(nxt, p)
+        if status != 0:
+            return states[: step // record_every + 1], status, step + 1, nxt
+        z[:] = nxt
+        if (step + 1) % record_every == 0:
+            states[(step + 1) // record_every] = z
+    return states, 0, total_steps, z
+
+
+def steps_per_sample(sample_period: float, dt: float, what: str = "command period") -> int:
+    """How many integrator steps of ``dt`` [s] make one ``sample_period`` [s]; refuses a
+    period that is not a whole multiple of the step."""
+    if dt <= 0.0 or sample_period <= 0.0:
+        raise ValueError(f"the {what} ({sample_period} s) and the step ({dt} s) must be positive")
+    ratio = sample_period / dt
+    whole = round(ratio)
+    if whole < 1 or abs(ratio - whole) > 1e-9 * max(1.0, ratio):
+        raise ValueError(
+            f"the {what} ({sample_period:g} s) is not a whole multiple of the integrator step ({dt:g} s); "
+            f"choose a step of {sample_period:g}/N s"
+        )
+    return whole
+
+
+def simulate_open_loop(
+    p: np.ndarray,
+    z0: np.ndarray,
+    commands: np.ndarray,
+    command_period: float,
+    dt: float,
+    *,
+    method: str = "rk4",
+    record_period: float | None = None,
+    rtol: float = 1e-8,
+    atol: float | None = None,
+    raise_on_failure: bool = False,
+) -> SimulationResult:
+    """Run the plant from ``z0`` under ``commands`` [V], each held ``command_period`` [s].
+
+    Parameters
+    ----------
+    p : parameter vector (:meth:`famsim.params.PlantParameters.to_vector`)
+    z0 : initial state (contraction [m], velocity [m/s], gauge pressure [Pa])
+    commands : (K,) command samples [V]; the run lasts ``K * command_period``
+    command_period : [s]
+    dt : integrator step [s] for the fixed-step methods; a whole divisor of the command
+        period (and of ``record_period``). For the adaptive reference it sets only the
+        output grid's spacing when ``record_period`` is not given.
+    method : a name in :data:`famsim.integrate.METHODS`, or ``"RK45"``, ``"DOP853"``,
+        ``"Radau"``, ``"BDF"``, ``"LSODA"`` for scipy's ``solve_ivp``
+    record_period : spacing of the recorded samples [s]; default every ``dt``
+    rtol, atol : tolerances of the adaptive solvers (``atol`` default: scaled per state)
+    """
+    commands = np.ascontiguousarray(commands, dtype=float)
+    z0 = np.ascontiguousarray(z0, dtype=float)
+    p = np.ascontiguousarray(p, dtype=float)
+    per_command = steps_per_sample(command_period, dt)
+    record_every = 1 if record_period is None else steps_per_sample(record_period, dt, "record period")
+    limit = p[MAX_COMMAND]
+    applied = np.clip(commands, -limit, limit)
+    if method in _SCIPY_METHODS:
+        result = _simulate_scipy(p, z0, applied, command_period, dt * record_every, method, rtol, atol)
+    else:
+        tableau = integration_method(method)
+        states, status_code, failed_step, failed_state = _run_fixed_step(
+            p, z0, applied, per_command, dt, tableau.a, tableau.b, tableau.c, record_every,
+        )
+        status = Status(int(status_code))
+        time = np.arange(states.shape[0]) * dt * record_every
+        failure_time = failed_step * dt if status != Status.SUCCESS else math.nan
+        failure_state = failed_state.copy() if status != Status.SUCCESS else np.full(3, np.nan)
+        index = np.minimum((np.arange(states.shape[0]) * record_every) // per_command, applied.shape[0] - 1)
+        result = SimulationResult(
+            time, states, applied[index], status, _failure_message(status, failure_time, failure_state),
+            failure_time, failure_state, method,
+        )
+    if raise_on_failure and not result.ok:
+        raise SimulationError(result)
+    return result
+
+
+_SCIPY_METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
+
+
+def _simulate_scipy(
+    p: np.ndarray, z0: np.ndarray, commands: np.ndarray, command_period: float, record_period: float,
+    method: str, rtol: float, atol: float | None,
+) -> SimulationResult:
+    """The adaptive reference: one ``solve_ivp`` per stretch of constant command, so that no
+    step straddles a command change. The hard stop acts through the right-hand side only."""
+    from scipy.integrate import solve_ivp
+
+    if atol is None:
+        scale_pressure = max(abs(p[plant_model.SUPPLY_PRESSURE]), 1e5)
+        atol_vector = np.array([1e-9, 1e-8, 1e-6 * scale_pressure]) * max(rtol / 1e-8, 1e-3)
+    else:
+        atol_vector = np.full(3, atol)
+    end_time = commands.shape[0] * command_period
+    grid = np.arange(0.0, end_time + 0.5 * record_period, record_period)
+    states = np.empty((grid.shape[0], 3))
+    z = z0.copy()
+    plant_model.enforce_stop(z, p)
+    states[0] = z
+    change = np.flatnonzero(np.diff(commands)) + 1
+    starts = np.concatenate(([0], change))
+    stops = np.concatenate((change, [commands.shape[0]]))
+    filled = 1
+    for first, last in zip(starts, stops):
+        t0, t1 = first * command_period, last * command_period
+        command = float(commands[first])
+        inside = grid[(grid > t0 + 1e-12) & (grid <= t1 + 1e-12)]
+        points = inside if inside.size and abs(inside[-1] - t1) < 1e-12 else np.append(inside, t1)
+        solution = solve_ivp(
+            lambda t, y: plant_model.rhs(t, y, command, p), (t0, t1), z, method=method,
+            t_eval=np.minimum(points, t1), rtol=rtol, atol=atol_vector,
+        )
+        if solution.status < 0:
+            status = Status.SOLVER_FAILED
+            message = f"stopped at t = {solution.t[-1] if solution.t.size else t0:.6g} s: {solution.message}"
+            return SimulationResult(grid[:filled], states[:filled], commands[:filled], status, message,
+                                    float(t0), z, method)
+        for k in range(inside.shape[0]):
+            code = Status(int(plant_model.check_state(solution.y[:, k], p)))
+            if code != Status.SUCCESS:
+                failure_state = solution.y[:, k].copy()
+                return SimulationResult(
+                    grid[:filled], states[:filled], _held(commands, grid[:filled], command_period), code,
+                    _failure_message(code, float(inside[k]), failure_state), float(inside[k]), failure_state, method,
+                )
+            states[filled] = solution.y[:, k]
+            filled += 1
+        z = solution.y[:, -1].copy()
+    return SimulationResult(grid, states, _held(commands, grid, command_period), Status.SUCCESS, "completed",
+                            method=method)
+
+
+def _held(commands: np.ndarray, time: np.ndarray, command_period: float) -> np.ndarray:
+    index = np.minimum((time / command_period + 1e-9).astype(int), commands.shape[0] - 1)
+    return commands[index]
