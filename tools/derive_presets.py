@@ -94,7 +94,8 @@ def render(name: str, a: dict, variant: str, constant: float) -> str:
     lines += ["", "[fluid]", f'kind = "{a["fluid"]}"', f'supply_pressure = "{a["supply"]}"',
               f'rated_pressure = "{a["supply"]}"', 'atmospheric_pressure = "101.325 kPa"']
     if hydraulic:
-        lines += ['bulk_modulus = "1 GPa"', 'density = "870 kg/m^3"', 'tank_pressure = "0 kPa"',
+        lines += ['bulk_modulus = "1.5 GPa"', "air_fraction = 0.005", 'density = "870 kg/m^3"',
+                  'tank_pressure = "0 kPa"',
                   "", "[valve]", 'model = "servo"', 'max_command = "10 V"', f'max_area = "{a["max_area"]}"',
                   "discharge_coefficient = 0.61", 'laminar_pressure_drop = "1 MPa"']
     elif full:

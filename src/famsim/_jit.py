@@ -3,20 +3,54 @@
 Every model function is written over floats and decorated with :func:`njit`. With the
 environment variable ``FAMSIM_NOJIT=1`` the decorator returns the plain Python function,
 which is what a debugger, a coverage run or a "plain Python" peer in a benchmark wants.
+
+Compiled code is cached on disk, in a folder named after a hash of famsim's own source.
+Numba's cache checks only the file a function is defined in; since famsim's small model
+functions are inlined into the loops of other files, an edit to ``plant.py`` would
+otherwise leave a stale loop in ``simulate.py``'s cache. ``FAMSIM_CACHE_DIR`` moves it.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
+from pathlib import Path
 from typing import Any, Callable
 
 JIT_ENABLED: bool = os.environ.get("FAMSIM_NOJIT", "") not in ("1", "true", "yes")
 
 
-def njit(function: Callable[..., Any] | None = None, **options: Any) -> Any:
-    """Compile ``function`` with numba (``cache=True``, ``fastmath=False``) unless disabled.
+def _source_digest() -> str:
+    digest = hashlib.sha256()
+    package = Path(__file__).resolve().parent
+    for path in sorted(package.rglob("*.py")):
+        digest.update(path.relative_to(package).as_posix().encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
 
-    Usable bare (``@njit``) or with numba options (``@njit(inline="always")``).
+
+def _configure_cache() -> None:
+    base = os.environ.get("FAMSIM_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "famsim", "numba",
+    )
+    folder = os.path.join(base, _source_digest())
+    import numba.core.config
+
+    numba.core.config.CACHE_DIR = folder
+
+
+if JIT_ENABLED:
+    _configure_cache()
+
+
+def njit(function: Callable[..., Any] | None = None, **options: Any) -> Any:
+    """Compile ``function`` with numba unless disabled.
+
+    Defaults: ``cache=True``; ``error_model="numpy"`` (a float division by zero gives inf
+    or nan, which the runner reports, instead of a per-division check); ``inline="always"``
+    (numba does not inline across separately compiled functions, and the model is many
+    small ones; the loops that call them pass ``inline="never"``). Usable bare (``@njit``)
+    or with options (``@njit(inline="never")``).
     """
 
     def decorate(inner: Callable[..., Any]) -> Any:

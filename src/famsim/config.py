@@ -101,6 +101,7 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "bulk_modulus": Spec("Pa", '"1 GPa"', **POSITIVE),
         "density": Spec("kg/m^3", '"870 kg/m^3"', **POSITIVE),
         "tank_pressure": Spec("Pa", '"0 kPa"', **NON_NEGATIVE),
+        "air_fraction": Spec("", "0.005", **NON_NEGATIVE),
     },
     "valve": {
         "model": Spec(None, '"orifice"', choices=("linear", "orifice", "servo")),
@@ -131,6 +132,7 @@ REQUIRED_BY_CHOICE: dict[tuple[str, str], tuple[str, ...]] = {
 }
 OPTIONAL_BY_CHOICE: dict[tuple[str, str], tuple[str, ...]] = {
     ("fluid", "pneumatic"): ("gas_constant",),
+    ("fluid", "hydraulic"): ("air_fraction",),
 }
 VALVES_FOR_FLUID = {"pneumatic": ("linear", "orifice"), "hydraulic": ("servo",)}
 REQUIRED_TABLES = ("geometry", "load", "tube", "fluid", "valve")
@@ -363,8 +365,11 @@ def _parse(document: dict[str, Any]) -> PlantParameters:
         polytropic_index=fluid.optional("polytropic_index", 1.0),
         gas_constant=fluid.optional("gas_constant", 287.058), temperature=fluid.optional("temperature", 293.15),
         bulk_modulus=fluid.optional("bulk_modulus", 0.0), density=fluid.optional("density", 0.0),
-        tank_pressure=fluid.optional("tank_pressure", 0.0),
+        tank_pressure=fluid.optional("tank_pressure", 0.0), air_fraction=fluid.optional("air_fraction", 0.0),
     )
+    if fluid_parameters.air_fraction >= 1.0:
+        raise ConfigError(f"`fluid.air_fraction` ({fluid.data['air_fraction']}) is a volume fraction below 1; "
+                          f"typical entrained air is 0.001 to 0.01")
     if fluid_parameters.rated_pressure > fluid_parameters.supply_pressure:
         raise ConfigError(f"`fluid.rated_pressure` ({fluid.data['rated_pressure']}) must not exceed "
                           f"`fluid.supply_pressure` ({fluid.data['supply_pressure']}); lower it or raise the supply")

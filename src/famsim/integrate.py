@@ -1,11 +1,12 @@
 """Explicit Runge-Kutta integration, methods as data [DESIGN.md principle 4].
 
 A method is a Butcher tableau ``(A, b, c)`` of arrays; :data:`METHODS` maps names to them.
-The two rhs-free pieces, :func:`stage_state` and :func:`combine_stages`, are shared by the
-plant's compiled stepper (:func:`plant_step`, which calls :func:`famsim.plant.rhs_into`
-directly so that numba can cache it) and by :func:`make_stepper`, which builds a stepper for
-any other ``rhs_into(t, z, u, p, out)`` (a user's model, or the linear systems the tests
-integrate against matrix exponentials).
+Two steppers read the same tableaus: :func:`plant_step`, famsim's plant compiled in (it
+calls :func:`famsim.plant.derivatives` directly, so numba can cache it and no function
+object or array view sits in the innermost loop), and :func:`make_stepper`, which builds one
+for any other ``rhs_into(t, z, u, p, out)``: a user's model, or the linear systems the tests
+integrate against matrix exponentials. They share :func:`combine_stages` and
+:func:`stage_state`.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from typing import Callable
 import numpy as np
 
 from famsim._jit import JIT_ENABLED, njit
-from famsim.plant import rhs_into
+from famsim.plant import CONTRACTION, PRESSURE, VELOCITY, derivatives
 
 
 @dataclass(frozen=True)
@@ -90,11 +91,25 @@ def plant_step(
     time: float, z: np.ndarray, command: float, p: np.ndarray, dt: float, a: np.ndarray, b: np.ndarray,
     c: np.ndarray, work: np.ndarray, out: np.ndarray,
 ) -> None:
-    """One explicit RK step of the famsim plant, command held over the step."""
+    """One explicit RK step of the famsim plant, command held over the step.
+
+    ``work`` is :func:`work_array`'s scratch; its last row holds the stage state. Rows are
+    written element by element: a row view per stage would cost reference counting in the
+    innermost loop.
+    """
     stages = b.shape[0]
     for i in range(stages):
-        stage_state(z, work, a, i, dt, work[stages])
-        rhs_into(time + c[i] * dt, work[stages], command, p, work[i])
+        for j in range(z.shape[0]):
+            total = z[j]
+            for k in range(i):
+                total += dt * a[i, k] * work[k, j]
+            work[stages, j] = total
+        rate_x, rate_v, rate_p = derivatives(
+            time + c[i] * dt, work[stages, CONTRACTION], work[stages, VELOCITY], work[stages, PRESSURE], command, p,
+        )
+        work[i, CONTRACTION] = rate_x
+        work[i, VELOCITY] = rate_v
+        work[i, PRESSURE] = rate_p
     combine_stages(z, work, b, dt, out)
 
 

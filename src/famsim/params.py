@@ -102,8 +102,26 @@ LAMINAR_PRESSURE_DROP = 40  # [Pa] below it the servo valve's flow is linear in 
 ENVIRONMENT_STIFFNESS = 41  # k_env [N/m]
 ENVIRONMENT_REST_CONTRACTION = 42  # x_env [m]
 DISTURBANCE_COUNT = 43  # number of (time, tension) points of the scripted disturbance
-FIXED_SLOTS = 44
-DISTURBANCE_TABLE = FIXED_SLOTS  # times [s] then tensions [N], DISTURBANCE_COUNT of each
+AIR_FRACTION = 44  # X0 [-], entrained free air by volume at atmospheric pressure (hydraulic)
+FIXED_SLOTS = 45
+MAX_DISTURBANCE_POINTS = 32
+DISTURBANCE_TABLE = FIXED_SLOTS  # times [s], then from DISTURBANCE_TABLE + MAX_DISTURBANCE_POINTS tensions [N]
+PARAMETER_COUNT = FIXED_SLOTS + 2 * MAX_DISTURBANCE_POINTS
+
+
+def model_parameters(vector: np.ndarray | tuple) -> tuple[float, ...]:
+    """The parameter vector as the tuple of floats the compiled loops take.
+
+    Compiled model functions index ``p`` the same way whether it is an array or a tuple, but
+    a tuple is a plain value: passed through the many small inlined model functions an
+    array costs reference counting at every call (measured: 17 ns against 1 ns for the
+    braid state), a tuple nothing. Its fixed length keeps one compiled specialization.
+    """
+    values = tuple(float(v) for v in np.asarray(vector, dtype=float).ravel())
+    if len(values) != PARAMETER_COUNT:
+        raise ValueError(f"a parameter vector has {PARAMETER_COUNT} entries, not {len(values)}; "
+                         f"build it with PlantParameters.to_vector()")
+    return values
 
 
 @dataclass(frozen=True)
@@ -153,7 +171,8 @@ class FluidParameters:
     """Working fluid. Pressures are gauge [Pa] except ``atmospheric_pressure`` (absolute).
 
     Pneumatic: ``polytropic_index`` gamma [-], ``gas_constant`` [J/(kg K)], ``temperature``
-    [K]. Hydraulic: ``bulk_modulus`` beta [Pa], ``density`` [kg/m^3], ``tank_pressure``.
+    [K]. Hydraulic: ``bulk_modulus`` beta [Pa] of the liquid, ``density`` [kg/m^3],
+    ``tank_pressure``, ``air_fraction`` [-] entrained air by volume at atmospheric pressure.
     ``rated_pressure`` is the pressure at which ``max_stroke`` is quoted.
     """
 
@@ -167,6 +186,7 @@ class FluidParameters:
     bulk_modulus: float = 0.0
     density: float = 0.0
     tank_pressure: float = 0.0
+    air_fraction: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -219,7 +239,9 @@ class PlantParameters:
     def to_vector(self) -> np.ndarray:
         """The flat ``float64`` parameter vector read by the compiled model."""
         count = len(self.load.disturbance_times)
-        vector = np.zeros(FIXED_SLOTS + 2 * count)
+        if count > MAX_DISTURBANCE_POINTS:
+            raise ValueError(f"the disturbance has {count} points; at most {MAX_DISTURBANCE_POINTS} are supported")
+        vector = np.zeros(PARAMETER_COUNT)
         g, t, fr, br, fl, va, lo = (
             self.geometry, self.tube, self.friction, self.braid, self.fluid, self.valve, self.load,
         )
@@ -245,12 +267,13 @@ class PlantParameters:
             LAMINAR_PRESSURE_DROP: va.laminar_pressure_drop,
             ENVIRONMENT_STIFFNESS: lo.environment_stiffness,
             ENVIRONMENT_REST_CONTRACTION: lo.environment_rest_contraction,
-            DISTURBANCE_COUNT: count,
+            DISTURBANCE_COUNT: count, AIR_FRACTION: fl.air_fraction,
         }
         for slot, value in slots.items():
             vector[slot] = float(value)
         vector[DISTURBANCE_TABLE:DISTURBANCE_TABLE + count] = lo.disturbance_times
-        vector[DISTURBANCE_TABLE + count:] = lo.disturbance_tensions
+        tensions = DISTURBANCE_TABLE + MAX_DISTURBANCE_POINTS
+        vector[tensions:tensions + count] = lo.disturbance_tensions
         return vector
 
     def replace(self, **changes: object) -> "PlantParameters":

@@ -1,7 +1,8 @@
 """Assembled actuators: state layout, right-hand side and affine form (MODEL.md sections 3-5).
 
 One plant function serves every actuator; the models it combines are chosen by the slots of
-the parameter vector (:mod:`famsim.params`). The state is
+the parameter vector ``p`` (:mod:`famsim.params`), an array or, in the compiled loops, the
+same values as a tuple (:func:`famsim.params.model_parameters`). The state is
 
     z = (contraction x [m], velocity xd [m/s], gauge pressure P [Pa])
 
@@ -33,7 +34,7 @@ from famsim.muscle.stiffness import c3_constraint_force, linear_tube_force, moon
 from famsim.params import (
     ATMOSPHERIC_PRESSURE, BRAID_DEFORMATION, BRAID_LENGTH, BULK_MODULUS, C1, C2, C3, CONTACT_AREA,
     CONTACT_POINTS, DAMPING, DEAD_VOLUME, DENSITY, DISCHARGE_COEFFICIENT, DISTURBANCE_COUNT,
-    DISTURBANCE_TABLE, ENVIRONMENT_REST_CONTRACTION, ENVIRONMENT_STIFFNESS, EXTENSION_DAMPING,
+    DISTURBANCE_TABLE, MAX_DISTURBANCE_POINTS, AIR_FRACTION, ENVIRONMENT_REST_CONTRACTION, ENVIRONMENT_STIFFNESS, EXTENSION_DAMPING,
     EXTENSION_STIFFNESS, FIBER_AREA, FIBER_COUNT, FIBER_MODULUS, FLOW_GAIN, FLUID_KIND,
     FRICTION_COEFFICIENT, FRICTION_MODEL, GAS_CONSTANT, GRAVITY_FORCE, LAMINAR_PRESSURE_DROP,
     LIMIT_BAND, MASS, MAX_COMMAND, ORIFICE_AREA_GAIN, POLYTROPIC_INDEX, RELAXED_DIAMETER,
@@ -86,11 +87,11 @@ def tube_force(contraction: float, pressure: float, length: float, braid_length:
 
 
 @njit
-def muscle_force(contraction: float, velocity: float, pressure: float, p: np.ndarray) -> float:
-    """Force of the muscle on its load along the contraction [N]: ``F_G - F_s - c xd - F_f``."""
-    length, braid_length = braid_state(contraction, pressure, p)
-    turns = p[TURNS]
-    actuation = pressure * gaylord_area(length, braid_length, turns)
+def muscle_force_at(
+    contraction: float, velocity: float, pressure: float, length: float, braid_length: float, p: np.ndarray,
+) -> float:
+    """:func:`muscle_force` for a braid state ``(L, b)`` the caller already has."""
+    actuation = pressure * gaylord_area(length, braid_length, p[TURNS])
     damping = p[DAMPING]
     if int(p[STIFFNESS_MODEL]) == _PIECEWISE and contraction < 0.0:
         damping = p[EXTENSION_DAMPING]
@@ -103,20 +104,33 @@ def muscle_force(contraction: float, velocity: float, pressure: float, p: np.nda
 
 
 @njit
+def muscle_force(contraction: float, velocity: float, pressure: float, p: np.ndarray) -> float:
+    """Force of the muscle on its load along the contraction [N]: ``F_G - F_s - c xd - F_f``."""
+    length, braid_length = braid_state(contraction, pressure, p)
+    return muscle_force_at(contraction, velocity, pressure, length, braid_length, p)
+
+
+@njit
 def disturbance_tension(time: float, p: np.ndarray) -> float:
     """Scripted external tension [N] at ``time`` [s]: linear between points, held outside."""
     count = int(p[DISTURBANCE_COUNT])
     if count == 0:
         return 0.0
-    times = p[DISTURBANCE_TABLE:DISTURBANCE_TABLE + count]
-    tensions = p[DISTURBANCE_TABLE + count:DISTURBANCE_TABLE + 2 * count]
-    if time <= times[0]:
-        return tensions[0]
-    if time >= times[count - 1]:
-        return tensions[count - 1]
-    index = np.searchsorted(times, time) - 1
-    weight = (time - times[index]) / (times[index + 1] - times[index])
-    return tensions[index] + weight * (tensions[index + 1] - tensions[index])
+    return _tabulated_tension(time, count, p)
+
+
+@njit(inline="never")
+def _tabulated_tension(time: float, count: int, p: np.ndarray) -> float:
+    if time <= p[DISTURBANCE_TABLE]:
+        return p[DISTURBANCE_TABLE + MAX_DISTURBANCE_POINTS]
+    for index in range(1, count):
+        end = p[DISTURBANCE_TABLE + index]
+        if time < end:
+            start = p[DISTURBANCE_TABLE + index - 1]
+            low = p[DISTURBANCE_TABLE + MAX_DISTURBANCE_POINTS + index - 1]
+            high = p[DISTURBANCE_TABLE + MAX_DISTURBANCE_POINTS + index]
+            return low + (time - start) / (end - start) * (high - low)
+    return p[DISTURBANCE_TABLE + MAX_DISTURBANCE_POINTS + count - 1]
 
 
 @njit
@@ -136,16 +150,19 @@ def net_force(time: float, contraction: float, velocity: float, pressure: float,
 @njit
 def acceleration(time: float, contraction: float, velocity: float, pressure: float, p: np.ndarray) -> float:
     """``xdd`` [m/s^2], held at zero while the mass rests on the hard stop at ``x = 0``."""
-    force = net_force(time, contraction, velocity, pressure, p)
+    return _stopped_acceleration(contraction, velocity, net_force(time, contraction, velocity, pressure, p), p)
+
+
+@njit
+def _stopped_acceleration(contraction: float, velocity: float, force: float, p: np.ndarray) -> float:
     if int(p[STIFFNESS_MODEL]) != _PIECEWISE and contraction <= 0.0 and velocity <= 0.0 and force < 0.0:
         return 0.0
     return force / p[MASS]
 
 
 @njit
-def chamber_volume(contraction: float, pressure: float, p: np.ndarray):
+def chamber_volume_at(contraction: float, pressure: float, length: float, braid_length: float, p: np.ndarray):
     """``(V_t [m^3], dV/dx [m^2], dV/dP [m^3/Pa])`` of the chamber, dead volume included."""
-    length, braid_length = braid_state(contraction, pressure, p)
     turns = p[TURNS]
     total = volume(length, braid_length, turns) + p[DEAD_VOLUME]
     along_length = volume_length_derivative(length, braid_length, turns)
@@ -155,6 +172,13 @@ def chamber_volume(contraction: float, pressure: float, p: np.ndarray):
         along_braid = volume_braid_derivative(length, braid_length, turns)
         return total, -(along_length + along_braid * braid_per_length), along_braid * braid_per_pressure
     return total, -along_length, 0.0
+
+
+@njit
+def chamber_volume(contraction: float, pressure: float, p: np.ndarray):
+    """``(V_t [m^3], dV/dx [m^2], dV/dP [m^3/Pa])`` at a contraction [m] and pressure [Pa]."""
+    length, braid_length = braid_state(contraction, pressure, p)
+    return chamber_volume_at(contraction, pressure, length, braid_length, p)
 
 
 @njit
@@ -175,19 +199,32 @@ def valve_gain(pressure: float, side: float, p: np.ndarray) -> float:
 
 
 @njit
-def pressure_rate_coefficients(contraction: float, velocity: float, pressure: float, side: float, p: np.ndarray):
-    """``(a [Pa/s], b [Pa/(s V)])`` with ``Pd = a + b u`` on the given side of the valve."""
-    total, per_contraction, per_pressure = chamber_volume(contraction, pressure, p)
+def pressure_rate_coefficients_at(
+    contraction: float, velocity: float, pressure: float, side: float, length: float, braid_length: float,
+    p: np.ndarray,
+):
+    """:func:`pressure_rate_coefficients` for a braid state ``(L, b)`` the caller already has."""
+    total, per_contraction, per_pressure = chamber_volume_at(contraction, pressure, length, braid_length, p)
     if int(p[FLUID_KIND]) == _PNEUMATIC:
         drift, per_flow = pneumatic.chamber_pressure_coefficients(
             pressure + p[ATMOSPHERIC_PRESSURE], total, per_contraction, per_pressure, velocity,
             p[POLYTROPIC_INDEX], p[GAS_CONSTANT], p[TEMPERATURE],
         )
     else:
+        modulus = hydraulic.effective_bulk_modulus(
+            pressure + p[ATMOSPHERIC_PRESSURE], p[BULK_MODULUS], p[AIR_FRACTION], p[ATMOSPHERIC_PRESSURE],
+        )
         drift, per_flow = hydraulic.chamber_pressure_coefficients(
-            total, per_contraction, per_pressure, velocity, p[BULK_MODULUS],
+            total, per_contraction, per_pressure, velocity, modulus,
         )
     return drift, per_flow * valve_gain(pressure, side, p)
+
+
+@njit
+def pressure_rate_coefficients(contraction: float, velocity: float, pressure: float, side: float, p: np.ndarray):
+    """``(a [Pa/s], b [Pa/(s V)])`` with ``Pd = a + b u`` on the given side of the valve."""
+    length, braid_length = braid_state(contraction, pressure, p)
+    return pressure_rate_coefficients_at(contraction, velocity, pressure, side, length, braid_length, p)
 
 
 @njit
@@ -198,15 +235,24 @@ def saturate_command(command: float, p: np.ndarray) -> float:
 
 
 @njit
-def rhs_into(time: float, z: np.ndarray, command: float, p: np.ndarray, out: np.ndarray) -> None:
-    """Write ``zdot`` for state ``z`` and command ``command`` [V] into ``out`` (no allocation)."""
-    contraction, velocity, pressure = z[CONTRACTION], z[VELOCITY], z[PRESSURE]
+def derivatives(time: float, contraction: float, velocity: float, pressure: float, command: float, p: np.ndarray):
+    """``(xd [m/s], xdd [m/s^2], Pd [Pa/s])`` at a state, for command ``command`` [V]."""
     command = saturate_command(command, p)
     side = 1.0 if command >= 0.0 else -1.0
-    drift, gain = pressure_rate_coefficients(contraction, velocity, pressure, side, p)
-    out[CONTRACTION] = velocity
-    out[VELOCITY] = acceleration(time, contraction, velocity, pressure, p)
-    out[PRESSURE] = drift + gain * command
+    length, braid_length = braid_state(contraction, pressure, p)
+    drift, gain = pressure_rate_coefficients_at(contraction, velocity, pressure, side, length, braid_length, p)
+    external = p[GRAVITY_FORCE] + interaction_force(time, contraction, p)
+    force = muscle_force_at(contraction, velocity, pressure, length, braid_length, p) - external
+    return velocity, _stopped_acceleration(contraction, velocity, force, p), drift + gain * command
+
+
+@njit
+def rhs_into(time: float, z: np.ndarray, command: float, p: np.ndarray, out: np.ndarray) -> None:
+    """Write ``zdot`` for state ``z`` and command ``command`` [V] into ``out`` (no allocation)."""
+    rate_x, rate_v, rate_p = derivatives(time, z[CONTRACTION], z[VELOCITY], z[PRESSURE], command, p)
+    out[CONTRACTION] = rate_x
+    out[VELOCITY] = rate_v
+    out[PRESSURE] = rate_p
 
 
 @njit

@@ -25,7 +25,7 @@ from famsim._jit import njit
 from famsim.muscle.friction import friction_force_limit
 from famsim.params import (
     CONTACT_AREA, CONTACT_POINTS, FRICTION_COEFFICIENT, FRICTION_MODEL, GRAVITY_FORCE, RELAXED_LENGTH,
-    STIFFNESS_MODEL, StiffnessModel,
+    STIFFNESS_MODEL, StiffnessModel, model_parameters,
 )
 from famsim.geometry import minimum_length
 from famsim.plant import braid_state, interaction_force, muscle_force
@@ -73,6 +73,7 @@ def equilibrium_contraction(
     contraction. A constant tension is meant; the environment spring is then ignored.
     """
     sign = branch.friction_sign
+    p = model_parameters(p)
     if external_tension is None:
         def residual(x: float) -> float:
             return static_residual(x, pressure, sign, p[GRAVITY_FORCE] + interaction_force(0.0, x, p), p)
@@ -109,6 +110,7 @@ class FreeContraction:
 
 def free_contraction_curve(p: np.ndarray, rated_pressure: float, points_per_branch: int = 41) -> FreeContraction:
     """Free contraction (no external load) pressurizing to ``rated_pressure`` [Pa] and back."""
+    p = model_parameters(p)
     up = np.linspace(0.0, rated_pressure, points_per_branch)
     down = up[::-1]
     pressures = np.concatenate((up, down))

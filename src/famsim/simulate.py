@@ -22,7 +22,7 @@ from famsim import plant as plant_model
 from famsim._jit import njit
 from famsim.integrate import method as integration_method
 from famsim.integrate import plant_step, work_array
-from famsim.params import MAX_COMMAND
+from famsim.params import MAX_COMMAND, model_parameters
 
 
 class Status(IntEnum):
@@ -100,7 +100,7 @@ def _failure_message(status: Status, time: float, state: np.ndarray) -> str:
     )
 
 
-@njit
+@njit(inline="never")
 def _run_fixed_step(
     p: np.ndarray, z0: np.ndarray, commands: np.ndarray, steps_per_command: int, dt: float,
     a: np.ndarray, b: np.ndarray, c: np.ndarray, record_every: int,
@@ -127,7 +127,8 @@ def _run_fixed_step(
         status = plant_model.check_state(nxt, p)
         if status != 0:
             return states[: step // record_every + 1], status, step + 1, nxt
-        z[:] = nxt
+        for j in range(z.shape[0]):
+            z[j] = nxt[j]
         if (step + 1) % record_every == 0:
             states[(step + 1) // record_every] = z
     return states, 0, total_steps, z
@@ -179,17 +180,17 @@ def simulate_open_loop(
     """
     commands = np.ascontiguousarray(commands, dtype=float)
     z0 = np.ascontiguousarray(z0, dtype=float)
-    p = np.ascontiguousarray(p, dtype=float)
+    params = model_parameters(p)
     per_command = steps_per_sample(command_period, dt)
     record_every = 1 if record_period is None else steps_per_sample(record_period, dt, "record period")
-    limit = p[MAX_COMMAND]
+    limit = params[MAX_COMMAND]
     applied = np.clip(commands, -limit, limit)
     if method in _SCIPY_METHODS:
-        result = _simulate_scipy(p, z0, applied, command_period, dt * record_every, method, rtol, atol)
+        result = _simulate_scipy(params, z0, applied, command_period, dt * record_every, method, rtol, atol)
     else:
         tableau = integration_method(method)
         states, status_code, failed_step, failed_state = _run_fixed_step(
-            p, z0, applied, per_command, dt, tableau.a, tableau.b, tableau.c, record_every,
+            params, z0, applied, per_command, dt, tableau.a, tableau.b, tableau.c, record_every,
         )
         status = Status(int(status_code))
         time = np.arange(states.shape[0]) * dt * record_every
@@ -209,7 +210,7 @@ _SCIPY_METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 
 
 def _simulate_scipy(
-    p: np.ndarray, z0: np.ndarray, commands: np.ndarray, command_period: float, record_period: float,
+    p: tuple, z0: np.ndarray, commands: np.ndarray, command_period: float, record_period: float,
     method: str, rtol: float, atol: float | None,
 ) -> SimulationResult:
     """The adaptive reference: one ``solve_ivp`` per stretch of constant command, so that no

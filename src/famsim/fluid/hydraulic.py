@@ -34,6 +34,30 @@ def chamber_pressure_coefficients(
 
 
 @njit
+def effective_bulk_modulus(pressure_abs: float, liquid_modulus: float, air_fraction: float, atmospheric_pressure: float) -> float:
+    """Bulk modulus [Pa] of oil carrying entrained air [standard; e.g. Merritt, Hydraulic
+    Control Systems; isothermal air].
+
+    ``air_fraction`` ``X0`` is the free-air volume fraction at atmospheric pressure. At
+    absolute pressure ``P`` the air occupies ``X0 P_atm / P`` of its atmospheric volume, and
+    the mixture's compliance is the volume-weighted sum of the two:
+
+        beta_eff = beta_l (1 - X0 + X0 P_atm/P) / (1 - X0 + X0 P_atm/P * beta_l / P)
+
+    It equals ``beta_l`` for ``X0 = 0`` and tends to it at high pressure; near atmospheric
+    pressure a fraction of a percent of air lowers it by orders of magnitude, which is what
+    keeps a suddenly opened HAM from ringing its oil column into cavitation. It falls to zero
+    with the absolute pressure, so the pressure cannot be driven below vacuum.
+    """
+    if air_fraction <= 0.0:
+        return liquid_modulus
+    absolute = max(pressure_abs, 1.0)
+    air = air_fraction * atmospheric_pressure / absolute
+    liquid = 1.0 - air_fraction
+    return liquid_modulus * (liquid + air) / (liquid + air * liquid_modulus / absolute)
+
+
+@njit
 def orifice_velocity(pressure_drop: float, density: float, laminar_pressure_drop: float) -> float:
     """``sqrt(2 dP / rho)`` [m/s], signed with ``dP`` [Pa], linear below ``dP_lam``."""
     magnitude = abs(pressure_drop)
