@@ -1,0 +1,180 @@
+"""The ``famsim`` command line.
+
+Bad input (an unknown preset, a malformed file, an impossible option) prints one line and
+exits with status 2, no traceback. A run that fails numerically is reported with its time,
+state and cause, its files are still written, and the command exits with status 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Sequence
+
+from famsim import __version__
+from famsim.config import ConfigError, load_plant, preset_names, to_si
+
+EXIT_OK, EXIT_FAILED_RUN, EXIT_BAD_INPUT = 0, 1, 2
+
+
+class UsageError(Exception):
+    """Bad input from the command line."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # argparse would print usage and exit 2 itself
+        raise UsageError(message)
+
+
+def _quantity(text: str, unit: str, option: str, example: str) -> float:
+    try:
+        return to_si(text, unit, option, example)
+    except ConfigError as error:
+        raise UsageError(str(error)) from None
+
+
+def cmd_presets(args: argparse.Namespace) -> int:
+    for name in preset_names():
+        plant = load_plant(name)
+        print(f"{name:18s} {plant.description}")
+    return EXIT_OK
+
+
+def derived_quantities(plant) -> dict:  # noqa: ANN001 - PlantParameters
+    from famsim.quasistatic import max_stroke
+
+    g = plant.geometry
+    return {
+        "b": g.braid_length,
+        "n": g.turns,
+        "theta0": g.relaxed_braid_angle,
+        "theta0_deg": math.degrees(g.relaxed_braid_angle),
+        "contraction_limit": g.contraction_limit,
+        "max_stroke": max_stroke(plant.to_vector(), plant.fluid.rated_pressure),
+    }
+
+
+def cmd_show(args: argparse.Namespace) -> int:
+    plant = load_plant(args.preset)
+    data = plant.to_dict()
+    data["derived"] = derived_quantities(plant)
+    if args.json:
+        print(json.dumps(data, indent=2))
+        return EXIT_OK
+    print(f"{plant.name}: {plant.description}")
+    d = data["derived"]
+    print(f"  braid length b      {d['b'] * 1e3:9.3f} mm")
+    print(f"  turns n             {d['n']:9.4f}")
+    print(f"  braid angle theta0  {d['theta0_deg']:9.3f} deg")
+    print(f"  contraction limit   {d['contraction_limit'] * 1e3:9.3f} mm  (rigid braid, 54.74 deg)")
+    print(f"  max stroke          {d['max_stroke'] * 1e3:9.3f} mm  (free, at {plant.fluid.rated_pressure / 1e3:g} kPa)")
+    for section in ("geometry", "tube", "friction", "braid", "fluid", "valve", "load"):
+        print(f"  [{section}]")
+        value = data[section] if section != "geometry" else data["geometry"]
+        for key, item in value.items():
+            print(f"    {key} = {item}")
+    if "dead_volume" in data:
+        print(f"  dead_volume = {data['dead_volume']} m^3")
+    return EXIT_OK
+
+
+def _validation_settings(args: argparse.Namespace, plant) -> "ValidationSettings":  # noqa: ANN001
+    from famsim.validation import ValidationSettings
+
+    amplitude = plant.valve.max_command if args.amplitude is None else _quantity(args.amplitude, "V", "--amplitude", '"10 V"')
+    settings = ValidationSettings(
+        duration=_quantity(args.duration, "s", "--duration", '"10 s"'),
+        step=_quantity(args.step, "s", "--step", '"0.1 ms"'),
+        command_period=_quantity(args.command_period, "s", "--command-period", '"1 ms"'),
+        record_period=_quantity(args.record_period, "s", "--record-period", '"1 ms"'),
+        amplitude=amplitude,
+    )
+    if settings.duration <= 0 or settings.amplitude <= 0:
+        raise UsageError("--duration and --amplitude must be positive")
+    if settings.amplitude > plant.valve.max_command:
+        raise UsageError(f"--amplitude ({settings.amplitude:g} V) exceeds the valve's max_command "
+                         f"({plant.valve.max_command:g} V); lower it")
+    from famsim.simulate import steps_per_sample
+
+    try:
+        steps_per_sample(settings.command_period, settings.step, "--command-period")
+        steps_per_sample(settings.record_period, settings.step, "--record-period")
+    except ValueError as error:
+        raise UsageError(str(error)) from None
+    return settings
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    from famsim.validation import run_validation
+
+    plant = load_plant(args.preset)
+    settings = _validation_settings(args, plant)
+    result = run_validation(plant, Path(args.out), settings, figures=not args.no_figures)
+    print(f"{plant.name}: max stroke {result.max_stroke * 1e3:.3f} mm at {plant.fluid.rated_pressure / 1e3:g} kPa")
+    failed = 0
+    for frequency, run in result.square_waves.items():
+        print(f"  {frequency:g} Hz square wave: {run.message}; "
+              f"contraction up to {run.contraction.max() * 1e3:.3f} mm")
+        failed += not run.ok
+    print(f"wrote {len(result.files)} files to {args.out}")
+    return EXIT_FAILED_RUN if failed else EXIT_OK
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from famsim.reproduce import reproduce
+
+    return reproduce(Path(args.out))
+
+
+def _add_validation_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--duration", default="10 s", help="length of each square-wave run (default: 10 s)")
+    parser.add_argument("--step", default="0.1 ms", help="RK4 integrator step (default: 0.1 ms)")
+    parser.add_argument("--command-period", default="1 ms", help="command sample period (default: 1 ms)")
+    parser.add_argument("--record-period", default="1 ms", help="spacing of written samples (default: 1 ms)")
+    parser.add_argument("--amplitude", default=None, help="square-wave amplitude (default: the valve's max_command)")
+    parser.add_argument("--no-figures", action="store_true", help="write CSV and JSON only")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="famsim", description="Model, simulate and validate fluidic artificial muscles.")
+    parser.add_argument("--version", action="version", version=f"famsim {__version__}")
+    commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    listing = commands.add_parser("presets", help="list the built-in presets")
+    listing.set_defaults(handler=cmd_presets)
+
+    show = commands.add_parser("show", help="print a preset's resolved parameters (SI units)")
+    show.add_argument("preset", help="a preset name or the path of a TOML file")
+    show.add_argument("--json", action="store_true", help="one JSON object, SI units")
+    show.set_defaults(handler=cmd_show)
+
+    validate = commands.add_parser("validate", help="open-loop validation runs (seed appendix A)")
+    validate.add_argument("preset", help="a preset name or the path of a TOML file")
+    validate.add_argument("--out", required=True, help="output folder")
+    _add_validation_options(validate)
+    validate.set_defaults(handler=cmd_validate)
+
+    reproduce = commands.add_parser("reproduce", help="run every validation and write a report")
+    reproduce.add_argument("--out", default="out", help="output folder (default: out)")
+    reproduce.set_defaults(handler=cmd_reproduce)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        return int(args.handler(args))
+    except (UsageError, ConfigError) as error:
+        print(f"famsim: error: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("famsim: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,180 @@
+"""``famsim reproduce``: everything famsim can reproduce of the seed, into one folder.
+
+Today that is the open-loop validation of every preset (seed appendix A) and the model
+claims that need no controller: the stroke targets the presets were built to, and the
+braid-deformation elongation of the HAMs (seed 8.1.3). The seed's chapter-7 control
+experiments join when the controllers exist. Writes ``DIR/report.md``, ``DIR/report.html``,
+``DIR/validation.json`` and one folder per preset under ``DIR/validation/``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import html
+import time
+from pathlib import Path
+
+from famsim.config import load_plant, preset_names
+from famsim.files import atomic_write_text, write_json
+from famsim.progress import Progress
+from famsim.quasistatic import max_stroke
+from famsim.validation import SQUARE_WAVE_FREQUENCIES, ValidationSettings, frequency_label, run_validation
+
+SETTINGS = ValidationSettings(duration=10.0, step=1e-4, command_period=1e-3, record_period=1e-3, amplitude=10.0)
+"""The validation runs of the report: 10 s at 10 kHz RK4, 1 kHz commands, full amplitude."""
+
+STROKE_TARGETS_M = {"pam": 34e-3, "ham": 32.3e-3}
+"""Seed: HAM maximum stroke 32.3 mm (8.2.2); PAM stroke whose 5% is 1.7 mm (10.1)."""
+
+
+def braid_elongation(plant) -> float:  # noqa: ANN001 - PlantParameters
+    """How much less the plant contracts at its rated pressure because its braid stretches [m]."""
+    rigid = plant.replace(braid=dataclasses.replace(plant.braid, deformation=False))
+    pressure = plant.fluid.rated_pressure
+    return max_stroke(rigid.to_vector(), pressure) - max_stroke(plant.to_vector(), pressure)
+
+
+def reproduce(out: Path) -> int:
+    out = Path(out)
+    names = preset_names()
+    rows = []
+    started = time.perf_counter()
+    with Progress(len(names), "validating") as progress:
+        for name in names:
+            plant = load_plant(name)
+            result = run_validation(plant, out / "validation" / name, SETTINGS)
+            target = STROKE_TARGETS_M[name.split("-")[0]]
+            row = {
+                "preset": name,
+                "max_stroke_m": result.max_stroke,
+                "target_stroke_m": target,
+                "stroke_error_pct": 100.0 * (result.max_stroke - target) / target,
+                "braid_elongation_m": braid_elongation(plant) if plant.braid.deformation else None,
+                "square_waves": {
+                    frequency_label(f): {
+                        "status": r.status.name.lower(), "message": r.message,
+                        "max_contraction_m": float(r.contraction.max()),
+                        "max_pressure_pa": float(r.pressure.max()),
+                    } for f, r in result.square_waves.items()
+                },
+            }
+            rows.append(row)
+            progress.advance(name)
+    elapsed = time.perf_counter() - started
+    write_json(out / "validation.json", {"settings": dataclasses.asdict(SETTINGS), "presets": rows,
+                                         "elapsed_s": elapsed})
+    markdown = render_markdown(rows, elapsed)
+    atomic_write_text(out / "report.md", markdown)
+    atomic_write_text(out / "report.html", render_html(rows, elapsed))
+    failed = [r["preset"] for r in rows for w in r["square_waves"].values() if w["status"] != "success"]
+    print(f"wrote {out / 'report.html'} ({len(rows)} presets, {elapsed:.1f} s)")
+    if failed:
+        print(f"failed runs: {', '.join(sorted(set(failed)))}")
+        return 1
+    return 0
+
+
+def _mm(value: float | None) -> str:
+    return "–" if value is None else f"{value * 1e3:.3f}"
+
+
+def _verdicts(rows: list[dict]) -> list[str]:
+    lines = []
+    for row in rows:
+        if row["braid_elongation_m"] is None or not row["preset"].startswith("ham"):
+            continue
+        share = 100.0 * row["braid_elongation_m"] / row["max_stroke_m"]
+        verdict = "agrees" if 0.5e-3 <= row["braid_elongation_m"] <= 3.0e-3 and 2.0 <= share <= 10.0 else "differs"
+        lines.append(
+            f"- Seed 8.1.3: braid deformation lengthens a HAM by about 1.5 mm at 7 MPa, about 5% of its "
+            f"displacement. {row['preset']}: {_mm(row['braid_elongation_m'])} mm, {share:.1f}% of its "
+            f"{_mm(row['max_stroke_m'])} mm stroke: {verdict} (judged: 0.5-3 mm and 2-10%). This is a consistency "
+            f"check, not a prediction: the seed gives no braid data, and the presets' aramid yarn section "
+            f"was chosen as representative with this figure in mind."
+        )
+    return lines
+
+
+def render_markdown(rows: list[dict], elapsed: float) -> str:
+    lines = [
+        "# famsim reproduction report",
+        "",
+        "Open-loop validation of every preset (seed appendix A): quasi-static free contraction and the "
+        "responses to square-wave valve commands at 0.5, 1 and 2 Hz "
+        f"({SETTINGS.duration:g} s each, RK4 at {1 / SETTINGS.step:g} Hz, commands at "
+        f"{1 / SETTINGS.command_period:g} Hz, amplitude {SETTINGS.amplitude:g} V). "
+        f"Total time {elapsed:.1f} s.",
+        "",
+        "The seed does not give its actuators' dimensions; the presets' geometry and materials are "
+        "representative choices, and one constant per preset (k or C3) was solved for so that the free "
+        "contraction at the rated pressure matches the seed's stroke. The stroke column checks that solve; "
+        "it is not an independent prediction.",
+        "",
+        "## Stroke at the rated pressure",
+        "",
+        "| preset | famsim max stroke [mm] | seed stroke [mm] | difference [%] | braid elongation [mm] |",
+        "|---|---|---|---|---|",
+    ]
+    for row in rows:
+        lines.append(f"| {row['preset']} | {_mm(row['max_stroke_m'])} | {_mm(row['target_stroke_m'])} | "
+                     f"{row['stroke_error_pct']:+.3f} | {_mm(row['braid_elongation_m'])} |")
+    lines += ["", "## Model claims of the seed", ""] + _verdicts(rows)
+    lines += ["", "## Square-wave responses", "",
+              "| preset | wave | status | max contraction [mm] | max pressure [kPa] |", "|---|---|---|---|---|"]
+    for row in rows:
+        for label, wave in row["square_waves"].items():
+            lines.append(f"| {row['preset']} | {label} | {wave['status']} | {_mm(wave['max_contraction_m'])} | "
+                         f"{wave['max_pressure_pa'] / 1e3:.1f} |")
+    lines += ["", "## Figures", ""]
+    for row in rows:
+        name = row["preset"]
+        lines.append(f"### {name}")
+        lines.append("")
+        lines.append(f"![free contraction](validation/{name}/free_contraction.png)")
+        for frequency in SQUARE_WAVE_FREQUENCIES:
+            label = frequency_label(frequency)
+            lines.append(f"![{label}](validation/{name}/square_{label}.png)")
+        lines.append("")
+    return "\n".join(lines) + "\n"
+
+
+def render_html(rows: list[dict], elapsed: float) -> str:
+    """The same report as HTML, figures inline by relative path."""
+    markdown = render_markdown(rows, elapsed)
+    body: list[str] = []
+    table: list[str] = []
+
+    def flush_table() -> None:
+        if not table:
+            return
+        cells = [[c.strip() for c in line.strip("|").split("|")] for line in table if not set(line) <= set("|-")]
+        body.append("<table><thead><tr>" + "".join(f"<th>{html.escape(c)}</th>" for c in cells[0]) + "</tr></thead><tbody>")
+        for cell_row in cells[1:]:
+            body.append("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in cell_row) + "</tr>")
+        body.append("</tbody></table>")
+        table.clear()
+
+    for line in markdown.splitlines():
+        if line.startswith("|"):
+            table.append(line)
+            continue
+        flush_table()
+        if line.startswith("### "):
+            body.append(f"<h3>{html.escape(line[4:])}</h3>")
+        elif line.startswith("## "):
+            body.append(f"<h2>{html.escape(line[3:])}</h2>")
+        elif line.startswith("# "):
+            body.append(f"<h1>{html.escape(line[2:])}</h1>")
+        elif line.startswith("!["):
+            alt, src = line[2:].split("](", 1)
+            body.append(f'<img alt="{html.escape(alt)}" src="{html.escape(src[:-1])}" width="560">')
+        elif line.startswith("- "):
+            body.append(f"<p>&bull; {html.escape(line[2:])}</p>")
+        elif line:
+            body.append(f"<p>{html.escape(line)}</p>")
+    flush_table()
+    style = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}"
+             "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:3px 8px;text-align:right}"
+             "td:first-child{text-align:left}img{margin:4px}")
+    return ("<!doctype html><html><head><meta charset='utf-8'><title>famsim reproduction report</title>"
+            f"<style>{style}</style></head><body>" + "\n".join(body) + "</body></html>\n")
