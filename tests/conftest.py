@@ -1,0 +1,26 @@
+"""Shared fixtures: presets by name, as typed parameters and as parameter vectors."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from famsim.config import load_plant, preset_names
+
+PRESETS = preset_names()
+
+
+@pytest.fixture(params=PRESETS)
+def any_preset(request):
+    """Each built-in preset in turn, as PlantParameters."""
+    return load_plant(request.param)
+
+
+def with_changes(plant, **sections):
+    """A copy of ``plant`` with fields of its sections replaced: with_changes(p, fluid={...})."""
+    changes = {name: dataclasses.replace(getattr(plant, name), **fields) for name, fields in sections.items()
+               if name not in ("dead_volume",)}
+    if "dead_volume" in sections:
+        changes["dead_volume"] = sections["dead_volume"]
+    return dataclasses.replace(plant, **changes)

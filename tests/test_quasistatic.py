@@ -1,0 +1,73 @@
+"""The force balance at rest and the free-contraction curve."""
+
+import math
+
+import numpy as np
+import pytest
+
+from conftest import PRESETS, with_changes
+from famsim.config import load_plant
+from famsim.params import FrictionModel, Mounting, StiffnessModel
+from famsim.quasistatic import Branch, equilibrium_contraction, free_contraction_curve, max_stroke, static_residual
+from famsim.params import model_parameters
+
+
+@pytest.mark.parametrize("name", PRESETS)
+def test_curve_points_satisfy_the_force_balance(name):
+    plant = load_plant(name)
+    p = plant.to_vector()
+    curve = free_contraction_curve(p, plant.fluid.rated_pressure, points_per_branch=11)
+    tuple_p = model_parameters(p)
+    blocked_force = plant.fluid.rated_pressure * math.pi * plant.geometry.relaxed_diameter**2
+    for pressure, x, branch in zip(curve.pressure, curve.contraction, curve.branch):
+        residual = static_residual(x, pressure, branch.friction_sign, 0.0, tuple_p)
+        if x == 0.0:
+            assert residual <= 1e-9 * blocked_force  # held at the stop
+        else:
+            assert abs(residual) < 1e-8 * blocked_force
+    assert np.all(np.diff(curve.contraction[:11]) >= -1e-12)  # contracts as pressure rises
+
+
+def test_linear_model_matches_the_quadratic_solution():
+    """P (3 (L0 - x)^2 - b^2) / (4 pi n^2) = k x is a quadratic in x."""
+    plant = load_plant("pam-39mm-linear")
+    g, k = plant.geometry, plant.tube.stiffness
+    for pressure in (1e5, 3e5, 6.2e5):
+        a = 3 * pressure / (4 * math.pi * g.turns**2)
+        # a (L0 - x)^2 - a b^2 / 3 - k x = 0  ->  a x^2 - (2 a L0 + k) x + a (L0^2 - b^2 / 3) = 0
+        qa, qb, qc = a, -(2 * a * g.relaxed_length + k), a * (g.relaxed_length**2 - g.braid_length**2 / 3)
+        root = (-qb - math.sqrt(qb * qb - 4 * qa * qc)) / (2 * qa)
+        assert equilibrium_contraction(plant.to_vector(), pressure, external_tension=0.0) == pytest.approx(root, rel=1e-10)
+
+
+def test_coulomb_friction_opens_a_hysteresis_loop_and_seed_friction_does_not():
+    plant = load_plant("pam-23mm-full")
+    seed_curve = free_contraction_curve(plant.to_vector(), 6e5, points_per_branch=7)
+    up, down = seed_curve.contraction[:7], seed_curve.contraction[7:][::-1]
+    assert np.array_equal(up, down)
+    coulomb = with_changes(plant, friction={"model": FrictionModel.COULOMB, "coefficient": 0.3,
+                                            "smoothing_velocity": 1e-3})
+    curve = free_contraction_curve(coulomb.to_vector(), 6e5, points_per_branch=7)
+    up, down = curve.contraction[:7], curve.contraction[7:][::-1]
+    assert np.all(down[1:-1] > up[1:-1])  # friction holds it contracted on the way down
+    assert set(curve.branch) == {Branch.PRESSURIZING, Branch.DEPRESSURIZING}
+
+
+def test_piecewise_stiffness_lets_a_heavy_load_stretch_the_muscle():
+    """Seed 9.1: k_linear x for x <= 0; a vented muscle under M g sits at -M g / k_linear."""
+    plant = load_plant("pam-23mm-full")
+    stretched = with_changes(plant, tube={"model": StiffnessModel.PIECEWISE, "extension_stiffness": 260e3,
+                                          "extension_damping": 500.0},
+                             load={"moving_mass": 3.2, "mounting": Mounting.HANGING})
+    x = equilibrium_contraction(stretched.to_vector(), 0.0)
+    assert x == pytest.approx(-3.2 * 9.80665 / 260e3, rel=1e-9)
+    hard = with_changes(plant, load={"moving_mass": 3.2, "mounting": Mounting.HANGING})
+    assert equilibrium_contraction(hard.to_vector(), 0.0) == 0.0  # the hard stop holds it instead
+
+
+@pytest.mark.parametrize("name", PRESETS)
+def test_presets_reach_the_seeds_stroke(name):
+    """The presets were built to the seed's strokes (HAM 32.3 mm at 7 MPa; PAM 34 mm)."""
+    plant = load_plant(name)
+    target = 32.3e-3 if name.startswith("ham") else 34e-3
+    assert max_stroke(plant.to_vector(), plant.fluid.rated_pressure) == pytest.approx(target, abs=1e-5)
