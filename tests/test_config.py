@@ -526,14 +526,14 @@ def test_unknown_fluid_kind_is_rejected() -> None:
 
 @pytest.mark.xfail(strict=True, reason="bug: a list or inline table as a model choice is hashed in "
                                        "config._check_keys and raises TypeError, not ConfigError")
-@pytest.mark.parametrize("table, key, value", [
-    ("tube", "model", ["linear"]),
-    ("fluid", "kind", {"name": "pneumatic"}),
+@pytest.mark.parametrize("table, key, value, a_choice", [
+    ("tube", "model", ["linear"], "piecewise"),
+    ("fluid", "kind", {"name": "pneumatic"}, "hydraulic"),
 ])
-def test_non_string_choice_is_a_config_error(table: str, key: str, value: Any) -> None:
+def test_non_string_choice_is_a_config_error(table: str, key: str, value: Any, a_choice: str) -> None:
     document = preset_document("pam-23mm-linear")
     document[table][key] = value
-    assert_mentions(config_error(document), f"{table}.{key}", "not one of")
+    assert_mentions(config_error(document), f"{table}.{key}", a_choice)
 
 
 def test_servo_valve_on_a_pneumatic_chamber_is_rejected() -> None:

@@ -64,7 +64,9 @@ def render(name: str, a: dict, variant: str, constant: float) -> str:
         f'name = "{name}-{variant}"',
         f'description = "{a["about"]} '
         + ("Full model: Mooney-Rivlin tube with C3, braid friction, stretching braid."
-           if full else "Linear model of the seed (6.19-6.23 / 6.34-6.37): linear tube stiffness.") + '"',
+           if full else ("Linear model of seed 6.34-6.37: linear tube stiffness, braid friction."
+                         if a["fluid"] == "hydraulic" else "Linear model of seed 6.19-6.23: linear tube stiffness, "
+                         "isothermal air, linear valve.")) + '"',
         "",
         "[geometry]",
         f'relaxed_length = "{a["length"]}"',

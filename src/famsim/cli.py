@@ -16,6 +16,7 @@ from typing import Sequence
 
 from famsim import __version__
 from famsim.config import ConfigError, load_plant, preset_names, to_si
+from famsim.params import PlantParameters
 
 EXIT_OK, EXIT_FAILED_RUN, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -43,7 +44,9 @@ def cmd_presets(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def derived_quantities(plant) -> dict:  # noqa: ANN001 - PlantParameters
+def derived_quantities(plant: "PlantParameters") -> dict:
+    """``b``, ``n``, ``theta0`` and ``max_stroke`` (SI) and the plant kind of a preset."""
+    from famsim.plant import plant_kind
     from famsim.quasistatic import max_stroke
 
     g = plant.geometry
@@ -54,6 +57,7 @@ def derived_quantities(plant) -> dict:  # noqa: ANN001 - PlantParameters
         "theta0_deg": math.degrees(g.relaxed_braid_angle),
         "contraction_limit": g.contraction_limit,
         "max_stroke": max_stroke(plant.to_vector(), plant.fluid.rated_pressure),
+        "plant_kind": plant_kind(plant),
     }
 
 
@@ -64,24 +68,22 @@ def cmd_show(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(data, indent=2))
         return EXIT_OK
-    print(f"{plant.name}: {plant.description}")
     d = data["derived"]
+    print(f"{plant.name} ({d['plant_kind']}): {plant.description}")
     print(f"  braid length b      {d['b'] * 1e3:9.3f} mm")
     print(f"  turns n             {d['n']:9.4f}")
     print(f"  braid angle theta0  {d['theta0_deg']:9.3f} deg")
     print(f"  contraction limit   {d['contraction_limit'] * 1e3:9.3f} mm  (rigid braid, 54.74 deg)")
     print(f"  max stroke          {d['max_stroke'] * 1e3:9.3f} mm  (free, at {plant.fluid.rated_pressure / 1e3:g} kPa)")
-    for section in ("geometry", "tube", "friction", "braid", "fluid", "valve", "load"):
-        print(f"  [{section}]")
-        value = data[section] if section != "geometry" else data["geometry"]
-        for key, item in value.items():
+    print(f"  dead volume         {plant.dead_volume * 1e6:9.3f} cm^3")
+    for section in ("tube", "friction", "braid", "fluid", "valve", "load"):
+        print(f"  [{section}]  (SI units)")
+        for key, item in data[section].items():
             print(f"    {key} = {item}")
-    if "dead_volume" in data:
-        print(f"  dead_volume = {data['dead_volume']} m^3")
     return EXIT_OK
 
 
-def _validation_settings(args: argparse.Namespace, plant) -> "ValidationSettings":  # noqa: ANN001
+def _validation_settings(args: argparse.Namespace, plant: PlantParameters) -> "ValidationSettings":
     from famsim.validation import ValidationSettings
 
     amplitude = plant.valve.max_command if args.amplitude is None else _quantity(args.amplitude, "V", "--amplitude", '"10 V"')
@@ -174,6 +176,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("famsim: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader went away (``famsim show X | head``): stop quietly
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_OK
 
 
 if __name__ == "__main__":

@@ -42,6 +42,14 @@ from famsim.params import (
     TEMPERATURE, TURNS, VALVE_MODEL, WALL_THICKNESS,
 )
 
+PLANT_KINDS: dict[str, str] = {
+    "pam-linear": "seed 6.19-6.23: linear tube stiffness, no friction, pneumatic chamber",
+    "ham-linear": "seed 6.34-6.37: linear tube stiffness, braid friction, hydraulic chamber",
+    "full": "Mooney-Rivlin tube with C3, friction and braid deformation, with either fluid",
+    "custom": "any other combination of the models",
+}
+"""The named plants of MODEL.md; all are this one rhs with different model slots."""
+
 STATE_NAMES: tuple[str, ...] = ("contraction", "velocity", "pressure")
 STATE_UNITS: tuple[str, ...] = ("m", "m/s", "Pa")
 CONTRACTION, VELOCITY, PRESSURE = 0, 1, 2
@@ -58,6 +66,21 @@ _LINEAR_VALVE, _ORIFICE_VALVE, _SERVO_VALVE = 0, 1, 2
 _RELATIVE_STEP = 1e-6
 _VELOCITY_STEP = 1e-7  # m/s; far below any friction smoothing velocity
 _TIME_STEP = 1e-7  # s
+
+
+def plant_kind(parameters) -> str:  # noqa: ANN001 - PlantParameters (import cycle)
+    """Which of :data:`PLANT_KINDS` a set of parameters is."""
+    from famsim.params import FluidKind, FrictionModel, StiffnessModel
+
+    tube, friction, fluid = parameters.tube.model, parameters.friction.model, parameters.fluid.kind
+    if tube == StiffnessModel.LINEAR and not parameters.braid.deformation:
+        if fluid == FluidKind.PNEUMATIC and friction == FrictionModel.NONE:
+            return "pam-linear"
+        if fluid == FluidKind.HYDRAULIC:
+            return "ham-linear"
+    if tube != StiffnessModel.LINEAR and friction != FrictionModel.NONE and parameters.braid.deformation:
+        return "full"
+    return "custom"
 
 
 @njit
