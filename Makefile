@@ -25,8 +25,9 @@ test: $(VENV)/.installed-test
 reproduce: $(VENV)/.installed
 	$(BIN)/famsim reproduce --out $(OUT)
 
+# speed benchmark (a few minutes); e.g. make bench BENCH_ARGS=--update-readme
 bench: $(VENV)/.installed-test
-	$(BIN)/python benchmarks/bench_open_loop.py
+	$(BIN)/python benchmarks/bench_open_loop.py $(BENCH_ARGS)
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache

@@ -322,11 +322,15 @@ def report(info: dict, famsim_rows: list[dict], plain: list[dict], compiled: lis
     add(f"Machine: {info['nproc']} CPUs (`nproc`), {info['cpu']} (`/proc/cpuinfo` model name), {info['platform']}; "
         f"Python {info['python']}, numpy {info['numpy']}, numba {info['numba']}, scipy {info['scipy']}.")
     add("")
+    target = next((row for row in famsim_rows if row["preset"] == TARGET_PRESET), None)
+    if target is None:
+        add(f"Target (`{TARGET_PRESET}` in at most {TARGET_SECONDS * 1e3:g} ms): not judged, the preset was not run.")
+    else:
+        verdict = "**met**" if target["median_s"] <= TARGET_SECONDS else "**not met**"
+        add(f"Target: `{TARGET_PRESET}`, 2 Hz square wave, {DURATION:g} s at {1 / STEP:g} Hz RK4 steps, "
+            f"at most {TARGET_SECONDS * 1e3:g} ms after compilation: {verdict} "
+            f"(median {ms(target['median_s'])} ms, best {ms(target['best_s'])} ms of {target['repeat']} runs).")
     target = famsim_rows[0]
-    verdict = "**met**" if target["median_s"] <= TARGET_SECONDS else "**not met**"
-    add(f"Target: `{TARGET_PRESET}`, 2 Hz square wave, {DURATION:g} s at {1 / STEP:g} Hz RK4 steps, "
-        f"at most {TARGET_SECONDS * 1e3:g} ms after compilation: {verdict} "
-        f"(median {ms(target['median_s'])} ms, best {ms(target['best_s'])} ms of {target['repeat']} runs).")
     add("")
     add(f"famsim RK4, {target['steps']} steps of {STEP:g} s, {target['samples']} recorded samples "
         f"({target['repeat']} timed runs after the first call):")
@@ -342,7 +346,7 @@ def report(info: dict, famsim_rows: list[dict], plain: list[dict], compiled: lis
         f"tuple of floats), so only the first row compiles; the later rows' first calls are warm.")
     if cache_load is not None:
         add(f"A fresh process loading that cache from disk: first call {s(cache_load['first_call_s'])} s, "
-            f"second {ms(cache_load['second_call_s'])} ms (`{TARGET_PRESET}`).")
+            f"second {ms(cache_load['second_call_s'])} ms (`{famsim_rows[0]['preset']}`).")
     add("")
     add(f"scipy `solve_ivp` RK45, rtol {RTOL:g} (famsim's default per-state atol), one `solve_ivp` per "
         f"constant-command stretch, through `simulate_open_loop(..., method=\"RK45\")`; "
@@ -366,9 +370,8 @@ def report(info: dict, famsim_rows: list[dict], plain: list[dict], compiled: lis
         "rhs share: calls x cost / median, the part of the scipy run spent in the rhs, the rest being "
         "solver overhead. For scale, RK4 makes "
         f"{4 * target['steps']} model evaluations per run, inside compiled code.")
-    first_compiled = next(r for r in compiled if r["preset"] == TARGET_PRESET)
-    add(f"The compiled-rhs peer's warm-up (compiles `rhs` for a tuple of parameters): "
-        f"{s(first_compiled['warmup_s'])} s.")
+    add(f"The compiled-rhs peer's first call (compiles `rhs` for a tuple of parameters, `{compiled[0]['preset']}`): "
+        f"{s(compiled[0]['warmup_s'])} s.")
     add("")
     add("Accuracy: max |contraction difference| between two runs at their common 1 ms sample times "
         "(both record every 1 ms; matched by time).")
@@ -472,7 +475,7 @@ def main(argv: list[str] | None = None) -> None:
 
         print("  famsim RK4, first call in a new process (on-disk cache) ...", end="", flush=True)
         cache_load = subprocess_json(["--cache-load", "--presets", args.presets[0]], dict(os.environ))
-        print(f" {s(cache_load['first_call_s'])} s", flush=True)
+        print(f" first call {s(cache_load['first_call_s'])} s", flush=True)
 
         compiled = []
         for preset in args.presets:

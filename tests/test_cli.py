@@ -262,8 +262,6 @@ def test_validate_of_a_toml_path(capsys: pytest.CaptureFixture[str], tmp_path: P
     assert json.loads((out / "summary.json").read_text(encoding="utf-8"))["preset"] == "my-copy"
 
 
-@pytest.mark.xfail(strict=True, reason="bug: files.atomic_write_bytes writes through tempfile.mkstemp, whose 0600 "
-                                       "mode survives the rename, so outputs ignore the umask (not group/other readable)")
 def test_validate_outputs_follow_the_umask(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     out = tmp_path / "perm"
     previous = os.umask(0o022)
@@ -304,7 +302,7 @@ def test_invalid_value_in_a_toml_file(capsys: pytest.CaptureFixture[str], tmp_pa
 @pytest.mark.parametrize("option, value, parts", [
     ("--step", "1 kg", ("--step", "'1 kg'", "not a time")),
     ("--duration", "ten seconds", ("--duration", "'ten seconds'", "cannot read")),
-    ("--duration", "0 s", ("--duration", "positive")),
+    ("--duration", "0 s", ("--duration", "at least one command period")),
     ("--duration", "inf s", ("--duration", "not finite")),
     ("--amplitude", "20 V", ("--amplitude", "20 V", "max_command", "10 V")),
     ("--amplitude", "-1 V", ("--amplitude", "positive")),
@@ -341,15 +339,11 @@ def test_unknown_option(capsys: pytest.CaptureFixture[str]) -> None:
     assert_bad_input(*run(capsys, "show", "pam-23mm-linear", "--yaml"), "--yaml")
 
 
-@pytest.mark.xfail(strict=True, reason="bug: a --duration shorter than half a command period gives no samples; "
-                                       "simulate_open_loop then fails with IndexError (a traceback)")
 def test_duration_shorter_than_a_command_period(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     assert_bad_input(*run(capsys, "validate", "pam-23mm-linear", "--out", str(tmp_path / "o"),
                           "--duration", "0.1 ms", "--no-figures"), "--duration")
 
 
-@pytest.mark.xfail(strict=True, reason="bug: an --out that is an existing file fails in mkdir with "
-                                       "FileExistsError (a traceback), after the free-contraction curve is computed")
 def test_out_is_an_existing_file(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     target = tmp_path / "taken"
     target.write_text("not a folder\n", encoding="utf-8")
@@ -381,10 +375,8 @@ def _too_many_disturbance_points(tmp_path: Path) -> Path:
     return path
 
 
-@pytest.mark.xfail(strict=True, reason="bug: these files raise UnicodeDecodeError, TypeError and ValueError "
-                                       "instead of ConfigError, so the CLI prints a traceback (see test_config.py)")
 @pytest.mark.parametrize("make_file", [_not_utf8, _list_as_model, _too_many_disturbance_points])
-def test_bad_file_that_currently_crashes(capsys: pytest.CaptureFixture[str], tmp_path: Path, make_file) -> None:  # noqa: ANN001
+def test_bad_file_is_reported_without_traceback(capsys: pytest.CaptureFixture[str], tmp_path: Path, make_file) -> None:  # noqa: ANN001
     path = make_file(tmp_path)
     assert "pam-23mm-linear" in path.read_text(encoding="latin-1")  # the helper wrote a whole preset
     tomllib.loads(path.read_bytes().decode("latin-1"))  # and valid TOML

@@ -243,8 +243,6 @@ def test_braid_angle_not_positive_is_rejected(angle: str) -> None:
     assert_mentions(config_error(document), "geometry.braid_angle", angle, "greater than 0")
 
 
-@pytest.mark.xfail(strict=True, reason="bug: for a braid_length past the neutral angle the fix says 'a braid "
-                                       "length above L0*sqrt(3)'; the braid must be shorter than that")
 def test_braid_length_past_the_neutral_angle_suggests_a_shorter_braid() -> None:
     document = preset_document("pam-23mm-linear")
     del document["geometry"]["braid_angle"]
@@ -412,8 +410,6 @@ def test_non_finite_value_is_rejected(value: str) -> None:
     assert_mentions(config_error(document), "geometry.relaxed_length", repr(value), "not finite")
 
 
-@pytest.mark.xfail(strict=True, reason="bug: config.to_si returns a plain number (TOML `inf`, `nan`) for a "
-                                       "dimensionless field without the finiteness check unit strings get")
 @pytest.mark.parametrize("value", [math.inf, math.nan])
 def test_non_finite_plain_number_is_rejected(value: float) -> None:
     document = preset_document("pam-23mm-full")
@@ -439,8 +435,6 @@ def test_non_string_name_is_rejected() -> None:
     assert_mentions(config_error(document), "preset.name", "42", "must be a string")
 
 
-@pytest.mark.xfail(strict=True, reason="bug: pint refuses '20 degC' (an offset unit) when parsing the string, so a "
-                                       "temperature in Celsius does not convert")
 def test_temperature_in_celsius_converts_to_kelvin() -> None:
     document = preset_document("pam-23mm-linear")
     document["fluid"]["temperature"] = "20 degC"
@@ -524,8 +518,6 @@ def test_unknown_fluid_kind_is_rejected() -> None:
     assert_mentions(config_error(document), "fluid.kind", "'steam'", "pneumatic", "hydraulic")
 
 
-@pytest.mark.xfail(strict=True, reason="bug: a list or inline table as a model choice is hashed in "
-                                       "config._check_keys and raises TypeError, not ConfigError")
 @pytest.mark.parametrize("table, key, value, a_choice", [
     ("tube", "model", ["linear"], "piecewise"),
     ("fluid", "kind", {"name": "pneumatic"}, "hydraulic"),
@@ -556,7 +548,6 @@ def test_rated_pressure_above_supply_pressure_is_rejected() -> None:
     assert_mentions(config_error(document), "fluid.rated_pressure", "700 kPa", "fluid.supply_pressure", "620 kPa")
 
 
-@pytest.mark.xfail(strict=True, reason="bug (wording): the tank_pressure >= supply_pressure error names neither value")
 def test_tank_pressure_at_supply_pressure_is_rejected() -> None:
     document = preset_document("ham-a12-full")
     document["fluid"]["tank_pressure"] = "7 MPa"
@@ -584,7 +575,6 @@ def test_disturbance_lists_of_different_lengths_are_rejected() -> None:
                     "has 3")
 
 
-@pytest.mark.xfail(strict=True, reason="bug (wording): the 'must increase strictly' error does not name the values")
 def test_disturbance_times_not_increasing_are_rejected() -> None:
     document = preset_document("pam-23mm-linear")
     document["load"].update(disturbance_times=["0 s", "2 s", "1 s"], disturbance_tensions=["0 N", "5 N", "9 N"])
@@ -611,8 +601,6 @@ def test_disturbance_entry_with_the_wrong_unit_names_its_index() -> None:
     assert_mentions(config_error(document), "load.disturbance_tensions[1]", "'5 kg'", "not a force")
 
 
-@pytest.mark.xfail(strict=True, reason="bug: more than 32 disturbance points pass validation and only fail later in "
-                                       "PlantParameters.to_vector with a ValueError (a traceback in the CLI)")
 def test_too_many_disturbance_points_is_a_config_error() -> None:
     document = preset_document("pam-23mm-linear")
     document["load"].update(disturbance_times=[f"{i} s" for i in range(33)], disturbance_tensions=["1 N"] * 33)
@@ -670,8 +658,6 @@ def test_validation_error_in_a_file_names_the_file(tmp_path: Path) -> None:
     assert_mentions(str(caught.value), "load.moving_mass", "-1 kg")
 
 
-@pytest.mark.xfail(strict=True, reason="bug: load_plant reads with read_text(encoding='utf-8') outside any try, so a "
-                                       "file that is not UTF-8 raises UnicodeDecodeError, not ConfigError")
 def test_file_that_is_not_utf8_is_a_config_error(tmp_path: Path) -> None:
     path = tmp_path / "latin1.toml"
     path.write_bytes(b'[preset]\nname = "M\xfcller"\n')

@@ -94,8 +94,11 @@ def _validation_settings(args: argparse.Namespace, plant: PlantParameters) -> "V
         record_period=_quantity(args.record_period, "s", "--record-period", '"1 ms"'),
         amplitude=amplitude,
     )
-    if settings.duration <= 0 or settings.amplitude <= 0:
-        raise UsageError("--duration and --amplitude must be positive")
+    if settings.amplitude <= 0:
+        raise UsageError(f"--amplitude ({args.amplitude}) must be positive")
+    if settings.duration < settings.command_period:
+        raise UsageError(f"--duration ({args.duration}) must be at least one command period "
+                         f"(--command-period {args.command_period})")
     if settings.amplitude > plant.valve.max_command:
         raise UsageError(f"--amplitude ({settings.amplitude:g} V) exceeds the valve's max_command "
                          f"({plant.valve.max_command:g} V); lower it")
@@ -109,12 +112,21 @@ def _validation_settings(args: argparse.Namespace, plant: PlantParameters) -> "V
     return settings
 
 
+def _output_folder(text: str) -> Path:
+    """The folder to write into; refused before any work when it cannot be one."""
+    folder = Path(text)
+    if folder.exists() and not folder.is_dir():
+        raise UsageError(f"--out ({text}) is a file, not a folder; choose another path")
+    return folder
+
+
 def cmd_validate(args: argparse.Namespace) -> int:
     from famsim.validation import run_validation
 
+    out = _output_folder(args.out)
     plant = load_plant(args.preset)
     settings = _validation_settings(args, plant)
-    result = run_validation(plant, Path(args.out), settings, figures=not args.no_figures)
+    result = run_validation(plant, out, settings, figures=not args.no_figures)
     print(f"{plant.name}: max stroke {result.max_stroke * 1e3:.3f} mm at {plant.fluid.rated_pressure / 1e3:g} kPa")
     failed = 0
     for frequency, run in result.square_waves.items():
@@ -128,7 +140,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from famsim.reproduce import reproduce
 
-    return reproduce(Path(args.out))
+    return reproduce(_output_folder(args.out))
 
 
 def _add_validation_options(parser: argparse.ArgumentParser) -> None:

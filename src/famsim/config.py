@@ -20,7 +20,7 @@ from typing import Any
 
 from famsim.geometry import NEUTRAL_BRAID_ANGLE, BraidGeometry
 from famsim.params import (
-    BraidParameters, FluidKind, FluidParameters, FrictionModel, FrictionParameters, LoadParameters, Mounting,
+    MAX_DISTURBANCE_POINTS, BraidParameters, FluidKind, FluidParameters, FrictionModel, FrictionParameters, LoadParameters, Mounting,
     PlantParameters, StiffnessModel, TubeParameters, ValveModel, ValveParameters,
 )
 
@@ -142,7 +142,8 @@ REQUIRED_TABLES = ("geometry", "load", "tube", "fluid", "valve")
 def _units() -> Any:
     import pint
 
-    return pint.UnitRegistry()
+    # offset units ("20 degC") convert to their base unit instead of being refused
+    return pint.UnitRegistry(autoconvert_offset_to_baseunit=True)
 
 
 def _suggest(word: str, known: list[str]) -> str:
@@ -164,6 +165,8 @@ def to_si(value: Any, unit: str, where: str, example: str) -> float:
         raise ConfigError(f"`{where}`: {value!r} is a flag; give a value such as {example}")
     if isinstance(value, (int, float)):
         if unit == "":
+            if not math.isfinite(value):
+                raise ConfigError(f"`{where}`: {value!r} is not finite; give a finite value, e.g. {example}")
             return float(value)
         raise ConfigError(f"`{where}`: {value!r} has no unit; write it as a string with its unit, e.g. {example}")
     if not isinstance(value, str):
@@ -229,7 +232,7 @@ class _Table:
         if key not in self.data:
             raise ConfigError(f"`{where}` is missing; add it, one of: {', '.join(spec.choices)}")
         value = self.data[key]
-        if value not in spec.choices:
+        if not isinstance(value, str) or value not in spec.choices:
             hint = _suggest(str(value), list(spec.choices))
             raise ConfigError(f"`{where}` ({value!r}) is not one of {', '.join(spec.choices)}; {hint}choose one")
         return value
@@ -265,7 +268,7 @@ def _check_keys(document: dict[str, Any]) -> None:
     for table, selector in (("tube", "model"), ("friction", "model"), ("fluid", "kind"), ("valve", "model")):
         content = document.get(table, {})
         chosen = content.get(selector, "none" if table == "friction" else None)
-        if (table, chosen) not in REQUIRED_BY_CHOICE:
+        if not isinstance(chosen, str) or (table, chosen) not in REQUIRED_BY_CHOICE:
             continue  # the choice itself is reported when it is read
         allowed = set(REQUIRED_BY_CHOICE[(table, chosen)]) | set(OPTIONAL_BY_CHOICE.get((table, chosen), ()))
         for key in content:
@@ -301,7 +304,7 @@ def _geometry(table: _Table) -> BraidGeometry:
         raise ConfigError(
             f"the relaxed braid angle ({math.degrees(geometry.relaxed_braid_angle):.2f} deg) must be below "
             f"54.74 deg, where the muscle stops pulling; use a smaller `geometry.braid_angle` or a braid "
-            f"length above {length * math.sqrt(3):.4g} m")
+            f"length below {length * math.sqrt(3):.4g} m (sqrt(3) L0)")
     return geometry
 
 
@@ -374,7 +377,8 @@ def _parse(document: dict[str, Any]) -> PlantParameters:
         raise ConfigError(f"`fluid.rated_pressure` ({fluid.data['rated_pressure']}) must not exceed "
                           f"`fluid.supply_pressure` ({fluid.data['supply_pressure']}); lower it or raise the supply")
     if kind == "hydraulic" and fluid_parameters.tank_pressure >= fluid_parameters.supply_pressure:
-        raise ConfigError("`fluid.tank_pressure` must be below `fluid.supply_pressure`")
+        raise ConfigError(f"`fluid.tank_pressure` ({fluid.data['tank_pressure']}) must be below "
+                          f"`fluid.supply_pressure` ({fluid.data['supply_pressure']}); lower the tank pressure")
 
     valve_model = valve.choice("model")
     if valve_model not in VALVES_FOR_FLUID[kind]:
@@ -395,8 +399,14 @@ def _parse(document: dict[str, Any]) -> PlantParameters:
     if len(times) != len(tensions):
         raise ConfigError(f"`load.disturbance_times` has {len(times)} entries but `load.disturbance_tensions` "
                           f"has {len(tensions)}; give one tension per time")
-    if any(b <= a for a, b in zip(times, times[1:])):
-        raise ConfigError("`load.disturbance_times` must increase strictly; sort them")
+    for index, (before, after) in enumerate(zip(times, times[1:])):
+        if after <= before:
+            raw = load.data["disturbance_times"]
+            raise ConfigError(f"`load.disturbance_times` must increase strictly, but entry {index + 1} "
+                              f"({raw[index + 1]!r}) does not follow entry {index} ({raw[index]!r}); sort them")
+    if len(times) > MAX_DISTURBANCE_POINTS:
+        raise ConfigError(f"`load.disturbance_times` has {len(times)} points; at most {MAX_DISTURBANCE_POINTS} "
+                          f"are supported; resample the disturbance more coarsely")
     load_parameters = LoadParameters(
         moving_mass=load.number("moving_mass"), damping=load.number("damping"),
         mounting={"horizontal": Mounting.HORIZONTAL, "hanging": Mounting.HANGING,
@@ -430,7 +440,13 @@ def load_plant(preset_or_path: str | Path) -> PlantParameters:
             raise ConfigError(f"{text_name}: no such file; give a preset name ({', '.join(preset_names())}) "
                               f"or the path of a TOML file")
         source = str(path)
-        text = path.read_text(encoding="utf-8")
+        try:
+            text = path.read_text(encoding="utf-8")
+        except UnicodeDecodeError as error:
+            raise ConfigError(f"{source}: not a UTF-8 text file ({error.reason} at byte {error.start}); "
+                              f"save it as UTF-8 TOML") from None
+        except OSError as error:
+            raise ConfigError(f"{source}: cannot be read ({error.strerror})") from None
     else:
         hint = _suggest(text_name, preset_names())
         raise ConfigError(f"{text_name!r} is neither a preset nor a file; {hint}presets: {', '.join(preset_names())}")
