@@ -1,6 +1,5 @@
 """The assembled plant: affine form, conservation laws, hard stop, saturation, loads."""
 
-import dataclasses
 import math
 
 import numpy as np
@@ -8,7 +7,6 @@ import pytest
 
 from conftest import PRESETS, with_changes
 from famsim.config import load_plant
-from famsim.geometry import volume
 from famsim.params import Mounting, model_parameters
 from famsim.plant import (
     acceleration, affine_form, chamber_volume, disturbance_tension, interaction_force, rhs,

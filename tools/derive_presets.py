@@ -125,7 +125,10 @@ def main() -> None:
     for name, a in ACTUATORS.items():
         target = to_si(a["target"], "m", "target", "")
         for variant, bracket in (("linear", (1e2, 1e7)), ("full", (0.0, 50.0))):
-            constant = brentq(lambda c: stroke_for(name, a, variant, c) - target, *bracket, xtol=1e-10)
+            def miss(c: float, name: str = name, a: dict = a, variant: str = variant, target: float = target) -> float:
+                return stroke_for(name, a, variant, c) - target
+
+            constant = brentq(miss, *bracket, xtol=1e-10)
             stroke = stroke_for(name, a, variant, constant)
             print(f"{name}-{variant}: {'c3' if variant == 'full' else 'k'} = {constant:.6g}, stroke {stroke * 1e3:.3f} mm")
 

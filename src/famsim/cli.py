@@ -12,11 +12,14 @@ import json
 import math
 import sys
 from pathlib import Path
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 from famsim import __version__
 from famsim.config import ConfigError, load_plant, preset_names, to_si
 from famsim.params import PlantParameters
+
+if TYPE_CHECKING:
+    from famsim.validation import ValidationSettings
 
 EXIT_OK, EXIT_FAILED_RUN, EXIT_BAD_INPUT = 0, 1, 2
 

@@ -21,7 +21,7 @@ import numpy as np
 from famsim import plant as plant_model
 from famsim._jit import njit
 from famsim.integrate import method as integration_method
-from famsim.integrate import plant_step, work_array
+from famsim.integrate import plant_step
 from famsim.params import MAX_COMMAND, model_parameters
 
 
@@ -238,7 +238,7 @@ def _simulate_scipy(
         inside = grid[(grid > t0 + 1e-12) & (grid <= t1 + 1e-12)]
         points = inside if inside.size and abs(inside[-1] - t1) < 1e-12 else np.append(inside, t1)
         solution = solve_ivp(
-            lambda t, y: plant_model.rhs(t, y, command, p), (t0, t1), z, method=method,
+            lambda t, y, command=command: plant_model.rhs(t, y, command, p), (t0, t1), z, method=method,
             t_eval=np.minimum(points, t1), rtol=rtol, atol=atol_vector,
         )
         if solution.status < 0:

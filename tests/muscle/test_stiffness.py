@@ -1,0 +1,48 @@
+"""Tube stiffness: Mooney-Rivlin energy and force, the C3 term, linear (MODEL.md section 3)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from famsim.geometry import diameter
+from famsim.muscle.stiffness import c3_constraint_force, linear_tube_force, mooney_rivlin_energy, mooney_rivlin_force
+
+L0, D0 = 0.15, 0.023
+THETA0 = math.radians(25.0)
+B = L0 / math.cos(THETA0)
+N = B * math.sin(THETA0) / (math.pi * D0)
+WALL = 1.6e-3
+
+
+
+def energy(length, c1=2.5e5, c2=2.5e4):
+    return mooney_rivlin_energy(length, B, N, L0, D0, WALL, c1, c2)
+
+
+@pytest.mark.parametrize("constants", [(2.5e5, 2.5e4), (3e5, 0.0), (0.0, 1e5)])
+@pytest.mark.parametrize("length", [0.115, 0.125, 0.135, 0.145, 0.149])
+def test_mooney_rivlin_force_is_energy_derivative(length, constants):
+    """F_MR = -dU/dL, with dU/dL from a central difference of the stored energy."""
+    c1, c2 = constants
+    h = 1e-7
+    numeric = -(energy(length + h, c1, c2) - energy(length - h, c1, c2)) / (2 * h)
+    analytic = mooney_rivlin_force(length, B, N, L0, D0, WALL, c1, c2)
+    assert analytic == pytest.approx(numeric, rel=1e-6, abs=1e-9)
+
+
+def test_mooney_rivlin_is_unstressed_at_rest_and_resists_contraction():
+    assert energy(L0) == pytest.approx(0.0, abs=1e-15)
+    assert mooney_rivlin_force(L0, B, N, L0, D0, WALL, 2.5e5, 2.5e4) == pytest.approx(0.0, abs=1e-9)
+    forces = [mooney_rivlin_force(L, B, N, L0, D0, WALL, 2.5e5, 2.5e4) for L in np.linspace(0.12, 0.1499, 10)]
+    assert all(f > 0 for f in forces)
+    assert all(a > b for a, b in zip(forces, forces[1:]))  # stiffer the more it contracts
+
+
+def test_c3_force_is_hoop_section_times_pressure():
+    length, pressure, c3 = 0.13, 4e5, 2.5
+    expected = c3 * pressure * math.pi * diameter(length, B, N) * WALL
+    assert c3_constraint_force(pressure, length, B, N, WALL, c3) == pytest.approx(expected, rel=1e-14)
+    assert linear_tube_force(0.01, 2e4) == pytest.approx(200.0)
+
+
