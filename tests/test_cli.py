@@ -27,7 +27,7 @@ from pathlib import Path
 
 import pytest
 
-from famsim.cli import main
+from famsim.cli import COMPILING_NOTICE, announce_compilation, main
 from famsim.config import load_plant
 from famsim.quasistatic import max_stroke
 
@@ -48,7 +48,23 @@ def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
     """``famsim ARGV`` in-process: exit status, stdout, stderr."""
     code = main(list(argv))
     captured = capsys.readouterr()
-    return code, captured.out, captured.err
+    # the one-time compilation notice depends on the machine's cache, not on the command
+    err = "".join(line for line in captured.err.splitlines(keepends=True) if line.rstrip() != COMPILING_NOTICE)
+    return code, captured.out, err
+
+
+def test_compilation_is_announced_only_for_a_cold_cache(monkeypatch, tmp_path, capsys) -> None:  # noqa: ANN001
+    from famsim import _jit
+
+    monkeypatch.setattr(_jit, "cache_folder", lambda: str(tmp_path / "empty"))
+    announce_compilation()
+    assert capsys.readouterr().err.strip() == COMPILING_NOTICE
+    warm = tmp_path / "warm"
+    (warm / "sub").mkdir(parents=True)
+    (warm / "sub" / "x.nbi").write_bytes(b"")
+    monkeypatch.setattr(_jit, "cache_folder", lambda: str(warm))
+    announce_compilation()
+    assert capsys.readouterr().err == ""
 
 
 def assert_bad_input(code: int, out: str, err: str, *parts: str) -> str:

@@ -29,18 +29,24 @@ def _source_digest() -> str:
     return digest.hexdigest()[:16]
 
 
-def _configure_cache() -> None:
+def cache_folder() -> str:
+    """Where this version of famsim keeps its compiled code."""
     base = os.environ.get("FAMSIM_CACHE_DIR") or os.path.join(
         os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "famsim", "numba",
     )
-    folder = os.path.join(base, _source_digest())
-    import numba.core.config
+    return os.path.join(base, _source_digest())
 
-    numba.core.config.CACHE_DIR = folder
+
+def cache_is_warm() -> bool:
+    """True when compiled code for this source is on disk (no compilation pause ahead)."""
+    folder = Path(cache_folder())
+    return not JIT_ENABLED or (folder.is_dir() and any(folder.rglob("*.nbi")))
 
 
 if JIT_ENABLED:
-    _configure_cache()
+    import numba.core.config
+
+    numba.core.config.CACHE_DIR = cache_folder()
 
 
 def njit(function: Callable[..., Any] | None = None, **options: Any) -> Any:

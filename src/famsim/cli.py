@@ -66,6 +66,7 @@ def derived_quantities(plant: "PlantParameters") -> dict:
 
 def cmd_show(args: argparse.Namespace) -> int:
     plant = load_plant(args.preset)
+    announce_compilation()
     data = plant.to_dict()
     data["derived"] = derived_quantities(plant)
     if args.json:
@@ -129,6 +130,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
     out = _output_folder(args.out)
     plant = load_plant(args.preset)
     settings = _validation_settings(args, plant)
+    announce_compilation()
     result = run_validation(plant, out, settings, figures=not args.no_figures)
     print(f"{plant.name}: max stroke {result.max_stroke * 1e3:.3f} mm at {plant.fluid.rated_pressure / 1e3:g} kPa")
     failed = 0
@@ -143,7 +145,9 @@ def cmd_validate(args: argparse.Namespace) -> int:
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from famsim.reproduce import reproduce
 
-    return reproduce(_output_folder(args.out))
+    out = _output_folder(args.out)
+    announce_compilation()
+    return reproduce(out)
 
 
 def _add_validation_options(parser: argparse.ArgumentParser) -> None:
@@ -178,6 +182,17 @@ def build_parser() -> argparse.ArgumentParser:
     reproduce.add_argument("--out", default="out", help="output folder (default: out)")
     reproduce.set_defaults(handler=cmd_reproduce)
     return parser
+
+
+COMPILING_NOTICE = "famsim: compiling the model for this machine (once after an install or upgrade, about 20 s)"
+
+
+def announce_compilation() -> None:
+    """Say so on standard error when a compilation pause is ahead (input already validated)."""
+    from famsim._jit import cache_is_warm
+
+    if not cache_is_warm():
+        print(COMPILING_NOTICE, file=sys.stderr, flush=True)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
