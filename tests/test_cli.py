@@ -426,3 +426,10 @@ def test_bad_input_in_a_real_process_is_one_line_and_status_2(tmp_path: Path, ca
     assert len(result.stderr.strip().splitlines()) == 1, result.stderr
     assert result.stderr.startswith("famsim: error: ")
     assert result.stdout == ""
+
+
+def test_duration_that_is_not_a_whole_number_of_command_periods_is_refused(capsys, tmp_path: Path) -> None:  # noqa: ANN001
+    """1.5 ms of 1 ms commands would silently run 2 ms."""
+    assert_bad_input(*run(capsys, "validate", "pam-23mm-linear", "--out", str(tmp_path / "o"),
+                          "--duration", "1.5 ms", "--no-figures"), "--duration", "whole multiple")
+    assert not (tmp_path / "o").exists()

@@ -9,7 +9,7 @@ from conftest import PRESETS, with_changes
 from famsim.config import load_plant
 from famsim.params import Mounting, model_parameters
 from famsim.plant import (
-    acceleration, affine_form, chamber_volume, disturbance_tension, interaction_force, rhs,
+    acceleration, affine_form, chamber_volume, disturbance_tension, interaction_force, muscle_force, rhs,
 )
 from famsim.quasistatic import equilibrium_contraction, max_stroke
 from famsim.simulate import simulate_open_loop
@@ -161,3 +161,31 @@ def test_tuple_and_array_parameters_give_the_same_rhs():
     p = plant.to_vector()
     z = operating_state(plant)
     assert np.array_equal(rhs(0.0, z, 4.0, p), rhs(0.0, z, 4.0, np.array(model_parameters(p))))
+
+
+@pytest.mark.parametrize("name", ["ham-a12-linear", "pam-23mm-full"])
+def test_damping_and_friction_oppose_the_motion(name):
+    """Moving either way, the muscle's force changes by -(c v + mu_k N A_b P v_rel) (seed form)."""
+    plant = load_plant(name)
+    p = plant.to_vector()
+    x, pressure = operating_state(plant)[[0, 2]]
+    at_rest = muscle_force(x, 0.0, pressure, p)
+    fr = plant.friction
+    for velocity in (0.05, -0.05):
+        length = plant.geometry.relaxed_length - x
+        from famsim.plant import braid_state
+        from famsim.muscle.friction import relative_braid_velocity
+        sliding = relative_braid_velocity(velocity, *braid_state(x, pressure, p))
+        expected = plant.load.damping * velocity + fr.coefficient * fr.contact_points * fr.contact_area * pressure * sliding
+        assert at_rest - muscle_force(x, velocity, pressure, p) == pytest.approx(expected, rel=1e-9)
+        assert (at_rest - muscle_force(x, velocity, pressure, p)) * velocity > 0  # dissipates
+
+
+@pytest.mark.parametrize("name", ["pam-23mm-full", "pam-23mm-linear", "ham-a15-full"])
+def test_a_negative_command_vents_and_a_positive_one_fills(name):
+    plant = load_plant(name)
+    p = plant.to_vector()
+    z = operating_state(plant)
+    z[1] = 0.0
+    shut = rhs(0.0, z, 0.0, p)[2]
+    assert rhs(0.0, z, -5.0, p)[2] < shut < rhs(0.0, z, 5.0, p)[2]

@@ -8,7 +8,9 @@ import pytest
 from conftest import PRESETS, with_changes
 from famsim.config import load_plant
 from famsim.params import FrictionModel, Mounting, StiffnessModel
-from famsim.quasistatic import Branch, equilibrium_contraction, free_contraction_curve, max_stroke, static_residual
+from famsim.quasistatic import (
+    Branch, EquilibriumError, equilibrium_contraction, free_contraction_curve, max_stroke, static_residual,
+)
 from famsim.params import model_parameters
 
 
@@ -18,7 +20,7 @@ def test_curve_points_satisfy_the_force_balance(name):
     p = plant.to_vector()
     curve = free_contraction_curve(p, plant.fluid.rated_pressure, points_per_branch=11)
     tuple_p = model_parameters(p)
-    blocked_force = plant.fluid.rated_pressure * math.pi * plant.geometry.relaxed_diameter**2
+    blocked_force = plant.fluid.rated_pressure * math.pi * plant.geometry.relaxed_diameter**2 / 4
     for pressure, x, branch in zip(curve.pressure, curve.contraction, curve.branch):
         residual = static_residual(x, pressure, branch.friction_sign, 0.0, tuple_p)
         if x == 0.0:
@@ -71,3 +73,35 @@ def test_presets_reach_the_seeds_stroke(name):
     plant = load_plant(name)
     target = 32.3e-3 if name.startswith("ham") else 34e-3
     assert max_stroke(plant.to_vector(), plant.fluid.rated_pressure) == pytest.approx(target, abs=1e-5)
+
+
+@pytest.mark.parametrize("pressure", [1e5, 3e5, 6e5])
+def test_mooney_rivlin_equilibrium_minimizes_the_potential_energy(pressure):
+    """Without C3, friction or braid stretch the muscle is conservative: at rest it minimizes
+    U(L) - P V(L) (rubber energy minus the work of the gas at constant pressure), computed here
+    from the energy and volume functions, independently of the force code."""
+    from scipy.optimize import minimize_scalar
+
+    from famsim.geometry import volume
+    from famsim.muscle.stiffness import mooney_rivlin_energy
+
+    plant = with_changes(load_plant("pam-23mm-full"), tube={"c3": 0.0}, braid={"deformation": False})
+    g, t = plant.geometry, plant.tube
+
+    def potential(x: float) -> float:
+        length = g.relaxed_length - x
+        energy = mooney_rivlin_energy(length, g.braid_length, g.turns, g.relaxed_length, g.relaxed_diameter,
+                                      t.wall_thickness, t.c1, t.c2)
+        return energy - pressure * volume(length, g.braid_length, g.turns)
+
+    best = minimize_scalar(potential, bounds=(0.0, 0.99 * g.contraction_limit), method="bounded",
+                           options={"xatol": 1e-10})
+    assert equilibrium_contraction(plant.to_vector(), pressure, external_tension=0.0) == pytest.approx(best.x, abs=1e-7)
+
+
+def test_no_equilibrium_is_an_error_that_names_the_fix():
+    plant = with_changes(load_plant("pam-23mm-full"),
+                         tube={"model": StiffnessModel.PIECEWISE, "extension_stiffness": 1.0, "extension_damping": 1.0},
+                         load={"moving_mass": 100.0, "mounting": Mounting.HANGING})
+    with pytest.raises(EquilibriumError, match="extension_stiffness"):
+        equilibrium_contraction(plant.to_vector(), 0.0)

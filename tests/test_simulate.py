@@ -10,7 +10,7 @@ import pytest
 
 from conftest import with_changes
 from famsim.config import load_plant
-from famsim.params import FrictionModel
+from famsim.params import FrictionModel, Mounting
 from famsim.simulate import SimulationError, Status, simulate_open_loop
 from famsim.validation import square_wave
 
@@ -109,3 +109,36 @@ def test_plain_python_path_matches_the_compiled_one():
     p = load_plant("pam-23mm-full").to_vector()
     compiled = simulate_open_loop(p, np.zeros(3), np.full(20, 10.0), 1e-3, 1e-4).states[-1]
     assert plain == pytest.approx(compiled, rel=1e-10, abs=1e-12)
+
+
+@pytest.mark.parametrize("method", ["rk4", "RK45", "LSODA"])
+def test_a_dropped_load_lands_on_the_hard_stop_and_stays(method):
+    """A vented muscle released at 10 mm under a 5 kg hanging load falls onto x = 0 and rests
+    there: no integrator lets it through the stop (seed 8.1.4: 0 <= x)."""
+    plant = with_changes(load_plant("pam-23mm-linear"), load={"moving_mass": 5.0, "mounting": Mounting.HANGING})
+    result = simulate_open_loop(plant.to_vector(), np.array([0.01, 0.0, 0.0]), np.full(200, -10.0), 1e-3, 1e-4,
+                                method=method, record_period=1e-3)
+    assert result.ok
+    assert result.contraction.min() >= 0.0
+    landed = np.flatnonzero(result.contraction == 0.0)
+    assert landed.size and 0.01 < result.time[landed[0]] < 0.05  # it fell, it did not start there
+    assert np.all(result.contraction[landed[0]:] == 0.0) and np.all(result.velocity[landed[0]:] == 0.0)
+
+
+def test_the_reference_reports_a_failure_where_the_fixed_step_runner_does():
+    plant = with_changes(load_plant("pam-23mm-linear"), tube={"stiffness": 1.0},
+                         load={"damping": 0.0, "moving_mass": 0.01})
+    args = (plant.to_vector(), np.array([0.0, 0.0, 5e5]), np.r_[np.zeros(3), np.full(197, 1.0)], 1e-3, 1e-5)
+    fixed = simulate_open_loop(*args)
+    reference = simulate_open_loop(*args, method="RK45", rtol=1e-9)
+    assert fixed.status == reference.status == Status.BRAID_LIMIT
+    assert reference.failure_time == pytest.approx(fixed.failure_time, abs=2e-5)
+    assert reference.failure_state[0] == pytest.approx(plant.geometry.contraction_limit, rel=1e-6)
+    assert reference.command.shape == reference.time.shape
+    assert reference.time[-1] <= reference.failure_time
+
+
+def test_refuses_a_run_that_is_not_a_whole_number_of_record_periods():
+    p = load_plant("pam-23mm-linear").to_vector()
+    with pytest.raises(ValueError, match="record period"):
+        simulate_open_loop(p, np.zeros(3), np.ones(10), 1e-3, 1e-4, record_period=3e-3)

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Sequence
 from famsim import __version__
 from famsim.config import ConfigError, load_plant, preset_names, to_si
 from famsim.params import PlantParameters
+from famsim.quasistatic import EquilibriumError
 
 if TYPE_CHECKING:
     from famsim.validation import ValidationSettings
@@ -111,6 +112,8 @@ def _validation_settings(args: argparse.Namespace, plant: PlantParameters) -> "V
     try:
         steps_per_sample(settings.command_period, settings.step, "--command-period")
         steps_per_sample(settings.record_period, settings.step, "--record-period")
+        steps_per_sample(settings.duration, settings.command_period, "--duration")  # as a number of commands
+        steps_per_sample(settings.duration, settings.record_period, "--duration")
     except ValueError as error:
         raise UsageError(str(error)) from None
     return settings
@@ -201,6 +204,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(argv)
         return int(args.handler(args))
     except (UsageError, ConfigError) as error:
+        print(f"famsim: error: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except EquilibriumError as error:  # valid syntax, but parameters the muscle cannot rest with
         print(f"famsim: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:

@@ -57,6 +57,7 @@ STATE_COUNT = 3
 
 # model codes as plain ints, for the compiled dispatch (same values as the enums in params)
 _LINEAR_TUBE, _MOONEY_RIVLIN, _PIECEWISE = 0, 1, 2
+PIECEWISE_STIFFNESS = _PIECEWISE
 _PNEUMATIC, _HYDRAULIC = 0, 1
 _LINEAR_VALVE, _ORIFICE_VALVE, _SERVO_VALVE = 0, 1, 2
 
@@ -327,7 +328,9 @@ def affine_form(time: float, contraction: float, velocity: float, accel: float, 
     every model (and any a user adds) gets its affine form without hand-typed formulas.
     ``accel`` is the acceleration the caller has (measured, estimated, or the model's own);
     ``side`` picks the valve side (the sign of the unconstrained command). The hard stop and
-    the command saturation are outside this form.
+    the command saturation are outside this form, and so is the switch of the piecewise
+    stiffness at ``x = 0``: within one difference step (``1e-6 L0``) of it the partial
+    derivatives straddle two models and ``f`` is meaningless.
     """
     scale_x = _RELATIVE_STEP * p[RELAXED_LENGTH]
     scale_p = _RELATIVE_STEP * max(abs(p[SUPPLY_PRESSURE]), p[ATMOSPHERIC_PRESSURE])

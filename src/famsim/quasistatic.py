@@ -24,11 +24,15 @@ from scipy.optimize import brentq
 from famsim._jit import njit
 from famsim.muscle.friction import friction_force_limit
 from famsim.params import (
-    CONTACT_AREA, CONTACT_POINTS, FRICTION_COEFFICIENT, FRICTION_MODEL, GRAVITY_FORCE, RELAXED_LENGTH,
+    BRAID_LENGTH, CONTACT_AREA, CONTACT_POINTS, FRICTION_COEFFICIENT, FRICTION_MODEL, GRAVITY_FORCE, RELAXED_LENGTH,
     STIFFNESS_MODEL, StiffnessModel, model_parameters,
 )
 from famsim.geometry import minimum_length
 from famsim.plant import braid_state, interaction_force, muscle_force
+
+
+class EquilibriumError(ValueError):
+    """A parameter set with no state of rest at the asked pressure."""
 
 
 class Branch(str, Enum):
@@ -88,14 +92,21 @@ def equilibrium_contraction(
     if at_rest <= 0.0:
         if int(p[STIFFNESS_MODEL]) != StiffnessModel.PIECEWISE:
             return 0.0  # held at the hard stop
-        low = -1e-3 * p[RELAXED_LENGTH]
-        while residual(low) < 0.0:
-            low *= 2.0
-            if low < -p[RELAXED_LENGTH]:
-                raise ValueError(f"no equilibrium: the muscle would be stretched past twice its length at {pressure:g} Pa")
+        # stretched past L0: search outward, but not past the straight braid (L = b), where
+        # the geometry ends
+        longest = -(p[BRAID_LENGTH] - p[RELAXED_LENGTH]) * (1.0 - 1e-9)
+        low = max(-1e-3 * p[RELAXED_LENGTH], longest)
+        while not residual(low) > 0.0:
+            if low <= longest:
+                raise EquilibriumError(
+                    f"no equilibrium at {pressure:g} Pa: the load and the tube's C3 term stretch the muscle past "
+                    f"its straight braid (L = b = {p[BRAID_LENGTH]:.4g} m); raise `tube.extension_stiffness` "
+                    f"or lower `tube.c3` or the load")
+            low = max(2.0 * low, longest)
         return float(brentq(residual, low, 0.0, xtol=1e-13, rtol=1e-12))
-    if residual(high) > 0.0:
-        raise ValueError(f"no equilibrium below the braid limit at {pressure:g} Pa")
+    if not residual(high) < 0.0:
+        raise EquilibriumError(f"no equilibrium below the braid limit at {pressure:g} Pa: the muscle would "
+                               f"contract to the neutral braid angle; check the tube constants")
     return float(brentq(residual, 0.0, high, xtol=1e-13, rtol=1e-12))
 
 

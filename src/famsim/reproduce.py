@@ -24,7 +24,8 @@ SETTINGS = ValidationSettings(duration=10.0, step=1e-4, command_period=1e-3, rec
 """The validation runs of the report: 10 s at 10 kHz RK4, 1 kHz commands, full amplitude."""
 
 STROKE_TARGETS_M = {"pam": 34e-3, "ham": 32.3e-3}
-"""Seed: HAM maximum stroke 32.3 mm (8.2.2); PAM stroke whose 5% is 1.7 mm (10.1)."""
+"""HAM: the seed's maximum stroke of 32.3 mm (8.2.2). PAM: 34 mm, the stroke whose 5% is the
+seed's 1.7 mm (10.1, which does not say which actuator; the project takes it as the PAMs')."""
 
 
 def braid_elongation(plant) -> float:  # noqa: ANN001 - PlantParameters
@@ -84,13 +85,13 @@ def _verdicts(rows: list[dict]) -> list[str]:
         if row["braid_elongation_m"] is None or not row["preset"].startswith("ham"):
             continue
         share = 100.0 * row["braid_elongation_m"] / row["max_stroke_m"]
-        verdict = "agrees" if 0.5e-3 <= row["braid_elongation_m"] <= 3.0e-3 and 2.0 <= share <= 10.0 else "differs"
+        within = 0.5 <= row["braid_elongation_m"] / 1.5e-3 <= 2.0 and 0.5 <= share / 5.0 <= 2.0
+        verdict = "within a factor of two of the seed's figures" if within else "not within a factor of two"
         lines.append(
             f"- Seed 8.1.3: braid deformation lengthens a HAM by about 1.5 mm at 7 MPa, about 5% of its "
             f"displacement. {row['preset']}: {_mm(row['braid_elongation_m'])} mm, {share:.1f}% of its "
-            f"{_mm(row['max_stroke_m'])} mm stroke: {verdict} (judged: 0.5-3 mm and 2-10%). This is a consistency "
-            f"check, not a prediction: the seed gives no braid data, and the presets' aramid yarn section "
-            f"was chosen as representative with this figure in mind."
+            f"{_mm(row['max_stroke_m'])} mm stroke: {verdict}. A consistency check, not a prediction: the "
+            f"seed gives no braid data, and the presets' aramid yarn section was chosen with this figure in mind."
         )
     return lines
 
@@ -120,6 +121,8 @@ def render_markdown(rows: list[dict], elapsed: float) -> str:
                      f"{row['stroke_error_pct']:+.3f} | {_mm(row['braid_elongation_m'])} |")
     lines += ["", "## Model claims of the seed", ""] + _verdicts(rows)
     lines += ["", "## Square-wave responses", "",
+              "A HAM's pressure can pass its supply pressure for a moment: when the valve closes on a moving mass, "
+              "the mass compresses the oil, and the servo valve then flows back to supply.", "",
               "| preset | wave | status | max contraction [mm] | max pressure [kPa] |", "|---|---|---|---|---|"]
     for row in rows:
         for label, wave in row["square_waves"].items():

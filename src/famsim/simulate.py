@@ -22,6 +22,7 @@ from famsim import plant as plant_model
 from famsim._jit import njit
 from famsim.integrate import method as integration_method
 from famsim.integrate import plant_step
+from famsim.geometry import minimum_length
 from famsim.params import MAX_COMMAND, model_parameters
 
 
@@ -143,8 +144,8 @@ def steps_per_sample(sample_period: float, dt: float, what: str = "command perio
     whole = round(ratio)
     if whole < 1 or abs(ratio - whole) > 1e-9 * max(1.0, ratio):
         raise ValueError(
-            f"the {what} ({sample_period:g} s) is not a whole multiple of the integrator step ({dt:g} s); "
-            f"choose a step of {sample_period:g}/N s"
+            f"the {what} ({sample_period:g} s) is not a whole multiple of the step ({dt:g} s); "
+            f"make it N times {dt:g} s"
         )
     return whole
 
@@ -183,6 +184,9 @@ def simulate_open_loop(
     params = model_parameters(p)
     per_command = steps_per_sample(command_period, dt)
     record_every = 1 if record_period is None else steps_per_sample(record_period, dt, "record period")
+    if (commands.shape[0] * per_command) % record_every:
+        raise ValueError(f"the run ({commands.shape[0] * command_period:g} s) is not a whole number of record "
+                         f"periods ({record_period:g} s); choose a record period that divides it")
     limit = params[MAX_COMMAND]
     applied = np.clip(commands, -limit, limit)
     if method in _SCIPY_METHODS:
@@ -213,8 +217,14 @@ def _simulate_scipy(
     p: tuple, z0: np.ndarray, commands: np.ndarray, command_period: float, record_period: float,
     method: str, rtol: float, atol: float | None,
 ) -> SimulationResult:
-    """The adaptive reference: one ``solve_ivp`` per stretch of constant command, so that no
-    step straddles a command change. The hard stop acts through the right-hand side only."""
+    """The adaptive reference: ``solve_ivp`` over each stretch of constant command, so that no
+    step straddles a command change.
+
+    Terminal events find, to the solver's accuracy, the moments the fixed-step runner checks
+    after each step: the mass reaching the hard stop (the state is projected onto it and the
+    integration restarts, as :func:`famsim.plant.enforce_stop` does), the absolute pressure
+    reaching zero and the braid reaching its neutral angle (both end the run).
+    """
     from scipy.integrate import solve_ivp
 
     if atol is None:
@@ -222,41 +232,77 @@ def _simulate_scipy(
         atol_vector = np.array([1e-9, 1e-8, 1e-6 * scale_pressure]) * max(rtol / 1e-8, 1e-3)
     else:
         atol_vector = np.full(3, atol)
+    hard_stop = int(p[plant_model.STIFFNESS_MODEL]) != plant_model.PIECEWISE_STIFFNESS
+
+    def stop_event(t: float, y: np.ndarray, command: float, params: tuple) -> float:
+        # offset by 0.1 pm: scipy counts a function that is zero at both ends of a step as a
+        # crossing, which would re-trigger forever on a mass resting on the stop
+        return y[plant_model.CONTRACTION] + 1e-13
+
+    def vacuum_event(t: float, y: np.ndarray, command: float, params: tuple) -> float:
+        return y[plant_model.PRESSURE] + p[plant_model.ATMOSPHERIC_PRESSURE]
+
+    def braid_event(t: float, y: np.ndarray, command: float, params: tuple) -> float:
+        length, braid_length = plant_model.braid_state(y[plant_model.CONTRACTION], y[plant_model.PRESSURE], p)
+        return length - minimum_length(braid_length)
+
+    failures = {1: Status.NEGATIVE_PRESSURE, 2: Status.BRAID_LIMIT}
+    events = [stop_event, vacuum_event, braid_event]
+    for event in events:
+        event.terminal, event.direction = True, -1.0
+    if not hard_stop:
+        stop_event.terminal = False  # a crossing of x = 0 is then just motion
+
     end_time = commands.shape[0] * command_period
     grid = np.arange(0.0, end_time + 0.5 * record_period, record_period)
     states = np.empty((grid.shape[0], 3))
     z = z0.copy()
     plant_model.enforce_stop(z, p)
     states[0] = z
-    change = np.flatnonzero(np.diff(commands)) + 1
-    starts = np.concatenate(([0], change))
-    stops = np.concatenate((change, [commands.shape[0]]))
     filled = 1
-    for first, last in zip(starts, stops):
-        t0, t1 = first * command_period, last * command_period
-        command = float(commands[first])
-        inside = grid[(grid > t0 + 1e-12) & (grid <= t1 + 1e-12)]
-        points = inside if inside.size and abs(inside[-1] - t1) < 1e-12 else np.append(inside, t1)
-        solution = solve_ivp(
-            lambda t, y, command=command: plant_model.rhs(t, y, command, p), (t0, t1), z, method=method,
-            t_eval=np.minimum(points, t1), rtol=rtol, atol=atol_vector,
+
+    def partial(status: Status, time: float, state: np.ndarray, message: str | None = None) -> SimulationResult:
+        return SimulationResult(
+            grid[:filled], states[:filled], _held(commands, grid[:filled], command_period), status,
+            message or _failure_message(status, time, state), time, state.copy(), method,
         )
-        if solution.status < 0:
-            status = Status.SOLVER_FAILED
-            message = f"stopped at t = {solution.t[-1] if solution.t.size else t0:.6g} s: {solution.message}"
-            return SimulationResult(grid[:filled], states[:filled], commands[:filled], status, message,
-                                    float(t0), z, method)
-        for k in range(inside.shape[0]):
-            code = Status(int(plant_model.check_state(solution.y[:, k], p)))
-            if code != Status.SUCCESS:
-                failure_state = solution.y[:, k].copy()
-                return SimulationResult(
-                    grid[:filled], states[:filled], _held(commands, grid[:filled], command_period), code,
-                    _failure_message(code, float(inside[k]), failure_state), float(inside[k]), failure_state, method,
-                )
-            states[filled] = solution.y[:, k]
-            filled += 1
-        z = solution.y[:, -1].copy()
+
+    initial = Status(int(plant_model.check_state(z, p)))
+    if initial != Status.SUCCESS:
+        return partial(initial, 0.0, z)
+    change = np.flatnonzero(np.diff(commands)) + 1
+    for first, last in zip(np.concatenate(([0], change)), np.concatenate((change, [commands.shape[0]]))):
+        time, segment_end = first * command_period, last * command_period
+        command = float(commands[first])
+        while time < segment_end - 1e-12:
+            recorded = grid[(grid > time + 1e-12) & (grid <= segment_end + 1e-12)]
+            points = np.minimum(np.append(recorded, segment_end), segment_end)
+            solution = solve_ivp(
+                plant_model.rhs, (time, segment_end), z, method=method, t_eval=np.unique(points), args=(command, p),
+                events=events, rtol=rtol, atol=atol_vector,
+            )
+            if solution.status < 0:
+                where = float(solution.t[-1]) if solution.t.size else time
+                state = solution.y[:, -1] if solution.t.size else z
+                return partial(Status.SOLVER_FAILED, where, state,
+                               f"stopped at t = {where:.6g} s: the adaptive solver failed ({solution.message})")
+            for k, sample_time in enumerate(solution.t):
+                code = Status(int(plant_model.check_state(solution.y[:, k], p)))
+                if code != Status.SUCCESS:
+                    return partial(code, float(sample_time), solution.y[:, k])
+                if filled < grid.shape[0] and abs(sample_time - grid[filled]) < 1e-9 * max(1.0, end_time):
+                    states[filled] = solution.y[:, k]
+                    filled += 1
+            if solution.status == 1:  # a terminal event
+                index = next(i for i, times in enumerate(solution.t_events) if times.size and events[i].terminal)
+                event_time = float(solution.t_events[index][0])
+                event_state = solution.y_events[index][0].copy()
+                if index in failures:
+                    return partial(failures[index], event_time, event_state)
+                plant_model.enforce_stop(event_state, p)  # reached the stop: project, go on
+                time, z = event_time, event_state
+            else:
+                time, z = segment_end, solution.y[:, -1].copy()
     return SimulationResult(grid, states, _held(commands, grid, command_period), Status.SUCCESS, "completed",
                             method=method)
 

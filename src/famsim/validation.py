@@ -48,8 +48,12 @@ class ValidationSettings:
 
 
 def square_wave(frequency: float, amplitude: float, duration: float, sample_period: float) -> np.ndarray:
-    """Command samples [V]: ``+amplitude`` for the first half of each period, then ``-amplitude``."""
-    samples = int(round(duration / sample_period))
+    """Command samples [V]: ``+amplitude`` for the first half of each period, then ``-amplitude``.
+
+    ``duration`` [s] must be a whole number of ``sample_period`` [s]."""
+    from famsim.simulate import steps_per_sample
+
+    samples = steps_per_sample(duration, sample_period, "duration")
     time = (np.arange(samples) + 0.5) * sample_period  # mid-sample, so edges fall between samples
     phase = (time * frequency) % 1.0
     return np.where(phase < 0.5, amplitude, -amplitude)

@@ -51,3 +51,23 @@ def test_chamber_coefficients_are_the_gas_law():
     drift, per_flow = pneumatic.chamber_pressure_coefficients(5e5, 1e-4, 2e-3, 0.0, 0.05, 1.4, 287.0, 300.0)
     assert drift == pytest.approx(-1.4 / 1e-4 * 5e5 * 2e-3 * 0.05)
     assert per_flow == pytest.approx(1.4 / 1e-4 * 287.0 * 300.0)
+
+
+def test_orifice_valve_fills_from_supply_and_vents_to_atmosphere():
+    """mdot = gain * u on each side: positive gain on both, so u > 0 fills and u < 0 vents."""
+    area, cf, supply, atmosphere = 1.5e-7, 0.8, 6.2e5, 101_325.0
+    fill = pneumatic.orifice_valve_gain(2e5, 1.0, area, cf, supply, atmosphere, T)
+    vent = pneumatic.orifice_valve_gain(2e5, -1.0, area, cf, supply, atmosphere, T)
+    assert fill == pytest.approx(cf * area * pneumatic.orifice_flow_function(supply + atmosphere, 2e5 + atmosphere, T))
+    assert vent == pytest.approx(cf * area * pneumatic.orifice_flow_function(2e5 + atmosphere, atmosphere, T))
+    assert fill > 0 and vent > 0
+    assert pneumatic.orifice_valve_gain(0.0, -1.0, area, cf, supply, atmosphere, T) == pytest.approx(0.0, abs=1e-15)
+    assert pneumatic.orifice_valve_gain(supply, 1.0, area, cf, supply, atmosphere, T) == pytest.approx(0.0, abs=1e-15)
+
+
+def test_chamber_with_a_stretching_braid_keeps_p_v_gamma():
+    """With V = V(x, P), a closed chamber keeps P V^gamma: Pd V + gamma P (V_x xd + V_P Pd) = 0,
+    so Pd = -gamma P V_x xd / (V + gamma P V_P)."""
+    pressure, volume, v_x, v_p, velocity, gamma = 5e5, 1e-4, 2e-3, 3e-12, 0.05, 1.3
+    drift, _ = pneumatic.chamber_pressure_coefficients(pressure, volume, v_x, v_p, velocity, gamma, 287.0, 300.0)
+    assert drift == pytest.approx(-gamma * pressure * v_x * velocity / (volume + gamma * pressure * v_p), rel=1e-12)

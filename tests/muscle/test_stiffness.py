@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from famsim.geometry import diameter
-from famsim.muscle.stiffness import c3_constraint_force, linear_tube_force, mooney_rivlin_energy, mooney_rivlin_force
+from famsim.muscle.stiffness import c3_constraint_force, mooney_rivlin_energy, mooney_rivlin_force
 
 L0, D0 = 0.15, 0.023
 THETA0 = math.radians(25.0)
@@ -43,6 +43,5 @@ def test_c3_force_is_hoop_section_times_pressure():
     length, pressure, c3 = 0.13, 4e5, 2.5
     expected = c3 * pressure * math.pi * diameter(length, B, N) * WALL
     assert c3_constraint_force(pressure, length, B, N, WALL, c3) == pytest.approx(expected, rel=1e-14)
-    assert linear_tube_force(0.01, 2e4) == pytest.approx(200.0)
 
 

@@ -12,7 +12,9 @@ Three models, chosen by :class:`famsim.params.StiffnessModel`:
    ``F_MR = dU/dx = -dU/dL``. The seed adds a fitted "force constraint constant" C3 that
    makes the model "not fully analytical" and grows with ``D0``; famsim's form is a hoop
    constraint ``F_C3 = C3 P pi D(L) t`` (C3 dimensionless), proportional to the pressure and
-   to the tube's wall section. ``F_s = F_MR + F_C3``.
+   to the tube's wall section. ``F_s = F_MR + F_C3``. With a stretching braid the stretches
+   use the loaded fibre length ``b(P, L)`` but ``F_MR`` is ``-dU/dL`` at fixed ``b``: an
+   approximation of second order in the fibre strain (under 1% for the presets).
 3. **Piecewise** [seed 9.1]: ``F_MR + F_C3`` for ``x > 0`` and ``k_linear x + F_C3`` for
    ``x <= 0``, so heavy loads can stretch the muscle past ``L0`` instead of meeting a hard
    stop. The C3 term is kept on both sides so that the force is continuous at ``x = 0``
