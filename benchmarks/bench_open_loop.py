@@ -157,6 +157,41 @@ def rhs_call_cost(p: np.ndarray, result, calls: int = 20000) -> float:
     return elapsed / (rounds * len(states))
 
 
+def source_digest() -> str:
+    """A hash of famsim's ``.py`` files as they are on disk now (the same recipe as the folder
+    name of famsim's numba cache), to catch an edit of the source in the middle of a run."""
+    import hashlib
+
+    import famsim
+
+    digest = hashlib.sha256()
+    package = Path(famsim.__file__).resolve().parent
+    for path in sorted(package.rglob("*.py")):
+        digest.update(path.relative_to(package).as_posix().encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def load_average() -> str:
+    try:
+        return " ".join(Path("/proc/loadavg").read_text().split()[:3])
+    except OSError:
+        return "unknown"
+
+
+def revision() -> str:
+    """The git commit of the source tree and whether ``src/`` differs from it."""
+    root = HERE.parent
+    try:
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True,
+                                text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", "src"], cwd=root, capture_output=True,
+                               text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown (not a git checkout)"
+    return f"{commit}" + (" with uncommitted changes in src/" if dirty else " (src/ clean)")
+
+
 def summary(times: list[float]) -> dict:
     return {"best_s": min(times), "median_s": float(np.median(times)), "times_s": times}
 
@@ -175,7 +210,7 @@ def bench_famsim(preset: str, repeat: int) -> dict:
     return {
         "preset": preset, "first_call_s": first, **summary(times), "repeat": repeat,
         "status": result.status.name, "samples": int(result.time.size),
-        "steps": int(round(DURATION / STEP)),
+        "steps": round(DURATION / STEP),
         "max_contraction_m": float(result.contraction.max()),
         "_result": result,
     }
@@ -197,7 +232,7 @@ def bench_scipy(preset: str, repeat: int, budget: float, prefix: float) -> dict:
 
     p = vector(preset)
     full = commands()
-    short = full[: int(round(prefix / COMMAND_PERIOD))]
+    short = full[: round(prefix / COMMAND_PERIOD)]
     warmup, _ = timed(lambda: run(p, full[:10], "RK45"))  # compiles the rhs when jitted
     probe, _ = timed(lambda: run(p, short, "RK45"))
     projected = probe * DURATION / prefix
@@ -230,7 +265,7 @@ def peer_main(args: argparse.Namespace) -> None:
     import numba
     import scipy
 
-    print("\n" + json.dumps({"records": records,
+    print("\n" + json.dumps({"records": records, "source_digest": source_digest(),
                              "versions": {"scipy": scipy.__version__, "numba": numba.__version__}}))
 
 
@@ -240,12 +275,12 @@ def cache_load_main(args: argparse.Namespace) -> None:
     u = commands()
     first, _ = timed(lambda: run(p, u))
     second, _ = timed(lambda: run(p, u))
-    print("\n" + json.dumps({"first_call_s": first, "second_call_s": second}))
+    print("\n" + json.dumps({"first_call_s": first, "second_call_s": second, "source_digest": source_digest()}))
 
 
 def subprocess_json(arguments: list[str], env: dict[str, str]) -> dict:
     completed = subprocess.run([sys.executable, str(Path(__file__).resolve()), *arguments],
-                               env=env, capture_output=True, text=True)
+                               env=env, capture_output=True, text=True, check=False)
     if completed.returncode != 0:
         sys.stderr.write(completed.stderr)
         raise SystemExit(f"subprocess {' '.join(arguments)} failed with status {completed.returncode}")
@@ -288,11 +323,12 @@ def machine() -> dict:
     except AttributeError:
         usable = os.cpu_count()
     try:
-        nproc = subprocess.run(["nproc"], capture_output=True, text=True).stdout.strip()
+        nproc = subprocess.run(["nproc"], capture_output=True, text=True, check=False).stdout.strip()
     except OSError:
         nproc = str(usable)
     return {
         "date": datetime.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z"),
+        "revision": revision(), "load_start": load_average(),
         "nproc": nproc, "cpu": cpu, "platform": platform.platform(),
         "python": platform.python_version(), "numpy": np.__version__, "numba": numba.__version__,
         "scipy": scipy.__version__,
@@ -321,6 +357,12 @@ def report(info: dict, famsim_rows: list[dict], plain: list[dict], compiled: lis
     add("")
     add(f"Machine: {info['nproc']} CPUs (`nproc`), {info['cpu']} (`/proc/cpuinfo` model name), {info['platform']}; "
         f"Python {info['python']}, numpy {info['numpy']}, numba {info['numba']}, scipy {info['scipy']}.")
+    add(f"famsim: commit {info['revision']}, source digest {info['digest_start']}. "
+        f"Load average (1, 5, 15 min) at the start {info['load_start']}, at the end {info['load_end']}.")
+    if info["digests_seen"] != [info["digest_start"]]:
+        add("")
+        add(f"**Warning: famsim's source changed during this run** (digests seen: {', '.join(info['digests_seen'])}); "
+            f"the rows may mix versions of the code and a subprocess may have recompiled. Run it again.")
     add("")
     target = next((row for row in famsim_rows if row["preset"] == TARGET_PRESET), None)
     if target is None:
@@ -336,7 +378,7 @@ def report(info: dict, famsim_rows: list[dict], plain: list[dict], compiled: lis
         f"({target['repeat']} timed runs after the first call):")
     add("")
     kind = "compilation into an empty cache" if fresh_cache else "famsim's ordinary on-disk cache (may be warm)"
-    add(f"| preset | first call [s] | best [ms] | median [ms] | status | max contraction [mm] |")
+    add("| preset | first call [s] | best [ms] | median [ms] | status | max contraction [mm] |")
     add("|---|---:|---:|---:|---|---:|")
     for row in famsim_rows:
         add(f"| {row['preset']} | {s(row['first_call_s'])} | {ms(row['best_s'])} | {ms(row['median_s'])} | "
@@ -348,8 +390,9 @@ def report(info: dict, famsim_rows: list[dict], plain: list[dict], compiled: lis
         add(f"A fresh process loading that cache from disk: first call {s(cache_load['first_call_s'])} s, "
             f"second {ms(cache_load['second_call_s'])} ms (`{famsim_rows[0]['preset']}`).")
     add("")
-    add(f"scipy `solve_ivp` RK45, rtol {RTOL:g} (famsim's default per-state atol), one `solve_ivp` per "
-        f"constant-command stretch, through `simulate_open_loop(..., method=\"RK45\")`; "
+    add(f"scipy `solve_ivp` RK45, rtol {RTOL:g} (famsim's default per-state atol), through "
+        f"`simulate_open_loop(..., method=\"RK45\")`: `solve_ivp` over each constant-command stretch, with "
+        f"famsim's terminal events (hard stop, vacuum, braid limit); "
         f"the same {DURATION:g} s run, times scaled to {DURATION:g} s where only a prefix was timed:")
     add("")
     add("| preset | rhs | best [s] | median [s] | runs | measured on | rhs calls | rhs call [us] | rhs share | "
@@ -368,7 +411,7 @@ def report(info: dict, famsim_rows: list[dict], plain: list[dict], compiled: lis
     add("rhs calls: evaluations in one run (an extra, untimed run through a counting wrapper); "
         "rhs call: cost of one call of `famsim.plant.rhs` from Python, over states of the run; "
         "rhs share: calls x cost / median, the part of the scipy run spent in the rhs, the rest being "
-        "solver overhead. For scale, RK4 makes "
+        "`solve_ivp`'s own Python overhead and famsim's event functions. For scale, RK4 makes "
         f"{4 * target['steps']} model evaluations per run, inside compiled code.")
     add(f"The compiled-rhs peer's first call (compiles `rhs` for a tuple of parameters, `{compiled[0]['preset']}`): "
         f"{s(compiled[0]['warmup_s'])} s.")
@@ -404,7 +447,7 @@ def report(info: dict, famsim_rows: list[dict], plain: list[dict], compiled: lis
         add("")
         add(f"**Scaled:** {len(scaled)} scipy measurement(s) timed only a {scaled[0]['prefix_s']:g} s prefix of the "
             f"command (the full run was projected above the budget) and were multiplied by "
-            f"{scaled[0]['scale']:g}; their accuracy rows compare that prefix only.")
+            f"{scaled[0]['scale']:g}; their rhs calls count the prefix and their accuracy rows compare that prefix only.")
     return "\n".join(lines)
 
 
@@ -463,6 +506,8 @@ def main(argv: list[str] | None = None) -> None:
         if not famsim._jit.JIT_ENABLED:
             raise SystemExit("famsim's jit is disabled in this process; unset FAMSIM_NOJIT")
         info = machine()
+        info["digest_start"] = source_digest()
+        digests = [info["digest_start"]]
         print(f"famsim open-loop benchmark, {info['date']}, {info['nproc']} CPUs, {info['cpu']}", flush=True)
 
         famsim_rows = []
@@ -476,6 +521,7 @@ def main(argv: list[str] | None = None) -> None:
         print("  famsim RK4, first call in a new process (on-disk cache) ...", end="", flush=True)
         cache_load = subprocess_json(["--cache-load", "--presets", args.presets[0]], dict(os.environ))
         print(f" first call {s(cache_load['first_call_s'])} s", flush=True)
+        digests.append(cache_load["source_digest"])
 
         compiled = []
         for preset in args.presets:
@@ -490,6 +536,7 @@ def main(argv: list[str] | None = None) -> None:
                           "--prefix", str(args.prefix), "--presets", *args.presets]
         peer = subprocess_json(peer_arguments, {**os.environ, "FAMSIM_NOJIT": "1"})
         plain = peer["records"]
+        digests.append(peer["source_digest"])
         wrong = [r["preset"] for r in plain if r["jit_enabled"] or "numba" in r["rhs_kind"]]
         if wrong:
             raise SystemExit(f"the plain-Python peer ran a compiled rhs for {', '.join(wrong)}")
@@ -503,6 +550,9 @@ def main(argv: list[str] | None = None) -> None:
                 tight.append(tight_reference(preset))
                 print(f" {s(tight[-1]['seconds'])} s", flush=True)
 
+        digests.append(source_digest())
+        info["digests_seen"] = list(dict.fromkeys(digests))
+        info["load_end"] = load_average()
         text = report(info, famsim_rows, plain, compiled, cache_load, cache is not None, command, tight)
         print()
         print(text)
