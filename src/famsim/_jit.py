@@ -43,9 +43,26 @@ def cache_is_warm() -> bool:
     return not JIT_ENABLED or (folder.is_dir() and any(folder.rglob("*.nbi")))
 
 
+KEPT_CACHE_VERSIONS = 8
+"""Compiled caches of this many famsim versions stay on disk; older ones are removed when a
+new version first compiles."""
+
+
+def _prune_old_caches(current: str) -> None:
+    base = Path(current).parent
+    if Path(current).exists() or not base.is_dir():
+        return
+    versions = sorted((p for p in base.iterdir() if p.is_dir()), key=lambda p: p.stat().st_mtime, reverse=True)
+    import shutil
+
+    for stale in versions[KEPT_CACHE_VERSIONS - 1:]:
+        shutil.rmtree(stale, ignore_errors=True)
+
+
 if JIT_ENABLED:
     import numba.core.config
 
+    _prune_old_caches(cache_folder())
     numba.core.config.CACHE_DIR = cache_folder()
 
 
