@@ -8,8 +8,9 @@ import pytest
 from conftest import PRESETS, with_changes
 from famsim.config import load_plant
 from famsim.params import Mounting, model_parameters
+from famsim.muscle.friction import relative_braid_velocity
 from famsim.plant import (
-    acceleration, affine_form, chamber_volume, disturbance_tension, interaction_force, muscle_force, rhs,
+    acceleration, affine_form, braid_state, chamber_volume, disturbance_tension, interaction_force, muscle_force, rhs,
 )
 from famsim.quasistatic import equilibrium_contraction, max_stroke
 from famsim.simulate import simulate_open_loop
@@ -172,9 +173,6 @@ def test_damping_and_friction_oppose_the_motion(name):
     at_rest = muscle_force(x, 0.0, pressure, p)
     fr = plant.friction
     for velocity in (0.05, -0.05):
-        length = plant.geometry.relaxed_length - x
-        from famsim.plant import braid_state
-        from famsim.muscle.friction import relative_braid_velocity
         sliding = relative_braid_velocity(velocity, *braid_state(x, pressure, p))
         expected = plant.load.damping * velocity + fr.coefficient * fr.contact_points * fr.contact_area * pressure * sliding
         assert at_rest - muscle_force(x, velocity, pressure, p) == pytest.approx(expected, rel=1e-9)

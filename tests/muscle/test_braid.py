@@ -6,12 +6,8 @@ import pytest
 
 from famsim.geometry import diameter, gaylord_area
 from famsim.muscle.braid import braid_axial_stiffness, stretched_braid_length, stretched_braid_sensitivities
+from relaxed_braid import B, N
 
-L0, D0 = 0.15, 0.023
-THETA0 = math.radians(25.0)
-B = L0 / math.cos(THETA0)
-N = B * math.sin(THETA0) / (math.pi * D0)
-WALL = 1.6e-3
 
 
 

@@ -7,12 +7,8 @@ import pytest
 from famsim.muscle.friction import (
     FRICTION_COULOMB, FRICTION_NONE, FRICTION_SEED, friction_force, friction_force_limit, relative_braid_velocity,
 )
+from relaxed_braid import B
 
-L0, D0 = 0.15, 0.023
-THETA0 = math.radians(25.0)
-B = L0 / math.cos(THETA0)
-N = B * math.sin(THETA0) / (math.pi * D0)
-WALL = 1.6e-3
 
 
 

@@ -7,12 +7,8 @@ import pytest
 
 from famsim.geometry import diameter
 from famsim.muscle.stiffness import c3_constraint_force, mooney_rivlin_energy, mooney_rivlin_force
+from relaxed_braid import B, D0, L0, N, WALL
 
-L0, D0 = 0.15, 0.023
-THETA0 = math.radians(25.0)
-B = L0 / math.cos(THETA0)
-N = B * math.sin(THETA0) / (math.pi * D0)
-WALL = 1.6e-3
 
 
 

@@ -49,6 +49,12 @@ def _stretches(length: float, braid_length: float, turns: float, relaxed_length:
 
 
 @njit
+def _rubber_volume(relaxed_length: float, relaxed_diameter: float, wall_thickness: float) -> float:
+    """``V_r = pi D0 t L0`` [m^3]: the tube's rubber, incompressible."""
+    return math.pi * relaxed_diameter * wall_thickness * relaxed_length
+
+
+@njit
 def mooney_rivlin_energy(
     length: float, braid_length: float, turns: float, relaxed_length: float, relaxed_diameter: float,
     wall_thickness: float, c1: float, c2: float,
@@ -57,8 +63,7 @@ def mooney_rivlin_energy(
     a, h, r, _, _, _ = _stretches(length, braid_length, turns, relaxed_length, relaxed_diameter)
     first = a * a + h * h + r * r
     second = 1.0 / (a * a) + 1.0 / (h * h) + 1.0 / (r * r)
-    rubber_volume = math.pi * relaxed_diameter * wall_thickness * relaxed_length
-    return rubber_volume * (c1 * (first - 3.0) + c2 * (second - 3.0))
+    return _rubber_volume(relaxed_length, relaxed_diameter, wall_thickness) * (c1 * (first - 3.0) + c2 * (second - 3.0))
 
 
 @njit
@@ -70,8 +75,7 @@ def mooney_rivlin_force(
     a, h, r, da, dh, dr = _stretches(length, braid_length, turns, relaxed_length, relaxed_diameter)
     first_rate = 2.0 * (a * da + h * dh + r * dr)
     second_rate = -2.0 * (da / (a * a * a) + dh / (h * h * h) + dr / (r * r * r))
-    rubber_volume = math.pi * relaxed_diameter * wall_thickness * relaxed_length
-    return -rubber_volume * (c1 * first_rate + c2 * second_rate)
+    return -_rubber_volume(relaxed_length, relaxed_diameter, wall_thickness) * (c1 * first_rate + c2 * second_rate)
 
 
 @njit
