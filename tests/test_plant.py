@@ -122,7 +122,8 @@ def test_closed_liquid_chamber_keeps_its_mass(name):
 
 
 def test_hard_stop_holds_a_vented_muscle_at_rest():
-    plant = load_plant("pam-23mm-linear")
+    """Gravity pulls a hanging load toward x < 0; only the stop keeps it at x = 0."""
+    plant = with_changes(load_plant("pam-23mm-linear"), load={"moving_mass": 2.0, "mounting": Mounting.HANGING})
     result = simulate_open_loop(plant.to_vector(), np.zeros(3), np.full(100, -10.0), 1e-3, 1e-4)
     assert result.ok
     assert np.all(result.contraction == 0.0) and np.all(result.velocity == 0.0)

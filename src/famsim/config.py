@@ -32,15 +32,14 @@ class ConfigError(ValueError):
 @dataclass(frozen=True)
 class Spec:
     """One key of a table: ``unit`` is the SI unit it converts to (``""`` dimensionless,
-    ``None`` for text, choices and flags); ``minimum`` with ``strict`` bounds it below."""
+    ``None`` for text, choices and flags); ``minimum`` with ``strict`` bounds it below. Lists
+    and flags are read by :meth:`_Table.numbers` and :meth:`_Table.flag`."""
 
     unit: str | None
     example: str
     minimum: float | None = None
     strict: bool = False
     choices: tuple[str, ...] = ()
-    is_flag: bool = False
-    is_list: bool = False
 
 
 POSITIVE = {"minimum": 0.0, "strict": True}
@@ -64,8 +63,8 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "mounting": Spec(None, '"horizontal"', choices=("horizontal", "hanging", "standing")),
         "environment_stiffness": Spec("N/m", '"0.876 N/mm"', **NON_NEGATIVE),
         "environment_rest_contraction": Spec("m", '"0 mm"'),
-        "disturbance_times": Spec("s", '["0 s", "1 s"]', is_list=True),
-        "disturbance_tensions": Spec("N", '["0 N", "20 N"]', is_list=True),
+        "disturbance_times": Spec("s", '["0 s", "1 s"]'),
+        "disturbance_tensions": Spec("N", '["0 N", "20 N"]'),
     },
     "tube": {
         "model": Spec(None, '"mooney-rivlin"', choices=("linear", "mooney-rivlin", "piecewise")),
@@ -85,7 +84,7 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "smoothing_velocity": Spec("m/s", '"1 mm/s"', **POSITIVE),
     },
     "braid": {
-        "deformation": Spec(None, "true", is_flag=True),
+        "deformation": Spec(None, "true"),
         "fiber_count": Spec("", "48", **POSITIVE),
         "fiber_area": Spec("m^2", '"0.25 mm^2"', **POSITIVE),
         "fiber_modulus": Spec("Pa", '"70 GPa"', **POSITIVE),

@@ -67,13 +67,17 @@ def work_array(tableau: Tableau, state_count: int) -> np.ndarray:
 
 
 @njit
-def stage_state(z: np.ndarray, work: np.ndarray, a: np.ndarray, stage: int, dt: float, out: np.ndarray) -> None:
-    """``out = z + dt sum_k a[stage, k] k_k`` over the stages already computed."""
+def stage_state(z: np.ndarray, work: np.ndarray, a: np.ndarray, stage: int, dt: float) -> None:
+    """Write the stage state ``z + dt sum_k a[stage, k] k_k`` into ``work``'s last row.
+
+    Element by element: a row view per stage would cost reference counting in the innermost loop.
+    """
+    row = work.shape[0] - 1
     for j in range(z.shape[0]):
         total = z[j]
         for k in range(stage):
             total += dt * a[stage, k] * work[k, j]
-        out[j] = total
+        work[row, j] = total
 
 
 @njit
@@ -93,17 +97,11 @@ def plant_step(
 ) -> None:
     """One explicit RK step of the famsim plant, command held over the step.
 
-    ``work`` is :func:`work_array`'s scratch; its last row holds the stage state. Rows are
-    written element by element: a row view per stage would cost reference counting in the
-    innermost loop.
+    ``work`` is :func:`work_array`'s scratch; its last row holds the stage state.
     """
     stages = b.shape[0]
     for i in range(stages):
-        for j in range(z.shape[0]):
-            total = z[j]
-            for k in range(i):
-                total += dt * a[i, k] * work[k, j]
-            work[stages, j] = total
+        stage_state(z, work, a, i, dt)
         rate_x, rate_v, rate_p = derivatives(
             time + c[i] * dt, work[stages, CONTRACTION], work[stages, VELOCITY], work[stages, PRESSURE], command, p,
         )
@@ -120,7 +118,7 @@ def make_stepper(rhs: Callable[..., None]) -> Callable[..., None]:
     def step(time, z, command, p, dt, a, b, c, work, out):  # noqa: ANN001 - mirrors plant_step
         stages = b.shape[0]
         for i in range(stages):
-            stage_state(z, work, a, i, dt, work[stages])
+            stage_state(z, work, a, i, dt)
             rhs(time + c[i] * dt, work[stages], command, p, work[i])
         combine_stages(z, work, b, dt, out)
 

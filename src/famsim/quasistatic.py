@@ -121,7 +121,6 @@ class FreeContraction:
 
 def free_contraction_curve(p: np.ndarray, rated_pressure: float, points_per_branch: int = 41) -> FreeContraction:
     """Free contraction (no external load) pressurizing to ``rated_pressure`` [Pa] and back."""
-    p = model_parameters(p)
     up = np.linspace(0.0, rated_pressure, points_per_branch)
     down = up[::-1]
     pressures = np.concatenate((up, down))
