@@ -1,0 +1,578 @@
+"""Tracking metrics of a closed-loop run: error statistics, rest, settling, lag, stiffness.
+
+Every function takes 1-D numpy arrays in SI units (m, s, N); the series that carry a
+``time`` [s] may be sampled on a uniform or a non-uniform grid, which must be strictly
+increasing. The tracking error follows the contraction convention ``e = x - x_D``: positive
+when the muscle has contracted more than the reference asks.
+
+Inputs are checked at the door (one dimension, not empty, finite, equal lengths) and a
+ValueError names the argument at fault. :func:`tracking_metrics` computes them all for one
+run into a :class:`TrackingMetrics`, whose :meth:`~TrackingMetrics.to_dict` is ready for
+:func:`famsim.files.write_json`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+
+RestWindow = tuple[float, float]  #: (start [s], end [s]) of an interval where the reference rests
+
+
+# ---------------------------------------------------------------------------------------
+# Input checks
+# ---------------------------------------------------------------------------------------
+
+
+def _series(name: str, values: Any) -> np.ndarray:
+    """``values`` as a 1-D float array that is not empty and holds only finite numbers."""
+    try:
+        array = np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be an array of numbers; got {type(values).__name__}") from None
+    if array.ndim != 1:
+        raise ValueError(f"{name} must be a 1-D array; got one of shape {array.shape}")
+    if array.size == 0:
+        raise ValueError(f"{name} is empty; it needs at least one sample")
+    finite = np.isfinite(array)
+    if not finite.all():
+        index = int(np.flatnonzero(~finite)[0])
+        raise ValueError(f"{name} has a non-finite value ({array[index]}) at index {index}")
+    return array
+
+
+def _time_grid(name: str, values: Any) -> np.ndarray:
+    """A :func:`_series` of sample times [s] that strictly increases."""
+    time = _series(name, values)
+    steps = np.diff(time)
+    if (steps <= 0.0).any():
+        index = int(np.flatnonzero(steps <= 0.0)[0])
+        raise ValueError(
+            f"{name} must strictly increase; {name}[{index + 1}] = {time[index + 1]:.9g} s "
+            f"does not come after {name}[{index}] = {time[index]:.9g} s"
+        )
+    return time
+
+
+def _same_length(**arrays: np.ndarray) -> None:
+    lengths = {name: array.shape[0] for name, array in arrays.items()}
+    if len(set(lengths.values())) > 1:
+        listed = ", ".join(f"{name} has {length}" for name, length in lengths.items())
+        raise ValueError(f"the arrays must have the same number of samples: {listed}")
+
+
+def _finite_number(name: str, value: Any) -> float:
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number; got {value!r}") from None
+    if not math.isfinite(number):
+        raise ValueError(f"{name} must be a finite number; got {value!r}")
+    return number
+
+
+def _positive_number(name: str, value: Any) -> float:
+    number = _finite_number(name, value)
+    if number <= 0.0:
+        raise ValueError(f"{name} must be positive; got {value!r}")
+    return number
+
+
+def _non_negative_number(name: str, value: Any) -> float:
+    number = _finite_number(name, value)
+    if number < 0.0:
+        raise ValueError(f"{name} must not be negative; got {value!r}")
+    return number
+
+
+def _start_inside_record(time: np.ndarray, start_time: Any) -> float:
+    start = _finite_number("start_time", start_time)
+    if not time[0] <= start <= time[-1]:
+        raise ValueError(
+            f"start_time ({start:.9g} s) lies outside the record ({time[0]:.9g} s to {time[-1]:.9g} s)"
+        )
+    return start
+
+
+def _step_span(initial: Any, final: Any) -> tuple[float, float, float]:
+    """``(initial, final, |final - initial|)``, refusing a step of zero size."""
+    initial = _finite_number("initial", initial)
+    final = _finite_number("final", final)
+    span = abs(final - initial)
+    if span == 0.0:
+        raise ValueError(f"initial and final are equal ({initial!r}); a step needs a change of value")
+    return initial, final, span
+
+
+# ---------------------------------------------------------------------------------------
+# Error and its statistics
+# ---------------------------------------------------------------------------------------
+
+
+def tracking_error(actual: np.ndarray, desired: np.ndarray) -> np.ndarray:
+    """Tracking error ``e = actual - desired`` (contraction convention ``e = x - x_D``).
+
+    Parameters
+    ----------
+    actual : (N,) [m] measured or simulated contraction ``x``
+    desired : (N,) [m] reference contraction ``x_D`` at the same times
+
+    Returns
+    -------
+    (N,) [m] the error, positive where the muscle is contracted beyond the reference
+    """
+    actual = _series("actual", actual)
+    desired = _series("desired", desired)
+    _same_length(actual=actual, desired=desired)
+    return actual - desired
+
+
+def max_abs_error(error: np.ndarray) -> float:
+    """Largest magnitude of the error, ``max |e|`` [m]."""
+    return float(np.max(np.abs(_series("error", error))))
+
+
+def _time_average(time: np.ndarray, values: np.ndarray) -> float:
+    """Trapezoidal time average of ``values`` over ``time``; a single sample is its own average."""
+    if values.shape[0] == 1:
+        return float(values[0])
+    return float(np.trapezoid(values, time) / (time[-1] - time[0]))
+
+
+def rms_error(error: np.ndarray, *, time: np.ndarray | None = None) -> float:
+    """Root-mean-square error [m].
+
+    Parameters
+    ----------
+    error : (N,) [m] tracking error
+    time : (N,) [s], optional. Without it every sample weighs the same; with it the
+        square is averaged over time (trapezoidal rule), so that a non-uniform grid
+        (an adaptive solver's output, dense where things change) does not bias the result.
+    """
+    error = _series("error", error)
+    if time is None:
+        return float(np.sqrt(np.mean(error**2)))
+    time = _time_grid("time", time)
+    _same_length(time=time, error=error)
+    return math.sqrt(_time_average(time, error**2))
+
+
+def mean_error(error: np.ndarray, *, time: np.ndarray | None = None) -> float:
+    """Mean (signed) error [m]: the bias of the tracking.
+
+    Parameters
+    ----------
+    error : (N,) [m] tracking error
+    time : (N,) [s], optional; with it the mean is a time average (trapezoidal rule),
+        as in :func:`rms_error`
+    """
+    error = _series("error", error)
+    if time is None:
+        return float(np.mean(error))
+    time = _time_grid("time", time)
+    _same_length(time=time, error=error)
+    return _time_average(time, error)
+
+
+# ---------------------------------------------------------------------------------------
+# Rest windows and the steady state
+# ---------------------------------------------------------------------------------------
+
+
+def rest_windows(
+    time: np.ndarray, desired_velocity: np.ndarray, *, min_duration: float, tolerance: float = 1e-9
+) -> list[RestWindow]:
+    """Intervals where the reference is at rest (``|desired_velocity| <= tolerance``).
+
+    Parameters
+    ----------
+    time : (N,) [s] sample times
+    desired_velocity : (N,) [m/s] velocity of the reference
+    min_duration : [s] shortest rest that counts
+    tolerance : [m/s] speed below which the reference counts as at rest
+
+    Returns
+    -------
+    ``[(start, end), ...]`` [s], in time order: the times of the first and the last sample
+    of each run of resting samples that lasts at least ``min_duration`` (measured between
+    those two samples, so a rest is seen up to two grid steps shorter than it is). A rest
+    still going at the end of the record counts, up to the last sample.
+    """
+    time = _time_grid("time", time)
+    desired_velocity = _series("desired_velocity", desired_velocity)
+    _same_length(time=time, desired_velocity=desired_velocity)
+    min_duration = _non_negative_number("min_duration", min_duration)
+    tolerance = _non_negative_number("tolerance", tolerance)
+
+    at_rest = np.abs(desired_velocity) <= tolerance
+    edges = np.diff(np.concatenate(([0], at_rest.astype(np.int8), [0])))
+    starts = np.flatnonzero(edges == 1)
+    stops = np.flatnonzero(edges == -1) - 1  # index of the last resting sample of each run
+    return [
+        (float(time[first]), float(time[last]))
+        for first, last in zip(starts, stops)
+        if time[last] - time[first] >= min_duration
+    ]
+
+
+def _settled_samples(
+    time: np.ndarray, error: np.ndarray, windows: Sequence[RestWindow], settle_fraction: float
+) -> np.ndarray | None:
+    """The errors in the last ``1 - settle_fraction`` of each window, pooled; None if no windows."""
+    time = _time_grid("time", time)
+    error = _series("error", error)
+    _same_length(time=time, error=error)
+    settle_fraction = _finite_number("settle_fraction", settle_fraction)
+    if not 0.0 <= settle_fraction < 1.0:
+        raise ValueError(f"settle_fraction must lie in [0, 1); got {settle_fraction!r}")
+    windows = list(windows)
+    if not windows:
+        return None
+    settled = np.zeros(time.shape[0], dtype=bool)
+    for index, window in enumerate(windows):
+        try:
+            start, end = (float(bound) for bound in window)
+        except (TypeError, ValueError):
+            raise ValueError(f"windows[{index}] must be a pair (start, end) of times in s; got {window!r}") from None
+        if not (math.isfinite(start) and math.isfinite(end) and start <= end):
+            raise ValueError(f"windows[{index}] = {window!r} is not an interval (start <= end, both finite)")
+        tail_start = start + settle_fraction * (end - start)
+        settled |= (time >= tail_start) & (time <= end)
+    if not settled.any():
+        raise ValueError("no sample of time falls in the settled part of any of the windows")
+    return error[settled]
+
+
+def steady_state_error(
+    time: np.ndarray, error: np.ndarray, windows: Sequence[RestWindow], *, settle_fraction: float = 0.5
+) -> float | None:
+    """Mean error once it has settled at rest [m].
+
+    Parameters
+    ----------
+    time : (N,) [s] sample times
+    error : (N,) [m] tracking error
+    windows : rest windows ``[(start, end), ...]`` [s], as from :func:`rest_windows`
+    settle_fraction : the leading part of each window left to the transient; the error
+        is averaged over the remaining ``1 - settle_fraction`` of every window
+
+    Returns
+    -------
+    The mean of the error over the samples in those tails, pooled over all windows (each
+    sample weighs the same, so a longer rest weighs more); None if there are no windows.
+    """
+    settled = _settled_samples(time, error, windows, settle_fraction)
+    return None if settled is None else float(np.mean(settled))
+
+
+def steady_state_band(
+    time: np.ndarray, error: np.ndarray, windows: Sequence[RestWindow], *, settle_fraction: float = 0.5
+) -> float | None:
+    """Half-width of the settled error, ``max |e|`` [m] over the same tails as
+    :func:`steady_state_error` (the "± 15 µm" of a steady state); None if there are no windows."""
+    settled = _settled_samples(time, error, windows, settle_fraction)
+    return None if settled is None else float(np.max(np.abs(settled)))
+
+
+# ---------------------------------------------------------------------------------------
+# Step response: settling and lag
+# ---------------------------------------------------------------------------------------
+
+
+def settling_time(
+    time: np.ndarray,
+    actual: np.ndarray,
+    *,
+    start_time: float,
+    initial: float,
+    final: float,
+    band: float = 0.02,
+) -> float | None:
+    """Settling time of a step response [s], relative to the command.
+
+    Parameters
+    ----------
+    time : (N,) [s] sample times
+    actual : (N,) [m] the response
+    start_time : [s] when the step from ``initial`` to ``final`` was commanded; inside the record
+    initial, final : [m] values before and after the step (they must differ)
+    band : fraction of the step size ``|final - initial|`` the response must stay within
+
+    Returns
+    -------
+    The time after ``start_time`` from which ``|actual - final| <= band * |final - initial|``
+    holds until the end of the record, with the last entry into the band interpolated
+    linearly between samples; 0 if the response is within the band from ``start_time`` on;
+    None if the last sample is outside the band. The record must be long enough to show
+    the response stays: the answer cannot see past its end.
+    """
+    time = _time_grid("time", time)
+    actual = _series("actual", actual)
+    _same_length(time=time, actual=actual)
+    start = _start_inside_record(time, start_time)
+    initial, final, span = _step_span(initial, final)
+    half_width = _positive_number("band", band) * span
+
+    first = int(np.searchsorted(time, start, side="left"))
+    t = time[first:]
+    deviation = actual[first:] - final
+    outside = np.abs(deviation) > half_width
+    if outside[-1]:
+        return None
+    if not outside.any():
+        return 0.0
+    last_out = int(np.flatnonzero(outside)[-1])
+    edge = math.copysign(half_width, deviation[last_out])
+    fraction = (deviation[last_out] - edge) / (deviation[last_out] - deviation[last_out + 1])
+    entry = t[last_out] + fraction * (t[last_out + 1] - t[last_out])
+    return float(entry - start)
+
+
+def lag_time(
+    time: np.ndarray,
+    actual: np.ndarray,
+    *,
+    start_time: float,
+    initial: float,
+    final: float,
+    threshold: float = 0.02,
+) -> float | None:
+    """Lag of the response after a command [s]: how long it takes to start moving.
+
+    Parameters
+    ----------
+    time : (N,) [s] sample times
+    actual : (N,) [m] the response
+    start_time : [s] when the change from ``initial`` to ``final`` was commanded; inside the record
+    initial, final : [m] values before and after (they must differ)
+    threshold : fraction of ``|final - initial|`` the response must travel towards ``final``
+
+    Returns
+    -------
+    The time from ``start_time`` until ``actual`` first lies ``threshold * |final - initial|``
+    beyond ``initial`` in the direction of ``final``, interpolated linearly between samples;
+    0 if it is already there at ``start_time``; None if it never gets there.
+    """
+    time = _time_grid("time", time)
+    actual = _series("actual", actual)
+    _same_length(time=time, actual=actual)
+    start = _start_inside_record(time, start_time)
+    initial, final, span = _step_span(initial, final)
+    threshold = _positive_number("threshold", threshold)
+
+    progress = (actual - initial) * math.copysign(1.0, final - initial)
+    needed = threshold * span
+    first = int(np.searchsorted(time, start, side="left"))
+    reached = np.flatnonzero(progress[first:] >= needed)
+    if reached.size == 0:
+        return None
+    hit = first + int(reached[0])
+    if hit == 0 or progress[hit - 1] >= needed:  # already moved when the command came
+        return 0.0
+    fraction = (needed - progress[hit - 1]) / (progress[hit] - progress[hit - 1])
+    crossing = time[hit - 1] + fraction * (time[hit] - time[hit - 1])
+    return max(0.0, float(crossing - start))
+
+
+# ---------------------------------------------------------------------------------------
+# Strokes, comparisons, stiffness
+# ---------------------------------------------------------------------------------------
+
+
+def stroke_split_max_error(
+    error: np.ndarray, desired_velocity: np.ndarray, *, tolerance: float = 0.0
+) -> tuple[float, float]:
+    """Largest ``|e|`` [m] on the powered and on the unpowered stroke.
+
+    Parameters
+    ----------
+    error : (N,) [m] tracking error
+    desired_velocity : (N,) [m/s] velocity of the reference
+    tolerance : [m/s] a sample belongs to a stroke only if the reference moves faster than this
+
+    Returns
+    -------
+    ``(powered, unpowered)``: max ``|e|`` while the reference contracts
+    (``desired_velocity > tolerance``: the muscle is pressurized) and while it extends
+    (``desired_velocity < -tolerance``: the return stroke); NaN for a stroke with no samples.
+    """
+    error = _series("error", error)
+    desired_velocity = _series("desired_velocity", desired_velocity)
+    _same_length(error=error, desired_velocity=desired_velocity)
+    tolerance = _non_negative_number("tolerance", tolerance)
+
+    def largest(mask: np.ndarray) -> float:
+        return float(np.max(np.abs(error[mask]))) if mask.any() else math.nan
+
+    return largest(desired_velocity > tolerance), largest(desired_velocity < -tolerance)
+
+
+def percent_improvement(baseline: float, candidate: float) -> float:
+    """``100 (baseline - candidate) / baseline`` [%]: positive when the candidate's error is smaller.
+
+    Meant for error magnitudes (max ``|e|``, RMS) of two controllers on the same run;
+    a ValueError if ``baseline`` is zero.
+    """
+    baseline = _finite_number("baseline", baseline)
+    candidate = _finite_number("candidate", candidate)
+    if baseline == 0.0:
+        raise ValueError("baseline is zero; an improvement relative to it is undefined")
+    return 100.0 * (baseline - candidate) / baseline
+
+
+@dataclass(frozen=True)
+class StiffnessFit:
+    """Least-squares line ``force = stiffness * displacement + offset``.
+
+    Attributes
+    ----------
+    stiffness : [N/m] slope
+    offset : [N] force at zero displacement
+    r_squared : fraction of the force's variance the line explains (1 is a perfect line);
+        NaN if the force does not vary at all
+    """
+
+    stiffness: float
+    offset: float
+    r_squared: float
+
+
+def apparent_stiffness(displacement: np.ndarray, force: np.ndarray) -> StiffnessFit:
+    """Fit ``force = stiffness * displacement + offset`` by least squares.
+
+    Parameters
+    ----------
+    displacement : (N,) [m] at least two distinct values
+    force : (N,) [N] at those displacements
+    """
+    displacement = _series("displacement", displacement)
+    force = _series("force", force)
+    _same_length(displacement=displacement, force=force)
+    if np.unique(displacement).size < 2:
+        raise ValueError(
+            f"displacement needs at least 2 distinct values to fit a stiffness; "
+            f"got {np.unique(displacement).size} among {displacement.size} samples"
+        )
+    centred_displacement = displacement - displacement.mean()
+    centred_force = force - force.mean()
+    stiffness = float(centred_displacement @ centred_force / (centred_displacement @ centred_displacement))
+    offset = float(force.mean() - stiffness * displacement.mean())
+    residual = force - (stiffness * displacement + offset)
+    total = float(centred_force @ centred_force)
+    r_squared = math.nan if total == 0.0 else 1.0 - float(residual @ residual) / total
+    return StiffnessFit(stiffness=stiffness, offset=offset, r_squared=r_squared)
+
+
+# ---------------------------------------------------------------------------------------
+# All of them for one run
+# ---------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TrackingMetrics:
+    """How well one closed-loop run tracked its reference.
+
+    Attributes
+    ----------
+    max_abs_error_m : [m] max ``|e|``
+    rms_error_m : [m] RMS error (time-weighted)
+    mean_error_m : [m] mean signed error (time-weighted)
+    steady_state_error_m : [m] mean settled error at rest; None without rest windows
+    steady_state_band_m : [m] max ``|e|`` settled at rest; None without rest windows
+    settling_time_s : [s] 2 % settling time of the step; None without a step or if it never settles
+    lag_s : [s] lag of the step; None without a step or if the response never moves
+    powered_max_error_m : [m] max ``|e|`` while the reference contracts; NaN if it never does
+    unpowered_max_error_m : [m] max ``|e|`` while the reference extends; NaN if it never does
+    """
+
+    max_abs_error_m: float
+    rms_error_m: float
+    mean_error_m: float
+    steady_state_error_m: float | None
+    steady_state_band_m: float | None
+    settling_time_s: float | None
+    lag_s: float | None
+    powered_max_error_m: float
+    unpowered_max_error_m: float
+
+    def to_dict(self) -> dict[str, float | None]:
+        """Plain floats for JSON; None stays None and NaN becomes None."""
+        values: dict[str, float | None] = {}
+        for item in fields(self):
+            value = getattr(self, item.name)
+            values[item.name] = None if value is None or math.isnan(value) else float(value)
+        return values
+
+
+def tracking_metrics(
+    time: np.ndarray,
+    actual: np.ndarray,
+    desired: np.ndarray,
+    desired_velocity: np.ndarray,
+    *,
+    rest_min_duration: float | None = None,
+    step: tuple[float, float, float] | None = None,
+    skip_until: float = 0.0,
+) -> TrackingMetrics:
+    """Every tracking metric of one run.
+
+    Parameters
+    ----------
+    time : (N,) [s] sample times
+    actual : (N,) [m] contraction ``x``
+    desired : (N,) [m] reference ``x_D``
+    desired_velocity : (N,) [m/s] velocity of the reference
+    rest_min_duration : [s] if given, rests of the reference at least this long give the
+        steady-state error and band (:func:`rest_windows`, :func:`steady_state_error`)
+    step : ``(start_time [s], initial [m], final [m])`` if the run answers a step command;
+        gives the settling time and the lag, computed on the whole record
+    skip_until : [s] samples before this time are left out of the error statistics, the
+        rest windows and the stroke split (an initial transient)
+    """
+    time = _time_grid("time", time)
+    actual = _series("actual", actual)
+    desired = _series("desired", desired)
+    desired_velocity = _series("desired_velocity", desired_velocity)
+    _same_length(time=time, actual=actual, desired=desired, desired_velocity=desired_velocity)
+    skip_until = _finite_number("skip_until", skip_until)
+
+    kept = time >= skip_until
+    if not kept.any():
+        raise ValueError(f"skip_until ({skip_until:.9g} s) is after the last sample ({time[-1]:.9g} s)")
+    kept_time = time[kept]
+    error = actual[kept] - desired[kept]
+    kept_velocity = desired_velocity[kept]
+
+    steady_error: float | None = None
+    steady_band: float | None = None
+    if rest_min_duration is not None:
+        windows = rest_windows(kept_time, kept_velocity, min_duration=rest_min_duration)
+        steady_error = steady_state_error(kept_time, error, windows)
+        steady_band = steady_state_band(kept_time, error, windows)
+
+    settling: float | None = None
+    lag: float | None = None
+    if step is not None:
+        try:
+            start_time, initial, final = step
+        except (TypeError, ValueError):
+            raise ValueError(f"step must be (start_time [s], initial [m], final [m]); got {step!r}") from None
+        settling = settling_time(time, actual, start_time=start_time, initial=initial, final=final)
+        lag = lag_time(time, actual, start_time=start_time, initial=initial, final=final)
+
+    powered, unpowered = stroke_split_max_error(error, kept_velocity)
+    return TrackingMetrics(
+        max_abs_error_m=max_abs_error(error),
+        rms_error_m=rms_error(error, time=kept_time),
+        mean_error_m=mean_error(error, time=kept_time),
+        steady_state_error_m=steady_error,
+        steady_state_band_m=steady_band,
+        settling_time_s=settling,
+        lag_s=lag,
+        powered_max_error_m=powered,
+        unpowered_max_error_m=unpowered,
+    )
