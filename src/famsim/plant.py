@@ -316,6 +316,14 @@ def check_state(z: np.ndarray, p: np.ndarray) -> int:
     return STATUS_SUCCESS
 
 
+@njit(inline="never")
+def _outlined_net_force(time: float, contraction: float, velocity: float, pressure: float, p: np.ndarray) -> float:
+    """:func:`net_force` compiled once and called, not inlined: the affine form takes eight
+    differences of it, and eight inlined copies of the whole force model cost half a
+    minute of compilation."""
+    return net_force(time, contraction, velocity, pressure, p)
+
+
 @njit
 def affine_form(time: float, contraction: float, velocity: float, accel: float, pressure: float, side: float, p: np.ndarray):
     """``(f [m/s^3], g [m/(s^3 V)])`` with ``xddd = f + g u`` [MODEL.md section 5].
@@ -334,14 +342,16 @@ def affine_form(time: float, contraction: float, velocity: float, accel: float, 
     """
     scale_x = _RELATIVE_STEP * p[RELAXED_LENGTH]
     scale_p = _RELATIVE_STEP * max(abs(p[SUPPLY_PRESSURE]), p[ATMOSPHERIC_PRESSURE])
-    d_time = (net_force(time + _TIME_STEP, contraction, velocity, pressure, p)
-              - net_force(time - _TIME_STEP, contraction, velocity, pressure, p)) / (2.0 * _TIME_STEP)
-    d_contraction = (net_force(time, contraction + scale_x, velocity, pressure, p)
-                     - net_force(time, contraction - scale_x, velocity, pressure, p)) / (2.0 * scale_x)
-    d_velocity = (net_force(time, contraction, velocity + _VELOCITY_STEP, pressure, p)
-                  - net_force(time, contraction, velocity - _VELOCITY_STEP, pressure, p)) / (2.0 * _VELOCITY_STEP)
-    d_pressure = (net_force(time, contraction, velocity, pressure + scale_p, p)
-                  - net_force(time, contraction, velocity, pressure - scale_p, p)) / (2.0 * scale_p)
+    d_time = 0.0
+    if int(p[DISTURBANCE_COUNT]) > 0:  # only the scripted tension depends on time
+        d_time = (_outlined_net_force(time + _TIME_STEP, contraction, velocity, pressure, p)
+                  - _outlined_net_force(time - _TIME_STEP, contraction, velocity, pressure, p)) / (2.0 * _TIME_STEP)
+    d_contraction = (_outlined_net_force(time, contraction + scale_x, velocity, pressure, p)
+                     - _outlined_net_force(time, contraction - scale_x, velocity, pressure, p)) / (2.0 * scale_x)
+    d_velocity = (_outlined_net_force(time, contraction, velocity + _VELOCITY_STEP, pressure, p)
+                  - _outlined_net_force(time, contraction, velocity - _VELOCITY_STEP, pressure, p)) / (2.0 * _VELOCITY_STEP)
+    d_pressure = (_outlined_net_force(time, contraction, velocity, pressure + scale_p, p)
+                  - _outlined_net_force(time, contraction, velocity, pressure - scale_p, p)) / (2.0 * scale_p)
     drift, gain = pressure_rate_coefficients(contraction, velocity, pressure, side, p)
     mass = p[MASS]
     f = (d_time + d_contraction * velocity + d_velocity * accel + d_pressure * drift) / mass

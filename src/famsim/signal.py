@@ -1,0 +1,259 @@
+"""Signal conditioning and sensors of a simulated test stand [MODEL.md 6, seed 7.1, 7.2.2].
+
+Discrete low-pass filters (Butterworth, first to third order, bilinear transform with the
+cutoff pre-warped), filtered numerical differentiation, and the sensors: an encoder that
+quantizes, a string potentiometer with noise, a load cell and a pressure transducer.
+
+A filter is a block of seven coefficients ``b0 b1 b2 b3 a1 a2 a3`` (a lower order leaves the
+tail zero) and three states, run in transposed direct form II. The estimator chains them the
+way the seed's stands did: the measured position through LPF1, its difference quotient
+through a derivative filter (velocity), again (acceleration), and optionally a second, slower
+filter on those for the model observer (the seed's LPF2), plus the load cell's rate.
+
+Randomness is never drawn inside the loop: :func:`sensor_noise` draws every sample's noise
+up front from one seeded generator, so a run is repeatable and batches stay independent.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from famsim._jit import njit
+
+FILTER_COEFFICIENTS = 7  # b0 b1 b2 b3 a1 a2 a3
+FILTER_STATES = 3
+MAX_FILTER_ORDER = 3
+
+
+def lowpass_coefficients(cutoff: float, sample_period: float, order: int) -> np.ndarray:
+    """Butterworth low-pass of ``order`` (1-3) at ``cutoff`` [Hz], sampled every
+    ``sample_period`` [s], as the seven-coefficient block; ``cutoff = 0`` passes through.
+
+    The bilinear transform with pre-warping puts the -3 dB point exactly at ``cutoff``.
+    """
+    block = np.zeros(FILTER_COEFFICIENTS)
+    if cutoff == 0.0:
+        block[0] = 1.0
+        return block
+    nyquist = 0.5 / sample_period
+    if not 0.0 < cutoff < nyquist:
+        raise ValueError(
+            f"a filter cutoff of {cutoff:g} Hz does not fit a {1 / sample_period:g} Hz sample rate; "
+            f"choose a cutoff between 0 and {nyquist:g} Hz (the Nyquist frequency)"
+        )
+    if order not in (1, 2, 3):
+        raise ValueError(f"filter order must be 1, 2 or 3 (got {order})")
+    from scipy.signal import butter
+
+    numerator, denominator = butter(order, cutoff, btype="low", fs=1.0 / sample_period)
+    numerator, denominator = numerator / denominator[0], denominator / denominator[0]
+    # at low cutoffs the coefficients lose digits to rounding; rescale for a DC gain of exactly 1
+    numerator = numerator * (denominator.sum() / numerator.sum())
+    block[: order + 1] = numerator
+    block[4 : 4 + order] = denominator[1:]
+    return block
+
+
+@njit
+def filter_step(coefficients: np.ndarray, offset: int, state: np.ndarray, state_offset: int, value: float) -> float:
+    """One sample of the filter whose coefficients start at ``offset`` and whose three
+    states start at ``state_offset``; updates the states in place, returns the output."""
+    c, s = offset, state_offset
+    output = coefficients[c] * value + state[s]
+    state[s] = coefficients[c + 1] * value - coefficients[c + 4] * output + state[s + 1]
+    state[s + 1] = coefficients[c + 2] * value - coefficients[c + 5] * output + state[s + 2]
+    state[s + 2] = coefficients[c + 3] * value - coefficients[c + 6] * output
+    return output
+
+
+@njit
+def filter_settle(coefficients: np.ndarray, offset: int, state: np.ndarray, state_offset: int, value: float) -> None:
+    """Set the states as if ``value`` had been the input forever (output = input at DC)."""
+    c, s = offset, state_offset
+    gain = (coefficients[c] + coefficients[c + 1] + coefficients[c + 2] + coefficients[c + 3]) / (
+        1.0 + coefficients[c + 4] + coefficients[c + 5] + coefficients[c + 6])
+    output = gain * value
+    state[s + 2] = coefficients[c + 3] * value - coefficients[c + 6] * output
+    state[s + 1] = coefficients[c + 2] * value - coefficients[c + 5] * output + state[s + 2]
+    state[s] = coefficients[c + 1] * value - coefficients[c + 4] * output + state[s + 1]
+
+
+@dataclass(frozen=True)
+class LowPassFilter:
+    """A discrete Butterworth low-pass as an explicit-state object (DESIGN.md principle 2).
+
+    ``cutoff`` [Hz] (0: pass through), ``order`` 1-3, ``sample_period`` [s].
+    """
+
+    cutoff: float
+    order: int
+    sample_period: float
+
+    @property
+    def coefficients(self) -> np.ndarray:
+        return lowpass_coefficients(self.cutoff, self.sample_period, self.order)
+
+    def init(self, value: float = 0.0) -> np.ndarray:
+        """A state at rest at ``value``."""
+        state = np.zeros(FILTER_STATES)
+        filter_settle(self.coefficients, 0, state, 0, float(value))
+        return state
+
+    def step(self, state: np.ndarray, value: float) -> tuple[float, np.ndarray]:
+        """``(output, new_state)``; ``state`` is not modified."""
+        new_state = np.array(state, dtype=float)
+        return filter_step(self.coefficients, 0, new_state, 0, float(value)), new_state
+
+    def run(self, values: np.ndarray) -> np.ndarray:
+        """Filter a whole sequence, starting at rest at its first value."""
+        coefficients = self.coefficients
+        values = np.asarray(values, dtype=float)
+        state = self.init(values[0])
+        return np.array([filter_step(coefficients, 0, state, 0, v) for v in values])
+
+
+# ---- the estimator: filters on the measured signals --------------------------------------------
+# Filter blocks of the estimator, in its coefficient array.
+POSITION_FILTER, VELOCITY_FILTER, ACCELERATION_FILTER, OBSERVER_VELOCITY_FILTER, OBSERVER_ACCELERATION_FILTER, \
+    FORCE_RATE_FILTER = range(6)
+ESTIMATOR_FILTERS = 6
+ESTIMATOR_COEFFICIENTS = ESTIMATOR_FILTERS * FILTER_COEFFICIENTS
+# Estimator state: three states per filter, then the previous filtered position, velocity and force.
+PREVIOUS_POSITION = ESTIMATOR_FILTERS * FILTER_STATES
+PREVIOUS_VELOCITY = PREVIOUS_POSITION + 1
+PREVIOUS_FORCE = PREVIOUS_POSITION + 2
+ESTIMATOR_STATE = PREVIOUS_POSITION + 3
+
+
+@dataclass(frozen=True)
+class EstimatorSettings:
+    """How a controller turns measurements into the states its law needs.
+
+    Cutoffs in Hz (0: no filter). ``position_cutoff`` is LPF1 on the measured position;
+    ``derivative_cutoff`` filters each difference quotient (velocity, acceleration, load-cell
+    rate) with a filter of ``derivative_order``; ``observer_cutoff`` (the seed's LPF2) filters
+    the velocity and acceleration once more for the model observer ``f_hat, g_hat`` only.
+    ``exact = True`` bypasses all of it and hands the law the plant's true states: for tests
+    of the laws themselves, not a real stand.
+    """
+
+    position_cutoff: float = 0.0
+    position_order: int = 3
+    derivative_cutoff: float = 0.0
+    derivative_order: int = 3
+    observer_cutoff: float = 0.0
+    observer_order: int = 3
+    exact: bool = False
+
+    def coefficients(self, sample_period: float) -> np.ndarray:
+        """The estimator's six filter blocks, flattened."""
+        blocks = [
+            lowpass_coefficients(self.position_cutoff, sample_period, self.position_order),
+            lowpass_coefficients(self.derivative_cutoff, sample_period, self.derivative_order),
+            lowpass_coefficients(self.derivative_cutoff, sample_period, self.derivative_order),
+            lowpass_coefficients(self.observer_cutoff, sample_period, self.observer_order),
+            lowpass_coefficients(self.observer_cutoff, sample_period, self.observer_order),
+            lowpass_coefficients(self.derivative_cutoff, sample_period, self.derivative_order),
+        ]
+        return np.concatenate(blocks)
+
+
+@njit
+def estimator_settle(coefficients: np.ndarray, state: np.ndarray, position: float, force: float) -> None:
+    """Start the estimator at rest at ``position`` [m] with load-cell force ``force`` [N]."""
+    filter_settle(coefficients, POSITION_FILTER * FILTER_COEFFICIENTS, state, POSITION_FILTER * FILTER_STATES, position)
+    for block in (VELOCITY_FILTER, ACCELERATION_FILTER, OBSERVER_VELOCITY_FILTER, OBSERVER_ACCELERATION_FILTER,
+                  FORCE_RATE_FILTER):
+        filter_settle(coefficients, block * FILTER_COEFFICIENTS, state, block * FILTER_STATES, 0.0)
+    state[PREVIOUS_POSITION] = position
+    state[PREVIOUS_VELOCITY] = 0.0
+    state[PREVIOUS_FORCE] = force
+
+
+@njit
+def _filtered(coefficients: np.ndarray, block: int, state: np.ndarray, value: float) -> float:
+    return filter_step(coefficients, block * FILTER_COEFFICIENTS, state, block * FILTER_STATES, value)
+
+
+@njit
+def estimator_step(coefficients: np.ndarray, state: np.ndarray, position: float, force: float, sample_period: float):
+    """One sample of the estimator.
+
+    Returns ``(x [m], xd [m/s], xdd [m/s^2], observer xd, observer xdd, force rate [N/s])``.
+    """
+    filtered_position = _filtered(coefficients, POSITION_FILTER, state, position)
+    velocity = _filtered(coefficients, VELOCITY_FILTER, state,
+                         (filtered_position - state[PREVIOUS_POSITION]) / sample_period)
+    acceleration = _filtered(coefficients, ACCELERATION_FILTER, state,
+                             (velocity - state[PREVIOUS_VELOCITY]) / sample_period)
+    observer_velocity = _filtered(coefficients, OBSERVER_VELOCITY_FILTER, state, velocity)
+    observer_acceleration = _filtered(coefficients, OBSERVER_ACCELERATION_FILTER, state, acceleration)
+    force_rate = _filtered(coefficients, FORCE_RATE_FILTER, state, (force - state[PREVIOUS_FORCE]) / sample_period)
+    state[PREVIOUS_POSITION] = filtered_position
+    state[PREVIOUS_VELOCITY] = velocity
+    state[PREVIOUS_FORCE] = force
+    return filtered_position, velocity, acceleration, observer_velocity, observer_acceleration, force_rate
+
+
+# ---- sensors -------------------------------------------------------------------------------------
+# Slots of the sensor vector the runner reads.
+POSITION_RESOLUTION, POSITION_NOISE, PRESSURE_RESOLUTION, PRESSURE_NOISE, FORCE_RESOLUTION, FORCE_NOISE, \
+    DELAY_SAMPLES = range(7)
+SENSOR_SLOTS = 7
+NOISE_CHANNELS = 3  # position, pressure, force
+
+
+@dataclass(frozen=True)
+class SensorSettings:
+    """The stand's sensors.
+
+    ``position_resolution`` [m]: encoder count (0: continuous); ``position_noise`` [m]:
+    standard deviation of white noise (a string potentiometer); the same pair for the
+    pressure transducer [Pa] and the load cell [N]. ``delay_samples`` (0 or 1): the
+    command computed from sample k is applied from sample k + 1 (computational delay).
+    """
+
+    position_resolution: float = 0.0
+    position_noise: float = 0.0
+    pressure_resolution: float = 0.0
+    pressure_noise: float = 0.0
+    force_resolution: float = 0.0
+    force_noise: float = 0.0
+    delay_samples: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("position_resolution", "position_noise", "pressure_resolution", "pressure_noise",
+                     "force_resolution", "force_noise"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"sensor {name} must be zero or positive (got {value!r})")
+        if self.delay_samples not in (0, 1):
+            raise ValueError(f"sensor delay_samples must be 0 or 1 (got {self.delay_samples!r})")
+
+    def to_vector(self) -> np.ndarray:
+        return np.array([self.position_resolution, self.position_noise, self.pressure_resolution,
+                         self.pressure_noise, self.force_resolution, self.force_noise, float(self.delay_samples)])
+
+
+def sensor_noise(samples: int, seed: int) -> np.ndarray:
+    """Standard-normal noise, ``(samples, 3)`` for position, pressure and force, from one
+    seeded generator (scaled by each sensor's standard deviation in the loop)."""
+    return np.random.default_rng(seed).standard_normal((samples, NOISE_CHANNELS))
+
+
+@njit
+def quantize(value: float, resolution: float) -> float:
+    """``value`` rounded to the nearest multiple of ``resolution`` (0: unchanged)."""
+    if resolution <= 0.0:
+        return value
+    return resolution * math.floor(value / resolution + 0.5)
+
+
+@njit
+def measure(value: float, resolution: float, noise_scale: float, unit_noise: float) -> float:
+    """A sensor reading: the true ``value`` plus scaled noise, then quantized."""
+    return quantize(value + noise_scale * unit_noise, resolution)
+

@@ -1,0 +1,99 @@
+"""The sampled-data runner: grids, determinism, delay, failures, and equality with
+stepping the controller and the plant by hand."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from famsim import plant as plant_model
+from famsim.closed_loop import resting_state, simulate_closed_loop
+from famsim.config import load_plant
+from famsim.control import Controller, Gains, Measurement
+from famsim.integrate import method, plant_step, work_array
+from famsim.params import model_parameters
+from famsim.signal import EstimatorSettings, SensorSettings, measure, sensor_noise
+from famsim.trajectory import square_like, transition
+
+PLANT = load_plant("pam-23mm-linear")
+ESTIMATOR = EstimatorSettings(position_cutoff=300.0, derivative_cutoff=300.0)
+QSMC = Controller("qsmc", Gains(lam=25.0, q=1.0, eta=20.0, phi=0.05, kp=0.02), 1e-3, ESTIMATOR)
+NOISY = SensorSettings(position_resolution=1e-6, position_noise=5e-6)
+SHORT = transition(8e-3, 12e-3, 0.5)
+
+
+def test_refuses_a_sample_period_that_is_not_a_whole_number_of_steps():
+    with pytest.raises(ValueError, match="not a whole multiple"):
+        simulate_closed_loop(PLANT, QSMC, SHORT, sensors=NOISY, dt=3e-4)
+
+
+def test_refuses_a_duration_that_is_not_a_whole_number_of_samples():
+    with pytest.raises(ValueError, match="run duration"):
+        simulate_closed_loop(PLANT, QSMC, SHORT, sensors=NOISY, dt=1e-4, duration=0.2005)
+
+
+def test_the_same_seed_gives_the_same_run_and_another_seed_another():
+    first = simulate_closed_loop(PLANT, QSMC, SHORT, sensors=NOISY, dt=1e-4, seed=3)
+    again = simulate_closed_loop(PLANT, QSMC, SHORT, sensors=NOISY, dt=1e-4, seed=3)
+    other = simulate_closed_loop(PLANT, QSMC, SHORT, sensors=NOISY, dt=1e-4, seed=4)
+    np.testing.assert_array_equal(first.record, again.record)
+    assert not np.array_equal(first.record, other.record)
+
+
+def test_the_runner_equals_stepping_controller_and_plant_by_hand():
+    """The compiled loop is the Python protocol run fast: same commands, same states."""
+    samples, steps, dt = 60, 10, 1e-4
+    run = simulate_closed_loop(PLANT, QSMC, SHORT, sensors=NOISY, dt=dt, duration=samples * 1e-3, seed=5)
+    p = model_parameters(PLANT.to_vector())
+    noise = sensor_noise(samples + 1, 5)
+    tableau = method("rk4")
+    work, nxt = work_array(tableau, 3), np.empty(3)
+    z = resting_state(PLANT.to_vector(), SHORT.initial_position)
+    state = QSMC.init(Measurement(measure(z[0], 1e-6, 5e-6, noise[0, 0])))
+    for k in range(samples):
+        time = k * 1e-3
+        reference = tuple(float(v[0]) for v in (lambda r: (r.position, r.velocity, r.acceleration, r.jerk))(
+            SHORT.evaluate(time)))
+        measured = Measurement(measure(z[0], 1e-6, 5e-6, noise[k, 0]), z[2], 0.0)
+        command, state = QSMC.step(state, time, measured, reference)
+        assert run.command[k] == pytest.approx(command, rel=1e-12, abs=1e-12)
+        np.testing.assert_allclose(run.record[k, 1:4], z, rtol=1e-12, atol=1e-15)
+        for j in range(steps):
+            plant_step(time + j * dt, z, command, p, dt, tableau.a, tableau.b, tableau.c, work, nxt)
+            plant_model.enforce_stop(nxt, p)
+            z = nxt.copy()
+
+
+def test_one_sample_of_delay_applies_each_command_one_sample_late():
+    plain = simulate_closed_loop(PLANT, QSMC, SHORT, sensors=SensorSettings(), dt=1e-4)
+    delayed = simulate_closed_loop(PLANT, QSMC, SHORT, sensors=SensorSettings(delay_samples=1), dt=1e-4)
+    assert delayed.command[0] == 0.0
+    # the first command the plain run applies is the second the delayed run applies
+    assert delayed.command[1] == pytest.approx(plain.command[0], abs=1e-12)
+    assert not np.allclose(plain.command, delayed.command)
+
+
+def test_the_run_starts_at_rest_where_the_reference_starts():
+    z = resting_state(PLANT.to_vector(), 8e-3)
+    p = model_parameters(PLANT.to_vector())
+    assert plant_model.net_force(0.0, z[0], 0.0, z[2], p) == pytest.approx(0.0, abs=1e-6)
+    run = simulate_closed_loop(PLANT, QSMC, SHORT, sensors=SensorSettings(), dt=1e-4)
+    assert run.contraction[0] == pytest.approx(8e-3)
+    assert run.error[0] == pytest.approx(0.0, abs=1e-15)
+
+
+def test_a_reference_the_plant_cannot_hold_is_refused():
+    with pytest.raises(ValueError, match="cannot hold"):
+        resting_state(PLANT.to_vector(), 0.045)
+
+
+def test_a_run_that_leaves_the_physical_range_stops_with_a_status_time_and_state():
+    """Thrown towards the braid limit (54.7 deg) faster than the muscle can brake."""
+    from famsim.simulate import Status
+
+    run = simulate_closed_loop(PLANT, QSMC, SHORT, sensors=SensorSettings(), dt=1e-4,
+                               initial_state=np.array([0.05, 10.0, 0.0]))
+    assert run.status == Status.BRAID_LIMIT
+    assert 0.0 < run.failure_time < 0.5 and "stopped at t =" in run.message
+    assert run.time[-1] <= run.failure_time
+    assert run.failure_state[0] >= PLANT.geometry.contraction_limit - 1e-6
