@@ -148,9 +148,53 @@ def cmd_validate(args: argparse.Namespace) -> int:
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from famsim.reproduce import reproduce
 
+    from famsim.experiments.spec import builtin_experiments
+
+    out = _output_folder(args.out)
+    chosen = None
+    if args.experiments is not None:
+        chosen = [name.strip() for name in args.experiments.split(",") if name.strip()]
+        for name in chosen:
+            if name not in builtin_experiments():
+                raise UsageError(f"--experiments: {name!r} is not a built-in experiment; choose from "
+                                 f"{', '.join(builtin_experiments())} (comma-separated)")
+    announce_compilation()
+    return reproduce(out, chosen)
+
+
+def cmd_experiments(args: argparse.Namespace) -> int:
+    from famsim.experiments.spec import builtin_experiments, builtin_path, load_experiment
+
+    for name in builtin_experiments():
+        spec = load_experiment(name)
+        print(f"{name:18s} {spec.title}")
+        if args.paths:
+            print(f"{'':18s} {builtin_path(name)}")
+    return EXIT_OK
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from famsim.experiments import figure_folders, run_and_write
+    from famsim.experiments.report import render_report
+    from famsim.experiments.spec import load_experiment
+    from famsim.files import atomic_write_text
+    from famsim.report import markdown_to_html
+
+    spec = load_experiment(args.experiment)
     out = _output_folder(args.out)
     announce_compilation()
-    return reproduce(out)
+    outcomes = run_and_write([spec], out, nested=False, figures=not args.no_figures, label=f"running {spec.name}")
+    heading = f"famsim: {spec.title}"
+    markdown = render_report(outcomes, heading, figure_folders(outcomes, nested=False))
+    atomic_write_text(out / "report.md", markdown)
+    atomic_write_text(out / "report.html", markdown_to_html(markdown, heading))
+    runs = outcomes[0].runs
+    failed = [r for r in runs if r.status != "success"]
+    print(f"wrote {out / 'report.html'} and {out / 'results.json'} ({len(runs)} runs, {len(failed)} failed)")
+    for run in failed:
+        print(f"  {run.law} on {run.trajectory} ({run.gains_kind} gains): {run.message}")
+    tuned_failed = [r for r in failed if r.gains_kind == "tuned"]
+    return EXIT_FAILED_RUN if tuned_failed else EXIT_OK
 
 
 def _add_validation_options(parser: argparse.ArgumentParser) -> None:
@@ -181,8 +225,20 @@ def build_parser() -> argparse.ArgumentParser:
     _add_validation_options(validate)
     validate.set_defaults(handler=cmd_validate)
 
-    reproduce = commands.add_parser("reproduce", help="run every validation and write a report")
+    experiments = commands.add_parser("experiments", help="list the built-in experiment files (the seed's chapter 7)")
+    experiments.add_argument("--paths", action="store_true", help="also print where each file is, to copy it")
+    experiments.set_defaults(handler=cmd_experiments)
+
+    run = commands.add_parser("run", help="run one experiment file: tune, run, write results.json and a report")
+    run.add_argument("experiment", help="a built-in experiment name or the path of an experiment TOML file")
+    run.add_argument("--out", required=True, help="output folder")
+    run.add_argument("--no-figures", action="store_true", help="write CSV and JSON only")
+    run.set_defaults(handler=cmd_run)
+
+    reproduce = commands.add_parser("reproduce", help="run every validation and seed experiment and write a report")
     reproduce.add_argument("--out", default="out", help="output folder (default: out)")
+    reproduce.add_argument("--experiments", default=None,
+                           help="comma-separated built-in experiments to run (default: all; see famsim experiments)")
     reproduce.set_defaults(handler=cmd_reproduce)
     return parser
 

@@ -50,13 +50,14 @@ def _outlined_acceleration(time: float, contraction: float, velocity: float, pre
     return plant_model.acceleration(time, contraction, velocity, pressure, p)
 
 
-@njit(inline="never")
+@njit(inline="never", nogil=True)
 def run_closed_loop(
     p, p_model, z0: np.ndarray, segments: np.ndarray, law: int, gains: np.ndarray, coefficients: np.ndarray,
     exact: bool, sensors: np.ndarray, noise: np.ndarray, samples: int, steps: int, dt: float,
-    a: np.ndarray, b: np.ndarray, c: np.ndarray,
+    a: np.ndarray, b: np.ndarray, c: np.ndarray, valve_lag: float,
 ):
-    """The compiled loop. Returns ``(record (samples + 1, RECORD_COLUMNS), status, failed
+    """The compiled loop. ``valve_lag`` is the valve's first-order decay per integrator step
+    (0: the valve follows the command at once). Returns ``(record (samples + 1, RECORD_COLUMNS), status, failed
     step, failed state)``; on a failure the record stops at the last good sample."""
     record = np.full((samples + 1, RECORD_COLUMNS), np.nan)
     z = z0.copy()
@@ -70,6 +71,7 @@ def run_closed_loop(
                                                    noise[0, 0]), tension)
     delayed = int(sensors[DELAY_SAMPLES]) == 1
     pending = 0.0
+    valve = 0.0  # the command the valve has reached [V] (first-order lag of the held command)
     status = plant_model.check_state(z, p)
     if status != 0:
         return record[:0], status, 0, z
@@ -113,7 +115,8 @@ def run_closed_loop(
         if k == samples:
             break
         for j in range(steps):
-            plant_step(time + j * dt, z, applied, p, dt, a, b, c, work, nxt)
+            valve = applied + valve_lag * (valve - applied)
+            plant_step(time + j * dt, z, valve, p, dt, a, b, c, work, nxt)
             plant_model.enforce_stop(nxt, p)
             status = plant_model.check_state(nxt, p)
             if status != 0:
@@ -121,6 +124,12 @@ def run_closed_loop(
             for i in range(z.shape[0]):
                 z[i] = nxt[i]
     return record, 0, samples * steps, z
+
+
+def _valve_lag(bandwidth: float, dt: float) -> float:
+    if not (math.isfinite(bandwidth) and bandwidth >= 0.0):
+        raise ValueError(f"the valve bandwidth must be zero or positive (got {bandwidth!r} Hz)")
+    return 0.0 if bandwidth == 0.0 else math.exp(-2.0 * math.pi * bandwidth * dt)
 
 
 def resting_state(p: np.ndarray, contraction: float) -> np.ndarray:
@@ -225,6 +234,7 @@ def simulate_closed_loop(
     seed: int = 0,
     method: str = "rk4",
     initial_state: np.ndarray | None = None,
+    valve_bandwidth: float = 0.0,
     raise_on_failure: bool = False,
 ) -> ClosedLoopResult:
     """Run ``plant`` under ``controller`` tracking ``trajectory``.
@@ -240,6 +250,10 @@ def simulate_closed_loop(
     seed : seeds the sensor noise; the same seed gives the same run
     method : fixed-step integrator (:data:`famsim.integrate.METHODS`)
     initial_state : default: at rest at the trajectory's start (:func:`resting_state`)
+    valve_bandwidth : [Hz] the valve reaches a held command as a first-order lag with this
+        corner frequency (0: at once). [reconstructed] The seed gives no valve dynamics;
+        proportional and servo valves of its class have corner frequencies near 100 Hz, and
+        without any lag a simulated stand admits gains no real one would.
     """
     sample_period = controller.sample_period
     steps = steps_per_sample(sample_period, dt, "controller sample period")
@@ -257,7 +271,7 @@ def simulate_closed_loop(
     record, status_code, failed_step, failed_state = run_closed_loop(
         params, controller.model_tuple(), z0, trajectory.segments, controller.code, controller.gain_vector(),
         controller.filter_coefficients(), controller.estimator.exact, sensors.to_vector(), noise, samples, steps,
-        dt, tableau.a, tableau.b, tableau.c,
+        dt, tableau.a, tableau.b, tableau.c, _valve_lag(valve_bandwidth, dt),
     )
     status = Status(int(status_code))
     failed = status != Status.SUCCESS

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+import threading
 import time
 from typing import TextIO
 
@@ -20,6 +21,8 @@ class Progress:
         self.done = 0
         self.start = time.perf_counter()
         self.interactive = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self._lock = threading.Lock()  # runs may report from worker threads
+        self._last_line = 0.0
 
     def __enter__(self) -> "Progress":
         return self
@@ -29,10 +32,20 @@ class Progress:
             self.stream.write("\n")
             self.stream.flush()
 
-    def advance(self, what: str = "") -> None:
-        self.done += 1
+    def advance(self, what: str = "", count: int = 1) -> None:
+        """Count ``count`` more units done; ``what`` names the latest."""
+        with self._lock:
+            self.done = min(self.total, self.done + count)
+            now = time.perf_counter()
+            # a log gets at most a line a second, and always the last one
+            if not self.interactive and now - self._last_line < 1.0 and self.done < self.total:
+                return
+            self._last_line = now
+            self._draw(what)
+
+    def _draw(self, what: str) -> None:
         elapsed = time.perf_counter() - self.start
-        remaining = elapsed / self.done * (self.total - self.done)
+        remaining = elapsed / max(self.done, 1) * (self.total - self.done)
         width = 24
         filled = int(width * self.done / max(self.total, 1))
         bar = "#" * filled + "-" * (width - filled)

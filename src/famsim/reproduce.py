@@ -1,21 +1,22 @@
 """``famsim reproduce``: everything famsim can reproduce of the seed, into one folder.
 
-Today that is the open-loop validation of every preset (seed appendix A) and the model
-claims that need no controller: the stroke targets the presets were built to, and the
-braid-deformation elongation of the HAMs (seed 8.1.3). The seed's chapter-7 control
-experiments join when the controllers exist. Writes ``DIR/report.md``, ``DIR/report.html``,
-``DIR/validation.json`` and one folder per preset under ``DIR/validation/``.
+First the open-loop validation of every preset (seed appendix A) and the model claims that
+need no controller (the stroke targets the presets were built to, the braid-deformation
+elongation of the HAMs, seed 8.1.3); then the seed's chapter-7 control experiments, every
+built-in experiment file tuned and run (:mod:`famsim.experiments`). Writes
+``DIR/report.md``, ``DIR/report.html``, ``DIR/validation.json``, ``DIR/results.json``, one
+folder per preset under ``DIR/validation/`` and one per experiment under ``DIR/experiments/``.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import html
 import time
 from pathlib import Path
 
 from famsim.config import load_plant, preset_names
 from famsim.files import atomic_write_text, write_json
+from famsim.report import markdown_to_html
 from famsim.progress import Progress
 from famsim.quasistatic import max_stroke
 from famsim.validation import SQUARE_WAVE_FREQUENCIES, ValidationSettings, frequency_label, run_validation
@@ -35,8 +36,15 @@ def braid_elongation(plant) -> float:  # noqa: ANN001 - PlantParameters
     return max_stroke(rigid.to_vector(), pressure) - max_stroke(plant.to_vector(), pressure)
 
 
-def reproduce(out: Path) -> int:
+def reproduce(out: Path, experiments: list[str] | None = None) -> int:
+    """Run it all into ``out``; ``experiments`` limits the control part to those built-in
+    experiment names (default: all). Returns the exit status."""
+    from famsim.experiments import figure_folders, run_and_write
+    from famsim.experiments.report import render_section
+    from famsim.experiments.spec import builtin_experiments, load_experiment
+
     out = Path(out)
+    specs = [load_experiment(name) for name in (builtin_experiments() if experiments is None else experiments)]
     names = preset_names()
     rows = []
     started = time.perf_counter()
@@ -61,18 +69,47 @@ def reproduce(out: Path) -> int:
             }
             rows.append(row)
             progress.advance(name)
-    elapsed = time.perf_counter() - started
+    validation_elapsed = time.perf_counter() - started
     write_json(out / "validation.json", {"settings": dataclasses.asdict(SETTINGS), "presets": rows,
-                                         "elapsed_s": elapsed})
-    markdown = render_markdown(rows, elapsed)
+                                         "elapsed_s": validation_elapsed})
+    outcomes = run_and_write(specs, out, nested=True, label="experiments") if specs else []
+    elapsed = time.perf_counter() - started
+    markdown = render_markdown(rows, validation_elapsed)
+    if outcomes:
+        folders = figure_folders(outcomes, nested=True)
+        markdown += "\n" + "\n".join(_control_preamble(outcomes, elapsed))
+        for outcome in outcomes:
+            markdown += "\n" + "\n".join(_demote(render_section(outcome, folders[outcome.spec.name])))
     atomic_write_text(out / "report.md", markdown)
-    atomic_write_text(out / "report.html", render_html(rows, elapsed))
+    atomic_write_text(out / "report.html", markdown_to_html(markdown, "famsim reproduction report"))
     failed = [r["preset"] for r in rows for w in r["square_waves"].values() if w["status"] != "success"]
-    print(f"wrote {out / 'report.html'} ({len(rows)} presets, {elapsed:.1f} s)")
+    runs = [run for outcome in outcomes for run in outcome.runs]
+    print(f"wrote {out / 'report.html'} ({len(rows)} presets, {len(runs)} control runs, {elapsed:.1f} s)")
     if failed:
         print(f"failed runs: {', '.join(sorted(set(failed)))}")
         return 1
     return 0
+
+
+def _demote(lines: list[str]) -> list[str]:
+    """An experiment's section one heading level down, under "Control experiments"."""
+    return [("#" + line) if line.startswith("#") else line for line in lines]
+
+
+def _control_preamble(outcomes: list, elapsed: float) -> list[str]:
+    runs = [run for outcome in outcomes for run in outcome.runs]
+    failed = [run for run in runs if run.status != "success"]
+    return [
+        "## Control experiments (seed chapter 7)", "",
+        f"{len(outcomes)} experiment files, {len(runs)} closed-loop runs ({len(failed)} failed), every number in "
+        "`results.json`. Each law runs with the seed's gains converted to SI (the seed tuned them on its hardware, in "
+        "its signal units, so they need not suit famsim's stand: each section says whether they do) and with gains "
+        "that famsim's tuning procedure finds on one trajectory; all are judged on every trajectory. Gains are never "
+        "fitted to the seed's reported errors. famsim's stands are the nominal models with sensors, filters, one "
+        "sample of delay and a first-order valve; the seed's hardware had effects no model here has, so famsim's "
+        "errors are expected to be smaller than the seed's, and the claims that compare laws are the ones to read.",
+        f"Total time of the reproduction: {elapsed:.1f} s.", "",
+    ]
 
 
 def _mm(value: float | None) -> str:
@@ -139,45 +176,3 @@ def render_markdown(rows: list[dict], elapsed: float) -> str:
             lines.append(f"![{label}](validation/{name}/square_{label}.png)")
         lines.append("")
     return "\n".join(lines) + "\n"
-
-
-def render_html(rows: list[dict], elapsed: float) -> str:
-    """The same report as HTML, figures inline by relative path."""
-    markdown = render_markdown(rows, elapsed)
-    body: list[str] = []
-    table: list[str] = []
-
-    def flush_table() -> None:
-        if not table:
-            return
-        cells = [[c.strip() for c in line.strip("|").split("|")] for line in table if not set(line) <= set("|-")]
-        body.append("<table><thead><tr>" + "".join(f"<th>{html.escape(c)}</th>" for c in cells[0]) + "</tr></thead><tbody>")
-        for cell_row in cells[1:]:
-            body.append("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in cell_row) + "</tr>")
-        body.append("</tbody></table>")
-        table.clear()
-
-    for line in markdown.splitlines():
-        if line.startswith("|"):
-            table.append(line)
-            continue
-        flush_table()
-        if line.startswith("### "):
-            body.append(f"<h3>{html.escape(line[4:])}</h3>")
-        elif line.startswith("## "):
-            body.append(f"<h2>{html.escape(line[3:])}</h2>")
-        elif line.startswith("# "):
-            body.append(f"<h1>{html.escape(line[2:])}</h1>")
-        elif line.startswith("!["):
-            alt, src = line[2:].split("](", 1)
-            body.append(f'<img alt="{html.escape(alt)}" src="{html.escape(src[:-1])}" width="560">')
-        elif line.startswith("- "):
-            body.append(f"<p>&bull; {html.escape(line[2:])}</p>")
-        elif line:
-            body.append(f"<p>{html.escape(line)}</p>")
-    flush_table()
-    style = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}"
-             "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:3px 8px;text-align:right}"
-             "td:first-child{text-align:left}img{margin:4px}")
-    return ("<!doctype html><html><head><meta charset='utf-8'><title>famsim reproduction report</title>"
-            f"<style>{style}</style></head><body>" + "\n".join(body) + "</body></html>\n")

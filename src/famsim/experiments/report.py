@@ -1,0 +1,252 @@
+"""What an experiment run writes: results.json, time series, figures in the seed's style,
+and the Markdown section that puts famsim's numbers beside the seed's.
+
+Layout under the output folder::
+
+    results.json                      one object per run (experiment, law, trajectory, gains,
+                                      status, metrics in SI, message, gain values)
+    experiments/<name>/experiment.json  the file as read, the tuning, the resolved plant
+    experiments/<name>/runs/<law>_<trajectory>_<gains>.csv   time series at the sample rate
+    experiments/<name>/<trajectory>_<gains>.png               desired and actual, error below
+    experiments/<name>/pushes_<gains>_stiffness.png           force against displacement
+"""
+
+from __future__ import annotations
+
+import io
+import math
+from pathlib import Path
+
+import numpy as np
+
+from famsim.experiments.run import SEED, TUNED, ExperimentOutcome, RunOutcome
+from famsim.experiments.spec import METRIC_UNITS, Claim, ExperimentSpec
+from famsim.files import atomic_write_text, column_name, write_json
+
+_SCALE = {"m": (1e3, "mm"), "s": (1.0, "s"), "N/m": (1.0, "N/m")}
+
+
+def _value(metric: str, value: float | None) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "–"
+    scale, _ = _SCALE[METRIC_UNITS[metric]]
+    return f"{value * scale:.4g}"
+
+
+def _metric_label(metric: str) -> str:
+    name = metric.rsplit("_", 1)[0] if metric.endswith(("_m", "_s")) else metric.replace("_n_per_m", "")
+    return f"{name.replace('_', ' ')} [{_SCALE[METRIC_UNITS[metric]][1]}]"
+
+
+# ---- files -----------------------------------------------------------------------------------------
+def write_time_series(path: Path, outcome: RunOutcome) -> None:
+    """The run's record at the sample rate, one row per sample."""
+    result = outcome.result
+    if result is None:
+        return
+    columns = {
+        column_name("time", "s"): result.time, column_name("desired", "m"): result.desired,
+        column_name("contraction", "m"): result.contraction, column_name("error", "m"): result.error,
+        column_name("command", "V"): result.command, column_name("pressure", "Pa"): result.pressure,
+        column_name("tension", "N"): result.tension, column_name("surface", "law unit"): result.surface,
+    }
+    buffer = io.StringIO()
+    buffer.write(",".join(columns) + "\n")
+    np.savetxt(buffer, np.column_stack(list(columns.values())), delimiter=",", fmt="%.10g")
+    atomic_write_text(path, buffer.getvalue())
+
+
+def write_experiment_files(outcome: ExperimentOutcome, folder: Path, *, figures: bool = True) -> None:
+    """Everything of one experiment under ``folder`` (see the module docstring)."""
+    spec = outcome.spec
+    folder = Path(folder)
+    write_json(folder / "experiment.json", {
+        "name": spec.name, "source": spec.source, "document": spec.document, "plant": spec.plant.to_dict(),
+        "model": spec.model.to_dict() if spec.model is not None else None,
+        "tuning": {name: {"gains": t.gains.to_dict(), "objective_rms_error_m": t.objective,
+                          "evaluations": t.evaluations, "tuned_on": spec.tune_on,
+                          "accepted_steps": [{"gain": g, "value": v, "rms_error_m": o} for g, v, o in t.history]}
+                   for name, t in outcome.tunings.items()},
+        "elapsed_s": outcome.elapsed,
+    })
+    for run in outcome.runs:
+        write_time_series(folder / "runs" / f"{run.law}_{run.trajectory}_{run.gains_kind}.csv", run)
+    if figures:
+        from famsim.plot import stiffness_figure, tracking_figure
+
+        for trajectory in spec.trajectories:
+            for kind in (SEED, TUNED):
+                runs = [r for r in outcome.runs if r.trajectory == trajectory.name and r.gains_kind == kind]
+                if not runs:
+                    continue
+                title = f"{spec.title}\n{trajectory.label}, {kind} gains"
+                tracking_figure([(r.law, r.result, r.message) for r in runs], title,
+                                folder / f"{trajectory.name}_{kind}.png")
+                if trajectory.pushes is not None:
+                    stiffness_figure([(r.law, r.result, r.gains.virtual_stiffness) for r in runs], title,
+                                     folder / f"{trajectory.name}_{kind}_stiffness.png")
+
+
+def results_document(outcomes: list[ExperimentOutcome]) -> list[dict]:
+    """results.json: one object per run, in file order."""
+    return [run.to_dict() for outcome in outcomes for run in outcome.runs]
+
+
+# ---- the report section ------------------------------------------------------------------------------
+def _seed_gain_verdict(outcome: ExperimentOutcome, law: str) -> str:
+    spec = outcome.spec
+    runs = [r for r in outcome.runs if r.law == law and r.gains_kind == SEED]
+    parts = []
+    for run in runs:
+        trajectory = spec.trajectory(run.trajectory)
+        positions = trajectory.trajectory.evaluate(np.linspace(0, trajectory.trajectory.duration, 400)).position
+        span = max(float(np.ptp(positions)), 1e-3)
+        if run.status != "success":
+            parts.append(f"{run.trajectory}: **fails** ({run.message})")
+            continue
+        error = run.metrics.get("max_abs_error_m") or 0.0
+        verdict = "stable and tracking" if error < 0.1 * span else "stays bounded but does not track"
+        parts.append(f"{run.trajectory}: {verdict} (max |e| {error * 1e3:.3g} mm over a {span * 1e3:.3g} mm span)")
+    return "; ".join(parts)
+
+
+def claim_verdict(outcome: ExperimentOutcome, claim: Claim, gains_kind: str = TUNED) -> tuple[str, str]:
+    """``(verdict, evidence)``: verdict is "holds", "does not hold" or "cannot be judged"."""
+    evidence: list[str] = []
+    holds = True
+    for trajectory in claim.trajectories:
+        if claim.kind == "lower":
+            ours = outcome.run(claim.law, trajectory, gains_kind)
+            theirs = outcome.run(claim.than, trajectory, gains_kind)
+            a = ours.metrics.get(claim.metric) if ours and ours.status == "success" else None
+            b = theirs.metrics.get(claim.metric) if theirs and theirs.status == "success" else None
+            if a is None or b is None:
+                return "cannot be judged", f"{trajectory}: a run failed or lacks {claim.metric}"
+            holds &= a < b
+            evidence.append(f"{trajectory}: {_value(claim.metric, a)} vs {_value(claim.metric, b)}")
+        else:
+            for law in claim.laws:
+                run = outcome.run(law, trajectory, gains_kind)
+                value = run.metrics.get(claim.metric) if run and run.status == "success" else None
+                if value is None:
+                    return "cannot be judged", f"{law} on {trajectory}: failed or lacks {claim.metric}"
+                holds &= value <= claim.value
+                evidence.append(f"{law} on {trajectory}: {_value(claim.metric, value)}")
+    unit = _SCALE[METRIC_UNITS[claim.metric]][1]
+    return ("holds" if holds else "does not hold"), f"{claim.metric.replace('_', ' ')} [{unit}]: " + "; ".join(evidence)
+
+
+def _gains_text(gains: dict) -> str:
+    skip = {"reaching", "max_command", "q", "ki", "kd", "desired_force"}
+    parts = [f"{k} {v:.4g}" for k, v in gains.items() if k not in skip and isinstance(v, float)]
+    for key in ("q", "ki", "kd"):
+        if key in gains and gains[key] not in (0.0, 1.0):
+            parts.append(f"{key} {gains[key]:.4g}")
+    return ", ".join(parts) + f" ({gains.get('reaching', 'proportional')} reaching)"
+
+
+def render_section(outcome: ExperimentOutcome, figure_folder: str) -> list[str]:
+    """Markdown lines of one experiment; figures referenced under ``figure_folder``."""
+    spec = outcome.spec
+    lines = [f"## {spec.title}", ""]
+    if spec.seed_tables:
+        lines += [f"Seed tables {', '.join(spec.seed_tables)}. {spec.description}", ""]
+    lines += [_stand_text(spec), ""]
+    lines += ["### Gains", "",
+              "Seed gains converted to SI as the file notes; tuned gains from famsim's automated tuning "
+              f"(the seed's one-gain-at-a-time procedure as a coordinate search, RMS error on `{spec.tune_on}`).",
+              "", "| law | gains | values (SI) | note |", "|---|---|---|---|"]
+    for law in spec.laws:
+        if law.seed_gains is not None:
+            lines.append(f"| {law.name} | seed | {_gains_text(law.seed_gains.to_dict())} | {law.seed_gain_notes} |")
+        tuning = outcome.tunings[law.name]
+        lines.append(f"| {law.name} | tuned | {_gains_text(tuning.gains.to_dict())} | {tuning.evaluations} runs, "
+                     f"RMS {tuning.objective * 1e3:.4g} mm on {spec.tune_on} |")
+    lines += ["", "### The seed's gains on the simulated stand", ""]
+    for law in spec.laws:
+        if law.seed_gains is None:
+            lines.append(f"- {law.label}: the seed gives no gains (famsim's extension).")
+        else:
+            lines.append(f"- {law.label}: {_seed_gain_verdict(outcome, law.name)}.")
+    if spec.reported:
+        lines += ["", "### famsim beside the seed", "",
+                  "| trajectory | law | metric | seed | famsim, seed gains | famsim, tuned gains |",
+                  "|---|---|---|---|---|---|"]
+        for item in spec.reported:
+            for metric, value in item.metrics.items():
+                cells = []
+                for kind in (SEED, TUNED):
+                    run = outcome.run(item.law, item.trajectory, kind)
+                    if run is None:
+                        cells.append("–")
+                    elif run.status != "success":
+                        cells.append(run.status)
+                    else:
+                        cells.append(_value(metric, run.metrics.get(metric)))
+                lines.append(f"| {item.trajectory} | {item.law} | {_metric_label(metric)} | {_value(metric, value)} | "
+                             f"{cells[0]} | {cells[1]} |")
+    if spec.claims:
+        lines += ["", "### The seed's claims, judged on famsim's stand (tuned gains)", ""]
+        for claim in spec.claims:
+            verdict, evidence = claim_verdict(outcome, claim)
+            lines.append(f"- \"{claim.text}\" **{verdict}**: {evidence}.")
+    lines += ["", "### All runs", "",
+              "| trajectory | law | gains | status | max abs error [mm] | RMS error [mm] | mean error [mm] | "
+              "steady state [mm] | settling [s] | lag [s] | powered max [mm] | unpowered max [mm] |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for run in outcome.runs:
+        m = run.metrics
+        cells = [_value(k, m.get(k)) for k in ("max_abs_error_m", "rms_error_m", "mean_error_m", "steady_state_error_m",
+                                                 "settling_time_s", "lag_s", "powered_max_error_m",
+                                                 "unpowered_max_error_m")]
+        lines.append(f"| {run.trajectory} | {run.law} | {run.gains_kind} | {run.status} | " + " | ".join(cells) + " |")
+    failures = [r for r in outcome.runs if r.status != "success"]
+    if failures:
+        lines += ["", "Failed runs:", ""] + [f"- {r.law} on {r.trajectory} ({r.gains_kind} gains): {r.message}"
+                                               for r in failures]
+    pushes = [r for r in outcome.runs if "apparent_stiffness_n_per_m" in r.metrics]
+    if pushes:
+        lines += ["", "Apparent stiffness under the pushes (load-cell tension against lengthening, least squares):", ""]
+        for run in pushes:
+            lines.append(f"- {run.law} ({run.gains_kind} gains): {run.metrics['apparent_stiffness_n_per_m']:.4g} N/m "
+                         f"against the desired Ke = {run.gains.virtual_stiffness:.4g} N/m")
+    lines += ["", "### Figures", ""]
+    for trajectory in spec.trajectories:
+        for kind in (SEED, TUNED):
+            if any(r.trajectory == trajectory.name and r.gains_kind == kind for r in outcome.runs):
+                lines.append(f"![{trajectory.label}, {kind} gains]({figure_folder}/{trajectory.name}_{kind}.png)")
+                if trajectory.pushes is not None:
+                    lines.append(f"![stiffness, {kind} gains]({figure_folder}/{trajectory.name}_{kind}_stiffness.png)")
+    lines.append("")
+    return lines
+
+
+def _stand_text(spec: ExperimentSpec) -> str:
+    s = spec.sensors
+    sensors = []
+    if s.position_resolution:
+        sensors.append(f"encoder {s.position_resolution * 1e6:g} um")
+    if s.position_noise:
+        sensors.append(f"position noise {s.position_noise * 1e6:g} um (1 sigma)")
+    if s.pressure_noise:
+        sensors.append(f"pressure noise {s.pressure_noise / 1e3:g} kPa")
+    if s.force_noise:
+        sensors.append(f"load-cell noise {s.force_noise:g} N")
+    if s.delay_samples:
+        sensors.append("one sample of delay")
+    e = spec.estimator
+    filters = [f"{label} {cutoff:g} Hz (order {order})" for label, cutoff, order in (
+        ("position", e.position_cutoff, e.position_order), ("derivatives", e.derivative_cutoff, e.derivative_order),
+        ("observer", e.observer_cutoff, e.observer_order)) if cutoff]
+    model = f", controller model {spec.model_name}" if spec.model_name else ""
+    return (f"Stand: plant {spec.plant_name}{model}; control at {1 / spec.sample_period:g} Hz, "
+            f"{spec.method.upper()} at {1 / spec.integrator_step:g} Hz; valve bandwidth {spec.valve_bandwidth:g} Hz; "
+            f"sensors: {', '.join(sensors) or 'ideal'}; filters: {', '.join(filters) or 'none'}; noise seed "
+            f"{spec.noise_seed}.")
+
+
+def render_report(outcomes: list[ExperimentOutcome], heading: str, folder_of: dict[str, str]) -> str:
+    lines = [f"# {heading}", ""]
+    for outcome in outcomes:
+        lines += render_section(outcome, folder_of[outcome.spec.name])
+    return "\n".join(lines) + "\n"

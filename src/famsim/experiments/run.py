@@ -1,0 +1,169 @@
+"""Running an experiment file: each law with the seed's gains and with tuned gains, on every
+trajectory, judged by the same metrics.
+
+Order of work: each law is tuned on the file's ``tune_on`` trajectory (:mod:`tuning`), then
+every (law, trajectory) runs once with the seed's gains, if the seed gives them, and once
+with the tuned gains. Runs go two at a time (the compiled runner releases the GIL). A run
+that fails is kept, with its status and message, and its metrics over the part it completed.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from famsim.closed_loop import ClosedLoopResult, simulate_closed_loop
+from famsim.control.controller import Controller, Gains
+from famsim.experiments.spec import ExperimentSpec, LawRun, TrajectorySpec
+from famsim.experiments.tuning import TuningResult, tune
+from famsim.metrics import apparent_stiffness, tracking_metrics
+
+SEED, TUNED = "seed", "tuned"
+
+
+@dataclass
+class RunOutcome:
+    """One (law, trajectory, gains) run of an experiment, as results.json holds it."""
+
+    experiment: str
+    law: str
+    trajectory: str
+    gains_kind: str
+    gains: Gains
+    status: str
+    message: str
+    metrics: dict[str, float | None]
+    result: ClosedLoopResult | None = field(default=None, repr=False)
+
+    def to_dict(self) -> dict:
+        return {
+            "experiment": self.experiment, "law": self.law, "trajectory": self.trajectory, "gains": self.gains_kind,
+            "status": self.status, "message": self.message, "metrics": self.metrics,
+            "gain_values": self.gains.to_dict(),
+        }
+
+
+@dataclass
+class ExperimentOutcome:
+    spec: ExperimentSpec
+    runs: list[RunOutcome]
+    tunings: dict[str, TuningResult]
+    elapsed: float
+
+    def run(self, law: str, trajectory: str, gains_kind: str) -> RunOutcome | None:
+        for outcome in self.runs:
+            if (outcome.law, outcome.trajectory, outcome.gains_kind) == (law, trajectory, gains_kind):
+                return outcome
+        return None
+
+
+def controller_for(spec: ExperimentSpec, law: LawRun, gains: Gains) -> Controller:
+    return Controller(law.law, gains, spec.sample_period, spec.estimator, model=law.model)
+
+
+def simulate(spec: ExperimentSpec, law: LawRun, trajectory: TrajectorySpec, gains: Gains) -> ClosedLoopResult:
+    """One closed-loop run of the experiment's stand."""
+    return simulate_closed_loop(
+        spec.plant_for(trajectory), controller_for(spec, law, gains), trajectory.trajectory, sensors=spec.sensors,
+        dt=spec.integrator_step, seed=spec.noise_seed, method=spec.method, valve_bandwidth=spec.valve_bandwidth,
+    )
+
+
+def run_metrics(trajectory: TrajectorySpec, result: ClosedLoopResult) -> dict[str, float | None]:
+    """The metrics of one run in SI (keys of :data:`famsim.experiments.spec.METRIC_UNITS`)."""
+    if result.record.shape[0] < 2:
+        return {}
+    time_ = result.time
+    step = trajectory.step
+    if step is not None and not (time_[0] <= step[0] <= time_[-1]):
+        step = None
+    metrics = tracking_metrics(time_, result.contraction, result.desired, result.desired_velocity,
+                               rest_min_duration=trajectory.rest_min_duration, step=step).to_dict()
+    if trajectory.step is not None:
+        start, initial, final = trajectory.step
+        after = time_ >= start
+        direction = 1.0 if final >= initial else -1.0
+        metrics["overshoot_m"] = float(max(0.0, np.max(direction * (result.contraction[after] - final))))
+    if trajectory.pushes is not None:
+        pushed = np.abs(result.tension) > 0.1 * trajectory.pushes.max_force
+        if np.count_nonzero(pushed) > 10:
+            fit = apparent_stiffness(-result.error[pushed], result.tension[pushed])
+            metrics["apparent_stiffness_n_per_m"] = fit.stiffness
+    return metrics
+
+
+def outcome_of(spec: ExperimentSpec, law: LawRun, trajectory: TrajectorySpec, gains: Gains,
+               gains_kind: str) -> RunOutcome:
+    try:
+        result = simulate(spec, law, trajectory, gains)
+    except ValueError as error:  # a start the plant cannot rest at, say: recorded, not raised
+        return RunOutcome(spec.name, law.name, trajectory.name, gains_kind, gains, "refused", str(error), {})
+    status = result.status.name.lower()
+    return RunOutcome(spec.name, law.name, trajectory.name, gains_kind, gains, status, result.message,
+                      run_metrics(trajectory, result), result)
+
+
+def tune_law(spec: ExperimentSpec, law: LawRun, workers: int = 2,
+             on_evaluation: Callable[[int], None] | None = None) -> TuningResult:
+    """Tune ``law`` on the experiment's ``tune_on`` trajectory (RMS error)."""
+    trajectory = spec.trajectory(spec.tune_on)
+
+    def objective(gains: Gains) -> float:
+        result = simulate(spec, law, trajectory, gains)
+        return float(np.sqrt(np.mean(result.error**2))) if result.ok else math.inf
+
+    return tune(objective, law.tuning_start, law.tuning_free, workers=workers, on_evaluation=on_evaluation)
+
+
+TUNING_EVALUATIONS = 60  # upper bound per law, for progress estimates (tuning.tune's default)
+
+
+def work_units(spec: ExperimentSpec) -> int:
+    """Units of progress of :func:`run_experiment`: tuning evaluations and runs."""
+    runs = sum((2 if law.seed_gains is not None else 1) * len(spec.trajectories) for law in spec.laws)
+    return TUNING_EVALUATIONS * len(spec.laws) + runs
+
+
+def run_experiment(spec: ExperimentSpec, *, workers: int = 2,
+                   on_progress: Callable[[int, str], None] | None = None) -> ExperimentOutcome:
+    """Tune every law, then run every (law, trajectory) with seed and tuned gains.
+
+    ``on_progress(units, what)`` is called as work completes (units sum to
+    :func:`work_units` at most).
+    """
+    started = time.perf_counter()
+    tunings: dict[str, TuningResult] = {}
+    for law in spec.laws:
+        done = 0
+
+        def advanced(evaluations: int, law: LawRun = law) -> None:
+            nonlocal done
+            if on_progress is not None and evaluations > done:
+                on_progress(min(evaluations, TUNING_EVALUATIONS) - min(done, TUNING_EVALUATIONS),
+                            f"tuning {spec.name}/{law.name}")
+            done = evaluations
+
+        tunings[law.name] = tune_law(spec, law, workers, advanced)
+        if on_progress is not None and done < TUNING_EVALUATIONS:
+            on_progress(TUNING_EVALUATIONS - done, f"tuned {spec.name}/{law.name}")
+    jobs = []
+    for law in spec.laws:
+        for trajectory in spec.trajectories:
+            if law.seed_gains is not None:
+                jobs.append((law, trajectory, law.seed_gains, SEED))
+            jobs.append((law, trajectory, tunings[law.name].gains, TUNED))
+
+    def run(job: tuple) -> RunOutcome:
+        outcome = outcome_of(spec, *job)
+        if on_progress is not None:
+            on_progress(1, f"{spec.name}/{outcome.law}/{outcome.trajectory} ({outcome.gains_kind})")
+        return outcome
+
+    with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
+        runs = list(pool.map(run, jobs))
+    return ExperimentOutcome(spec, runs, tunings, time.perf_counter() - started)
