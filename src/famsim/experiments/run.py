@@ -21,7 +21,7 @@ from famsim.closed_loop import ClosedLoopResult, simulate_closed_loop
 from famsim.control.controller import Controller, Gains
 from famsim.experiments.spec import ExperimentSpec, LawRun, TrajectorySpec
 from famsim.experiments.tuning import TuningResult, tune
-from famsim.metrics import apparent_stiffness, tracking_metrics
+from famsim.metrics import apparent_stiffness, rms_error, tracking_metrics
 
 SEED, TUNED = "seed", "tuned"
 
@@ -110,12 +110,13 @@ def outcome_of(spec: ExperimentSpec, law: LawRun, trajectory: TrajectorySpec, ga
 
 def tune_law(spec: ExperimentSpec, law: LawRun, workers: int = 2,
              on_evaluation: Callable[[int], None] | None = None) -> TuningResult:
-    """Tune ``law`` on the experiment's ``tune_on`` trajectory (RMS error)."""
+    """Tune ``law`` on the experiment's ``tune_on`` trajectory (time-averaged RMS error, the
+    number results.json reports)."""
     trajectory = spec.trajectory(spec.tune_on)
 
     def objective(gains: Gains) -> float:
         result = simulate(spec, law, trajectory, gains)
-        return float(np.sqrt(np.mean(result.error**2))) if result.ok else math.inf
+        return rms_error(result.error, time=result.time) if result.ok else math.inf
 
     return tune(objective, law.tuning_start, law.tuning_free, workers=workers, on_evaluation=on_evaluation)
 

@@ -1,0 +1,103 @@
+"""Running an experiment file end to end: runs, metrics, results.json, claims, failures."""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from famsim.experiments import run_and_write
+from famsim.experiments.report import claim_verdict, render_report
+from famsim.experiments.run import SEED, TUNED, run_experiment
+from famsim.experiments.spec import Claim, load_experiment, parse_experiment
+
+SMALL = Path(__file__).with_name("small.toml")
+
+
+@pytest.fixture(scope="module")
+def outcome():
+    return run_experiment(load_experiment(SMALL))
+
+
+def test_every_law_runs_on_every_trajectory_with_seed_and_tuned_gains(outcome):
+    keys = {(r.law, r.trajectory, r.gains_kind) for r in outcome.runs}
+    assert keys == {("qsmc", t, g) for t in ("move", "step") for g in (SEED, TUNED)}
+    for run in outcome.runs:
+        assert run.status == "success", run.message
+        assert run.result.record.shape[0] == round(run.result.time[-1] / 1e-3) + 1
+
+
+def test_tuning_improves_on_its_start_and_on_the_seed_gains(outcome):
+    tuning = outcome.tunings["qsmc"]
+    start = tuning.history[0][2]
+    assert tuning.objective <= start
+    tuned = outcome.run("qsmc", "move", TUNED).metrics["rms_error_m"]
+    seeded = outcome.run("qsmc", "move", SEED).metrics["rms_error_m"]
+    assert tuned == pytest.approx(tuning.objective, rel=1e-12)  # same run, same number
+    assert tuned < seeded
+
+
+def test_metrics_are_those_of_the_time_series(outcome):
+    run = outcome.run("qsmc", "move", TUNED)
+    error = run.result.error
+    assert run.metrics["max_abs_error_m"] == pytest.approx(np.max(np.abs(error)))
+    step = outcome.run("qsmc", "step", TUNED)
+    assert step.metrics["lag_s"] is not None and step.metrics["lag_s"] > 0.0
+    band = 0.02 * 2e-3
+    outside = np.abs(step.result.contraction - 10e-3) > band
+    settling = step.metrics["settling_time_s"]
+    if settling is None:
+        assert outside[-1]
+    else:  # inside the band from 0.2 s + settling to the end
+        assert not np.any(outside[step.result.time > 0.2 + settling + 1e-3])
+    assert step.metrics["overshoot_m"] == pytest.approx(max(0.0, np.max(step.result.contraction - 10e-3)))
+
+
+def test_claim_verdicts_follow_the_numbers(outcome):
+    value = outcome.run("qsmc", "move", TUNED).metrics["max_abs_error_m"]
+    above = Claim("x", "below", "max_abs_error_m", ("move",), laws=("qsmc",), value=value * 1.01)
+    below = Claim("x", "below", "max_abs_error_m", ("move",), laws=("qsmc",), value=value * 0.99)
+    assert claim_verdict(outcome, above)[0] == "holds"
+    assert claim_verdict(outcome, below)[0] == "does not hold"
+    lower = Claim("x", "lower", "rms_error_m", ("move",), law="qsmc", than="qsmc")
+    assert claim_verdict(outcome, lower)[0] == "does not hold"  # not lower than itself
+
+
+def test_results_json_and_report_files(tmp_path, outcome):
+    spec = load_experiment(SMALL)
+    outcomes = run_and_write([spec], tmp_path, nested=False)
+    results = json.loads((tmp_path / "results.json").read_text())
+    assert len(results) == 4
+    for item in results:
+        assert {"experiment", "law", "trajectory", "gains", "status", "metrics"} <= set(item)
+        assert item["experiment"] == "small" and item["gains"] in ("seed", "tuned")
+        assert {"max_abs_error_m", "rms_error_m", "mean_error_m"} <= set(item["metrics"])
+    assert (tmp_path / "move_tuned.png").stat().st_size > 1000
+    header = (tmp_path / "runs" / "qsmc_move_tuned.csv").read_text().splitlines()[0]
+    assert header.startswith("time [s],desired [m],contraction [m],error [m]")
+    markdown = render_report(outcomes, "small", {"small": "."})
+    assert "| move | qsmc | max abs error [mm] | 0.3 |" in markdown
+    assert "qSMC keeps the error below 1 mm." in markdown
+
+
+def test_a_run_that_cannot_start_appears_with_its_status_and_message(tmp_path):
+    document = tomllib.loads(SMALL.read_text())
+    document["trajectories"].append({"name": "beyond", "kind": "step", "initial": "45 mm", "final": "46 mm",
+                                     "step_time": "0.1 s", "duration": "0.2 s"})
+    spec = parse_experiment(document, "small.toml", SMALL.parent)
+    run_and_write([spec], tmp_path, nested=False, figures=False)
+    results = json.loads((tmp_path / "results.json").read_text())
+    refused = [r for r in results if r["trajectory"] == "beyond"]
+    assert len(refused) == 2 and all(r["status"] == "refused" for r in refused)
+    assert all("cannot hold" in r["message"] for r in refused)
+
+
+def test_a_run_is_identical_under_the_same_seed(outcome):
+    again = run_experiment(load_experiment(SMALL))
+    for first, second in zip(outcome.runs, again.runs):
+        np.testing.assert_array_equal(first.result.record, second.result.record)
+    assert not math.isnan(outcome.tunings["qsmc"].objective)

@@ -1,0 +1,77 @@
+"""Experiment files: the built-in ones parse, bad ones are refused naming the field and fix."""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from famsim.config import ConfigError
+from famsim.experiments.spec import builtin_experiments, load_experiment, parse_experiment
+
+SMALL = Path(__file__).with_name("small.toml")
+
+
+def _small() -> dict:
+    return tomllib.loads(SMALL.read_text())
+
+
+def test_the_four_seed_case_studies_are_built_in_and_valid():
+    names = builtin_experiments()
+    assert names == ["ham-impedance", "ham-position", "pam-case-study-1", "pam-case-study-2"]
+    for name in names:
+        spec = load_experiment(name)
+        assert spec.tune_on in [t.name for t in spec.trajectories]
+        assert all(law.tuning_free for law in spec.laws)
+
+
+def test_seed_gains_are_converted_to_si():
+    spec = load_experiment("ham-position")
+    pid = next(law for law in spec.laws if law.law == "pid")
+    assert pid.seed_gains.kp == pytest.approx(3940.0)  # 3.94 V/mm
+    assert pid.seed_gains.ki == pytest.approx(79.0)  # 0.079 V/(mm s)
+    assert pid.seed_gains.kd == pytest.approx(3.94)  # 3.94e-3 V s/mm
+    smc = next(law for law in spec.laws if law.law == "ham-smc")
+    assert smc.seed_gains.phi == pytest.approx(2540.0)  # 2.54e6 mm/s^2
+    assert smc.seed_gains.reaching == "classical"
+
+
+def test_pushes_go_into_the_plant_disturbance_table():
+    spec = load_experiment("ham-impedance")
+    pushes = spec.trajectory("pushes")
+    load = spec.plant_for(pushes).load
+    assert len(load.disturbance_times) == 1 + 3 * pushes.pushes.count
+    assert max(abs(f) for f in load.disturbance_tensions) <= pushes.pushes.max_force
+    assert spec.plant_for(spec.trajectory("sine-0.25")).load.disturbance_times == ()
+
+
+def _broken(edit) -> dict:
+    document = copy.deepcopy(_small())
+    edit(document)
+    return document
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda d: d.update(stnad={}), "`stnad` is not a known table; did you mean `stand`"),
+    (lambda d: d["laws"][0].update(law="lqr"), "`laws[0].law` ('lqr') is not a famsim law"),
+    (lambda d: d["laws"][0]["seed_gains"].pop("eta"), "needs the gain 'eta'"),
+    (lambda d: d["laws"][0]["seed_gains"].update(lam="10 mm"), "`laws[0].seed_gains.lam`"),
+    (lambda d: d["stand"].update(integrator_step="0.3 ms"), "not a whole multiple"),
+    (lambda d: d["trajectories"][0].update(kind="zigzag"), "`trajectories[0].kind` ('zigzag') is not a trajectory kind"),
+    (lambda d: d["trajectories"][0].pop("amplitude"), "`trajectories[0].amplitude` is missing"),
+    (lambda d: d["trajectories"][0].update(offset="1 mm"), "cannot be negative"),
+    (lambda d: d["claims"][0].update(trajectories=["nope"]), "names trajectory 'nope'"),
+    (lambda d: d["experiment"].update(tune_on="nope"), "`experiment.tune_on` ('nope')"),
+    (lambda d: d["estimator"].update(position_cutoff="600 Hz"), "Nyquist"),
+    (lambda d: d["laws"][0]["tuning"].update(free=["ki"]), "'ki' needs a positive starting value"),
+    (lambda d: d["stand"].update(plant="pam-23mm-lineer"), "did you mean `pam-23mm-linear`"),
+    (lambda d: d["laws"][0].update(law="smc"), "model-based"),
+    (lambda d: d["sensors"].update(delay_samples=2), "`sensors.delay_samples` (2)"),
+])
+def test_bad_files_are_refused_with_the_field_and_the_fix(edit, message):
+    with pytest.raises(ConfigError, match=None) as caught:
+        parse_experiment(_broken(edit), "small.toml", SMALL.parent)
+    assert message in str(caught.value)
+    assert str(caught.value).startswith("small.toml: ")
