@@ -25,9 +25,13 @@ test: $(VENV)/.installed-test
 reproduce: $(VENV)/.installed
 	$(BIN)/famsim reproduce --out $(OUT)
 
-# speed benchmark (a few minutes); e.g. make bench BENCH_ARGS=--update-readme
+# speed benchmarks (a few minutes): open loop against scipy, closed loop against python-control
+# (a benchmark-only dependency, pinned here). BENCH_ARGS go to both scripts (e.g.
+# BENCH_ARGS=--update-readme); OPEN_LOOP_ARGS and CLOSED_LOOP_ARGS to one each.
 bench: $(VENV)/.installed-test
-	$(BIN)/python benchmarks/bench_open_loop.py $(BENCH_ARGS)
+	$(BIN)/python -m pip install --quiet control==0.10.2
+	$(BIN)/python benchmarks/bench_open_loop.py $(BENCH_ARGS) $(OPEN_LOOP_ARGS)
+	$(BIN)/python benchmarks/bench_closed_loop.py $(BENCH_ARGS) $(CLOSED_LOOP_ARGS)
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache
