@@ -10,7 +10,7 @@ from famsim import plant as plant_model
 from famsim.closed_loop import resting_state, simulate_closed_loop
 from famsim.config import load_plant
 from famsim.control import Controller, Gains, Measurement
-from famsim.integrate import method, plant_step, work_array
+from famsim.integrate import method, plant_step, stage_rates
 from famsim.params import model_parameters
 from famsim.signal import EstimatorSettings, SensorSettings, measure, sensor_noise
 from famsim.trajectory import square_like, transition
@@ -46,8 +46,8 @@ def test_the_runner_equals_stepping_controller_and_plant_by_hand():
     run = simulate_closed_loop(PLANT, QSMC, SHORT, sensors=NOISY, dt=dt, duration=samples * 1e-3, seed=5)
     p = model_parameters(PLANT.to_vector())
     noise = sensor_noise(samples + 1, 5)
-    tableau = method("rk4")
-    work, nxt = work_array(tableau, 3), np.empty(3)
+    a, b, c, stages = method("rk4").padded()
+    rates, nxt = stage_rates(), np.empty(3)
     z = resting_state(PLANT.to_vector(), SHORT.initial_position)
     state = QSMC.init(Measurement(measure(z[0], 1e-6, 5e-6, noise[0, 0])))
     for k in range(samples):
@@ -59,7 +59,7 @@ def test_the_runner_equals_stepping_controller_and_plant_by_hand():
         assert run.command[k] == pytest.approx(command, rel=1e-12, abs=1e-12)
         np.testing.assert_allclose(run.record[k, 1:4], z, rtol=1e-12, atol=1e-15)
         for j in range(steps):
-            plant_step(time + j * dt, z, command, p, dt, tableau.a, tableau.b, tableau.c, work, nxt)
+            plant_step(time + j * dt, z, command, p, dt, a, b, c, stages, rates, nxt)
             plant_model.enforce_stop(nxt, p)
             z = nxt.copy()
 

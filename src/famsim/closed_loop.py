@@ -54,7 +54,7 @@ def _outlined_acceleration(time: float, contraction: float, velocity: float, pre
 def run_closed_loop(
     p, p_model, z0: np.ndarray, segments: np.ndarray, law: int, gains: np.ndarray, coefficients: np.ndarray,
     exact: bool, sensors: np.ndarray, noise: np.ndarray, samples: int, steps: int, dt: float,
-    a: np.ndarray, b: np.ndarray, c: np.ndarray, valve_lag: float,
+    a: np.ndarray, b: np.ndarray, c: np.ndarray, stages: int, valve_lag: float,
 ):
     """The compiled loop. ``valve_lag`` is the valve's first-order decay per integrator step
     (0: the valve follows the command at once). Returns ``(record (samples + 1, RECORD_COLUMNS), status, failed
@@ -63,7 +63,7 @@ def run_closed_loop(
     z = z0.copy()
     plant_model.enforce_stop(z, p)
     nxt = np.empty_like(z)
-    work = np.empty((b.shape[0] + 1, z.shape[0]))
+    rates = np.zeros((4, 3))
     sample_period = steps * dt
     tension = plant_model.interaction_force(0.0, z[0], p)
     state = np.zeros(CONTROLLER_STATE)
@@ -116,7 +116,7 @@ def run_closed_loop(
             break
         for j in range(steps):
             valve = applied + valve_lag * (valve - applied)
-            plant_step(time + j * dt, z, valve, p, dt, a, b, c, work, nxt)
+            plant_step(time + j * dt, z, valve, p, dt, a, b, c, stages, rates, nxt)
             plant_model.enforce_stop(nxt, p)
             status = plant_model.check_state(nxt, p)
             if status != 0:
@@ -266,12 +266,12 @@ def simulate_closed_loop(
     if initial_state is None:
         initial_state = resting_state(vector, trajectory.initial_position)
     z0 = np.ascontiguousarray(initial_state, dtype=float)
-    tableau = integration_method(method)
+    a, b, c, stages = integration_method(method).padded()
     noise = sensor_noise(samples + 1, seed)
     record, status_code, failed_step, failed_state = run_closed_loop(
         params, controller.model_tuple(), z0, trajectory.segments, controller.code, controller.gain_vector(),
         controller.filter_coefficients(), controller.estimator.exact, sensors.to_vector(), noise, samples, steps,
-        dt, tableau.a, tableau.b, tableau.c, _valve_lag(valve_bandwidth, dt),
+        dt, a, b, c, stages, _valve_lag(valve_bandwidth, dt),
     )
     status = Status(int(status_code))
     failed = status != Status.SUCCESS

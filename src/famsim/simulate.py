@@ -104,7 +104,7 @@ def _failure_message(status: Status, time: float, state: np.ndarray) -> str:
 @njit(inline="never")
 def _run_fixed_step(
     p: np.ndarray, z0: np.ndarray, commands: np.ndarray, steps_per_command: int, dt: float,
-    a: np.ndarray, b: np.ndarray, c: np.ndarray, record_every: int,
+    a: np.ndarray, b: np.ndarray, c: np.ndarray, stages: int, record_every: int,
 ):
     """Integrate under held commands; record every ``record_every`` steps.
 
@@ -117,13 +117,13 @@ def _run_fixed_step(
     plant_model.enforce_stop(z, p)
     states[0] = z
     nxt = np.empty_like(z)
-    work = np.empty((b.shape[0] + 1, z.shape[0]))
+    rates = np.zeros((4, 3))
     status = plant_model.check_state(z, p)
     if status != 0:
         return states[:1], status, 0, z
     for step in range(total_steps):
         command = commands[step // steps_per_command]
-        plant_step(step * dt, z, command, p, dt, a, b, c, work, nxt)
+        plant_step(step * dt, z, command, p, dt, a, b, c, stages, rates, nxt)
         plant_model.enforce_stop(nxt, p)
         status = plant_model.check_state(nxt, p)
         if status != 0:
@@ -192,9 +192,9 @@ def simulate_open_loop(
     if method in _SCIPY_METHODS:
         result = _simulate_scipy(params, z0, applied, command_period, dt * record_every, method, rtol, atol)
     else:
-        tableau = integration_method(method)
+        a, b, c, stages = integration_method(method).padded()
         states, status_code, failed_step, failed_state = _run_fixed_step(
-            params, z0, applied, per_command, dt, tableau.a, tableau.b, tableau.c, record_every,
+            params, z0, applied, per_command, dt, a, b, c, stages, record_every,
         )
         status = Status(int(status_code))
         time = np.arange(states.shape[0]) * dt * record_every
