@@ -20,7 +20,7 @@ from typing import Any
 
 from famsim.geometry import NEUTRAL_BRAID_ANGLE, BraidGeometry
 from famsim.params import (
-    MAX_DISTURBANCE_POINTS, BraidParameters, FluidKind, FluidParameters, FrictionModel, FrictionParameters, LoadParameters, Mounting,
+    MAX_DISTURBANCE_POINTS, BraidParameters, MullinsParameters, FluidKind, FluidParameters, FrictionModel, FrictionParameters, LoadParameters, Mounting,
     PlantParameters, StiffnessModel, TubeParameters, ValveModel, ValveParameters,
 )
 
@@ -110,6 +110,13 @@ SCHEMA: dict[str, dict[str, Spec]] = {
         "max_area": Spec("m^2", '"5 mm^2"', **POSITIVE),
         "discharge_coefficient": Spec("", "0.61", **POSITIVE),
         "laminar_pressure_drop": Spec("Pa", '"50 kPa"', **POSITIVE),
+    },
+    # optional: Ogden-Roxburgh softening of a Mooney-Rivlin tube (famsim.muscle.mullins)
+    "mullins": {
+        "r": Spec("", "2.0", minimum=1.0, strict=True),
+        "m": Spec("Pa", '"20 kPa"', **POSITIVE),
+        "beta": Spec("", "0.1", **NON_NEGATIVE),
+        "prior_contraction": Spec("m", '"30 mm"', **NON_NEGATIVE),
     },
 }
 
@@ -418,7 +425,23 @@ def _parse(document: dict[str, Any]) -> PlantParameters:
         name=preset.text("name", "unnamed"), description=preset.text("description", ""),
         geometry=geometry, dead_volume=dead_volume, tube=tube_parameters, friction=friction,
         braid=braid_parameters, fluid=fluid_parameters, valve=valve_parameters, load=load_parameters,
+        mullins=_mullins(tables["mullins"], tube_model, geometry),
     )
+
+
+def _mullins(table: _Table, tube_model: str, geometry: BraidGeometry) -> MullinsParameters:
+    """The optional [mullins] table: Ogden-Roxburgh r, m, beta and the prior loading."""
+    if not table.data:
+        return MullinsParameters()
+    if tube_model == "linear":
+        raise ConfigError("the [mullins] table softens a Mooney-Rivlin tube; use `tube.model` = "
+                          "\"mooney-rivlin\" or \"piecewise\", or remove [mullins]")
+    prior = table.optional("prior_contraction", 0.0)
+    if prior >= geometry.contraction_limit:
+        raise ConfigError(f"`mullins.prior_contraction` ({table.data['prior_contraction']}) must be below the "
+                          f"braid's contraction limit ({geometry.contraction_limit * 1e3:.4g} mm); lower it")
+    return MullinsParameters(ratio=table.number("r"), energy=table.number("m"),
+                             beta=table.optional("beta", 0.0), prior_contraction=prior)
 
 
 def preset_names() -> list[str]:

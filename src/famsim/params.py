@@ -103,7 +103,12 @@ ENVIRONMENT_STIFFNESS = 41  # k_env [N/m]
 ENVIRONMENT_REST_CONTRACTION = 42  # x_env [m]
 DISTURBANCE_COUNT = 43  # number of (time, tension) points of the scripted disturbance
 AIR_FRACTION = 44  # X0 [-], entrained free air by volume at atmospheric pressure (hydraulic)
-FIXED_SLOTS = 45
+# Mullins softening of the tube (famsim.muscle.mullins); MULLINS_RATIO = 0 means none
+MULLINS_RATIO = 45  # r [-], Ogden-Roxburgh; > 1 when on
+MULLINS_ENERGY = 46  # m [Pa] (J/m^3), Ogden-Roxburgh
+MULLINS_BETA = 47  # beta [-], Ogden-Roxburgh
+MULLINS_PRIOR_CONTRACTION = 48  # [m] largest contraction the tube has been loaded to before
+FIXED_SLOTS = 49
 MAX_DISTURBANCE_POINTS = 32
 DISTURBANCE_TABLE = FIXED_SLOTS  # times [s], then from DISTURBANCE_TABLE + MAX_DISTURBANCE_POINTS tensions [N]
 PARAMETER_COUNT = FIXED_SLOTS + 2 * MAX_DISTURBANCE_POINTS
@@ -222,6 +227,24 @@ class LoadParameters:
 
 
 @dataclass(frozen=True)
+class MullinsParameters:
+    """Ogden-Roxburgh softening of the tube (:mod:`famsim.muscle.mullins`).
+
+    ``ratio`` r [-] (> 1; 0 turns the effect off), ``energy`` m [Pa] (J/m^3), ``beta`` [-],
+    ``prior_contraction`` [m]: the largest contraction the tube has been loaded to before.
+    """
+
+    ratio: float = 0.0
+    energy: float = 0.0
+    beta: float = 0.0
+    prior_contraction: float = 0.0
+
+    @property
+    def enabled(self) -> bool:
+        return self.ratio > 0.0
+
+
+@dataclass(frozen=True)
 class PlantParameters:
     """Everything one actuator on its stand needs, in SI units."""
 
@@ -235,6 +258,7 @@ class PlantParameters:
     fluid: FluidParameters
     valve: ValveParameters
     load: LoadParameters
+    mullins: MullinsParameters = MullinsParameters()
 
     def to_vector(self) -> np.ndarray:
         """The flat ``float64`` parameter vector read by the compiled model."""
@@ -268,6 +292,8 @@ class PlantParameters:
             ENVIRONMENT_STIFFNESS: lo.environment_stiffness,
             ENVIRONMENT_REST_CONTRACTION: lo.environment_rest_contraction,
             DISTURBANCE_COUNT: count, AIR_FRACTION: fl.air_fraction,
+            MULLINS_RATIO: self.mullins.ratio, MULLINS_ENERGY: self.mullins.energy,
+            MULLINS_BETA: self.mullins.beta, MULLINS_PRIOR_CONTRACTION: self.mullins.prior_contraction,
         }
         for slot, value in slots.items():
             vector[slot] = float(value)

@@ -30,6 +30,7 @@ from famsim.geometry import (
 )
 from famsim.muscle.braid import braid_axial_stiffness, stretched_braid_length, stretched_braid_sensitivities
 from famsim.muscle.friction import friction_force, relative_braid_velocity
+from famsim.muscle.mullins import softening_factor
 from famsim.muscle.stiffness import c3_constraint_force, linear_tube_force, mooney_rivlin_force
 from famsim.params import (
     ATMOSPHERIC_PRESSURE, BRAID_DEFORMATION, BRAID_LENGTH, BULK_MODULUS, C1, C2, C3, CONTACT_AREA,
@@ -41,6 +42,7 @@ from famsim.params import (
     RELAXED_LENGTH, SMOOTHING_VELOCITY, STIFFNESS, STIFFNESS_MODEL, SUPPLY_PRESSURE, TANK_PRESSURE,
     TEMPERATURE, TURNS, VALVE_MODEL, WALL_THICKNESS,
 )
+from famsim.params import MULLINS_BETA, MULLINS_ENERGY, MULLINS_PRIOR_CONTRACTION, MULLINS_RATIO
 
 PLANT_KINDS: dict[str, str] = {
     "pam-linear": "seed 6.19-6.23: linear tube stiffness, no friction, pneumatic chamber",
@@ -107,6 +109,11 @@ def tube_force(contraction: float, pressure: float, length: float, braid_length:
     elastic = mooney_rivlin_force(
         length, braid_length, p[TURNS], p[RELAXED_LENGTH], p[RELAXED_DIAMETER], p[WALL_THICKNESS], p[C1], p[C2],
     )
+    if p[MULLINS_RATIO] > 0.0:  # Ogden-Roxburgh softening after a prior loading (famsim.muscle.mullins)
+        elastic *= softening_factor(
+            contraction, p[MULLINS_PRIOR_CONTRACTION], length, braid_length, p[TURNS], p[RELAXED_LENGTH],
+            p[RELAXED_DIAMETER], p[C1], p[C2], p[MULLINS_RATIO], p[MULLINS_ENERGY], p[MULLINS_BETA],
+        )
     return elastic + constraint
 
 

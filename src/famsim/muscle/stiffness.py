@@ -60,10 +60,20 @@ def mooney_rivlin_energy(
     wall_thickness: float, c1: float, c2: float,
 ) -> float:
     """Stored elastic energy of the tube ``U = V_r W`` [J] at ``length`` [m]."""
+    density = mooney_rivlin_energy_density(length, braid_length, turns, relaxed_length, relaxed_diameter, c1, c2)
+    return _rubber_volume(relaxed_length, relaxed_diameter, wall_thickness) * density
+
+
+@njit
+def mooney_rivlin_energy_density(
+    length: float, braid_length: float, turns: float, relaxed_length: float, relaxed_diameter: float,
+    c1: float, c2: float,
+) -> float:
+    """Strain energy density ``W = C1 (I1 - 3) + C2 (I2 - 3)`` [Pa = J/m^3] at ``length`` [m]."""
     a, h, r, _, _, _ = _stretches(length, braid_length, turns, relaxed_length, relaxed_diameter)
     first = a * a + h * h + r * r
     second = 1.0 / (a * a) + 1.0 / (h * h) + 1.0 / (r * r)
-    return _rubber_volume(relaxed_length, relaxed_diameter, wall_thickness) * (c1 * (first - 3.0) + c2 * (second - 3.0))
+    return c1 * (first - 3.0) + c2 * (second - 3.0)
 
 
 @njit

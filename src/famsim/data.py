@@ -1,0 +1,291 @@
+"""Measurement files: CSV and Parquet whose column names carry their units.
+
+A column is named ``"quantity [unit]"``, e.g. ``pressure [kPa]``, ``contraction [mm]``. The
+quantities famsim reads, and the dimension each must have:
+
+=============== ========== ======================================================
+quantity        dimension  meaning
+=============== ========== ======================================================
+``pressure``    pressure   gauge pressure in the muscle
+``contraction`` length     ``x = L0 - L``, positive when the muscle shortens
+``load``        force      static external tension stretching the muscle (quasi-static)
+``time``        time       sample time, strictly increasing (dynamic)
+``command``     voltage    valve command held from this sample to the next (dynamic)
+``force``       force      load-cell tension (dynamic, optional; carried, not fitted)
+=============== ========== ======================================================
+
+A quasi-static file holds ``pressure`` and ``contraction`` (and optionally ``load``, and a
+text column ``branch`` of ``pressurizing``/``depressurizing``, as famsim's own
+``free_contraction.csv`` has); its rows are in the order they were recorded, which matters
+for the Mullins effect and decides the branch when no ``branch`` column is given. A dynamic
+file holds ``time``, ``command``, ``pressure`` and ``contraction`` (and optionally
+``force``), sampled at a uniform period. Values are converted to SI once, here.
+
+Every problem is one :class:`DataError` naming the file, the row (1-based data row; in a
+CSV the line is one more, after the header) and the column, with the fix. Reading never
+writes anything.
+"""
+
+from __future__ import annotations
+
+import csv
+import difflib
+import math
+from dataclasses import dataclass
+from enum import Enum
+from pathlib import Path
+
+import numpy as np
+
+from famsim.config import ConfigError, to_si
+from famsim.files import split_column_name
+
+
+class DataError(ValueError):
+    """A measurement file famsim cannot use, worded for the person who recorded it."""
+
+
+QUANTITY_UNITS: dict[str, str] = {
+    "pressure": "Pa", "contraction": "m", "load": "N", "time": "s", "command": "V", "force": "N",
+}
+"""Each known quantity and the SI unit it is converted to."""
+TEXT_COLUMNS = ("branch",)
+BRANCH_NAMES = ("pressurizing", "depressurizing")
+
+
+class DataKind(str, Enum):
+    QUASI_STATIC = "quasi-static"
+    DYNAMIC = "dynamic"
+
+
+REQUIRED = {
+    DataKind.QUASI_STATIC: ("pressure", "contraction"),
+    DataKind.DYNAMIC: ("time", "command", "pressure", "contraction"),
+}
+OPTIONAL = {
+    DataKind.QUASI_STATIC: ("load", "branch"),
+    DataKind.DYNAMIC: ("force",),
+}
+
+
+@dataclass(frozen=True)
+class QuasiStaticData:
+    """A quasi-static test in recorded order, SI units.
+
+    Attributes
+    ----------
+    source : the file it was read from
+    pressure : (N,) [Pa] gauge
+    contraction : (N,) [m]
+    load : (N,) [N] external tension (zeros when the file has no ``load`` column)
+    pressurizing : (N,) bool, True on the pressurizing branch
+    """
+
+    source: str
+    pressure: np.ndarray
+    contraction: np.ndarray
+    load: np.ndarray
+    pressurizing: np.ndarray
+
+
+@dataclass(frozen=True)
+class DynamicData:
+    """A dynamic run sampled every ``sample_period``, SI units.
+
+    Attributes
+    ----------
+    source : the file it was read from
+    time : (N,) [s], uniform
+    command : (N,) [V], held from each sample to the next
+    pressure : (N,) [Pa] gauge
+    contraction : (N,) [m]
+    force : (N,) [N] load-cell tension, or None
+    sample_period : [s]
+    """
+
+    source: str
+    time: np.ndarray
+    command: np.ndarray
+    pressure: np.ndarray
+    contraction: np.ndarray
+    force: np.ndarray | None
+    sample_period: float
+
+
+def _raw_columns(path: Path) -> tuple[list[str], list[list[object]]]:
+    """Header names and the columns' cell values as read (strings for CSV)."""
+    if not path.is_file():
+        raise DataError(f"{path}: no such file; give the path of a .csv or .parquet measurement file")
+    if path.suffix.lower() == ".parquet":
+        try:
+            import pyarrow.parquet as parquet
+
+            table = parquet.read_table(path)
+        except Exception as error:  # pyarrow raises several types for a corrupt file
+            raise DataError(f"{path}: not a readable Parquet file ({error}); write it again") from None
+        return list(table.column_names), [table.column(i).to_pylist() for i in range(table.num_columns)]
+    try:
+        with path.open(newline="", encoding="utf-8-sig") as stream:
+            rows = list(csv.reader(stream))
+    except UnicodeDecodeError as error:
+        raise DataError(f"{path}: not a UTF-8 text file ({error.reason} at byte {error.start}); "
+                        f"save it as UTF-8 CSV") from None
+    rows = [row for row in rows if any(cell.strip() for cell in row)]
+    if not rows:
+        raise DataError(f"{path}: the file is empty; it needs a header such as "
+                        f"'pressure [kPa],contraction [mm]' and one row per sample")
+    header = [cell.strip() for cell in rows[0]]
+    columns: list[list[object]] = [[] for _ in header]
+    for number, row in enumerate(rows[1:], start=1):
+        if len(row) != len(header):
+            raise DataError(f"{path}, row {number} (line {number + 1}): {len(row)} cells for {len(header)} "
+                            f"columns; give every row one value per column")
+        for column, cell in zip(columns, row):
+            column.append(cell)
+    return header, columns
+
+
+def _parse_header(path: Path, header: list[str]) -> dict[str, tuple[int, str]]:
+    """quantity -> (column index, unit); text columns map to their index and ``""``."""
+    found: dict[str, tuple[int, str]] = {}
+    known = list(QUANTITY_UNITS) + list(TEXT_COLUMNS)
+    for index, name in enumerate(header):
+        where = f"{path}, column {index + 1} ({name!r})"
+        if name in TEXT_COLUMNS:
+            quantity, unit = name, ""
+        else:
+            try:
+                quantity, unit = split_column_name(name)
+            except ValueError:
+                raise DataError(f"{where}: no unit in brackets; name it like 'pressure [kPa]' "
+                                f"(known quantities: {', '.join(QUANTITY_UNITS)})") from None
+            if quantity not in QUANTITY_UNITS:
+                close = difflib.get_close_matches(quantity, known, n=1)
+                hint = f"did you mean `{close[0]}`? " if close else ""
+                raise DataError(f"{where}: unknown quantity {quantity!r}; {hint}known: {', '.join(known)}")
+            try:
+                to_si(f"1 {unit}", QUANTITY_UNITS[quantity], name, f"'{quantity} [{_example_unit(quantity)}]'")
+            except ConfigError:
+                raise DataError(f"{where}: {unit!r} is not a unit of {quantity} (SI: {QUANTITY_UNITS[quantity]}); "
+                                f"use e.g. '{quantity} [{_example_unit(quantity)}]'") from None
+        if quantity in found:
+            raise DataError(f"{where}: a second {quantity} column (the first is column {found[quantity][0] + 1}); "
+                            f"keep one")
+        found[quantity] = (index, unit)
+    return found
+
+
+def _example_unit(quantity: str) -> str:
+    return {"pressure": "kPa", "contraction": "mm", "load": "N", "time": "s", "command": "V", "force": "N"}[quantity]
+
+
+def _numbers(path: Path, header: str, cells: list[object], unit: str, si_unit: str) -> np.ndarray:
+    """A numeric column in SI; a cell that is not a finite number is an error naming its row."""
+    factor = to_si(f"1 {unit}", si_unit, header, unit)
+    values = np.empty(len(cells))
+    for row, cell in enumerate(cells, start=1):
+        try:
+            value = float(cell) if not isinstance(cell, str) else float(cell.strip())
+        except (TypeError, ValueError):
+            raise DataError(f"{path}, row {row}, column {header!r}: {cell!r} is not a number; "
+                            f"give a number in {unit}") from None
+        if not math.isfinite(value):
+            raise DataError(f"{path}, row {row}, column {header!r}: {cell!r} is not finite; remove the row "
+                            f"or fill in the value")
+        values[row - 1] = value * factor
+    return values
+
+
+def read_columns(path: str | Path, kind: DataKind) -> dict[str, np.ndarray]:
+    """The columns of a measurement file of ``kind``, SI units, checked (module docstring)."""
+    path = Path(path)
+    header, raw = _raw_columns(path)
+    found = _parse_header(path, header)
+    allowed = REQUIRED[kind] + OPTIONAL[kind]
+    for quantity, (index, _) in found.items():
+        if quantity not in allowed:
+            raise DataError(f"{path}, column {index + 1} ({header[index]!r}): a {kind.value} file does not take "
+                            f"{quantity}; remove the column (a {kind.value} file takes: {', '.join(allowed)})")
+    for quantity in REQUIRED[kind]:
+        if quantity not in found:
+            raise DataError(f"{path}: no {quantity} column; a {kind.value} file needs "
+                            f"{', '.join(REQUIRED[kind])}, e.g. '{quantity} [{_example_unit(quantity)}]'")
+    rows = len(raw[0]) if raw else 0
+    if rows == 0:
+        raise DataError(f"{path}: the file has a header but no data rows; add one row per sample")
+    columns: dict[str, np.ndarray] = {}
+    for quantity, (index, unit) in found.items():
+        if quantity in TEXT_COLUMNS:
+            cells = [str(c).strip() for c in raw[index]]
+            for row, cell in enumerate(cells, start=1):
+                if cell not in BRANCH_NAMES:
+                    raise DataError(f"{path}, row {row}, column {header[index]!r}: {cell!r} is not "
+                                    f"{' or '.join(BRANCH_NAMES)}; correct it or remove the column")
+            columns[quantity] = np.array(cells)
+        else:
+            columns[quantity] = _numbers(path, header[index], raw[index], unit, QUANTITY_UNITS[quantity])
+    if "time" in columns:
+        steps = np.diff(columns["time"])
+        bad = np.flatnonzero(steps <= 0.0)
+        if bad.size:
+            row = int(bad[0]) + 2
+            name = header[found["time"][0]]
+            raise DataError(f"{path}, row {row}, column {name!r}: time {raw[found['time'][0]][row - 1]!r} does "
+                            f"not increase on row {row - 1}'s; sort the rows or remove the repeated sample")
+    return columns
+
+
+def _pressurizing_from_order(pressure: np.ndarray) -> np.ndarray:
+    """True where the pressure last changed upwards (the first rows count as pressurizing)."""
+    flags = np.empty(pressure.shape[0], dtype=bool)
+    rising = True
+    for index in range(pressure.shape[0]):
+        if index > 0 and pressure[index] != pressure[index - 1]:
+            rising = pressure[index] > pressure[index - 1]
+        flags[index] = rising
+    return flags
+
+
+def read_quasi_static(path: str | Path) -> QuasiStaticData:
+    """A quasi-static test (pressure, contraction, optional load and branch), SI units."""
+    columns = read_columns(path, DataKind.QUASI_STATIC)
+    pressure = columns["pressure"]
+    if "branch" in columns:
+        pressurizing = columns["branch"] == "pressurizing"
+    else:
+        pressurizing = _pressurizing_from_order(pressure)
+    load = columns.get("load", np.zeros_like(pressure))
+    return QuasiStaticData(str(path), pressure, columns["contraction"], load, pressurizing)
+
+
+UNIFORM_TOLERANCE = 1e-3
+"""Largest deviation of a dynamic file's sample times from a uniform grid, as a fraction of the period."""
+
+
+def read_dynamic(path: str | Path) -> DynamicData:
+    """A dynamic run (time, command, pressure, contraction, optional force), SI units.
+
+    The samples must be uniform (within :data:`UNIFORM_TOLERANCE` of the period): the model
+    is run with the recorded command held for one period each, and a grid that does not fit
+    is refused rather than silently resampled.
+    """
+    columns = read_columns(path, DataKind.DYNAMIC)
+    time = columns["time"]
+    if time.shape[0] < 3:
+        raise DataError(f"{path}: a dynamic run needs at least 3 samples, not {time.shape[0]}; record longer")
+    period = float(np.median(np.diff(time)))
+    grid = time[0] + period * np.arange(time.shape[0])
+    off = np.abs(time - grid) > UNIFORM_TOLERANCE * period
+    if off.any():
+        row = int(np.flatnonzero(off)[0]) + 1
+        raise DataError(f"{path}, row {row}, column 'time': {time[row - 1]:.9g} s is off the uniform grid of "
+                        f"{period:.6g} s from {time[0]:.9g} s; resample the run to a uniform period")
+    return DynamicData(str(path), time - time[0], columns["command"], columns["pressure"], columns["contraction"],
+                       columns.get("force"), period)
+
+
+def detect_kind(path: str | Path) -> DataKind:
+    """Dynamic when the file has a ``time`` column, quasi-static otherwise."""
+    header, _ = _raw_columns(Path(path))
+    names = {split_column_name(h)[0] if "[" in h else h for h in header}
+    return DataKind.DYNAMIC if "time" in names else DataKind.QUASI_STATIC

@@ -1,0 +1,677 @@
+"""Fitting model constants to measurements, and the seed's accuracy metrics [seed 8.1.1, 10.1, app. A].
+
+Three fits share one estimator (:func:`robust_least_squares`):
+
+- :func:`fit_quasi_static`: the tube constants from quasi-static tests, free or loaded:
+  ``C1, C2, C3`` of the Mooney-Rivlin tube, or ``k`` of the linear one, optionally with
+  the Ogden-Roxburgh Mullins constants ``r, m, beta`` (:mod:`famsim.muscle.mullins`). The
+  model contraction at each recorded pressure is the rest state of
+  :mod:`famsim.quasistatic`, solved point by point in recorded order so that the Mullins
+  history (the largest contraction so far) follows the test; residuals are displacements.
+- :func:`fit_dynamic`: damping ``c``, friction ``mu_k``, the valve gain (``Psi`` of a linear
+  valve, the effective area of an orifice or servo valve) and the dead volume ``V_d``, by
+  simulating each recorded command with :func:`famsim.simulate.simulate_open_loop` from
+  the recorded first state, and matching contraction and pressure.
+
+The estimator: bounded least squares (scipy's ``least_squares``, trust-region reflective)
+in scaled parameters; a first pass with the ordinary loss estimates each channel's noise
+(``1.4826 * MAD`` of its residuals), then a second pass weights each channel by it and uses
+the robust ``soft_l1`` loss with ``f_scale = 3`` noise levels, so outliers beyond about
+three standard deviations count linearly, not quadratically. Confidence intervals are the
+classical ones at the optimum: ``cov = s^2 (J^T J)^-1`` with ``J`` the Jacobian of the
+weighted residuals and ``s^2`` their variance with ``n - p`` degrees of freedom, and
+95% intervals ``+- t(0.975, n - p) sd``. They are linearised (exact for a linear model with
+Gaussian noise); a parameter at a bound, or a Jacobian without full rank, is reported as
+such instead of with an interval.
+
+Accuracy as the seed states it (:func:`displacement_accuracy`): the displacement error of
+model against data as a percentage of the maximum stroke, on the pressurizing and
+depressurizing branches apart. The seed reached a maximum quasi-static error of 5% and a
+mean dynamic error of 10% of the stroke; those are the thresholds reported against.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+
+from famsim._jit import njit
+from famsim.data import DynamicData, QuasiStaticData
+from famsim.geometry import minimum_length
+from famsim.params import (
+    BRAID_LENGTH, C1, C2, C3, DAMPING, DEAD_VOLUME, FLOW_GAIN, FRICTION_COEFFICIENT, MULLINS_BETA, MULLINS_ENERGY,
+    MULLINS_PRIOR_CONTRACTION, MULLINS_RATIO, ORIFICE_AREA_GAIN, RELAXED_LENGTH, STIFFNESS, STIFFNESS_MODEL,
+    FrictionModel, PlantParameters, StiffnessModel, ValveModel, model_parameters,
+)
+from famsim.plant import braid_state
+from famsim.quasistatic import EquilibriumError, static_residual
+
+QUASI_STATIC_THRESHOLD = 5.0
+"""[% of max stroke] the seed's quasi-static accuracy: maximum error at most 5% [seed 8.1.1]."""
+DYNAMIC_THRESHOLD = 10.0
+"""[% of max stroke] the seed's dynamic accuracy: mean error at most 10% [seed 8.1.1, 10.1]."""
+
+
+class FitError(ValueError):
+    """A fit that cannot be set up from the given preset and data."""
+
+
+# ---- the quasi-static model over a recorded test -----------------------------------------
+
+_PIECEWISE = int(StiffnessModel.PIECEWISE)
+_BRACKET_ITERATIONS = 60
+_ROOT_ITERATIONS = 100
+
+
+@njit(inline="never")
+def _residual(contraction: float, pressure: float, sign: float, tension: float, p: tuple) -> float:
+    # a call, not inlined: the force chain is compiled once instead of at every use below
+    return static_residual(contraction, pressure, sign, tension, p)
+
+
+@njit(inline="never")
+def _upper_bracket(pressure: float, p: np.ndarray) -> float:
+    low, high = 0.0, p[RELAXED_LENGTH]
+    for _ in range(_BRACKET_ITERATIONS):
+        middle = 0.5 * (low + high)
+        length, braid_length = braid_state(middle, pressure, p)
+        if length > minimum_length(braid_length) * (1.0 + 1e-9):
+            low = middle
+        else:
+            high = middle
+    return low
+
+
+@njit(inline="never")
+def _root(pressure: float, sign: float, tension: float, low: float, high: float, f_low: float, f_high: float,
+          p: np.ndarray) -> float:
+    """Illinois regula falsi on a bracket with ``f_low > 0 > f_high``: superlinear and safe."""
+    tolerance = 1e-15 * p[RELAXED_LENGTH] + 1e-16
+    side = 0
+    for _ in range(_ROOT_ITERATIONS):
+        middle = (low * f_high - high * f_low) / (f_high - f_low)
+        if not (low < middle < high):
+            middle = 0.5 * (low + high)
+        value = _residual(middle, pressure, sign, tension, p)
+        if value > 0.0:
+            low, f_low = middle, value
+            if side == 1:
+                f_high *= 0.5
+            side = 1
+        else:
+            high, f_high = middle, value
+            if side == -1:
+                f_low *= 0.5
+            side = -1
+        if high - low <= tolerance or value == 0.0:
+            break
+    return 0.5 * (low + high) if high - low <= tolerance else middle
+
+
+@njit(inline="never")
+def _rest_contraction(pressure: float, sign: float, tension: float, p: np.ndarray) -> float:
+    """Contraction at rest [m], or NaN when there is none below the braid limit."""
+    high = _upper_bracket(pressure, p)
+    at_rest = _residual(0.0, pressure, sign, tension, p)
+    if at_rest <= 0.0:
+        if int(p[STIFFNESS_MODEL]) != _PIECEWISE:
+            return 0.0
+        longest = -(p[BRAID_LENGTH] - p[RELAXED_LENGTH]) * (1.0 - 1e-9)
+        low = max(-1e-3 * p[RELAXED_LENGTH], longest)
+        value = _residual(low, pressure, sign, tension, p)
+        while not value > 0.0:
+            if low <= longest:
+                return math.nan
+            low = max(2.0 * low, longest)
+            value = _residual(low, pressure, sign, tension, p)
+        return _root(pressure, sign, tension, low, 0.0, value, at_rest, p)
+    at_limit = _residual(high, pressure, sign, tension, p)
+    if not at_limit < 0.0:
+        return math.nan
+    return _root(pressure, sign, tension, 0.0, high, at_rest, at_limit, p)
+
+
+@njit(inline="never")
+def _curve(p: tuple, pressures: np.ndarray, signs: np.ndarray, tensions: np.ndarray) -> np.ndarray:
+    out = np.empty(pressures.shape[0])
+    for index in range(pressures.shape[0]):
+        out[index] = _rest_contraction(pressures[index], signs[index], tensions[index], p)
+    return out
+
+
+def quasi_static_contractions(p: np.ndarray, tests: Sequence[QuasiStaticData]) -> np.ndarray:
+    """Model contractions [m] at each recorded point of ``tests``, in order, concatenated.
+
+    ``p`` is a parameter vector. Each point is the rest state at its pressure [Pa] under its
+    load [N] on its branch; the tests are taken as one history, in the order given (a tube
+    remembers its largest contraction from one test to the next: with Mullins softening
+    the prior maximum of each point is the largest contraction before it). NaN where the
+    muscle has no rest state below the braid limit.
+    """
+    pressures = np.concatenate([t.pressure for t in tests])
+    signs = np.concatenate([np.where(t.pressurizing, 1.0, -1.0) for t in tests])
+    tensions = np.concatenate([t.load for t in tests])
+    vector = np.array(p, dtype=float)
+    if vector[MULLINS_RATIO] <= 0.0:
+        return _curve(model_parameters(vector), pressures, signs, tensions)
+    # sequential: the history variable changes the parameters of the points after it
+    out = np.empty(pressures.shape[0])
+    largest = vector[MULLINS_PRIOR_CONTRACTION]
+    params = model_parameters(vector)
+    for index in range(pressures.shape[0]):
+        if largest != params[MULLINS_PRIOR_CONTRACTION]:
+            vector[MULLINS_PRIOR_CONTRACTION] = largest
+            params = model_parameters(vector)
+        out[index] = _rest_contraction(float(pressures[index]), float(signs[index]), float(tensions[index]), params)
+        if out[index] > largest:
+            largest = float(out[index])
+    return out
+
+
+# ---- the estimator -------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Estimate:
+    """One fitted parameter in SI units.
+
+    ``low``/``high`` bound the 95% confidence interval; NaN when there is none (``at_bound``
+    or a rank-deficient Jacobian). ``standard_error`` in the parameter's unit.
+    """
+
+    name: str
+    unit: str
+    value: float
+    standard_error: float
+    low: float
+    high: float
+    at_bound: bool
+    initial: float
+
+    def contains(self, truth: float) -> bool:
+        """True when ``truth`` lies inside the 95% interval."""
+        return bool(self.low <= truth <= self.high)
+
+    def to_dict(self) -> dict:
+        def clean(value: float) -> float | None:
+            return float(value) if math.isfinite(value) else None
+        return {"value": self.value, "unit": self.unit, "standard_error": clean(self.standard_error),
+                "interval_95": [clean(self.low), clean(self.high)], "at_bound": self.at_bound,
+                "initial": self.initial}
+
+
+@dataclass(frozen=True)
+class LeastSquaresResult:
+    """What :func:`robust_least_squares` found: values in SI, intervals, how it went."""
+
+    estimates: dict[str, Estimate]
+    success: bool
+    message: str
+    evaluations: int
+    noise: dict[str, float]
+    points: int
+    rank_deficient: bool
+
+    def values(self) -> dict[str, float]:
+        return {name: e.value for name, e in self.estimates.items()}
+
+
+@dataclass(frozen=True)
+class Unknown:
+    """A parameter to fit: its name, SI unit, start, bounds (SI) and typical size for scaling."""
+
+    name: str
+    unit: str
+    initial: float
+    lower: float
+    upper: float
+    scale: float
+
+
+def robust_least_squares(
+    channels: Callable[[np.ndarray], Sequence[np.ndarray]], unknowns: Sequence[Unknown], channel_names: Sequence[str],
+) -> LeastSquaresResult:
+    """Bounded, robust least squares with linearised 95% intervals (module docstring).
+
+    ``channels(values)`` returns one residual array per channel [channel unit] for the SI
+    parameter values ``values``; NaN residuals (no model answer) are replaced by a large
+    penalty so the optimizer steps away from them.
+    """
+    from scipy.optimize import least_squares
+    from scipy.stats import t as student
+
+    scale = np.array([u.scale for u in unknowns])
+    lower = np.array([u.lower for u in unknowns]) / scale
+    upper = np.array([u.upper for u in unknowns]) / scale
+    inside = 1e-6 * (1.0 + np.abs(lower))  # least_squares needs a start strictly inside the bounds
+    start = np.minimum(np.maximum(np.array([u.initial for u in unknowns]) / scale, lower + inside),
+                       np.where(np.isfinite(upper), upper * (1.0 - 1e-6), np.inf))
+    evaluations = 0
+
+    def stacked(theta: np.ndarray, weights: np.ndarray) -> np.ndarray:
+        nonlocal evaluations
+        evaluations += 1
+        parts = [np.asarray(r, dtype=float) / w for r, w in zip(channels(theta * scale), weights)]
+        flat = np.concatenate(parts)
+        return np.where(np.isfinite(flat), flat, 1e3)
+
+    first_weights = np.ones(len(channel_names))
+    first = least_squares(stacked, start, bounds=(lower, upper), args=(first_weights,), x_scale=1.0,
+                          diff_step=1e-7, method="trf")
+    residuals = [np.asarray(r, dtype=float) for r in channels(first.x * scale)]
+    noise = np.array([_noise_level(r) for r in residuals])
+    second = least_squares(stacked, first.x, bounds=(lower, upper), args=(noise,), loss="soft_l1", f_scale=3.0,
+                           diff_step=1e-7, method="trf")
+    weighted = second.fun
+    count, unknown_count = weighted.shape[0], len(unknowns)
+    dof = max(count - unknown_count, 1)
+    jacobian = second.jac
+    singular = np.linalg.svd(jacobian, compute_uv=False)
+    rank_deficient = bool(singular.size < unknown_count or singular[-1] <= singular[0] * 1e-10)
+    variance = float(weighted @ weighted) / dof
+    if rank_deficient:
+        covariance = np.full((unknown_count, unknown_count), np.nan)
+    else:
+        covariance = variance * np.linalg.inv(jacobian.T @ jacobian)
+    quantile = float(student.ppf(0.975, dof))
+    estimates = {}
+    for index, unknown in enumerate(unknowns):
+        value = float(second.x[index] * scale[index])
+        error = float(math.sqrt(covariance[index, index]) * scale[index]) if math.isfinite(covariance[index, index]) \
+            else math.nan
+        at_bound = bool(second.active_mask[index] != 0)
+        low, high = (value - quantile * error, value + quantile * error) if not at_bound else (math.nan, math.nan)
+        estimates[unknown.name] = Estimate(unknown.name, unknown.unit, value, error, low, high, at_bound,
+                                           unknown.initial)
+    return LeastSquaresResult(
+        estimates, bool(second.success), str(second.message), evaluations,
+        {name: float(level) for name, level in zip(channel_names, noise)}, count, rank_deficient,
+    )
+
+
+def _noise_level(residuals: np.ndarray) -> float:
+    """``1.4826 * MAD``: the standard deviation of Gaussian noise, robust to outliers."""
+    finite = residuals[np.isfinite(residuals)]
+    if finite.size == 0:
+        return 1.0
+    level = 1.4826 * float(np.median(np.abs(finite - np.median(finite))))
+    spread = float(np.max(np.abs(finite))) if finite.size else 0.0
+    return level if level > 1e-9 * max(spread, 1e-300) and level > 0.0 else max(spread * 1e-6, 1e-300)
+
+
+# ---- accuracy --------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class BranchAccuracy:
+    """Displacement error on one branch, as % of the maximum stroke."""
+
+    points: int
+    max_abs_percent: float
+    mean_abs_percent: float
+    rms_percent: float
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class Accuracy:
+    """The seed's accuracy of a model against data [seed 8.1.1, 10.1].
+
+    ``max_stroke`` [m] is the largest contraction in the data (the measured stroke);
+    ``threshold`` [%] and ``criterion`` (``"max"`` for quasi-static, ``"mean"`` for dynamic)
+    say what the seed reached; ``within_seed_accuracy`` is the verdict on all points.
+    """
+
+    kind: str
+    max_stroke: float
+    pressurizing: BranchAccuracy
+    depressurizing: BranchAccuracy
+    overall: BranchAccuracy
+    threshold: float
+    criterion: str
+
+    @property
+    def within_seed_accuracy(self) -> bool:
+        value = self.overall.max_abs_percent if self.criterion == "max" else self.overall.mean_abs_percent
+        return bool(value <= self.threshold)
+
+    def to_dict(self) -> dict:
+        return {"kind": self.kind, "max_stroke_m": self.max_stroke, "threshold_percent": self.threshold,
+                "criterion": f"{self.criterion} |error| <= threshold", "within_seed_accuracy": self.within_seed_accuracy,
+                "pressurizing": self.pressurizing.to_dict(), "depressurizing": self.depressurizing.to_dict(),
+                "overall": self.overall.to_dict()}
+
+    def summary(self) -> str:
+        verdict = "within" if self.within_seed_accuracy else "OUTSIDE"
+        return (f"{self.kind} error, % of max stroke {self.max_stroke * 1e3:.3f} mm: "
+                f"max {self.overall.max_abs_percent:.2f}, mean {self.overall.mean_abs_percent:.2f} "
+                f"(pressurizing max {self.pressurizing.max_abs_percent:.2f}, depressurizing max "
+                f"{self.depressurizing.max_abs_percent:.2f}); {verdict} the seed's {self.criterion} "
+                f"{self.threshold:g}%")
+
+
+def _branch(errors: np.ndarray, stroke: float) -> BranchAccuracy:
+    if errors.size == 0:
+        return BranchAccuracy(0, math.nan, math.nan, math.nan)
+    percent = np.abs(errors) / stroke * 100.0
+    percent = np.where(np.isfinite(percent), percent, np.inf)  # no model answer counts as unbounded error
+    return BranchAccuracy(int(errors.size), float(percent.max()), float(percent.mean()),
+                          float(math.sqrt(np.mean(percent ** 2))))
+
+
+def displacement_accuracy(model: np.ndarray, measured: np.ndarray, pressurizing: np.ndarray, kind: str) -> Accuracy:
+    """Error of ``model`` against ``measured`` contraction [m] as % of the largest measured one.
+
+    ``pressurizing`` (bool per point) splits the branches; ``kind`` is ``"quasi-static"``
+    (seed criterion: max error <= 5%) or ``"dynamic"`` (mean error <= 10%).
+    """
+    stroke = float(np.max(np.abs(measured)))
+    if stroke <= 0.0:
+        raise FitError("the data never contract: the maximum stroke, the scale of every error, is zero")
+    errors = np.asarray(model, dtype=float) - np.asarray(measured, dtype=float)
+    pressurizing = np.asarray(pressurizing, dtype=bool)
+    threshold, criterion = (QUASI_STATIC_THRESHOLD, "max") if kind == "quasi-static" else (DYNAMIC_THRESHOLD, "mean")
+    return Accuracy(kind, stroke, _branch(errors[pressurizing], stroke), _branch(errors[~pressurizing], stroke),
+                    _branch(errors, stroke), threshold, criterion)
+
+
+# ---- parameters: where each lives in the vector and in the typed parameters ----------------
+
+@dataclass(frozen=True)
+class Slot:
+    """A fittable parameter: vector slot, typed location, SI unit, and its key in a preset file."""
+
+    name: str
+    slot: int
+    section: str  # field of PlantParameters ("tube", "load", ...; "" for dead_volume)
+    attribute: str
+    unit: str
+    table: str  # TOML table and key
+    key: str
+    file_unit: str  # unit written to TOML when the source had none ("" = plain number)
+
+
+SLOTS: dict[str, Slot] = {s.name: s for s in (
+    Slot("c1", C1, "tube", "c1", "Pa", "tube", "c1", "MPa"),
+    Slot("c2", C2, "tube", "c2", "Pa", "tube", "c2", "MPa"),
+    Slot("c3", C3, "tube", "c3", "", "tube", "c3", ""),
+    Slot("k", STIFFNESS, "tube", "stiffness", "N/m", "tube", "stiffness", "N/mm"),
+    Slot("mullins_r", MULLINS_RATIO, "mullins", "ratio", "", "mullins", "r", ""),
+    Slot("mullins_m", MULLINS_ENERGY, "mullins", "energy", "Pa", "mullins", "m", "kPa"),
+    Slot("mullins_beta", MULLINS_BETA, "mullins", "beta", "", "mullins", "beta", ""),
+    Slot("c", DAMPING, "load", "damping", "N*s/m", "load", "damping", "N*s/m"),
+    Slot("mu_k", FRICTION_COEFFICIENT, "friction", "coefficient", "s/m", "friction", "coefficient", "s/m"),
+    Slot("psi", FLOW_GAIN, "valve", "flow_gain", "kg/(s*V)", "valve", "flow_gain", "g/(s*V)"),
+    Slot("k_av", ORIFICE_AREA_GAIN, "valve", "area_gain", "m^2/V", "valve", "max_area", "mm^2"),
+    Slot("dead_volume", DEAD_VOLUME, "", "dead_volume", "m^3", "geometry", "dead_volume", "cm^3"),
+)}
+"""Every parameter a fit can estimate. ``k_av`` is the valve's effective area per volt; a
+preset file gives it as ``valve.max_area`` = ``k_av * max_command``."""
+
+
+def with_values(plant: PlantParameters, values: dict[str, float]) -> PlantParameters:
+    """A copy of ``plant`` with the named parameters (SI) replaced."""
+    changes: dict[str, object] = {}
+    for name, value in values.items():
+        slot = SLOTS[name]
+        if slot.section == "":
+            changes[slot.attribute] = value
+            continue
+        section = changes.get(slot.section, getattr(plant, slot.section))
+        changes[slot.section] = dataclasses.replace(section, **{slot.attribute: value})
+    return dataclasses.replace(plant, **changes)
+
+
+def current_value(plant: PlantParameters, name: str) -> float:
+    slot = SLOTS[name]
+    return float(getattr(plant if slot.section == "" else getattr(plant, slot.section), slot.attribute))
+
+
+def _channels_vector(plant: PlantParameters, names: Sequence[str]) -> Callable[[np.ndarray], np.ndarray]:
+    """``values -> parameter vector`` with the named slots set."""
+    base = plant.to_vector()
+    slots = np.array([SLOTS[n].slot for n in names], dtype=int)
+
+    def vector(values: np.ndarray) -> np.ndarray:
+        p = base.copy()
+        p[slots] = values
+        return p
+    return vector
+
+
+# ---- quasi-static fit ------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class FitResult:
+    """A fit: the fitted plant, the estimates, and the model's accuracy on the fitting data."""
+
+    kind: str
+    plant: PlantParameters
+    least_squares: LeastSquaresResult
+    accuracy: Accuracy
+    sources: tuple[str, ...]
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def estimates(self) -> dict[str, Estimate]:
+        return self.least_squares.estimates
+
+    def to_dict(self) -> dict:
+        ls = self.least_squares
+        return {
+            "fit": self.kind, "data": list(self.sources), "preset": self.plant.name,
+            "success": ls.success, "message": ls.message, "points": ls.points,
+            "model_evaluations": ls.evaluations, "rank_deficient": ls.rank_deficient,
+            "noise": ls.noise,
+            "estimates": {name: e.to_dict() for name, e in ls.estimates.items()},
+            "accuracy": self.accuracy.to_dict(), **self.extra,
+        }
+
+
+MULLINS_NAMES = ("mullins_r", "mullins_m", "mullins_beta")
+
+
+def quasi_static_unknowns(plant: PlantParameters, stiffness: str, mullins: bool,
+                          tests: Sequence[QuasiStaticData]) -> list[Unknown]:
+    """What a quasi-static fit estimates, its starting values (the preset's) and bounds."""
+    if stiffness == "linear":
+        if mullins:
+            raise FitError("the Mullins effect softens a Mooney-Rivlin tube; fit it with --stiffness mooney-rivlin")
+        start = plant.tube.stiffness or _linear_stiffness_guess(tests)
+        return [Unknown("k", "N/m", start, 0.0, np.inf, start)]
+    if plant.tube.model == StiffnessModel.LINEAR or plant.tube.wall_thickness <= 0.0:
+        raise FitError(f"preset {plant.name} has a linear tube; a Mooney-Rivlin fit needs the tube's "
+                       f"`tube.wall_thickness`: start from a preset with tube.model = \"mooney-rivlin\", "
+                       f"or fit --stiffness linear")
+    c1, c2, c3 = plant.tube.c1, plant.tube.c2, plant.tube.c3
+    rubber = max(c1 + c2, 1e4)
+    unknowns = [
+        Unknown("c1", "Pa", c1 if c1 > 0 else 0.5 * rubber, 0.0, np.inf, rubber),
+        Unknown("c2", "Pa", c2 if c2 > 0 else 0.1 * rubber, 0.0, np.inf, rubber),
+        Unknown("c3", "", c3 if c3 > 0 else 1.0, 0.0, np.inf, max(c3, 1.0)),
+    ]
+    if mullins:
+        mu = plant.mullins
+        unknowns += [
+            Unknown("mullins_r", "", mu.ratio if mu.enabled else 2.0, 1.0 + 1e-6, 1e3, 1.0),
+            Unknown("mullins_m", "Pa", mu.energy if mu.enabled else 0.05 * rubber, 1.0, np.inf, 0.05 * rubber),
+            Unknown("mullins_beta", "", mu.beta if mu.enabled and mu.beta > 0 else 0.1, 0.0, 10.0, 0.1),
+        ]
+    return unknowns
+
+
+def _linear_stiffness_guess(tests: Sequence[QuasiStaticData]) -> float:
+    return 1e4  # N/m; the optimizer scales from here
+
+
+def fit_quasi_static(
+    plant: PlantParameters, tests: Sequence[QuasiStaticData], stiffness: str = "mooney-rivlin",
+    mullins: bool = False,
+) -> FitResult:
+    """Estimate the tube constants from quasi-static tests (module docstring).
+
+    Parameters
+    ----------
+    plant : the starting parameters (the preset's geometry, fluid, friction and load)
+    tests : quasi-static tests, in the order they were run (one Mullins history)
+    stiffness : ``"mooney-rivlin"`` (fits C1 [Pa], C2 [Pa], C3 [-]) or ``"linear"`` (k [N/m])
+    mullins : also fit Ogden-Roxburgh r [-], m [Pa], beta [-]; the prior maximum contraction
+        before the first test is the preset's ``mullins.prior_contraction`` (0: a virgin tube)
+
+    Returns
+    -------
+    FitResult whose ``plant`` has the fitted constants; with ``mullins``, its
+    ``prior_contraction`` is the largest contraction in the tests (the tube is now
+    preconditioned to it).
+    """
+    if not tests:
+        raise FitError("no quasi-static data to fit")
+    if stiffness not in ("mooney-rivlin", "linear"):
+        raise FitError(f"stiffness {stiffness!r} is not 'mooney-rivlin' or 'linear'")
+    start = plant
+    if stiffness == "linear" and plant.tube.model != StiffnessModel.LINEAR:
+        start = plant.replace(tube=dataclasses.replace(plant.tube, model=StiffnessModel.LINEAR),
+                              mullins=dataclasses.replace(plant.mullins, ratio=0.0))
+    if stiffness == "mooney-rivlin" and not mullins and plant.mullins.enabled:
+        mullins = True  # a preset with Mullins softening is fitted with it
+    unknowns = quasi_static_unknowns(start, stiffness, mullins, tests)
+    names = [u.name for u in unknowns]
+    vector = _channels_vector(start, names)
+    measured = np.concatenate([t.contraction for t in tests])
+
+    def channels(values: np.ndarray) -> list[np.ndarray]:
+        return [quasi_static_contractions(vector(values), tests) - measured]
+
+    result = robust_least_squares(channels, unknowns, ["contraction"])
+    fitted = with_values(start, result.values())
+    if mullins:
+        largest = max(float(np.max(quasi_static_contractions(fitted.to_vector(), tests))), start.mullins.prior_contraction)
+        fitted = fitted.replace(mullins=dataclasses.replace(fitted.mullins, prior_contraction=largest))
+    model = quasi_static_contractions(with_values(start, result.values()).to_vector(), tests)
+    pressurizing = np.concatenate([t.pressurizing for t in tests])
+    accuracy = displacement_accuracy(model, measured, pressurizing, "quasi-static")
+    return FitResult("quasi-static", fitted, result, accuracy, tuple(t.source for t in tests),
+                     {"stiffness": stiffness, "mullins": mullins})
+
+
+# ---- dynamic fit -----------------------------------------------------------------------------
+
+MAX_INTEGRATOR_STEP = 1e-4
+"""[s] the integrator step for simulating a recorded run is the sample period divided into
+whole steps of at most this (RK4 at 10 kHz is stable for every preset)."""
+
+
+def simulate_recorded(plant_vector: np.ndarray, run: DynamicData):
+    """The model's response to a recorded command from the recorded first state.
+
+    The command of each sample is held until the next (zero-order hold); the run starts at
+    the first sample's contraction and pressure, at rest. Returns the
+    :class:`famsim.simulate.SimulationResult` on the data's time grid (its last sample is one
+    period after the data's last).
+    """
+    from famsim.simulate import simulate_open_loop
+
+    period = run.sample_period
+    steps = max(1, math.ceil(period / MAX_INTEGRATOR_STEP - 1e-9))
+    z0 = np.array([max(run.contraction[0], 0.0), 0.0, run.pressure[0]])
+    return simulate_open_loop(plant_vector, z0, run.command, period, period / steps, record_period=period)
+
+
+def _dynamic_response(vector: np.ndarray, run: DynamicData) -> tuple[np.ndarray, np.ndarray]:
+    """Simulated (contraction, pressure) at the data's samples; NaN after a failed run."""
+    result = simulate_recorded(vector, run)
+    count = run.time.shape[0]
+    contraction = np.full(count, np.nan)
+    pressure = np.full(count, np.nan)
+    available = min(count, result.time.shape[0])
+    contraction[:available] = result.contraction[:available]
+    pressure[:available] = result.pressure[:available]
+    return contraction, pressure
+
+
+DYNAMIC_NAMES = ("c", "mu_k", "valve", "dead_volume")
+
+
+def dynamic_unknowns(plant: PlantParameters, which: Sequence[str] = DYNAMIC_NAMES) -> list[Unknown]:
+    """Damping, friction (when the preset has friction), valve gain and dead volume."""
+    unknowns: list[Unknown] = []
+    for name in which:
+        if name == "c":
+            start = plant.load.damping or 10.0
+            unknowns.append(Unknown("c", "N*s/m", start, 0.0, np.inf, max(start, 1.0)))
+        elif name == "mu_k":
+            if plant.friction.model == FrictionModel.NONE:
+                continue
+            if plant.friction.model != FrictionModel.SEED:
+                raise FitError("fitting mu_k is implemented for the seed's friction form (friction.model = "
+                               "\"seed\"); fit the others with --parameters c,valve,dead_volume")
+            start = plant.friction.coefficient or 0.1
+            unknowns.append(Unknown("mu_k", "s/m", start, 0.0, np.inf, max(start, 1e-3)))
+        elif name == "valve":
+            if plant.valve.model == ValveModel.LINEAR:
+                unknowns.append(Unknown("psi", "kg/(s*V)", plant.valve.flow_gain, 0.0, np.inf, plant.valve.flow_gain))
+            else:
+                unknowns.append(Unknown("k_av", "m^2/V", plant.valve.area_gain, 0.0, np.inf, plant.valve.area_gain))
+        elif name == "dead_volume":
+            start = plant.dead_volume or 1e-6
+            unknowns.append(Unknown("dead_volume", "m^3", start, 0.0, np.inf, max(start, 1e-7)))
+        else:
+            raise FitError(f"{name!r} is not a dynamic parameter; choose from {', '.join(DYNAMIC_NAMES)}")
+    if not unknowns:
+        raise FitError("nothing to fit: choose at least one of " + ", ".join(DYNAMIC_NAMES))
+    return unknowns
+
+
+def fit_dynamic(plant: PlantParameters, runs: Sequence[DynamicData], which: Sequence[str] = DYNAMIC_NAMES) -> FitResult:
+    """Estimate damping ``c`` [N s/m], friction ``mu_k`` [s/m], the valve gain (``psi``
+    [kg/(s V)] or ``k_av`` [m^2/V]) and the dead volume [m^3] from dynamic runs.
+
+    Each run is simulated under its recorded command (:func:`simulate_recorded`); the
+    residuals are the contraction [m] and pressure [Pa] errors at every sample, two
+    channels weighted by their own noise (module docstring). ``which`` picks a subset of
+    ``("c", "mu_k", "valve", "dead_volume")``; ``mu_k`` is skipped for a preset without
+    friction.
+    """
+    if not runs:
+        raise FitError("no dynamic data to fit")
+    unknowns = dynamic_unknowns(plant, which)
+    names = [u.name for u in unknowns]
+    vector = _channels_vector(plant, names)
+    measured_x = np.concatenate([r.contraction for r in runs])
+    measured_p = np.concatenate([r.pressure for r in runs])
+
+    def channels(values: np.ndarray) -> list[np.ndarray]:
+        p = vector(values)
+        responses = [_dynamic_response(p, r) for r in runs]
+        return [np.concatenate([x for x, _ in responses]) - measured_x,
+                np.concatenate([P for _, P in responses]) - measured_p]
+
+    result = robust_least_squares(channels, unknowns, ["contraction", "pressure"])
+    fitted = with_values(plant, result.values())
+    accuracy = dynamic_accuracy(fitted, runs)
+    return FitResult("dynamic", fitted, result, accuracy, tuple(r.source for r in runs), {"parameters": names})
+
+
+def dynamic_accuracy(plant: PlantParameters, runs: Sequence[DynamicData]) -> Accuracy:
+    """The seed's dynamic accuracy of ``plant`` on recorded runs; the branches are the
+    samples with a filling command (``u > 0``) and the rest (venting or closed)."""
+    vector = plant.to_vector()
+    model = np.concatenate([_dynamic_response(vector, r)[0] for r in runs])
+    measured = np.concatenate([r.contraction for r in runs])
+    filling = np.concatenate([r.command > 0.0 for r in runs])
+    return displacement_accuracy(model, measured, filling, "dynamic")
+
+
+def check_rest_states(plant: PlantParameters, tests: Sequence[QuasiStaticData]) -> np.ndarray:
+    """Model contractions for ``tests``; an EquilibriumError when some point has none."""
+    model = quasi_static_contractions(plant.to_vector(), tests)
+    missing = np.flatnonzero(~np.isfinite(model))
+    if missing.size:
+        raise EquilibriumError(f"{plant.name} has no rest state below the braid limit at "
+                               f"{np.concatenate([t.pressure for t in tests])[missing[0]]:g} Pa "
+                               f"(point {missing[0] + 1}); check the tube constants")
+    return model
