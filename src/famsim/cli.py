@@ -184,7 +184,164 @@ def build_parser() -> argparse.ArgumentParser:
     reproduce = commands.add_parser("reproduce", help="run every validation and write a report")
     reproduce.add_argument("--out", default="out", help="output folder (default: out)")
     reproduce.set_defaults(handler=cmd_reproduce)
+    _add_fit_commands(commands)
     return parser
+
+
+# ---- fit and compare (issue 4): handlers dispatch to famsim.identify and famsim.c3 ----------
+
+def _fitted_out_path(text: str) -> Path:
+    path = Path(text)
+    if path.suffix != ".toml":
+        raise UsageError(f"--out ({text}) must name a .toml file, e.g. --out fitted.toml, so that "
+                         f"famsim show and famsim validate accept it")
+    if path.is_dir():
+        raise UsageError(f"--out ({text}) is a folder; give the path of the fitted preset file")
+    return path
+
+
+def _finish_fit(args: argparse.Namespace, fit: object) -> int:
+    """Write the fitted preset, print the summary; exit 1 when the optimizer did not converge."""
+    from famsim.config import document_to_toml, read_document
+    from famsim.files import atomic_write_text
+    from famsim.identify import fit_report_lines, fitted_document
+
+    out = Path(args.out)
+    document, _ = read_document(args.preset)
+    lines = fit_report_lines(fit)
+    text = document_to_toml(fitted_document(document, fit, out.stem), "\n".join(lines))
+    import tomllib
+
+    from famsim.config import parse_plant
+
+    parse_plant(tomllib.loads(text), str(out))  # famsim must accept what it writes; checked before writing
+    atomic_write_text(out, text)
+    if args.json:
+        print(json.dumps({**fit.to_dict(), "written": str(out)}, indent=2))
+    else:
+        print("\n".join(lines))
+        print(f"wrote {out}")
+    if not fit.accuracy.within_seed_accuracy:
+        print(f"famsim: warning: the fitted model is outside the seed's accuracy: {fit.accuracy.summary()}",
+              file=sys.stderr)
+    return EXIT_OK if fit.least_squares.success else EXIT_FAILED_RUN
+
+
+def cmd_fit_quasi_static(args: argparse.Namespace) -> int:
+    from famsim.data import read_quasi_static
+    from famsim.identify import fit_quasi_static
+
+    _fitted_out_path(args.out)
+    plant = load_plant(args.preset)
+    tests = [read_quasi_static(path) for path in args.data]
+    announce_compilation()
+    fit = fit_quasi_static(plant, tests, stiffness=args.stiffness, mullins=args.mullins)
+    return _finish_fit(args, fit)
+
+
+def cmd_fit_dynamic(args: argparse.Namespace) -> int:
+    from famsim.data import read_dynamic
+    from famsim.identify import fit_dynamic
+
+    _fitted_out_path(args.out)
+    plant = load_plant(args.preset)
+    which = tuple(name.strip() for name in args.parameters.split(",") if name.strip())
+    runs = [read_dynamic(path) for path in args.data]
+    announce_compilation()
+    fit = fit_dynamic(plant, runs, which)
+    return _finish_fit(args, fit)
+
+
+def cmd_fit_c3(args: argparse.Namespace) -> int:
+    from famsim.c3 import C3Sample, fit_c3_regression
+    from famsim.files import write_json
+
+    out = _output_folder(args.out)
+    samples = [C3Sample.from_plant(load_plant(preset)) for preset in args.presets]
+    regression = fit_c3_regression(samples)
+    summary = regression.to_dict()
+    if args.predict:
+        length, angle, diameter = args.predict
+        prediction = regression.predict(
+            _quantity(length, "m", "--predict L0", '"190 mm"'), _quantity(angle, "rad", "--predict THETA0", '"25 deg"'),
+            _quantity(diameter, "m", "--predict D0", '"12.7 mm"'))
+        summary["prediction"] = prediction.to_dict()
+    from famsim import plot
+
+    figures = plot.c3_figures(regression, out)
+    write_json(out / "c3_regression.json", summary)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return EXIT_OK
+    law = regression.combined
+    terms = " ".join(f"{v}^{law.exponents[v]:.4g}" for v in law.variables)
+    print(f"C3 = {math.exp(law.intercept):.6g} {terms}  (SI; {law.samples} actuators, R^2 {law.r_squared:.3f})")
+    if regression.constant:
+        print(f"  left out, the same on every actuator: {', '.join(regression.constant)}")
+    if args.predict:
+        p = summary["prediction"]
+        print(f"  predicted C3 = {p['c3']:.6g}, 95% prediction interval [{p['interval_95'][0]:.6g}, "
+              f"{p['interval_95'][1]:.6g}]")
+    print(f"wrote {len(figures) + 1} files to {out}")
+    return EXIT_OK
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from famsim.identify import compare
+
+    out = _output_folder(args.out)
+    plant = load_plant(args.preset)
+    announce_compilation()
+    metrics = compare(plant, args.data, out, figures=not args.no_figures)
+    if args.json:
+        print(json.dumps(metrics, indent=2))
+        return EXIT_OK
+    for kind in ("quasi_static", "dynamic"):
+        if kind in metrics:
+            m = metrics[kind]
+            verdict = "within" if m["within_seed_accuracy"] else "OUTSIDE"
+            print(f"{plant.name}, {kind.replace('_', '-')}: error % of max stroke {m['max_stroke_m'] * 1e3:.3f} mm: "
+                  f"max {m['overall']['max_abs_percent']:.2f}, mean {m['overall']['mean_abs_percent']:.2f}; "
+                  f"{verdict} the seed's {m['criterion']} {m['threshold_percent']:g}%")
+    print(f"wrote {len(metrics['written'])} files to {args.out}")
+    return EXIT_OK
+
+
+def _add_fit_commands(commands: argparse._SubParsersAction) -> None:
+    fit = commands.add_parser("fit", help="fit model constants to measurements (quasi-static, dynamic, C3)")
+    modes = fit.add_subparsers(dest="mode", required=True, parser_class=_Parser)
+    quasi = modes.add_parser("quasi-static", help="tube constants C1, C2, C3 (or k), optionally Mullins r, m, beta")
+    quasi.add_argument("data", nargs="+", help="quasi-static CSV or Parquet files, in the order they were run")
+    quasi.add_argument("--preset", required=True, help="the starting preset (name or TOML file)")
+    quasi.add_argument("--out", required=True, help="the fitted preset to write (.toml)")
+    quasi.add_argument("--stiffness", choices=("mooney-rivlin", "linear"), default="mooney-rivlin",
+                       help="tube model to fit (default: mooney-rivlin)")
+    quasi.add_argument("--mullins", action="store_true", help="also fit Ogden-Roxburgh r, m, beta")
+    quasi.add_argument("--json", action="store_true", help="print the summary as one JSON object, SI units")
+    quasi.set_defaults(handler=cmd_fit_quasi_static)
+    dynamic = modes.add_parser("dynamic", help="damping, friction, valve gain and dead volume from dynamic runs")
+    dynamic.add_argument("data", nargs="+", help="dynamic CSV or Parquet files")
+    dynamic.add_argument("--preset", required=True, help="the starting preset, e.g. a quasi-static fit's output")
+    dynamic.add_argument("--out", required=True, help="the fitted preset to write (.toml)")
+    dynamic.add_argument("--parameters", default="c,mu_k,valve,dead_volume",
+                         help="which to fit, comma-separated (default: c,mu_k,valve,dead_volume)")
+    dynamic.add_argument("--json", action="store_true", help="print the summary as one JSON object, SI units")
+    dynamic.set_defaults(handler=cmd_fit_dynamic)
+    c3 = modes.add_parser("c3", help="C3 against L0, theta0 and D0 from several fitted presets")
+    c3.add_argument("presets", nargs="+", help="fitted presets (names or TOML files), at least 3")
+    c3.add_argument("--out", required=True, help="output folder for the figures and c3_regression.json")
+    c3.add_argument("--predict", nargs=3, metavar=("L0", "THETA0", "D0"),
+                    help='predict C3 for a geometry, e.g. --predict "190 mm" "25 deg" "12.7 mm"')
+    c3.add_argument("--json", action="store_true", help="print the summary as one JSON object, SI units")
+    c3.set_defaults(handler=cmd_fit_c3)
+
+    comparison = commands.add_parser("compare", help="a preset against measurements: figures and seed accuracy")
+    comparison.add_argument("data", nargs="+", help="quasi-static and/or dynamic CSV or Parquet files")
+    comparison.add_argument("--preset", required=True, help="a preset name or the path of a TOML file")
+    comparison.add_argument("--out", required=True, help="output folder")
+    comparison.add_argument("--no-figures", action="store_true", help="write CSV and JSON only")
+    comparison.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
+    comparison.set_defaults(handler=cmd_compare)
 
 
 COMPILING_NOTICE = "famsim: compiling the model for this machine (once after an install or upgrade, about 20 s)"

@@ -452,6 +452,16 @@ def preset_names() -> list[str]:
 
 def load_plant(preset_or_path: str | Path) -> PlantParameters:
     """A built-in preset by name, or a TOML file by path, validated and in SI units."""
+    document, source = read_document(preset_or_path)
+    parameters = parse_plant(document, source)
+    if parameters.name == "unnamed":
+        path = Path(str(preset_or_path))
+        parameters = parameters.replace(name=path.stem if source == str(path) else str(preset_or_path))
+    return parameters
+
+
+def read_document(preset_or_path: str | Path) -> tuple[dict[str, Any], str]:
+    """The parsed, not yet validated TOML of a preset or file, and where it came from."""
     text_name = str(preset_or_path)
     path = Path(text_name)
     if text_name in preset_names():
@@ -476,7 +486,27 @@ def load_plant(preset_or_path: str | Path) -> PlantParameters:
         document = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         raise ConfigError(f"{source}: not valid TOML ({error})") from None
-    parameters = parse_plant(document, source)
-    if parameters.name == "unnamed":
-        parameters = parameters.replace(name=path.stem if source == str(path) else text_name)
-    return parameters
+    return document, source
+
+
+def document_to_toml(document: dict[str, Any], header: str = "") -> str:
+    """TOML text of a preset document (tables of strings, numbers, flags and lists), the
+    form :func:`read_document` reads; ``header`` lines become ``#`` comments on top."""
+    import json
+
+    def value(item: Any) -> str:
+        if isinstance(item, bool):
+            return "true" if item else "false"
+        if isinstance(item, (int, float)):
+            return repr(item) if not isinstance(item, float) or math.isfinite(item) else ("nan" if item != item else
+                                                                                          ("inf" if item > 0 else "-inf"))
+        if isinstance(item, str):
+            return json.dumps(item, ensure_ascii=False)
+        if isinstance(item, list):
+            return "[" + ", ".join(value(v) for v in item) + "]"
+        raise TypeError(f"cannot write {type(item).__name__} to a preset file")
+
+    lines = [f"# {line}".rstrip() for line in header.splitlines()]
+    for table, content in document.items():
+        lines += [f"[{table}]"] + [f"{key} = {value(item)}" for key, item in content.items()] + [""]
+    return "\n".join(lines)

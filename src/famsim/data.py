@@ -41,8 +41,9 @@ from famsim.config import ConfigError, to_si
 from famsim.files import split_column_name
 
 
-class DataError(ValueError):
-    """A measurement file famsim cannot use, worded for the person who recorded it."""
+class DataError(ConfigError):
+    """A measurement file famsim cannot use, worded for the person who recorded it (bad
+    input, like a bad preset: the command line exits with status 2)."""
 
 
 QUANTITY_UNITS: dict[str, str] = {
@@ -287,5 +288,4 @@ def read_dynamic(path: str | Path) -> DynamicData:
 def detect_kind(path: str | Path) -> DataKind:
     """Dynamic when the file has a ``time`` column, quasi-static otherwise."""
     header, _ = _raw_columns(Path(path))
-    names = {split_column_name(h)[0] if "[" in h else h for h in header}
-    return DataKind.DYNAMIC if "time" in names else DataKind.QUASI_STATIC
+    return DataKind.DYNAMIC if "time" in _parse_header(Path(path), header) else DataKind.QUASI_STATIC

@@ -40,6 +40,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from famsim._jit import njit
+from famsim.config import ConfigError
 from famsim.data import DynamicData, QuasiStaticData
 from famsim.geometry import minimum_length
 from famsim.params import (
@@ -56,8 +57,8 @@ DYNAMIC_THRESHOLD = 10.0
 """[% of max stroke] the seed's dynamic accuracy: mean error at most 10% [seed 8.1.1, 10.1]."""
 
 
-class FitError(ValueError):
-    """A fit that cannot be set up from the given preset and data."""
+class FitError(ConfigError):
+    """A fit that cannot be set up from the given preset and data (bad input: exit status 2)."""
 
 
 # ---- the quasi-static model over a recorded test -----------------------------------------
@@ -283,7 +284,9 @@ def robust_least_squares(
         error = float(math.sqrt(covariance[index, index]) * scale[index]) if math.isfinite(covariance[index, index]) \
             else math.nan
         at_bound = bool(second.active_mask[index] != 0)
-        low, high = (value - quantile * error, value + quantile * error) if not at_bound else (math.nan, math.nan)
+        # the linearised interval, clipped to the bounds the parameter cannot leave
+        low, high = (max(value - quantile * error, unknown.lower), min(value + quantile * error, unknown.upper)) \
+            if not at_bound else (math.nan, math.nan)
         estimates[unknown.name] = Estimate(unknown.name, unknown.unit, value, error, low, high, at_bound,
                                            unknown.initial)
     return LeastSquaresResult(
@@ -675,3 +678,160 @@ def check_rest_states(plant: PlantParameters, tests: Sequence[QuasiStaticData]) 
                                f"{np.concatenate([t.pressure for t in tests])[missing[0]]:g} Pa "
                                f"(point {missing[0] + 1}); check the tube constants")
     return model
+
+
+# ---- the fitted preset file ------------------------------------------------------------------
+
+def _in_unit_of(value: float, si_unit: str, original: object, fallback_unit: str) -> object:
+    """``value`` [SI] written in the unit of the file's ``original`` entry (or ``fallback_unit``)."""
+    from famsim.config import _units
+
+    unit = fallback_unit
+    if isinstance(original, str):
+        try:
+            unit = str(_units().Quantity(original.strip()).units)
+        except Exception:  # an entry that does not parse keeps the default unit
+            unit = fallback_unit
+    if not unit or si_unit == "":
+        return float(f"{value:.7g}")
+    converted = _units().Quantity(value, si_unit).to(unit).magnitude
+    return f"{converted:.7g} {_units().Unit(unit):~C}".replace("**", "^")
+
+
+def fitted_document(document: dict, fit: FitResult, name: str) -> dict:
+    """The preset ``document`` (as read from its TOML) with the fit's values written in,
+    each in the unit the file had for it; a linear fit rewrites [tube], a Mullins fit
+    writes [mullins]."""
+    out = {table: dict(content) for table, content in document.items()}
+    out.setdefault("preset", {})
+    out["preset"]["name"] = name
+    sources = ", ".join(fit.sources)
+    base = out["preset"].get("description", "")
+    out["preset"]["description"] = f"{base} Fitted by famsim fit {fit.kind} to {sources}.".strip()
+    plant = fit.plant
+    if fit.kind == "quasi-static" and fit.extra.get("stiffness") == "linear":
+        out["tube"] = {"model": "linear", "stiffness": document.get("tube", {}).get("stiffness", "")}
+        out.pop("mullins", None)
+    for estimate in fit.estimates.values():
+        slot = SLOTS[estimate.name]
+        if slot.table == "mullins":
+            continue
+        table = out.setdefault(slot.table, {})
+        value = estimate.value * (plant.valve.max_command if estimate.name == "k_av" else 1.0)
+        si_unit = "m^2" if estimate.name == "k_av" else slot.unit
+        table[slot.key] = _in_unit_of(value, si_unit, table.get(slot.key), slot.file_unit)
+    if plant.mullins.enabled:
+        original = document.get("mullins", {})
+        out["mullins"] = {
+            "r": float(f"{plant.mullins.ratio:.7g}"),
+            "m": _in_unit_of(plant.mullins.energy, "Pa", original.get("m"), "kPa"),
+            "beta": float(f"{plant.mullins.beta:.7g}"),
+            "prior_contraction": _in_unit_of(plant.mullins.prior_contraction, "m", original.get("prior_contraction"),
+                                             "mm"),
+        }
+    return out
+
+
+def fit_report_lines(fit: FitResult) -> list[str]:
+    """What a person reads about a fit: values, 95% intervals, accuracy (SI units)."""
+    lines = [f"famsim fit {fit.kind}: {fit.least_squares.points} residuals from {', '.join(fit.sources)}; "
+             f"{fit.least_squares.message}"]
+    for estimate in fit.estimates.values():
+        unit = f" {estimate.unit}" if estimate.unit else ""
+        if estimate.at_bound:
+            interval = "at its bound (no interval)"
+        elif not math.isfinite(estimate.standard_error):
+            interval = "not identifiable from these data (no interval)"
+        else:
+            interval = f"95% interval [{estimate.low:.6g}, {estimate.high:.6g}]{unit}"
+        lines.append(f"  {estimate.name} = {estimate.value:.6g}{unit}, {interval}")
+    lines.append(f"  {fit.accuracy.summary()}")
+    return lines
+
+
+# ---- famsim compare --------------------------------------------------------------------------
+
+def read_measurements(paths: Sequence[str]) -> tuple[list[QuasiStaticData], list[DynamicData]]:
+    """Every file read and checked before any work (a bad one stops all, nothing written)."""
+    from famsim.data import DataKind, detect_kind, read_dynamic, read_quasi_static
+
+    tests: list[QuasiStaticData] = []
+    runs: list[DynamicData] = []
+    for path in paths:
+        if detect_kind(path) == DataKind.DYNAMIC:
+            runs.append(read_dynamic(path))
+        else:
+            tests.append(read_quasi_static(path))
+    return tests, runs
+
+
+def compare(plant: PlantParameters, paths: Sequence[str], out, figures: bool = True) -> dict:  # noqa: ANN001 - Path
+    """Model against measurements: per file a CSV of data and model, the model-vs-data and
+    error figures (seed figures A.1-A.4, A.11-A.14 for quasi-static files; A.5-A.10, A.15-A.20
+    style for dynamic ones), and ``metrics.json`` with the seed's accuracy per file and per
+    kind. Quasi-static files are one loading history, in the order given. Returns the metrics."""
+    from pathlib import Path
+
+    from famsim.files import column_name, write_csv, write_json
+
+    out = Path(out)
+    tests, runs = read_measurements(paths)
+    metrics: dict = {"preset": plant.name, "files": {}, "written": []}
+    written: list[Path] = []
+    if tests:
+        model = quasi_static_contractions(plant.to_vector(), tests)
+        start = 0
+        for test in tests:
+            piece = model[start:start + test.pressure.shape[0]]
+            start += test.pressure.shape[0]
+            accuracy = displacement_accuracy(piece, test.contraction, test.pressurizing, "quasi-static")
+            metrics["files"][test.source] = accuracy.to_dict()
+            stem = Path(test.source).stem
+            error = (piece - test.contraction) / accuracy.max_stroke * 100.0
+            written.append(out / f"{stem}_comparison.csv")
+            write_csv(written[-1], {
+                column_name("pressure", "Pa"): test.pressure, column_name("contraction", "m"): test.contraction,
+                column_name("model contraction", "m"): piece, column_name("error", "% of max stroke"): error,
+                "branch": ["pressurizing" if f else "depressurizing" for f in test.pressurizing],
+            })
+            if figures:
+                from famsim import plot
+
+                written.append(plot.quasi_static_comparison_figure(
+                    test.pressure, test.contraction, piece, test.pressurizing, f"{plant.name} against {stem}",
+                    out / f"{stem}_model.png"))
+                written.append(plot.quasi_static_error_figure(
+                    test.pressure, error, test.pressurizing, QUASI_STATIC_THRESHOLD,
+                    f"{plant.name} against {stem}: displacement error", out / f"{stem}_error.png"))
+        pressurizing = np.concatenate([t.pressurizing for t in tests])
+        measured = np.concatenate([t.contraction for t in tests])
+        metrics["quasi_static"] = displacement_accuracy(model, measured, pressurizing, "quasi-static").to_dict()
+    if runs:
+        vector = plant.to_vector()
+        for run in runs:
+            contraction, pressure = _dynamic_response(vector, run)
+            accuracy = displacement_accuracy(contraction, run.contraction, run.command > 0.0, "dynamic")
+            metrics["files"][run.source] = accuracy.to_dict()
+            stem = Path(run.source).stem
+            error = (contraction - run.contraction) / accuracy.max_stroke * 100.0
+            written.append(out / f"{stem}_comparison.csv")
+            write_csv(written[-1], {
+                column_name("time", "s"): run.time, column_name("command", "V"): run.command,
+                column_name("pressure", "Pa"): run.pressure, column_name("model pressure", "Pa"): pressure,
+                column_name("contraction", "m"): run.contraction,
+                column_name("model contraction", "m"): contraction, column_name("error", "% of max stroke"): error,
+            })
+            if figures:
+                from famsim import plot
+
+                written.append(plot.dynamic_comparison_figure(
+                    run.time, run.command, run.pressure, pressure, run.contraction, contraction,
+                    f"{plant.name} against {stem}", out / f"{stem}_model.png"))
+                written.append(plot.dynamic_error_figure(
+                    run.time, error, DYNAMIC_THRESHOLD, f"{plant.name} against {stem}: displacement error",
+                    out / f"{stem}_error.png"))
+        metrics["dynamic"] = dynamic_accuracy(plant, runs).to_dict()
+    written.append(out / "metrics.json")
+    metrics["written"] = [str(p) for p in written]
+    write_json(written[-1], metrics)
+    return metrics

@@ -52,3 +52,117 @@ def square_wave_figure(result: SimulationResult, title: str, path: Path) -> Path
     heading = title if result.ok else f"{title}\n{result.message}"
     axes[0].set_title(heading, fontsize=9 if not result.ok else None)
     return _save(figure, path)
+
+
+# ---- model against data (famsim compare, famsim fit; seed figures A.1-A.4, A.11-A.14) ----
+
+def _branch_masks(pressurizing):  # noqa: ANN001, ANN202 - bool array
+    import numpy as np
+
+    flags = np.asarray(pressurizing, dtype=bool)
+    return ((Branch.PRESSURIZING, flags), (Branch.DEPRESSURIZING, ~flags))
+
+
+def quasi_static_comparison_figure(pressure, measured, model, pressurizing, title: str, path: Path) -> Path:  # noqa: ANN001
+    """Measured (markers) and modelled (lines) contraction [mm] against pressure [kPa], by branch."""
+    figure, axis = plt.subplots(figsize=(6, 4))
+    for (branch, mask), colour in zip(_branch_masks(pressurizing), ("C0", "C1")):
+        axis.plot(pressure[mask] / 1e3, measured[mask] * 1e3, "o", ms=3, color=colour, label=f"data, {branch.value}")
+        axis.plot(pressure[mask] / 1e3, model[mask] * 1e3, "-", color=colour, lw=1, label=f"model, {branch.value}")
+    axis.set_xlabel("pressure [kPa]")
+    axis.set_ylabel("contraction [mm]")
+    axis.set_title(title, fontsize=9)
+    axis.grid(True, alpha=0.3)
+    axis.legend(fontsize=7)
+    return _save(figure, path)
+
+
+def quasi_static_error_figure(pressure, error_percent, pressurizing, threshold: float, title: str, path: Path) -> Path:  # noqa: ANN001
+    """Model minus data as % of the maximum stroke against pressure, by branch, with the seed's band."""
+    figure, axis = plt.subplots(figsize=(6, 3.5))
+    for (branch, mask), style in zip(_branch_masks(pressurizing), ("o", "s")):
+        axis.plot(pressure[mask] / 1e3, error_percent[mask], style, ms=3, label=branch.value)
+    for level in (threshold, -threshold):
+        axis.axhline(level, color="0.5", ls="--", lw=0.8)
+    axis.set_xlabel("pressure [kPa]")
+    axis.set_ylabel("error [% of max stroke]")
+    axis.set_title(f"{title} (dashed: seed's {threshold:g}%)", fontsize=9)
+    axis.grid(True, alpha=0.3)
+    axis.legend(fontsize=7)
+    return _save(figure, path)
+
+
+def dynamic_comparison_figure(time, command, pressure, model_pressure, contraction, model_contraction,  # noqa: ANN001
+                              title: str, path: Path) -> Path:
+    """Command, then measured and modelled pressure and contraction against time."""
+    figure, axes = plt.subplots(3, 1, figsize=(7, 6), sharex=True)
+    axes[0].step(time, command, where="post")
+    axes[0].set_ylabel("command [V]")
+    axes[1].plot(time, pressure / 1e3, label="data")
+    axes[1].plot(time, model_pressure / 1e3, "--", label="model")
+    axes[1].set_ylabel("pressure [kPa]")
+    axes[2].plot(time, contraction * 1e3, label="data")
+    axes[2].plot(time, model_contraction * 1e3, "--", label="model")
+    axes[2].set_ylabel("contraction [mm]")
+    axes[2].set_xlabel("time [s]")
+    for axis in axes:
+        axis.grid(True, alpha=0.3)
+    axes[1].legend(fontsize=7)
+    axes[0].set_title(title, fontsize=9)
+    return _save(figure, path)
+
+
+def dynamic_error_figure(time, error_percent, threshold: float, title: str, path: Path) -> Path:  # noqa: ANN001
+    """Model minus data contraction as % of the maximum stroke against time."""
+    figure, axis = plt.subplots(figsize=(7, 3))
+    axis.plot(time, error_percent)
+    for level in (threshold, -threshold):
+        axis.axhline(level, color="0.5", ls="--", lw=0.8)
+    axis.set_xlabel("time [s]")
+    axis.set_ylabel("error [% of max stroke]")
+    axis.set_title(f"{title} (dashed: seed's mean {threshold:g}%)", fontsize=9)
+    axis.grid(True, alpha=0.3)
+    return _save(figure, path)
+
+
+def c3_figures(regression, out: Path) -> list[Path]:  # noqa: ANN001 - famsim.c3.C3Regression
+    """C3 against L0, theta0 and D0 with their power laws (seed figures 9.2-9.4), and the
+    combined regression's prediction against each fitted C3."""
+    import math
+
+    import numpy as np
+
+    from famsim.c3 import DISPLAY_SCALE, VARIABLE_LABELS
+
+    paths = []
+    samples = regression.samples
+    c3 = np.array([s.c3 for s in samples])
+    for variable, name in (("relaxed_length", "length"), ("braid_angle", "angle"), ("relaxed_diameter", "diameter")):
+        values = np.array([s.value(variable) for s in samples])
+        figure, axis = plt.subplots(figsize=(5, 3.5))
+        axis.plot(values * DISPLAY_SCALE[variable], c3, "o")
+        law = regression.single.get(variable)
+        if law is not None:
+            grid = np.linspace(values.min(), values.max(), 50)
+            fitted = np.exp(law.intercept + law.exponents[variable] * np.log(grid))
+            axis.plot(grid * DISPLAY_SCALE[variable], fitted, "-",
+                      label=f"C3 ~ {variable}^{law.exponents[variable]:.3g} (R^2 {law.r_squared:.2f})")
+            axis.legend(fontsize=7)
+        else:
+            axis.set_title("the same on every actuator: no fit", fontsize=8)
+        axis.set_xlabel(VARIABLE_LABELS[variable])
+        axis.set_ylabel("C3 [-]")
+        axis.grid(True, alpha=0.3)
+        paths.append(_save(figure, Path(out) / f"c3_vs_{name}.png"))
+    law = regression.combined
+    predicted = np.array([math.exp(law.predict_log({v: s.value(v) for v in law.variables})) for s in samples])
+    figure, axis = plt.subplots(figsize=(4.5, 4))
+    axis.plot(c3, predicted, "o")
+    span = [min(c3.min(), predicted.min()), max(c3.max(), predicted.max())]
+    axis.plot(span, span, "k--", lw=0.8)
+    axis.set_xlabel("fitted C3 [-]")
+    axis.set_ylabel("combined regression C3 [-]")
+    axis.set_title(f"combined power law in {', '.join(law.variables)}", fontsize=8)
+    axis.grid(True, alpha=0.3)
+    paths.append(_save(figure, Path(out) / "c3_combined.png"))
+    return paths
