@@ -81,7 +81,7 @@ def cmd_show(args: argparse.Namespace) -> int:
     print(f"  contraction limit   {d['contraction_limit'] * 1e3:9.3f} mm  (rigid braid, 54.74 deg)")
     print(f"  max stroke          {d['max_stroke'] * 1e3:9.3f} mm  (free, at {plant.fluid.rated_pressure / 1e3:g} kPa)")
     print(f"  dead volume         {plant.dead_volume * 1e6:9.3f} cm^3")
-    for section in ("tube", "friction", "braid", "fluid", "valve", "load"):
+    for section in ("tube", "friction", "braid", "fluid", "valve", "load") + (("mullins",) if plant.mullins.enabled else ()):
         print(f"  [{section}]  (SI units)")
         for key, item in data[section].items():
             print(f"    {key} = {item}")
@@ -287,12 +287,13 @@ def cmd_fit_c3(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from famsim.identify import compare
+    from famsim.identify import compare, read_measurements
 
     out = _output_folder(args.out)
     plant = load_plant(args.preset)
+    tests, runs = read_measurements(args.data)
     announce_compilation()
-    metrics = compare(plant, args.data, out, figures=not args.no_figures)
+    metrics = compare(plant, tests, runs, out, figures=not args.no_figures)
     if args.json:
         print(json.dumps(metrics, indent=2))
         return EXIT_OK
@@ -302,7 +303,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
             verdict = "within" if m["within_seed_accuracy"] else "OUTSIDE"
             print(f"{plant.name}, {kind.replace('_', '-')}: error % of max stroke {m['max_stroke_m'] * 1e3:.3f} mm: "
                   f"max {m['overall']['max_abs_percent']:.2f}, mean {m['overall']['mean_abs_percent']:.2f}; "
-                  f"{verdict} the seed's {m['criterion']} {m['threshold_percent']:g}%")
+                  f"{verdict} the seed's {m['rule']}")
     print(f"wrote {len(metrics['written'])} files to {args.out}")
     return EXIT_OK
 

@@ -231,8 +231,9 @@ def read_columns(path: str | Path, kind: DataKind) -> dict[str, np.ndarray]:
         if bad.size:
             row = int(bad[0]) + 2
             name = header[found["time"][0]]
-            raise DataError(f"{path}, row {row}, column {name!r}: time {raw[found['time'][0]][row - 1]!r} does "
-                            f"not increase on row {row - 1}'s; sort the rows or remove the repeated sample")
+            cells = raw[found["time"][0]]
+            raise DataError(f"{path}, row {row}, column {name!r}: time {cells[row - 1]!r} is not after the previous "
+                            f"row's {cells[row - 2]!r}; time must increase: sort the rows or remove the repeated sample")
     return columns
 
 

@@ -344,7 +344,8 @@ class Accuracy:
 
     def to_dict(self) -> dict:
         return {"kind": self.kind, "max_stroke_m": self.max_stroke, "threshold_percent": self.threshold,
-                "criterion": f"{self.criterion} |error| <= threshold", "within_seed_accuracy": self.within_seed_accuracy,
+                "criterion": self.criterion, "rule": f"{self.criterion} |error| <= {self.threshold:g}% of max stroke",
+                "within_seed_accuracy": self.within_seed_accuracy,
                 "pressurizing": self.pressurizing.to_dict(), "depressurizing": self.depressurizing.to_dict(),
                 "overall": self.overall.to_dict()}
 
@@ -765,17 +766,18 @@ def read_measurements(paths: Sequence[str]) -> tuple[list[QuasiStaticData], list
     return tests, runs
 
 
-def compare(plant: PlantParameters, paths: Sequence[str], out, figures: bool = True) -> dict:  # noqa: ANN001 - Path
-    """Model against measurements: per file a CSV of data and model, the model-vs-data and
-    error figures (seed figures A.1-A.4, A.11-A.14 for quasi-static files; A.5-A.10, A.15-A.20
-    style for dynamic ones), and ``metrics.json`` with the seed's accuracy per file and per
-    kind. Quasi-static files are one loading history, in the order given. Returns the metrics."""
+def compare(plant: PlantParameters, tests: Sequence[QuasiStaticData], runs: Sequence[DynamicData], out,  # noqa: ANN001
+            figures: bool = True) -> dict:
+    """Model against measurements (:func:`read_measurements`): per file a CSV of data and
+    model, the model-vs-data and error figures (seed figures A.1-A.4, A.11-A.14 for
+    quasi-static files; A.5-A.10, A.15-A.20 style for dynamic ones), and ``metrics.json`` with
+    the seed's accuracy per file and per kind, all under the folder ``out``. Quasi-static
+    files are one loading history, in the order given. Returns the metrics."""
     from pathlib import Path
 
     from famsim.files import column_name, write_csv, write_json
 
     out = Path(out)
-    tests, runs = read_measurements(paths)
     metrics: dict = {"preset": plant.name, "files": {}, "written": []}
     written: list[Path] = []
     if tests:
