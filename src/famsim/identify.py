@@ -569,25 +569,32 @@ MAX_INTEGRATOR_STEP = 1e-4
 whole steps of at most this (RK4 at 10 kHz is stable for every preset)."""
 
 
-def simulate_recorded(plant_vector: np.ndarray, run: DynamicData):
-    """The model's response to a recorded command from the recorded first state.
+def simulate_recorded(plant_vector: np.ndarray, run: DynamicData, initial_pressure: float | None = None):
+    """The model's response to a recorded command, from rest.
 
-    The command of each sample is held until the next (zero-order hold); the run starts at
-    the first sample's contraction and pressure, at rest. Returns the
+    The command of each sample is held until the next (zero-order hold). The run is taken
+    to start at rest: at ``initial_pressure`` [Pa] (default: the first recorded pressure)
+    and the model's own rest contraction there, under the plant's static load. Returns the
     :class:`famsim.simulate.SimulationResult` on the data's time grid (its last sample is one
     period after the data's last).
     """
+    from famsim.quasistatic import equilibrium_contraction
     from famsim.simulate import simulate_open_loop
 
     period = run.sample_period
     steps = max(1, math.ceil(period / MAX_INTEGRATOR_STEP - 1e-9))
-    z0 = np.array([max(run.contraction[0], 0.0), 0.0, run.pressure[0]])
+    pressure = float(run.pressure[0]) if initial_pressure is None else float(initial_pressure)
+    z0 = np.array([equilibrium_contraction(plant_vector, pressure), 0.0, pressure])
     return simulate_open_loop(plant_vector, z0, run.command, period, period / steps, record_period=period)
 
 
-def _dynamic_response(vector: np.ndarray, run: DynamicData) -> tuple[np.ndarray, np.ndarray]:
+def _dynamic_response(vector: np.ndarray, run: DynamicData, initial_pressure: float | None = None
+                      ) -> tuple[np.ndarray, np.ndarray]:
     """Simulated (contraction, pressure) at the data's samples; NaN after a failed run."""
-    result = simulate_recorded(vector, run)
+    try:
+        result = simulate_recorded(vector, run, initial_pressure)
+    except EquilibriumError:
+        return np.full(run.time.shape[0], np.nan), np.full(run.time.shape[0], np.nan)
     count = run.time.shape[0]
     contraction = np.full(count, np.nan)
     pressure = np.full(count, np.nan)
@@ -645,24 +652,32 @@ def fit_dynamic(plant: PlantParameters, runs: Sequence[DynamicData], which: Sequ
     unknowns = dynamic_unknowns(plant, which)
     names = [u.name for u in unknowns]
     vector = _channels_vector(plant, names)
+    # each run's initial pressure is a nuisance parameter: a noisy first sample would
+    # otherwise offset the whole simulated run and bias the valve gain and dead volume
+    band = 0.01 * plant.fluid.supply_pressure
+    for index, run in enumerate(runs):
+        first = float(run.pressure[0])
+        unknowns.append(Unknown(f"initial_pressure_{index}", "Pa", first, -plant.fluid.atmospheric_pressure,
+                                plant.fluid.supply_pressure + band, band))
     measured_x = np.concatenate([r.contraction for r in runs])
     measured_p = np.concatenate([r.pressure for r in runs])
 
     def channels(values: np.ndarray) -> list[np.ndarray]:
-        p = vector(values)
-        responses = [_dynamic_response(p, r) for r in runs]
+        p = vector(values[:len(names)])
+        responses = [_dynamic_response(p, r, P0) for r, P0 in zip(runs, values[len(names):])]
         return [np.concatenate([x for x, _ in responses]) - measured_x,
                 np.concatenate([P for _, P in responses]) - measured_p]
 
     result = robust_least_squares(channels, unknowns, ["contraction", "pressure"])
-    fitted = with_values(plant, result.values())
+    fitted = with_values(plant, {name: result.estimates[name].value for name in names})
     accuracy = dynamic_accuracy(fitted, runs)
     return FitResult("dynamic", fitted, result, accuracy, tuple(r.source for r in runs), {"parameters": names})
 
 
 def dynamic_accuracy(plant: PlantParameters, runs: Sequence[DynamicData]) -> Accuracy:
     """The seed's dynamic accuracy of ``plant`` on recorded runs; the branches are the
-    samples with a filling command (``u > 0``) and the rest (venting or closed)."""
+    samples with a filling command (``u > 0``) and the rest (venting or closed). Each run
+    starts at rest at its first recorded pressure (:func:`simulate_recorded`)."""
     vector = plant.to_vector()
     model = np.concatenate([_dynamic_response(vector, r)[0] for r in runs])
     measured = np.concatenate([r.contraction for r in runs])
@@ -714,8 +729,8 @@ def fitted_document(document: dict, fit: FitResult, name: str) -> dict:
         out["tube"] = {"model": "linear", "stiffness": document.get("tube", {}).get("stiffness", "")}
         out.pop("mullins", None)
     for estimate in fit.estimates.values():
-        slot = SLOTS[estimate.name]
-        if slot.table == "mullins":
+        slot = SLOTS.get(estimate.name)
+        if slot is None or slot.table == "mullins":  # nuisance parameters and [mullins] (below)
             continue
         table = out.setdefault(slot.table, {})
         value = estimate.value * (plant.valve.max_command if estimate.name == "k_av" else 1.0)
