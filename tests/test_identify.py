@@ -82,6 +82,26 @@ def test_mooney_rivlin_fit_recovers_c1_c2_c3_within_its_intervals() -> None:
     assert fit.accuracy.within_seed_accuracy and fit.accuracy.overall.max_abs_percent < 1.0
 
 
+def test_mooney_rivlin_intervals_cover_the_truth_as_often_as_they_say() -> None:
+    """Over 40 noise draws each 95% interval holds the truth at least 34 times (fewer has
+    probability below 1%), and the standardized errors have about unit spread: the
+    intervals are neither too narrow nor padded."""
+    truth = load_plant("pam-23mm-full")
+    start = with_values(truth, {"c1": 0.18e6, "c3": 3.2})
+    values = {"c1": truth.tube.c1, "c2": truth.tube.c2, "c3": truth.tube.c3}
+    covered = dict.fromkeys(values, 0)
+    standardized = {name: [] for name in values}
+    for seed in range(40):
+        fit = fit_quasi_static(start, synthetic_tests(truth, loads=(0.0,), points=25, seed=100 + seed))
+        for name, value in values.items():
+            estimate = fit.estimates[name]
+            covered[name] += estimate.contains(value)
+            standardized[name].append((estimate.value - value) / estimate.standard_error)
+    for name in values:
+        assert covered[name] >= 34, (name, covered)
+        assert 0.7 < np.std(standardized[name]) < 1.3, (name, np.std(standardized[name]))
+
+
 def test_robust_loss_keeps_the_fit_through_outliers() -> None:
     truth = load_plant("pam-23mm-full")
     tests = synthetic_tests(truth, loads=(0.0,), points=40, seed=3)
