@@ -151,6 +151,12 @@ def report(info: dict, ours: dict, plain: dict, compiled: dict, truth: tuple[flo
         "the finite-difference Jacobians). famsim's 95% intervals: "
         + ", ".join(f"{name} [{low:.6g}, {high:.6g}]" for name, (low, high) in zip(("C1", "C2", "C3"), ours["intervals"]))
         + f"; its fit's largest error {ours['max_error_percent']:.2f}% of the stroke.",
+        "",
+        "The compiled peer is no faster than the plain-Python one. Measured separately (not by this script), one "
+        "rest state through `equilibrium_contraction` costs about 0.37 ms compiled against 0.23 ms interpreted: its "
+        "bracket bisection (80 steps) and Brent steps each call compiled functions from Python, and passing them "
+        "the 109-float parameter tuple (about 3 us a call) costs more than the interpreted arithmetic. famsim's own "
+        "fit runs bracket and root finder inside compiled code, one call per curve.",
     ]
     return "\n".join(lines)
 
@@ -171,6 +177,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--peer", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.peer:  # the plain-Python subprocess
+        import types
+
+        import famsim.quasistatic
+
+        if not isinstance(famsim.quasistatic.static_residual, types.FunctionType):
+            raise SystemExit("the plain-Python peer runs compiled code: FAMSIM_NOJIT=1 did not take effect")
         print(json.dumps(bench_curve_fit(args.peer_repeat)))
         return
     from famsim.config import load_plant
