@@ -39,7 +39,7 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
-from bench_open_loop import load_average, machine, source_digest, summary, timed  # noqa: E402
+from bench_open_loop import load_average, machine, source_digest, summary, timed, update_readme  # noqa: E402
 
 README = HERE / "README.md"
 BEGIN_MARK = "<!-- fit-results:begin (written by bench_fit.py --update-readme) -->"
@@ -161,14 +161,6 @@ def report(info: dict, ours: dict, plain: dict, compiled: dict, truth: tuple[flo
     return "\n".join(lines)
 
 
-def update_readme(text: str) -> None:
-    content = README.read_text(encoding="utf-8")
-    start, end = content.find(BEGIN_MARK), content.find(END_MARK)
-    if start < 0 or end < start:
-        raise SystemExit(f"{README}: the markers {BEGIN_MARK!r} and {END_MARK!r} are missing; add them")
-    README.write_text(content[: start + len(BEGIN_MARK)] + "\n\n" + text + "\n\n" + content[end:], encoding="utf-8")
-
-
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeat", type=int, default=5, help="timed famsim fits (default 5)")
@@ -203,7 +195,7 @@ def main(argv: list[str] | None = None) -> None:
     text = report(info, ours, plain, compiled, (tube.c1, tube.c2, tube.c3))
     print(text)
     if args.update_readme:
-        update_readme(text)
+        update_readme(text, BEGIN_MARK, END_MARK)
         print(f"\nwrote the fit section of {README}")
 
 

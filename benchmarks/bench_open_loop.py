@@ -451,12 +451,13 @@ def report(info: dict, famsim_rows: list[dict], plain: list[dict], compiled: lis
     return "\n".join(lines)
 
 
-def update_readme(text: str) -> None:
+def update_readme(text: str, begin_mark: str = BEGIN_MARK, end_mark: str = END_MARK) -> None:
+    """Replace what stands between the two markers of ``benchmarks/README.md`` with ``text``."""
     content = README.read_text(encoding="utf-8")
-    start, end = content.find(BEGIN_MARK), content.find(END_MARK)
+    start, end = content.find(begin_mark), content.find(end_mark)
     if start < 0 or end < start:
-        raise SystemExit(f"{README}: the markers {BEGIN_MARK!r} and {END_MARK!r} are missing; add them")
-    content = content[: start + len(BEGIN_MARK)] + "\n\n" + text + "\n\n" + content[end:]
+        raise SystemExit(f"{README}: the markers {begin_mark!r} and {end_mark!r} are missing; add them")
+    content = content[: start + len(begin_mark)] + "\n\n" + text + "\n\n" + content[end:]
     README.write_text(content, encoding="utf-8")
 
 

@@ -42,14 +42,13 @@ import numpy as np
 from famsim._jit import njit
 from famsim.config import ConfigError
 from famsim.data import DynamicData, QuasiStaticData
-from famsim.geometry import minimum_length
 from famsim.params import (
     BRAID_LENGTH, C1, C2, C3, DAMPING, DEAD_VOLUME, FLOW_GAIN, FRICTION_COEFFICIENT, MULLINS_BETA, MULLINS_ENERGY,
     MULLINS_PRIOR_CONTRACTION, MULLINS_RATIO, ORIFICE_AREA_GAIN, RELAXED_LENGTH, STIFFNESS, STIFFNESS_MODEL,
     FrictionModel, PlantParameters, StiffnessModel, ValveModel, model_parameters,
 )
-from famsim.plant import braid_state
 from famsim.quasistatic import EquilibriumError, static_residual
+from famsim.quasistatic import _upper_bracket as quasistatic_upper_bracket
 
 QUASI_STATIC_THRESHOLD = 5.0
 """[% of max stroke] the seed's quasi-static accuracy: maximum error at most 5% [seed 8.1.1]."""
@@ -64,7 +63,6 @@ class FitError(ConfigError):
 # ---- the quasi-static model over a recorded test -----------------------------------------
 
 _PIECEWISE = int(StiffnessModel.PIECEWISE)
-_BRACKET_ITERATIONS = 60
 _ROOT_ITERATIONS = 100
 
 
@@ -74,17 +72,9 @@ def _residual(contraction: float, pressure: float, sign: float, tension: float, 
     return static_residual(contraction, pressure, sign, tension, p)
 
 
-@njit(inline="never")
-def _upper_bracket(pressure: float, p: np.ndarray) -> float:
-    low, high = 0.0, p[RELAXED_LENGTH]
-    for _ in range(_BRACKET_ITERATIONS):
-        middle = 0.5 * (low + high)
-        length, braid_length = braid_state(middle, pressure, p)
-        if length > minimum_length(braid_length) * (1.0 + 1e-9):
-            low = middle
-        else:
-            high = middle
-    return low
+# the reference solver's bracket search, compiled here so that the whole rest-state solve
+# runs inside compiled code (from Python, each of its 80 steps would cross into numba)
+_upper_bracket = njit(inline="never")(quasistatic_upper_bracket)
 
 
 @njit(inline="never")
