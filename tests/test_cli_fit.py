@@ -160,3 +160,44 @@ def test_bad_data_file_in_a_real_process_has_no_traceback(measured: dict[str, Pa
     assert result.stdout == ""
     assert result.stderr.strip() == ("famsim: error: " + str(bad) + ", row 2, column 'contraction [mm]': 'nan' is "
                                      "not finite; remove the row or fill in the value")
+
+
+def test_famsims_own_validate_output_is_fit_input(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    """free_contraction.csv (Pa, m, a branch column) from ``famsim validate`` fits back to its preset."""
+    code, _, err = run(capsys, "validate", "ham-a12-full", "--out", str(tmp_path), "--duration", "1 s", "--no-figures")
+    assert code == 0, err
+    code, out, err = run(capsys, "fit", "quasi-static", str(tmp_path / "free_contraction.csv"), "--preset",
+                         "ham-a12-full", "--out", str(tmp_path / "back.toml"), "--json")
+    assert code == 0, err
+    truth = load_plant("ham-a12-full").tube
+    estimates = json.loads(out)["estimates"]
+    assert estimates["c3"]["value"] == pytest.approx(truth.c3, rel=1e-4)
+    assert estimates["c1"]["value"] == pytest.approx(truth.c1, rel=1e-3)
+    code, out, err = run(capsys, "compare", str(tmp_path / "square_1Hz.csv"), "--preset", "ham-a12-full",
+                         "--out", str(tmp_path / "self"), "--json", "--no-figures")
+    assert code == 0, err
+    assert json.loads(out)["dynamic"]["overall"]["max_abs_percent"] < 0.01  # the model against itself
+
+
+def test_fit_quasi_static_with_mullins_writes_a_mullins_table(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    from famsim.data import QuasiStaticData
+    from famsim.identify import quasi_static_contractions
+    from famsim.params import MullinsParameters
+
+    truth = load_plant(TRUTH).replace(mullins=MullinsParameters(2.0, 1e4, 0.1, 0.0))
+    up = np.linspace(0.0, truth.fluid.rated_pressure, 12)
+    cycle = np.concatenate([up, up[::-1][1:]])
+    pressure = np.concatenate([0.6 * cycle, cycle, cycle])
+    rising = np.concatenate([[True], np.diff(pressure) > 0])
+    blank = QuasiStaticData("cycles", pressure, np.zeros_like(pressure), np.zeros_like(pressure), rising)
+    x = quasi_static_contractions(truth.to_vector(), [blank]) + np.random.default_rng(4).normal(0, 5e-5, pressure.size)
+    write_csv(tmp_path / "cycles.csv", {"pressure [kPa]": pressure / 1e3, "contraction [mm]": x * 1e3})
+    code, out, err = run(capsys, "fit", "quasi-static", str(tmp_path / "cycles.csv"), "--preset", TRUTH, "--mullins",
+                         "--out", str(tmp_path / "worn.toml"))
+    assert code == 0, err
+    assert "mullins_r = " in out
+    fitted = load_plant(tmp_path / "worn.toml")
+    assert fitted.mullins.enabled and fitted.mullins.ratio == pytest.approx(2.0, rel=0.05)
+    assert fitted.mullins.prior_contraction == pytest.approx(x.max(), abs=3e-4)
+    code, out, err = run(capsys, "show", str(tmp_path / "worn.toml"))
+    assert code == 0 and "[mullins]" in out

@@ -180,6 +180,7 @@ def recorded_run(truth, frequency: float = 2.0, duration: float = 1.0, seed: int
 @pytest.mark.parametrize("name, start", [
     ("pam-23mm-linear", {"c": 15.0, "psi": 0.3e-3, "dead_volume": 14e-6}),
     ("pam-23mm-full", {"c": 50.0, "mu_k": 0.6, "k_av": 1.1e-7, "dead_volume": 6e-6}),
+    ("ham-a12-full", {"c": 300.0, "mu_k": 0.3, "k_av": 0.07e-6, "dead_volume": 15e-6}),
 ])
 def test_dynamic_fit_recovers_damping_friction_valve_and_dead_volume(name: str, start: dict) -> None:
     truth = load_plant(name)
@@ -188,6 +189,25 @@ def test_dynamic_fit_recovers_damping_friction_valve_and_dead_volume(name: str, 
     assert set(fit.estimates) == set(start) | {"initial_pressure_0"}  # mu_k only where the preset has friction
     assert_recovered(fit, {key: _true(truth, key) for key in start})
     assert fit.accuracy.within_seed_accuracy
+
+
+def test_dynamic_intervals_cover_the_truth_as_often_as_they_say() -> None:
+    """12 noise draws of the linear PAM: each 95% interval misses at most 3 times (more has
+    probability 0.2%), and the standardized errors have about unit spread."""
+    truth = load_plant("pam-23mm-linear")
+    start = with_values(truth, {"c": 15.0, "psi": 0.3e-3, "dead_volume": 14e-6})
+    names = ("c", "psi", "dead_volume")
+    covered = dict.fromkeys(names, 0)
+    standardized = {name: [] for name in names}
+    for seed in range(12):
+        fit = fit_dynamic(start, [recorded_run(truth, seed=200 + seed)])
+        for name in names:
+            estimate, value = fit.estimates[name], _true(truth, name)
+            covered[name] += estimate.contains(value)
+            standardized[name].append((estimate.value - value) / estimate.standard_error)
+    for name in names:
+        assert covered[name] >= 9, (name, covered)
+        assert 0.5 < np.std(standardized[name]) < 1.6, (name, np.std(standardized[name]))
 
 
 def _true(plant, name: str) -> float:  # noqa: ANN001
