@@ -79,7 +79,7 @@ _upper_bracket = njit(inline="never")(quasistatic_upper_bracket)
 
 @njit(inline="never")
 def _root(pressure: float, sign: float, tension: float, low: float, high: float, f_low: float, f_high: float,
-          p: np.ndarray) -> float:
+          p: tuple) -> float:
     """Illinois regula falsi on a bracket with ``f_low > 0 > f_high``: superlinear and safe."""
     tolerance = 1e-15 * p[RELAXED_LENGTH] + 1e-16
     side = 0
@@ -104,7 +104,7 @@ def _root(pressure: float, sign: float, tension: float, low: float, high: float,
 
 
 @njit(inline="never")
-def _rest_contraction(pressure: float, sign: float, tension: float, p: np.ndarray) -> float:
+def _rest_contraction(pressure: float, sign: float, tension: float, p: tuple) -> float:
     """Contraction at rest [m], or NaN when there is none below the braid limit."""
     high = _upper_bracket(pressure, p)
     at_rest = _residual(0.0, pressure, sign, tension, p)
@@ -249,7 +249,8 @@ def robust_least_squares(
         flat = np.concatenate(parts)
         return np.where(np.isfinite(flat), flat, 1e3)
 
-    first_weights = np.ones(len(channel_names))
+    # first pass: channels in comparable units, each scaled by its residual at the start
+    first_weights = np.array([_start_scale(np.asarray(r, dtype=float)) for r in channels(start * scale)])
     first = least_squares(stacked, start, bounds=(lower, upper), args=(first_weights,), x_scale=1.0,
                           diff_step=1e-7, method="trf")
     residuals = [np.asarray(r, dtype=float) for r in channels(first.x * scale)]
@@ -285,14 +286,20 @@ def robust_least_squares(
     )
 
 
+def _start_scale(residuals: np.ndarray) -> float:
+    finite = residuals[np.isfinite(residuals)]
+    rms = float(np.sqrt(np.mean(finite ** 2))) if finite.size else 0.0
+    return rms if rms > 0.0 else 1.0
+
+
 def _noise_level(residuals: np.ndarray) -> float:
     """``1.4826 * MAD``: the standard deviation of Gaussian noise, robust to outliers."""
     finite = residuals[np.isfinite(residuals)]
     if finite.size == 0:
         return 1.0
     level = 1.4826 * float(np.median(np.abs(finite - np.median(finite))))
-    spread = float(np.max(np.abs(finite))) if finite.size else 0.0
-    return level if level > 1e-9 * max(spread, 1e-300) and level > 0.0 else max(spread * 1e-6, 1e-300)
+    # exact data (a model fitted to its own output) have no scatter; keep the weights finite
+    return level if level > 0.0 else _start_scale(finite) * 1e-6 or 1e-300
 
 
 # ---- accuracy --------------------------------------------------------------------------------
@@ -475,7 +482,7 @@ def quasi_static_unknowns(plant: PlantParameters, stiffness: str, mullins: bool,
     if stiffness == "linear":
         if mullins:
             raise FitError("the Mullins effect softens a Mooney-Rivlin tube; fit it with --stiffness mooney-rivlin")
-        start = plant.tube.stiffness or _linear_stiffness_guess(tests)
+        start = plant.tube.stiffness or _linear_stiffness_guess(plant, tests)
         return [Unknown("k", "N/m", start, 0.0, np.inf, start)]
     if plant.tube.model == StiffnessModel.LINEAR or plant.tube.wall_thickness <= 0.0:
         raise FitError(f"preset {plant.name} has a linear tube; a Mooney-Rivlin fit needs the tube's "
@@ -498,8 +505,19 @@ def quasi_static_unknowns(plant: PlantParameters, stiffness: str, mullins: bool,
     return unknowns
 
 
-def _linear_stiffness_guess(tests: Sequence[QuasiStaticData]) -> float:
-    return 1e4  # N/m; the optimizer scales from here
+def _linear_stiffness_guess(plant: PlantParameters, tests: Sequence[QuasiStaticData]) -> float:
+    """``k`` [N/m] that balances the Gaylord force at the most contracted point: a start of
+    the right size for the optimizer's scaling."""
+    from famsim.geometry import gaylord_area
+
+    g = plant.geometry
+    contraction = np.concatenate([t.contraction for t in tests])
+    pressure = np.concatenate([t.pressure for t in tests])
+    index = int(np.argmax(contraction))
+    if contraction[index] <= 0.0:
+        raise FitError("the data never contract; a stiffness cannot be fitted to them")
+    force = pressure[index] * gaylord_area(g.relaxed_length - contraction[index], g.braid_length, g.turns)
+    return max(float(force / contraction[index]), 1.0)
 
 
 def fit_quasi_static(
@@ -542,10 +560,10 @@ def fit_quasi_static(
 
     result = robust_least_squares(channels, unknowns, ["contraction"])
     fitted = with_values(start, result.values())
-    if mullins:
-        largest = max(float(np.max(quasi_static_contractions(fitted.to_vector(), tests))), start.mullins.prior_contraction)
+    model = quasi_static_contractions(fitted.to_vector(), tests)
+    if mullins:  # after these tests the tube has been loaded to their largest contraction
+        largest = max(float(np.nanmax(model)), start.mullins.prior_contraction)
         fitted = fitted.replace(mullins=dataclasses.replace(fitted.mullins, prior_contraction=largest))
-    model = quasi_static_contractions(with_values(start, result.values()).to_vector(), tests)
     pressurizing = np.concatenate([t.pressurizing for t in tests])
     accuracy = displacement_accuracy(model, measured, pressurizing, "quasi-static")
     return FitResult("quasi-static", fitted, result, accuracy, tuple(t.source for t in tests),
