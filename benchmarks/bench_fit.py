@@ -155,7 +155,7 @@ def report(info: dict, ours: dict, plain: dict, compiled: dict, truth: tuple[flo
         "The compiled peer is no faster than the plain-Python one. Measured separately (not by this script), one "
         "rest state through `equilibrium_contraction` costs about 0.37 ms compiled against 0.23 ms interpreted: its "
         "bracket bisection (80 steps) and Brent steps each call compiled functions from Python, and passing them "
-        "the 109-float parameter tuple (about 3 us a call) costs more than the interpreted arithmetic. famsim's own "
+        "the 113-float parameter tuple (about 3 us a call) costs more than the interpreted arithmetic. famsim's own "
         "fit runs bracket and root finder inside compiled code, one call per curve.",
     ]
     return "\n".join(lines)

@@ -8,7 +8,7 @@ quantity        dimension  meaning
 =============== ========== ======================================================
 ``pressure``    pressure   gauge pressure in the muscle
 ``contraction`` length     ``x = L0 - L``, positive when the muscle shortens
-``load``        force      static external tension stretching the muscle (quasi-static)
+``load``        force      the whole static tension stretching the muscle (quasi-static)
 ``time``        time       sample time, strictly increasing (dynamic)
 ``command``     voltage    valve command held from this sample to the next (dynamic)
 ``force``       force      load-cell tension (dynamic, optional; carried, not fitted)
@@ -17,7 +17,9 @@ quantity        dimension  meaning
 A quasi-static file holds ``pressure`` and ``contraction`` (and optionally ``load``, and a
 text column ``branch`` of ``pressurizing``/``depressurizing``, as famsim's own
 ``free_contraction.csv`` has); its rows are in the order they were recorded, which matters
-for the Mullins effect and decides the branch when no ``branch`` column is given. A dynamic
+for the Mullins effect and decides the branch when no ``branch`` column is given. The
+``load`` is all the tension there is: the preset's mounting (gravity) and environment spring
+are not added to it, and without the column the test is free contraction. A dynamic
 file holds ``time``, ``command``, ``pressure`` and ``contraction`` (and optionally
 ``force``), sampled at a uniform period. Values are converted to SI once, here.
 
