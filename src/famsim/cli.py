@@ -308,25 +308,27 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _add_fit_options(parser: argparse.ArgumentParser, preset_help: str) -> None:
+    parser.add_argument("--preset", required=True, help=preset_help)
+    parser.add_argument("--out", required=True, help="the fitted preset to write (.toml)")
+    parser.add_argument("--json", action="store_true", help="print the summary as one JSON object, SI units")
+
+
 def _add_fit_commands(commands: argparse._SubParsersAction) -> None:
     fit = commands.add_parser("fit", help="fit model constants to measurements (quasi-static, dynamic, C3)")
     modes = fit.add_subparsers(dest="mode", required=True, parser_class=_Parser)
     quasi = modes.add_parser("quasi-static", help="tube constants C1, C2, C3 (or k), optionally Mullins r, m, beta")
     quasi.add_argument("data", nargs="+", help="quasi-static CSV or Parquet files, in the order they were run")
-    quasi.add_argument("--preset", required=True, help="the starting preset (name or TOML file)")
-    quasi.add_argument("--out", required=True, help="the fitted preset to write (.toml)")
+    _add_fit_options(quasi, "the starting preset (name or TOML file)")
     quasi.add_argument("--stiffness", choices=("mooney-rivlin", "linear"), default="mooney-rivlin",
                        help="tube model to fit (default: mooney-rivlin)")
     quasi.add_argument("--mullins", action="store_true", help="also fit Ogden-Roxburgh r, m, beta")
-    quasi.add_argument("--json", action="store_true", help="print the summary as one JSON object, SI units")
     quasi.set_defaults(handler=cmd_fit_quasi_static)
     dynamic = modes.add_parser("dynamic", help="damping, friction, valve gain and dead volume from dynamic runs")
     dynamic.add_argument("data", nargs="+", help="dynamic CSV or Parquet files")
-    dynamic.add_argument("--preset", required=True, help="the starting preset, e.g. a quasi-static fit's output")
-    dynamic.add_argument("--out", required=True, help="the fitted preset to write (.toml)")
+    _add_fit_options(dynamic, "the starting preset, e.g. a quasi-static fit's output")
     dynamic.add_argument("--parameters", default="c,mu_k,valve,dead_volume",
                          help="which to fit, comma-separated (default: c,mu_k,valve,dead_volume)")
-    dynamic.add_argument("--json", action="store_true", help="print the summary as one JSON object, SI units")
     dynamic.set_defaults(handler=cmd_fit_dynamic)
     c3 = modes.add_parser("c3", help="C3 against L0, theta0 and D0 from several fitted presets")
     c3.add_argument("presets", nargs="+", help="fitted presets (names or TOML files), at least 3")

@@ -82,14 +82,19 @@ def quasi_static_error_figure(pressure, error_percent, pressurizing, threshold: 
     figure, axis = plt.subplots(figsize=(6, 3.5))
     for (branch, mask), style in zip(_branch_masks(pressurizing), ("o", "s")):
         axis.plot(pressure[mask] / 1e3, error_percent[mask], style, ms=3, label=branch.value)
-    for level in (threshold, -threshold):
-        axis.axhline(level, color="0.5", ls="--", lw=0.8)
-    axis.set_xlabel("pressure [kPa]")
-    axis.set_ylabel("error [% of max stroke]")
-    axis.set_title(f"{title} (dashed: seed's {threshold:g}%)", fontsize=9)
-    axis.grid(True, alpha=0.3)
+    _error_axis(axis, threshold, "pressure [kPa]", f"{title} (dashed: seed's {threshold:g}%)")
     axis.legend(fontsize=7)
     return _save(figure, path)
+
+
+def _error_axis(axis: plt.Axes, threshold: float, x_label: str, title: str) -> None:
+    """The seed's accuracy band and the labels of an error-against-x axis."""
+    for level in (threshold, -threshold):
+        axis.axhline(level, color="0.5", ls="--", lw=0.8)
+    axis.set_xlabel(x_label)
+    axis.set_ylabel("error [% of max stroke]")
+    axis.set_title(title, fontsize=9)
+    axis.grid(True, alpha=0.3)
 
 
 def dynamic_comparison_figure(time, command, pressure, model_pressure, contraction, model_contraction,  # noqa: ANN001
@@ -116,12 +121,7 @@ def dynamic_error_figure(time, error_percent, threshold: float, title: str, path
     """Model minus data contraction as % of the maximum stroke against time."""
     figure, axis = plt.subplots(figsize=(7, 3))
     axis.plot(time, error_percent)
-    for level in (threshold, -threshold):
-        axis.axhline(level, color="0.5", ls="--", lw=0.8)
-    axis.set_xlabel("time [s]")
-    axis.set_ylabel("error [% of max stroke]")
-    axis.set_title(f"{title} (dashed: seed's mean {threshold:g}%)", fontsize=9)
-    axis.grid(True, alpha=0.3)
+    _error_axis(axis, threshold, "time [s]", f"{title} (dashed: seed's mean {threshold:g}%)")
     return _save(figure, path)
 
 
