@@ -152,7 +152,8 @@ def report(info: dict, ours: dict, plain: dict, compiled: dict, truth: tuple[flo
         + ", ".join(f"{name} [{low:.6g}, {high:.6g}]" for name, (low, high) in zip(("C1", "C2", "C3"), ours["intervals"]))
         + f"; its fit's largest error {ours['max_error_percent']:.2f}% of the stroke.",
         "",
-        "The compiled peer is no faster than the plain-Python one. Measured separately (not by this script), one "
+        f"The compiled peer takes {compiled['median_s'] / plain['median_s']:.2f} times the plain-Python one's "
+        "median: compiling the model buys a curve_fit little. Measured separately (not by this script), one "
         "rest state through `equilibrium_contraction` costs about 0.37 ms compiled against 0.23 ms interpreted: its "
         "bracket bisection (80 steps) and Brent steps each call compiled functions from Python, and passing them "
         "the 113-float parameter tuple (about 3 us a call) costs more than the interpreted arithmetic. famsim's own "
