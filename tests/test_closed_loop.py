@@ -10,7 +10,7 @@ from famsim import plant as plant_model
 from famsim.closed_loop import resting_state, simulate_closed_loop
 from famsim.config import load_plant
 from famsim.control import Controller, Gains, Measurement
-from famsim.integrate import method, plant_step, stage_rates
+from famsim.integrate import method, plant_advance, stage_rates
 from famsim.params import model_parameters
 from famsim.signal import EstimatorSettings, SensorSettings, measure, sensor_noise
 from famsim.trajectory import square_like, transition
@@ -47,7 +47,7 @@ def test_the_runner_equals_stepping_controller_and_plant_by_hand():
     p = model_parameters(PLANT.to_vector())
     noise = sensor_noise(samples + 1, 5)
     a, b, c, stages = method("rk4").padded()
-    rates, nxt = stage_rates(), np.empty(3)
+    rates, nowhere = stage_rates(), np.empty((0, 3))
     z = resting_state(PLANT.to_vector(), SHORT.initial_position)
     state = QSMC.init(Measurement(measure(z[0], 1e-6, 5e-6, noise[0, 0])))
     for k in range(samples):
@@ -58,10 +58,10 @@ def test_the_runner_equals_stepping_controller_and_plant_by_hand():
         command, state = QSMC.step(state, time, measured, reference)
         assert run.command[k] == pytest.approx(command, rel=1e-12, abs=1e-12)
         np.testing.assert_allclose(run.record[k, 1:4], z, rtol=1e-12, atol=1e-15)
-        for j in range(steps):
-            plant_step(time + j * dt, z, command, p, dt, a, b, c, stages, rates, nxt)
-            plant_model.enforce_stop(nxt, p)
-            z = nxt.copy()
+        for j in range(steps):  # one step per call, as a user stepping by hand would
+            status, _, _ = plant_advance(time + j * dt, command, command, 0.0, p, dt, a, b, c, stages, 1, rates, z,
+                                         nowhere, 0, 0)
+            assert status == 0
 
 
 def test_one_sample_of_delay_applies_each_command_one_sample_late():

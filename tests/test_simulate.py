@@ -122,7 +122,10 @@ def test_a_dropped_load_lands_on_the_hard_stop_and_stays(method):
     assert result.contraction.min() >= 0.0
     landed = np.flatnonzero(result.contraction == 0.0)
     assert landed.size and 0.01 < result.time[landed[0]] < 0.05  # it fell, it did not start there
-    assert np.all(result.contraction[landed[0]:] == 0.0) and np.all(result.velocity[landed[0]:] == 0.0)
+    # it stays: exactly for the fixed-step runner, within a rounding error for the adaptive ones
+    resting = 0.0 if method == "rk4" else 1e-15
+    assert np.all(result.contraction[landed[0]:] <= resting)
+    assert np.all(np.abs(result.velocity[landed[0]:]) <= resting)
 
 
 def test_the_reference_reports_a_failure_where_the_fixed_step_runner_does():

@@ -27,7 +27,7 @@ from famsim._jit import njit
 from famsim.control.base import CONTROLLER_STATE
 from famsim.control.controller import Controller, controller_settle, controller_step
 from famsim.integrate import method as integration_method
-from famsim.integrate import plant_step
+from famsim.integrate import plant_advance
 from famsim.params import ATMOSPHERIC_PRESSURE, SUPPLY_PRESSURE, PlantParameters, model_parameters
 from famsim.signal import (
     DELAY_SAMPLES, FORCE_NOISE, FORCE_RESOLUTION, POSITION_NOISE, POSITION_RESOLUTION, PRESSURE_NOISE,
@@ -62,8 +62,8 @@ def run_closed_loop(
     record = np.full((samples + 1, RECORD_COLUMNS), np.nan)
     z = z0.copy()
     plant_model.enforce_stop(z, p)
-    nxt = np.empty_like(z)
     rates = np.zeros((4, 3))
+    no_record = np.empty((0, 3))
     sample_period = steps * dt
     tension = plant_model.interaction_force(0.0, z[0], p)
     state = np.zeros(CONTROLLER_STATE)
@@ -114,15 +114,10 @@ def run_closed_loop(
         out[TENSION] = tension
         if k == samples:
             break
-        for j in range(steps):
-            valve = applied + valve_lag * (valve - applied)
-            plant_step(time + j * dt, z, valve, p, dt, a, b, c, stages, rates, nxt)
-            plant_model.enforce_stop(nxt, p)
-            status = plant_model.check_state(nxt, p)
-            if status != 0:
-                return record[: k + 1], status, k * steps + j + 1, nxt
-            for i in range(z.shape[0]):
-                z[i] = nxt[i]
+        status, taken, valve = plant_advance(time, applied, valve, valve_lag, p, dt, a, b, c, stages, steps, rates, z,
+                                             no_record, 0, 0)
+        if status != 0:
+            return record[: k + 1], status, k * steps + taken, z
     return record, 0, samples * steps, z
 
 

@@ -35,15 +35,22 @@ def diameter(length: float, braid_length: float, turns: float) -> float:
 
 
 @njit
+def _per_area(turns: float) -> float:
+    """``1 / (4 pi n^2)`` [-]: the volume, its derivatives and the Gaylord area all carry it.
+    Written as one reciprocal so that the compiled plant divides once, not three times."""
+    return 1.0 / (4.0 * math.pi * turns * turns)
+
+
+@njit
 def volume(length: float, braid_length: float, turns: float) -> float:
     """Volume enclosed by the braid [m^3] at ``length`` [m] (no dead volume)."""
-    return length * (braid_length * braid_length - length * length) / (4.0 * math.pi * turns * turns)
+    return length * (braid_length * braid_length - length * length) * _per_area(turns)
 
 
 @njit
 def volume_length_derivative(length: float, braid_length: float, turns: float) -> float:
     """dV/dL [m^2] at fixed braid length."""
-    return (braid_length * braid_length - 3.0 * length * length) / (4.0 * math.pi * turns * turns)
+    return (braid_length * braid_length - 3.0 * length * length) * _per_area(turns)
 
 
 @njit
@@ -55,7 +62,7 @@ def volume_braid_derivative(length: float, braid_length: float, turns: float) ->
 @njit
 def gaylord_area(length: float, braid_length: float, turns: float) -> float:
     """Gaylord effective area ``A_G = -dV/dL`` [m^2]; positive below the neutral angle."""
-    return (3.0 * length * length - braid_length * braid_length) / (4.0 * math.pi * turns * turns)
+    return (3.0 * length * length - braid_length * braid_length) * _per_area(turns)
 
 
 @njit

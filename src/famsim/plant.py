@@ -62,6 +62,7 @@ _LINEAR_TUBE, _MOONEY_RIVLIN, _PIECEWISE = 0, 1, 2
 PIECEWISE_STIFFNESS = _PIECEWISE
 _PNEUMATIC, _HYDRAULIC = 0, 1
 _LINEAR_VALVE, _ORIFICE_VALVE, _SERVO_VALVE = 0, 1, 2
+_NO_FRICTION = 0
 
 # central-difference steps for the affine form's partial derivatives, relative to the
 # natural scale of each variable: about eps^(1/3), the step that balances truncation
@@ -126,11 +127,14 @@ def muscle_force_at(
     damping = p[DAMPING]
     if int(p[STIFFNESS_MODEL]) == _PIECEWISE and contraction < 0.0:
         damping = p[EXTENSION_DAMPING]
-    sliding = relative_braid_velocity(velocity, length, braid_length)
-    friction = friction_force(
-        int(p[FRICTION_MODEL]), pressure, sliding, p[FRICTION_COEFFICIENT], p[CONTACT_POINTS],
-        p[CONTACT_AREA], p[SMOOTHING_VELOCITY],
-    )
+    friction = 0.0
+    model = int(p[FRICTION_MODEL])
+    if model != _NO_FRICTION:  # the sliding velocity costs a square root and a division
+        sliding = relative_braid_velocity(velocity, length, braid_length)
+        friction = friction_force(
+            model, pressure, sliding, p[FRICTION_COEFFICIENT], p[CONTACT_POINTS], p[CONTACT_AREA],
+            p[SMOOTHING_VELOCITY],
+        )
     return actuation - tube_force(contraction, pressure, length, braid_length, p) - damping * velocity - friction
 
 
@@ -332,8 +336,9 @@ def _outlined_net_force(time: float, contraction: float, velocity: float, pressu
 
 
 @njit
-def affine_form(time: float, contraction: float, velocity: float, accel: float, pressure: float, side: float, p: np.ndarray):
-    """``(f [m/s^3], g [m/(s^3 V)])`` with ``xddd = f + g u`` [MODEL.md section 5].
+def affine_form_sides(time: float, contraction: float, velocity: float, accel: float, pressure: float, p: np.ndarray):
+    """``(f [m/s^3], g_fill, g_vent [m/(s^3 V)])`` with ``xddd = f + g u`` [MODEL.md section 5],
+    ``g`` on the filling (``u >= 0``) and the venting side of the valve.
 
     Differentiating ``M xdd = F(t, x, xd, P)`` and substituting ``Pd = a + b u``:
 
@@ -342,7 +347,7 @@ def affine_form(time: float, contraction: float, velocity: float, accel: float, 
     The partial derivatives of the plant's own force are taken by central differences, so
     every model (and any a user adds) gets its affine form without hand-typed formulas.
     ``accel`` is the acceleration the caller has (measured, estimated, or the model's own);
-    ``side`` picks the valve side (the sign of the unconstrained command). The hard stop and
+    a law picks the side by the sign of its unconstrained command. The hard stop and
     the command saturation are outside this form, and so is the switch of the piecewise
     stiffness at ``x = 0``: within one difference step (``1e-6 L0``) of it the partial
     derivatives straddle two models and ``f`` is meaningless.
@@ -359,7 +364,17 @@ def affine_form(time: float, contraction: float, velocity: float, accel: float, 
                   - _outlined_net_force(time, contraction, velocity - _VELOCITY_STEP, pressure, p)) / (2.0 * _VELOCITY_STEP)
     d_pressure = (_outlined_net_force(time, contraction, velocity, pressure + scale_p, p)
                   - _outlined_net_force(time, contraction, velocity, pressure - scale_p, p)) / (2.0 * scale_p)
-    drift, gain = pressure_rate_coefficients(contraction, velocity, pressure, side, p)
-    mass = p[MASS]
-    f = (d_time + d_contraction * velocity + d_velocity * accel + d_pressure * drift) / mass
-    return f, d_pressure * gain / mass
+    # the drift of Pd = a + b u is the same on both valve sides; only the valve's gain differs
+    drift, gain_fill = pressure_rate_coefficients(contraction, velocity, pressure, 1.0, p)
+    gain_vent = pressure_rate_coefficients(contraction, velocity, pressure, -1.0, p)[1]
+    per_volt = d_pressure / p[MASS]
+    f = (d_time + d_contraction * velocity + d_velocity * accel + d_pressure * drift) / p[MASS]
+    return f, per_volt * gain_fill, per_volt * gain_vent
+
+
+@njit
+def affine_form(time: float, contraction: float, velocity: float, accel: float, pressure: float, side: float, p: np.ndarray):
+    """``(f [m/s^3], g [m/(s^3 V)])`` on one valve side (``side`` +1 filling, -1 venting);
+    see :func:`affine_form_sides`."""
+    f, g_fill, g_vent = affine_form_sides(time, contraction, velocity, accel, pressure, p)
+    return f, (g_fill if side >= 0.0 else g_vent)

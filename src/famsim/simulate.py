@@ -21,7 +21,7 @@ import numpy as np
 from famsim import plant as plant_model
 from famsim._jit import njit
 from famsim.integrate import method as integration_method
-from famsim.integrate import plant_step
+from famsim.integrate import plant_advance
 from famsim.geometry import minimum_length
 from famsim.params import MAX_COMMAND, model_parameters
 
@@ -116,22 +116,17 @@ def _run_fixed_step(
     z = z0.copy()
     plant_model.enforce_stop(z, p)
     states[0] = z
-    nxt = np.empty_like(z)
     rates = np.zeros((4, 3))
     status = plant_model.check_state(z, p)
     if status != 0:
         return states[:1], status, 0, z
-    for step in range(total_steps):
-        command = commands[step // steps_per_command]
-        plant_step(step * dt, z, command, p, dt, a, b, c, stages, rates, nxt)
-        plant_model.enforce_stop(nxt, p)
-        status = plant_model.check_state(nxt, p)
+    for sample in range(commands.shape[0]):
+        first = sample * steps_per_command
+        status, taken, _ = plant_advance(first * dt, commands[sample], commands[sample], 0.0, p, dt, a, b, c, stages,
+                                         steps_per_command, rates, z, states, first, record_every)
         if status != 0:
-            return states[: step // record_every + 1], status, step + 1, nxt
-        for j in range(z.shape[0]):
-            z[j] = nxt[j]
-        if (step + 1) % record_every == 0:
-            states[(step + 1) // record_every] = z
+            failed = first + taken
+            return states[: (failed - 1) // record_every + 1], status, failed, z
     return states, 0, total_steps, z
 
 
@@ -291,7 +286,10 @@ def _simulate_scipy(
                 if code != Status.SUCCESS:
                     return partial(code, float(sample_time), solution.y[:, k])
                 if filled < grid.shape[0] and abs(sample_time - grid[filled]) < 1e-9 * max(1.0, end_time):
+                    # resting on the stop the solver may sit a rounding error below it (the event
+                    # fires only past its 1e-13 m offset): project, as the fixed-step runner does
                     states[filled] = solution.y[:, k]
+                    plant_model.enforce_stop(states[filled], p)
                     filled += 1
             if solution.status == 1:  # a terminal event
                 index = next(i for i, times in enumerate(solution.t_events) if times.size and events[i].terminal)
@@ -303,6 +301,7 @@ def _simulate_scipy(
                 time, z = event_time, event_state
             else:
                 time, z = segment_end, solution.y[:, -1].copy()
+                plant_model.enforce_stop(z, p)
     return SimulationResult(grid, states, _held(commands, grid, command_period), Status.SUCCESS, "completed",
                             method=method)
 

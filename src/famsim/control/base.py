@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 
 from famsim._jit import njit
-from famsim.plant import affine_form
+from famsim.plant import affine_form_sides
 from famsim.signal import ESTIMATOR_STATE
 
 # ---- gain vector slots (SI) -----------------------------------------------------------------
@@ -88,10 +88,10 @@ def limited_command(command: float, gains) -> float:
 
 @njit(inline="never")
 def observed_affine_form(time: float, position: float, velocity: float, acceleration: float, pressure: float,
-                         side: float, p_model):
-    """``(f, g)`` of the controller's model at the observed states [MODEL.md 5]; compiled once
-    here, not inlined, so the laws that call it stay small to compile."""
-    return affine_form(time, position, velocity, acceleration, pressure, side, p_model)
+                         p_model):
+    """``(f, g_fill, g_vent)`` of the controller's model at the observed states [MODEL.md 5];
+    compiled once here, not inlined, so the laws that call it stay small to compile."""
+    return affine_form_sides(time, position, velocity, acceleration, pressure, p_model)
 
 
 @njit
@@ -100,15 +100,13 @@ def model_based_command(core: float, gain: float, time: float, position: float, 
     """``gain (core - f) / g`` [V] with ``f, g`` of the model at the observed states, on the
     valve side given by the sign of the unconstrained command [MODEL.md 5].
 
-    ``core`` [m/s^3] is what the law wants ``xddd`` to be. The filling side is tried first;
-    if it asks for venting, ``f, g`` of the venting side decide. ``g <= 0`` (no authority
+    ``core`` [m/s^3] is what the law wants ``xddd`` to be. ``f`` is the same on both sides and
+    ``g > 0`` on both, so the sign of ``core - f`` is the side. ``g <= 0`` (no authority
     left, e.g. at the supply pressure) gives a saturating command of the wanted sign.
     """
-    f, g = observed_affine_form(time, position, velocity, acceleration, pressure, 1.0, p_model)
+    f, g_fill, g_vent = observed_affine_form(time, position, velocity, acceleration, pressure, p_model)
     demand = core - f
-    if demand < 0.0:
-        f, g = observed_affine_form(time, position, velocity, acceleration, pressure, -1.0, p_model)
-        demand = core - f
+    g = g_fill if demand >= 0.0 else g_vent
     if g <= 0.0 or not math.isfinite(g):
         return math.copysign(1e30, demand)
     return gain * demand / g

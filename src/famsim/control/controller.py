@@ -145,7 +145,7 @@ def check_gains(law: str, gains: Gains) -> None:
         raise ValueError(f"max_command must be positive (got {gains.max_command:g} V)")
 
 
-@njit(inline="never")
+@njit
 def controller_step(law: int, gains: np.ndarray, coefficients: np.ndarray, state: np.ndarray, time: float,
                     measured_position: float, measured_pressure: float, measured_tension: float, reference,
                     sample_period: float, p_model, exact: bool, exact_states):

@@ -49,9 +49,8 @@ def chamber_pressure_coefficients(
     volume_pressure_rate : ``V_P = dV/dP`` [m^3/Pa] (braid stretch; zero for a rigid braid)
     velocity : ``xd`` [m/s]
     """
-    scale = polytropic_index / total_volume / (
-        1.0 + polytropic_index * pressure_abs * volume_pressure_rate / total_volume
-    )
+    # one division: gamma / (V_t + gamma P_abs V_P) equals gamma / V_t / (1 + gamma P_abs V_P / V_t)
+    scale = polytropic_index / (total_volume + polytropic_index * pressure_abs * volume_pressure_rate)
     return -scale * pressure_abs * volume_contraction_rate * velocity, scale * gas_constant * temperature
 
 

@@ -81,10 +81,30 @@ def mooney_rivlin_force(
     length: float, braid_length: float, turns: float, relaxed_length: float, relaxed_diameter: float,
     wall_thickness: float, c1: float, c2: float,
 ) -> float:
-    """``F_MR = -dU/dL`` [N]: the tube's elastic force resisting contraction."""
-    a, h, r, da, dh, dr = _stretches(length, braid_length, turns, relaxed_length, relaxed_diameter)
-    first_rate = 2.0 * (a * da + h * dh + r * dr)
-    second_rate = -2.0 * (da / (a * a * a) + dh / (h * h * h) + dr / (r * r * r))
+    """``F_MR = -dU/dL`` [N]: the tube's elastic force resisting contraction.
+
+    With ``a = L/L0``, ``h = sqrt(b^2 - L^2)/(n pi D0)``, ``r = 1/(a h)`` and
+    ``q = L/(b^2 - L^2)``: ``a'/a = 1/L``, ``h'/h = -q``, ``r'/r = q - 1/L``, so
+
+        dI1/dL = 2 (a^2/L - q h^2 + (q - 1/L) r^2)
+        dI2/dL = -2 (1/(L a^2) - q/h^2 + (q - 1/L)/r^2)
+
+    with ``1/r^2 = a^2 h^2`` and ``1/h^2 = a^2 r^2``: five divisions and no square root,
+    for the inner loop of every full-model run. The tests hold it against finite
+    differences of :func:`mooney_rivlin_energy`.
+    """
+    free = braid_length * braid_length - length * length  # (n pi D)^2, b^2 - L^2
+    inverse_length = 1.0 / length
+    q = length / free
+    axial_squared = length * length / (relaxed_length * relaxed_length)
+    hoop_squared = free / (turns * math.pi * relaxed_diameter) ** 2
+    radial_squared = 1.0 / (axial_squared * hoop_squared)
+    inverse_axial_squared = relaxed_length * relaxed_length * inverse_length * inverse_length
+    inverse_hoop_squared = axial_squared * radial_squared  # 1/h^2 = a^2 r^2
+    radial_rate = q - inverse_length
+    first_rate = 2.0 * (axial_squared * inverse_length - q * hoop_squared + radial_rate * radial_squared)
+    second_rate = -2.0 * (inverse_length * inverse_axial_squared - q * inverse_hoop_squared
+                          + radial_rate * axial_squared * hoop_squared)
     return -_rubber_volume(relaxed_length, relaxed_diameter, wall_thickness) * (c1 * first_rate + c2 * second_rate)
 
 
