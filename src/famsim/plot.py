@@ -54,6 +54,10 @@ def square_wave_figure(result: SimulationResult, title: str, path: Path) -> Path
     return _save(figure, path)
 
 
+LAW_COLORS = ("tab:red", "goldenrod", "tab:green", "tab:purple")
+"""One colour per law, in the order of the seed's figures (red dashed, then yellow dashed)."""
+
+
 def tracking_figure(runs: list, title: str, path: Path) -> Path:
     """The seed's control figures: desired and actual contraction [mm] on top, the tracking
     error [mm] below, one dashed line per law. ``runs`` holds ``(label, result, message)``
@@ -62,15 +66,16 @@ def tracking_figure(runs: list, title: str, path: Path) -> Path:
                                          gridspec_kw={"height_ratios": [3, 2]})
     drawn_reference = False
     notes = []
-    for label, result, message in runs:
+    for index, (label, result, message) in enumerate(runs):
+        color = LAW_COLORS[index % len(LAW_COLORS)]
         if result is None or result.record.shape[0] == 0:
             notes.append(f"{label}: {message}")
             continue
         if not drawn_reference:
-            top.plot(result.time, result.desired * 1e3, "-", color="tab:blue", lw=1.5, label="desired")
+            top.plot(result.time, result.desired * 1e3, "-", color="black", lw=1.2, label="desired")
             drawn_reference = True
-        line, = top.plot(result.time, result.contraction * 1e3, "--", lw=1.2, label=label)
-        bottom.plot(result.time, result.error * 1e3, "--", lw=1.0, color=line.get_color(), label=label)
+        top.plot(result.time, result.contraction * 1e3, "--", lw=1.2, color=color, label=label)
+        bottom.plot(result.time, result.error * 1e3, "--", lw=1.0, color=color, label=label)
         if not result.ok:
             notes.append(f"{label}: {result.message}")
     top.set_ylabel("contraction [mm]")

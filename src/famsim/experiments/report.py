@@ -93,21 +93,32 @@ def results_document(outcomes: list[ExperimentOutcome]) -> list[dict]:
 
 
 # ---- the report section ------------------------------------------------------------------------------
+def tracking_verdict(spec: ExperimentSpec, run: RunOutcome) -> str:
+    """Whether a run "tracks": its error once settled (the steady-state band where the
+    reference rests, else the maximum error) within 10% of what the reference spans; for a
+    run with pushes, whether its apparent stiffness is within 50% of the desired one."""
+    trajectory = spec.trajectory(run.trajectory)
+    if run.status != "success":
+        return f"**fails** ({run.message})"
+    if trajectory.pushes is not None:
+        stiffness = run.metrics.get("apparent_stiffness_n_per_m")
+        wanted = run.gains.virtual_stiffness
+        if stiffness is None or not math.isfinite(wanted):
+            return "completes"
+        verdict = "holds its stiffness" if abs(stiffness - wanted) <= 0.5 * wanted else "does not hold its stiffness"
+        return f"{verdict} ({stiffness:.4g} N/m against {wanted:.4g} N/m)"
+    positions = trajectory.trajectory.evaluate(np.linspace(0, trajectory.trajectory.duration, 400)).position
+    span = max(float(np.ptp(positions)), 1e-3)
+    settled = run.metrics.get("steady_state_band_m")
+    error = settled if settled is not None else run.metrics.get("max_abs_error_m") or 0.0
+    what = "settled error" if settled is not None else "max |e|"
+    verdict = "stable and tracking" if error < 0.1 * span else "stays bounded but does not track"
+    return f"{verdict} ({what} {error * 1e3:.3g} mm over a {span * 1e3:.3g} mm span)"
+
+
 def _seed_gain_verdict(outcome: ExperimentOutcome, law: str) -> str:
-    spec = outcome.spec
     runs = [r for r in outcome.runs if r.law == law and r.gains_kind == SEED]
-    parts = []
-    for run in runs:
-        trajectory = spec.trajectory(run.trajectory)
-        positions = trajectory.trajectory.evaluate(np.linspace(0, trajectory.trajectory.duration, 400)).position
-        span = max(float(np.ptp(positions)), 1e-3)
-        if run.status != "success":
-            parts.append(f"{run.trajectory}: **fails** ({run.message})")
-            continue
-        error = run.metrics.get("max_abs_error_m") or 0.0
-        verdict = "stable and tracking" if error < 0.1 * span else "stays bounded but does not track"
-        parts.append(f"{run.trajectory}: {verdict} (max |e| {error * 1e3:.3g} mm over a {span * 1e3:.3g} mm span)")
-    return "; ".join(parts)
+    return "; ".join(f"{run.trajectory}: {tracking_verdict(outcome.spec, run)}" for run in runs)
 
 
 def claim_verdict(outcome: ExperimentOutcome, claim: Claim, gains_kind: str = TUNED) -> tuple[str, str]:
@@ -132,8 +143,7 @@ def claim_verdict(outcome: ExperimentOutcome, claim: Claim, gains_kind: str = TU
                     return "cannot be judged", f"{law} on {trajectory}: failed or lacks {claim.metric}"
                 holds &= value <= claim.value
                 evidence.append(f"{law} on {trajectory}: {_value(claim.metric, value)}")
-    unit = _SCALE[METRIC_UNITS[claim.metric]][1]
-    return ("holds" if holds else "does not hold"), f"{claim.metric.replace('_', ' ')} [{unit}]: " + "; ".join(evidence)
+    return ("holds" if holds else "does not hold"), f"{_metric_label(claim.metric)}: " + "; ".join(evidence)
 
 
 def _gains_text(gains: dict) -> str:

@@ -82,6 +82,11 @@ def run_metrics(trajectory: TrajectorySpec, result: ClosedLoopResult) -> dict[st
     step = trajectory.step
     if step is not None and not (time_[0] <= step[0] <= time_[-1]):
         step = None
+    if step is not None:  # lag and settling from where the muscle is when the command comes
+        start = int(np.searchsorted(time_, step[0]))
+        step = (step[0], float(result.contraction[start]), step[2])
+        if step[1] == step[2]:
+            step = None
     metrics = tracking_metrics(time_, result.contraction, result.desired, result.desired_velocity,
                                rest_min_duration=trajectory.rest_min_duration, step=step).to_dict()
     if trajectory.step is not None:
