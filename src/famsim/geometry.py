@@ -65,10 +65,13 @@ def gaylord_area(length: float, braid_length: float, turns: float) -> float:
     return (3.0 * length * length - braid_length * braid_length) * _per_area(turns)
 
 
+_INVERSE_SQRT3 = 1.0 / math.sqrt(3.0)  # a multiplication in the range check after every step
+
+
 @njit
 def minimum_length(braid_length: float) -> float:
     """Length [m] at the neutral braid angle, where the Gaylord force vanishes."""
-    return braid_length / math.sqrt(3.0)
+    return braid_length * _INVERSE_SQRT3
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,8 @@ VIRTUAL_STIFFNESS = 10  # Ke [N/m]
 DESIRED_FORCE = 11  # F_d [N]
 REACHING = 12  # 0: eta |s| sat(s/phi) [seed 6.29]; 1: eta sat(s/phi) (classical)
 MAX_COMMAND = 13  # u_max [V], output saturation
-GAIN_SLOTS = 14
+SURFACE_RATE = 14  # Lq = lam^q [1/s], derived from LAMBDA and EXPONENT once, not per sample
+GAIN_SLOTS = 15
 
 CONTROLLER_FORCE_SIGN = -1.0
 """The laws use the interaction force on the muscle along its contraction; the load cell

@@ -116,6 +116,7 @@ class Gains:
         vector[base.DESIRED_FORCE] = self.desired_force
         vector[base.REACHING] = REACHING_FORMS[self.reaching]
         vector[base.MAX_COMMAND] = self.max_command
+        vector[base.SURFACE_RATE] = self.lam**self.q if math.isfinite(self.lam) else math.nan
         return vector
 
     def replace(self, **changes: float) -> "Gains":

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 from famsim._jit import njit
 from famsim.control.base import (
-    EXPONENT, INTEGRAL_ERROR, INTEGRAL_SURFACE, KI, KP, LAMBDA, integrate_unless_winding_up, model_based_command,
+    INTEGRAL_ERROR, INTEGRAL_SURFACE, KI, KP, SURFACE_RATE, integrate_unless_winding_up, model_based_command,
     reaching_term,
 )
 
@@ -32,7 +32,7 @@ def _surface_and_core(state, error: float, error_rate: float, error_acceleration
                       sample_period: float, gains):
     """``(s, core)``: the surface and the jerk the law asks for, ``xddd_D - 3 Lq edd -
     3 Lq^2 ed - Lq^3 e - r(s)`` [m/s^3]. Integrates ``e`` first (with anti-windup)."""
-    rate = gains[LAMBDA] ** gains[EXPONENT]
+    rate = gains[SURFACE_RATE]
     integrate_unless_winding_up(state, INTEGRAL_ERROR, error, sample_period, gains)
     surface = (error_acceleration + 3.0 * rate * error_rate + 3.0 * rate**2 * error
                + rate**3 * state[INTEGRAL_ERROR])
