@@ -123,16 +123,14 @@ def tune_law(spec: ExperimentSpec, law: LawRun, workers: int = 2,
         result = simulate(spec, law, trajectory, gains)
         return rms_error(result.error, time=result.time) if result.ok else math.inf
 
-    return tune(objective, law.tuning_start, law.tuning_free, workers=workers, on_evaluation=on_evaluation)
-
-
-TUNING_EVALUATIONS = 60  # upper bound per law, for progress estimates (tuning.tune's default)
+    return tune(objective, law.tuning_start, law.tuning_free, workers=workers, on_evaluation=on_evaluation,
+                max_evaluations=law.tuning_evaluations)
 
 
 def work_units(spec: ExperimentSpec) -> int:
     """Units of progress of :func:`run_experiment`: tuning evaluations and runs."""
     runs = sum((2 if law.seed_gains is not None else 1) * len(spec.trajectories) for law in spec.laws)
-    return TUNING_EVALUATIONS * len(spec.laws) + runs
+    return sum(law.tuning_evaluations for law in spec.laws) + runs
 
 
 def run_experiment(spec: ExperimentSpec, *, workers: int = 2,
@@ -147,16 +145,17 @@ def run_experiment(spec: ExperimentSpec, *, workers: int = 2,
     for law in spec.laws:
         done = 0
 
-        def advanced(evaluations: int, law: LawRun = law) -> None:
+        budget = law.tuning_evaluations
+
+        def advanced(evaluations: int, law: LawRun = law, budget: int = budget) -> None:
             nonlocal done
             if on_progress is not None and evaluations > done:
-                on_progress(min(evaluations, TUNING_EVALUATIONS) - min(done, TUNING_EVALUATIONS),
-                            f"tuning {spec.name}/{law.name}")
+                on_progress(min(evaluations, budget) - min(done, budget), f"tuning {spec.name}/{law.name}")
             done = evaluations
 
         tunings[law.name] = tune_law(spec, law, workers, advanced)
-        if on_progress is not None and done < TUNING_EVALUATIONS:
-            on_progress(TUNING_EVALUATIONS - done, f"tuned {spec.name}/{law.name}")
+        if on_progress is not None and done < budget:
+            on_progress(budget - done, f"tuned {spec.name}/{law.name}")
     jobs = []
     for law in spec.laws:
         for trajectory in spec.trajectories:

@@ -16,7 +16,7 @@ and changes its trajectory, law, gains, sensors or plant. Tables:
 ``[[laws]]``      ``name`` (the run's label), ``law`` (:data:`famsim.control.LAWS`), ``label``,
                   ``reaching`` (of the tuned law; default the seed's 6.29, "proportional"),
                   ``seed_reaching`` (the form the seed's gain units imply), optional ``model``; ``[laws.seed_gains]`` (as the seed prints
-                  them, converted here), ``seed_gain_notes``; ``[laws.tuning]`` ``start`` and ``free``
+                  them, converted here), ``seed_gain_notes``; ``[laws.tuning]`` ``start``, ``free`` and ``max_evaluations`` (default 60)
 ``[[reported]]``  the seed's numbers: ``trajectory``, ``law`` and metrics with units
 ``[[claims]]``    the seed's claims as checks (see :class:`Claim`)
 """
@@ -100,6 +100,7 @@ class LawRun:
     tuning_free: tuple[str, ...]
     model: PlantParameters | None
     model_name: str | None
+    tuning_evaluations: int = 60
 
 
 @dataclass(frozen=True)
@@ -359,7 +360,8 @@ def _law(table: Any, index: int, folder: Path | None, stand_model: tuple[PlantPa
     tuning = _require(table, "tuning", where, '{ start = { ... }, free = ["lam", "eta"] }')
     if not isinstance(tuning, dict):
         raise ConfigError(f"`{where}.tuning` must be a table with `start` and `free`")
-    _check_keys(tuning, {"start", "free"}, f"{where}.tuning")
+    _check_keys(tuning, {"start", "free", "max_evaluations"}, f"{where}.tuning")
+    evaluations = _integer(tuning.get("max_evaluations", 60), f"{where}.tuning.max_evaluations", 1, 10000)
     start = _gains(_require(tuning, "start", f"{where}.tuning", "{ lam = \"20 1/s\", ... }"), law, reaching,
                    f"{where}.tuning.start")
     free = _require(tuning, "free", f"{where}.tuning", '["lam", "eta", "phi", "kp"]')
@@ -371,7 +373,7 @@ def _law(table: Any, index: int, folder: Path | None, stand_model: tuple[PlantPa
             raise ConfigError(f"`{where}.tuning.free`: {gain!r} needs a positive starting value in "
                               f"`{where}.tuning.start`; add it")
     return LawRun(name, law, _text(table, "label", where, name), seed_gains,
-                  _text(table, "seed_gain_notes", where, ""), start, tuple(free), model, model_name)
+                  _text(table, "seed_gain_notes", where, ""), start, tuple(free), model, model_name, evaluations)
 
 
 def _reported(table: Any, index: int) -> Reported:
