@@ -62,6 +62,8 @@ def filter_step(coefficients: np.ndarray, offset: int, state: np.ndarray, state_
     """One sample of the filter whose coefficients start at ``offset`` and whose three
     states start at ``state_offset``; updates the states in place, returns the output."""
     c, s = offset, state_offset
+    if coefficients[c + 1] == 0.0 and coefficients[c + 4] == 0.0:  # a cutoff of 0: pass through, no state
+        return coefficients[c] * value
     output = coefficients[c] * value + state[s]
     state[s] = coefficients[c + 1] * value - coefficients[c + 4] * output + state[s + 1]
     state[s + 1] = coefficients[c + 2] * value - coefficients[c + 5] * output + state[s + 2]
