@@ -22,6 +22,7 @@ import numpy as np
 from famsim.experiments.run import SEED, TUNED, ExperimentOutcome, RunOutcome
 from famsim.experiments.spec import METRIC_UNITS, Claim, ExperimentSpec
 from famsim.files import atomic_write_text, column_name, write_json
+from famsim.metrics import percent_improvement
 
 _SCALE = {"m": (1e3, "mm"), "s": (1.0, "s"), "N/m": (1.0, "N/m")}
 
@@ -134,7 +135,8 @@ def claim_verdict(outcome: ExperimentOutcome, claim: Claim, gains_kind: str = TU
             if a is None or b is None:
                 return "cannot be judged", f"{trajectory}: a run failed or lacks {claim.metric}"
             holds &= a < b
-            evidence.append(f"{trajectory}: {_value(claim.metric, a)} vs {_value(claim.metric, b)}")
+            change = f", {percent_improvement(b, a):+.0f}%" if b != 0.0 else ""
+            evidence.append(f"{trajectory}: {_value(claim.metric, a)} vs {_value(claim.metric, b)}{change}")
         else:
             for law in claim.laws:
                 run = outcome.run(law, trajectory, gains_kind)
@@ -152,7 +154,8 @@ def _gains_text(gains: dict) -> str:
     for key in ("q", "ki", "kd"):
         if key in gains and gains[key] not in (0.0, 1.0):
             parts.append(f"{key} {gains[key]:.4g}")
-    return ", ".join(parts) + f" ({gains.get('reaching', 'proportional')} reaching)"
+    reaching = f" ({gains.get('reaching', 'proportional')} reaching)" if "eta" in gains else ""
+    return ", ".join(parts) + reaching
 
 
 def render_section(outcome: ExperimentOutcome, figure_folder: str) -> list[str]:
@@ -196,7 +199,9 @@ def render_section(outcome: ExperimentOutcome, figure_folder: str) -> list[str]:
                 lines.append(f"| {item.trajectory} | {item.law} | {_metric_label(metric)} | {_value(metric, value)} | "
                              f"{cells[0]} | {cells[1]} |")
     if spec.claims:
-        lines += ["", "### The seed's claims, judged on famsim's stand (tuned gains)", ""]
+        lines += ["", "### The seed's claims, judged on famsim's stand (tuned gains)", "",
+                  "A comparison gives the claimed law's value, the other law's, and the improvement in percent "
+                  "(positive when the claimed law is better).", ""]
         for claim in spec.claims:
             verdict, evidence = claim_verdict(outcome, claim)
             lines.append(f"- \"{claim.text}\" **{verdict}**: {evidence}.")
