@@ -13,7 +13,7 @@ from famsim.control import Controller, Gains, Measurement
 from famsim.integrate import method, plant_advance, stage_rates
 from famsim.params import model_parameters
 from famsim.signal import EstimatorSettings, SensorSettings, measure, sensor_noise
-from famsim.trajectory import square_like, transition
+from famsim.trajectory import transition
 
 PLANT = load_plant("pam-23mm-linear")
 ESTIMATOR = EstimatorSettings(position_cutoff=300.0, derivative_cutoff=300.0)

@@ -88,7 +88,7 @@ def test_smic_gives_sd_equal_to_minus_r_of_s_with_a_spring_environment():
         accel = plant_model.acceleration(0.0, *z, p)
         side = 1.0 if command >= 0 else -1.0
         f, g = plant_model.affine_form(0.0, z[0], z[1], accel, z[2], side, p)
-        error, error_rate, error_accel = z[0] - reference[0], z[1] - reference[1], accel - reference[2]
+        error_rate, error_accel = z[1] - reference[1], accel - reference[2]
         error_jerk = f + g * command - reference[3]
         force_rate = -tension_rate
         rate = (force_rate / gains.virtual_mass - error_jerk
