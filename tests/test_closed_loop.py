@@ -68,8 +68,10 @@ def test_one_sample_of_delay_applies_each_command_one_sample_late():
     plain = simulate_closed_loop(PLANT, QSMC, SHORT, sensors=SensorSettings(), dt=1e-4)
     delayed = simulate_closed_loop(PLANT, QSMC, SHORT, sensors=SensorSettings(delay_samples=1), dt=1e-4)
     assert delayed.command[0] == 0.0
-    # the first command the plain run applies is the second the delayed run applies
-    assert delayed.command[1] == pytest.approx(plain.command[0], abs=1e-12)
+    # the plant has not moved yet after one sample, so the controller computes the same second
+    # command in both runs: the plain run applies it at sample 1, the delayed one at sample 2
+    assert abs(plain.command[1]) > 1e-6
+    assert delayed.command[2] == pytest.approx(plain.command[1], rel=1e-9)
     assert not np.allclose(plain.command, delayed.command)
 
 
@@ -95,5 +97,20 @@ def test_a_run_that_leaves_the_physical_range_stops_with_a_status_time_and_state
                                initial_state=np.array([0.05, 10.0, 0.0]))
     assert run.status == Status.BRAID_LIMIT
     assert 0.0 < run.failure_time < 0.5 and "stopped at t =" in run.message
-    assert run.time[-1] <= run.failure_time
+    assert run.failure_time - 1e-3 < run.time[-1] <= run.failure_time  # the last good sample
+    assert np.all(np.isfinite(run.record))
     assert run.failure_state[0] >= PLANT.geometry.contraction_limit - 1e-6
+
+
+def test_metrics_of_a_run_that_failed_before_its_step():
+    """A failed run keeps the metrics of what it completed, even before the step it tracks."""
+    from famsim.experiments.run import run_metrics
+    from famsim.experiments.spec import TrajectorySpec
+    from famsim.trajectory import step
+
+    jump = step(8e-3, 10e-3, 0.3, 0.5)
+    run = simulate_closed_loop(PLANT, QSMC, jump, sensors=SensorSettings(), dt=1e-4,
+                               initial_state=np.array([0.05, 5.0, 0.0]))
+    assert not run.ok and 0.0 < run.time[-1] < 0.3
+    metrics = run_metrics(TrajectorySpec("jump", "jump", jump, "step", (0.3, 8e-3, 10e-3), 0.1), run)
+    assert metrics["max_abs_error_m"] > 0.0 and "overshoot_m" not in metrics

@@ -35,9 +35,18 @@ def test_filter_step_is_the_difference_equation():
     np.testing.assert_allclose(ours, reference, rtol=1e-12, atol=1e-12)
 
 
-def test_a_settled_filter_holds_a_constant():
-    lpf = sg.LowPassFilter(5.0, 3, SAMPLE_PERIOD)
-    np.testing.assert_allclose(lpf.run(np.full(50, 3.7)), 3.7, rtol=1e-12)
+@pytest.mark.parametrize("cutoff, order", [(5.0, 3), (0.5, 3), (100.0, 1), (50.0, 2)])
+def test_a_settled_filter_holds_a_constant(cutoff, order):
+    lpf = sg.LowPassFilter(cutoff, order, SAMPLE_PERIOD)
+    np.testing.assert_allclose(lpf.run(np.full(50, 3.7)), 3.7, rtol=1e-9)
+
+
+def test_a_settled_estimator_sees_no_motion():
+    settings = sg.EstimatorSettings(position_cutoff=300.0, derivative_cutoff=100.0, derivative_order=1,
+                                    observer_cutoff=0.5)
+    out = _estimate(settings, np.full(200, 12.7e-3))
+    np.testing.assert_allclose(out[:, 0], 12.7e-3, rtol=1e-12)
+    assert np.max(np.abs(out[:, 1:5])) < 1e-9
 
 
 def test_step_api_does_not_modify_its_state():

@@ -25,6 +25,7 @@ from scipy.optimize import brentq
 from famsim import plant as plant_model
 from famsim._jit import njit
 from famsim.control.base import CONTROLLER_STATE
+from famsim.control.base import MAX_COMMAND as MAX_COMMAND_GAIN
 from famsim.control.controller import Controller, controller_settle, controller_step
 from famsim.integrate import method as integration_method
 from famsim.integrate import plant_advance
@@ -68,7 +69,8 @@ def run_closed_loop(
     tension = plant_model.interaction_force(0.0, z[0], p)
     state = np.zeros(CONTROLLER_STATE)
     controller_settle(coefficients, state, measure(z[0], sensors[POSITION_RESOLUTION], sensors[POSITION_NOISE],
-                                                   noise[0, 0]), tension)
+                                                   noise[0, 0]),
+                      measure(tension, sensors[FORCE_RESOLUTION], sensors[FORCE_NOISE], noise[0, 2]))
     delayed = int(sensors[DELAY_SAMPLES]) == 1
     pending = 0.0
     valve = 0.0  # the command the valve has reached [V] (first-order lag of the held command)
@@ -263,8 +265,11 @@ def simulate_closed_loop(
     z0 = np.ascontiguousarray(initial_state, dtype=float)
     a, b, c, stages = integration_method(method).padded()
     noise = sensor_noise(samples + 1, seed)
+    gains = controller.gain_vector()
+    # the law's saturation and anti-windup act at the tighter of its own limit and the valve's
+    gains[MAX_COMMAND_GAIN] = min(gains[MAX_COMMAND_GAIN], plant.valve.max_command)
     record, status_code, failed_step, failed_state = run_closed_loop(
-        params, controller.model_tuple(), z0, trajectory.segments, controller.code, controller.gain_vector(),
+        params, controller.model_tuple(), z0, trajectory.segments, controller.code, gains,
         controller.filter_coefficients(), controller.estimator.exact, sensors.to_vector(), noise, samples, steps,
         dt, a, b, c, stages, _valve_lag(valve_bandwidth, dt),
     )

@@ -62,6 +62,10 @@ def test_model_based_smc_gives_sd_equal_to_minus_r_of_s(preset, law, reaching):
         error_accel = plant_model.acceleration(0.0, *z, p) - reference[2]
         error_jerk = f + g * command - reference[3]
         rate = _surface_rate(gains, error, error_rate, error_accel, error_jerk)
+        lam = gains.lam
+        expected_surface = (error_accel + 3 * lam * error_rate + 3 * lam**2 * error
+                            + lam**3 * state[base.INTEGRAL_ERROR])  # int(e) already includes this sample
+        assert surface == pytest.approx(expected_surface, rel=1e-9, abs=1e-12)
         reach = base.reaching_term(surface, gains.to_vector())
         assert rate == pytest.approx(-reach, rel=1e-6, abs=1e-6 * abs(reference[3]) + 1e-9)
         assert surface * rate <= 1e-12 * abs(surface)
@@ -202,11 +206,37 @@ def test_commands_stay_finite_and_within_saturation():
     controller = Controller("smc", Gains(lam=40.0, eta=10.0, phi=0.05, kp=1.0, max_command=10.0), 1e-3, EXACT,
                             model=plant)
     p = model_parameters(plant.to_vector())
-    state = controller.init(Measurement(0.01))
-    # at the supply pressure the valve has no authority left: g -> 0
-    z = np.array([0.01, 0.0, plant.fluid.supply_pressure])
-    u, _ = _exact_step(controller, state, 0.0, z, (0.02, 0.0, 0.0, 0.0), p)
-    assert math.isfinite(u) and abs(u) <= 10.0
+    # at rest at the supply pressure the valve has no authority left to fill (g = 0), and the
+    # reference asks for more contraction
+    from famsim.quasistatic import max_stroke
+
+    stroke = max_stroke(plant.to_vector(), plant.fluid.supply_pressure)
+    z = np.array([stroke, 0.0, plant.fluid.supply_pressure])
+    state = controller.init(Measurement(stroke))
+    u, _ = _exact_step(controller, state, 0.0, z, (stroke + 2e-3, 0.0, 0.0, 0.0), p)
+    assert u == 10.0  # the saturating command towards the reference, not NaN or inf
+
+
+def test_qsmc_and_pismc_push_the_error_back():
+    """Model-free laws: a positive error (too contracted) at rest asks to vent, and PISMC's
+    integral of s adds to it over time."""
+    from famsim.closed_loop import resting_state
+
+    plant = load_plant("pam-23mm-linear")
+    p = model_parameters(plant.to_vector())
+    z = resting_state(plant.to_vector(), 0.011)  # at rest, 1 mm above the reference
+    state_gains = Gains(lam=20.0, q=2.0, eta=10.0, phi=0.05, kp=1e-5)
+    for law, gains in (("qsmc", state_gains), ("pismc", state_gains.replace(ki=50.0))):
+        controller = Controller(law, gains, 1e-3, EXACT)
+        state = controller.init(Measurement(z[0]))
+        commands = []
+        for k in range(50):
+            u, _ = _exact_step(controller, state, k * 1e-3, z, (0.010, 0.0, 0.0, 0.0), p)
+            commands.append(u)
+        assert abs(commands[0]) < 10.0  # unsaturated, so the comparison below means something
+        assert all(u < 0.0 for u in commands), law
+        if law == "pismc":
+            assert commands[-1] < commands[0]  # the integral grows the venting command
 
 
 def test_unknown_law_and_missing_gain_are_refused():

@@ -13,7 +13,7 @@ import pytest
 from famsim.experiments import run_and_write
 from famsim.experiments.report import claim_verdict, render_report
 from famsim.experiments.run import SEED, TUNED, run_experiment
-from famsim.experiments.spec import Claim, load_experiment, parse_experiment
+from famsim.experiments.spec import METRIC_UNITS, Claim, load_experiment, parse_experiment
 
 SMALL = Path(__file__).with_name("small.toml")
 
@@ -75,7 +75,12 @@ def test_results_json_and_report_files(tmp_path, outcome):
     for item in results:
         assert {"experiment", "law", "trajectory", "gains", "status", "metrics"} <= set(item)
         assert item["experiment"] == "small" and item["gains"] in ("seed", "tuned")
-        assert {"max_abs_error_m", "rms_error_m", "mean_error_m"} <= set(item["metrics"])
+        assert set(item["metrics"]) <= set(METRIC_UNITS)
+        expected = {"max_abs_error_m", "rms_error_m", "mean_error_m", "steady_state_error_m", "steady_state_band_m",
+                    "settling_time_s", "lag_s", "powered_max_error_m", "unpowered_max_error_m"}
+        if item["trajectory"] == "step" and item["status"] == "success":
+            expected.add("overshoot_m")
+        assert set(item["metrics"]) == expected
     assert (tmp_path / "move_tuned.png").stat().st_size > 1000
     header = (tmp_path / "runs" / "qsmc_move_tuned.csv").read_text().splitlines()[0]
     assert header.startswith("time [s],desired [m],contraction [m],error [m]")

@@ -139,9 +139,14 @@ def check_gains(law: str, gains: Gains) -> None:
         value = getattr(gains, name)
         if not math.isfinite(value):
             raise ValueError(f"law {law!r} needs the gain {name!r} [{GAIN_UNITS[name]}]; add it to the gains")
-        must_be_positive = name in ("lam", "phi", "derivative_pole") or (name == "virtual_mass" and law == "smic")
+        must_be_positive = name in ("lam", "phi", "eta", "derivative_pole") or (
+            name == "virtual_mass" and law == "smic") or (name == "kp" and law not in ("pid", "lic"))
         if must_be_positive and value <= 0.0:
             raise ValueError(f"gain {name!r} of law {law!r} must be positive (got {value:g})")
+        if value < 0.0:
+            raise ValueError(f"gain {name!r} of law {law!r} must not be negative (got {value:g})")
+    if gains.q < 1.0:
+        raise ValueError(f"gain 'q' must be at least 1 (got {gains.q:g}); Lq = lam^q [MODEL.md 6]")
     if not gains.max_command > 0.0:
         raise ValueError(f"max_command must be positive (got {gains.max_command:g} V)")
 

@@ -134,6 +134,7 @@ def claim_verdict(outcome: ExperimentOutcome, claim: Claim, gains_kind: str = TU
             b = theirs.metrics.get(claim.metric) if theirs and theirs.status == "success" else None
             if a is None or b is None:
                 return "cannot be judged", f"{trajectory}: a run failed or lacks {claim.metric}"
+            a, b = abs(a), abs(b)  # signed errors (mean, steady state) compare by size
             holds &= a < b
             change = f", {percent_improvement(b, a):+.0f}%" if b != 0.0 else ""
             evidence.append(f"{trajectory}: {_value(claim.metric, a)} vs {_value(claim.metric, b)}{change}")
@@ -143,6 +144,7 @@ def claim_verdict(outcome: ExperimentOutcome, claim: Claim, gains_kind: str = TU
                 value = run.metrics.get(claim.metric) if run and run.status == "success" else None
                 if value is None:
                     return "cannot be judged", f"{law} on {trajectory}: failed or lacks {claim.metric}"
+                value = abs(value)
                 holds &= value <= claim.value
                 evidence.append(f"{law} on {trajectory}: {_value(claim.metric, value)}")
     return ("holds" if holds else "does not hold"), f"{_metric_label(claim.metric)}: " + "; ".join(evidence)

@@ -92,8 +92,9 @@ def run_metrics(trajectory: TrajectorySpec, result: ClosedLoopResult) -> dict[st
     if trajectory.step is not None:
         start, initial, final = trajectory.step
         after = time_ >= start
-        direction = 1.0 if final >= initial else -1.0
-        metrics["overshoot_m"] = float(max(0.0, np.max(direction * (result.contraction[after] - final))))
+        if after.any():  # a run that failed before the step has no overshoot to report
+            direction = 1.0 if final >= initial else -1.0
+            metrics["overshoot_m"] = float(max(0.0, np.max(direction * (result.contraction[after] - final))))
     if trajectory.pushes is not None:
         pushed = np.abs(result.tension) > 0.1 * trajectory.pushes.max_force
         if np.count_nonzero(pushed) > 10:

@@ -292,6 +292,8 @@ def _trajectory(table: Any, index: int) -> TrajectorySpec:
             values[key] = _integer(raw, f"{where}.{key}", 1)
         else:
             values[key] = to_si(raw, unit, f"{where}.{key}", '"5 mm"' if unit == "m" else '"5 s"')
+            if key in ("amplitude", "rest_time") and values[key] < 0.0:
+                raise ConfigError(f"`{where}.{key}` ({raw!r}) must not be negative; correct it")
     step = None
     try:
         if kind == "square-like":
@@ -311,6 +313,8 @@ def _trajectory(table: Any, index: int) -> TrajectorySpec:
         raise ConfigError(f"`{where}` ({name}) starts at {trajectory.initial_position * 1e3:.4g} mm; a contraction "
                           "cannot be negative: raise the offset or lower the amplitude")
     rest = table.get("rest_min_duration")
+    if rest is not None and to_si(rest, "s", f"{where}.rest_min_duration", '"1 s"') <= 0.0:
+        raise ConfigError(f"`{where}.rest_min_duration` ({rest!r}) must be positive; correct it")
     rest_min = to_si(rest, "s", f"{where}.rest_min_duration", '"1 s"') if rest is not None else (
         1.0 if kind in ("step", "hold") or values.get("rest_time", 0.0) > 0.0 else None)
     pushes = None
@@ -326,9 +330,13 @@ def _trajectory(table: Any, index: int) -> TrajectorySpec:
                         to_si(_require(raw, "duration", pwhere, '"0.6 s"'), "s", f"{pwhere}.duration", '"0.6 s"'),
                         to_si(raw.get("start", "1 s"), "s", f"{pwhere}.start", '"1 s"'),
                         _integer(raw.get("seed", 0), f"{pwhere}.seed", 0))
-        if pushes.start + pushes.count * pushes.duration >= trajectory.duration:
+        for key, value in (("max_force", pushes.max_force), ("duration", pushes.duration), ("start", pushes.start)):
+            if value <= 0.0:
+                raise ConfigError(f"`{pwhere}.{key}` ({raw.get(key)!r}) must be positive; correct it")
+        if pushes.start + (pushes.count + 1) * pushes.duration > trajectory.duration:
             raise ConfigError(f"`{pwhere}`: {pushes.count} pushes of {pushes.duration:g} s after {pushes.start:g} s do "
-                              f"not fit the trajectory's {trajectory.duration:g} s; use fewer or shorter pushes")
+                              f"not fit apart in the trajectory's {trajectory.duration:g} s; use fewer or shorter "
+                              f"pushes (start + (count + 1) * duration must not exceed the duration)")
     return TrajectorySpec(name, _text(table, "label", where, name), trajectory, kind, step, rest_min, pushes)
 
 
@@ -367,7 +375,12 @@ def _law(table: Any, index: int, folder: Path | None, stand_model: tuple[PlantPa
     free = _require(tuning, "free", f"{where}.tuning", '["lam", "eta", "phi", "kp"]')
     if not isinstance(free, list) or not free:
         raise ConfigError(f"`{where}.tuning.free` must be a non-empty list of gain names, e.g. [\"lam\", \"kp\"]")
+    if len(set(map(str, free))) != len(free):
+        raise ConfigError(f"`{where}.tuning.free` ({free!r}) names a gain twice; list each once")
     for gain in free:
+        if isinstance(gain, str) and gain not in LAWS[law].required:
+            raise ConfigError(f"`{where}.tuning.free`: law {law!r} does not use gain {gain!r}; tune only "
+                              f"{', '.join(LAWS[law].required)}")
         value = getattr(start, gain, None) if isinstance(gain, str) else None
         if value is None or not (isinstance(value, float) and math.isfinite(value) and value > 0.0):
             raise ConfigError(f"`{where}.tuning.free`: {gain!r} needs a positive starting value in "
@@ -404,17 +417,21 @@ def _claim(table: Any, index: int) -> Claim:
         raise ConfigError(f"`{where}.metric` ({metric!r}) is not a metric; {_suggest(metric, list(METRIC_UNITS))}"
                           f"metrics: {', '.join(METRIC_UNITS)}")
     trajectories = _require(table, "trajectories", where, '["sine-0.25"]')
-    if not isinstance(trajectories, list) or not trajectories:
+    if not isinstance(trajectories, list) or not trajectories or not all(isinstance(t, str) for t in trajectories):
         raise ConfigError(f"`{where}.trajectories` must be a non-empty list of trajectory names")
     value = math.nan
     if kind == "below":
         value = to_si(_require(table, "value", where, '"0.3 mm"'), METRIC_UNITS[metric], f"{where}.value", '"0.3 mm"')
         laws = _require(table, "laws", where, '["smc", "qsmc"]')
-        if not isinstance(laws, list) or not laws:
+        if not isinstance(laws, list) or not laws or not all(isinstance(name, str) for name in laws):
             raise ConfigError(f"`{where}.laws` must be a non-empty list of law names")
         return Claim(_text(table, "text", where), kind, metric, tuple(trajectories), laws=tuple(laws), value=value)
-    return Claim(_text(table, "text", where), kind, metric, tuple(trajectories), law=_text(table, "law", where),
-                 than=_text(table, "than", where))
+    law, than = _text(table, "law", where), _text(table, "than", where)
+    if law == than:
+        raise ConfigError(f"`{where}`: `law` and `than` are both {law!r}; a claim compares two different laws")
+    if "value" in table or "laws" in table:
+        raise ConfigError(f"`{where}`: a \"lower\" claim takes `law` and `than`, not `value` or `laws`")
+    return Claim(_text(table, "text", where), kind, metric, tuple(trajectories), law=law, than=than)
 
 
 def parse_experiment(document: dict[str, Any], source: str = "<document>", folder: Path | None = None) -> ExperimentSpec:
@@ -457,6 +474,8 @@ def _parse(document: dict[str, Any], source: str, folder: Path | None) -> Experi
     if method not in METHODS:
         raise ConfigError(f"`stand.method` ({method!r}) must be one of {', '.join(METHODS)}")
     valve_bandwidth = to_si(stand.get("valve_bandwidth", "0 Hz"), "Hz", "stand.valve_bandwidth", '"100 Hz"')
+    if valve_bandwidth < 0.0:
+        raise ConfigError(f"`stand.valve_bandwidth` ({stand['valve_bandwidth']!r}) must be zero (no lag) or positive")
     noise_seed = _integer(stand.get("noise_seed", 0), "stand.noise_seed", 0)
 
     sensor_table = document.get("sensors", {})
@@ -464,7 +483,10 @@ def _parse(document: dict[str, Any], source: str, folder: Path | None) -> Experi
                                      for k, v in sensor_table.items() if k in _SENSOR_UNITS}
     if "delay_samples" in sensor_table:
         sensor_values["delay_samples"] = _integer(sensor_table["delay_samples"], "sensors.delay_samples", 0, 1)
-    sensors = SensorSettings(**sensor_values)
+    try:
+        sensors = SensorSettings(**sensor_values)
+    except ValueError as error:  # "sensor position_noise must be zero or positive ..."
+        raise ConfigError(f"`sensors`: {error}; correct it") from None
 
     estimator_table = document.get("estimator", {})
     estimator_values: dict[str, Any] = {}
@@ -479,6 +501,11 @@ def _parse(document: dict[str, Any], source: str, folder: Path | None) -> Experi
     estimator = EstimatorSettings(**estimator_values)
 
     trajectories = tuple(_trajectory(t, i) for i, t in enumerate(_list(document, "trajectories")))
+    for index, item in enumerate(trajectories):
+        samples = item.trajectory.duration / sample_period
+        if abs(samples - round(samples)) > 1e-9 * samples:
+            raise ConfigError(f"`trajectories[{index}]` ({item.name}) lasts {item.trajectory.duration:g} s, not a whole "
+                              f"number of sample periods ({sample_period:g} s); round its duration")
     names = [t.name for t in trajectories]
     if not trajectories:
         raise ConfigError("`trajectories` is empty; add at least one [[trajectories]] table")
@@ -506,6 +533,8 @@ def _parse(document: dict[str, Any], source: str, folder: Path | None) -> Experi
             if law:
                 _known(law, law_names, "claims", "law")
     seed_tables = experiment.get("seed_tables", [])
+    if not isinstance(seed_tables, list) or not all(isinstance(t, str) for t in seed_tables):
+        raise ConfigError(f"`experiment.seed_tables` ({seed_tables!r}) must be a list of strings, e.g. [\"7.1\", \"7.2\"]")
     return ExperimentSpec(
         name=name, title=_text(experiment, "title", "experiment", name),
         seed_tables=tuple(str(s) for s in seed_tables), description=_text(experiment, "description", "experiment", ""),

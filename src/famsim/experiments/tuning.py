@@ -73,10 +73,10 @@ def tune(
     best = start
     best_score = score([start])[0]
     history: list[tuple[str, float, float]] = [("start", math.nan, best_score)]
-    while factor >= smallest_factor and evaluations < max_evaluations:
+    while factor >= smallest_factor and evaluations + 2 <= max_evaluations:
         improved = False
         for name in free:
-            if evaluations >= max_evaluations:
+            if evaluations + 2 > max_evaluations:  # a step costs two runs
                 break
             value = getattr(best, name)
             up, down = best.replace(**{name: value * factor}), best.replace(**{name: value / factor})
@@ -88,7 +88,7 @@ def tune(
                 best_score = trial_score
                 history.append((name, getattr(best, name), best_score))
                 improved = True
-                if evaluations >= max_evaluations:
+                if evaluations + 1 > max_evaluations:
                     break
                 trial_score = score([best.replace(**{name: getattr(best, name) * direction})])[0]
         if not improved:
