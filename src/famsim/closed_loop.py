@@ -32,7 +32,7 @@ from famsim.integrate import plant_advance
 from famsim.params import ATMOSPHERIC_PRESSURE, SUPPLY_PRESSURE, PlantParameters, model_parameters
 from famsim.signal import (
     DELAY_SAMPLES, FORCE_NOISE, FORCE_RESOLUTION, POSITION_NOISE, POSITION_RESOLUTION, PRESSURE_NOISE,
-    PRESSURE_RESOLUTION, SensorSettings, measure, sensor_noise,
+    PRESSURE_RESOLUTION, SensorSettings, measure, noise_for,
 )
 from famsim.simulate import SimulationError, Status, _failure_message, steps_per_sample
 from famsim.trajectory import Trajectory, reference_at
@@ -264,7 +264,7 @@ def simulate_closed_loop(
         initial_state = resting_state(vector, trajectory.initial_position)
     z0 = np.ascontiguousarray(initial_state, dtype=float)
     a, b, c, stages = integration_method(method).padded()
-    noise = sensor_noise(samples + 1, seed)
+    noise = noise_for(sensors, samples + 1, seed)
     gains = controller.gain_vector()
     # the law's saturation and anti-windup act at the tighter of its own limit and the valve's
     gains[MAX_COMMAND_GAIN] = min(gains[MAX_COMMAND_GAIN], plant.valve.max_command)

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -33,11 +34,17 @@ def lowpass_coefficients(cutoff: float, sample_period: float, order: int) -> np.
     ``sample_period`` [s], as the seven-coefficient block; ``cutoff = 0`` passes through.
 
     The bilinear transform with pre-warping puts the -3 dB point exactly at ``cutoff``.
+    Designs are remembered: scipy's design costs about 0.25 ms, a run's whole loop 30 ms.
     """
+    return np.array(_designed(float(cutoff), float(sample_period), int(order)))
+
+
+@lru_cache(maxsize=256)
+def _designed(cutoff: float, sample_period: float, order: int) -> tuple[float, ...]:
     block = np.zeros(FILTER_COEFFICIENTS)
     if cutoff == 0.0:
         block[0] = 1.0
-        return block
+        return tuple(block)
     nyquist = 0.5 / sample_period
     if not 0.0 < cutoff < nyquist:
         raise ValueError(
@@ -54,7 +61,7 @@ def lowpass_coefficients(cutoff: float, sample_period: float, order: int) -> np.
     numerator = numerator * (denominator.sum() / numerator.sum())
     block[: order + 1] = numerator
     block[4 : 4 + order] = denominator[1:]
-    return block
+    return tuple(block)
 
 
 @njit
@@ -244,6 +251,15 @@ def sensor_noise(samples: int, seed: int) -> np.ndarray:
     """Standard-normal noise, ``(samples, 3)`` for position, pressure and force, from one
     seeded generator (scaled by each sensor's standard deviation in the loop)."""
     return np.random.default_rng(seed).standard_normal((samples, NOISE_CHANNELS))
+
+
+def noise_for(sensors: SensorSettings, samples: int, seed: int) -> np.ndarray:
+    """:func:`sensor_noise` for a run, or zeros when no sensor is noisy (the draw is then
+    skipped: it costs about a millisecond per 20,000 samples). All three channels are drawn
+    whenever one is noisy, so a channel's noise does not depend on the others' settings."""
+    if sensors.position_noise == 0.0 and sensors.pressure_noise == 0.0 and sensors.force_noise == 0.0:
+        return np.zeros((samples, NOISE_CHANNELS))
+    return sensor_noise(samples, seed)
 
 
 @njit
