@@ -1,0 +1,72 @@
+"""Many closed-loop runs at once: parameter sets and seeds of one closed loop, in parallel.
+
+Every run goes through :func:`famsim.closed_loop.simulate_closed_loop`, whose compiled loop
+releases the GIL, so threads run them side by side on the machine's cores and each result
+is the very result of the single run (a test holds them equal to the last bit). The batch
+is the unit issue 5's sweeps build on.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from typing import Callable, Sequence, TypeVar
+
+from famsim.closed_loop import ClosedLoopResult, simulate_closed_loop
+from famsim.control.controller import Controller
+from famsim.params import PlantParameters
+from famsim.signal import SensorSettings
+from famsim.trajectory import Trajectory
+
+Item = TypeVar("Item")
+
+
+def _broadcast(value: Item | Sequence[Item], count: int, name: str, single: type) -> list[Item]:
+    if isinstance(value, single):
+        return [value] * count
+    values = list(value)  # type: ignore[arg-type]
+    if len(values) != count:
+        raise ValueError(f"{name} has {len(values)} entries for a batch of {count} runs; give one, or {count}")
+    return values
+
+
+def simulate_batch(
+    plants: PlantParameters | Sequence[PlantParameters],
+    controllers: Controller | Sequence[Controller],
+    trajectory: Trajectory,
+    *,
+    sensors: SensorSettings | Sequence[SensorSettings],
+    dt: float,
+    seeds: Sequence[int],
+    valve_bandwidth: float = 0.0,
+    method: str = "rk4",
+    workers: int | None = None,
+    on_result: Callable[[int, ClosedLoopResult], None] | None = None,
+) -> list[ClosedLoopResult]:
+    """Run ``len(seeds)`` closed loops, run ``i`` with ``plants[i]``, ``controllers[i]``,
+    ``sensors[i]`` and ``seeds[i]`` (a single plant, controller or sensor set is shared).
+
+    ``workers``: threads (default: the machine's cores). ``on_result(i, result)`` is called
+    as each run finishes, from a worker thread. Results come back in run order; a run that
+    fails is a result with its status, like a single run's.
+    """
+    count = len(seeds)
+    if count == 0:
+        raise ValueError("a batch needs at least one seed")
+    plant_list = _broadcast(plants, count, "plants", PlantParameters)
+    controller_list = _broadcast(controllers, count, "controllers", Controller)
+    sensor_list = _broadcast(sensors, count, "sensors", SensorSettings)
+    threads = workers or os.cpu_count() or 1
+    if threads < 1:
+        raise ValueError(f"workers must be at least 1 (got {workers})")
+
+    def run(index: int) -> ClosedLoopResult:
+        result = simulate_closed_loop(plant_list[index], controller_list[index], trajectory,
+                                      sensors=sensor_list[index], dt=dt, seed=int(seeds[index]), method=method,
+                                      valve_bandwidth=valve_bandwidth)
+        if on_result is not None:
+            on_result(index, result)
+        return result
+
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        return list(pool.map(run, range(count)))
