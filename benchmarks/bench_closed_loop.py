@@ -68,6 +68,7 @@ from bench_open_loop import (
     source_digest,
     summary,
     timed,
+    update_readme,
 )
 
 README = HERE / "README.md"
@@ -481,15 +482,6 @@ def report(info: dict, rows: dict, plant_only: dict, cache_load: dict | None, pe
     return "\n".join(lines)
 
 
-def update_readme(text: str) -> None:
-    content = README.read_text(encoding="utf-8")
-    start, end = content.find(BEGIN_MARK), content.find(END_MARK)
-    if start < 0 or end < start:
-        raise SystemExit(f"{README}: the markers {BEGIN_MARK!r} and {END_MARK!r} are missing; add them")
-    content = content[: start + len(BEGIN_MARK)] + "\n\n" + text + "\n\n" + content[end:]
-    README.write_text(content, encoding="utf-8")
-
-
 # --------------------------------------------------------------------------- main
 
 
@@ -605,7 +597,7 @@ def main(argv: list[str] | None = None) -> None:
                 "python_control": list(peers.values()), "agreement": agreement,
             }, indent=1), encoding="utf-8")
         if args.update_readme:
-            update_readme(text)
+            update_readme(text, BEGIN_MARK, END_MARK)
             print(f"\nwrote the closed-loop results section of {README}")
     finally:
         if cache is not None:

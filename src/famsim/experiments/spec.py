@@ -313,10 +313,12 @@ def _trajectory(table: Any, index: int) -> TrajectorySpec:
         raise ConfigError(f"`{where}` ({name}) starts at {trajectory.initial_position * 1e3:.4g} mm; a contraction "
                           "cannot be negative: raise the offset or lower the amplitude")
     rest = table.get("rest_min_duration")
-    if rest is not None and to_si(rest, "s", f"{where}.rest_min_duration", '"1 s"') <= 0.0:
-        raise ConfigError(f"`{where}.rest_min_duration` ({rest!r}) must be positive; correct it")
-    rest_min = to_si(rest, "s", f"{where}.rest_min_duration", '"1 s"') if rest is not None else (
-        1.0 if kind in ("step", "hold") or values.get("rest_time", 0.0) > 0.0 else None)
+    if rest is not None:
+        rest_min: float | None = to_si(rest, "s", f"{where}.rest_min_duration", '"1 s"')
+        if rest_min <= 0.0:
+            raise ConfigError(f"`{where}.rest_min_duration` ({rest!r}) must be positive; correct it")
+    else:  # steps, holds and waves that rest are judged on their rests of at least a second
+        rest_min = 1.0 if kind in ("step", "hold") or values.get("rest_time", 0.0) > 0.0 else None
     pushes = None
     if "pushes" in table:
         raw = table["pushes"]
