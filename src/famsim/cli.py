@@ -197,6 +197,48 @@ def cmd_run(args: argparse.Namespace) -> int:
     return EXIT_FAILED_RUN if tuned_failed else EXIT_OK
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from famsim.sweep import JournalError, SweepError, load_sweep, run_sweep
+    from famsim.sweep.spec import check_scheduler
+
+    spec = load_sweep(args.spec)
+    if args.scheduler is not None:
+        check_scheduler(args.scheduler, "--scheduler")
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers ({args.workers}) must be at least 1")
+    out = _output_folder(args.out)
+    print(f"{spec.name}: {spec.run_count} runs ({spec.grid_points} grid points x {spec.samples} samples x "
+          f"{len(spec.laws)} laws x {len(spec.scenarios)} scenarios) of {spec.experiment.name} / "
+          f"{spec.trajectory.name}", flush=True)
+    announce_compilation()
+    try:
+        outcome = run_sweep(spec, out, scheduler=args.scheduler, workers=args.workers, restart=args.restart,
+                            figures=not args.no_figures)
+    except (JournalError, SweepError) as error:
+        raise UsageError(str(error)) from None
+    print(f"ran {outcome.ran} runs in {outcome.elapsed:.1f} s ({outcome.runs_per_second:.1f} runs/s)"
+          + (f"; {outcome.resumed} were already done" if outcome.resumed else ""))
+    print(f"{'law':12s} {'scenario':22s} {'runs':>5s} {'safe':>6s} {'in tol':>6s} {'RMS median':>11s} "
+          f"{'RMS p95':>9s} {'max |e|':>9s}")
+    for group in outcome.summary["groups"]:
+        rms, peak = group["rms_error_m"], group["max_abs_error_m"]
+
+        def mm(value: float | None) -> str:
+            return "-" if value is None else f"{value * 1e3:.4g}"
+
+        print(f"{group['law']:12s} {group['scenario'][:22]:22s} {group['runs']:5d} {group['share_safe']:6.0%} "
+              f"{group['share_in_tolerance']:6.0%} {mm(rms['median']):>8s} mm {mm(rms['p95']):>6s} mm "
+              f"{mm(peak['max']):>6s} mm")
+        for excursion in group["excursions"][:3]:
+            when = "" if excursion["time_s"] is None else f" at {excursion['time_s']:.3f} s"
+            print(f"    run {excursion['run_id']} left the safe range{when}: {excursion['reason']}")
+    print(f"wrote {out / 'runs.parquet'} and {out / 'summary.json'}")
+    errors = [row for row in outcome.rows if row["status"] == "error"]
+    for row in errors[:5]:
+        print(f"  run {row['run_id']} raised: {row['message']}", file=sys.stderr)
+    return EXIT_FAILED_RUN if errors else EXIT_OK
+
+
 def _add_validation_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", default="10 s", help="length of each square-wave run (default: 10 s)")
     parser.add_argument("--step", default="0.1 ms", help="RK4 integrator step (default: 0.1 ms)")
@@ -240,6 +282,15 @@ def build_parser() -> argparse.ArgumentParser:
     reproduce.add_argument("--experiments", default=None,
                            help="comma-separated built-in experiments to run (default: all; see famsim experiments)")
     reproduce.set_defaults(handler=cmd_reproduce)
+    sweep = commands.add_parser("sweep", help="Monte Carlo and grid sweeps of an experiment, with faults; resumable")
+    sweep.add_argument("spec", help="the sweep TOML file")
+    sweep.add_argument("--out", required=True, help="output folder (started again on it, a sweep resumes)")
+    sweep.add_argument("--scheduler", default=None, help="a Dask scheduler address, tcp://HOST:PORT (default: the "
+                       "spec's sweep.scheduler, else threads here)")
+    sweep.add_argument("--workers", type=int, default=None, help="threads here (default: the machine's cores)")
+    sweep.add_argument("--restart", action="store_true", help="discard the runs of another sweep in --out")
+    sweep.add_argument("--no-figures", action="store_true", help="write the table and summary only")
+    sweep.set_defaults(handler=cmd_sweep)
     _add_fit_commands(commands)
     return parser
 

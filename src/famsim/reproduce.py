@@ -6,6 +6,9 @@ elongation of the HAMs, seed 8.1.3); then the seed's chapter-7 control experimen
 built-in experiment file tuned and run (:mod:`famsim.experiments`). Writes
 ``DIR/report.md``, ``DIR/report.html``, ``DIR/validation.json``, ``DIR/results.json``, one
 folder per preset under ``DIR/validation/`` and one per experiment under ``DIR/experiments/``.
+Last, the robustness study (:mod:`famsim.sweep.robustness`): each experiment's tuned laws
+under +-20 % on the tube, friction and load, into ``DIR/robustness/`` and
+``DIR/robustness.json``.
 """
 
 from __future__ import annotations
@@ -73,6 +76,12 @@ def reproduce(out: Path, experiments: list[str] | None = None) -> int:
     write_json(out / "validation.json", {"settings": dataclasses.asdict(SETTINGS), "presets": rows,
                                          "elapsed_s": validation_elapsed})
     outcomes = run_and_write(specs, out, nested=True, label="experiments") if specs else []
+    from famsim.sweep.robustness import render_section as render_robustness
+    from famsim.sweep.robustness import run_studies, studies_document
+
+    studies = run_studies(outcomes, out) if outcomes else []
+    if studies:
+        write_json(out / "robustness.json", studies_document(studies))
     elapsed = time.perf_counter() - started
     markdown = render_markdown(rows, validation_elapsed)
     if outcomes:
@@ -80,6 +89,7 @@ def reproduce(out: Path, experiments: list[str] | None = None) -> int:
         markdown += "\n" + "\n".join(_control_preamble(outcomes, elapsed))
         for outcome in outcomes:
             markdown += "\n" + "\n".join(_demote(render_section(outcome, folders[outcome.spec.name])))
+        markdown += "\n" + "\n".join(render_robustness(studies))
     atomic_write_text(out / "report.md", markdown)
     atomic_write_text(out / "report.html", markdown_to_html(markdown, "famsim reproduction report"))
     failed = [r["preset"] for r in rows for w in r["square_waves"].values() if w["status"] != "success"]

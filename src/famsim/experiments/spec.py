@@ -217,7 +217,9 @@ _GAIN_EXAMPLES = {"": "1.0", "1/s": '"20 1/s"', "m/s^2": '"0.05 m/s^2"', "m/s^2/
                   "N*s/m": '"1.75 N*s/m"', "N/m": '"876 N/m"', "N": '"0 N"', "V": '"10 V"'}
 
 
-def _gains(table: Any, law: str, reaching: str, where: str) -> Gains:
+def gains_from_table(table: Any, law: str, reaching: str, where: str, check: bool = True) -> Gains:
+    """Gains of ``law`` from a TOML table of unit strings (``where`` names it in errors);
+    ``check=False`` accepts a partial table (overrides of other gains)."""
     if not isinstance(table, dict):
         raise ConfigError(f"`{where}` must be a table of gains, e.g. {{ lam = \"20 1/s\", kp = 1.0 }}")
     known = [f.name for f in dataclasses.fields(Gains) if f.name != "reaching"]
@@ -228,10 +230,11 @@ def _gains(table: Any, law: str, reaching: str, where: str) -> Gains:
         unit = gain_unit(law, key, reaching)
         values[key] = to_si(raw, unit, f"{where}.{key}", _GAIN_EXAMPLES.get(unit, '"1.0"'))
     gains = Gains(**values)
-    try:
-        check_gains(law, gains)
-    except ValueError as error:
-        raise ConfigError(f"`{where}`: {error}") from None
+    if check:
+        try:
+            check_gains(law, gains)
+        except ValueError as error:
+            raise ConfigError(f"`{where}`: {error}") from None
     return gains
 
 
@@ -365,14 +368,14 @@ def _law(table: Any, index: int, folder: Path | None, stand_model: tuple[PlantPa
     if LAWS[law].model_based and model is None:
         raise ConfigError(f"`{where}`: law {law!r} is model-based; give `stand.model` or `{where}.model` "
                           "(a preset name or TOML path)")
-    seed_gains = (_gains(table["seed_gains"], law, seed_reaching, f"{where}.seed_gains")
+    seed_gains = (gains_from_table(table["seed_gains"], law, seed_reaching, f"{where}.seed_gains")
                   if "seed_gains" in table else None)
     tuning = _require(table, "tuning", where, '{ start = { ... }, free = ["lam", "eta"] }')
     if not isinstance(tuning, dict):
         raise ConfigError(f"`{where}.tuning` must be a table with `start` and `free`")
     _check_keys(tuning, {"start", "free", "max_evaluations"}, f"{where}.tuning")
     evaluations = _integer(tuning.get("max_evaluations", 60), f"{where}.tuning.max_evaluations", 1, 10000)
-    start = _gains(_require(tuning, "start", f"{where}.tuning", "{ lam = \"20 1/s\", ... }"), law, reaching,
+    start = gains_from_table(_require(tuning, "start", f"{where}.tuning", "{ lam = \"20 1/s\", ... }"), law, reaching,
                    f"{where}.tuning.start")
     free = _require(tuning, "free", f"{where}.tuning", '["lam", "eta", "phi", "kp"]')
     if not isinstance(free, list) or not free:

@@ -1,0 +1,190 @@
+"""Sweeps: one experiment's closed loop run many times, under drawn and gridded parameters and
+injected faults, with every finished run kept.
+
+``run_sweep(load_sweep("study.toml"), "out/study")`` writes into the folder:
+
+- ``journal.jsonl``: every finished run as it finishes (:mod:`famsim.sweep.journal`); a
+  sweep started again on the same folder runs only what is missing;
+- ``runs.parquet``: one row a run, its parameters, seed, status, safe-range verdict and
+  metrics in SI (:mod:`famsim.sweep.results`);
+- ``summary.json``: per law and scenario, the distributions, the shares in tolerance and in
+  the safe range, and the runs that left it, with when and why;
+- ``error_distributions.png``, ``tolerance.png``, ``worst_case.png``.
+
+The runs go to threads here by default, or to a Dask cluster (``scheduler="tcp://..."``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from famsim.control.controller import Gains
+from famsim.files import write_json
+from famsim.progress import Progress
+from famsim.sweep.execute import (
+    RunCase, SweepError, expand, iter_rows, make_context, run_dask, run_local, simulate_case,
+)
+from famsim.sweep.journal import Journal, JournalError
+from famsim.sweep.results import read_table, summarize, write_table
+from famsim.sweep.spec import SweepSpec, load_sweep, parse_sweep
+
+__all__ = ["SweepError", "JournalError", "SweepOutcome", "load_sweep", "parse_sweep", "read_table", "resolve_gains",
+           "run_sweep"]
+
+
+@dataclass
+class SweepOutcome:
+    """What :func:`run_sweep` did: ``rows`` (every run, in run-id order), ``summary``, how
+    many runs this call carried out (``ran``) and found already done (``resumed``), the
+    seconds it took and the files written."""
+
+    spec: SweepSpec
+    rows: list[dict[str, Any]]
+    summary: dict[str, Any]
+    ran: int
+    resumed: int
+    elapsed: float
+    files: list[Path] = field(default_factory=list)
+
+    @property
+    def runs_per_second(self) -> float:
+        return self.ran / self.elapsed if self.elapsed > 0 else math.nan
+
+
+def resolve_gains(spec: SweepSpec, on_progress: Callable[[str], None] | None = None) -> dict[str, Gains]:
+    """Each law's gains: the seed's, the tuning start, or tuned on the nominal stand (the
+    experiment's ``tune_on`` trajectory), with the sweep's ``[gains.LAW]`` overrides."""
+    resolved: dict[str, Gains] = {}
+    for law in spec.laws:
+        if spec.gain_source == "seed" and law.seed_gains is not None:
+            gains = law.seed_gains
+        elif spec.gain_source == "tuned":
+            from famsim.experiments.run import tune_law
+
+            if on_progress is not None:
+                on_progress(f"tuning {law.name} on the nominal stand ({law.tuning_evaluations} runs at most)")
+            gains = tune_law(spec.experiment, law).gains
+        else:
+            gains = law.tuning_start
+        resolved[law.name] = gains.replace(**spec.gain_overrides.get(law.name, {}))
+    return resolved
+
+
+def _gains_from_json(document: dict[str, dict[str, Any]]) -> dict[str, Gains]:
+    return {name: Gains(**values) for name, values in document.items()}
+
+
+def run_sweep(
+    spec: SweepSpec,
+    out: str | Path,
+    *,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    restart: bool = False,
+    figures: bool = True,
+    gains: dict[str, Gains] | None = None,
+    progress: bool = True,
+    stop_after: int | None = None,
+) -> SweepOutcome:
+    """Run every run of ``spec`` not yet in ``out``'s journal, then write the table, the
+    summary and the figures.
+
+    Parameters
+    ----------
+    scheduler : a Dask scheduler address (``tcp://HOST:PORT``) to send the runs to; default
+        the spec's ``sweep.scheduler``, else threads in this process
+    workers : threads here (default: the spec's ``sweep.workers``, else the machine's cores)
+    restart : discard the runs of another sweep found in ``out`` instead of refusing
+    gains : each law's gains, instead of resolving them from ``spec.gain_source`` (how
+        ``famsim reproduce`` reuses the gains it has just tuned)
+    stop_after : stop after this many runs (the rest stays to do, as after a kill)
+    """
+    started = time.perf_counter()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    digest = spec.digest()
+    if gains is not None:  # gains from outside the spec decide the runs too
+        import hashlib
+        import json
+
+        given = json.dumps({k: v.to_dict() for k, v in sorted(gains.items())}, sort_keys=True)
+        digest = hashlib.sha256((digest + given).encode()).hexdigest()[:16]
+    existing = Journal.header_of(out, digest, restart)
+    if existing is not None and "gains" in existing:
+        resolved = _gains_from_json(existing["gains"])
+    else:
+        resolved = gains if gains is not None else resolve_gains(spec, _say if progress else None)
+    header = {"sweep": spec.name, "runs": spec.run_count, "gains": {k: v.to_dict() for k, v in resolved.items()}}
+    context = make_context(spec, resolved)
+    cases = expand(spec)
+    with Journal.open(out, digest, header, restart=restart) as journal:
+        done = set(journal.rows)
+        todo: list[RunCase] = [case for case in cases if case.run_id not in done]
+        resumed = len(cases) - len(todo)
+        if stop_after is not None:
+            todo = todo[:stop_after]
+        if progress and resumed:
+            _say(f"{out}: {resumed} of {len(cases)} runs already done; running the other {len(todo)}")
+        bar = Progress(len(todo), f"sweep {spec.name}") if progress else None
+
+        def record(row: dict[str, Any]) -> None:
+            journal.append(row)
+            if bar is not None:
+                bar.advance(f"run {row['run_id']} ({row['law']}, {row['scenario']})")
+
+        def record_all(rows: list[dict[str, Any]]) -> None:
+            for row in rows:
+                record(row)
+
+        address = scheduler or spec.scheduler
+        try:
+            if not todo:
+                pass
+            elif address:
+                run_dask(context, todo, address, spec.chunk_size, record_all)
+            else:
+                run_local(context, todo, workers or spec.workers, record)
+        finally:
+            if bar is not None:
+                bar.__exit__()
+        rows = iter_rows(journal.rows.values())
+    ran = len(todo)
+    outcome = SweepOutcome(spec, rows, summarize(spec, rows), ran, resumed, 0.0)
+    if len(rows) == len(cases):
+        outcome.files.append(write_table(out / "runs.parquet", spec, rows))
+        outcome.files.append(out / "summary.json")
+        write_json(out / "summary.json", outcome.summary)
+        if figures:
+            outcome.files += write_figures(spec, context, rows, cases, out)
+    outcome.elapsed = time.perf_counter() - started
+    return outcome
+
+
+def write_figures(spec: SweepSpec, context: Any, rows: list[dict[str, Any]], cases: list[RunCase],
+                  out: Path) -> list[Path]:
+    """The sweep's three figures; the worst run of each law is simulated again to draw it."""
+    from famsim.sweep.figures import error_distribution_figure, tolerance_figure, worst_case_figure
+
+    files = [error_distribution_figure(spec, rows, out / "error_distributions.png"),
+             tolerance_figure(spec, rows, out / "tolerance.png")]
+    replays = []
+    for law in spec.laws:
+        completed = [r for r in rows if r["law"] == law.name and r["max_abs_error_m"] is not None]
+        if not completed:
+            continue
+        worst = max(completed, key=lambda r: r["max_abs_error_m"])
+        result = simulate_case(context, cases[worst["run_id"]])
+        replays.append((f"{law.name}, run {worst['run_id']} ({worst['scenario']})", result, result.message))
+    if replays:
+        files.append(worst_case_figure(spec, replays, out / "worst_case.png"))
+    return files
+
+
+def _say(text: str) -> None:
+    import sys
+
+    print(text, file=sys.stderr, flush=True)

@@ -1,0 +1,226 @@
+"""Turning a sweep into runs and running them: here on threads, or on a Dask cluster.
+
+:func:`expand` lists every run of a sweep as a :class:`RunCase` (small: ids, seed and the
+drawn values). :func:`execute` runs one case and returns its table row. Both backends call
+the same :func:`execute`, so a row does not depend on where it ran:
+
+- the embedded default runs the cases on a thread pool in this process (the compiled
+  closed loop releases the GIL, so threads use every core; no server is started);
+- with a scheduler address, chunks of cases go to an existing Dask cluster
+  (``distributed.Client``), whose workers need famsim installed.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import os
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+from dataclasses import dataclass
+from typing import Any, Callable, Iterable, Sequence
+
+import numpy as np
+
+from famsim.closed_loop import ClosedLoopResult, simulate_closed_loop
+from famsim.control.controller import Controller, Gains
+from famsim.experiments.run import run_metrics
+from famsim.experiments.spec import METRIC_UNITS, ExperimentSpec, LawRun, TrajectorySpec
+from famsim.faults import Fault, SafeRange, first_excursion
+from famsim.params import PlantParameters
+from famsim.sweep.spec import SweepSpec, apply_values
+
+
+CONNECT_TIMEOUT = "5s"  # to reach a scheduler; a live one answers in milliseconds
+
+
+class SweepError(RuntimeError):
+    """A sweep could not be carried out (e.g. the Dask scheduler cannot be reached)."""
+
+
+@dataclass(frozen=True)
+class RunCase:
+    """One run of a sweep: its id (its row), grid point, Monte Carlo sample, law run name,
+    scenario name, sensor-noise seed and the varied fields' values (SI)."""
+
+    run_id: int
+    point: int
+    sample: int
+    law: str
+    scenario: str
+    noise_seed: int
+    values: tuple[tuple[str, float], ...]
+
+
+@dataclass(frozen=True)
+class SweepContext:
+    """What every run of a sweep shares; sent once to each Dask worker."""
+
+    experiment: ExperimentSpec
+    trajectory: TrajectorySpec
+    plant: PlantParameters  # the stand with the trajectory's pushes, before the varied fields
+    laws: dict[str, LawRun]
+    gains: dict[str, Gains]
+    scenarios: dict[str, tuple[Fault, ...]]
+    safe: SafeRange
+    tolerance: dict[str, float]
+
+
+def make_context(spec: SweepSpec, gains: dict[str, Gains]) -> SweepContext:
+    return SweepContext(
+        experiment=spec.experiment, trajectory=spec.trajectory, plant=spec.experiment.plant_for(spec.trajectory),
+        laws={law.name: law for law in spec.laws}, gains=dict(gains),
+        scenarios={scenario.name: scenario.faults for scenario in spec.scenarios}, safe=spec.safe,
+        tolerance=dict(spec.tolerance),
+    )
+
+
+def expand(spec: SweepSpec) -> list[RunCase]:
+    """Every run of the sweep, in run-id order: grid point, then sample, then law, then scenario.
+
+    Sample ``s`` of grid point ``g`` draws its values from a generator seeded with
+    ``(seed, g, s)`` and its sensor noise from ``(seed, g, s, 1)``, so draws do not depend on
+    the order runs are carried out in, and every law and scenario of a sample meets the same
+    plant and noise.
+    """
+    grid = spec.grid_variations
+    random = spec.random_variations
+    points = list(itertools.product(*[v.values for v in grid])) if grid else [()]
+    cases = []
+    for point, grid_values in enumerate(points):
+        for sample in range(spec.samples):
+            rng = np.random.default_rng([spec.seed, point, sample])
+            values = tuple((v.field, float(x)) for v, x in zip(grid, grid_values))
+            values += tuple((v.field, v.draw(rng)) for v in random)
+            noise_seed = int(np.random.SeedSequence([spec.seed, point, sample, 1]).generate_state(1)[0])
+            for law in spec.laws:
+                for scenario in spec.scenarios:
+                    cases.append(RunCase(len(cases), point, sample, law.name, scenario.name, noise_seed, values))
+    return cases
+
+
+def simulate_case(context: SweepContext, case: RunCase) -> ClosedLoopResult:
+    """The closed-loop run of one case (raises ValueError for a stand the run refuses, e.g. a
+    drawn plant that cannot rest where the trajectory starts)."""
+    experiment = context.experiment
+    law = context.laws[case.law]
+    plant, sensors, gains, bandwidth = apply_values(context.plant, experiment.sensors, context.gains[law.name],
+                                                    experiment.valve_bandwidth, dict(case.values))
+    # the controller keeps the law's nominal model: the varied stand is what it does not know
+    controller = Controller(law.law, gains, experiment.sample_period, experiment.estimator, model=law.model)
+    return simulate_closed_loop(plant, controller, context.trajectory.trajectory, sensors=sensors,
+                                dt=experiment.integrator_step, seed=case.noise_seed, method=experiment.method,
+                                valve_bandwidth=bandwidth, faults=context.scenarios[case.scenario])
+
+
+RESULT_COLUMNS: dict[str, str] = {
+    "status": "", "message": "", "failure_time_s": "s", "safe": "", "excursion_time_s": "s",
+    "excursion_quantity": "", "excursion_reason": "", "in_tolerance": "", "command_finite": "",
+    "command_within_limit": "", "max_abs_command_v": "V",
+}
+"""Columns of a run's outcome after its parameters, with their SI units ("" for none)."""
+
+
+def _finite_or_none(value: Any) -> float | None:
+    if value is None:
+        return None
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+def execute(context: SweepContext, case: RunCase) -> dict[str, Any]:
+    """Run one case; its row of the sweep's table (JSON-able, SI, ``None`` for missing)."""
+    row: dict[str, Any] = {"run_id": case.run_id, "point": case.point, "sample": case.sample, "law": case.law,
+                           "scenario": case.scenario, "seed": case.noise_seed}
+    row.update({name: value for name, value in case.values})
+    outcome = dict.fromkeys(RESULT_COLUMNS)
+    metrics: dict[str, float | None] = {}
+    try:
+        result = simulate_case(context, case)
+    except ValueError as error:
+        outcome.update(status="refused", message=str(error), safe=False, in_tolerance=False)
+    except Exception as error:  # noqa: BLE001 - a bug in one run is recorded, not allowed to lose the sweep
+        outcome.update(status="error", message=f"{type(error).__name__}: {error}", safe=False, in_tolerance=False)
+    else:
+        metrics = run_metrics(context.trajectory, result)
+        excursion = first_excursion(result, context.safe)
+        commands = result.command
+        law = context.laws[case.law]
+        limit = min(context.gains[law.name].max_command, context.plant.valve.max_command)
+        finite = bool(np.all(np.isfinite(commands)))
+        outcome.update(
+            status=result.status.name.lower(), message=result.message,
+            failure_time_s=_finite_or_none(result.failure_time), safe=excursion is None,
+            excursion_time_s=None if excursion is None else _finite_or_none(excursion.time),
+            excursion_quantity=None if excursion is None else excursion.quantity,
+            excursion_reason=None if excursion is None else excursion.reason,
+            command_finite=finite,
+            command_within_limit=bool(finite and np.all(np.abs(commands) <= limit * (1 + 1e-12))),
+            max_abs_command_v=_finite_or_none(np.max(np.abs(commands))) if commands.size else None,
+        )
+        within = all(metrics.get(name) is not None and abs(metrics[name]) <= bound  # type: ignore[arg-type]
+                     for name, bound in context.tolerance.items())
+        outcome["in_tolerance"] = bool(result.ok and excursion is None and within)
+    row.update(outcome)
+    row.update({name: _finite_or_none(metrics.get(name)) for name in METRIC_UNITS})
+    return row
+
+
+def run_chunk(context: SweepContext, cases: Sequence[RunCase]) -> list[dict[str, Any]]:
+    """Rows of a chunk of cases, one after another (the unit of work a Dask worker gets)."""
+    return [execute(context, case) for case in cases]
+
+
+def chunks(cases: Sequence[RunCase], size: int) -> list[list[RunCase]]:
+    return [list(cases[start:start + size]) for start in range(0, len(cases), size)]
+
+
+def run_local(context: SweepContext, cases: Sequence[RunCase], workers: int | None,
+              on_row: Callable[[dict[str, Any]], None]) -> None:
+    """Run ``cases`` on ``workers`` threads here (default: the machine's cores), calling
+    ``on_row`` from this thread as each run finishes. At most two runs per thread are queued
+    ahead, so an interrupted sweep leaves little started and unrecorded."""
+    threads = workers or os.cpu_count() or 1
+    pending = iter(cases)
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        running = {pool.submit(execute, context, case) for case in itertools.islice(pending, 2 * threads)}
+        try:
+            while running:
+                done, running = wait(running, return_when=FIRST_COMPLETED)
+                for future in done:
+                    on_row(future.result())
+                    following = next(pending, None)
+                    if following is not None:
+                        running.add(pool.submit(execute, context, following))
+        except BaseException:
+            for future in running:
+                future.cancel()
+            raise
+
+
+def run_dask(context: SweepContext, cases: Sequence[RunCase], address: str, chunk_size: int,
+             on_rows: Callable[[list[dict[str, Any]]], None]) -> None:
+    """Send ``cases`` in chunks to the Dask scheduler at ``address``; ``on_rows`` gets each
+    chunk's rows as it comes back."""
+    try:
+        from distributed import Client, as_completed
+    except ImportError as error:  # pragma: no cover - distributed is a dependency
+        raise SweepError(f"--scheduler needs Dask's distributed package ({error}); pip install distributed") from None
+    try:
+        client = Client(address, timeout=CONNECT_TIMEOUT)
+    except (OSError, TimeoutError) as error:
+        raise SweepError(f"cannot reach the Dask scheduler at {address} ({error}); start one (`dask scheduler`, "
+                         "then `dask worker ADDRESS` on each machine) or leave out --scheduler to run here") from None
+    with client:
+        shared = client.scatter(context, broadcast=True)
+        futures = [client.submit(run_chunk, shared, chunk, pure=False) for chunk in chunks(cases, chunk_size)]
+        try:
+            for future in as_completed(futures):
+                on_rows(future.result())
+        except BaseException:
+            client.cancel(futures)
+            raise
+
+
+def iter_rows(rows: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Rows in run-id order."""
+    return sorted(rows, key=lambda row: int(row["run_id"]))

@@ -1,0 +1,152 @@
+"""The robustness study of ``famsim reproduce``: each of the seed's experiments run again under
++-20 % on the tube constants, the braid friction and the load (the built-in sweeps in
+``sweep/data``), with the gains the experiment has just been tuned to, and the report section
+that answers the seed's question (8.2.1): is the model-free qSMC as robust as the model-based
+SMC?
+
+Robustness is read two ways, both from the distribution of the RMS tracking error over the
+drawn stands: the 95th percentile itself (how large the error gets), and its ratio to the
+law's error on the nominal stand (how much the law degrades). Two laws degrade "about as
+much" when their ratios are within 25 % of each other.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from famsim.sweep import SweepOutcome, run_sweep
+from famsim.sweep.spec import SweepSpec, builtin_sweeps, load_sweep
+
+SIMILAR = 1.25
+"""Two degradation ratios within this factor of each other count as "about as much"."""
+
+
+@dataclass
+class RobustnessStudy:
+    """One built-in robustness sweep, run, with the nominal (tuned, unperturbed) errors of its
+    experiment's laws [m]."""
+
+    spec: SweepSpec
+    outcome: SweepOutcome
+    nominal_rms: dict[str, float | None]
+    folder: str
+
+
+def studies_for(experiments: list[str]) -> list[SweepSpec]:
+    """The built-in robustness sweeps of these experiments."""
+    specs = [load_sweep(name) for name in builtin_sweeps()]
+    return [spec for spec in specs if spec.experiment.name in experiments]
+
+
+def run_studies(outcomes: list[Any], out: Path, progress: bool = True) -> list[RobustnessStudy]:
+    """Run the robustness sweep of each experiment outcome (``ExperimentOutcome``) with its
+    tuned gains, into ``out/robustness/<sweep>``."""
+    by_name = {outcome.spec.name: outcome for outcome in outcomes}
+    studies = []
+    for spec in studies_for(list(by_name)):
+        experiment = by_name[spec.experiment.name]
+        gains = {law.name: experiment.tunings[law.name].gains for law in spec.laws}
+        folder = f"robustness/{spec.name}"
+        result = run_sweep(spec, out / folder, gains=gains, progress=progress, restart=True)
+        nominal = {}
+        for law in spec.laws:
+            run = experiment.run(law.name, spec.trajectory.name, "tuned")
+            nominal[law.name] = None if run is None else run.metrics.get("rms_error_m")
+        studies.append(RobustnessStudy(spec, result, nominal, folder))
+    return studies
+
+
+def _um(value: float | None) -> str:
+    return "–" if value is None else f"{value * 1e6:.1f}"
+
+
+def _group(study: RobustnessStudy, law: str) -> dict[str, Any]:
+    return next(g for g in study.outcome.summary["groups"] if g["law"] == law and g["scenario"] == "nominal")
+
+
+def degradation(study: RobustnessStudy, law: str) -> float | None:
+    """The 95th percentile of the law's RMS error over the drawn stands, over its nominal RMS."""
+    p95 = _group(study, law)["rms_error_m"]["p95"]
+    nominal = study.nominal_rms.get(law)
+    if p95 is None or not nominal:
+        return None
+    return p95 / nominal
+
+
+def answer(study: RobustnessStudy, model_free: str = "qsmc", model_based: str = "smc") -> str | None:
+    """The sentence that answers whether ``model_free`` is as robust as ``model_based``."""
+    names = [law.name for law in study.spec.laws]
+    if model_free not in names or model_based not in names:
+        return None
+    free, based = _group(study, model_free), _group(study, model_based)
+    free_ratio, based_ratio = degradation(study, model_free), degradation(study, model_based)
+    if free_ratio is None or based_ratio is None:
+        return (f"No answer on {study.spec.experiment.name}: a nominal or perturbed run of {model_free} or "
+                f"{model_based} did not complete.")
+    free_p95, based_p95 = free["rms_error_m"]["p95"], based["rms_error_m"]["p95"]
+    if free_ratio > SIMILAR * based_ratio:
+        spread = "degrades more than"
+    elif based_ratio > SIMILAR * free_ratio:
+        spread = "degrades less than"
+    else:
+        spread = "degrades about as much as"
+    size = "lower" if free_p95 < based_p95 else "higher"
+    verdict = ("as robust as" if spread != "degrades more than" else "less robust than")
+    return (f"On this stand, the model-free {model_free} is **{verdict}** the model-based {model_based} under "
+            f"+-20 % on the tube, friction and load: its 95th-percentile RMS error is {_um(free_p95)} um, "
+            f"{free_ratio:.2f} times its nominal {_um(study.nominal_rms[model_free])} um, against {model_based}'s "
+            f"{_um(based_p95)} um, {based_ratio:.2f} times its nominal {_um(study.nominal_rms[model_based])} um. "
+            f"So {model_free} {spread} {model_based} (ratios within {SIMILAR:g}x count as about as much), and its "
+            f"perturbed error is {size}. {free['safe']} of {free['runs']} {model_free} runs and {based['safe']} of "
+            f"{based['runs']} {model_based} runs stayed in the safe range.")
+
+
+def render_section(studies: list[RobustnessStudy]) -> list[str]:
+    """Markdown lines of the robustness section of the reproduction report."""
+    if not studies:
+        return []
+    lines = [
+        "## Robustness under model uncertainty", "",
+        "Each experiment's laws, with the gains tuned on the nominal stand, run again on stands whose tube constants "
+        "(C1, C2, C3), braid friction coefficient and load (moving mass and its damping) are each drawn uniformly "
+        "within +-20 % of the preset's value; the controllers keep their nominal models. Every law meets the same "
+        "drawn stands and the same sensor noise (a paired comparison). The seed (8.2.1) asks whether the model-free "
+        "qSMC is as robust as the model-based SMC; 8.1.4 names the material constants as the main uncertainty. "
+        "Errors in um; the degradation is the 95th percentile of the RMS error over its nominal value. "
+        "Every run is in `robustness/<sweep>/runs.parquet`.", "",
+    ]
+    for study in studies:
+        spec = study.spec
+        lines += [f"### {spec.experiment.name}, {spec.trajectory.name}: {spec.samples} drawn stands", "",
+                  "| law | nominal RMS | median RMS | p95 RMS | max RMS | degradation | max abs error (max) | "
+                  "completed | safe |", "|---|---|---|---|---|---|---|---|---|"]
+        for law in spec.laws:
+            group = _group(study, law.name)
+            rms, peak = group["rms_error_m"], group["max_abs_error_m"]
+            ratio = degradation(study, law.name)
+            lines.append(
+                f"| {law.name} | {_um(study.nominal_rms.get(law.name))} | {_um(rms['median'])} | {_um(rms['p95'])} | "
+                f"{_um(rms['max'])} | {'–' if ratio is None else f'{ratio:.2f}'} | {_um(peak['max'])} | "
+                f"{group['completed']}/{group['runs']} | {group['safe']}/{group['runs']} |")
+            for excursion in group["excursions"][:3]:
+                lines.append(f"|  | run {excursion['run_id']} left the safe range: {excursion['reason']} "
+                             "| | | | | | | |")
+        lines.append("")
+        sentence = answer(study)
+        if sentence:
+            lines += [sentence, ""]
+        lines += [f"![error distributions]({study.folder}/error_distributions.png)",
+                  f"![worst runs]({study.folder}/worst_case.png)", ""]
+    return lines
+
+
+def studies_document(studies: list[RobustnessStudy]) -> list[dict[str, Any]]:
+    """What ``robustness.json`` holds: each study's summary, nominal errors and degradations."""
+    return [{"sweep": s.spec.name, "experiment": s.spec.experiment.name, "trajectory": s.spec.trajectory.name,
+             "nominal_rms_error_m": s.nominal_rms,
+             "degradation": {law.name: degradation(s, law.name) for law in s.spec.laws},
+             "answer": answer(s), "summary": s.outcome.summary,
+             "elapsed_s": s.outcome.elapsed if math.isfinite(s.outcome.elapsed) else None} for s in studies]
