@@ -27,11 +27,12 @@ reproduce: $(VENV)/.installed
 
 # speed benchmarks (a few minutes): open loop against scipy, closed loop against python-control
 # (a benchmark-only dependency, pinned here). BENCH_ARGS go to both scripts (e.g.
-# BENCH_ARGS=--update-readme); OPEN_LOOP_ARGS and CLOSED_LOOP_ARGS to one each.
+# BENCH_ARGS=--update-readme); OPEN_LOOP_ARGS, CLOSED_LOOP_ARGS and SWEEP_ARGS to one each.
 bench: $(VENV)/.installed-test
 	$(BIN)/python -m pip install --quiet control==0.10.2
 	$(BIN)/python benchmarks/bench_open_loop.py $(BENCH_ARGS) $(OPEN_LOOP_ARGS)
 	$(BIN)/python benchmarks/bench_closed_loop.py $(BENCH_ARGS) $(CLOSED_LOOP_ARGS)
+	$(BIN)/python benchmarks/bench_sweep.py $(BENCH_ARGS) $(SWEEP_ARGS)
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache

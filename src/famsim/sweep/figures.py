@@ -45,6 +45,7 @@ def error_distribution_figure(spec: SweepSpec, rows: list[dict[str, Any]], path:
         axis.set_yscale("log")
         axis.set_title(title, fontsize=9)
         axis.grid(True, alpha=0.3, which="both")
+    figure.subplots_adjust(wspace=0.35)
     figure.suptitle(f"{spec.name}: {spec.experiment.name} / {spec.trajectory.name}, {len(rows)} runs", fontsize=9)
     return _save(figure, path)
 

@@ -4,10 +4,10 @@
 that answers the seed's question (8.2.1): is the model-free qSMC as robust as the model-based
 SMC?
 
-Robustness is read two ways, both from the distribution of the RMS tracking error over the
-drawn stands: the 95th percentile itself (how large the error gets), and its ratio to the
-law's error on the nominal stand (how much the law degrades). Two laws degrade "about as
-much" when their ratios are within 25 % of each other.
+Robustness is judged by the 95th percentile of the RMS tracking error over the drawn stands
+(how large the error gets when the stand is not the nominal one): two laws are "as robust"
+when these are within 25 % of each other. The report gives beside it each law's degradation,
+that percentile over the law's own nominal error (how much the law suffers).
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from famsim.sweep import SweepOutcome, run_sweep
 from famsim.sweep.spec import SweepSpec, builtin_sweeps, load_sweep
 
 SIMILAR = 1.25
-"""Two degradation ratios within this factor of each other count as "about as much"."""
+"""Two errors (or degradations) within this factor of each other count as the same."""
 
 
 @dataclass
@@ -87,21 +87,25 @@ def answer(study: RobustnessStudy, model_free: str = "qsmc", model_based: str = 
         return (f"No answer on {study.spec.experiment.name}: a nominal or perturbed run of {model_free} or "
                 f"{model_based} did not complete.")
     free_p95, based_p95 = free["rms_error_m"]["p95"], based["rms_error_m"]["p95"]
-    if free_ratio > SIMILAR * based_ratio:
-        spread = "degrades more than"
-    elif based_ratio > SIMILAR * free_ratio:
-        spread = "degrades less than"
+    if free_p95 * SIMILAR < based_p95:
+        verdict = "more robust than"
+    elif free_p95 <= SIMILAR * based_p95:
+        verdict = "as robust as"
     else:
-        spread = "degrades about as much as"
-    size = "lower" if free_p95 < based_p95 else "higher"
-    verdict = ("as robust as" if spread != "degrades more than" else "less robust than")
+        verdict = "less robust than"
+    if free_ratio > SIMILAR * based_ratio:
+        spread = "grows more than"
+    elif based_ratio > SIMILAR * free_ratio:
+        spread = "grows less than"
+    else:
+        spread = "grows about as much as"
     return (f"On this stand, the model-free {model_free} is **{verdict}** the model-based {model_based} under "
-            f"+-20 % on the tube, friction and load: its 95th-percentile RMS error is {_um(free_p95)} um, "
-            f"{free_ratio:.2f} times its nominal {_um(study.nominal_rms[model_free])} um, against {model_based}'s "
-            f"{_um(based_p95)} um, {based_ratio:.2f} times its nominal {_um(study.nominal_rms[model_based])} um. "
-            f"So {model_free} {spread} {model_based} (ratios within {SIMILAR:g}x count as about as much), and its "
-            f"perturbed error is {size}. {free['safe']} of {free['runs']} {model_free} runs and {based['safe']} of "
-            f"{based['runs']} {model_based} runs stayed in the safe range.")
+            f"+-20 % on the tube, friction and load, judged by the 95th-percentile RMS error over the drawn stands: "
+            f"{_um(free_p95)} um against {_um(based_p95)} um (within {SIMILAR:g}x counts as as robust). Relative to "
+            f"its own nominal error, {model_free}'s {spread} {model_based}'s: {free_ratio:.2f} times its nominal "
+            f"{_um(study.nominal_rms[model_free])} um, against {based_ratio:.2f} times "
+            f"{_um(study.nominal_rms[model_based])} um. {free['safe']} of {free['runs']} {model_free} runs and "
+            f"{based['safe']} of {based['runs']} {model_based} runs stayed in the safe range.")
 
 
 def render_section(studies: list[RobustnessStudy]) -> list[str]:

@@ -1,0 +1,176 @@
+"""Speed benchmark: a Monte Carlo sweep of the PAM qSMC experiment, on 1 and 2 threads and on
+a Dask LocalCluster, beside a plain Python loop of single runs.
+
+The target (the project's issue 5, "Speed"): 1,000 Monte Carlo runs of the PAM qSMC
+square-like experiment (20 s each at 1 kHz control, 10 kHz integration) in at most 30 s on
+this 2-core machine.
+
+The experiment is ``pam-case-study-1`` as famsim ships it: the full PAM model
+(``pam-23mm-full``: Mooney-Rivlin tube with C3, braid friction, ISO 6358 valve) as the
+stand, qSMC with its tuning-start gains, the "square" trajectory (two square-like cycles,
+5 s transitions: 20 s), 1 ms control, 0.1 ms RK4, 1 um encoder, pressure noise, one sample
+of delay and a 100 Hz valve. Each run draws C1, C2, C3, the friction coefficient and the
+moving mass uniformly within +-20 %.
+
+Rows, in one process after compilation (the first sweep's compile or cache load is timed
+on its own):
+
+1. **Python loop**: ``simulate_closed_loop`` and the metrics, one run after another, in a
+   plain ``for`` loop: what a user would write without famsim's sweeps (the peer);
+2. **famsim sweep, 1 thread** and **2 threads**: ``famsim.sweep.run_sweep``, i.e. the whole
+   thing: drawing, running, metrics, safe-range check, the journal line of every run, the
+   Parquet table and summary (figures off);
+3. **famsim sweep on a Dask LocalCluster** (2 worker processes, 1 thread each, on loopback;
+   the cluster's start-up is timed apart).
+
+Run: ``.venv/bin/python benchmarks/bench_sweep.py [--runs 1000] [--update-readme]``. Not a
+test: pytest never collects it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+if str(HERE) not in sys.path:
+    sys.path.insert(0, str(HERE))
+
+from bench_open_loop import load_average, machine, source_digest, update_readme  # noqa: E402
+
+BEGIN_MARK = "<!-- sweep results:begin (written by bench_sweep.py --update-readme) -->"
+END_MARK = "<!-- sweep results:end -->"
+TARGET_RUNS, TARGET_SECONDS = 1000, 30.0
+
+
+STANDS = {
+    "full": ("pam-case-study-1", ("tube.c1", "tube.c2", "tube.c3", "friction.coefficient", "load.moving_mass")),
+    "linear": (str(HERE / "pam-qsmc-linear-stand.toml"), ("tube.stiffness", "load.moving_mass", "load.damping")),
+}
+"""The experiment's own stand (the full PAM model) and the linear PAM stand of the closed-loop
+benchmark's PAM qSMC case, each with the fields its model has drawn within +-20 %."""
+
+
+def document(runs: int, stand: str) -> dict:
+    experiment, fields = STANDS[stand]
+    vary = [{"field": f"plant.{field}", "relative": 0.2} for field in fields]
+    return {"sweep": {"name": f"bench-pam-qsmc-{stand}", "experiment": experiment, "trajectory": "square",
+                      "laws": ["qsmc"], "gains": "tuning-start", "samples": runs, "seed": 1, "chunk_size": 25},
+            "vary": vary}
+
+
+def python_loop(spec) -> float:  # noqa: ANN001 - SweepSpec
+    """Seconds for the plain loop of single runs (simulate, then metrics)."""
+    from famsim.closed_loop import simulate_closed_loop
+    from famsim.control.controller import Controller
+    from famsim.experiments.run import run_metrics
+    from famsim.sweep.execute import expand
+    from famsim.sweep.spec import apply_values
+
+    experiment = spec.experiment
+    law = spec.laws[0]
+    base = experiment.plant_for(spec.trajectory)
+    started = time.perf_counter()
+    for case in expand(spec):
+        plant, sensors, gains, bandwidth = apply_values(base, experiment.sensors, law.tuning_start,
+                                                        experiment.valve_bandwidth, dict(case.values))
+        controller = Controller(law.law, gains, experiment.sample_period, experiment.estimator, model=law.model)
+        result = simulate_closed_loop(plant, controller, spec.trajectory.trajectory, sensors=sensors,
+                                      dt=experiment.integrator_step, seed=case.noise_seed, method=experiment.method,
+                                      valve_bandwidth=bandwidth)
+        run_metrics(spec.trajectory, result)
+    return time.perf_counter() - started
+
+
+def sweep_seconds(spec, workers: int | None = None, scheduler: str | None = None) -> tuple[float, int]:  # noqa: ANN001
+    from famsim.sweep import run_sweep
+
+    with tempfile.TemporaryDirectory() as folder:
+        outcome = run_sweep(spec, folder, workers=workers, scheduler=scheduler, figures=False, progress=False)
+        completed = sum(row["status"] == "success" for row in outcome.rows)
+        return outcome.elapsed, completed
+
+
+def bench_stand(stand: str, runs: int, distributed) -> tuple[dict, float, float]:  # noqa: ANN001
+    """``(rows: how -> (seconds, completed runs), first sweep's seconds, cluster start-up seconds)``."""
+    from famsim.sweep import parse_sweep
+
+    spec = parse_sweep(document(runs, stand), f"benchmark sweep ({stand} stand)")
+    warm = parse_sweep(document(4, stand), "warm-up sweep")
+    started = time.perf_counter()
+    sweep_seconds(warm, workers=1)
+    first = time.perf_counter() - started
+    rows = {"Python loop of single runs": (python_loop(spec), runs)}
+    for workers in (1, 2):
+        rows[f"famsim sweep, {workers} thread{'s' if workers > 1 else ''}"] = sweep_seconds(spec, workers=workers)
+    started = time.perf_counter()
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None) as cluster:
+        cluster_start = time.perf_counter() - started
+        sweep_seconds(warm, scheduler=cluster.scheduler_address)  # each worker loads the compile cache
+        rows["famsim sweep, Dask LocalCluster (2 processes)"] = sweep_seconds(spec, scheduler=cluster.scheduler_address)
+    return rows, first, cluster_start
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--runs", type=int, default=TARGET_RUNS, help=f"Monte Carlo runs (default {TARGET_RUNS})")
+    parser.add_argument("--stands", default="linear,full", help="which stands, comma-separated (default linear,full)")
+    parser.add_argument("--update-readme", action="store_true", help="rewrite the sweep section of benchmarks/README.md")
+    args = parser.parse_args(argv)
+
+    import distributed
+
+    info = machine()
+    info["digest"] = source_digest()
+    results = {stand: bench_stand(stand, args.runs, distributed) for stand in args.stands.split(",")}
+    info["load_end"] = load_average()
+    if source_digest() != info["digest"]:
+        raise SystemExit("famsim's source changed during the benchmark; run it again")
+    text = report(info, args.runs, results)
+    print(text)
+    print(json.dumps({stand: {name: {"seconds": s, "completed": c} for name, (s, c) in rows.items()}
+                      for stand, (rows, _, _) in results.items()}))
+    if args.update_readme:
+        update_readme(text, BEGIN_MARK, END_MARK)
+
+
+STAND_TEXT = {
+    "linear": "the linear PAM stand (`pam-23mm-linear`, the closed-loop benchmark's PAM qSMC case; stiffness, "
+              "moving mass and damping drawn within +-20 %)",
+    "full": "the experiment's own full PAM stand (`pam-case-study-1`: `pam-23mm-full`, Mooney-Rivlin tube with C3, "
+            "friction, braid deformation, ISO 6358 valve; C1, C2, C3, friction and moving mass drawn within +-20 %)",
+}
+
+
+def report(info: dict, runs: int, results: dict) -> str:
+    lines = [
+        f"{info['date']}. Machine: {info['cpu']}, {info['nproc']} cores, {info['platform']}; Python {info['python']}, "
+        f"numba {info['numba']}; famsim {info['revision']}, source digest {info['digest']}; "
+        f"load average at the start {info['load_start']}, at the end {info['load_end']}.", "",
+        f"{runs} Monte Carlo runs of qSMC on the square trajectory (20 s each at 1 kHz control and 10 kHz RK4, "
+        "encoder, pressure noise, one sample of delay, 100 Hz valve), on two stands.",
+    ]
+    for stand, (rows, first, cluster_start) in results.items():
+        loop = rows["Python loop of single runs"][0]
+        best = min(seconds for seconds, _ in rows.values())
+        lines += ["", f"**{stand.capitalize()} stand**: {STAND_TEXT[stand]}. First 4-run sweep, including compilation "
+                  f"or the cache load: {first:.1f} s; LocalCluster start-up {cluster_start:.1f} s (neither counted).", "",
+                  "| how | seconds | runs/s | vs. the Python loop | completed runs |", "|---|---|---|---|---|"]
+        for name, (seconds, completed) in rows.items():
+            lines.append(f"| {name} | {seconds:.1f} | {runs / seconds:.1f} | {loop / seconds:.2f}x | "
+                         f"{completed}/{runs} |")
+        scaled = best * TARGET_RUNS / runs
+        verdict = "met" if scaled <= TARGET_SECONDS else "not met"
+        measured = "" if runs == TARGET_RUNS else f" (scaled from {runs} runs)"
+        lines += ["", f"Target: {TARGET_RUNS} runs in at most {TARGET_SECONDS:g} s. Fastest here: {scaled:.1f} s per "
+                  f"{TARGET_RUNS}{measured}: **{verdict}**."]
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    main()
