@@ -40,7 +40,7 @@ __all__ = ["SweepError", "JournalError", "SweepOutcome", "load_sweep", "parse_sw
 class SweepOutcome:
     """What :func:`run_sweep` did: ``rows`` (every run, in run-id order), ``summary``, how
     many runs this call carried out (``ran``) and found already done (``resumed``), the
-    seconds it took and the files written."""
+    seconds it took, the files written and each law's gains."""
 
     spec: SweepSpec
     rows: list[dict[str, Any]]
@@ -49,6 +49,7 @@ class SweepOutcome:
     resumed: int
     elapsed: float
     files: list[Path] = field(default_factory=list)
+    gains: dict[str, Gains] = field(default_factory=dict)
 
     @property
     def runs_per_second(self) -> float:
@@ -153,7 +154,7 @@ def run_sweep(
                 bar.__exit__()
         rows = iter_rows(journal.rows.values())
     ran = len(todo)
-    outcome = SweepOutcome(spec, rows, summarize(spec, rows), ran, resumed, 0.0)
+    outcome = SweepOutcome(spec, rows, summarize(spec, rows), ran, resumed, 0.0, gains=resolved)
     if len(rows) == len(cases):
         outcome.files.append(write_table(out / "runs.parquet", spec, rows))
         outcome.files.append(out / "summary.json")
