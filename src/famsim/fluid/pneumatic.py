@@ -71,6 +71,12 @@ def linear_valve_gain(pressure: float, side: float, flow_gain: float, supply_pre
     return flow_gain * fraction
 
 
+assert HEAT_CAPACITY_RATIO == 1.4  # _subsonic_shape's exponents are sevenths because of it
+_EDGE_FLOW = SUBSONIC_FLOW_CONSTANT * SUBSONIC_LINEAR_RATIO ** (1.0 / HEAT_CAPACITY_RATIO) * math.sqrt(
+    1.0 - SUBSONIC_LINEAR_RATIO ** ((HEAT_CAPACITY_RATIO - 1.0) / HEAT_CAPACITY_RATIO))
+"""The subsonic flux per unit ``P_up / sqrt(T)`` at :data:`SUBSONIC_LINEAR_RATIO`."""
+
+
 @njit
 def orifice_flow_function(upstream_abs: float, downstream_abs: float, temperature: float) -> float:
     """Mass flux per effective area [kg/(s m^2)] through an orifice, ISO 6358 form.
@@ -87,12 +93,19 @@ def orifice_flow_function(upstream_abs: float, downstream_abs: float, temperatur
     ratio = downstream_abs / upstream_abs
     if ratio <= CRITICAL_PRESSURE_RATIO:
         return CHOKED_FLOW_CONSTANT * scale
-    exponent = (HEAT_CAPACITY_RATIO - 1.0) / HEAT_CAPACITY_RATIO
     if ratio <= SUBSONIC_LINEAR_RATIO:
-        return SUBSONIC_FLOW_CONSTANT * scale * ratio ** (1.0 / HEAT_CAPACITY_RATIO) * math.sqrt(1.0 - ratio**exponent)
-    edge = SUBSONIC_LINEAR_RATIO
-    edge_value = SUBSONIC_FLOW_CONSTANT * edge ** (1.0 / HEAT_CAPACITY_RATIO) * math.sqrt(1.0 - edge**exponent)
-    return scale * edge_value * (1.0 - ratio) / (1.0 - edge)
+        return SUBSONIC_FLOW_CONSTANT * scale * _subsonic_shape(ratio)
+    return scale * _EDGE_FLOW * (1.0 - ratio) / (1.0 - SUBSONIC_LINEAR_RATIO)
+
+
+@njit
+def _subsonic_shape(ratio: float) -> float:
+    """``r^(1/k) sqrt(1 - r^((k-1)/k))`` for k = 1.4 = 7/5: both exponents (5/7 and 2/7) are
+    powers of ``r^(1/7)``, so one logarithm and one exponential replace two general powers
+    (this runs at every step of a filling or venting PAM)."""
+    seventh = math.exp(math.log(ratio) * (1.0 / 7.0))
+    two_sevenths = seventh * seventh
+    return two_sevenths * two_sevenths * seventh * math.sqrt(1.0 - two_sevenths)
 
 
 @njit
