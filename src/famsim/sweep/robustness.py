@@ -23,6 +23,9 @@ from famsim.sweep.spec import SweepSpec, builtin_sweeps, load_sweep
 SIMILAR = 1.25
 """Two errors (or degradations) within this factor of each other count as the same."""
 
+COMPARED = (("qsmc", "smc"), ("pid", "smc"), ("lic", "smic"))
+"""(model-free, model-based) pairs the report answers for, where a study has both."""
+
 
 @dataclass
 class RobustnessStudy:
@@ -101,7 +104,8 @@ def answer(study: RobustnessStudy, model_free: str = "qsmc", model_based: str = 
         spread = "grows about as much as"
     return (f"On this stand, the model-free {model_free} is **{verdict}** the model-based {model_based} under "
             f"+-20 % on the tube, friction and load, judged by the 95th-percentile RMS error over the drawn stands: "
-            f"{_um(free_p95)} um against {_um(based_p95)} um (within {SIMILAR:g}x counts as as robust). Relative to "
+            f"{_um(free_p95)} um against {_um(based_p95)} um (two within a factor {SIMILAR:g} count as equally robust). "
+            f"Relative to "
             f"its own nominal error, {model_free}'s {spread} {model_based}'s: {free_ratio:.2f} times its nominal "
             f"{_um(study.nominal_rms[model_free])} um, against {based_ratio:.2f} times "
             f"{_um(study.nominal_rms[model_based])} um. {free['safe']} of {free['runs']} {model_free} runs and "
@@ -139,9 +143,10 @@ def render_section(studies: list[RobustnessStudy]) -> list[str]:
                 lines.append(f"|  | run {excursion['run_id']} left the safe range: {excursion['reason']} "
                              "| | | | | | | |")
         lines.append("")
-        sentence = answer(study)
-        if sentence:
-            lines += [sentence, ""]
+        for model_free, model_based in COMPARED:
+            sentence = answer(study, model_free, model_based)
+            if sentence:
+                lines += [sentence, ""]
         lines += [f"![error distributions]({study.folder}/error_distributions.png)",
                   f"![worst runs]({study.folder}/worst_case.png)", ""]
     return lines
@@ -152,5 +157,5 @@ def studies_document(studies: list[RobustnessStudy]) -> list[dict[str, Any]]:
     return [{"sweep": s.spec.name, "experiment": s.spec.experiment.name, "trajectory": s.spec.trajectory.name,
              "nominal_rms_error_m": s.nominal_rms,
              "degradation": {law.name: degradation(s, law.name) for law in s.spec.laws},
-             "answer": answer(s), "summary": s.outcome.summary,
+             "answers": [text for pair in COMPARED if (text := answer(s, *pair))], "summary": s.outcome.summary,
              "elapsed_s": s.outcome.elapsed if math.isfinite(s.outcome.elapsed) else None} for s in studies]
