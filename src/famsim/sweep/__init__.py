@@ -26,7 +26,7 @@ from famsim.control.controller import Gains
 from famsim.files import write_json
 from famsim.progress import Progress
 from famsim.sweep.execute import (
-    RunCase, SweepError, expand, iter_rows, make_context, run_dask, run_local, simulate_case,
+    RunCase, SweepError, expand, in_run_order, make_context, run_dask, run_local, simulate_case,
 )
 from famsim.sweep.journal import Journal, JournalError
 from famsim.sweep.results import read_table, summarize, write_table
@@ -152,7 +152,7 @@ def run_sweep(
         finally:
             if bar is not None:
                 bar.__exit__()
-        rows = iter_rows(journal.rows.values())
+        rows = in_run_order(journal.rows.values())
     ran = len(todo)
     outcome = SweepOutcome(spec, rows, summarize(spec, rows), ran, resumed, 0.0, gains=resolved)
     if len(rows) == len(cases):

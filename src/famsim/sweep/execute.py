@@ -27,6 +27,7 @@ from famsim.experiments.run import run_metrics
 from famsim.experiments.spec import METRIC_UNITS, ExperimentSpec, LawRun, TrajectorySpec
 from famsim.faults import Fault, SafeRange, first_excursion
 from famsim.params import PlantParameters
+from famsim.signal import SensorSettings
 from famsim.sweep.spec import SweepSpec, apply_values
 
 
@@ -98,13 +99,19 @@ def expand(spec: SweepSpec) -> list[RunCase]:
     return cases
 
 
+def stand_of(context: SweepContext, case: RunCase) -> tuple[PlantParameters, SensorSettings, Gains, float]:
+    """The case's plant, sensors, gains and valve bandwidth [Hz]: the experiment's, with the
+    case's drawn and gridded values."""
+    return apply_values(context.plant, context.experiment.sensors, context.gains[case.law],
+                        context.experiment.valve_bandwidth, dict(case.values))
+
+
 def simulate_case(context: SweepContext, case: RunCase) -> ClosedLoopResult:
     """The closed-loop run of one case (raises ValueError for a stand the run refuses, e.g. a
     drawn plant that cannot rest where the trajectory starts)."""
     experiment = context.experiment
     law = context.laws[case.law]
-    plant, sensors, gains, bandwidth = apply_values(context.plant, experiment.sensors, context.gains[law.name],
-                                                    experiment.valve_bandwidth, dict(case.values))
+    plant, sensors, gains, bandwidth = stand_of(context, case)
     # the controller keeps the law's nominal model: the varied stand is what it does not know
     controller = Controller(law.law, gains, experiment.sample_period, experiment.estimator, model=law.model)
     return simulate_closed_loop(plant, controller, context.trajectory.trajectory, sensors=sensors,
@@ -144,8 +151,8 @@ def execute(context: SweepContext, case: RunCase) -> dict[str, Any]:
         metrics = run_metrics(context.trajectory, result)
         excursion = first_excursion(result, context.safe)
         commands = result.command
-        law = context.laws[case.law]
-        limit = min(context.gains[law.name].max_command, context.plant.valve.max_command)
+        plant, _, gains, _ = stand_of(context, case)
+        limit = min(gains.max_command, plant.valve.max_command)
         finite = bool(np.all(np.isfinite(commands)))
         outcome.update(
             status=result.status.name.lower(), message=result.message,
@@ -221,6 +228,6 @@ def run_dask(context: SweepContext, cases: Sequence[RunCase], address: str, chun
             raise
 
 
-def iter_rows(rows: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
+def in_run_order(rows: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
     """Rows in run-id order."""
     return sorted(rows, key=lambda row: int(row["run_id"]))

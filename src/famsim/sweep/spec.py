@@ -53,7 +53,7 @@ import numpy as np
 from famsim.config import SCHEMA, ConfigError, _suggest, to_si
 from famsim.control.controller import LAWS, Gains, check_gains
 from famsim.experiments.spec import (
-    _SENSOR_UNITS, METRIC_UNITS, ExperimentSpec, LawRun, TrajectorySpec, builtin_experiments, gain_unit,
+    _SENSOR_UNITS, METRIC_UNITS, ExperimentSpec, _check_keys, LawRun, TrajectorySpec, builtin_experiments, gain_unit,
     gains_from_table, load_experiment,
 )
 from famsim.faults import Fault, SafeRange, fault_from_table
@@ -172,13 +172,6 @@ _TABLES = {
     "scenarios": (), "gains": (),
 }
 _VARY_KEYS = ("field", "relative", "low", "high", "mean", "std", "relative_std", "distribution", "values")
-
-
-def _check_keys(table: dict, allowed: tuple[str, ...], where: str) -> None:
-    for key in table:
-        if key not in allowed:
-            raise ConfigError(f"`{where}.{key}` is not a known key; {_suggest(key, list(allowed))}"
-                              f"known: {', '.join(allowed)}")
 
 
 def _integer(table: dict, key: str, where: str, default: int | None, low: int, high: int | None = None) -> int | None:
