@@ -176,3 +176,12 @@ def test_progress_reports_count_and_eta(tmp_path, capsys):  # noqa: ANN001
     captured = capsys.readouterr()
     assert "ETA" in captured.err and "8/8" in captured.err
     assert "runs/s" in captured.out and "stuck valve" in captured.out
+
+
+def test_a_restart_discards_the_old_outputs(finished, tmp_path):  # noqa: ANN001
+    spec, out, outcome = finished
+    folder = tmp_path / "again"
+    shutil.copytree(out, folder)
+    partial = run_sweep(spec, folder, progress=False, figures=False, restart=True, stop_after=3)
+    assert partial.ran == 3 and partial.resumed == 0
+    assert not (folder / "runs.parquet").exists() and not (folder / "worst_case.png").exists()

@@ -36,6 +36,10 @@ __all__ = ["SweepError", "JournalError", "SweepOutcome", "load_sweep", "parse_sw
            "run_sweep"]
 
 
+OUTPUT_FILES = ("runs.parquet", "summary.json", "error_distributions.png", "tolerance.png", "worst_case.png")
+"""What a finished sweep writes beside its journal."""
+
+
 @dataclass
 class SweepOutcome:
     """What :func:`run_sweep` did: ``rows`` (every run, in run-id order), ``summary``, how
@@ -115,6 +119,9 @@ def run_sweep(
         given = json.dumps({k: v.to_dict() for k, v in sorted(gains.items())}, sort_keys=True)
         digest = hashlib.sha256((digest + given).encode()).hexdigest()[:16]
     existing = Journal.header_of(out, digest, restart)
+    if restart:  # the discarded sweep's outputs must not outlive its journal
+        for name in OUTPUT_FILES:
+            (out / name).unlink(missing_ok=True)
     if existing is not None and "gains" in existing:
         resolved = _gains_from_json(existing["gains"])
     else:
