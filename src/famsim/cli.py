@@ -216,6 +216,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                             figures=not args.no_figures)
     except (JournalError, SweepError) as error:
         raise UsageError(str(error)) from None
+    except KeyboardInterrupt:
+        print(f"famsim: interrupted; the finished runs are in {out / 'journal.jsonl'}: run the same command "
+              "again to resume", file=sys.stderr)
+        return 130
     print(f"ran {outcome.ran} runs in {outcome.elapsed:.1f} s ({outcome.runs_per_second:.1f} runs/s)"
           + (f"; {outcome.resumed} were already done" if outcome.resumed else ""))
     print(f"{'law':12s} {'scenario':22s} {'runs':>5s} {'safe':>6s} {'in tol':>6s} {'RMS median':>11s} "
@@ -288,7 +292,8 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--scheduler", default=None, help="a Dask scheduler address, tcp://HOST:PORT (default: the "
                        "spec's sweep.scheduler, else threads here)")
     sweep.add_argument("--workers", type=int, default=None, help="threads here (default: the machine's cores)")
-    sweep.add_argument("--restart", action="store_true", help="discard the runs of another sweep in --out")
+    sweep.add_argument("--restart", action="store_true", help="discard every run already in --out (this sweep's "
+                       "or another's) and start again")
     sweep.add_argument("--no-figures", action="store_true", help="write the table and summary only")
     sweep.set_defaults(handler=cmd_sweep)
     _add_fit_commands(commands)

@@ -34,3 +34,16 @@ def test_an_unreachable_scheduler_is_named(tmp_path, capsys):  # noqa: ANN001
     error = capsys.readouterr().err
     assert "cannot reach the Dask scheduler at tcp://127.0.0.1:1" in error and "--scheduler" in error
     assert "Traceback" not in error
+
+
+def test_a_cluster_without_workers_is_an_error_not_a_traceback(tmp_path):  # noqa: ANN001
+    import subprocess
+    import sys
+
+    with distributed.LocalCluster(n_workers=0, host="127.0.0.1", dashboard_address=None) as cluster:
+        completed = subprocess.run(
+            [sys.executable, "-m", "famsim.cli", "sweep", str(HERE / "small_sweep.toml"), "--out", str(tmp_path / "o"),
+             "--scheduler", cluster.scheduler_address], capture_output=True, text=True, timeout=300)
+    assert completed.returncode == 2
+    assert "No valid workers found" in completed.stderr and "run the same command again" in completed.stderr
+    assert "Traceback" not in completed.stderr

@@ -51,3 +51,12 @@ def test_a_file_that_is_not_a_journal_is_refused(tmp_path):  # noqa: ANN001
     (tmp_path / JOURNAL_NAME).write_text('{"something": "else"}\n')
     with pytest.raises(JournalError, match="not a famsim sweep journal"):
         Journal.open(tmp_path, "abc", {})
+
+
+def test_a_second_sweep_on_the_same_folder_is_refused_while_the_first_runs(tmp_path):  # noqa: ANN001
+    with Journal.open(tmp_path, "abc", {}) as journal:
+        journal.append({"run_id": 0})
+        with pytest.raises(JournalError, match="another famsim sweep is running on this folder"):
+            Journal.open(tmp_path, "abc", {})
+    with Journal.open(tmp_path, "abc", {}) as journal:  # released when the first closed
+        assert sorted(journal.rows) == [0]

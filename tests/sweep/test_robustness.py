@@ -34,6 +34,13 @@ def test_the_answer_judges_the_perturbed_error(qsmc_nominal, qsmc_p95, verdict, 
     assert f"**{verdict}**" in text and spread in text
 
 
+def test_fewer_completed_runs_is_less_robust_whatever_the_errors():
+    study = _study({"smc": 1e-5, "qsmc": 1e-5, "smc-full": 1e-5}, {"smc": 2e-5, "qsmc": 1e-5, "smc-full": 2e-5})
+    next(g for g in study.outcome.summary["groups"] if g["law"] == "qsmc")["completed"] = 20
+    text = answer(study)
+    assert "**less robust than**" in text and "20 of 24 qsmc runs and 24 of 24 smc runs completed" in text
+
+
 def test_no_answer_without_a_nominal_run():
     study = _study({"smc": None, "qsmc": 1e-5, "smc-full": 1e-5}, {"smc": 2e-5, "qsmc": 2e-5, "smc-full": 2e-5})
     assert degradation(study, "smc") is None

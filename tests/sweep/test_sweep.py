@@ -71,7 +71,8 @@ def test_a_varied_field_reaches_the_plant(finished):  # noqa: ANN001
     samples differ, and so do their errors."""
     spec, out, outcome = finished
     rows = outcome.rows
-    same_sample = [r for r in rows if r["point"] == 0 and r["sample"] == 0]
+    same_sample = [r for r in rows if r["sample"] == 0]  # every grid point, law and scenario
+    assert {r["point"] for r in same_sample} == {0, 1}
     assert len({r["plant.tube.stiffness"] for r in same_sample}) == 1
     assert len({r["seed"] for r in same_sample}) == 1
     nominal = [r for r in rows if r["law"] == "qsmc" and r["scenario"] == "nominal" and r["point"] == 0]
@@ -106,8 +107,6 @@ def test_a_stopped_sweep_resumes_to_the_same_table(finished, tmp_path):  # noqa:
 
 def test_a_folder_of_another_sweep_is_refused(finished, tmp_path, capsys):  # noqa: ANN001
     spec, out, outcome = finished
-    document = tomllib.loads(SMALL.read_text())
-    document["sweep"]["seed"] = 99
     other = tmp_path / "other.toml"
     shutil.copy(HERE / "stand.toml", tmp_path / "stand.toml")
     other.write_text(SMALL.read_text().replace("seed = 7", "seed = 99"))

@@ -85,6 +85,10 @@ def _change(path: str, value) -> dict:  # noqa: ANN001
     ("scenarios.0.faults", [{"kind": "valve-on-fire", "start": "1 s"}], ["scenarios[0].faults[0]", "valve-on-fire"]),
     ("scenarios.0.name", NOMINAL_SCENARIO, ["scenario names must be unique"]),
     ("safe.max_contraction", "-1 mm", ["safe", "must be below"]),
+    ("vary.2.values", ["-20 1/s", "40 1/s"], ["vary[2].values[0]", "-20", "lam"]),
+    ("vary.1.low", "-1 kg", ["vary[1]", "relative", "low + high"]),
+    ("tolerance.settling_time_s", "1 s", ["tolerance.settling_time_s", "has no step", "no run reports"]),
+    ("gains", {"smc": {"kd": "1 V*s/m"}}, ["gains.smc.kd", "does not use gain 'kd'"]),
 ])
 def test_a_bad_field_is_named_with_its_value_and_fix(path, value, words):  # noqa: ANN001
     with pytest.raises(ConfigError) as caught:
@@ -129,3 +133,40 @@ def test_a_missing_or_broken_file_is_named(tmp_path):  # noqa: ANN001
     broken.write_text("[sweep\nname = 1\n")
     with pytest.raises(ConfigError, match="not valid TOML"):
         load_sweep(broken)
+
+
+def test_a_bound_below_what_a_stand_can_be_is_refused():
+    document = small_document()
+    document["vary"][1] = {"field": "plant.load.moving_mass", "low": "-1 kg", "high": "1 kg"}
+    with pytest.raises(ConfigError, match=r"vary\[1\].low.*must be greater than 0 for plant.load.moving_mass"):
+        parse(document)
+    document["vary"][1] = {"field": "plant.load.moving_mass", "relative_std": 0.3}
+    with pytest.raises(ConfigError, match=r"normal spread on plant.load.moving_mass reaches below 0"):
+        parse(document)
+    document["vary"][1] = {"field": "plant.load.moving_mass", "relative_std": 0.1}
+    assert parse(document).variations[1].std == pytest.approx(0.1 * parse(document).variations[1].mean)
+
+
+def test_a_relative_spread_on_a_gain_is_refused_with_tuned_gains():
+    document = small_document()
+    document["sweep"]["gains"] = "tuned"
+    document["vary"][2] = {"field": "gains.eta", "relative": 0.2}
+    with pytest.raises(ConfigError, match="about the tuning start, not the tuned value"):
+        parse(document)
+
+
+def test_the_digest_ignores_how_to_run_and_sees_the_plant_file(tmp_path):  # noqa: ANN001
+    document = small_document()
+    first = parse(document).digest()
+    document["sweep"].update(workers=1, chunk_size=3, description="other words")
+    assert parse(document).digest() == first
+    # a stand whose plant is a file: editing that file changes the digest
+    stand = (HERE / "stand.toml").read_text().replace('plant = "pam-23mm-linear"', 'plant = "mine.toml"')
+    (tmp_path / "stand.toml").write_text(stand)
+    from importlib import resources
+
+    preset = (resources.files("famsim") / "presets" / "pam-23mm-linear.toml").read_text(encoding="utf-8")
+    (tmp_path / "mine.toml").write_text(preset)
+    before = parse_sweep(small_document(), "x", tmp_path).digest()
+    (tmp_path / "mine.toml").write_text(preset.replace('moving_mass = "0.5 kg"', 'moving_mass = "5 kg"'))
+    assert parse_sweep(small_document(), "x", tmp_path).digest() != before

@@ -109,6 +109,11 @@ def run_sweep(
     stop_after : stop after this many runs (the rest stays to do, as after a kill)
     """
     started = time.perf_counter()
+    if gains is not None:
+        relative = [v.field for v in spec.variations if v.field.startswith("gains.") and v.relative is not None]
+        if relative:
+            raise ValueError(f"{', '.join(relative)} vary relative to the file's gains, not to the gains given "
+                             "here; give low and high in the sweep file instead")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     digest = spec.digest()
@@ -125,7 +130,8 @@ def run_sweep(
     if existing is not None and "gains" in existing:
         resolved = _gains_from_json(existing["gains"])
     else:
-        resolved = gains if gains is not None else resolve_gains(spec, _say if progress else None)
+        resolved = (resolve_gains(spec, _say if progress else None) if gains is None else
+                    {name: value.replace(**spec.gain_overrides.get(name, {})) for name, value in gains.items()})
     header = {"sweep": spec.name, "runs": spec.run_count, "gains": {k: v.to_dict() for k, v in resolved.items()}}
     context = make_context(spec, resolved)
     cases = expand(spec)
@@ -161,7 +167,7 @@ def run_sweep(
                 bar.__exit__()
         rows = in_run_order(journal.rows.values())
     ran = len(todo)
-    outcome = SweepOutcome(spec, rows, summarize(spec, rows), ran, resumed, 0.0, gains=resolved)
+    outcome = SweepOutcome(spec, rows, summarize(spec, rows, resolved), ran, resumed, 0.0, gains=resolved)
     if len(rows) == len(cases):
         outcome.files.append(write_table(out / "runs.parquet", spec, rows))
         outcome.files.append(out / "summary.json")
@@ -181,7 +187,8 @@ def write_figures(spec: SweepSpec, context: Any, rows: list[dict[str, Any]], cas
              tolerance_figure(spec, rows, out / "tolerance.png")]
     replays = []
     for law in spec.laws:
-        completed = [r for r in rows if r["law"] == law.name and r["max_abs_error_m"] is not None]
+        completed = [r for r in rows if r["law"] == law.name and r["status"] == "success"
+                     and r["max_abs_error_m"] is not None]
         if not completed:
             continue
         worst = max(completed, key=lambda r: r["max_abs_error_m"])

@@ -12,6 +12,7 @@ the same :func:`execute`, so a row does not depend on where it ran:
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 import os
@@ -62,7 +63,7 @@ class SweepContext:
     laws: dict[str, LawRun]
     gains: dict[str, Gains]
     scenarios: dict[str, tuple[Fault, ...]]
-    safe: SafeRange
+    safe_overrides: dict[str, float]  # the file's [safe] limits; the rest follow each drawn stand
     tolerance: dict[str, float]
 
 
@@ -70,7 +71,7 @@ def make_context(spec: SweepSpec, gains: dict[str, Gains]) -> SweepContext:
     return SweepContext(
         experiment=spec.experiment, trajectory=spec.trajectory, plant=spec.experiment.plant_for(spec.trajectory),
         laws={law.name: law for law in spec.laws}, gains=dict(gains),
-        scenarios={scenario.name: scenario.faults for scenario in spec.scenarios}, safe=spec.safe,
+        scenarios={scenario.name: scenario.faults for scenario in spec.scenarios}, safe_overrides=dict(spec.safe_overrides),
         tolerance=dict(spec.tolerance),
     )
 
@@ -78,21 +79,25 @@ def make_context(spec: SweepSpec, gains: dict[str, Gains]) -> SweepContext:
 def expand(spec: SweepSpec) -> list[RunCase]:
     """Every run of the sweep, in run-id order: grid point, then sample, then law, then scenario.
 
-    Sample ``s`` of grid point ``g`` draws its values from a generator seeded with
-    ``(seed, g, s)`` and its sensor noise from ``(seed, g, s, 1)``, so draws do not depend on
-    the order runs are carried out in, and every law and scenario of a sample meets the same
-    plant and noise.
+    Sample ``s`` draws its values and its sensor-noise seed from the sweep's seed and ``s``
+    alone (``SeedSequence(seed, spawn_key=(s,))``), so draws do not depend on the order runs
+    are carried out in, and every grid point, law and scenario of a sample meets the same
+    plant and noise: comparisons along every axis are paired.
     """
     grid = spec.grid_variations
     random = spec.random_variations
     points = list(itertools.product(*[v.values for v in grid])) if grid else [()]
+    draws = []
+    for sample in range(spec.samples):
+        sequence = np.random.SeedSequence(spec.seed, spawn_key=(sample,))
+        values_sequence, noise_sequence = sequence.spawn(2)
+        rng = np.random.default_rng(values_sequence)
+        draws.append((tuple((v.field, v.draw(rng)) for v in random), int(noise_sequence.generate_state(1)[0])))
     cases = []
     for point, grid_values in enumerate(points):
         for sample in range(spec.samples):
-            rng = np.random.default_rng([spec.seed, point, sample])
-            values = tuple((v.field, float(x)) for v, x in zip(grid, grid_values))
-            values += tuple((v.field, v.draw(rng)) for v in random)
-            noise_seed = int(np.random.SeedSequence([spec.seed, point, sample, 1]).generate_state(1)[0])
+            drawn, noise_seed = draws[sample]
+            values = tuple((v.field, float(x)) for v, x in zip(grid, grid_values)) + drawn
             for law in spec.laws:
                 for scenario in spec.scenarios:
                     cases.append(RunCase(len(cases), point, sample, law.name, scenario.name, noise_seed, values))
@@ -144,14 +149,16 @@ def execute(context: SweepContext, case: RunCase) -> dict[str, Any]:
     try:
         result = simulate_case(context, case)
     except ValueError as error:
-        outcome.update(status="refused", message=str(error), safe=False, in_tolerance=False)
+        outcome.update(status="refused", message=str(error), in_tolerance=False)  # not run: neither safe nor not
     except Exception as error:  # noqa: BLE001 - a bug in one run is recorded, not allowed to lose the sweep
-        outcome.update(status="error", message=f"{type(error).__name__}: {error}", safe=False, in_tolerance=False)
+        outcome.update(status="error", message=f"{type(error).__name__}: {error}", in_tolerance=False)
     else:
         metrics = run_metrics(context.trajectory, result)
-        excursion = first_excursion(result, context.safe)
-        commands = result.command
         plant, _, gains, _ = stand_of(context, case)
+        # the default limits follow the drawn stand (its supply pressure, say); the file's override them
+        safe = dataclasses.replace(SafeRange.for_plant(plant), **context.safe_overrides)
+        excursion = first_excursion(result, safe)
+        commands = result.command
         limit = min(gains.max_command, plant.valve.max_command)
         finite = bool(np.all(np.isfinite(commands)))
         outcome.update(
@@ -218,14 +225,21 @@ def run_dask(context: SweepContext, cases: Sequence[RunCase], address: str, chun
         raise SweepError(f"cannot reach the Dask scheduler at {address} ({error}); start one (`dask scheduler`, "
                          "then `dask worker ADDRESS` on each machine) or leave out --scheduler to run here") from None
     with client:
-        shared = client.scatter(context, broadcast=True)
-        futures = [client.submit(run_chunk, shared, chunk, pure=False) for chunk in chunks(cases, chunk_size)]
+        futures = []
         try:
+            shared = client.scatter(context, broadcast=True)
+            futures = [client.submit(run_chunk, shared, chunk, pure=False) for chunk in chunks(cases, chunk_size)]
             for future in as_completed(futures):
                 on_rows(future.result())
-        except BaseException:
+        except (KeyboardInterrupt, SystemExit):
             client.cancel(futures)
             raise
+        except Exception as error:  # noqa: BLE001 - no workers, a worker without famsim, a worker lost
+            client.cancel(futures)
+            raise SweepError(f"the Dask cluster at {address} failed the sweep ({type(error).__name__}: {error}); "
+                             "check that it has workers and that each has famsim installed (`dask worker "
+                             f"{address}`). The runs finished so far are kept: run the same command again to "
+                             "resume") from None
 
 
 def in_run_order(rows: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 JOURNAL_NAME = "journal.jsonl"
+LOCK_NAME = "journal.lock"
 FORMAT = "famsim-sweep-journal/1"
 _FSYNC_INTERVAL = 1.0  # [s]
 
@@ -33,11 +34,13 @@ class JournalError(ValueError):
 class Journal:
     """``Journal.open(folder, digest, header)``; ``append(row)`` per finished run; ``close()``."""
 
-    def __init__(self, path: Path, header: dict[str, Any], rows: dict[int, dict[str, Any]], handle: int) -> None:
+    def __init__(self, path: Path, header: dict[str, Any], rows: dict[int, dict[str, Any]], handle: int,
+                 lock: int = -1) -> None:
         self.path = path
         self.header = header
         self.rows = rows
         self._handle = handle
+        self._lock = lock
         self._last_sync = time.monotonic()
 
     @classmethod
@@ -49,6 +52,16 @@ class Journal:
         unless ``restart``, which discards it.
         """
         path = Path(folder) / JOURNAL_NAME
+        lock = _lock(Path(folder))
+        try:
+            return cls._open(path, digest, header, restart, lock)
+        except BaseException:
+            os.close(lock)
+            raise
+
+    @classmethod
+    def _open(cls, path: Path, digest: str, header: dict[str, Any], restart: bool, lock: int) -> "Journal":
+        folder = path.parent
         rows: dict[int, dict[str, Any]] = {}
         kept_header: dict[str, Any] | None = None
         if path.exists() and restart:
@@ -65,7 +78,7 @@ class Journal:
                 with open(path, "r+b") as stream:  # drop a torn last line
                     stream.truncate(good_length)
         handle = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
-        journal = cls(path, kept_header or {"format": FORMAT, "digest": digest, **header}, rows, handle)
+        journal = cls(path, kept_header or {"format": FORMAT, "digest": digest, **header}, rows, handle, lock)
         if kept_header is None:
             journal._write(journal.header)
             os.fsync(handle)
@@ -105,12 +118,31 @@ class Journal:
             os.fsync(self._handle)
             os.close(self._handle)
             self._handle = -1
+        if self._lock >= 0:
+            os.close(self._lock)  # closing the descriptor releases the lock
+            self._lock = -1
 
     def __enter__(self) -> "Journal":
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _lock(folder: Path) -> int:
+    """An exclusive lock on the folder's sweep (``journal.lock``), held while it runs: a
+    second sweep started on the same folder is refused rather than running everything twice.
+    A killed process's lock goes with it."""
+    import fcntl
+
+    handle = os.open(folder / LOCK_NAME, os.O_WRONLY | os.O_CREAT, 0o666)
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(handle)
+        raise JournalError(f"{folder}: another famsim sweep is running on this folder; wait for it, or use another "
+                           "--out folder") from None
+    return handle
 
 
 def _read(path: Path) -> tuple[dict[str, Any] | None, dict[int, dict[str, Any]], int]:

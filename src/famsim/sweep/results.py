@@ -90,26 +90,29 @@ def _statistics(values: list[float]) -> dict[str, float | None]:
 EXCURSIONS_LISTED = 20
 
 
-def summarize(spec: SweepSpec, rows: list[dict[str, Any]]) -> dict[str, Any]:
+def summarize(spec: SweepSpec, rows: list[dict[str, Any]], gains: dict[str, Any] | None = None) -> dict[str, Any]:
     """``summary.json``: per law and scenario, how many runs completed, stayed in the safe
-    range and in tolerance, the distribution of RMS and maximum error, the worst run, and the
-    runs that left the safe range with when and why."""
+    range and in tolerance, the distribution of RMS and maximum error (completed runs), the
+    worst run, and the runs that left the safe range with when and why; ``gains`` (each law's
+    :class:`~famsim.control.controller.Gains`) are recorded as used."""
     groups = []
     for law in spec.laws:
         for scenario in spec.scenarios:
             chosen = [r for r in rows if r["law"] == law.name and r["scenario"] == scenario.name]
             if not chosen:
                 continue
-            unsafe = [r for r in chosen if not r["safe"]]
+            unsafe = [r for r in chosen if r["safe"] is False]
+            safe = sum(r["safe"] is True for r in chosen)
+            not_run = sum(r["status"] in ("refused", "error") for r in chosen)
             completed = [r for r in chosen if r["status"] == "success"]
             worst = max(completed, key=lambda r: r["max_abs_error_m"] if r["max_abs_error_m"] is not None else -1,
                         default=None)
             groups.append({
                 "law": law.name, "scenario": scenario.name,
                 "faults": [fault.describe() for fault in scenario.faults],
-                "runs": len(chosen), "completed": len(completed),
-                "safe": len(chosen) - len(unsafe), "in_tolerance": sum(bool(r["in_tolerance"]) for r in chosen),
-                "share_safe": (len(chosen) - len(unsafe)) / len(chosen),
+                "runs": len(chosen), "completed": len(completed), "not_run": not_run,
+                "safe": safe, "in_tolerance": sum(bool(r["in_tolerance"]) for r in chosen),
+                "share_safe": safe / len(chosen),
                 "share_in_tolerance": sum(bool(r["in_tolerance"]) for r in chosen) / len(chosen),
                 "commands_finite_and_saturated": all(bool(r["command_finite"]) and bool(r["command_within_limit"])
                                                      for r in completed),
@@ -131,7 +134,11 @@ def summarize(spec: SweepSpec, rows: list[dict[str, Any]]) -> dict[str, Any]:
         "grid_points": spec.grid_points, "runs": spec.run_count, "recorded": len(rows), "seed": spec.seed,
         "digest": spec.digest(), "variations": [v.describe() for v in spec.variations],
         "tolerance": spec.tolerance,
-        "safe_range": {"min_contraction_m": spec.safe.min_contraction, "max_contraction_m": spec.safe.max_contraction,
-                       "max_pressure_pa": spec.safe.max_pressure},
+        "gain_values": {name: value.to_dict() for name, value in (gains or {}).items()},
+        "safe_range": {"nominal_stand": {"min_contraction_m": spec.safe.min_contraction,
+                                         "max_contraction_m": spec.safe.max_contraction,
+                                         "max_pressure_pa": spec.safe.max_pressure},
+                       "given": spec.safe_overrides,
+                       "note": "limits not given in [safe] follow each drawn stand (famsim.faults.SafeRange.for_plant)"},
         "units": column_units(spec), "groups": groups,
     }

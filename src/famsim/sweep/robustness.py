@@ -4,9 +4,10 @@
 that answers the seed's question (8.2.1): is the model-free qSMC as robust as the model-based
 SMC?
 
-Robustness is judged by the 95th percentile of the RMS tracking error over the drawn stands
-(how large the error gets when the stand is not the nominal one): two laws are "as robust"
-when these are within 25 % of each other. The report gives beside it each law's degradation,
+Robustness is judged first by how many drawn stands each law completes a run on (a run that
+fails is worse than any error), then by the 95th percentile of the RMS tracking error over
+the completed runs (how large the error gets when the stand is not the nominal one): two laws
+are "as robust" when these are within 25 % of each other. The report gives beside it each law's degradation,
 that percentile over the law's own nominal error (how much the law suffers).
 """
 
@@ -87,15 +88,19 @@ def answer(study: RobustnessStudy, model_free: str = "qsmc", model_based: str = 
     free, based = _group(study, model_free), _group(study, model_based)
     free_ratio, based_ratio = degradation(study, model_free), degradation(study, model_based)
     if free_ratio is None or based_ratio is None:
-        return (f"No answer on {study.spec.experiment.name}: a nominal or perturbed run of {model_free} or "
-                f"{model_based} did not complete.")
+        return (f"No answer on {study.spec.experiment.name}: {model_free} or {model_based} has no nominal error to "
+                "compare with (its nominal run failed or tracked exactly), or none of its perturbed runs completed.")
     free_p95, based_p95 = free["rms_error_m"]["p95"], based["rms_error_m"]["p95"]
-    if free_p95 * SIMILAR < based_p95:
+    if free["completed"] != based["completed"]:  # a run that fails is worse than any error: fewer failures wins
+        verdict = "more robust than" if free["completed"] > based["completed"] else "less robust than"
+    elif free_p95 * SIMILAR < based_p95:
         verdict = "more robust than"
     elif free_p95 <= SIMILAR * based_p95:
         verdict = "as robust as"
     else:
         verdict = "less robust than"
+    completed = (f"{free['completed']} of {free['runs']} {model_free} runs and {based['completed']} of "
+                 f"{based['runs']} {model_based} runs completed (the percentiles are over those)")
     if free_ratio > SIMILAR * based_ratio:
         spread = "grows more than"
     elif based_ratio > SIMILAR * free_ratio:
@@ -108,8 +113,8 @@ def answer(study: RobustnessStudy, model_free: str = "qsmc", model_based: str = 
             f"Relative to "
             f"its own nominal error, {model_free}'s {spread} {model_based}'s: {free_ratio:.2f} times its nominal "
             f"{_um(study.nominal_rms[model_free])} um, against {based_ratio:.2f} times "
-            f"{_um(study.nominal_rms[model_based])} um. {free['safe']} of {free['runs']} {model_free} runs and "
-            f"{based['safe']} of {based['runs']} {model_based} runs stayed in the safe range.")
+            f"{_um(study.nominal_rms[model_based])} um. {completed}; {free['safe']} and {based['safe']} stayed in the "
+            "safe range.")
 
 
 def render_section(studies: list[RobustnessStudy]) -> list[str]:

@@ -61,8 +61,15 @@ from famsim.params import PlantParameters
 from famsim.signal import SensorSettings
 
 GAIN_SOURCES = ("seed", "tuning-start", "tuned")
+STEP_METRICS = {"settling_time_s": "step", "lag_s": "step", "overshoot_m": "step",
+                "apparent_stiffness_n_per_m": "pushes"}
+"""Metrics only a trajectory with a step (or pushes) reports."""
 NOMINAL_SCENARIO = "nominal"
 FIELD_ROOTS = ("plant", "gains", "sensors", "stand")
+NORMAL_REACH = 4.0
+"""A normal spread must keep this many standard deviations above a field's lower bound."""
+RUN_ONLY_KEYS = ("workers", "chunk_size", "scheduler", "description")
+"""Keys of ``[sweep]`` that say how to run it, not what the runs give (left out of the digest)."""
 
 # plant sections a sweep may vary, and the SI unit of each float field (the preset schema's,
 # under the dataclass field's name); geometry is left out because its fields depend on one
@@ -135,6 +142,7 @@ class SweepSpec:
     scenarios: tuple[Scenario, ...]
     tolerance: dict[str, float]
     safe: SafeRange
+    safe_overrides: dict[str, float]
     chunk_size: int
     workers: int | None
     scheduler: str | None
@@ -157,10 +165,19 @@ class SweepSpec:
         return self.grid_points * self.samples * len(self.laws) * len(self.scenarios)
 
     def digest(self) -> str:
-        """A fingerprint of everything that decides the runs' results (the sweep document and
-        the experiment's), so that a folder is only resumed by the sweep that started it."""
-        canonical = json.dumps({"sweep": self.document, "experiment": self.experiment.document}, sort_keys=True,
-                               default=str)
+        """A fingerprint of everything that decides the runs' results, so that a folder is only
+        resumed by the sweep that started it: the sweep document without the keys that only
+        say how to run it, the experiment's document, the resolved stand and every law's
+        model (a preset or plant file may change under the same names), and famsim's version."""
+        from famsim import __version__
+
+        sweep = {key: value for key, value in self.document.get("sweep", {}).items() if key not in RUN_ONLY_KEYS}
+        canonical = json.dumps({
+            "sweep": {**self.document, "sweep": sweep}, "experiment": self.experiment.document,
+            "plant": self.experiment.plant.to_dict(),
+            "models": {law.name: None if law.model is None else law.model.to_dict() for law in self.laws},
+            "famsim": __version__,
+        }, sort_keys=True, default=str)
         return hashlib.sha256(canonical.encode("utf-8")).hexdigest()[:16]
 
 
@@ -244,11 +261,44 @@ def _field_unit_and_nominal(path: str, spec: ExperimentSpec, laws: tuple[LawRun,
 def _value(raw: Any, unit: str | None, where: str) -> float:
     if unit is None:  # no single unit: a plain number in SI
         if isinstance(raw, bool) or not isinstance(raw, (int, float)) or not math.isfinite(raw):
-            raise ConfigError(f"`{where}` ({raw!r}): this field has no single unit (it differs between the laws or "
-                              "models); give a plain number in SI, or vary it with `relative`")
+            raise ConfigError(f"`{where}` ({raw!r}): this field has no single unit famsim knows (its unit differs "
+                              "between the laws, or depends on the model); give a plain number in SI")
         return float(raw)
     example = f'"1 {unit}"' if unit else "1.0"
     return to_si(raw, unit, where, example)
+
+
+def _lower_bound(path: str) -> tuple[float, bool] | None:
+    """``(bound, strict)`` below which a field's values make no stand, if it has one."""
+    parts = path.split(".")
+    if parts[0] == "plant" and len(parts) == 3:
+        section, name = parts[1], parts[2]
+        spec = SCHEMA.get(section, {}).get(name)
+        if spec is not None and spec.minimum is not None:
+            return spec.minimum, spec.strict
+        if (section, name) in (("friction", "coefficient"), ("mullins", "energy"), ("valve", "area_gain")):
+            return 0.0, False
+        return None
+    if parts[0] == "plant" or parts[0] in ("sensors", "stand"):
+        return 0.0, False
+    return None
+
+
+def _check_value(path: str, value: float, where: str, laws: tuple[LawRun, ...], base_gains: dict[str, Gains]) -> None:
+    """Refuse a value (a grid value or a bound) that no run could use, before any run."""
+    bound = _lower_bound(path)
+    if bound is not None:
+        minimum, strict = bound
+        if value < minimum or (strict and value == minimum):
+            word = "greater than" if strict else "at least"
+            raise ConfigError(f"`{where}` ({value:g} in SI) must be {word} {minimum:g} for {path}; correct it")
+    if path.startswith("gains."):
+        name = path.split(".")[1]
+        for law in laws:
+            try:
+                check_gains(law.law, base_gains[law.name].replace(**{name: value}))
+            except ValueError as error:
+                raise ConfigError(f"`{where}` ({value:g} in SI): {error}") from None
 
 
 def _variation(table: Any, index: int, spec: ExperimentSpec, laws: tuple[LawRun, ...],
@@ -275,9 +325,13 @@ def _variation(table: Any, index: int, spec: ExperimentSpec, laws: tuple[LawRun,
         value = table[key]
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 < value < 1.0:
             raise ConfigError(f"`{where}.{key}` ({value!r}) must be a fraction between 0 and 1, e.g. 0.2 for 20 %")
-        if not (math.isfinite(nominal) and nominal != 0.0):
-            raise ConfigError(f"`{where}`: {path} is {nominal:g} on this stand, so a relative spread varies "
-                              f"nothing; give {'low and high' if key == 'relative' else 'mean and std'} instead")
+        other = "low and high" if key == "relative" else "mean and std"
+        if math.isnan(nominal):
+            raise ConfigError(f"`{where}`: {path} has no single nominal value (the laws' values differ, or it is "
+                              f"not set), so there is nothing to spread about; give {other} instead")
+        if nominal == 0.0:
+            raise ConfigError(f"`{where}`: {path} is 0 on this stand, so a relative spread varies "
+                              f"nothing; give {other} instead")
         return float(value)
 
     if distribution == "grid":
@@ -285,6 +339,8 @@ def _variation(table: Any, index: int, spec: ExperimentSpec, laws: tuple[LawRun,
         if not isinstance(raw, list) or not raw:
             raise ConfigError(f"`{where}.values` must be a non-empty list, e.g. values = [\"20 1/s\", \"40 1/s\"]")
         values = tuple(_value(v, unit, f"{where}.values[{i}]") for i, v in enumerate(raw))
+        for i, value in enumerate(values):
+            _check_value(path, value, f"{where}.values[{i}]", laws, base_gains)
         if len(set(values)) != len(values):
             raise ConfigError(f"`{where}.values` ({raw!r}) repeats a value; list each once")
         return Variation(path, "grid", nominal, unit, values=values)
@@ -292,18 +348,30 @@ def _variation(table: Any, index: int, spec: ExperimentSpec, laws: tuple[LawRun,
         if "relative" in table:
             spread = relative_of("relative")
             low, high = sorted((nominal * (1 - spread), nominal * (1 + spread)))
+            for bound, value in (("low", low), ("high", high)):
+                _check_value(path, value, f"{where}.relative (its {bound} end)", laws, base_gains)
             return Variation(path, "uniform", nominal, unit, low=low, high=high, relative=spread)
         low, high = _value(table["low"], unit, f"{where}.low"), _value(table["high"], unit, f"{where}.high")
         if not low < high:
             raise ConfigError(f"`{where}`: low ({table['low']!r}) must be below high ({table['high']!r}); swap them")
+        _check_value(path, low, f"{where}.low", laws, base_gains)
+        _check_value(path, high, f"{where}.high", laws, base_gains)
         return Variation(path, "uniform", nominal, unit, low=low, high=high)
     if "relative_std" in table:
         spread = relative_of("relative_std")
-        return Variation(path, "normal", nominal, unit, mean=nominal, std=abs(nominal) * spread, relative=spread)
-    mean, std = _value(table["mean"], unit, f"{where}.mean"), _value(table["std"], unit, f"{where}.std")
-    if not std > 0.0:
-        raise ConfigError(f"`{where}.std` ({table['std']!r}) must be positive")
-    return Variation(path, "normal", nominal, unit, mean=mean, std=std)
+        mean, std, relative = nominal, abs(nominal) * spread, spread
+    else:
+        mean, std = _value(table["mean"], unit, f"{where}.mean"), _value(table["std"], unit, f"{where}.std")
+        relative = None
+        if not std > 0.0:
+            raise ConfigError(f"`{where}.std` ({table['std']!r}) must be positive")
+    _check_value(path, mean, f"{where}.mean", laws, base_gains)
+    bound = _lower_bound(path)
+    if path.startswith("gains.") or (bound is not None and mean - NORMAL_REACH * std < bound[0]):
+        floor = "zero" if bound is None else f"{bound[0]:g}"
+        raise ConfigError(f"`{where}`: a normal spread on {path} reaches below {floor} ({NORMAL_REACH:g} std under "
+                          "the mean), where no run could use it; give a smaller std, or a uniform low/high")
+    return Variation(path, "normal", nominal, unit, mean=mean, std=std, relative=relative)
 
 
 def _scenario(table: Any, index: int) -> Scenario:
@@ -395,6 +463,11 @@ def _parse(document: dict[str, Any], source: str, folder: Path | None) -> SweepS
         law = next(item for item in laws if item.name == law_name)
         if not isinstance(table, dict):
             raise ConfigError(f"`gains.{law_name}` must be a table of gains, e.g. [gains.{law_name}] eta = \"30 1/s\"")
+        for key in table:
+            if key in LAWS[law.law].required or key in ("max_command", "reaching"):
+                continue
+            raise ConfigError(f"`gains.{law_name}.{key}`: law {law.law!r} does not use gain {key!r}; it would change "
+                              f"nothing; set only {', '.join(LAWS[law.law].required)} or max_command")
         parsed = gains_from_table(table, law.law, base_gains[law_name].reaching, f"gains.{law_name}", check=False)
         overrides[law_name] = {key: getattr(parsed, key) for key in table}
         base_gains[law_name] = base_gains[law_name].replace(**overrides[law_name])
@@ -414,6 +487,10 @@ def _parse(document: dict[str, Any], source: str, folder: Path | None) -> SweepS
     if not isinstance(vary, list):
         raise ConfigError("`vary` must be an array of tables ([[vary]])")
     variations = tuple(_variation(item, i, experiment, laws, base_gains) for i, item in enumerate(vary))
+    for index, variation in enumerate(variations):
+        if variation.field.startswith("gains.") and variation.relative is not None and gain_source == "tuned":
+            raise ConfigError(f"`vary[{index}]`: a relative spread on {variation.field} would be about the tuning "
+                              "start, not the tuned value (known only after tuning); give low and high, or values")
     fields_seen = [v.field for v in variations]
     if len(set(fields_seen)) != len(fields_seen):
         twice = next(f for f in fields_seen if fields_seen.count(f) > 1)
@@ -431,6 +508,12 @@ def _parse(document: dict[str, Any], source: str, folder: Path | None) -> SweepS
         if key not in METRIC_UNITS:
             raise ConfigError(f"`tolerance.{key}` is not a metric; {_suggest(key, list(METRIC_UNITS))}"
                               f"metrics: {', '.join(METRIC_UNITS)}")
+        needs = STEP_METRICS.get(key)
+        chosen_trajectory = experiment.trajectory(trajectory_name)
+        if (needs == "step" and chosen_trajectory.step is None) or (needs == "pushes" and
+                                                                     chosen_trajectory.pushes is None):
+            raise ConfigError(f"`tolerance.{key}`: trajectory {trajectory_name!r} has no {needs}, so no run reports "
+                              f"{key}; remove it or sweep a trajectory with a {needs}")
         tolerance[key] = to_si(raw, METRIC_UNITS[key], f"tolerance.{key}", f'"1 {METRIC_UNITS[key]}"')
         if tolerance[key] < 0.0:
             raise ConfigError(f"`tolerance.{key}` ({raw!r}) must be zero or positive")
@@ -479,7 +562,7 @@ def _parse(document: dict[str, Any], source: str, folder: Path | None) -> SweepS
         name=name, description=_text(sweep, "description", "sweep", name), source=source, experiment=experiment,
         experiment_name=experiment_name, trajectory=experiment.trajectory(trajectory_name), laws=laws,
         gain_source=gain_source, gain_overrides=overrides, samples=samples, seed=seed, variations=variations,
-        scenarios=scenarios, tolerance=tolerance, safe=safe, chunk_size=chunk_size, workers=workers,
+        scenarios=scenarios, tolerance=tolerance, safe=safe, safe_overrides=safe_values, chunk_size=chunk_size, workers=workers,
         scheduler=scheduler, document=document,
     )
     if grid_points * samples * len(laws) * len(scenarios) > 10_000_000:
