@@ -28,9 +28,9 @@ its trajectories and some of its laws, and then says what changes from run to ru
     faults = [{ kind = "sensor-dropout", sensor = "position", start = "8 s", duration = "50 ms" }]
 
 Every run is one (grid point, Monte Carlo sample, law, scenario). The draws depend only on
-the sweep's seed, the grid point and the sample, so every law and scenario of a sample sees
-the same plant and the same sensor noise (a paired comparison), and a resumed or
-distributed sweep draws exactly what an uninterrupted one does.
+the sweep's seed and the sample, so every grid point, law and scenario of a sample sees the
+same plant and the same sensor noise (a paired comparison), and a resumed or distributed
+sweep draws exactly what an uninterrupted one does.
 
 Everything is checked here, before any run starts; an error names the field, the value and
 the fix (DESIGN.md principle 5).
