@@ -3,21 +3,19 @@
 from __future__ import annotations
 
 import json
-import math
 import os
 import shutil
 import signal
 import subprocess
 import sys
 import time
-import tomllib
 from pathlib import Path
 
 import pytest
 
 from famsim.cli import main
 from famsim.experiments.run import run_metrics
-from famsim.sweep import load_sweep, parse_sweep, read_table, run_sweep
+from famsim.sweep import load_sweep, read_table, run_sweep
 from famsim.sweep.execute import expand, make_context, simulate_case
 from famsim.sweep.journal import JOURNAL_NAME
 
