@@ -30,7 +30,7 @@ from famsim.sweep.execute import (
 )
 from famsim.sweep.journal import Journal, JournalError
 from famsim.sweep.results import read_table, summarize, write_table
-from famsim.sweep.spec import SweepSpec, load_sweep, parse_sweep
+from famsim.sweep.spec import SweepSpec, gains_before_overrides, load_sweep, parse_sweep
 
 __all__ = ["SweepError", "JournalError", "SweepOutcome", "load_sweep", "parse_sweep", "read_table", "resolve_gains",
            "run_sweep"]
@@ -65,16 +65,13 @@ def resolve_gains(spec: SweepSpec, on_progress: Callable[[str], None] | None = N
     experiment's ``tune_on`` trajectory), with the sweep's ``[gains.LAW]`` overrides."""
     resolved: dict[str, Gains] = {}
     for law in spec.laws:
-        if spec.gain_source == "seed" and law.seed_gains is not None:
-            gains = law.seed_gains
-        elif spec.gain_source == "tuned":
+        gains = gains_before_overrides(law, spec.gain_source)
+        if spec.gain_source == "tuned":
             from famsim.experiments.run import tune_law
 
             if on_progress is not None:
                 on_progress(f"tuning {law.name} on the nominal stand ({law.tuning_evaluations} runs at most)")
             gains = tune_law(spec.experiment, law).gains
-        else:
-            gains = law.tuning_start
         resolved[law.name] = gains.replace(**spec.gain_overrides.get(law.name, {}))
     return resolved
 
@@ -156,11 +153,9 @@ def run_sweep(
 
         address = scheduler or spec.scheduler
         try:
-            if not todo:
-                pass
-            elif address:
+            if todo and address:
                 run_dask(context, todo, address, spec.chunk_size, record_all)
-            else:
+            elif todo:
                 run_local(context, todo, workers or spec.workers, record)
         finally:
             if bar is not None:

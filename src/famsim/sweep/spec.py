@@ -384,15 +384,12 @@ def _scenario(table: Any, index: int) -> Scenario:
     if not isinstance(faults, list) or not faults:
         raise ConfigError(f"`{where}.faults` must be a non-empty list of fault tables, e.g. "
                           "faults = [{ kind = \"stuck-valve\", start = \"8 s\", duration = \"1 s\" }]")
-    return Scenario(name, tuple(fault_from_table(item, f"{where}.faults[{i}]") if isinstance(item, dict) else
-                                _not_a_table(f"{where}.faults[{i}]") for i, item in enumerate(faults)))
+    return Scenario(name, tuple(fault_from_table(item, f"{where}.faults[{i}]") for i, item in enumerate(faults)))
 
 
-def _not_a_table(where: str) -> Fault:
-    raise ConfigError(f"`{where}` must be a table, e.g. {{ kind = \"stuck-valve\", start = \"8 s\" }}")
-
-
-def _base_gains(law: LawRun, source: str) -> Gains:
+def gains_before_overrides(law: LawRun, source: str) -> Gains:
+    """A law's gains from the file's source before overrides: the seed's, or the tuning start
+    (also the stand-in for tuned gains until tuning has run)."""
     if source == "seed" and law.seed_gains is not None:
         return law.seed_gains
     return law.tuning_start
@@ -455,7 +452,7 @@ def _parse(document: dict[str, Any], source: str, folder: Path | None) -> SweepS
     overrides: dict[str, dict[str, float]] = {}
     base_gains: dict[str, Gains] = {}
     for law in laws:
-        base_gains[law.name] = _base_gains(law, gain_source)
+        base_gains[law.name] = gains_before_overrides(law, gain_source)
     for law_name, table in overrides_table.items():
         if law_name not in chosen:
             raise ConfigError(f"`gains.{law_name}` is not a law of this sweep; {_suggest(law_name, chosen)}"
