@@ -59,7 +59,7 @@ if str(HERE) not in sys.path:
     sys.path.insert(0, str(HERE))
 
 # the machine, revision, digest and timing helpers are the open-loop benchmark's
-from bench_open_loop import (
+from bench_open_loop import (  # noqa: E402 (after the sys.path line that finds it)
     load_average,
     machine,
     max_difference,
@@ -113,8 +113,13 @@ class Case:
         from famsim.signal import EstimatorSettings, SensorSettings
 
         plant = load_plant(self.preset)
-        estimator = (EstimatorSettings(exact=True) if exact else
-                     EstimatorSettings(position_cutoff=self.position_cutoff, derivative_cutoff=self.derivative_cutoff))
+        estimator = (
+            EstimatorSettings(exact=True)
+            if exact
+            else EstimatorSettings(
+                position_cutoff=self.position_cutoff, derivative_cutoff=self.derivative_cutoff
+            )
+        )
         model = plant if LAWS[self.law].model_based else None
         controller = Controller(self.law, Gains(**self.gains), SAMPLE_PERIOD, estimator, model=model)
         sensors = SensorSettings() if exact else SensorSettings(position_resolution=1e-6)
@@ -133,13 +138,25 @@ def _ham_trajectory():
     return sine(16e-3, 5e-3, 0.25, 20.0)
 
 
-PAM_TEXT = "square-like, seed table 7.1: 11.8 mm offset, 5.4 mm amplitude, 5 s transitions, no rest, 2 cycles (20 s)"
+PAM_TEXT = (
+    "square-like, seed table 7.1: 11.8 mm offset, 5.4 mm amplitude, 5 s transitions, no rest, 2 cycles (20 s)"
+)
 HAM_TEXT = "sine 16 mm offset, 5 mm amplitude, 0.25 Hz, 20 s"
 CASES = (
     Case("pam-qsmc", "pam-23mm-linear", "qsmc", PAM_GAINS, PAM_TEXT, _pam_trajectory, 300.0, 300.0, 0.030),
     Case("ham-smc", "ham-a12-full", "ham-smc", HAM_GAINS, HAM_TEXT, _ham_trajectory, 300.0, 100.0, 0.060),
-    Case("pam-qsmc-issue-gains", "pam-23mm-linear", "qsmc", ISSUE_PAM_GAINS, PAM_TEXT, _pam_trajectory, 300.0, 300.0,
-         None, "the issue's first qSMC gains (extra row)"),
+    Case(
+        "pam-qsmc-issue-gains",
+        "pam-23mm-linear",
+        "qsmc",
+        ISSUE_PAM_GAINS,
+        PAM_TEXT,
+        _pam_trajectory,
+        300.0,
+        300.0,
+        None,
+        "the issue's first qSMC gains (extra row)",
+    ),
 )
 TARGETS = [case for case in CASES if case.target_s is not None]
 
@@ -153,8 +170,9 @@ def famsim_revision() -> str:
     where = "" if src == (HERE.parent / "src").resolve() else f", imported from `{src}`"
 
     def git(*arguments: str) -> str:
-        return subprocess.run(["git", "-C", str(src), *arguments], capture_output=True, text=True,
-                              check=True).stdout.strip()
+        return subprocess.run(
+            ["git", "-C", str(src), *arguments], capture_output=True, text=True, check=True
+        ).stdout.strip()
 
     try:
         commit = git("rev-parse", "--short", "HEAD")
@@ -192,10 +210,20 @@ def bench_famsim(case: Case, repeat: int) -> dict:
         times.append(elapsed)
     peak, rms = tracking(result.time, result.contraction, trajectory)
     saturated = float(np.mean(np.abs(result.command) >= controller.gains.max_command * (1 - 1e-9)))
-    return {"case": case.key, "first_call_s": first, **summary(times), "repeat": repeat,
-            "status": result.status.name, "ok": bool(result.ok), "message": result.message,
-            "samples": int(result.time.size), "max_abs_error_m": peak, "rms_error_m": rms,
-            "saturated_fraction": saturated, "_result": result}
+    return {
+        "case": case.key,
+        "first_call_s": first,
+        **summary(times),
+        "repeat": repeat,
+        "status": result.status.name,
+        "ok": bool(result.ok),
+        "message": result.message,
+        "samples": int(result.time.size),
+        "max_abs_error_m": peak,
+        "rms_error_m": rms,
+        "saturated_fraction": saturated,
+        "_result": result,
+    }
 
 
 def bench_plant_only(case: Case, result, repeat: int) -> dict:
@@ -218,8 +246,14 @@ def bench_plant_only(case: Case, result, repeat: int) -> dict:
         times.append(elapsed)
     count = min(replay.contraction.size, result.contraction.size)
     same = float(np.max(np.abs(replay.contraction[:count] - result.contraction[:count])))
-    return {"case": case.key, "first_call_s": first, **summary(times), "repeat": repeat,
-            "status": replay.status.name, "replay_difference_m": same}
+    return {
+        "case": case.key,
+        "first_call_s": first,
+        **summary(times),
+        "repeat": repeat,
+        "status": replay.status.name,
+        "replay_difference_m": same,
+    }
 
 
 def exact_state_run(case: Case):
@@ -257,10 +291,15 @@ def peer_available() -> tuple[bool, str]:
     try:
         import control
     except ImportError:
-        return False, ("python-control is not installed in this environment, so the peer is skipped; "
-                       f"install it with `{PEER_INSTALL}` (`make bench` does)")
+        return False, (
+            "python-control is not installed in this environment, so the peer is skipped; "
+            f"install it with `{PEER_INSTALL}` (`make bench` does)"
+        )
     if control.__version__ != PEER_VERSION:
-        return True, f"python-control {control.__version__} is installed; the recorded numbers used {PEER_VERSION}"
+        return (
+            True,
+            f"python-control {control.__version__} is installed; the recorded numbers used {PEER_VERSION}",
+        )
     return True, ""
 
 
@@ -281,7 +320,6 @@ def peer_system(case: Case):
     limit and ``e`` would drive it further in (famsim's conditional integration).
     """
     import control
-
     from famsim import plant as plant_model
     from famsim.closed_loop import resting_state
     from famsim.rigs import slider
@@ -299,12 +337,22 @@ def peer_system(case: Case):
 
     def law(t: float, x: float, v: float, pressure: float, integral: float) -> tuple[float, float]:
         r = evaluate(t)
-        desired, desired_velocity, desired_accel, desired_jerk = r.position[0], r.velocity[0], r.acceleration[0], r.jerk[0]
+        desired, desired_velocity, desired_accel, desired_jerk = (
+            r.position[0],
+            r.velocity[0],
+            r.acceleration[0],
+            r.jerk[0],
+        )
         accel = acceleration(t, x, v, pressure, p)
         e, ed, edd = x - desired, v - desired_velocity, accel - desired_accel
         surface = edd + 3 * rate * ed + 3 * rate**2 * e + rate**3 * integral
-        core = (desired_jerk - 3 * rate * edd - 3 * rate**2 * ed - rate**3 * e
-                - eta * abs(surface) * min(1.0, max(-1.0, surface / phi)))
+        core = (
+            desired_jerk
+            - 3 * rate * edd
+            - 3 * rate**2 * ed
+            - rate**3 * e
+            - eta * abs(surface) * min(1.0, max(-1.0, surface / phi))
+        )
         if model_based:
             f, g = affine_form(t, x, v, accel, pressure, 1.0, p_model)
             demand = core - f
@@ -328,7 +376,9 @@ def peer_system(case: Case):
     def output(_t, z, _u, _params):
         return z[0:1]
 
-    system = control.NonlinearIOSystem(update, output, states=4, inputs=0, outputs=1, name=f"famsim {case.key}")
+    system = control.NonlinearIOSystem(
+        update, output, states=4, inputs=0, outputs=1, name=f"famsim {case.key}"
+    )
     x0 = np.append(resting_state(p, trajectory.initial_position)[:3], 0.0)  # (x, xd, P, int(e))
     return system, x0, counter, trajectory, update
 
@@ -363,10 +413,19 @@ def bench_peer(case: Case, repeat: int, duration: float) -> dict:
     per_call = cost / (rounds * len(samples))
     contraction = np.asarray(response.outputs).ravel()
     peak, rms = tracking(response.time, contraction, trajectory)
-    return {"case": case.key, "warmup_s": warmup, **summary(times), "repeat": repeat,
-            "success": bool(getattr(response, "success", True)), "update_calls": calls, "update_call_s": per_call,
-            "max_abs_error_m": peak, "rms_error_m": rms,
-            "time": np.asarray(response.time).tolist(), "contraction": contraction.tolist()}
+    return {
+        "case": case.key,
+        "warmup_s": warmup,
+        **summary(times),
+        "repeat": repeat,
+        "success": bool(getattr(response, "success", True)),
+        "update_calls": calls,
+        "update_call_s": per_call,
+        "max_abs_error_m": peak,
+        "rms_error_m": rms,
+        "time": np.asarray(response.time).tolist(),
+        "contraction": contraction.tolist(),
+    }
 
 
 # --------------------------------------------------------------------------- report
@@ -378,39 +437,60 @@ def verdict(case: Case, row: dict) -> str:
     return "**met**" if row["median_s"] <= case.target_s else "**not met**"
 
 
-def report(info: dict, rows: dict, plant_only: dict, cache_load: dict | None, peers: dict, agreement: dict,
-           fresh_cache: bool, command: str, peer_note: str) -> str:
+def report(
+    info: dict,
+    rows: dict,
+    plant_only: dict,
+    cache_load: dict | None,
+    peers: dict,
+    agreement: dict,
+    fresh_cache: bool,
+    command: str,
+    peer_note: str,
+) -> str:
     lines = []
     add = lines.append
     add(f"Run of `{command}` on {info['date']}.")
     add("")
-    add(f"Machine: {info['nproc']} CPUs (`nproc`), {info['cpu']} (`/proc/cpuinfo` model name), {info['platform']}; "
+    add(
+        f"Machine: {info['nproc']} CPUs (`nproc`), {info['cpu']} (`/proc/cpuinfo` model name), {info['platform']}; "
         f"Python {info['python']}, numpy {info['numpy']}, numba {info['numba']}, scipy {info['scipy']}, "
-        f"python-control {info['control']}.")
-    add(f"famsim: commit {info['revision']}, source digest {info['digest_start']}. "
-        f"Load average (1, 5, 15 min) at the start {info['load_start']}, at the end {info['load_end']}.")
+        f"python-control {info['control']}."
+    )
+    add(
+        f"famsim: commit {info['revision']}, source digest {info['digest_start']}. "
+        f"Load average (1, 5, 15 min) at the start {info['load_start']}, at the end {info['load_end']}."
+    )
     if info["digests_seen"] != [info["digest_start"]]:
         add("")
-        add(f"**Warning: famsim's source changed during this run** (digests seen: {', '.join(info['digests_seen'])}); "
-            f"the rows may mix versions of the code and a subprocess may have recompiled. Run it again.")
+        add(
+            f"**Warning: famsim's source changed during this run** (digests seen: {', '.join(info['digests_seen'])}); "
+            f"the rows may mix versions of the code and a subprocess may have recompiled. Run it again."
+        )
     if peer_note:
         add("")
         add(f"**{peer_note}.**")
     add("")
-    add(f"Every run: 20 s, control every {SAMPLE_PERIOD * 1e3:g} ms, RK4 every {STEP * 1e3:g} ms; famsim with a "
+    add(
+        f"Every run: 20 s, control every {SAMPLE_PERIOD * 1e3:g} ms, RK4 every {STEP * 1e3:g} ms; famsim with a "
         "1 um encoder (`SensorSettings(position_resolution=1e-6)`) and the estimator "
-        "`EstimatorSettings(position_cutoff=300, derivative_cutoff=...)` (third-order Butterworth filters).")
+        "`EstimatorSettings(position_cutoff=300, derivative_cutoff=...)` (third-order Butterworth filters)."
+    )
     add("")
     add("| case | plant | law, gains (SI) | derivative filter [Hz] | trajectory |")
     add("|---|---|---|---:|---|")
     for case in CASES:
-        add(f"| {case.key} | `{case.preset}` | {case.law}: {gains_text(case.gains)} | {case.derivative_cutoff:g} | "
-            f"{case.trajectory_text} |")
+        add(
+            f"| {case.key} | `{case.preset}` | {case.law}: {gains_text(case.gains)} | {case.derivative_cutoff:g} | "
+            f"{case.trajectory_text} |"
+        )
     add("")
     add("**Targets** (median after compilation):")
     add("")
-    add("| case | target [ms] | famsim median [ms] | best [ms] | runs | verdict | median / target | status | "
-        "max abs e [mm] | RMS e [mm] | samples at +-u_max | python-control median [s] | python-control / famsim |")
+    add(
+        "| case | target [ms] | famsim median [ms] | best [ms] | runs | verdict | median / target | status | "
+        "max abs e [mm] | RMS e [mm] | samples at +-u_max | python-control median [s] | python-control / famsim |"
+    )
     add("|---|---:|---:|---:|---:|---|---:|---|---:|---:|---:|---:|---:|")
     for case in CASES:
         row = rows[case.key]
@@ -420,66 +500,98 @@ def report(info: dict, rows: dict, plant_only: dict, cache_load: dict | None, pe
         over = f"{row['median_s'] / case.target_s:.2f}" if case.target_s else "-"
         peer_median = s(peer["median_s"]) if peer else "skipped"
         ratio = f"{peer['median_s'] / row['median_s']:.0f}x" if peer else "-"
-        add(f"| {case.key} | {target} | {ms(row['median_s'])} | {ms(row['best_s'])} | {row['repeat']} | {judged} | "
+        add(
+            f"| {case.key} | {target} | {ms(row['median_s'])} | {ms(row['best_s'])} | {row['repeat']} | {judged} | "
             f"{over} | {row['status'].lower()} | {row['max_abs_error_m'] * 1e3:.3f} | {row['rms_error_m'] * 1e3:.3f} | "
-            f"{row['saturated_fraction']:.0%} | {peer_median} | {ratio} |")
+            f"{row['saturated_fraction']:.0%} | {peer_median} | {ratio} |"
+        )
     add("")
-    kind = ("compiles into an empty numba cache" if fresh_cache
-            else "uses famsim's ordinary on-disk cache, which may be warm")
+    kind = (
+        "compiles into an empty numba cache"
+        if fresh_cache
+        else "uses famsim's ordinary on-disk cache, which may be warm"
+    )
     firsts = ", ".join(f"{key} {s(row['first_call_s'])} s" for key, row in rows.items())
-    add(f"famsim's first calls, in the order run: {firsts}. The first {kind}; the cases share one compiled "
-        "runner (the law is a number, the parameters a tuple of floats), so the later first calls are warm.")
+    add(
+        f"famsim's first calls, in the order run: {firsts}. The first {kind}; the cases share one compiled "
+        "runner (the law is a number, the parameters a tuple of floats), so the later first calls are warm."
+    )
     if cache_load is not None:
-        add("A fresh process loading that cache from disk: " + ", ".join(
-            f"{r['case']} first call {s(r['first_call_s'])} s, second {ms(r['second_call_s'])} ms"
-            for r in cache_load["records"]) + ".")
+        add(
+            "A fresh process loading that cache from disk: "
+            + ", ".join(
+                f"{r['case']} first call {s(r['first_call_s'])} s, second {ms(r['second_call_s'])} ms"
+                for r in cache_load["records"]
+            )
+            + "."
+        )
     add("")
-    add("**Where famsim's time goes**: the plant alone is `simulate_open_loop` replaying the closed-loop run's own "
+    add(
+        "**Where famsim's time goes**: the plant alone is `simulate_open_loop` replaying the closed-loop run's own "
         "command sequence (the same held commands and RK4 steps; the replay's contraction matches the closed loop's "
-        "to the last column); the rest is the controller, sensors, estimator, reference and runner.")
+        "to the last column); the rest is the controller, sensors, estimator, reference and runner."
+    )
     add("")
-    add("| case | closed loop median [ms] | plant alone median [ms] | plant alone first call [s] | rest [ms] | "
-        "plant share | plant alone / target | replay vs closed loop [m] |")
+    add(
+        "| case | closed loop median [ms] | plant alone median [ms] | plant alone first call [s] | rest [ms] | "
+        "plant share | plant alone / target | replay vs closed loop [m] |"
+    )
     add("|---|---:|---:|---:|---:|---:|---:|---:|")
     for case in TARGETS:
         row, plant = rows[case.key], plant_only[case.key]
-        add(f"| {case.key} | {ms(row['median_s'])} | {ms(plant['median_s'])} | {s(plant['first_call_s'])} | "
+        add(
+            f"| {case.key} | {ms(row['median_s'])} | {ms(plant['median_s'])} | {s(plant['first_call_s'])} | "
             f"{ms(row['median_s'] - plant['median_s'])} | {plant['median_s'] / row['median_s']:.0%} | "
-            f"{plant['median_s'] / case.target_s:.2f} | {plant['replay_difference_m']:.1e} |")
+            f"{plant['median_s'] / case.target_s:.2f} | {plant['replay_difference_m']:.1e} |"
+        )
     add("")
     if peers:
-        add("**python-control** `input_output_response` (its default: scipy `solve_ivp` RK45, rtol 1e-3, atol 1e-6), "
+        add(
+            "**python-control** `input_output_response` (its default: scipy `solve_ivp` RK45, rtol 1e-3, atol 1e-6), "
             "the closed loop folded into one continuous `NonlinearIOSystem` (states x, xd, P, int e): famsim's compiled "
             "`famsim.plant.rhs` and `acceleration` (and `affine_form` for the SMC) called from Python, the law in "
             "continuous-time Python on the exact states, the reference from `Trajectory.evaluate`; the same 20 s, "
-            "`T = np.arange(0, 20.001, 1e-3)`:")
+            "`T = np.arange(0, 20.001, 1e-3)`:"
+        )
         add("")
-        add("| case | best [s] | median [s] | runs | success | update calls | update call [us] | update share | "
-            "warm-up [s] | max abs e [mm] | RMS e [mm] |")
+        add(
+            "| case | best [s] | median [s] | runs | success | update calls | update call [us] | update share | "
+            "warm-up [s] | max abs e [mm] | RMS e [mm] |"
+        )
         add("|---|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|")
         for key, peer in peers.items():
             share = peer["update_calls"] * peer["update_call_s"] / peer["median_s"]
-            add(f"| {key} | {s(peer['best_s'])} | {s(peer['median_s'])} | {peer['repeat']} | {peer['success']} | "
+            add(
+                f"| {key} | {s(peer['best_s'])} | {s(peer['median_s'])} | {peer['repeat']} | {peer['success']} | "
                 f"{peer['update_calls']} | {peer['update_call_s'] * 1e6:.1f} | {share:.0%} | {s(peer['warmup_s'])} | "
-                f"{peer['max_abs_error_m'] * 1e3:.3f} | {peer['rms_error_m'] * 1e3:.3f} |")
+                f"{peer['max_abs_error_m'] * 1e3:.3f} | {peer['rms_error_m'] * 1e3:.3f} |"
+            )
         add("")
-        add("update calls: evaluations of the update function in one run; update call: its cost from Python, over "
+        add(
+            "update calls: evaluations of the update function in one run; update call: its cost from Python, over "
             "states of the run (the Python law, `Trajectory.evaluate` and famsim's compiled functions); update share: "
             "calls x cost / median, the rest being `solve_ivp`'s and python-control's own overhead. warm-up: a 10 ms "
-            "run first, which compiles famsim's functions for the peer's argument types.")
+            "run first, which compiles famsim's functions for the peer's argument types."
+        )
         add("")
-        add("**Agreement**: max |contraction difference| between famsim and the peer on the common 1 ms grid. They are "
+        add(
+            "**Agreement**: max |contraction difference| between famsim and the peer on the common 1 ms grid. They are "
             "not the same system and should differ somewhat: famsim samples at 1 kHz, holds each command for 1 ms and "
             "(as benchmarked) reads a quantizing encoder through filters, while the peer's law is continuous on the "
             "exact states. The second column runs famsim with exact states and ideal sensors (untimed), which "
-            "leaves only the sampling and hold.")
+            "leaves only the sampling and hold."
+        )
         add("")
-        add("| case | famsim as benchmarked vs peer [m] | at t [s] | famsim exact states, ideal sensors vs peer [m] | "
-            "samples |")
+        add(
+            "| case | famsim as benchmarked vs peer [m] | at t [s] | famsim exact states, ideal sensors vs peer [m] | "
+            "samples |"
+        )
         add("|---|---:|---:|---:|---:|")
         for key, values in agreement.items():
-            add(f"| {key} | {values['benchmarked_m']:.2e} | {values['at_s']:.3f} | {values['exact_m']:.2e} | "
-                f"{values['samples']} |")
+            add(
+                f"| {key} | {values['benchmarked_m']:.2e} | {values['at_s']:.3f} | {values['exact_m']:.2e} | "
+                f"{values['samples']} |"
+            )
     return "\n".join(lines)
 
 
@@ -489,24 +601,42 @@ def report(info: dict, rows: dict, plant_only: dict, cache_load: dict | None, pe
 def parse(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeat", type=int, default=20, help="timed famsim runs per case (default 20)")
-    parser.add_argument("--peer-repeat", type=int, default=2,
-                        help="timed python-control runs per target case (default 2; the extra row runs once)")
+    parser.add_argument(
+        "--peer-repeat",
+        type=int,
+        default=2,
+        help="timed python-control runs per target case (default 2; the extra row runs once)",
+    )
     parser.add_argument("--no-peer", action="store_true", help="skip python-control")
-    parser.add_argument("--use-cache", action="store_true",
-                        help="use famsim's ordinary numba cache instead of a fresh temporary one")
-    parser.add_argument("--famsim-src", type=Path,
-                        help="import famsim from this src/ folder (e.g. a clean clone of a commit) "
-                             "instead of the installed one")
+    parser.add_argument(
+        "--use-cache",
+        action="store_true",
+        help="use famsim's ordinary numba cache instead of a fresh temporary one",
+    )
+    parser.add_argument(
+        "--famsim-src",
+        type=Path,
+        help="import famsim from this src/ folder (e.g. a clean clone of a commit) "
+        "instead of the installed one",
+    )
     parser.add_argument("--json", type=Path, help="also write the measurements to this JSON file")
-    parser.add_argument("--update-readme", action="store_true",
-                        help=f"rewrite this benchmark's results section of {README.relative_to(HERE.parent)}")
+    parser.add_argument(
+        "--update-readme",
+        action="store_true",
+        help=f"rewrite this benchmark's results section of {README.relative_to(HERE.parent)}",
+    )
     parser.add_argument("--cache-load", action="store_true", help=argparse.SUPPRESS)
     return parser.parse_args(argv)
 
 
 def subprocess_json(arguments: list[str], env: dict[str, str]) -> dict:
-    completed = subprocess.run([sys.executable, str(Path(__file__).resolve()), *arguments],
-                               env=env, capture_output=True, text=True, check=False)
+    completed = subprocess.run(
+        [sys.executable, str(Path(__file__).resolve()), *arguments],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     if completed.returncode != 0:
         sys.stderr.write(completed.stderr)
         raise SystemExit(f"subprocess {' '.join(arguments)} failed with status {completed.returncode}")
@@ -535,7 +665,9 @@ def main(argv: list[str] | None = None) -> None:
 
         if not famsim._jit.JIT_ENABLED:
             raise SystemExit("famsim's jit is disabled in this process; unset FAMSIM_NOJIT")
-        have_peer, peer_note = (False, "python-control skipped (--no-peer)") if args.no_peer else peer_available()
+        have_peer, peer_note = (
+            (False, "python-control skipped (--no-peer)") if args.no_peer else peer_available()
+        )
         if peer_note:
             print(peer_note, flush=True)
         info = machine()
@@ -548,15 +680,20 @@ def main(argv: list[str] | None = None) -> None:
             info["control"] = "not installed" if not args.no_peer else "not run"
         info["digest_start"] = source_digest()
         digests = [info["digest_start"]]
-        print(f"famsim closed-loop benchmark, {info['date']}, {info['nproc']} CPUs, {info['cpu']}", flush=True)
+        print(
+            f"famsim closed-loop benchmark, {info['date']}, {info['nproc']} CPUs, {info['cpu']}", flush=True
+        )
 
         rows = {}
         for case in CASES:
             print(f"  famsim {case.key} ...", end="", flush=True)
             rows[case.key] = bench_famsim(case, args.repeat)
             row = rows[case.key]
-            print(f" first {s(row['first_call_s'])} s, best {ms(row['best_s'])} ms, median {ms(row['median_s'])} ms, "
-                  f"{row['status'].lower()}, max|e| {row['max_abs_error_m'] * 1e3:.3f} mm", flush=True)
+            print(
+                f" first {s(row['first_call_s'])} s, best {ms(row['best_s'])} ms, median {ms(row['median_s'])} ms, "
+                f"{row['status'].lower()}, max|e| {row['max_abs_error_m'] * 1e3:.3f} mm",
+                flush=True,
+            )
 
         plant_only = {}
         for case in TARGETS:
@@ -567,7 +704,10 @@ def main(argv: list[str] | None = None) -> None:
         print("  famsim, first calls in a new process (on-disk cache) ...", end="", flush=True)
         cache_load = subprocess_json(["--cache-load"], dict(os.environ))
         digests.append(cache_load["source_digest"])
-        print(" " + ", ".join(f"{r['case']} {s(r['first_call_s'])} s" for r in cache_load["records"]), flush=True)
+        print(
+            " " + ", ".join(f"{r['case']} {s(r['first_call_s'])} s" for r in cache_load["records"]),
+            flush=True,
+        )
 
         peers, agreement = {}, {}
         if have_peer:
@@ -578,25 +718,50 @@ def main(argv: list[str] | None = None) -> None:
                 peers[case.key] = peer
                 result = rows[case.key]["_result"]
                 exact = exact_state_run(case)
-                worst, at, count = max_difference(result.time, result.contraction, peer["time"], peer["contraction"])
-                exact_worst, _, _ = max_difference(exact.time, exact.contraction, peer["time"], peer["contraction"])
-                agreement[case.key] = {"benchmarked_m": worst, "at_s": at, "samples": count, "exact_m": exact_worst}
-                print(f" warm-up {s(peer['warmup_s'])} s, median {s(peer['median_s'])} s, "
-                      f"{peer['update_calls']} update calls, max |famsim - peer| {worst:.2e} m", flush=True)
+                worst, at, count = max_difference(
+                    result.time, result.contraction, peer["time"], peer["contraction"]
+                )
+                exact_worst, _, _ = max_difference(
+                    exact.time, exact.contraction, peer["time"], peer["contraction"]
+                )
+                agreement[case.key] = {
+                    "benchmarked_m": worst,
+                    "at_s": at,
+                    "samples": count,
+                    "exact_m": exact_worst,
+                }
+                print(
+                    f" warm-up {s(peer['warmup_s'])} s, median {s(peer['median_s'])} s, "
+                    f"{peer['update_calls']} update calls, max |famsim - peer| {worst:.2e} m",
+                    flush=True,
+                )
 
         digests.append(source_digest())
         info["digests_seen"] = list(dict.fromkeys(digests))
         info["load_end"] = load_average()
-        text = report(info, rows, plant_only, cache_load, peers, agreement, cache is not None, command, peer_note)
+        text = report(
+            info, rows, plant_only, cache_load, peers, agreement, cache is not None, command, peer_note
+        )
         print()
         print(text)
         if args.json:
-            args.json.write_text(json.dumps({
-                "machine": info, "gains": {case.key: case.gains for case in CASES},
-                "famsim": [{k: v for k, v in r.items() if not k.startswith("_")} for r in rows.values()],
-                "plant_only": list(plant_only.values()), "cache_load": cache_load,
-                "python_control": list(peers.values()), "agreement": agreement,
-            }, indent=1), encoding="utf-8")
+            args.json.write_text(
+                json.dumps(
+                    {
+                        "machine": info,
+                        "gains": {case.key: case.gains for case in CASES},
+                        "famsim": [
+                            {k: v for k, v in r.items() if not k.startswith("_")} for r in rows.values()
+                        ],
+                        "plant_only": list(plant_only.values()),
+                        "cache_load": cache_load,
+                        "python_control": list(peers.values()),
+                        "agreement": agreement,
+                    },
+                    indent=1,
+                ),
+                encoding="utf-8",
+            )
         if args.update_readme:
             update_readme(text, BEGIN_MARK, END_MARK)
             print(f"\nwrote the closed-loop results section of {README}")

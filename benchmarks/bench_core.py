@@ -42,7 +42,7 @@ BEGIN_MARK = "<!-- core results:begin (written by bench_core.py --update-readme)
 END_MARK = "<!-- core results:end -->"
 
 # The timing script each process runs; it uses only the API both trees share.
-TIMER = r'''
+TIMER = r"""
 import json, statistics, sys, time
 from famsim.closed_loop import simulate_closed_loop
 from famsim.config import load_plant
@@ -82,28 +82,38 @@ for name, case in cases.items():
     out[name] = {"best_s": min(times), "median_s": statistics.median(times), "ok": bool(result.ok),
                  "final_contraction_m": float(result.contraction[-1])}
 print(json.dumps(out))
-'''
+"""
 
 
 def time_tree(source: Path, repeat: int, cache: Path) -> dict:
     """Run the timer in a fresh process importing famsim from ``source`` (its ``src``)."""
     environment = dict(os.environ, PYTHONPATH=str(source / "src"), FAMSIM_CACHE_DIR=str(cache))
-    done = subprocess.run([sys.executable, "-c", TIMER, str(repeat)], env=environment, check=True,
-                          capture_output=True, text=True)
+    done = subprocess.run(
+        [sys.executable, "-c", TIMER, str(repeat)],
+        env=environment,
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--revision", default="7cd4426", help="the commit to compare with (default: before issue 10)")
+    parser.add_argument(
+        "--revision", default="7cd4426", help="the commit to compare with (default: before issue 10)"
+    )
     parser.add_argument("--repeat", type=int, default=15)
     parser.add_argument("--rounds", type=int, default=2, help="alternations of the two trees")
     parser.add_argument("--update-readme", action="store_true")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(prefix="famsim-bench-core-") as folder:
         old = Path(folder) / "old"
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(old), args.revision], check=True,
-                       capture_output=True)
+        subprocess.run(
+            ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(old), args.revision],
+            check=True,
+            capture_output=True,
+        )
         try:
             results: dict[str, list[dict]] = {"new": [], "old": []}
             for round_index in range(args.rounds):
@@ -111,23 +121,39 @@ def main() -> None:
                     results[label].append(time_tree(tree, args.repeat, Path(folder) / f"cache-{label}"))
                     print(f"round {round_index + 1}: {label} done", file=sys.stderr)
         finally:
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)], capture_output=True)
+            subprocess.run(
+                ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)], capture_output=True
+            )
     box = machine()
-    described = ", ".join(f"{key} {value}" for key, value in box.items()) if isinstance(box, dict) else str(box)
-    lines = [f"Machine: {described}. Revision compared: `{args.revision}` (before the redesign) against the "
-             f"working tree; {args.rounds} alternating rounds of {args.repeat} runs each, fresh processes, "
-             "best and median over all rounds.", "",
-             "| case | before: best / median [ms] | after: best / median [ms] | after / before (median) | "
-             "same final contraction |", "|---|---|---|---|---|"]
+    described = (
+        ", ".join(f"{key} {value}" for key, value in box.items()) if isinstance(box, dict) else str(box)
+    )
+    lines = [
+        f"Machine: {described}. Revision compared: `{args.revision}` (before the redesign) against the "
+        f"working tree; {args.rounds} alternating rounds of {args.repeat} runs each, fresh processes, "
+        "best and median over all rounds.",
+        "",
+        "| case | before: best / median [ms] | after: best / median [ms] | after / before (median) | "
+        "same final contraction |",
+        "|---|---|---|---|---|",
+    ]
     for case in results["new"][0]:
-        def stats(label: str) -> tuple[float, float]:
+
+        def stats(label: str, case: str = case) -> tuple[float, float]:
             runs = [r[case] for r in results[label]]
-            return min(r["best_s"] for r in runs) * 1e3, sorted(r["median_s"] for r in runs)[len(runs) // 2] * 1e3
+            return min(r["best_s"] for r in runs) * 1e3, sorted(r["median_s"] for r in runs)[
+                len(runs) // 2
+            ] * 1e3
+
         old_best, old_median = stats("old")
         new_best, new_median = stats("new")
-        same = results["new"][0][case]["final_contraction_m"] == results["old"][0][case]["final_contraction_m"]
-        lines.append(f"| {case} | {old_best:.1f} / {old_median:.1f} | {new_best:.1f} / {new_median:.1f} | "
-                     f"{new_median / old_median:.2f} | {'yes' if same else 'no'} |")
+        same = (
+            results["new"][0][case]["final_contraction_m"] == results["old"][0][case]["final_contraction_m"]
+        )
+        lines.append(
+            f"| {case} | {old_best:.1f} / {old_median:.1f} | {new_best:.1f} / {new_median:.1f} | "
+            f"{new_median / old_median:.2f} | {'yes' if same else 'no'} |"
+        )
     text = "\n".join(lines)
     print(text)
     if args.update_readme:

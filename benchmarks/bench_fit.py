@@ -74,7 +74,10 @@ def curve_fit_model():  # noqa: ANN201
     def model(pressure: np.ndarray, c1: float, c2: float, c3: float) -> np.ndarray:
         tube = dataclasses.replace(plant.tube, c1=c1, c2=c2, c3=c3)
         p = plant.replace(tube=tube).compiled()
-        return np.array([equilibrium_contraction(p, P, Branch.PRESSURIZING, external_tension=0.0) for P in pressure])
+        return np.array(
+            [equilibrium_contraction(p, P, Branch.PRESSURIZING, external_tension=0.0) for P in pressure]
+        )
+
     return model
 
 
@@ -96,8 +99,13 @@ def bench_curve_fit(repeat: int) -> dict:
         elapsed, result = timed(lambda: curve_fit(counted, pressure, contraction, p0=START, full_output=True))
         times.append(elapsed)
     values, covariance = result[0], result[1]
-    return {**summary(times), "values": values.tolist(), "standard_errors": np.sqrt(np.diag(covariance)).tolist(),
-            "model_calls": calls, "message": result[3]}
+    return {
+        **summary(times),
+        "values": values.tolist(),
+        "standard_errors": np.sqrt(np.diag(covariance)).tolist(),
+        "model_calls": calls,
+        "message": result[3],
+    }
 
 
 def bench_famsim(repeat: int) -> dict:
@@ -114,11 +122,16 @@ def bench_famsim(repeat: int) -> dict:
         elapsed, fit = timed(lambda: fit_quasi_static(start, [test]))
         times.append(elapsed)
     estimates = fit.estimates
-    return {**summary(times), "first_s": first, "values": [estimates[k].value for k in ("c1", "c2", "c3")],
-            "standard_errors": [estimates[k].standard_error for k in ("c1", "c2", "c3")],
-            "intervals": [[estimates[k].low, estimates[k].high] for k in ("c1", "c2", "c3")],
-            "model_calls": fit.least_squares.evaluations, "message": fit.least_squares.message,
-            "max_error_percent": fit.accuracy.overall.max_abs_percent}
+    return {
+        **summary(times),
+        "first_s": first,
+        "values": [estimates[k].value for k in ("c1", "c2", "c3")],
+        "standard_errors": [estimates[k].standard_error for k in ("c1", "c2", "c3")],
+        "intervals": [[estimates[k].low, estimates[k].high] for k in ("c1", "c2", "c3")],
+        "model_calls": fit.least_squares.evaluations,
+        "message": fit.least_squares.message,
+        "max_error_percent": fit.accuracy.overall.max_abs_percent,
+    }
 
 
 def report(info: dict, ours: dict, plain: dict, compiled: dict, truth: tuple[float, float, float]) -> str:
@@ -126,8 +139,10 @@ def report(info: dict, ours: dict, plain: dict, compiled: dict, truth: tuple[flo
 
     def row(name: str, record: dict, first: str) -> str:
         c1, c2, c3 = record["values"]
-        return (f"| {name} | {first} | {record['best_s']:.3f} | {record['median_s']:.3f} | {len(record['times_s'])} | "
-                f"{record['model_calls']} | {c1 / 1e6:.5f} | {c2 / 1e6:.5f} | {c3:.5f} |")
+        return (
+            f"| {name} | {first} | {record['best_s']:.3f} | {record['median_s']:.3f} | {len(record['times_s'])} | "
+            f"{record['model_calls']} | {c1 / 1e6:.5f} | {c2 / 1e6:.5f} | {c3:.5f} |"
+        )
 
     lines = [
         f"Run of `benchmarks/bench_fit.py` on {info['date']}.",
@@ -142,14 +157,19 @@ def report(info: dict, ours: dict, plain: dict, compiled: dict, truth: tuple[flo
         "",
         "| fit | first call [s] | best [s] | median [s] | runs | model evaluations | C1 [MPa] | C2 [MPa] | C3 [-] |",
         "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
-        row("famsim `fit_quasi_static` (2 passes, soft_l1, bounds, intervals)", ours, f"{ours['first_s']:.2f}"),
+        row(
+            "famsim `fit_quasi_static` (2 passes, soft_l1, bounds, intervals)", ours, f"{ours['first_s']:.2f}"
+        ),
         row("scipy `curve_fit`, plain-Python model", plain, "-"),
         row("scipy `curve_fit`, compiled model via Brent", compiled, "-"),
         f"| truth | | | | | | {truth[0] / 1e6:.5f} | {truth[1] / 1e6:.5f} | {truth[2]:.5f} |",
         "",
         "Model evaluations: curves of 200 rest states each (famsim's count includes both passes and "
         "the finite-difference Jacobians). famsim's 95% intervals: "
-        + ", ".join(f"{name} [{low:.6g}, {high:.6g}]" for name, (low, high) in zip(("C1", "C2", "C3"), ours["intervals"]))
+        + ", ".join(
+            f"{name} [{low:.6g}, {high:.6g}]"
+            for name, (low, high) in zip(("C1", "C2", "C3"), ours["intervals"])
+        )
         + f"; its fit's largest error {ours['max_error_percent']:.2f}% of the stroke.",
         "",
         f"The compiled peer takes {compiled['median_s'] / plain['median_s']:.2f} times the plain-Python one's "
@@ -165,8 +185,12 @@ def report(info: dict, ours: dict, plain: dict, compiled: dict, truth: tuple[flo
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeat", type=int, default=5, help="timed famsim fits (default 5)")
-    parser.add_argument("--peer-repeat", type=int, default=2, help="timed curve_fit fits per peer (default 2)")
-    parser.add_argument("--update-readme", action="store_true", help="rewrite the fit section of benchmarks/README.md")
+    parser.add_argument(
+        "--peer-repeat", type=int, default=2, help="timed curve_fit fits per peer (default 2)"
+    )
+    parser.add_argument(
+        "--update-readme", action="store_true", help="rewrite the fit section of benchmarks/README.md"
+    )
     parser.add_argument("--peer", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.peer:  # the plain-Python subprocess
@@ -185,8 +209,12 @@ def main(argv: list[str] | None = None) -> None:
     ours = bench_famsim(args.repeat)
     compiled = bench_curve_fit(args.peer_repeat)
     env = {**os.environ, "FAMSIM_NOJIT": "1"}
-    completed = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--peer",
-                                "--peer-repeat", str(args.peer_repeat)], env=env, capture_output=True, text=True)
+    completed = subprocess.run(
+        [sys.executable, str(Path(__file__).resolve()), "--peer", "--peer-repeat", str(args.peer_repeat)],
+        env=env,
+        capture_output=True,
+        text=True,
+    )
     if completed.returncode != 0:
         sys.stderr.write(completed.stderr)
         raise SystemExit("the plain-Python peer failed")

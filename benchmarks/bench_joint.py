@@ -49,12 +49,20 @@ def slider_cases():
     sensors = SensorSettings(position_resolution=1e-6)
     trajectory = square_like(11.8e-3, 5.4e-3, 5.0, cycles=2)
     cases = {
-        "slider qsmc": Controller("qsmc", Gains(lam=40.0, q=1.0, eta=50.0, phi=0.05, kp=0.001), 1e-3, estimator),
-        "slider smc": Controller("smc", Gains(lam=40.0, eta=20.0, phi=0.05, kp=1.0), 1e-3, estimator, model=plant),
+        "slider qsmc": Controller(
+            "qsmc", Gains(lam=40.0, q=1.0, eta=50.0, phi=0.05, kp=0.001), 1e-3, estimator
+        ),
+        "slider smc": Controller(
+            "smc", Gains(lam=40.0, eta=20.0, phi=0.05, kp=1.0), 1e-3, estimator, model=plant
+        ),
     }
     for name, controller in cases.items():
-        yield name, lambda controller=controller: simulate_closed_loop(plant, controller, trajectory, sensors=sensors,
-                                                                       dt=1e-4)
+        yield (
+            name,
+            lambda controller=controller: simulate_closed_loop(
+                plant, controller, trajectory, sensors=sensors, dt=1e-4
+            ),
+        )
 
 
 def joint_cases():
@@ -70,14 +78,26 @@ def joint_cases():
     sensors = JointSensors(angle_resolution=2 * math.pi / 2**16)
     trajectory = sine(0.0, math.radians(20.0), 0.5, 20.0)
     cases = {
-        "joint pid": JointController("joint-pid", JointGains(kp=40.0, ki=80.0, kd=0.2, derivative_pole=100.0,
-                                                             sum_gain=1e-4, pressure_sum=600e3), 1e-3, estimator),
-        "joint smc": JointController("joint-smc", JointGains(lam=30.0, eta=20.0, phi=2.0, kp=1.0, sum_rate=10.0,
-                                                             pressure_sum=600e3), 1e-3, estimator),
+        "joint pid": JointController(
+            "joint-pid",
+            JointGains(kp=40.0, ki=80.0, kd=0.2, derivative_pole=100.0, sum_gain=1e-4, pressure_sum=600e3),
+            1e-3,
+            estimator,
+        ),
+        "joint smc": JointController(
+            "joint-smc",
+            JointGains(lam=30.0, eta=20.0, phi=2.0, kp=1.0, sum_rate=10.0, pressure_sum=600e3),
+            1e-3,
+            estimator,
+        ),
     }
     for name, controller in cases.items():
-        yield name, lambda controller=controller: simulate_joint_closed_loop(p, controller, trajectory, model=p,
-                                                                             sensors=sensors, dt=1e-4)
+        yield (
+            name,
+            lambda controller=controller: simulate_joint_closed_loop(
+                p, controller, trajectory, model=p, sensors=sensors, dt=1e-4
+            ),
+        )
 
 
 def main() -> None:
@@ -90,8 +110,11 @@ def main() -> None:
         ok = result.ok if hasattr(result, "ok") else True
         samples = result.record.shape[0]
         rows[name] = (best, median)
-        print(f"{name:12s} best {best * 1e3:7.1f} ms  median {median * 1e3:7.1f} ms  samples {samples}  "
-              f"{'completed' if ok else result.message}", flush=True)
+        print(
+            f"{name:12s} best {best * 1e3:7.1f} ms  median {median * 1e3:7.1f} ms  samples {samples}  "
+            f"{'completed' if ok else result.message}",
+            flush=True,
+        )
     for joint, slider in (("joint pid", "slider qsmc"), ("joint smc", "slider smc")):
         print(f"{joint} / {slider}: {rows[joint][1] / rows[slider][1]:.2f} (medians), goal at most 2.5")
 

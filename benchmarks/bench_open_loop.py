@@ -92,9 +92,20 @@ def run(p, u: np.ndarray, method: str = "rk4", rtol: float = RTOL, atol: float |
     from famsim.simulate import simulate_open_loop
 
     if method == "rk4":
-        return simulate_open_loop(p, slider.initial_state(), u, COMMAND_PERIOD, STEP, record_period=RECORD_PERIOD)
-    return simulate_open_loop(p, slider.initial_state(), u, COMMAND_PERIOD, STEP, record_period=RECORD_PERIOD,
-                              method=method, rtol=rtol, atol=atol)
+        return simulate_open_loop(
+            p, slider.initial_state(), u, COMMAND_PERIOD, STEP, record_period=RECORD_PERIOD
+        )
+    return simulate_open_loop(
+        p,
+        slider.initial_state(),
+        u,
+        COMMAND_PERIOD,
+        STEP,
+        record_period=RECORD_PERIOD,
+        method=method,
+        rtol=rtol,
+        atol=atol,
+    )
 
 
 TIGHT = {"method": "DOP853", "rtol": 1e-12, "atol": 1e-14}
@@ -105,8 +116,14 @@ def tight_reference(preset: str) -> dict:
     how far each of the two runs compared is from the solution."""
     p = vector(preset)
     elapsed, result = timed(lambda: run(p, commands(), **TIGHT))
-    return {"preset": preset, **TIGHT, "seconds": elapsed, "status": result.status.name,
-            "time": result.time.tolist(), "contraction": result.contraction.tolist()}
+    return {
+        "preset": preset,
+        **TIGHT,
+        "seconds": elapsed,
+        "status": result.status.name,
+        "time": result.time.tolist(),
+        "contraction": result.contraction.tolist(),
+    }
 
 
 def vector(preset: str):  # noqa: ANN201 - the compiled mirror
@@ -183,10 +200,16 @@ def revision() -> str:
     """The git commit of the source tree and whether ``src/`` differs from it."""
     root = HERE.parent
     try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True,
-                                text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--", "src"], cwd=root, capture_output=True,
-                               text=True, check=True).stdout.strip()
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True, text=True, check=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--", "src"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown (not a git checkout)"
     return f"{commit}" + (" with uncommitted changes in src/" if dirty else " (src/ clean)")
@@ -208,8 +231,12 @@ def bench_famsim(preset: str, repeat: int) -> dict:
         elapsed, result = timed(lambda: run(p, u))
         times.append(elapsed)
     return {
-        "preset": preset, "first_call_s": first, **summary(times), "repeat": repeat,
-        "status": result.status.name, "samples": int(result.time.size),
+        "preset": preset,
+        "first_call_s": first,
+        **summary(times),
+        "repeat": repeat,
+        "status": result.status.name,
+        "samples": int(result.time.size),
         "steps": round(DURATION / STEP),
         "max_contraction_m": float(result.contraction.max()),
         "_result": result,
@@ -249,13 +276,23 @@ def bench_scipy(preset: str, repeat: int, budget: float, prefix: float) -> dict:
     calls = count_rhs_calls(p, u)
     per_call = rhs_call_cost(p, result)
     return {
-        "preset": preset, "jit_enabled": famsim._jit.JIT_ENABLED,
+        "preset": preset,
+        "jit_enabled": famsim._jit.JIT_ENABLED,
         "rhs_kind": type(plant_model.rhs).__module__ + "." + type(plant_model.rhs).__qualname__,
-        "warmup_s": warmup, "probe_s": probe, "prefix_s": prefix, "projected_full_s": projected,
-        "measured_on": measured_on, "measured_duration_s": float(u.size * COMMAND_PERIOD), "scale": scale,
-        **summary(times), "repeat": repeat, "status": result.status.name,
-        "rhs_calls": calls, "rhs_call_s": per_call,
-        "time": result.time.tolist(), "contraction": result.contraction.tolist(),
+        "warmup_s": warmup,
+        "probe_s": probe,
+        "prefix_s": prefix,
+        "projected_full_s": projected,
+        "measured_on": measured_on,
+        "measured_duration_s": float(u.size * COMMAND_PERIOD),
+        "scale": scale,
+        **summary(times),
+        "repeat": repeat,
+        "status": result.status.name,
+        "rhs_calls": calls,
+        "rhs_call_s": per_call,
+        "time": result.time.tolist(),
+        "contraction": result.contraction.tolist(),
     }
 
 
@@ -265,8 +302,16 @@ def peer_main(args: argparse.Namespace) -> None:
     import numba
     import scipy
 
-    print("\n" + json.dumps({"records": records, "source_digest": source_digest(),
-                             "versions": {"scipy": scipy.__version__, "numba": numba.__version__}}))
+    print(
+        "\n"
+        + json.dumps(
+            {
+                "records": records,
+                "source_digest": source_digest(),
+                "versions": {"scipy": scipy.__version__, "numba": numba.__version__},
+            }
+        )
+    )
 
 
 def cache_load_main(args: argparse.Namespace) -> None:
@@ -275,12 +320,19 @@ def cache_load_main(args: argparse.Namespace) -> None:
     u = commands()
     first, _ = timed(lambda: run(p, u))
     second, _ = timed(lambda: run(p, u))
-    print("\n" + json.dumps({"first_call_s": first, "second_call_s": second, "source_digest": source_digest()}))
+    print(
+        "\n" + json.dumps({"first_call_s": first, "second_call_s": second, "source_digest": source_digest()})
+    )
 
 
 def subprocess_json(arguments: list[str], env: dict[str, str]) -> dict:
-    completed = subprocess.run([sys.executable, str(Path(__file__).resolve()), *arguments],
-                               env=env, capture_output=True, text=True, check=False)
+    completed = subprocess.run(
+        [sys.executable, str(Path(__file__).resolve()), *arguments],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     if completed.returncode != 0:
         sys.stderr.write(completed.stderr)
         raise SystemExit(f"subprocess {' '.join(arguments)} failed with status {completed.returncode}")
@@ -290,7 +342,9 @@ def subprocess_json(arguments: list[str], env: dict[str, str]) -> dict:
 # --------------------------------------------------------------------------- comparison
 
 
-def max_difference(time_a: np.ndarray, x_a: np.ndarray, time_b: np.ndarray, x_b: np.ndarray) -> tuple[float, float, int]:
+def max_difference(
+    time_a: np.ndarray, x_a: np.ndarray, time_b: np.ndarray, x_b: np.ndarray
+) -> tuple[float, float, int]:
     """Max |x_a - x_b| over the sample times both runs have (matched on the 1 ms grid);
     also the time where it occurs and how many times were compared."""
     index_a = np.rint(np.asarray(time_a) / RECORD_PERIOD).astype(np.int64)
@@ -328,9 +382,14 @@ def machine() -> dict:
         nproc = str(usable)
     return {
         "date": datetime.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z"),
-        "revision": revision(), "load_start": load_average(),
-        "nproc": nproc, "cpu": cpu, "platform": platform.platform(),
-        "python": platform.python_version(), "numpy": np.__version__, "numba": numba.__version__,
+        "revision": revision(),
+        "load_start": load_average(),
+        "nproc": nproc,
+        "cpu": cpu,
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "numba": numba.__version__,
         "scipy": scipy.__version__,
     }
 
@@ -349,78 +408,123 @@ def measured(record: dict) -> str:
     return f"**{record['measured_duration_s']:g} s prefix x{record['scale']:g}**"
 
 
-def report(info: dict, famsim_rows: list[dict], plain: list[dict], compiled: list[dict], cache_load: dict | None,
-           fresh_cache: bool, command: str, tight: list[dict]) -> str:
+def report(
+    info: dict,
+    famsim_rows: list[dict],
+    plain: list[dict],
+    compiled: list[dict],
+    cache_load: dict | None,
+    fresh_cache: bool,
+    command: str,
+    tight: list[dict],
+) -> str:
     lines = []
     add = lines.append
     add(f"Run of `{command}` on {info['date']}.")
     add("")
-    add(f"Machine: {info['nproc']} CPUs (`nproc`), {info['cpu']} (`/proc/cpuinfo` model name), {info['platform']}; "
-        f"Python {info['python']}, numpy {info['numpy']}, numba {info['numba']}, scipy {info['scipy']}.")
-    add(f"famsim: commit {info['revision']}, source digest {info['digest_start']}. "
-        f"Load average (1, 5, 15 min) at the start {info['load_start']}, at the end {info['load_end']}.")
+    add(
+        f"Machine: {info['nproc']} CPUs (`nproc`), {info['cpu']} (`/proc/cpuinfo` model name), {info['platform']}; "
+        f"Python {info['python']}, numpy {info['numpy']}, numba {info['numba']}, scipy {info['scipy']}."
+    )
+    add(
+        f"famsim: commit {info['revision']}, source digest {info['digest_start']}. "
+        f"Load average (1, 5, 15 min) at the start {info['load_start']}, at the end {info['load_end']}."
+    )
     if info["digests_seen"] != [info["digest_start"]]:
         add("")
-        add(f"**Warning: famsim's source changed during this run** (digests seen: {', '.join(info['digests_seen'])}); "
-            f"the rows may mix versions of the code and a subprocess may have recompiled. Run it again.")
+        add(
+            f"**Warning: famsim's source changed during this run** (digests seen: {', '.join(info['digests_seen'])}); "
+            f"the rows may mix versions of the code and a subprocess may have recompiled. Run it again."
+        )
     add("")
     target = next((row for row in famsim_rows if row["preset"] == TARGET_PRESET), None)
     if target is None:
-        add(f"Target (`{TARGET_PRESET}` in at most {TARGET_SECONDS * 1e3:g} ms): not judged, the preset was not run.")
+        add(
+            f"Target (`{TARGET_PRESET}` in at most {TARGET_SECONDS * 1e3:g} ms): not judged, the preset was not run."
+        )
     else:
         verdict = "**met**" if target["median_s"] <= TARGET_SECONDS else "**not met**"
-        add(f"Target: `{TARGET_PRESET}`, 2 Hz square wave, {DURATION:g} s at {1 / STEP:g} Hz RK4 steps, "
+        add(
+            f"Target: `{TARGET_PRESET}`, 2 Hz square wave, {DURATION:g} s at {1 / STEP:g} Hz RK4 steps, "
             f"at most {TARGET_SECONDS * 1e3:g} ms after compilation: {verdict} "
-            f"(median {ms(target['median_s'])} ms, best {ms(target['best_s'])} ms of {target['repeat']} runs).")
+            f"(median {ms(target['median_s'])} ms, best {ms(target['best_s'])} ms of {target['repeat']} runs)."
+        )
     target = famsim_rows[0]
     add("")
-    add(f"famsim RK4, {target['steps']} steps of {STEP:g} s, {target['samples']} recorded samples "
-        f"({target['repeat']} timed runs after the first call):")
+    add(
+        f"famsim RK4, {target['steps']} steps of {STEP:g} s, {target['samples']} recorded samples "
+        f"({target['repeat']} timed runs after the first call):"
+    )
     add("")
-    kind = "compilation into an empty cache" if fresh_cache else "famsim's ordinary on-disk cache (may be warm)"
+    kind = (
+        "compilation into an empty cache" if fresh_cache else "famsim's ordinary on-disk cache (may be warm)"
+    )
     add("| preset | first call [s] | best [ms] | median [ms] | status | max contraction [mm] |")
     add("|---|---:|---:|---:|---|---:|")
     for row in famsim_rows:
-        add(f"| {row['preset']} | {s(row['first_call_s'])} | {ms(row['best_s'])} | {ms(row['median_s'])} | "
-            f"{row['status'].lower()} | {row['max_contraction_m'] * 1e3:.3f} |")
+        add(
+            f"| {row['preset']} | {s(row['first_call_s'])} | {ms(row['best_s'])} | {ms(row['median_s'])} | "
+            f"{row['status'].lower()} | {row['max_contraction_m'] * 1e3:.3f} |"
+        )
     add("")
-    add(f"First call: {kind}. The presets share one compiled specialization (the parameters are a "
-        f"tuple of floats), so only the first row compiles; the later rows' first calls are warm.")
+    add(
+        f"First call: {kind}. The presets share one compiled specialization (the parameters are a "
+        f"tuple of floats), so only the first row compiles; the later rows' first calls are warm."
+    )
     if cache_load is not None:
-        add(f"A fresh process loading that cache from disk: first call {s(cache_load['first_call_s'])} s, "
-            f"second {ms(cache_load['second_call_s'])} ms (`{famsim_rows[0]['preset']}`).")
+        add(
+            f"A fresh process loading that cache from disk: first call {s(cache_load['first_call_s'])} s, "
+            f"second {ms(cache_load['second_call_s'])} ms (`{famsim_rows[0]['preset']}`)."
+        )
     add("")
-    add(f"scipy `solve_ivp` RK45, rtol {RTOL:g} (famsim's default per-state atol), through "
-        f"`simulate_open_loop(..., method=\"RK45\")`: `solve_ivp` over each constant-command stretch, with "
+    add(
+        f"scipy `solve_ivp` RK45, rtol {RTOL:g} (famsim's default per-state atol), through "
+        f'`simulate_open_loop(..., method="RK45")`: `solve_ivp` over each constant-command stretch, with '
         f"famsim's terminal events (hard stop, vacuum, braid limit); "
-        f"the same {DURATION:g} s run, times scaled to {DURATION:g} s where only a prefix was timed:")
+        f"the same {DURATION:g} s run, times scaled to {DURATION:g} s where only a prefix was timed:"
+    )
     add("")
-    add("| preset | rhs | best [s] | median [s] | runs | measured on | rhs calls | rhs call [us] | rhs share | "
-        "median / famsim median |")
+    add(
+        "| preset | rhs | best [s] | median [s] | runs | measured on | rhs calls | rhs call [us] | rhs share | "
+        "median / famsim median |"
+    )
     add("|---|---|---:|---:|---:|---|---:|---:|---:|---:|")
     for row in famsim_rows:
         for label, records in (("plain Python", plain), ("compiled (numba)", compiled)):
             record = next(r for r in records if r["preset"] == row["preset"])
             calls = record["rhs_calls"]
-            share = (f"{calls * record['rhs_call_s'] * record['scale'] / record['median_s']:.0%}"
-                     if calls else "n/a")
-            add(f"| {row['preset']} | {label} | {s(record['best_s'])} | {s(record['median_s'])} | {record['repeat']} | "
+            share = (
+                f"{calls * record['rhs_call_s'] * record['scale'] / record['median_s']:.0%}"
+                if calls
+                else "n/a"
+            )
+            add(
+                f"| {row['preset']} | {label} | {s(record['best_s'])} | {s(record['median_s'])} | {record['repeat']} | "
                 f"{measured(record)} | {calls if calls else 'n/a'} | {record['rhs_call_s'] * 1e6:.2f} | {share} | "
-                f"{record['median_s'] / row['median_s']:.0f}x |")
+                f"{record['median_s'] / row['median_s']:.0f}x |"
+            )
     add("")
-    add("rhs calls: evaluations in one run (an extra, untimed run through a counting wrapper); "
+    add(
+        "rhs calls: evaluations in one run (an extra, untimed run through a counting wrapper); "
         "rhs call: cost of one call of `famsim.rigs.slider.rhs` from Python, over states of the run; "
         "rhs share: calls x cost / median, the part of the scipy run spent in the rhs, the rest being "
         "`solve_ivp`'s own Python overhead and famsim's event functions. For scale, RK4 makes "
-        f"{4 * target['steps']} model evaluations per run, inside compiled code.")
-    add(f"The compiled-rhs peer's first call (compiles `rhs` for a tuple of parameters, `{compiled[0]['preset']}`): "
-        f"{s(compiled[0]['warmup_s'])} s.")
+        f"{4 * target['steps']} model evaluations per run, inside compiled code."
+    )
+    add(
+        f"The compiled-rhs peer's first call (compiles `rhs` for a tuple of parameters, `{compiled[0]['preset']}`): "
+        f"{s(compiled[0]['warmup_s'])} s."
+    )
     add("")
-    add("Accuracy: max |contraction difference| between two runs at their common 1 ms sample times "
-        "(both record every 1 ms; matched by time).")
+    add(
+        "Accuracy: max |contraction difference| between two runs at their common 1 ms sample times "
+        "(both record every 1 ms; matched by time)."
+    )
     if tight:
-        add(f"The last two columns compare both with a much tighter reference ({TIGHT['method']}, "
-            f"rtol {TIGHT['rtol']:g}, atol {TIGHT['atol']:g}, compiled rhs, untimed).")
+        add(
+            f"The last two columns compare both with a much tighter reference ({TIGHT['method']}, "
+            f"rtol {TIGHT['rtol']:g}, atol {TIGHT['atol']:g}, compiled rhs, untimed)."
+        )
     add("")
     header = "| preset | RK4 vs scipy RK45 (plain rhs) [m] | at t [s] | samples | scipy compiled vs plain rhs [m] |"
     rule = "|---|---:|---:|---:|---:|"
@@ -433,21 +537,29 @@ def report(info: dict, famsim_rows: list[dict], plain: list[dict], compiled: lis
         reference = next(r for r in plain if r["preset"] == row["preset"])
         other = next(r for r in compiled if r["preset"] == row["preset"])
         result = row["_result"]
-        rk4, at, count = max_difference(result.time, result.contraction, reference["time"], reference["contraction"])
-        peers, _, _ = max_difference(other["time"], other["contraction"], reference["time"], reference["contraction"])
+        rk4, at, count = max_difference(
+            result.time, result.contraction, reference["time"], reference["contraction"]
+        )
+        peers, _, _ = max_difference(
+            other["time"], other["contraction"], reference["time"], reference["contraction"]
+        )
         line = f"| {row['preset']} | {rk4:.2e} | {at:.3f} | {count} | {peers:.1e} |"
         if tight:
             best = next(r for r in tight if r["preset"] == row["preset"])
             to_rk4, _, _ = max_difference(result.time, result.contraction, best["time"], best["contraction"])
-            to_rk45, _, _ = max_difference(reference["time"], reference["contraction"], best["time"], best["contraction"])
+            to_rk45, _, _ = max_difference(
+                reference["time"], reference["contraction"], best["time"], best["contraction"]
+            )
             line += f" {to_rk4:.2e} | {to_rk45:.2e} |"
         add(line)
     scaled = [r for r in plain + compiled if r["measured_on"] != "full"]
     if scaled:
         add("")
-        add(f"**Scaled:** {len(scaled)} scipy measurement(s) timed only a {scaled[0]['prefix_s']:g} s prefix of the "
+        add(
+            f"**Scaled:** {len(scaled)} scipy measurement(s) timed only a {scaled[0]['prefix_s']:g} s prefix of the "
             f"command (the full run was projected above the budget) and were multiplied by "
-            f"{scaled[0]['scale']:g}; their rhs calls count the prefix and their accuracy rows compare that prefix only.")
+            f"{scaled[0]['scale']:g}; their rhs calls count the prefix and their accuracy rows compare that prefix only."
+        )
     return "\n".join(lines)
 
 
@@ -467,22 +579,45 @@ def update_readme(text: str, begin_mark: str = BEGIN_MARK, end_mark: str = END_M
 def parse(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeat", type=int, default=20, help="timed famsim runs per preset (default 20)")
-    parser.add_argument("--peer-repeat", type=int, default=3, help="timed scipy runs per preset and peer (default 3)")
-    parser.add_argument("--budget", type=float, default=300.0,
-                        help="seconds one full scipy run may take before a prefix is timed and scaled "
-                             "(also caps the repeats; default 300)")
-    parser.add_argument("--prefix", type=float, default=1.0,
-                        help="seconds of command timed first by the peers, and instead of the full run "
-                             "when that would exceed the budget (default 1)")
-    parser.add_argument("--presets", nargs="+", default=list(PRESETS),
-                        help=f"presets to run, the target first (default: {' '.join(PRESETS)})")
-    parser.add_argument("--use-cache", action="store_true",
-                        help="use famsim's ordinary numba cache instead of a fresh temporary one")
-    parser.add_argument("--no-tight", action="store_true",
-                        help=f"skip the untimed tight reference ({TIGHT['method']}, rtol {TIGHT['rtol']:g})")
+    parser.add_argument(
+        "--peer-repeat", type=int, default=3, help="timed scipy runs per preset and peer (default 3)"
+    )
+    parser.add_argument(
+        "--budget",
+        type=float,
+        default=300.0,
+        help="seconds one full scipy run may take before a prefix is timed and scaled "
+        "(also caps the repeats; default 300)",
+    )
+    parser.add_argument(
+        "--prefix",
+        type=float,
+        default=1.0,
+        help="seconds of command timed first by the peers, and instead of the full run "
+        "when that would exceed the budget (default 1)",
+    )
+    parser.add_argument(
+        "--presets",
+        nargs="+",
+        default=list(PRESETS),
+        help=f"presets to run, the target first (default: {' '.join(PRESETS)})",
+    )
+    parser.add_argument(
+        "--use-cache",
+        action="store_true",
+        help="use famsim's ordinary numba cache instead of a fresh temporary one",
+    )
+    parser.add_argument(
+        "--no-tight",
+        action="store_true",
+        help=f"skip the untimed tight reference ({TIGHT['method']}, rtol {TIGHT['rtol']:g})",
+    )
     parser.add_argument("--json", type=Path, help="also write the measurements to this JSON file")
-    parser.add_argument("--update-readme", action="store_true",
-                        help=f"rewrite the results section of {README.relative_to(HERE.parent)}")
+    parser.add_argument(
+        "--update-readme",
+        action="store_true",
+        help=f"rewrite the results section of {README.relative_to(HERE.parent)}",
+    )
     parser.add_argument("--peer", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--cache-load", action="store_true", help=argparse.SUPPRESS)
     return parser.parse_args(argv)
@@ -516,8 +651,11 @@ def main(argv: list[str] | None = None) -> None:
             print(f"  famsim RK4 {preset} ...", end="", flush=True)
             row = bench_famsim(preset, args.repeat)
             famsim_rows.append(row)
-            print(f" first {s(row['first_call_s'])} s, best {ms(row['best_s'])} ms, "
-                  f"median {ms(row['median_s'])} ms", flush=True)
+            print(
+                f" first {s(row['first_call_s'])} s, best {ms(row['best_s'])} ms, "
+                f"median {ms(row['median_s'])} ms",
+                flush=True,
+            )
 
         print("  famsim RK4, first call in a new process (on-disk cache) ...", end="", flush=True)
         cache_load = subprocess_json(["--cache-load", "--presets", args.presets[0]], dict(os.environ))
@@ -531,23 +669,41 @@ def main(argv: list[str] | None = None) -> None:
             compiled.append(record)
             print(f" median {s(record['median_s'])} s ({record['measured_on']})", flush=True)
 
-        print(f"  scipy RK45, plain-Python rhs (subprocess, FAMSIM_NOJIT=1), {' '.join(args.presets)} ...",
-              end="", flush=True)
-        peer_arguments = ["--peer", "--peer-repeat", str(args.peer_repeat), "--budget", str(args.budget),
-                          "--prefix", str(args.prefix), "--presets", *args.presets]
+        print(
+            f"  scipy RK45, plain-Python rhs (subprocess, FAMSIM_NOJIT=1), {' '.join(args.presets)} ...",
+            end="",
+            flush=True,
+        )
+        peer_arguments = [
+            "--peer",
+            "--peer-repeat",
+            str(args.peer_repeat),
+            "--budget",
+            str(args.budget),
+            "--prefix",
+            str(args.prefix),
+            "--presets",
+            *args.presets,
+        ]
         peer = subprocess_json(peer_arguments, {**os.environ, "FAMSIM_NOJIT": "1"})
         plain = peer["records"]
         digests.append(peer["source_digest"])
         wrong = [r["preset"] for r in plain if r["jit_enabled"] or "numba" in r["rhs_kind"]]
         if wrong:
             raise SystemExit(f"the plain-Python peer ran a compiled rhs for {', '.join(wrong)}")
-        print(" " + ", ".join(f"{r['preset']} {s(r['median_s'])} s ({r['measured_on']})" for r in plain), flush=True)
+        print(
+            " " + ", ".join(f"{r['preset']} {s(r['median_s'])} s ({r['measured_on']})" for r in plain),
+            flush=True,
+        )
 
         tight = []
         if not args.no_tight:
             for preset in args.presets:
-                print(f"  tight reference {TIGHT['method']} rtol {TIGHT['rtol']:g}, {preset} (untimed) ...",
-                      end="", flush=True)
+                print(
+                    f"  tight reference {TIGHT['method']} rtol {TIGHT['rtol']:g}, {preset} (untimed) ...",
+                    end="",
+                    flush=True,
+                )
                 tight.append(tight_reference(preset))
                 print(f" {s(tight[-1]['seconds'])} s", flush=True)
 
@@ -558,11 +714,22 @@ def main(argv: list[str] | None = None) -> None:
         print()
         print(text)
         if args.json:
-            args.json.write_text(json.dumps({
-                "machine": info, "famsim": [{k: v for k, v in r.items() if not k.startswith("_")} for r in famsim_rows],
-                "cache_load": cache_load, "scipy_compiled_rhs": compiled, "scipy_plain_rhs": plain,
-                "tight_reference": tight,
-            }, indent=1), encoding="utf-8")
+            args.json.write_text(
+                json.dumps(
+                    {
+                        "machine": info,
+                        "famsim": [
+                            {k: v for k, v in r.items() if not k.startswith("_")} for r in famsim_rows
+                        ],
+                        "cache_load": cache_load,
+                        "scipy_compiled_rhs": compiled,
+                        "scipy_plain_rhs": plain,
+                        "tight_reference": tight,
+                    },
+                    indent=1,
+                ),
+                encoding="utf-8",
+            )
         if args.update_readme:
             update_readme(text)
             print(f"\nwrote the results section of {README}")

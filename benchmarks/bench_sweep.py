@@ -48,8 +48,14 @@ TARGET_RUNS, TARGET_SECONDS = 1000, 30.0
 
 
 STANDS = {
-    "full": ("pam-case-study-1", ("tube.c1", "tube.c2", "tube.c3", "friction.coefficient", "load.moving_mass")),
-    "linear": (str(HERE / "pam-qsmc-linear-stand.toml"), ("tube.stiffness", "load.moving_mass", "load.damping")),
+    "full": (
+        "pam-case-study-1",
+        ("tube.c1", "tube.c2", "tube.c3", "friction.coefficient", "load.moving_mass"),
+    ),
+    "linear": (
+        str(HERE / "pam-qsmc-linear-stand.toml"),
+        ("tube.stiffness", "load.moving_mass", "load.damping"),
+    ),
 }
 """The experiment's own stand (the full PAM model) and the linear PAM stand of the closed-loop
 benchmark's PAM qSMC case, each with the fields its model has drawn within +-20 %."""
@@ -58,9 +64,19 @@ benchmark's PAM qSMC case, each with the fields its model has drawn within +-20 
 def document(runs: int, stand: str) -> dict:
     experiment, fields = STANDS[stand]
     vary = [{"field": f"plant.{field}", "relative": 0.2} for field in fields]
-    return {"sweep": {"name": f"bench-pam-qsmc-{stand}", "experiment": experiment, "trajectory": "square",
-                      "laws": ["qsmc"], "gains": "tuning-start", "samples": runs, "seed": 1, "chunk_size": 25},
-            "vary": vary}
+    return {
+        "sweep": {
+            "name": f"bench-pam-qsmc-{stand}",
+            "experiment": experiment,
+            "trajectory": "square",
+            "laws": ["qsmc"],
+            "gains": "tuning-start",
+            "samples": runs,
+            "seed": 1,
+            "chunk_size": 25,
+        },
+        "vary": vary,
+    }
 
 
 def python_loop(spec) -> float:  # noqa: ANN001 - SweepSpec
@@ -78,9 +94,18 @@ def python_loop(spec) -> float:  # noqa: ANN001 - SweepSpec
     for case in expand(spec):
         # the valve's bandwidth is the plant's own (plant.valve.bandwidth, from the stand's file)
         plant, sensors, gains = apply_values(base, experiment.sensors, law.tuning_start, dict(case.values))
-        controller = Controller(law.law, gains, experiment.sample_period, experiment.estimator, model=law.model)
-        result = simulate_closed_loop(plant, controller, spec.trajectory.trajectory, sensors=sensors,
-                                      dt=experiment.integrator_step, seed=case.noise_seed, method=experiment.method)
+        controller = Controller(
+            law.law, gains, experiment.sample_period, experiment.estimator, model=law.model
+        )
+        result = simulate_closed_loop(
+            plant,
+            controller,
+            spec.trajectory.trajectory,
+            sensors=sensors,
+            dt=experiment.integrator_step,
+            seed=case.noise_seed,
+            method=experiment.method,
+        )
         run_metrics(spec.trajectory, result)
     return time.perf_counter() - started
 
@@ -105,21 +130,32 @@ def bench_stand(stand: str, runs: int, distributed) -> tuple[dict, float, float]
     first = time.perf_counter() - started
     rows = {"Python loop of single runs": (python_loop(spec), runs)}
     for workers in (1, 2):
-        rows[f"famsim sweep, {workers} thread{'s' if workers > 1 else ''}"] = sweep_seconds(spec, workers=workers)
+        rows[f"famsim sweep, {workers} thread{'s' if workers > 1 else ''}"] = sweep_seconds(
+            spec, workers=workers
+        )
     started = time.perf_counter()
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                  dashboard_address=None) as cluster:
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    ) as cluster:
         cluster_start = time.perf_counter() - started
         sweep_seconds(warm, scheduler=cluster.scheduler_address)  # each worker loads the compile cache
-        rows["famsim sweep, Dask LocalCluster (2 processes)"] = sweep_seconds(spec, scheduler=cluster.scheduler_address)
+        rows["famsim sweep, Dask LocalCluster (2 processes)"] = sweep_seconds(
+            spec, scheduler=cluster.scheduler_address
+        )
     return rows, first, cluster_start
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--runs", type=int, default=TARGET_RUNS, help=f"Monte Carlo runs (default {TARGET_RUNS})")
-    parser.add_argument("--stands", default="linear,full", help="which stands, comma-separated (default linear,full)")
-    parser.add_argument("--update-readme", action="store_true", help="rewrite the sweep section of benchmarks/README.md")
+    parser.add_argument(
+        "--runs", type=int, default=TARGET_RUNS, help=f"Monte Carlo runs (default {TARGET_RUNS})"
+    )
+    parser.add_argument(
+        "--stands", default="linear,full", help="which stands, comma-separated (default linear,full)"
+    )
+    parser.add_argument(
+        "--update-readme", action="store_true", help="rewrite the sweep section of benchmarks/README.md"
+    )
     args = parser.parse_args(argv)
 
     import distributed
@@ -132,17 +168,23 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit("famsim's source changed during the benchmark; run it again")
     text = report(info, args.runs, results)
     print(text)
-    print(json.dumps({stand: {name: {"seconds": s, "completed": c} for name, (s, c) in rows.items()}
-                      for stand, (rows, _, _) in results.items()}))
+    print(
+        json.dumps(
+            {
+                stand: {name: {"seconds": s, "completed": c} for name, (s, c) in rows.items()}
+                for stand, (rows, _, _) in results.items()
+            }
+        )
+    )
     if args.update_readme:
         update_readme(text, BEGIN_MARK, END_MARK)
 
 
 STAND_TEXT = {
     "linear": "the linear PAM stand (`pam-23mm-linear`, the closed-loop benchmark's PAM qSMC case; stiffness, "
-              "moving mass and damping drawn within +-20 %)",
+    "moving mass and damping drawn within +-20 %)",
     "full": "the experiment's own full PAM stand (`pam-case-study-1`: `pam-23mm-full`, Mooney-Rivlin tube with C3, "
-            "friction, braid deformation, ISO 6358 valve; C1, C2, C3, friction and moving mass drawn within +-20 %)",
+    "friction, braid deformation, ISO 6358 valve; C1, C2, C3, friction and moving mass drawn within +-20 %)",
 }
 
 
@@ -150,24 +192,35 @@ def report(info: dict, runs: int, results: dict) -> str:
     lines = [
         f"{info['date']}. Machine: {info['cpu']}, {info['nproc']} cores, {info['platform']}; Python {info['python']}, "
         f"numba {info['numba']}; famsim {info['revision']}, source digest {info['digest']}; "
-        f"load average at the start {info['load_start']}, at the end {info['load_end']}.", "",
+        f"load average at the start {info['load_start']}, at the end {info['load_end']}.",
+        "",
         f"{runs} Monte Carlo runs of qSMC on the square trajectory (20 s each at 1 kHz control and 10 kHz RK4, "
         "encoder, pressure noise, one sample of delay, 100 Hz valve), on two stands.",
     ]
     for stand, (rows, first, cluster_start) in results.items():
         loop = rows["Python loop of single runs"][0]
         best = min(seconds for seconds, _ in rows.values())
-        lines += ["", f"**{stand.capitalize()} stand**: {STAND_TEXT[stand]}. First 4-run sweep, including compilation "
-                  f"or the cache load: {first:.1f} s; LocalCluster start-up {cluster_start:.1f} s (neither counted).", "",
-                  "| how | seconds | runs/s | vs. the Python loop | completed runs |", "|---|---|---|---|---|"]
+        lines += [
+            "",
+            f"**{stand.capitalize()} stand**: {STAND_TEXT[stand]}. First 4-run sweep, including compilation "
+            f"or the cache load: {first:.1f} s; LocalCluster start-up {cluster_start:.1f} s (neither counted).",
+            "",
+            "| how | seconds | runs/s | vs. the Python loop | completed runs |",
+            "|---|---|---|---|---|",
+        ]
         for name, (seconds, completed) in rows.items():
-            lines.append(f"| {name} | {seconds:.1f} | {runs / seconds:.1f} | {loop / seconds:.2f}x | "
-                         f"{completed}/{runs} |")
+            lines.append(
+                f"| {name} | {seconds:.1f} | {runs / seconds:.1f} | {loop / seconds:.2f}x | "
+                f"{completed}/{runs} |"
+            )
         scaled = best * TARGET_RUNS / runs
         verdict = "met" if scaled <= TARGET_SECONDS else "not met"
         measured = "" if runs == TARGET_RUNS else f" (scaled from {runs} runs)"
-        lines += ["", f"Target: {TARGET_RUNS} runs in at most {TARGET_SECONDS:g} s. Fastest here: {scaled:.1f} s per "
-                  f"{TARGET_RUNS}{measured}: **{verdict}**."]
+        lines += [
+            "",
+            f"Target: {TARGET_RUNS} runs in at most {TARGET_SECONDS:g} s. Fastest here: {scaled:.1f} s per "
+            f"{TARGET_RUNS}{measured}: **{verdict}**.",
+        ]
     return "\n".join(lines)
 
 

@@ -19,8 +19,11 @@ def any_preset(request):
 
 def with_changes(plant, **sections):
     """A copy of ``plant`` with fields of its sections replaced: with_changes(p, fluid={...})."""
-    changes = {name: dataclasses.replace(getattr(plant, name), **fields) for name, fields in sections.items()
-               if name not in ("dead_volume",)}
+    changes = {
+        name: dataclasses.replace(getattr(plant, name), **fields)
+        for name, fields in sections.items()
+        if name not in ("dead_volume",)
+    }
     if "dead_volume" in sections:
         changes["dead_volume"] = sections["dead_volume"]
     return dataclasses.replace(plant, **changes)

@@ -15,8 +15,12 @@ from famsim.signal import EstimatorSettings, SensorSettings
 from famsim.trajectory import transition
 
 PLANT = load_plant("pam-23mm-linear")
-CONTROLLER = Controller("qsmc", Gains(lam=40.0, eta=20.0, phi=0.05, kp=0.002), 1e-3,
-                        EstimatorSettings(position_cutoff=300.0, derivative_cutoff=300.0))
+CONTROLLER = Controller(
+    "qsmc",
+    Gains(lam=40.0, eta=20.0, phi=0.05, kp=0.002),
+    1e-3,
+    EstimatorSettings(position_cutoff=300.0, derivative_cutoff=300.0),
+)
 MOVE = transition(8e-3, 12e-3, 0.5)
 NOISY = SensorSettings(position_resolution=1e-6, position_noise=5e-6)
 
@@ -37,10 +41,19 @@ def test_a_batch_equals_its_single_runs_bit_for_bit():
 
 def test_results_come_back_in_run_order_and_are_reported_as_they_finish():
     finished = []
-    batch = simulate_batch(PLANT, CONTROLLER, MOVE, sensors=NOISY, dt=1e-4, seeds=[1, 2, 3],
-                           on_result=lambda index, result: finished.append(index))
+    batch = simulate_batch(
+        PLANT,
+        CONTROLLER,
+        MOVE,
+        sensors=NOISY,
+        dt=1e-4,
+        seeds=[1, 2, 3],
+        on_result=lambda index, result: finished.append(index),
+    )
     assert sorted(finished) == [0, 1, 2]
-    singles = [simulate_closed_loop(PLANT, CONTROLLER, MOVE, sensors=NOISY, dt=1e-4, seed=s) for s in (1, 2, 3)]
+    singles = [
+        simulate_closed_loop(PLANT, CONTROLLER, MOVE, sensors=NOISY, dt=1e-4, seed=s) for s in (1, 2, 3)
+    ]
     for result, single in zip(batch, singles):
         np.testing.assert_array_equal(result.record, single.record)
 

@@ -16,11 +16,17 @@ SCALE = 40.0
 
 
 def true_c3(length: float, angle: float, diameter: float) -> float:
-    return SCALE * length ** EXPONENTS["relaxed_length"] * angle ** EXPONENTS["braid_angle"] \
+    return (
+        SCALE
+        * length ** EXPONENTS["relaxed_length"]
+        * angle ** EXPONENTS["braid_angle"]
         * diameter ** EXPONENTS["relaxed_diameter"]
+    )
 
 
-def actuators(count: int = 12, scatter: float = 0.03, seed: int = 0, angle: float | None = None) -> list[C3Sample]:
+def actuators(
+    count: int = 12, scatter: float = 0.03, seed: int = 0, angle: float | None = None
+) -> list[C3Sample]:
     rng = np.random.default_rng(seed)
     samples = []
     for index in range(count):
@@ -49,7 +55,11 @@ def test_prediction_interval_covers_new_actuators_as_often_as_it_says() -> None:
     rng = np.random.default_rng(2)
     covered, trials = 0, 40
     for _ in range(trials):
-        length, angle, diameter = rng.uniform(0.13, 0.24), math.radians(rng.uniform(19, 31)), rng.uniform(0.012, 0.038)
+        length, angle, diameter = (
+            rng.uniform(0.13, 0.24),
+            math.radians(rng.uniform(19, 31)),
+            rng.uniform(0.012, 0.038),
+        )
         actual = true_c3(length, angle, diameter) * math.exp(rng.normal(0.0, 0.03))
         prediction = regression.predict(length, angle, diameter)
         assert prediction.low < prediction.value < prediction.high

@@ -32,9 +32,17 @@ from famsim.config import load_plant
 from famsim.quasistatic import max_stroke
 
 PRESETS = (
-    "ham-a12-full", "ham-a12-linear", "ham-a15-full", "ham-a15-linear",
-    "pam-23mm-full", "pam-23mm-linear", "pam-39mm-full", "pam-39mm-linear",
-    "festo-dmsp-10", "festo-dmsp-20", "festo-dmsp-40",
+    "ham-a12-full",
+    "ham-a12-linear",
+    "ham-a15-full",
+    "ham-a15-linear",
+    "pam-23mm-full",
+    "pam-23mm-linear",
+    "pam-39mm-full",
+    "pam-39mm-linear",
+    "festo-dmsp-10",
+    "festo-dmsp-20",
+    "festo-dmsp-40",
 )
 SQUARE_WAVE_FILES = ("square_0.5Hz", "square_1Hz", "square_2Hz")
 SQUARE_WAVE_HEADER = ["time [s]", "command [V]", "pressure [Pa]", "contraction [m]"]
@@ -45,12 +53,15 @@ FAST = ("--duration", "1 s")
 
 # ---- helpers ------------------------------------------------------------------------------
 
+
 def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
     """``famsim ARGV`` in-process: exit status, stdout, stderr."""
     code = main(list(argv))
     captured = capsys.readouterr()
     # the one-time compilation notice depends on the machine's cache, not on the command
-    err = "".join(line for line in captured.err.splitlines(keepends=True) if line.rstrip() != COMPILING_NOTICE)
+    err = "".join(
+        line for line in captured.err.splitlines(keepends=True) if line.rstrip() != COMPILING_NOTICE
+    )
     return code, captured.out, err
 
 
@@ -92,8 +103,9 @@ def preset_text(name: str) -> str:
 
 
 def famsim_subprocess(*argv: str, cwd: Path) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "famsim.cli", *argv], capture_output=True, text=True,
-                          cwd=cwd, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "famsim.cli", *argv], capture_output=True, text=True, cwd=cwd, timeout=120
+    )
 
 
 @pytest.fixture(scope="module")
@@ -108,28 +120,35 @@ def pam_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, int, str]:
 
 # ---- presets ------------------------------------------------------------------------------
 
+
 def test_presets_lists_all_with_descriptions(capsys: pytest.CaptureFixture[str]) -> None:
     code, out, err = run(capsys, "presets")
     assert code == 0 and err == ""
     lines = out.strip().splitlines()
-    muscles, rigs = lines[:len(PRESETS)], lines[len(PRESETS):]  # the joint rigs follow the muscles (issue 10)
+    muscles, rigs = (
+        lines[: len(PRESETS)],
+        lines[len(PRESETS) :],
+    )  # the joint rigs follow the muscles (issue 10)
     assert [line.split()[0] for line in muscles] == sorted(PRESETS)
     for line in muscles:
         name = line.split()[0]
-        assert line[len(name):].strip() == load_plant(name).description
+        assert line[len(name) :].strip() == load_plant(name).description
     from famsim.rigs.antagonist_file import load_rig, rig_names
 
     assert [line.split()[0] for line in rigs] == rig_names()
     for line in rigs:
         name = line.split()[0]
-        assert line[len(name):].strip() == load_rig(name).description
+        assert line[len(name) :].strip() == load_rig(name).description
 
 
 # ---- show ---------------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("name, stroke", [("pam-23mm-linear", 0.034), ("ham-a12-full", 0.0323)])
 def test_show_json_is_one_object_in_si_with_the_derived_quantities(
-    capsys: pytest.CaptureFixture[str], name: str, stroke: float,
+    capsys: pytest.CaptureFixture[str],
+    name: str,
+    stroke: float,
 ) -> None:
     code, out, err = run(capsys, "show", name, "--json")
     assert code == 0 and err == ""
@@ -179,8 +198,9 @@ def test_show_prints_the_derived_quantities_and_the_tables(capsys: pytest.Captur
 
 def test_show_of_a_toml_path(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     text = preset_text("pam-23mm-linear")
-    text = text.replace('name = "pam-23mm-linear"\n', "").replace('relaxed_length = "150 mm"',
-                                                                   'relaxed_length = "160 mm"')
+    text = text.replace('name = "pam-23mm-linear"\n', "").replace(
+        'relaxed_length = "150 mm"', 'relaxed_length = "160 mm"'
+    )
     path = tmp_path / "longer-muscle.toml"
     path.write_text(text, encoding="utf-8")
     code, out, err = run(capsys, "show", str(path), "--json")
@@ -192,6 +212,7 @@ def test_show_of_a_toml_path(capsys: pytest.CaptureFixture[str], tmp_path: Path)
 
 
 # ---- validate -----------------------------------------------------------------------------
+
 
 def test_validate_succeeds_and_reports(pam_run: tuple[Path, int, str]) -> None:
     out, code, stdout = pam_run
@@ -254,13 +275,28 @@ def test_validate_writes_a_png_for_each_csv_and_a_summary(pam_run: tuple[Path, i
     assert all(wave["status"] == "success" for wave in summary["square_waves"])
     assert sorted(p.name for p in out.iterdir()) == sorted(
         ["free_contraction.csv", "free_contraction.png", "summary.json"]
-        + [f"{s}.{e}" for s in SQUARE_WAVE_FILES for e in ("csv", "png")])  # no temporary files left
+        + [f"{s}.{e}" for s in SQUARE_WAVE_FILES for e in ("csv", "png")]
+    )  # no temporary files left
 
 
-def test_validate_no_figures_hydraulic_with_options(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+def test_validate_no_figures_hydraulic_with_options(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
     out = tmp_path / "ham"
-    code, stdout, err = run(capsys, "validate", "ham-a12-full", "--out", str(out), "--duration", "500 ms",
-                            "--amplitude", "5 V", "--record-period", "2 ms", "--no-figures")
+    code, stdout, err = run(
+        capsys,
+        "validate",
+        "ham-a12-full",
+        "--out",
+        str(out),
+        "--duration",
+        "500 ms",
+        "--amplitude",
+        "5 V",
+        "--record-period",
+        "2 ms",
+        "--no-figures",
+    )
     assert code == 0, err
     assert not list(out.glob("*.png"))
     assert (out / "summary.json").is_file() and (out / "free_contraction.csv").is_file()
@@ -277,10 +313,14 @@ def test_validate_no_figures_hydraulic_with_options(capsys: pytest.CaptureFixtur
 
 def test_validate_of_a_toml_path(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     path = tmp_path / "copy.toml"
-    path.write_text(preset_text("pam-23mm-linear").replace('name = "pam-23mm-linear"', 'name = "my-copy"'),
-                    encoding="utf-8")
+    path.write_text(
+        preset_text("pam-23mm-linear").replace('name = "pam-23mm-linear"', 'name = "my-copy"'),
+        encoding="utf-8",
+    )
     out = tmp_path / "run"
-    code, stdout, err = run(capsys, "validate", str(path), "--out", str(out), "--duration", "200 ms", "--no-figures")
+    code, stdout, err = run(
+        capsys, "validate", str(path), "--out", str(out), "--duration", "200 ms", "--no-figures"
+    )
     assert code == 0, err
     assert stdout.startswith("my-copy: max stroke 34.000 mm")
     assert json.loads((out / "summary.json").read_text(encoding="utf-8"))["preset"] == "my-copy"
@@ -290,8 +330,9 @@ def test_validate_outputs_follow_the_umask(capsys: pytest.CaptureFixture[str], t
     out = tmp_path / "perm"
     previous = os.umask(0o022)
     try:
-        code, _, err = run(capsys, "validate", "pam-23mm-linear", "--out", str(out), "--duration", "100 ms",
-                           "--no-figures")
+        code, _, err = run(
+            capsys, "validate", "pam-23mm-linear", "--out", str(out), "--duration", "100 ms", "--no-figures"
+        )
     finally:
         os.umask(previous)
     assert code == 0, err
@@ -301,13 +342,16 @@ def test_validate_outputs_follow_the_umask(capsys: pytest.CaptureFixture[str], t
 
 # ---- bad input: status 2, one line ---------------------------------------------------------
 
+
 def test_unknown_preset(capsys: pytest.CaptureFixture[str]) -> None:
     assert_bad_input(*run(capsys, "show", "ham-a12-ful"), "'ham-a12-ful'", "did you mean `ham-a12-full`")
 
 
 def test_missing_toml_file(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     path = tmp_path / "absent.toml"
-    assert_bad_input(*run(capsys, "validate", str(path), "--out", str(tmp_path / "o")), str(path), "no such file")
+    assert_bad_input(
+        *run(capsys, "validate", str(path), "--out", str(tmp_path / "o")), str(path), "no such file"
+    )
     assert not (tmp_path / "o").exists()
 
 
@@ -323,27 +367,47 @@ def test_invalid_value_in_a_toml_file(capsys: pytest.CaptureFixture[str], tmp_pa
     assert_bad_input(*run(capsys, "show", str(path), "--json"), str(path), "60.00 deg", "54.74 deg")
 
 
-@pytest.mark.parametrize("option, value, parts", [
-    ("--step", "1 kg", ("--step", "'1 kg'", "not a time")),
-    ("--duration", "ten seconds", ("--duration", "'ten seconds'", "cannot read")),
-    ("--duration", "0 s", ("--duration", "at least one command period")),
-    ("--duration", "inf s", ("--duration", "not finite")),
-    ("--amplitude", "20 V", ("--amplitude", "20 V", "max_command", "10 V")),
-    ("--amplitude", "-1 V", ("--amplitude", "positive")),
-    ("--amplitude", "5", ("--amplitude", "'5'", "not a voltage")),
-    ("--record-period", "0.25 ms", ("--record-period", "whole multiple")),
-])
-def test_bad_validate_option(capsys: pytest.CaptureFixture[str], tmp_path: Path, option: str, value: str,
-                             parts: tuple[str, ...]) -> None:
+@pytest.mark.parametrize(
+    "option, value, parts",
+    [
+        ("--step", "1 kg", ("--step", "'1 kg'", "not a time")),
+        ("--duration", "ten seconds", ("--duration", "'ten seconds'", "cannot read")),
+        ("--duration", "0 s", ("--duration", "at least one command period")),
+        ("--duration", "inf s", ("--duration", "not finite")),
+        ("--amplitude", "20 V", ("--amplitude", "20 V", "max_command", "10 V")),
+        ("--amplitude", "-1 V", ("--amplitude", "positive")),
+        ("--amplitude", "5", ("--amplitude", "'5'", "not a voltage")),
+        ("--record-period", "0.25 ms", ("--record-period", "whole multiple")),
+    ],
+)
+def test_bad_validate_option(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, option: str, value: str, parts: tuple[str, ...]
+) -> None:
     out = tmp_path / "o"
     assert_bad_input(*run(capsys, "validate", "pam-23mm-linear", "--out", str(out), option, value), *parts)
     assert not out.exists()  # refused before anything is run or written
 
 
-def test_command_period_not_a_multiple_of_the_step(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+def test_command_period_not_a_multiple_of_the_step(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
     out = tmp_path / "o"
-    assert_bad_input(*run(capsys, "validate", "pam-23mm-linear", "--out", str(out), "--step", "0.3 ms",
-                          "--command-period", "1 ms"), "--command-period", "whole multiple", "0.0003 s")
+    assert_bad_input(
+        *run(
+            capsys,
+            "validate",
+            "pam-23mm-linear",
+            "--out",
+            str(out),
+            "--step",
+            "0.3 ms",
+            "--command-period",
+            "1 ms",
+        ),
+        "--command-period",
+        "whole multiple",
+        "0.0003 s",
+    )
     assert not out.exists()
 
 
@@ -364,27 +428,55 @@ def test_unknown_option(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_duration_shorter_than_a_command_period(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
-    assert_bad_input(*run(capsys, "validate", "pam-23mm-linear", "--out", str(tmp_path / "o"),
-                          "--duration", "0.1 ms", "--no-figures"), "--duration")
+    assert_bad_input(
+        *run(
+            capsys,
+            "validate",
+            "pam-23mm-linear",
+            "--out",
+            str(tmp_path / "o"),
+            "--duration",
+            "0.1 ms",
+            "--no-figures",
+        ),
+        "--duration",
+    )
 
 
 def test_out_is_an_existing_file(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     target = tmp_path / "taken"
     target.write_text("not a folder\n", encoding="utf-8")
-    assert_bad_input(*run(capsys, "validate", "pam-23mm-linear", "--out", str(target), "--duration", "100 ms",
-                          "--no-figures"), str(target))
+    assert_bad_input(
+        *run(
+            capsys,
+            "validate",
+            "pam-23mm-linear",
+            "--out",
+            str(target),
+            "--duration",
+            "100 ms",
+            "--no-figures",
+        ),
+        str(target),
+    )
 
 
 def _not_utf8(tmp_path: Path) -> Path:
     path = tmp_path / "latin1.toml"
-    path.write_bytes(preset_text("pam-23mm-linear").replace("Latex-like", "Latex-\xe4hnlich").encode("latin-1"))
+    path.write_bytes(
+        preset_text("pam-23mm-linear").replace("Latex-like", "Latex-\xe4hnlich").encode("latin-1")
+    )
     return path
 
 
 def _list_as_model(tmp_path: Path) -> Path:
     path = tmp_path / "list-model.toml"
-    path.write_text(preset_text("pam-23mm-linear").replace('model = "linear"\nstiffness',
-                                                           'model = ["linear"]\nstiffness'), encoding="utf-8")
+    path.write_text(
+        preset_text("pam-23mm-linear").replace(
+            'model = "linear"\nstiffness', 'model = ["linear"]\nstiffness'
+        ),
+        encoding="utf-8",
+    )
     return path
 
 
@@ -392,15 +484,20 @@ def _too_many_disturbance_points(tmp_path: Path) -> Path:
     path = tmp_path / "disturbed.toml"
     times = ", ".join(f'"{i} s"' for i in range(33))
     tensions = ", ".join('"1 N"' for _ in range(33))
-    path.write_text(preset_text("pam-23mm-linear").replace(
-        'mounting = "horizontal"',
-        f'mounting = "horizontal"\ndisturbance_times = [{times}]\ndisturbance_tensions = [{tensions}]'),
-        encoding="utf-8")
+    path.write_text(
+        preset_text("pam-23mm-linear").replace(
+            'mounting = "horizontal"',
+            f'mounting = "horizontal"\ndisturbance_times = [{times}]\ndisturbance_tensions = [{tensions}]',
+        ),
+        encoding="utf-8",
+    )
     return path
 
 
 @pytest.mark.parametrize("make_file", [_not_utf8, _list_as_model, _too_many_disturbance_points])
-def test_bad_file_is_reported_without_traceback(capsys: pytest.CaptureFixture[str], tmp_path: Path, make_file) -> None:  # noqa: ANN001
+def test_bad_file_is_reported_without_traceback(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, make_file
+) -> None:  # noqa: ANN001
     path = make_file(tmp_path)
     assert "pam-23mm-linear" in path.read_text(encoding="latin-1")  # the helper wrote a whole preset
     tomllib.loads(path.read_bytes().decode("latin-1"))  # and valid TOML
@@ -409,11 +506,14 @@ def test_bad_file_is_reported_without_traceback(capsys: pytest.CaptureFixture[st
 
 # ---- real processes: the console script and the no-traceback contract ----------------------
 
+
 def test_console_script_lists_the_presets(tmp_path: Path) -> None:
     script = Path(sys.executable).parent / "famsim"
     if not script.exists():
         pytest.skip("famsim console script not installed next to this interpreter")
-    result = subprocess.run([str(script), "presets"], capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    result = subprocess.run(
+        [str(script), "presets"], capture_output=True, text=True, cwd=tmp_path, timeout=120
+    )
     assert result.returncode == 0, result.stderr
     from famsim.rigs.antagonist_file import rig_names
 
@@ -441,6 +541,18 @@ def test_bad_input_in_a_real_process_is_one_line_and_status_2(tmp_path: Path, ca
 
 def test_duration_that_is_not_a_whole_number_of_command_periods_is_refused(capsys, tmp_path: Path) -> None:  # noqa: ANN001
     """1.5 ms of 1 ms commands would silently run 2 ms."""
-    assert_bad_input(*run(capsys, "validate", "pam-23mm-linear", "--out", str(tmp_path / "o"),
-                          "--duration", "1.5 ms", "--no-figures"), "--duration", "whole multiple")
+    assert_bad_input(
+        *run(
+            capsys,
+            "validate",
+            "pam-23mm-linear",
+            "--out",
+            str(tmp_path / "o"),
+            "--duration",
+            "1.5 ms",
+            "--no-figures",
+        ),
+        "--duration",
+        "whole multiple",
+    )
     assert not (tmp_path / "o").exists()

@@ -17,7 +17,9 @@ SMALL = Path(__file__).parent / "experiments" / "small.toml"
 def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
     code = main(list(argv))
     captured = capsys.readouterr()
-    err = "".join(line for line in captured.err.splitlines(keepends=True) if line.rstrip() != COMPILING_NOTICE)
+    err = "".join(
+        line for line in captured.err.splitlines(keepends=True) if line.rstrip() != COMPILING_NOTICE
+    )
     return code, captured.out, err
 
 
@@ -36,7 +38,11 @@ def test_run_writes_results_report_and_figures(capsys, tmp_path):
     assert code == 0, err
     results = json.loads((tmp_path / "o" / "results.json").read_text())
     assert [(r["law"], r["trajectory"], r["gains"]) for r in results] == [
-        ("qsmc", "move", "seed"), ("qsmc", "move", "tuned"), ("qsmc", "step", "seed"), ("qsmc", "step", "tuned")]
+        ("qsmc", "move", "seed"),
+        ("qsmc", "move", "tuned"),
+        ("qsmc", "step", "seed"),
+        ("qsmc", "step", "tuned"),
+    ]
     assert (tmp_path / "o" / "report.html").read_text().startswith("<!doctype html>")
     assert "famsim beside the seed" in (tmp_path / "o" / "report.md").read_text()
     assert (tmp_path / "o" / "move_tuned.png").read_bytes()[:4] == b"\x89PNG"
@@ -55,10 +61,13 @@ def test_run_of_a_copied_file_with_a_change(capsys, tmp_path):
     assert not list((tmp_path / "o").glob("*.png"))
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["run", "no-such-experiment", "--out", "o"], "no such experiment file"),
-    (["reproduce", "--experiments", "ham-postion", "--out", "o"], "not a built-in experiment"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["run", "no-such-experiment", "--out", "o"], "no such experiment file"),
+        (["reproduce", "--experiments", "ham-postion", "--out", "o"], "not a built-in experiment"),
+    ],
+)
 def test_bad_input_exits_2_with_one_line(capsys, tmp_path, monkeypatch, argv, message):
     monkeypatch.chdir(tmp_path)
     code, out, err = run(capsys, *argv)

@@ -52,16 +52,33 @@ def test_the_runner_equals_stepping_controller_and_plant_by_hand():
     state = QSMC.init(Measurement(measure(z[0], 1e-6, 5e-6, noise[0, 0])))
     for k in range(samples):
         time = k * 1e-3
-        reference = tuple(float(v[0]) for v in (lambda r: (r.position, r.velocity, r.acceleration, r.jerk))(
-            SHORT.evaluate(time)))
+        reference = tuple(
+            float(v[0])
+            for v in (lambda r: (r.position, r.velocity, r.acceleration, r.jerk))(SHORT.evaluate(time))
+        )
         measured = Measurement(measure(z[0], 1e-6, 5e-6, noise[k, 0]), z[2], 0.0)
         command, state = QSMC.step(state, time, measured, reference)
         assert run.command[k] == pytest.approx(command, rel=1e-12, abs=1e-12)
         np.testing.assert_allclose(run.record[k, 1:4], z[:3], rtol=1e-12, atol=1e-15)
         for j in range(steps):  # one step per call, as a user stepping by hand would
             # the preset's valve has no lag (lag rate 0): it acts on the command at once
-            status, _ = slider.advance(time + j * dt, command, PLANT.valve.lag_rate, p, dt, a, b, c, stages, 1, rates,
-                                       z, nowhere, 0, 0)
+            status, _ = slider.advance(
+                time + j * dt,
+                command,
+                PLANT.valve.lag_rate,
+                p,
+                dt,
+                a,
+                b,
+                c,
+                stages,
+                1,
+                rates,
+                z,
+                nowhere,
+                0,
+                0,
+            )
             assert status == 0
 
 
@@ -94,8 +111,14 @@ def test_a_run_that_leaves_the_physical_range_stops_with_a_status_time_and_state
     """Thrown towards the braid limit (54.7 deg) faster than the muscle can brake."""
     from famsim.simulate import Status
 
-    run = simulate_closed_loop(PLANT, QSMC, SHORT, sensors=SensorSettings(), dt=1e-4,
-                               initial_state=slider.initial_state(0.05, 10.0, 0.0))
+    run = simulate_closed_loop(
+        PLANT,
+        QSMC,
+        SHORT,
+        sensors=SensorSettings(),
+        dt=1e-4,
+        initial_state=slider.initial_state(0.05, 10.0, 0.0),
+    )
     assert run.status == Status.BRAID_LIMIT
     assert 0.0 < run.failure_time < 0.5 and "stopped at t =" in run.message
     assert run.failure_time - 1e-3 < run.time[-1] <= run.failure_time  # the last good sample
@@ -110,8 +133,14 @@ def test_metrics_of_a_run_that_failed_before_its_step():
     from famsim.trajectory import step
 
     jump = step(8e-3, 10e-3, 0.3, 0.5)
-    run = simulate_closed_loop(PLANT, QSMC, jump, sensors=SensorSettings(), dt=1e-4,
-                               initial_state=slider.initial_state(0.05, 5.0, 0.0))
+    run = simulate_closed_loop(
+        PLANT,
+        QSMC,
+        jump,
+        sensors=SensorSettings(),
+        dt=1e-4,
+        initial_state=slider.initial_state(0.05, 5.0, 0.0),
+    )
     assert not run.ok and 0.0 < run.time[-1] < 0.3
     metrics = run_metrics(TrajectorySpec("jump", "jump", jump, "step", (0.3, 8e-3, 10e-3), 0.1), run)
     assert metrics["max_abs_error_m"] > 0.0 and "overshoot_m" not in metrics

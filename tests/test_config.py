@@ -19,18 +19,27 @@ from typing import Any
 import pytest
 
 from famsim.config import ConfigError, load_plant, parse_plant, preset_names
-from famsim.geometry import NEUTRAL_BRAID_ANGLE
 from famsim.fields import mirror_type
+from famsim.geometry import NEUTRAL_BRAID_ANGLE
 from famsim.params import FluidKind, Mounting, PlantParameters, StiffnessModel, ValveModel
 
 PRESETS = (
-    "ham-a12-full", "ham-a12-linear", "ham-a15-full", "ham-a15-linear",
-    "pam-23mm-full", "pam-23mm-linear", "pam-39mm-full", "pam-39mm-linear",
-    "festo-dmsp-10", "festo-dmsp-20", "festo-dmsp-40",
+    "ham-a12-full",
+    "ham-a12-linear",
+    "ham-a15-full",
+    "ham-a15-linear",
+    "pam-23mm-full",
+    "pam-23mm-linear",
+    "pam-39mm-full",
+    "pam-39mm-linear",
+    "festo-dmsp-10",
+    "festo-dmsp-20",
+    "festo-dmsp-40",
 )
 
 
 # ---- helpers ------------------------------------------------------------------------------
+
 
 def preset_document(name: str) -> dict[str, Any]:
     """A fresh, mutable copy of a preset's parsed TOML."""
@@ -77,6 +86,7 @@ def assert_mentions(message: str, *parts: str) -> None:
 
 
 # ---- the presets load, and convert to SI ------------------------------------------------------
+
 
 def test_preset_names_are_the_eight_presets() -> None:
     assert preset_names() == sorted(PRESETS)
@@ -141,8 +151,9 @@ def test_ham_a12_full_values_in_si() -> None:
 
 def test_other_units_convert_to_si() -> None:
     document = preset_document("pam-23mm-linear")
-    document["geometry"].update(relaxed_length="0.5 in", relaxed_diameter="2.3 cm", braid_angle="0.4 rad",
-                                dead_volume="10 mL")
+    document["geometry"].update(
+        relaxed_length="0.5 in", relaxed_diameter="2.3 cm", braid_angle="0.4 rad", dead_volume="10 mL"
+    )
     document["load"].update(moving_mass="500 g", damping="0.03 N*s/mm")
     document["fluid"].update(supply_pressure="6.2 bar", rated_pressure="6 bar", atmospheric_pressure="1 atm")
     plant = parse_plant(document)
@@ -178,8 +189,11 @@ def test_name_defaults_to_the_file_stem(tmp_path: Path) -> None:
 
 def test_disturbance_lists_convert() -> None:
     document = preset_document("pam-23mm-linear")
-    document["load"].update(disturbance_times=["0 s", "500 ms", "2 s"], disturbance_tensions=["0 N", "1 kN", "5 N"],
-                            mounting="hanging")
+    document["load"].update(
+        disturbance_times=["0 s", "500 ms", "2 s"],
+        disturbance_tensions=["0 N", "1 kN", "5 N"],
+        mounting="hanging",
+    )
     plant = parse_plant(document)
     assert plant.load.disturbance_times == pytest.approx((0.0, 0.5, 2.0))
     assert plant.load.disturbance_tensions == pytest.approx((0.0, 1000.0, 5.0))
@@ -187,6 +201,7 @@ def test_disturbance_lists_convert() -> None:
 
 
 # ---- geometry ------------------------------------------------------------------------------
+
 
 def test_theta0_and_turns_follow_from_the_braid_length() -> None:
     document = preset_document("pam-23mm-linear")
@@ -212,7 +227,9 @@ def test_braid_length_not_longer_than_relaxed_length_is_rejected(braid_length: s
     del document["geometry"]["braid_angle"]
     document["geometry"]["braid_length"] = braid_length
     message = config_error(document)
-    assert_mentions(message, "geometry.relaxed_length", "150 mm", "geometry.braid_length", braid_length, "shorter")
+    assert_mentions(
+        message, "geometry.relaxed_length", "150 mm", "geometry.braid_length", braid_length, "shorter"
+    )
 
 
 @pytest.mark.parametrize("angle", ["60 deg", "54.74 deg", "1.2 rad"])
@@ -253,8 +270,10 @@ def test_braid_length_past_the_neutral_angle_suggests_a_shorter_braid() -> None:
     assert_mentions(message, "60.00 deg", "54.74 deg")
     # b < sqrt(3) L0 = 259.8 mm keeps theta0 below 54.74 deg
     assert "braid length above" not in message
-    assert any(word in message for word in ("braid length below", "braid length under", "shorter braid",
-                                             "braid length shorter"))
+    assert any(
+        word in message
+        for word in ("braid length below", "braid length under", "shorter braid", "braid length shorter")
+    )
 
 
 def test_both_braid_angle_and_braid_length_is_rejected() -> None:
@@ -287,13 +306,20 @@ def test_negative_dead_volume_is_rejected_and_zero_accepted() -> None:
 def test_wall_thickness_of_half_the_diameter_is_rejected() -> None:
     document = preset_document("ham-a12-full")  # D0 = 12.7 mm
     document["tube"]["wall_thickness"] = "6.35 mm"
-    assert_mentions(config_error(document), "tube.wall_thickness", "6.35 mm", "geometry.relaxed_diameter",
-                    "12.7 mm", "half")
+    assert_mentions(
+        config_error(document),
+        "tube.wall_thickness",
+        "6.35 mm",
+        "geometry.relaxed_diameter",
+        "12.7 mm",
+        "half",
+    )
     document["tube"]["wall_thickness"] = "6.3 mm"
     assert parse_plant(document).tube.wall_thickness == pytest.approx(6.3e-3)
 
 
 # ---- unknown, unused and missing keys and tables ---------------------------------------------
+
 
 def test_unknown_table_is_rejected_with_a_suggestion() -> None:
     document = preset_document("pam-23mm-linear")
@@ -304,8 +330,9 @@ def test_unknown_table_is_rejected_with_a_suggestion() -> None:
 def test_unknown_key_is_rejected_with_a_suggestion() -> None:
     document = preset_document("pam-23mm-linear")
     document["geometry"]["relaxd_length"] = document["geometry"].pop("relaxed_length")
-    assert_mentions(config_error(document), "geometry.relaxd_length", "not a known key",
-                    "did you mean `relaxed_length`")
+    assert_mentions(
+        config_error(document), "geometry.relaxd_length", "not a known key", "did you mean `relaxed_length`"
+    )
 
 
 def test_unknown_key_far_from_any_lists_the_known_keys() -> None:
@@ -319,14 +346,22 @@ def test_unknown_key_far_from_any_lists_the_known_keys() -> None:
 def test_key_not_used_by_the_chosen_tube_model_is_rejected() -> None:
     document = preset_document("pam-23mm-full")  # mooney-rivlin
     document["tube"]["stiffness"] = "3 N/mm"
-    assert_mentions(config_error(document), "tube.stiffness", "not used by the mooney-rivlin model", "remove it",
-                    "c1", "wall_thickness")
+    assert_mentions(
+        config_error(document),
+        "tube.stiffness",
+        "not used by the mooney-rivlin model",
+        "remove it",
+        "c1",
+        "wall_thickness",
+    )
 
 
 def test_key_not_used_by_the_chosen_fluid_is_rejected() -> None:
     document = preset_document("pam-23mm-linear")  # pneumatic
     document["fluid"]["air_fraction"] = 0.005
-    assert_mentions(config_error(document), "fluid.air_fraction", "not used by the pneumatic kind", "remove it")
+    assert_mentions(
+        config_error(document), "fluid.air_fraction", "not used by the pneumatic kind", "remove it"
+    )
 
 
 def test_friction_keys_without_a_friction_model_are_rejected() -> None:
@@ -341,11 +376,14 @@ def test_missing_required_key_is_rejected_with_an_example() -> None:
     assert_mentions(config_error(document), "tube.c3", "missing", "mooney-rivlin model needs it", "c3 = 0.5")
 
 
-@pytest.mark.parametrize("table, key, example", [
-    ("geometry", "relaxed_length", '"150 mm"'),
-    ("load", "moving_mass", '"0.5 kg"'),
-    ("load", "mounting", "horizontal"),
-])
+@pytest.mark.parametrize(
+    "table, key, example",
+    [
+        ("geometry", "relaxed_length", '"150 mm"'),
+        ("load", "moving_mass", '"0.5 kg"'),
+        ("load", "mounting", "horizontal"),
+    ],
+)
 def test_missing_plain_key_is_rejected(table: str, key: str, example: str) -> None:
     document = preset_document("pam-23mm-linear")
     del document[table][key]
@@ -366,6 +404,7 @@ def test_value_where_a_table_belongs_is_rejected() -> None:
 
 
 # ---- values: dimensions, units, numbers --------------------------------------------------
+
 
 def test_wrong_dimension_is_rejected() -> None:
     document = preset_document("pam-23mm-linear")
@@ -445,6 +484,7 @@ def test_temperature_in_celsius_converts_to_kelvin() -> None:
 
 # ---- bounds: masses, damping, moduli, fractions --------------------------------------------
 
+
 @pytest.mark.parametrize("value", ["0 kg", "-0.5 kg"])
 def test_non_positive_mass_is_rejected(value: str) -> None:
     document = preset_document("pam-23mm-linear")
@@ -460,15 +500,18 @@ def test_negative_damping_is_rejected_and_zero_accepted() -> None:
     assert parse_plant(document).load.damping == 0.0
 
 
-@pytest.mark.parametrize("table, key, value", [
-    ("fluid", "bulk_modulus", "0 GPa"),
-    ("fluid", "density", "-870 kg/m^3"),
-    ("braid", "fiber_modulus", "0 GPa"),
-    ("braid", "fiber_area", "0 mm^2"),
-    ("valve", "max_command", "0 V"),
-    ("valve", "max_area", "-0.5 mm^2"),
-    ("friction", "contact_area", "0 mm^2"),
-])
+@pytest.mark.parametrize(
+    "table, key, value",
+    [
+        ("fluid", "bulk_modulus", "0 GPa"),
+        ("fluid", "density", "-870 kg/m^3"),
+        ("braid", "fiber_modulus", "0 GPa"),
+        ("braid", "fiber_area", "0 mm^2"),
+        ("valve", "max_command", "0 V"),
+        ("valve", "max_area", "-0.5 mm^2"),
+        ("friction", "contact_area", "0 mm^2"),
+    ],
+)
 def test_non_positive_modulus_area_or_command_is_rejected(table: str, key: str, value: str) -> None:
     document = preset_document("ham-a12-full")
     document[table][key] = value
@@ -502,6 +545,7 @@ def test_mooney_rivlin_without_any_stiffness_is_rejected() -> None:
 
 # ---- choices and consistency -------------------------------------------------------------
 
+
 def test_choice_not_in_the_list_is_rejected() -> None:
     document = preset_document("pam-23mm-linear")
     document["tube"]["model"] = "hookean"
@@ -520,10 +564,13 @@ def test_unknown_fluid_kind_is_rejected() -> None:
     assert_mentions(config_error(document), "fluid.kind", "'steam'", "pneumatic", "hydraulic")
 
 
-@pytest.mark.parametrize("table, key, value, a_choice", [
-    ("tube", "model", ["linear"], "piecewise"),
-    ("fluid", "kind", {"name": "pneumatic"}, "hydraulic"),
-])
+@pytest.mark.parametrize(
+    "table, key, value, a_choice",
+    [
+        ("tube", "model", ["linear"], "piecewise"),
+        ("fluid", "kind", {"name": "pneumatic"}, "hydraulic"),
+    ],
+)
 def test_non_string_choice_is_a_config_error(table: str, key: str, value: Any, a_choice: str) -> None:
     document = preset_document("pam-23mm-linear")
     document[table][key] = value
@@ -532,22 +579,33 @@ def test_non_string_choice_is_a_config_error(table: str, key: str, value: Any, a
 
 def test_servo_valve_on_a_pneumatic_chamber_is_rejected() -> None:
     document = preset_document("pam-23mm-linear")
-    document["valve"] = {"model": "servo", "max_command": "10 V", "max_area": "0.5 mm^2",
-                         "discharge_coefficient": 0.61, "laminar_pressure_drop": "1 MPa"}
+    document["valve"] = {
+        "model": "servo",
+        "max_command": "10 V",
+        "max_area": "0.5 mm^2",
+        "discharge_coefficient": 0.61,
+        "laminar_pressure_drop": "1 MPa",
+    }
     assert_mentions(config_error(document), "valve.model", "'servo'", "pneumatic", "'linear' or 'orifice'")
 
 
 def test_orifice_valve_on_a_hydraulic_chamber_is_rejected() -> None:
     document = preset_document("ham-a12-full")
-    document["valve"] = {"model": "orifice", "max_command": "10 V", "max_area": "0.5 mm^2",
-                         "discharge_coefficient": 0.61}
+    document["valve"] = {
+        "model": "orifice",
+        "max_command": "10 V",
+        "max_area": "0.5 mm^2",
+        "discharge_coefficient": 0.61,
+    }
     assert_mentions(config_error(document), "valve.model", "'orifice'", "hydraulic", "'servo'")
 
 
 def test_rated_pressure_above_supply_pressure_is_rejected() -> None:
     document = preset_document("pam-23mm-linear")
     document["fluid"]["rated_pressure"] = "700 kPa"
-    assert_mentions(config_error(document), "fluid.rated_pressure", "700 kPa", "fluid.supply_pressure", "620 kPa")
+    assert_mentions(
+        config_error(document), "fluid.rated_pressure", "700 kPa", "fluid.supply_pressure", "620 kPa"
+    )
 
 
 def test_tank_pressure_at_supply_pressure_is_rejected() -> None:
@@ -561,7 +619,9 @@ def test_tank_pressure_at_supply_pressure_is_rejected() -> None:
 def test_braid_fibre_keys_with_deformation_false_are_rejected() -> None:
     document = preset_document("pam-23mm-full")
     document["braid"]["deformation"] = False
-    assert_mentions(config_error(document), "braid", "deformation", "false", "set deformation = true or remove them")
+    assert_mentions(
+        config_error(document), "braid", "deformation", "false", "set deformation = true or remove them"
+    )
 
 
 def test_braid_deformation_without_fibre_keys_is_rejected() -> None:
@@ -573,13 +633,16 @@ def test_braid_deformation_without_fibre_keys_is_rejected() -> None:
 def test_disturbance_lists_of_different_lengths_are_rejected() -> None:
     document = preset_document("pam-23mm-linear")
     document["load"].update(disturbance_times=["0 s", "1 s"], disturbance_tensions=["0 N", "5 N", "9 N"])
-    assert_mentions(config_error(document), "load.disturbance_times", "2 entries", "load.disturbance_tensions",
-                    "has 3")
+    assert_mentions(
+        config_error(document), "load.disturbance_times", "2 entries", "load.disturbance_tensions", "has 3"
+    )
 
 
 def test_disturbance_times_not_increasing_are_rejected() -> None:
     document = preset_document("pam-23mm-linear")
-    document["load"].update(disturbance_times=["0 s", "2 s", "1 s"], disturbance_tensions=["0 N", "5 N", "9 N"])
+    document["load"].update(
+        disturbance_times=["0 s", "2 s", "1 s"], disturbance_tensions=["0 N", "5 N", "9 N"]
+    )
     message = config_error(document)
     assert_mentions(message, "load.disturbance_times", "increase")
     assert "2 s" in message and "1 s" in message
@@ -605,11 +668,14 @@ def test_disturbance_entry_with_the_wrong_unit_names_its_index() -> None:
 
 def test_too_many_disturbance_points_is_a_config_error() -> None:
     document = preset_document("pam-23mm-linear")
-    document["load"].update(disturbance_times=[f"{i} s" for i in range(33)], disturbance_tensions=["1 N"] * 33)
+    document["load"].update(
+        disturbance_times=[f"{i} s" for i in range(33)], disturbance_tensions=["1 N"] * 33
+    )
     assert_mentions(config_error(document), "load.disturbance_times", "33", "32")
 
 
 # ---- files and names ---------------------------------------------------------------------
+
 
 def test_missing_file_is_rejected(tmp_path: Path) -> None:
     path = tmp_path / "nowhere.toml"
@@ -627,8 +693,13 @@ def test_folder_instead_of_a_file_is_rejected(tmp_path: Path) -> None:
 def test_near_miss_preset_name_gets_a_suggestion() -> None:
     with pytest.raises(ConfigError) as caught:
         load_plant("ham-a12-ful")
-    assert_mentions(str(caught.value), "'ham-a12-ful'", "neither a preset nor a file", "did you mean `ham-a12-full`",
-                    "pam-39mm-linear")
+    assert_mentions(
+        str(caught.value),
+        "'ham-a12-ful'",
+        "neither a preset nor a file",
+        "did you mean `ham-a12-full`",
+        "pam-39mm-linear",
+    )
 
 
 def test_unknown_name_lists_the_presets() -> None:

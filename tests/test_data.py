@@ -23,7 +23,9 @@ def write(tmp_path: Path, text: str, name: str = "test.csv") -> Path:
 
 
 def test_units_are_converted_to_si_and_branches_follow_the_pressure(tmp_path: Path) -> None:
-    path = write(tmp_path, "pressure [kPa],contraction [mm],load [N]\n0,0,5\n100,10,5\n200,15,5\n100,12,5\n100,12,5\n")
+    path = write(
+        tmp_path, "pressure [kPa],contraction [mm],load [N]\n0,0,5\n100,10,5\n200,15,5\n100,12,5\n100,12,5\n"
+    )
     data = read_quasi_static(path)
     np.testing.assert_allclose(data.pressure, [0, 1e5, 2e5, 1e5, 1e5])
     np.testing.assert_allclose(data.contraction, [0, 0.010, 0.015, 0.012, 0.012])
@@ -46,8 +48,11 @@ def test_a_branch_column_overrides_the_order(tmp_path: Path) -> None:
 
 
 def test_dynamic_file_is_shifted_to_start_at_zero_with_its_period(tmp_path: Path) -> None:
-    path = write(tmp_path, "time [ms],command [V],pressure [bar],contraction [mm],force [N]\n"
-                           "10,5,0,0,1\n12,5,1,1,2\n14,-5,2,2,3\n")
+    path = write(
+        tmp_path,
+        "time [ms],command [V],pressure [bar],contraction [mm],force [N]\n"
+        "10,5,0,0,1\n12,5,1,1,2\n14,-5,2,2,3\n",
+    )
     run = read_dynamic(path)
     np.testing.assert_allclose(run.time, [0.0, 0.002, 0.004])
     assert run.sample_period == pytest.approx(0.002)
@@ -72,51 +77,108 @@ def test_parquet_nan_is_named_by_row_and_column(tmp_path: Path) -> None:
     import pyarrow.parquet as pq
 
     path = tmp_path / "run.parquet"
-    pq.write_table(pa.table({"pressure [kPa]": [0.0, 50.0, 60.0], "contraction [mm]": [0.0, math.nan, 1.0]}), path)
-    with pytest.raises(DataError, match=r"run\.parquet, row 2, column 'contraction \[mm\]': nan is not finite"):
+    pq.write_table(
+        pa.table({"pressure [kPa]": [0.0, 50.0, 60.0], "contraction [mm]": [0.0, math.nan, 1.0]}), path
+    )
+    with pytest.raises(
+        DataError, match=r"run\.parquet, row 2, column 'contraction \[mm\]': nan is not finite"
+    ):
         read_quasi_static(path)
 
 
 # each kind of bad file, the message it gets (file, row, column named)
 BAD_FILES = [
     ("missing column", "pressure [kPa]\n1\n", r"test\.csv: no contraction column; a quasi-static file needs"),
-    ("unknown unit", "pressure [kPa],contraction [furlongs2]\n1,1\n",
-     r"test\.csv, column 2 \('contraction \[furlongs2\]'\): 'furlongs2' is not a unit of contraction"),
-    ("wrong dimension", "pressure [mm],contraction [mm]\n1,1\n",
-     r"column 1 \('pressure \[mm\]'\): 'mm' is not a unit of pressure \(SI: Pa\)"),
+    (
+        "unknown unit",
+        "pressure [kPa],contraction [furlongs2]\n1,1\n",
+        r"test\.csv, column 2 \('contraction \[furlongs2\]'\): 'furlongs2' is not a unit of contraction",
+    ),
+    (
+        "wrong dimension",
+        "pressure [mm],contraction [mm]\n1,1\n",
+        r"column 1 \('pressure \[mm\]'\): 'mm' is not a unit of pressure \(SI: Pa\)",
+    ),
     ("no unit", "pressure,contraction [mm]\n1,1\n", r"column 1 \('pressure'\): no unit in brackets"),
-    ("unknown quantity", "presure [kPa],contraction [mm]\n1,1\n",
-     r"column 1 \('presure \[kPa\]'\): unknown quantity 'presure'; did you mean `pressure`\?"),
-    ("NaN", "pressure [kPa],contraction [mm]\n1,1\n2,nan\n",
-     r"test\.csv, row 2, column 'contraction \[mm\]': 'nan' is not finite"),
-    ("not a number", "pressure [kPa],contraction [mm]\n1,1\n2,\n",
-     r"test\.csv, row 2, column 'contraction \[mm\]': '' is not a number"),
+    (
+        "unknown quantity",
+        "presure [kPa],contraction [mm]\n1,1\n",
+        r"column 1 \('presure \[kPa\]'\): unknown quantity 'presure'; did you mean `pressure`\?",
+    ),
+    (
+        "NaN",
+        "pressure [kPa],contraction [mm]\n1,1\n2,nan\n",
+        r"test\.csv, row 2, column 'contraction \[mm\]': 'nan' is not finite",
+    ),
+    (
+        "not a number",
+        "pressure [kPa],contraction [mm]\n1,1\n2,\n",
+        r"test\.csv, row 2, column 'contraction \[mm\]': '' is not a number",
+    ),
     ("empty", "", r"test\.csv: the file is empty"),
-    ("header only", "pressure [kPa],contraction [mm]\n", r"test\.csv: the file has a header but no data rows"),
-    ("ragged row", "pressure [kPa],contraction [mm]\n1,1\n2,2,3\n", r"row 2 \(line 3\): 3 cells for 2 columns"),
-    ("duplicate", "pressure [kPa],pressure [Pa],contraction [mm]\n1,1,1\n", r"column 2 .*a second pressure column"),
-    ("foreign column", "pressure [kPa],contraction [mm],time [s]\n1,1,0\n",
-     r"column 3 \('time \[s\]'\): a quasi-static file does not take time"),
-    ("bad branch", "pressure [kPa],contraction [mm],branch\n1,1,up\n", r"row 1, column 'branch': 'up' is not"),
+    (
+        "header only",
+        "pressure [kPa],contraction [mm]\n",
+        r"test\.csv: the file has a header but no data rows",
+    ),
+    (
+        "ragged row",
+        "pressure [kPa],contraction [mm]\n1,1\n2,2,3\n",
+        r"row 2 \(line 3\): 3 cells for 2 columns",
+    ),
+    (
+        "duplicate",
+        "pressure [kPa],pressure [Pa],contraction [mm]\n1,1,1\n",
+        r"column 2 .*a second pressure column",
+    ),
+    (
+        "foreign column",
+        "pressure [kPa],contraction [mm],time [s]\n1,1,0\n",
+        r"column 3 \('time \[s\]'\): a quasi-static file does not take time",
+    ),
+    (
+        "bad branch",
+        "pressure [kPa],contraction [mm],branch\n1,1,up\n",
+        r"row 1, column 'branch': 'up' is not",
+    ),
 ]
 
 
 @pytest.mark.parametrize("case, text, message", BAD_FILES, ids=[c[0] for c in BAD_FILES])
-def test_each_bad_quasi_static_file_gets_its_message(tmp_path: Path, case: str, text: str, message: str) -> None:
+def test_each_bad_quasi_static_file_gets_its_message(
+    tmp_path: Path, case: str, text: str, message: str
+) -> None:
     with pytest.raises(DataError, match=message) as caught:
         read_quasi_static(write(tmp_path, text))
     assert "\n" not in str(caught.value)
 
 
 BAD_DYNAMIC = [
-    ("time not increasing", "time [s],command [V],pressure [kPa],contraction [mm]\n0,1,0,0\n0.1,1,0,0\n0.1,1,0,0\n",
-     r"test\.csv, row 3, column 'time \[s\]': time '0\.1' is not after the previous row's '0\.1'"),
-    ("time decreasing", "time [s],command [V],pressure [kPa],contraction [mm]\n0,1,0,0\n0.2,1,0,0\n0.1,1,0,0\n",
-     r"row 3, column 'time \[s\]'"),
-    ("uneven time", "time [s],command [V],pressure [kPa],contraction [mm]\n0,1,0,0\n0.1,1,0,0\n0.2,1,0,0\n0.35,1,0,0\n",
-     r"row 4, column 'time': 0\.35 s is off the uniform grid of 0\.1 s"),
-    ("missing command", "time [s],pressure [kPa],contraction [mm]\n0,0,0\n", r"no command column; a dynamic file"),
-    ("too short", "time [s],command [V],pressure [kPa],contraction [mm]\n0,1,0,0\n1,1,0,0\n", r"at least 3 samples"),
+    (
+        "time not increasing",
+        "time [s],command [V],pressure [kPa],contraction [mm]\n0,1,0,0\n0.1,1,0,0\n0.1,1,0,0\n",
+        r"test\.csv, row 3, column 'time \[s\]': time '0\.1' is not after the previous row's '0\.1'",
+    ),
+    (
+        "time decreasing",
+        "time [s],command [V],pressure [kPa],contraction [mm]\n0,1,0,0\n0.2,1,0,0\n0.1,1,0,0\n",
+        r"row 3, column 'time \[s\]'",
+    ),
+    (
+        "uneven time",
+        "time [s],command [V],pressure [kPa],contraction [mm]\n0,1,0,0\n0.1,1,0,0\n0.2,1,0,0\n0.35,1,0,0\n",
+        r"row 4, column 'time': 0\.35 s is off the uniform grid of 0\.1 s",
+    ),
+    (
+        "missing command",
+        "time [s],pressure [kPa],contraction [mm]\n0,0,0\n",
+        r"no command column; a dynamic file",
+    ),
+    (
+        "too short",
+        "time [s],command [V],pressure [kPa],contraction [mm]\n0,1,0,0\n1,1,0,0\n",
+        r"at least 3 samples",
+    ),
 ]
 
 

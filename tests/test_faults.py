@@ -12,14 +12,31 @@ import numpy as np
 import pytest
 
 from famsim.closed_loop import (
-    COMMAND, CONTRACTION, MEASURED_POSITION, MEASURED_PRESSURE, MEASURED_TENSION, PRESSURE, RECORD_COLUMNS, SURFACE,
-    TIME, VALVE, ClosedLoopResult, simulate_closed_loop,
+    COMMAND,
+    CONTRACTION,
+    MEASURED_POSITION,
+    MEASURED_PRESSURE,
+    MEASURED_TENSION,
+    PRESSURE,
+    RECORD_COLUMNS,
+    SURFACE,
+    TIME,
+    VALVE,
+    ClosedLoopResult,
+    simulate_closed_loop,
 )
 from famsim.config import ConfigError, load_plant
 from famsim.control import LAWS, Controller, Gains, Measurement, base
 from famsim.faults import (
-    FAULT_KINDS, SENSORS as SENSOR_NAMES, Excursion, Fault, SafeRange, encode_faults, fault_from_table, first_excursion,
+    FAULT_KINDS,
+    Excursion,
+    Fault,
+    SafeRange,
+    encode_faults,
+    fault_from_table,
+    first_excursion,
 )
+from famsim.faults import SENSORS as SENSOR_NAMES
 from famsim.integrate import method
 from famsim.params import StiffnessModel
 from famsim.rigs import slider
@@ -29,18 +46,31 @@ from famsim.trajectory import hold, transition
 
 PLANT = load_plant("pam-23mm-linear")
 P = PLANT.compiled()
-QSMC = Controller("qsmc", Gains(lam=40.0, q=1.0, eta=50.0, phi=0.05, kp=0.001), 1e-3,
-                  EstimatorSettings(position_cutoff=300.0, derivative_cutoff=300.0))
-STAND_SENSORS = SensorSettings(position_resolution=1e-6, position_noise=5e-6, pressure_resolution=100.0, pressure_noise=1e3,
-                         force_noise=0.05)
+QSMC = Controller(
+    "qsmc",
+    Gains(lam=40.0, q=1.0, eta=50.0, phi=0.05, kp=0.001),
+    1e-3,
+    EstimatorSettings(position_cutoff=300.0, derivative_cutoff=300.0),
+)
+STAND_SENSORS = SensorSettings(
+    position_resolution=1e-6,
+    position_noise=5e-6,
+    pressure_resolution=100.0,
+    pressure_noise=1e3,
+    force_noise=0.05,
+)
 RISE = transition(8e-3, 20e-3, 1.0)
 SEED, DT, PERIOD, DURATION = 2, 1e-4, 1e-3, 1.5
 TENSION_TOLERANCE = 1e-9  # [N]
 
 
-def run(*faults: Fault, sensors: SensorSettings = STAND_SENSORS, trajectory=RISE, **options) -> ClosedLoopResult:
+def run(
+    *faults: Fault, sensors: SensorSettings = STAND_SENSORS, trajectory=RISE, **options
+) -> ClosedLoopResult:
     options.setdefault("duration", DURATION)
-    return simulate_closed_loop(PLANT, QSMC, trajectory, sensors=sensors, dt=DT, seed=SEED, faults=faults, **options)
+    return simulate_closed_loop(
+        PLANT, QSMC, trajectory, sensors=sensors, dt=DT, seed=SEED, faults=faults, **options
+    )
 
 
 HEALTHY = None
@@ -53,15 +83,23 @@ def healthy() -> ClosedLoopResult:
     return HEALTHY
 
 
-def sensor_readings(result: ClosedLoopResult, sensors: SensorSettings = STAND_SENSORS, seed: int = SEED) -> np.ndarray:
+def sensor_readings(
+    result: ClosedLoopResult, sensors: SensorSettings = STAND_SENSORS, seed: int = SEED
+) -> np.ndarray:
     """What healthy sensors read of the run's own true states, (samples, 3), recomputed from
     the record with the runner's seeded noise."""
     noise = sensor_noise(result.record.shape[0], seed)
     rows = zip(result.contraction, result.pressure, result.tension, noise)
-    return np.array([(measure(x, sensors.position_resolution, sensors.position_noise, n[0]),
-                      measure(pressure, sensors.pressure_resolution, sensors.pressure_noise, n[1]),
-                      measure(tension, sensors.force_resolution, sensors.force_noise, n[2]))
-                     for x, pressure, tension, n in rows])
+    return np.array(
+        [
+            (
+                measure(x, sensors.position_resolution, sensors.position_noise, n[0]),
+                measure(pressure, sensors.pressure_resolution, sensors.pressure_noise, n[1]),
+                measure(tension, sensors.force_resolution, sensors.force_noise, n[2]),
+            )
+            for x, pressure, tension, n in rows
+        ]
+    )
 
 
 def window(fault: Fault, result: ClosedLoopResult) -> np.ndarray:
@@ -89,20 +127,31 @@ def test_a_run_without_faults_is_the_run_recorded_before_faults_existed():
 
 @pytest.mark.parametrize("kind", list(FAULT_KINDS))
 def test_a_fault_that_never_acts_leaves_the_run_unchanged_to_the_bit(kind):
-    magnitude = {"noise-burst": 1e-3, "encoder-glitch": 1e-3, "slow-valve": 5.0, "supply-drop": 0.5,
-                 "load-step": 20.0}.get(kind, math.nan)
+    magnitude = {
+        "noise-burst": 1e-3,
+        "encoder-glitch": 1e-3,
+        "slow-valve": 5.0,
+        "supply-drop": 0.5,
+        "load-step": 20.0,
+    }.get(kind, math.nan)
     sensors = dataclasses.replace(STAND_SENSORS, delay_samples=1)
     plain = run(sensors=sensors, valve_bandwidth=100.0)
-    after_the_end = run(Fault(kind, start=DURATION + 1e-3, magnitude=magnitude), sensors=sensors,
-                        valve_bandwidth=100.0)
-    between_samples = run(Fault(kind, start=0.3002, duration=0.0005, magnitude=magnitude), sensors=sensors,
-                          valve_bandwidth=100.0)  # acts at no sample time: no effect (faults switch at samples)
+    after_the_end = run(
+        Fault(kind, start=DURATION + 1e-3, magnitude=magnitude), sensors=sensors, valve_bandwidth=100.0
+    )
+    between_samples = run(
+        Fault(kind, start=0.3002, duration=0.0005, magnitude=magnitude),
+        sensors=sensors,
+        valve_bandwidth=100.0,
+    )  # acts at no sample time: no effect (faults switch at samples)
     np.testing.assert_array_equal(after_the_end.record, plain.record)
     np.testing.assert_array_equal(between_samples.record, plain.record)
 
 
 # ---- sensor faults --------------------------------------------------------------------------------------
-@pytest.mark.parametrize("sensor, value", [("position", 0.0), ("position", 5e-3), ("pressure", 0.0), ("force", 3.0)])
+@pytest.mark.parametrize(
+    "sensor, value", [("position", 0.0), ("position", 5e-3), ("pressure", 0.0), ("force", 3.0)]
+)
 def test_a_dropout_reads_its_value_in_the_window_and_the_sensor_outside(sensor, value):
     fault = Fault("sensor-dropout", 0.3, 0.2, sensor, value)
     result = run(fault)
@@ -111,7 +160,9 @@ def test_a_dropout_reads_its_value_in_the_window_and_the_sensor_outside(sensor, 
     assert inside.sum() == 200
     np.testing.assert_array_equal(result.record[inside, column], value)
     expected = sensor_readings(result)
-    np.testing.assert_array_equal(result.record[~inside, column], expected[~inside, SENSOR_NAMES.index(sensor)])
+    np.testing.assert_array_equal(
+        result.record[~inside, column], expected[~inside, SENSOR_NAMES.index(sensor)]
+    )
     if sensor == "position":  # the controller acted on it
         assert np.abs(result.contraction - healthy().contraction).max() > 1e-3
 
@@ -121,9 +172,13 @@ def test_a_stuck_sensor_holds_the_reading_of_the_sample_before():
     result = run(fault)
     inside = window(fault, result)
     first = int(np.argmax(inside))
-    np.testing.assert_array_equal(result.record[inside, MEASURED_POSITION], result.record[first - 1, MEASURED_POSITION])
+    np.testing.assert_array_equal(
+        result.record[inside, MEASURED_POSITION], result.record[first - 1, MEASURED_POSITION]
+    )
     assert np.ptp(result.contraction[inside]) > 1e-3  # the muscle moved; the reading did not
-    np.testing.assert_array_equal(result.record[~inside, MEASURED_POSITION], sensor_readings(result)[~inside, 0])
+    np.testing.assert_array_equal(
+        result.record[~inside, MEASURED_POSITION], sensor_readings(result)[~inside, 0]
+    )
 
 
 def test_a_sensor_stuck_from_the_start_holds_its_first_reading():
@@ -178,9 +233,10 @@ def test_a_stuck_valve_holds_the_plant_under_the_command_it_had_reached():
     assert abs(held) > 0.1
     start = slider.initial_state(*result.record[first, 1:4], held)  # the valve at the command it had reached
     open_loop = simulate_open_loop(P, start, np.full(300, held), PERIOD, DT, record_period=PERIOD)
-    np.testing.assert_allclose(open_loop.states[:, :3], result.record[first:first + 301, 1:4], rtol=1e-12,
-                               atol=1e-12)
-    assert np.abs(np.diff(result.command[first:first + 300])).max() > 0.1  # the controller kept commanding
+    np.testing.assert_allclose(
+        open_loop.states[:, :3], result.record[first : first + 301, 1:4], rtol=1e-12, atol=1e-12
+    )
+    assert np.abs(np.diff(result.command[first : first + 300])).max() > 0.1  # the controller kept commanding
 
 
 def test_a_stuck_valve_ignores_the_controller_behind_a_slow_valve():
@@ -194,7 +250,7 @@ def test_a_stuck_valve_ignores_the_controller_behind_a_slow_valve():
     end = 700  # the state at sample 700 is the last one the stuck valve made
     np.testing.assert_array_equal(one.record[: end + 1, 1:4], other.record[: end + 1, 1:4])
     assert np.abs(one.command[400:end] - other.command[400:end]).max() > 0.1
-    assert np.abs(one.contraction[end + 50:] - other.contraction[end + 50:]).max() > 1e-4
+    assert np.abs(one.contraction[end + 50 :] - other.contraction[end + 50 :]).max() > 1e-4
 
 
 def test_a_slow_valve_lags_with_its_own_corner_frequency():
@@ -208,8 +264,9 @@ def test_a_slow_valve_lags_with_its_own_corner_frequency():
     rates, nowhere = slider.stage_rates(), np.empty((0, slider.STATE_COUNT))
     z = slider.initial_state(*result.record[first, 1:4], result.command[first - 1])
     for k in range(first, last):
-        status, _ = slider.advance(k * PERIOD, result.command[k], lag_rate, P, DT, a, b, c, stages, 10, rates,
-                                   z, nowhere, 0, 0)
+        status, _ = slider.advance(
+            k * PERIOD, result.command[k], lag_rate, P, DT, a, b, c, stages, 10, rates, z, nowhere, 0, 0
+        )
         assert status == 0
         np.testing.assert_allclose(z[:3], result.record[k + 1, 1:4], rtol=1e-12, atol=1e-12)
     assert np.abs(result.contraction - healthy().contraction).max() > 1e-4
@@ -255,9 +312,17 @@ def test_a_load_step_adds_to_the_pushes_already_on_the_load_cell():
     fault = Fault("load-step", 1.0, 1.5, magnitude=-4.0)
 
     def one(*faults: Fault) -> ClosedLoopResult:
-        return simulate_closed_loop(spec.plant_for(pushes), controller, pushes.trajectory, sensors=spec.sensors,
-                                    dt=spec.integrator_step, seed=spec.noise_seed, duration=3.0,
-                                    valve_bandwidth=spec.valve_bandwidth, faults=faults)
+        return simulate_closed_loop(
+            spec.plant_for(pushes),
+            controller,
+            pushes.trajectory,
+            sensors=spec.sensors,
+            dt=spec.integrator_step,
+            seed=spec.noise_seed,
+            duration=3.0,
+            valve_bandwidth=spec.valve_bandwidth,
+            faults=faults,
+        )
 
     plain, faulted = one(), one(fault)
     assert np.ptp(plain.tension) > 1.0  # a push inside the window
@@ -273,15 +338,21 @@ def test_several_faults_act_together():
     drop = Fault("supply-drop", 0.5, 0.2, magnitude=0.2)
     result = run(stuck, step, drop)
     inside = window(stuck, result)
-    np.testing.assert_array_equal(result.record[inside, MEASURED_POSITION], result.record[299, MEASURED_POSITION])
+    np.testing.assert_array_equal(
+        result.record[inside, MEASURED_POSITION], result.record[299, MEASURED_POSITION]
+    )
     np.testing.assert_array_equal(result.tension, np.where(result.time >= 0.4 - 1e-12, 30.0, 0.0))
     assert result.pressure[window(drop, result)].max() <= 0.2 * PLANT.fluid.supply_pressure
     assert np.all(np.isfinite(result.record))
 
 
 def test_overlapping_plant_faults_combine_into_one_plant_per_phase():
-    faults = (Fault("supply-drop", 0.2, 0.4, magnitude=0.5), Fault("supply-drop", 0.3, 0.1, magnitude=0.3),
-              Fault("load-step", 0.5, magnitude=10.0), Fault("load-step", 0.55, 0.05, magnitude=-4.0))
+    faults = (
+        Fault("supply-drop", 0.2, 0.4, magnitude=0.5),
+        Fault("supply-drop", 0.3, 0.1, magnitude=0.3),
+        Fault("load-step", 0.5, magnitude=10.0),
+        Fault("load-step", 0.55, 0.05, magnitude=-4.0),
+    )
     encoded = encode_faults(faults, PLANT, sample_period=PERIOD, samples=1000, dt=DT, seed=0)
     np.testing.assert_array_equal(encoded.phase_starts, [0, 200, 300, 400, 500, 550, 600])
     plants = [encoded.plant_variants[variant] for variant in encoded.phase_variants]
@@ -299,10 +370,13 @@ def test_overlapping_plant_faults_combine_into_one_plant_per_phase():
 def test_sensor_faults_need_the_stands_estimator():
     exact = dataclasses.replace(QSMC, estimator=EstimatorSettings(exact=True))
     with pytest.raises(ValueError, match="exact estimator"):
-        simulate_closed_loop(PLANT, exact, RISE, sensors=STAND_SENSORS, dt=DT, faults=[Fault("stuck-sensor", 0.1)])
+        simulate_closed_loop(
+            PLANT, exact, RISE, sensors=STAND_SENSORS, dt=DT, faults=[Fault("stuck-sensor", 0.1)]
+        )
     # a valve or plant fault does not involve the sensors
-    result = simulate_closed_loop(PLANT, exact, RISE, sensors=STAND_SENSORS, dt=DT, faults=[Fault("load-step", 0.1,
-                                                                                             magnitude=5.0)])
+    result = simulate_closed_loop(
+        PLANT, exact, RISE, sensors=STAND_SENSORS, dt=DT, faults=[Fault("load-step", 0.1, magnitude=5.0)]
+    )
     assert result.tension[-1] == 5.0
 
 
@@ -327,26 +401,43 @@ STANDS = list(_stands())
 
 def _every_fault(spec) -> list[Fault]:
     scale = {"position": 1e-3, "pressure": 0.1 * spec.plant.fluid.supply_pressure, "force": 5.0}
-    faults = [Fault(kind, 0.5, 1.0, sensor, scale[sensor] if kind == "noise-burst" else math.nan)
-              for sensor in SENSOR_NAMES for kind in ("sensor-dropout", "stuck-sensor", "noise-burst")]
-    return faults + [Fault("encoder-glitch", 0.5, 1.0, magnitude=2e-3), Fault("stuck-valve", 0.5, 1.0),
-                     Fault("slow-valve", 0.5, 1.0, magnitude=5.0), Fault("supply-drop", 0.5, 1.0, magnitude=0.3),
-                     Fault("load-step", 0.5, 1.0, magnitude=20.0)]
+    faults = [
+        Fault(kind, 0.5, 1.0, sensor, scale[sensor] if kind == "noise-burst" else math.nan)
+        for sensor in SENSOR_NAMES
+        for kind in ("sensor-dropout", "stuck-sensor", "noise-burst")
+    ]
+    return faults + [
+        Fault("encoder-glitch", 0.5, 1.0, magnitude=2e-3),
+        Fault("stuck-valve", 0.5, 1.0),
+        Fault("slow-valve", 0.5, 1.0, magnitude=5.0),
+        Fault("supply-drop", 0.5, 1.0, magnitude=0.3),
+        Fault("load-step", 0.5, 1.0, magnitude=20.0),
+    ]
 
 
 def test_the_stands_cover_every_law():
     assert {law.law for _, law, _ in STANDS} == set(LAWS)
 
 
-@pytest.mark.parametrize("spec, law, controller", STANDS, ids=[f"{s.name}-{law.name}" for s, law, _ in STANDS])
+@pytest.mark.parametrize(
+    "spec, law, controller", STANDS, ids=[f"{s.name}-{law.name}" for s, law, _ in STANDS]
+)
 def test_every_law_keeps_its_command_finite_and_saturated_under_every_fault(spec, law, controller):
     trajectory = spec.trajectories[0]
     limit = min(controller.gains.max_command, spec.plant.valve.max_command)
     for fault in _every_fault(spec):
-        result = simulate_closed_loop(spec.plant_for(trajectory), controller, trajectory.trajectory,
-                                      sensors=spec.sensors, dt=spec.integrator_step, seed=spec.noise_seed,
-                                      method=spec.method, valve_bandwidth=spec.valve_bandwidth, duration=2.0,
-                                      faults=[fault])
+        result = simulate_closed_loop(
+            spec.plant_for(trajectory),
+            controller,
+            trajectory.trajectory,
+            sensors=spec.sensors,
+            dt=spec.integrator_step,
+            seed=spec.noise_seed,
+            method=spec.method,
+            valve_bandwidth=spec.valve_bandwidth,
+            duration=2.0,
+            faults=[fault],
+        )
         assert result.record.shape[0] > 1, fault.describe()
         assert np.all(np.isfinite(result.command)), (law.name, fault.describe())
         assert np.abs(result.command).max() <= limit, (law.name, fault.describe())
@@ -354,8 +445,13 @@ def test_every_law_keeps_its_command_finite_and_saturated_under_every_fault(spec
             assert np.all(np.isfinite(result.record)), (law.name, fault.describe())
 
 
-INTEGRATING = [("ham-position", "pid"), ("pam-case-study-2", "pismc"), ("pam-case-study-1", "qsmc"),
-               ("pam-case-study-1", "smc"), ("ham-position", "smc")]
+INTEGRATING = [
+    ("ham-position", "pid"),
+    ("pam-case-study-2", "pismc"),
+    ("pam-case-study-1", "qsmc"),
+    ("pam-case-study-1", "smc"),
+    ("ham-position", "smc"),
+]
 
 
 @pytest.mark.parametrize("experiment, law_name", INTEGRATING)
@@ -373,20 +469,35 @@ def test_integrals_do_not_wind_up_while_the_position_sensor_is_out(experiment, l
     controller = controller_for(spec, law, law.tuning_start)
     trajectory = spec.trajectories[0]
     fault = Fault("sensor-dropout", 0.5, 1.0, magnitude=0.05)
-    result = simulate_closed_loop(spec.plant_for(trajectory), controller, trajectory.trajectory, sensors=spec.sensors,
-                                  dt=spec.integrator_step, seed=spec.noise_seed, valve_bandwidth=spec.valve_bandwidth,
-                                  duration=2.0, faults=[fault])
+    result = simulate_closed_loop(
+        spec.plant_for(trajectory),
+        controller,
+        trajectory.trajectory,
+        sensors=spec.sensors,
+        dt=spec.integrator_step,
+        seed=spec.noise_seed,
+        valve_bandwidth=spec.valve_bandwidth,
+        duration=2.0,
+        faults=[fault],
+    )
     record, period = result.record, spec.sample_period
     reference = trajectory.trajectory.evaluate(result.time)
-    state = controller.init(Measurement(record[0, MEASURED_POSITION], record[0, MEASURED_PRESSURE],
-                                        record[0, MEASURED_TENSION]))
+    state = controller.init(
+        Measurement(record[0, MEASURED_POSITION], record[0, MEASURED_PRESSURE], record[0, MEASURED_TENSION])
+    )
     limit = min(controller.gains.max_command, spec.plant.valve.max_command)
     slots = [base.INTEGRAL_ERROR] + ([base.INTEGRAL_SURFACE] if law.law == "pismc" else [])
     integrals, commands, errors = [], [], []
     for k in range(record.shape[0] - 1):
         wanted = (reference.position[k], reference.velocity[k], reference.acceleration[k], reference.jerk[k])
-        command, state = controller.step(state, result.time[k], Measurement(
-            record[k, MEASURED_POSITION], record[k, MEASURED_PRESSURE], record[k, MEASURED_TENSION]), wanted)
+        command, state = controller.step(
+            state,
+            result.time[k],
+            Measurement(
+                record[k, MEASURED_POSITION], record[k, MEASURED_PRESSURE], record[k, MEASURED_TENSION]
+            ),
+            wanted,
+        )
         commands.append(command)
         integrals.append([state[slot] for slot in slots])
         errors.append(state[PREVIOUS_POSITION] - wanted[0])  # the filtered position less the desired
@@ -407,7 +518,9 @@ def test_the_default_safe_range():
     full = load_plant("pam-23mm-full")
     safe = SafeRange.for_plant(full)
     assert safe.min_contraction == pytest.approx(-1e-6)
-    assert safe.max_contraction == pytest.approx(full.geometry.relaxed_length - full.geometry.braid_length / math.sqrt(3))
+    assert safe.max_contraction == pytest.approx(
+        full.geometry.relaxed_length - full.geometry.braid_length / math.sqrt(3)
+    )
     assert safe.max_pressure == pytest.approx(1.05 * 620e3)
     piecewise = full.replace(tube=dataclasses.replace(full.tube, model=StiffnessModel.PIECEWISE))
     assert SafeRange.for_plant(piecewise).min_contraction == pytest.approx(-0.05 * 0.150)
@@ -427,7 +540,9 @@ SAFE = SafeRange(0.0, 40e-3, 600e3)
 
 
 def test_first_excursion_finds_the_first_sample_out_of_range_and_says_why():
-    assert first_excursion(_result([0.0, 0.02, 0.04], [0.0, 3e5, 6e5]), SAFE) is None  # the limits are in range
+    assert (
+        first_excursion(_result([0.0, 0.02, 0.04], [0.0, 3e5, 6e5]), SAFE) is None
+    )  # the limits are in range
     above = first_excursion(_result([0.01, 0.0412, 0.05, 0.01], [0.0, 7e5, 0.0, 0.0]), SAFE)
     assert above == Excursion(1e-3, "contraction 41.2 mm above the stroke limit 40 mm", "contraction")
     below = first_excursion(_result([0.01, 0.01, -0.002], [0.0, 0.0, 0.0]), SAFE)
@@ -439,8 +554,14 @@ def test_first_excursion_finds_the_first_sample_out_of_range_and_says_why():
 
 
 def test_a_failed_run_is_an_excursion_at_its_failure_unless_it_left_the_range_before():
-    result = simulate_closed_loop(PLANT, QSMC, transition(8e-3, 12e-3, 0.5), sensors=SensorSettings(), dt=DT,
-                                  initial_state=slider.initial_state(0.05, 10.0, 0.0))
+    result = simulate_closed_loop(
+        PLANT,
+        QSMC,
+        transition(8e-3, 12e-3, 0.5),
+        sensors=SensorSettings(),
+        dt=DT,
+        initial_state=slider.initial_state(0.05, 10.0, 0.0),
+    )
     assert result.status == Status.BRAID_LIMIT
     generous = SafeRange(-1.0, 1.0, 1e9)
     assert first_excursion(result, generous) == Excursion(result.failure_time, result.message, "runner")
@@ -462,10 +583,17 @@ def test_a_sudden_load_on_a_ham_overpressures_it_before_the_valve_can_vent(load,
     spec = load_experiment("ham-position")
     law = spec.laws[0]
     trajectory = spec.trajectories[0]
-    result = simulate_closed_loop(spec.plant_for(trajectory), controller_for(spec, law, law.seed_gains),
-                                  trajectory.trajectory, sensors=spec.sensors, dt=spec.integrator_step,
-                                  seed=spec.noise_seed, valve_bandwidth=spec.valve_bandwidth, duration=1.5,
-                                  faults=[Fault("load-step", 1.0, magnitude=load)])
+    result = simulate_closed_loop(
+        spec.plant_for(trajectory),
+        controller_for(spec, law, law.seed_gains),
+        trajectory.trajectory,
+        sensors=spec.sensors,
+        dt=spec.integrator_step,
+        seed=spec.noise_seed,
+        valve_bandwidth=spec.valve_bandwidth,
+        duration=1.5,
+        faults=[Fault("load-step", 1.0, magnitude=load)],
+    )
     excursion = first_excursion(result, SafeRange.for_plant(spec.plant))
     if not leaves:
         assert excursion is None
@@ -476,21 +604,24 @@ def test_a_sudden_load_on_a_ham_overpressures_it_before_the_valve_can_vent(load,
 
 
 # ---- faults as values and as files ----------------------------------------------------------------------------
-@pytest.mark.parametrize("arguments, field", [
-    (("sensor-drop", 1.0), "kind"),
-    (("stuck-sensor", -1.0), "start"),
-    (("stuck-sensor", math.inf), "start"),
-    (("stuck-sensor", 1.0, 0.0), "duration"),
-    (("stuck-sensor", 1.0, math.nan), "duration"),
-    (("stuck-sensor", 1.0, 1.0, "speed"), "sensor"),
-    (("encoder-glitch", 1.0, 1.0, "pressure", 1e-3), "sensor"),
-    (("stuck-sensor", 1.0, 1.0, "position", 2.0), "magnitude"),
-    (("noise-burst", 1.0, 1.0, "position"), "magnitude"),
-    (("noise-burst", 1.0, 1.0, "position", -1e-3), "magnitude"),
-    (("slow-valve", 1.0, 1.0, "position", 0.0), "magnitude"),
-    (("supply-drop", 1.0, 1.0, "position", 1.0), "magnitude"),
-    (("load-step", 1.0, 1.0, "position", math.inf), "magnitude"),
-])
+@pytest.mark.parametrize(
+    "arguments, field",
+    [
+        (("sensor-drop", 1.0), "kind"),
+        (("stuck-sensor", -1.0), "start"),
+        (("stuck-sensor", math.inf), "start"),
+        (("stuck-sensor", 1.0, 0.0), "duration"),
+        (("stuck-sensor", 1.0, math.nan), "duration"),
+        (("stuck-sensor", 1.0, 1.0, "speed"), "sensor"),
+        (("encoder-glitch", 1.0, 1.0, "pressure", 1e-3), "sensor"),
+        (("stuck-sensor", 1.0, 1.0, "position", 2.0), "magnitude"),
+        (("noise-burst", 1.0, 1.0, "position"), "magnitude"),
+        (("noise-burst", 1.0, 1.0, "position", -1e-3), "magnitude"),
+        (("slow-valve", 1.0, 1.0, "position", 0.0), "magnitude"),
+        (("supply-drop", 1.0, 1.0, "position", 1.0), "magnitude"),
+        (("load-step", 1.0, 1.0, "position", math.inf), "magnitude"),
+    ],
+)
 def test_a_bad_fault_is_refused_naming_its_field(arguments, field):
     with pytest.raises(ValueError, match=field) as raised:
         Fault(*arguments)
@@ -500,45 +631,95 @@ def test_a_bad_fault_is_refused_naming_its_field(arguments, field):
 def test_a_fault_as_a_dictionary_and_a_sentence():
     dropout = Fault("sensor-dropout", 8.0, 0.2)
     assert dropout.magnitude == 0.0 and dropout.describe() == "position sensor drops out from 8 s for 0.2 s"
-    assert dropout.to_dict() == {"kind": "sensor-dropout", "start": 8.0, "duration": 0.2, "sensor": "position",
-                                 "magnitude": 0.0}
+    assert dropout.to_dict() == {
+        "kind": "sensor-dropout",
+        "start": 8.0,
+        "duration": 0.2,
+        "sensor": "position",
+        "magnitude": 0.0,
+    }
     drop = Fault("supply-drop", 2.0, magnitude=0.5)
-    assert drop.to_dict() == {"kind": "supply-drop", "start": 2.0, "duration": None, "sensor": None, "magnitude": 0.5}
+    assert drop.to_dict() == {
+        "kind": "supply-drop",
+        "start": 2.0,
+        "duration": None,
+        "sensor": None,
+        "magnitude": 0.5,
+    }
     assert drop.describe() == "supply pressure drops to 50 % of nominal from 2 s on"
     assert Fault("stuck-valve", 1.0).to_dict()["magnitude"] is None
     for kind, description in FAULT_KINDS.items():
-        assert description and kind in {"sensor-dropout", "stuck-sensor", "noise-burst", "encoder-glitch",
-                                        "stuck-valve", "slow-valve", "supply-drop", "load-step"}
+        assert description and kind in {
+            "sensor-dropout",
+            "stuck-sensor",
+            "noise-burst",
+            "encoder-glitch",
+            "stuck-valve",
+            "slow-valve",
+            "supply-drop",
+            "load-step",
+        }
 
 
 def test_a_fault_from_a_table_with_units():
-    burst = fault_from_table({"kind": "noise-burst", "sensor": "pressure", "start": "8 s", "duration": "0.5 s",
-                              "magnitude": "20 kPa"}, "faults[0]")
+    burst = fault_from_table(
+        {
+            "kind": "noise-burst",
+            "sensor": "pressure",
+            "start": "8 s",
+            "duration": "0.5 s",
+            "magnitude": "20 kPa",
+        },
+        "faults[0]",
+    )
     assert burst == Fault("noise-burst", 8.0, 0.5, "pressure", 20e3)
-    assert fault_from_table({"kind": "encoder-glitch", "start": "100 ms", "magnitude": "-0.2 mm"}, "f") == Fault(
-        "encoder-glitch", 0.1, math.inf, "position", -2e-4)
-    assert fault_from_table({"kind": "slow-valve", "start": "1 s", "magnitude": "10 Hz"}, "f").magnitude == 10.0
-    assert fault_from_table({"kind": "supply-drop", "start": "1 s", "magnitude": "40 %"}, "f").magnitude == 0.4
-    assert fault_from_table({"kind": "load-step", "start": "1 s", "magnitude": "0.02 kN"}, "f").magnitude == 20.0
+    assert fault_from_table(
+        {"kind": "encoder-glitch", "start": "100 ms", "magnitude": "-0.2 mm"}, "f"
+    ) == Fault("encoder-glitch", 0.1, math.inf, "position", -2e-4)
+    assert (
+        fault_from_table({"kind": "slow-valve", "start": "1 s", "magnitude": "10 Hz"}, "f").magnitude == 10.0
+    )
+    assert (
+        fault_from_table({"kind": "supply-drop", "start": "1 s", "magnitude": "40 %"}, "f").magnitude == 0.4
+    )
+    assert (
+        fault_from_table({"kind": "load-step", "start": "1 s", "magnitude": "0.02 kN"}, "f").magnitude == 20.0
+    )
 
 
-@pytest.mark.parametrize("table, where", [
-    ({"kind": "stuck-valve", "start": "1 s", "magntude": 1}, "runs.faults[2].magntude"),
-    ({"start": "1 s"}, "runs.faults[2]"),
-    ({"kind": "stuck-vale", "start": "1 s"}, "runs.faults[2].kind"),
-    ({"kind": "stuck-valve"}, "runs.faults[2]"),
-    ({"kind": "stuck-valve", "start": 1.0}, "runs.faults[2].start"),
-    ({"kind": "noise-burst", "sensor": "force", "start": "1 s", "magnitude": "20 kPa"}, "runs.faults[2].magnitude"),
-    ({"kind": "supply-drop", "start": "1 s", "magnitude": 1.5}, "runs.faults[2].magnitude"),
-    ({"kind": "stuck-sensor", "start": "1 s", "duration": "-1 s"}, "runs.faults[2].duration"),
-    ({"kind": "stuck-sensor", "start": "1 s", "magnitude": "1 mm"}, "runs.faults[2].magnitude"),
-    ({"kind": "stuck-sensor", "start": "1 s", "sensor": "encoder"}, "runs.faults[2].sensor"),
-    ({"kind": "load-step", "start": "1 s", "sensor": "force", "magnitude": "2 N"}, "runs.faults[2].sensor"),
-])
+@pytest.mark.parametrize(
+    "table, where",
+    [
+        ({"kind": "stuck-valve", "start": "1 s", "magntude": 1}, "runs.faults[2].magntude"),
+        ({"start": "1 s"}, "runs.faults[2]"),
+        ({"kind": "stuck-vale", "start": "1 s"}, "runs.faults[2].kind"),
+        ({"kind": "stuck-valve"}, "runs.faults[2]"),
+        ({"kind": "stuck-valve", "start": 1.0}, "runs.faults[2].start"),
+        (
+            {"kind": "noise-burst", "sensor": "force", "start": "1 s", "magnitude": "20 kPa"},
+            "runs.faults[2].magnitude",
+        ),
+        ({"kind": "supply-drop", "start": "1 s", "magnitude": 1.5}, "runs.faults[2].magnitude"),
+        ({"kind": "stuck-sensor", "start": "1 s", "duration": "-1 s"}, "runs.faults[2].duration"),
+        ({"kind": "stuck-sensor", "start": "1 s", "magnitude": "1 mm"}, "runs.faults[2].magnitude"),
+        ({"kind": "stuck-sensor", "start": "1 s", "sensor": "encoder"}, "runs.faults[2].sensor"),
+        (
+            {"kind": "load-step", "start": "1 s", "sensor": "force", "magnitude": "2 N"},
+            "runs.faults[2].sensor",
+        ),
+    ],
+)
 def test_a_bad_fault_table_names_where_the_value_and_the_fix(table, where):
     with pytest.raises(ConfigError) as raised:
         fault_from_table(table, "runs.faults[2]")
     text = str(raised.value)
     assert f"`{where}" in text, text
-    assert "e.g." in text or "choose" in text or "give" in text or "remove" in text or "needs" in text \
-        or "did you mean" in text or "must" in text, text
+    assert (
+        "e.g." in text
+        or "choose" in text
+        or "give" in text
+        or "remove" in text
+        or "needs" in text
+        or "did you mean" in text
+        or "must" in text
+    ), text

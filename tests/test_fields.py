@@ -18,14 +18,32 @@ def test_each_model_choice_needs_the_keys_the_physics_uses():
     expected = {
         ("tube", "linear"): {"stiffness"},
         ("tube", "mooney-rivlin"): {"c1", "c2", "c3", "wall_thickness"},
-        ("tube", "piecewise"): {"c1", "c2", "c3", "wall_thickness", "extension_stiffness", "extension_damping"},
+        ("tube", "piecewise"): {
+            "c1",
+            "c2",
+            "c3",
+            "wall_thickness",
+            "extension_stiffness",
+            "extension_damping",
+        },
         ("friction", "none"): set(),
         ("friction", "seed"): {"coefficient", "contact_points", "contact_area"},
         ("friction", "coulomb"): {"coefficient", "contact_points", "contact_area", "smoothing_velocity"},
-        ("fluid", "pneumatic"): {"supply_pressure", "rated_pressure", "atmospheric_pressure", "polytropic_index",
-                                 "temperature"},
-        ("fluid", "hydraulic"): {"supply_pressure", "rated_pressure", "atmospheric_pressure", "bulk_modulus",
-                                 "density", "tank_pressure"},
+        ("fluid", "pneumatic"): {
+            "supply_pressure",
+            "rated_pressure",
+            "atmospheric_pressure",
+            "polytropic_index",
+            "temperature",
+        },
+        ("fluid", "hydraulic"): {
+            "supply_pressure",
+            "rated_pressure",
+            "atmospheric_pressure",
+            "bulk_modulus",
+            "density",
+            "tank_pressure",
+        },
         ("valve", "linear"): {"max_command", "flow_gain", "limit_band"},
         ("valve", "orifice"): {"max_command", "max_area", "discharge_coefficient"},
         ("valve", "servo"): {"max_command", "max_area", "discharge_coefficient", "laminar_pressure_drop"},
@@ -47,8 +65,9 @@ def test_every_declared_key_is_read_with_its_unit():
 
 def test_mirror_has_the_dataclass_names_and_pads_tables():
     plant = load_plant("ham-a12-full")
-    plant = plant.replace(load=dataclasses.replace(plant.load, disturbance_times=(0.0, 1.0),
-                                                   disturbance_tensions=(5.0, 7.0)))
+    plant = plant.replace(
+        load=dataclasses.replace(plant.load, disturbance_times=(0.0, 1.0), disturbance_tensions=(5.0, 7.0))
+    )
     p = plant.compiled()
     assert p.tube.c3 == plant.tube.c3 and p.fluid.supply_pressure == plant.fluid.supply_pressure
     assert p.tube.model == int(plant.tube.model) and isinstance(p.tube.model, int)
@@ -69,14 +88,17 @@ def test_field_paths_reach_every_declared_number_by_its_public_name():
     plant = load_plant("pam-23mm-full")
     changed = replace_path(plant, paths["mullins.r"][0], 2.0)
     assert changed.mullins.r == 2.0 and plant.mullins.r == 0.0
-    assert {f.name for f in dataclasses.fields(LoadParameters)} <= {name.split(".")[1] for name in paths
-                                                                    if name.startswith("load.")}
+    assert {f.name for f in dataclasses.fields(LoadParameters)} <= {
+        name.split(".")[1] for name in paths if name.startswith("load.")
+    }
 
 
 def test_readme_parameter_reference_is_the_generated_one():
     text = README.read_text(encoding="utf-8")
     from famsim.rigs.antagonist import JointRig
 
-    for table in (reference_markdown(PlantParameters, TABLES),
-                  reference_markdown(JointRig, {JointRig: "joint"}, recurse=False)):
+    for table in (
+        reference_markdown(PlantParameters, TABLES),
+        reference_markdown(JointRig, {JointRig: "joint"}, recurse=False),
+    ):
         assert table in text, "README.md's parameter reference is out of date: run tools/update_reference.py"

@@ -21,7 +21,9 @@ def test_force_map_is_read_as_series_of_pressures():
 
 def test_load_file_branches_stay_within_a_series(tmp_path):
     path = tmp_path / "loads.csv"
-    path.write_text("pressure [kPa],contraction [mm],load [N]\n0,0,10\n300,5,10\n600,9,10\n0,0,20\n300,4,20\n")
+    path.write_text(
+        "pressure [kPa],contraction [mm],load [N]\n0,0,10\n300,5,10\n600,9,10\n0,0,20\n300,4,20\n"
+    )
     test = read_quasi_static(path)
     # without series the drop from 600 to 0 kPa would start a depressurizing branch across the loads
     assert test.pressurizing.tolist() == [True, True, True, True, True]
@@ -36,14 +38,19 @@ def test_preset_force_matches_the_catalog_at_rated_pressure():
     assert forces[at_rated][0] == pytest.approx(1515.0, rel=0.03)
 
 
-@pytest.mark.parametrize("muscle, stroke_reached, force_reached",
-                         [("festo-dmsp-20", 9.5, 6.7), ("festo-dmsp-40", 3.4, 2.9)])
+@pytest.mark.parametrize(
+    "muscle, stroke_reached, force_reached", [("festo-dmsp-20", 9.5, 6.7), ("festo-dmsp-40", 3.4, 2.9)]
+)
 def test_catalog_fit_with_intervals(muscle, stroke_reached, force_reached):
     # fits the shared catalog data on lengths and forces together; every constant gets an interval
     fit = preset_fit(muscle)
     assert fit.extra["metric"] == "both"
     for estimate in fit.estimates.values():
-        assert not estimate.at_bound and math.isfinite(estimate.low) and estimate.low < estimate.value < estimate.high
+        assert (
+            not estimate.at_bound
+            and math.isfinite(estimate.low)
+            and estimate.low < estimate.value < estimate.high
+        )
     # the 3% of stroke and of max force: missed on both (DMSP-40 by 0.3 in stroke, the DMSP-20
     # by far: its stretched area, reported); assert what is reached
     assert fit.accuracy.max_stroke_percent <= stroke_reached
@@ -93,8 +100,18 @@ def test_preset_inheritance(tmp_path):
 
 def test_mullins_refused_on_a_force_map(tmp_path, capsys):
     data = str(catalog("festo-dmsp-20").source)
-    code = main(["fit", "quasi-static", data, "--preset", "festo-dmsp-20", "--mullins", "--out",
-                 str(tmp_path / "x.toml")])
+    code = main(
+        [
+            "fit",
+            "quasi-static",
+            data,
+            "--preset",
+            "festo-dmsp-20",
+            "--mullins",
+            "--out",
+            str(tmp_path / "x.toml"),
+        ]
+    )
     assert code == 2 and "loading history" in capsys.readouterr().err
     assert not (tmp_path / "x.toml").exists()
 
@@ -102,7 +119,8 @@ def test_mullins_refused_on_a_force_map(tmp_path, capsys):
 def test_summary_of_an_empty_branch_has_no_nan():
     from famsim.identify import displacement_accuracy
 
-    accuracy = displacement_accuracy(np.array([0.001, 0.002]), np.array([0.001, 0.0025]), np.array([True, True]),
-                                     "quasi-static")
+    accuracy = displacement_accuracy(
+        np.array([0.001, 0.002]), np.array([0.001, 0.0025]), np.array([True, True]), "quasi-static"
+    )
     text = accuracy.summary()
     assert "nan" not in text and "depressurizing max no data" in text

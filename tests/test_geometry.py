@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 
 from famsim.geometry import (
-    NEUTRAL_BRAID_ANGLE, BraidGeometry, diameter, gaylord_area, minimum_length, volume, volume_braid_derivative,
+    NEUTRAL_BRAID_ANGLE,
+    BraidGeometry,
+    diameter,
+    gaylord_area,
+    minimum_length,
+    volume,
+    volume_braid_derivative,
     volume_length_derivative,
 )
 from famsim.muscle.force import gaylord_force
@@ -46,7 +52,9 @@ def test_gaylord_force_vanishes_at_neutral_angle():
     force_scale = 1e6 * BRAID**2 / (4 * math.pi * TURNS**2)
     assert abs(gaylord_force(1e6, length, BRAID, TURNS)) < 1e-12 * force_scale
     # and it changes sign there: pulls below the neutral angle, pushes above it
-    assert gaylord_force(1e6, length * 1.01, BRAID, TURNS) > 0 > gaylord_force(1e6, length * 0.99, BRAID, TURNS)
+    assert (
+        gaylord_force(1e6, length * 1.01, BRAID, TURNS) > 0 > gaylord_force(1e6, length * 0.99, BRAID, TURNS)
+    )
 
 
 def test_geometry_from_angle_and_from_braid_length_agree():
@@ -63,4 +71,6 @@ def test_volume_is_cylinder_of_braid_diameter():
     length = 0.14
     d = diameter(length, BRAID, TURNS)
     assert volume(length, BRAID, TURNS) == pytest.approx(math.pi * d * d * length / 4, rel=1e-13)
-    assert gaylord_area(length, BRAID, TURNS) == pytest.approx(-volume_length_derivative(length, BRAID, TURNS), rel=1e-13)
+    assert gaylord_area(length, BRAID, TURNS) == pytest.approx(
+        -volume_length_derivative(length, BRAID, TURNS), rel=1e-13
+    )

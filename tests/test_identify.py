@@ -15,8 +15,13 @@ import pytest
 from famsim.config import load_plant, parse_plant, read_document
 from famsim.data import DynamicData, QuasiStaticData
 from famsim.identify import (
-    displacement_accuracy, fit_dynamic, fit_quasi_static, fitted_document, quasi_static_contractions,
-    simulate_recorded, with_values,
+    displacement_accuracy,
+    fit_dynamic,
+    fit_quasi_static,
+    fitted_document,
+    quasi_static_contractions,
+    simulate_recorded,
+    with_values,
 )
 from famsim.params import MullinsParameters
 from famsim.quasistatic import Branch, equilibrium_contraction
@@ -39,13 +44,20 @@ def synthetic_tests(truth, loads=(0.0, 30.0), points=25, noise=NOISE, seed=0, cy
     for load in loads:
         for top in cycles:
             pressure, pressurizing = sweep(truth.fluid.rated_pressure, points, top)
-            empty.append(QuasiStaticData(f"load{load:g}-top{top:g}", pressure, np.zeros_like(pressure),
-                                         np.full(pressure.size, load), pressurizing))
+            empty.append(
+                QuasiStaticData(
+                    f"load{load:g}-top{top:g}",
+                    pressure,
+                    np.zeros_like(pressure),
+                    np.full(pressure.size, load),
+                    pressurizing,
+                )
+            )
     exact = quasi_static_contractions(truth, empty)
     noisy, start = [], 0
     for test in empty:
         count = test.pressure.size
-        measured = exact[start:start + count] + rng.normal(0.0, noise, count)
+        measured = exact[start : start + count] + rng.normal(0.0, noise, count)
         noisy.append(dataclasses.replace(test, contraction=measured))
         start += count
     return noisy
@@ -55,7 +67,9 @@ def assert_recovered(fit, truth: dict) -> None:  # noqa: ANN001
     for name, value in truth.items():
         estimate = fit.estimates[name]
         assert not estimate.at_bound, estimate
-        assert estimate.contains(value), f"{name}: truth {value:g} outside [{estimate.low:g}, {estimate.high:g}]"
+        assert estimate.contains(value), (
+            f"{name}: truth {value:g} outside [{estimate.low:g}, {estimate.high:g}]"
+        )
 
 
 def test_the_compiled_rest_state_matches_the_reference_solver() -> None:
@@ -63,8 +77,12 @@ def test_the_compiled_rest_state_matches_the_reference_solver() -> None:
     pressure, pressurizing = sweep(plant.fluid.rated_pressure, 9)
     test = QuasiStaticData("s", pressure, np.zeros_like(pressure), np.full(pressure.size, 50.0), pressurizing)
     ours = quasi_static_contractions(plant, [test])
-    reference = [equilibrium_contraction(plant.compiled(), P, Branch.PRESSURIZING if up else Branch.DEPRESSURIZING,
-                                         external_tension=50.0) for P, up in zip(pressure, pressurizing)]
+    reference = [
+        equilibrium_contraction(
+            plant.compiled(), P, Branch.PRESSURIZING if up else Branch.DEPRESSURIZING, external_tension=50.0
+        )
+        for P, up in zip(pressure, pressurizing)
+    ]
     np.testing.assert_allclose(ours, reference, rtol=0, atol=1e-12)
 
 
@@ -141,13 +159,14 @@ def test_mullins_fit_recovers_the_softening_from_several_cycles() -> None:
     tests = synthetic_tests(truth, loads=(0.0,), points=15, cycles=(0.6, 1.0, 1.0, 0.8), seed=5)
     plain = fit_quasi_static(plant, tests)
     fit = fit_quasi_static(plant, tests, mullins=True)
-    assert_recovered(fit, {"c1": plant.tube.c1, "c3": plant.tube.c3, "r": 2.5, "m": 8e3,
-                           "beta": 0.1})
+    assert_recovered(fit, {"c1": plant.tube.c1, "c3": plant.tube.c3, "r": 2.5, "m": 8e3, "beta": 0.1})
     assert fit.accuracy.overall.max_abs_percent < 1.0
     # without softening the same data cannot be matched: first loading and later cycles differ
     assert plain.accuracy.overall.max_abs_percent > 3.0 * fit.accuracy.overall.max_abs_percent
     # the fitted preset carries the preconditioning: the largest contraction of the tests
-    assert fit.plant.mullins.prior_contraction == pytest.approx(max(t.contraction.max() for t in tests), abs=5 * NOISE)
+    assert fit.plant.mullins.prior_contraction == pytest.approx(
+        max(t.contraction.max() for t in tests), abs=5 * NOISE
+    )
 
 
 def test_accuracy_is_error_over_the_largest_measured_contraction_by_branch() -> None:
@@ -166,27 +185,44 @@ def test_accuracy_is_error_over_the_largest_measured_contraction_by_branch() -> 
 def recorded_run(truth, frequency: float = 2.0, duration: float = 1.0, seed: int = 0) -> DynamicData:  # noqa: ANN001
     """A square-wave run of ``truth`` sampled at 1 kHz with sensor noise."""
     command = square_wave(frequency, truth.valve.max_command, duration, 1e-3)
-    blank = DynamicData("run", np.arange(command.size) * 1e-3, command, np.zeros(command.size),
-                        np.zeros(command.size), None, 1e-3)
+    blank = DynamicData(
+        "run",
+        np.arange(command.size) * 1e-3,
+        command,
+        np.zeros(command.size),
+        np.zeros(command.size),
+        None,
+        1e-3,
+    )
     result = simulate_recorded(truth.compiled(), blank)
     assert result.ok
     rng = np.random.default_rng(seed)
     noise_p = 0.002 * truth.fluid.supply_pressure
     return dataclasses.replace(
-        blank, contraction=result.contraction[:command.size] + rng.normal(0, NOISE, command.size),
-        pressure=result.pressure[:command.size] + rng.normal(0, noise_p, command.size))
+        blank,
+        contraction=result.contraction[: command.size] + rng.normal(0, NOISE, command.size),
+        pressure=result.pressure[: command.size] + rng.normal(0, noise_p, command.size),
+    )
 
 
-@pytest.mark.parametrize("name, start", [
-    ("pam-23mm-linear", {"damping": 15.0, "flow_gain": 0.3e-3, "dead_volume": 14e-6}),
-    ("pam-23mm-full", {"damping": 50.0, "coefficient": 0.6, "max_area": 1.1e-6, "dead_volume": 6e-6}),  # 10 V valves
-    ("ham-a12-full", {"damping": 300.0, "coefficient": 0.3, "max_area": 0.7e-6, "dead_volume": 15e-6}),
-])
+@pytest.mark.parametrize(
+    "name, start",
+    [
+        ("pam-23mm-linear", {"damping": 15.0, "flow_gain": 0.3e-3, "dead_volume": 14e-6}),
+        (
+            "pam-23mm-full",
+            {"damping": 50.0, "coefficient": 0.6, "max_area": 1.1e-6, "dead_volume": 6e-6},
+        ),  # 10 V valves
+        ("ham-a12-full", {"damping": 300.0, "coefficient": 0.3, "max_area": 0.7e-6, "dead_volume": 15e-6}),
+    ],
+)
 def test_dynamic_fit_recovers_damping_friction_valve_and_dead_volume(name: str, start: dict) -> None:
     truth = load_plant(name)
     run = recorded_run(truth)
     fit = fit_dynamic(with_values(truth, start), [run])
-    assert set(fit.estimates) == set(start) | {"initial_pressure_0"}  # the friction coefficient only where the preset has friction
+    assert set(fit.estimates) == set(start) | {
+        "initial_pressure_0"
+    }  # the friction coefficient only where the preset has friction
     assert_recovered(fit, {key: _true(truth, key) for key in start})
     assert fit.accuracy.within_seed_accuracy
 

@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
+from famsim._jit import njit
 from famsim.config import load_plant
 from famsim.integrate import METHODS, make_stepper, method, work_array
 from famsim.quasistatic import equilibrium_contraction
 from famsim.rigs import slider
 from famsim.simulate import simulate_open_loop
-from famsim._jit import njit
 
 
 def linearized_plant():
@@ -25,7 +25,9 @@ def linearized_plant():
         dz = np.zeros(slider.STATE_COUNT)
         dz[j] = h
         # the (x, xd, P) block: the valve is shut (u = v = 0, no lag in this preset)
-        jacobian[:, j] = (slider.rhs(0.0, z0 + dz, 0.0, p)[:3] - slider.rhs(0.0, z0 - dz, 0.0, p)[:3]) / (2 * h)
+        jacobian[:, j] = (slider.rhs(0.0, z0 + dz, 0.0, p)[:3] - slider.rhs(0.0, z0 - dz, 0.0, p)[:3]) / (
+            2 * h
+        )
     return jacobian, scale
 
 
@@ -63,8 +65,10 @@ def test_order_against_matrix_exponential_of_linearized_plant(name):
     duration = 0.02
     exact = expm(scaled * duration) @ z0
     tableau = method(name)
-    errors = [np.linalg.norm(integrate_linear(scaled, z0, duration, steps, tableau) - exact)
-              for steps in (200, 400, 800)]
+    errors = [
+        np.linalg.norm(integrate_linear(scaled, z0, duration, steps, tableau) - exact)
+        for steps in (200, 400, 800)
+    ]
     orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
     assert orders == pytest.approx([tableau.order] * 2, abs=0.15)
 

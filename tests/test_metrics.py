@@ -38,8 +38,10 @@ def first_order_step(time, *, start_time, initial, final, tau=TAU):
 
 
 def test_tracking_error_is_actual_minus_desired():
-    np.testing.assert_array_equal(tracking_error(np.array([0.003, 0.001]), np.array([0.001, 0.002])),
-                                  np.array([0.003 - 0.001, 0.001 - 0.002]))
+    np.testing.assert_array_equal(
+        tracking_error(np.array([0.003, 0.001]), np.array([0.001, 0.002])),
+        np.array([0.003 - 0.001, 0.001 - 0.002]),
+    )
 
 
 def test_sine_error_over_whole_periods_has_rms_amplitude_over_root_two_and_zero_mean():
@@ -83,14 +85,18 @@ def test_a_delayed_step_lags_by_its_delay():
     assert lag_time(time, jump, start_time=start, initial=0.0, final=0.01) == pytest.approx(delay, abs=DT)
     delayed = first_order_step(time, start_time=start + delay, initial=0.0, final=0.01)
     expected = delay + TAU * math.log(1 / 0.98)
-    assert lag_time(time, delayed, start_time=start, initial=0.0, final=0.01) == pytest.approx(expected, abs=DT)
+    assert lag_time(time, delayed, start_time=start, initial=0.0, final=0.01) == pytest.approx(
+        expected, abs=DT
+    )
 
 
 def test_settling_counts_the_last_entry_into_the_band_and_none_if_never_settled():
     """Within the band at 0.2 s, out again 0.5-0.6 s: it settles at 0.6 s, not at 0.2 s."""
     time = np.linspace(0.0, 1.0, 1001)
     response = np.interp(time, [0.0, 0.2, 0.5, 0.55, 0.6, 1.0], [0.0, 1.0, 1.0, 1.1, 1.0, 1.0])
-    assert settling_time(time, response, start_time=0.0, initial=0.0, final=1.0) == pytest.approx(0.6 - 0.02 / 0.1 * 0.05)
+    assert settling_time(time, response, start_time=0.0, initial=0.0, final=1.0) == pytest.approx(
+        0.6 - 0.02 / 0.1 * 0.05
+    )
     still_moving = first_order_step(time, start_time=0.0, initial=0.0, final=1.0, tau=0.5)  # needs 1.96 s
     assert settling_time(time, still_moving, start_time=0.0, initial=0.0, final=1.0) is None
     assert lag_time(time, np.zeros_like(time), start_time=0.0, initial=0.0, final=1.0) is None
@@ -199,8 +205,9 @@ def test_tracking_metrics_of_a_step_run():
     velocity = np.zeros_like(time)  # a step reference: at rest either side of the jump
     actual = first_order_step(time, start_time=start, initial=initial, final=final) + offset
     actual[time < 0.01] += 0.05  # an initial transient, to be skipped
-    metrics = tracking_metrics(time, actual, desired, velocity, rest_min_duration=0.05,
-                               step=(start, initial, final), skip_until=0.01)
+    metrics = tracking_metrics(
+        time, actual, desired, velocity, rest_min_duration=0.05, step=(start, initial, final), skip_until=0.01
+    )
     assert isinstance(metrics, TrackingMetrics)
     assert metrics.max_abs_error_m == pytest.approx(final, abs=3e-5)  # just after the jump
     # 0.01 exp(-t/tau) - offset = 2 % of the step; 0.01 (1 - exp(-t/tau)) + offset = 2 % of the step
@@ -215,7 +222,9 @@ def test_tracking_metrics_of_a_step_run():
     assert json.loads(json.dumps(exported)) == exported
     plain = tracking_metrics(time, actual, desired, velocity)
     assert plain.max_abs_error_m == pytest.approx(0.05 + offset)  # nothing skipped
-    assert (plain.steady_state_error_m, plain.steady_state_band_m, plain.settling_time_s, plain.lag_s) == (None,) * 4
+    assert (plain.steady_state_error_m, plain.steady_state_band_m, plain.settling_time_s, plain.lag_s) == (
+        None,
+    ) * 4
 
 
 def test_tracking_metrics_error_statistics_are_time_weighted_over_the_kept_part():
@@ -226,7 +235,9 @@ def test_tracking_metrics_error_statistics_are_time_weighted_over_the_kept_part(
     metrics = tracking_metrics(time, actual, desired, velocity, skip_until=1.0)
     assert metrics.rms_error_m == pytest.approx(20e-6 / math.sqrt(2), rel=1e-6)
     assert metrics.mean_error_m == pytest.approx(0.0, abs=1e-12)
-    assert metrics.powered_max_error_m == pytest.approx(20e-6, rel=1e-4)  # contracting in the first and last quarters
+    assert metrics.powered_max_error_m == pytest.approx(
+        20e-6, rel=1e-4
+    )  # contracting in the first and last quarters
     assert metrics.unpowered_max_error_m == pytest.approx(20e-6, rel=1e-4)
 
 

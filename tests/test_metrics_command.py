@@ -40,7 +40,9 @@ def test_a_sine_changes_sign_at_twice_its_frequency_and_varies_by_four_amplitude
     command = amplitude * np.sin(2 * math.pi * frequency * time + 0.1)
     activity = command_activity(time, command, limit=LIMIT)
     assert activity.saturated_fraction == 0.0
-    assert activity.sign_changes_per_s == pytest.approx(2 * frequency, abs=1 / 4.0)  # +-1 crossing at the ends
+    assert activity.sign_changes_per_s == pytest.approx(
+        2 * frequency, abs=1 / 4.0
+    )  # +-1 crossing at the ends
     assert activity.command_variation_V_per_s == pytest.approx(4 * amplitude * frequency, rel=1e-3)
     assert activity.command_hf_fraction is None  # no valve bandwidth given
 

@@ -7,13 +7,19 @@ import pytest
 
 from conftest import PRESETS, with_changes
 from famsim.config import load_plant
-from famsim.params import Mounting
 from famsim.muscle.friction import relative_braid_velocity
+from famsim.params import Mounting
 from famsim.plant import (
-    acceleration, affine_form, braid_state, chamber_volume, disturbance_tension, interaction_force, muscle_force,
+    acceleration,
+    affine_form,
+    braid_state,
+    chamber_volume,
+    disturbance_tension,
+    interaction_force,
+    muscle_force,
 )
-from famsim.rigs import slider
 from famsim.quasistatic import equilibrium_contraction, max_stroke
+from famsim.rigs import slider
 from famsim.simulate import simulate_open_loop
 
 
@@ -24,14 +30,22 @@ def seed_linear_pam_affine_form(plant, x, xd, xdd, pressure):
     length, length_rate = g.relaxed_length - x, -xd
     k, c = plant.tube.stiffness, plant.load.damping
     rt_psi = plant.fluid.gas_constant * plant.fluid.temperature * plant.valve.flow_gain
-    f = (3 * length * pressure * length_rate / (2 * math.pi * n**2)
-         + pressure * (3 * length**2 - b**2) ** 2 * length_rate / (4 * math.pi * n**2 * (b**2 * length - length**3))
-         - c * xdd - k * xd) / mass
+    f = (
+        3 * length * pressure * length_rate / (2 * math.pi * n**2)
+        + pressure
+        * (3 * length**2 - b**2) ** 2
+        * length_rate
+        / (4 * math.pi * n**2 * (b**2 * length - length**3))
+        - c * xdd
+        - k * xd
+    ) / mass
     g_seed = (3 * length**2 - b**2) / (b**2 * length - length**3) * rt_psi / mass
     return f, g_seed
 
 
-@pytest.mark.parametrize("state", [(0.005, 0.02, 3.0, 2e5), (0.02, -0.05, -10.0, 4e5), (0.03, 0.1, 25.0, 5.5e5)])
+@pytest.mark.parametrize(
+    "state", [(0.005, 0.02, 3.0, 2e5), (0.02, -0.05, -10.0, 4e5), (0.03, 0.1, 25.0, 5.5e5)]
+)
 def test_linear_pam_affine_form_is_the_seeds_closed_form(state):
     """In the seed's setting (P absolute: P_atm -> 0, no dead volume, isothermal) famsim's f and g,
     computed from the model's own partial derivatives, equal seed 6.22 and 6.23."""
@@ -105,7 +119,9 @@ def test_closed_gas_chamber_keeps_p_v_gamma(name):
     constant while the muscle swings, braid stretch included."""
     plant = load_plant(name)
     plant = with_changes(plant, fluid={"polytropic_index": 1.4})
-    result = simulate_open_loop(plant.compiled(), slider.initial_state(0.0, 0.0, 3e5), np.zeros(50), 1e-3, 1e-5)
+    result = simulate_open_loop(
+        plant.compiled(), slider.initial_state(0.0, 0.0, 3e5), np.zeros(50), 1e-3, 1e-5
+    )
     assert result.ok
     assert np.ptp(result.contraction) > 5e-3  # it really moved
     invariant = adiabatic_invariant(plant, result)
@@ -130,7 +146,9 @@ def test_closed_liquid_chamber_keeps_its_mass(name):
 
 def test_hard_stop_holds_a_vented_muscle_at_rest():
     """Gravity pulls a hanging load toward x < 0; only the stop keeps it at x = 0."""
-    plant = with_changes(load_plant("pam-23mm-linear"), load={"moving_mass": 2.0, "mounting": Mounting.HANGING})
+    plant = with_changes(
+        load_plant("pam-23mm-linear"), load={"moving_mass": 2.0, "mounting": Mounting.HANGING}
+    )
     result = simulate_open_loop(plant.compiled(), slider.initial_state(), np.full(100, -10.0), 1e-3, 1e-4)
     assert result.ok
     assert np.all(result.contraction == 0.0) and np.all(result.velocity == 0.0)
@@ -148,10 +166,16 @@ def test_command_saturates_at_the_valve_limit():
 
 def test_loads_gravity_spring_and_scripted_disturbance():
     plant = load_plant("pam-23mm-linear")
-    loaded = with_changes(plant, load={
-        "mounting": Mounting.HANGING, "environment_stiffness": 1e4, "environment_rest_contraction": 0.01,
-        "disturbance_times": (1.0, 2.0, 4.0), "disturbance_tensions": (0.0, 50.0, -10.0),
-    })
+    loaded = with_changes(
+        plant,
+        load={
+            "mounting": Mounting.HANGING,
+            "environment_stiffness": 1e4,
+            "environment_rest_contraction": 0.01,
+            "disturbance_times": (1.0, 2.0, 4.0),
+            "disturbance_tensions": (0.0, 50.0, -10.0),
+        },
+    )
     p = loaded.compiled()
     assert disturbance_tension(0.5, p) == 0.0
     assert disturbance_tension(1.5, p) == pytest.approx(25.0)
@@ -184,7 +208,10 @@ def test_damping_and_friction_oppose_the_motion(name):
     fr = plant.friction
     for velocity in (0.05, -0.05):
         sliding = relative_braid_velocity(velocity, *braid_state(x, pressure, p))
-        expected = plant.load.damping * velocity + fr.coefficient * fr.contact_points * fr.contact_area * pressure * sliding
+        expected = (
+            plant.load.damping * velocity
+            + fr.coefficient * fr.contact_points * fr.contact_area * pressure * sliding
+        )
         assert at_rest - muscle_force(x, velocity, pressure, p) == pytest.approx(expected, rel=1e-9)
         assert (at_rest - muscle_force(x, velocity, pressure, p)) * velocity > 0  # dissipates
 

@@ -14,7 +14,13 @@ from famsim.cli import main
 from famsim.config import ConfigError, load_plant
 from famsim.experiments.spec import parse_experiment
 from famsim.preflight import (
-    BYTES_PER_SAMPLE, MEMORY_SHARE, PreflightError, check_frequency, check_run_size, flow_demand, holdable_stroke,
+    BYTES_PER_SAMPLE,
+    MEMORY_SHARE,
+    PreflightError,
+    check_frequency,
+    check_run_size,
+    flow_demand,
+    holdable_stroke,
 )
 from famsim.trajectory import sine
 
@@ -32,7 +38,9 @@ def _document(trajectory: dict | None = None, **stand: str) -> dict:
 
 def _write(tmp_path: Path, document: dict) -> Path:
     """The small file with its first trajectory's duration changed, as text."""
-    text = SMALL.read_text().replace('transition_time = "2 s"\ncycles = 1', 'transition_time = "2 s"\ncycles = 200000')
+    text = SMALL.read_text().replace(
+        'transition_time = "2 s"\ncycles = 1', 'transition_time = "2 s"\ncycles = 200000'
+    )
     assert text != SMALL.read_text()
     path = tmp_path / "bad.toml"
     path.write_text(text)
@@ -54,22 +62,34 @@ SINE = {"kind": "sine", "offset": "11.8 mm", "amplitude": "3 mm", "frequency": "
 
 
 def test_a_ten_day_run_is_refused_for_its_memory():
-    _refused(_document({**SINE, "duration": "10 days"}), r"keeps 8\.64e\+08 samples.*more than 25% of this machine")
+    _refused(
+        _document({**SINE, "duration": "10 days"}), r"keeps 8\.64e\+08 samples.*more than 25% of this machine"
+    )
 
 
 def test_two_hundred_thousand_cycles_are_refused_before_the_wave_is_built():
-    wave = {"kind": "square-like", "offset": "11.8 mm", "amplitude": "3 mm", "transition_time": "2 s",
-            "cycles": 200000}
+    wave = {
+        "kind": "square-like",
+        "offset": "11.8 mm",
+        "amplitude": "3 mm",
+        "transition_time": "2 s",
+        "cycles": 200000,
+    }
     _refused(_document(wave), r"trajectories\[0\]` \(move\).*samples.*shorten it")
 
 
 def test_a_nanosecond_integrator_step_is_refused_for_its_time():
-    _refused(_document(None, integrator_step="1 ns"), r"integrator steps of 1e-09 s.*raise the integrator step")
+    _refused(
+        _document(None, integrator_step="1 ns"), r"integrator steps of 1e-09 s.*raise the integrator step"
+    )
 
 
 def test_a_sine_beyond_the_stroke_is_refused_with_the_stroke_it_can_hold():
     document = _document({**SINE, "offset": "30 mm", "amplitude": "10 mm"})  # 20 to 40 mm on a 34 mm PAM
-    _refused(document, r"reaches 40 mm, beyond the 3\d(\.\d+)? mm the stand can hold.*keep offset \+ amplitude below")
+    _refused(
+        document,
+        r"reaches 40 mm, beyond the 3\d(\.\d+)? mm the stand can hold.*keep offset \+ amplitude below",
+    )
 
 
 def test_a_ham_sine_from_20_to_40_mm_is_refused_on_its_32_mm_stroke():
@@ -78,28 +98,41 @@ def test_a_ham_sine_from_20_to_40_mm_is_refused_on_its_32_mm_stroke():
 
 
 def test_a_sine_at_the_nyquist_frequency_is_refused():
-    _refused(_document({**SINE, "frequency": "500 Hz", "amplitude": "0.1 mm"}), r"500 Hz, at or above the controller's "
-                                                                                r"Nyquist frequency 500 Hz")
+    _refused(
+        _document({**SINE, "frequency": "500 Hz", "amplitude": "0.1 mm"}),
+        r"500 Hz, at or above the controller's "
+        r"Nyquist frequency 500 Hz",
+    )
 
 
 def test_a_transition_too_short_for_the_controller_is_refused():
-    wave = {"kind": "square-like", "offset": "11.8 mm", "amplitude": "0.1 mm", "transition_time": "2 ms", "cycles": 1}
+    wave = {
+        "kind": "square-like",
+        "offset": "11.8 mm",
+        "amplitude": "0.1 mm",
+        "transition_time": "2 ms",
+        "cycles": 1,
+    }
     _refused(_document(wave), r"content up to 1000 Hz")
 
 
 def test_content_above_the_valve_bandwidth_is_warned_about():
     assert check_frequency(sine(0.01, 1e-4, 150.0, 1.0), 1e-3, 100.0, "here") == [
         "here: the reference carries content up to 150 Hz, above the valve's 100 Hz bandwidth: the valve cannot "
-        "follow it; slow the reference"]
+        "follow it; slow the reference"
+    ]
     assert check_frequency(sine(0.01, 1e-4, 50.0, 1.0), 1e-3, 100.0, "here") == []
 
 
 def test_more_flow_than_the_valve_supplies_is_warned_about_and_demands_saturation():
     plant = load_plant("pam-23mm-full")
-    shares = [flow_demand(plant, sine(15.88e-3, 12.7e-3, frequency, 8.0))[0] for frequency in (0.25, 0.5, 1.0)]
+    shares = [
+        flow_demand(plant, sine(15.88e-3, 12.7e-3, frequency, 8.0))[0] for frequency in (0.25, 0.5, 1.0)
+    ]
     assert shares[0] < shares[1] < 1.0 < shares[2]  # the need grows with the speed; 1 Hz is beyond the valve
-    document = _document({**SINE, "offset": "15.88 mm", "amplitude": "12.7 mm", "frequency": "1 Hz"},
-                         plant="pam-23mm-full")
+    document = _document(
+        {**SINE, "offset": "15.88 mm", "amplitude": "12.7 mm", "frequency": "1 Hz"}, plant="pam-23mm-full"
+    )
     spec = parse_experiment(document, "fast.toml")
     assert spec.trajectory("move").demands_saturation
     assert any("times the flow the valve supplies" in w for w in spec.warnings)
@@ -110,8 +143,7 @@ def test_the_holdable_stroke_is_the_free_stroke_of_an_unloaded_pam():
     from famsim.quasistatic import max_stroke
 
     plant = load_plant("pam-23mm-full")
-    assert holdable_stroke(plant) == pytest.approx(max_stroke(plant, plant.fluid.supply_pressure),
-                                                   abs=2e-6)
+    assert holdable_stroke(plant) == pytest.approx(max_stroke(plant, plant.fluid.supply_pressure), abs=2e-6)
 
 
 def test_run_size_arithmetic():
@@ -126,10 +158,13 @@ def test_run_size_arithmetic():
         check_run_size(-1.0, 1e-3, 1e-4)
 
 
-@pytest.mark.parametrize("options, message", [
-    (["--duration", "10 days"], "--duration/--step: .*samples.*shorten it"),
-    (["--step", "1 ns"], "--duration/--step: 1e\\+10 integrator steps.*raise the integrator step"),
-])
+@pytest.mark.parametrize(
+    "options, message",
+    [
+        (["--duration", "10 days"], "--duration/--step: .*samples.*shorten it"),
+        (["--step", "1 ns"], "--duration/--step: 1e\\+10 integrator steps.*raise the integrator step"),
+    ],
+)
 def test_validate_refuses_runs_too_large_with_exit_2(tmp_path, capsys, options, message):
     assert main(["validate", "pam-23mm-linear", "--out", str(tmp_path / "v"), *options]) == 2
     assert pytest.importorskip("re").search(message, capsys.readouterr().err)

@@ -9,7 +9,12 @@ from conftest import PRESETS, with_changes
 from famsim.config import load_plant
 from famsim.params import FrictionModel, Mounting, StiffnessModel
 from famsim.quasistatic import (
-    Branch, EquilibriumError, equilibrium_contraction, free_contraction_curve, max_stroke, static_residual,
+    Branch,
+    EquilibriumError,
+    equilibrium_contraction,
+    free_contraction_curve,
+    max_stroke,
+    static_residual,
 )
 
 
@@ -39,7 +44,9 @@ def test_linear_model_matches_the_quadratic_solution():
         # a (L0 - x)^2 - a b^2 / 3 - k x = 0  ->  a x^2 - (2 a L0 + k) x + a (L0^2 - b^2 / 3) = 0
         qa, qb, qc = a, -(2 * a * g.relaxed_length + k), a * (g.relaxed_length**2 - g.braid_length**2 / 3)
         root = (-qb - math.sqrt(qb * qb - 4 * qa * qc)) / (2 * qa)
-        assert equilibrium_contraction(plant.compiled(), pressure, external_tension=0.0) == pytest.approx(root, rel=1e-10)
+        assert equilibrium_contraction(plant.compiled(), pressure, external_tension=0.0) == pytest.approx(
+            root, rel=1e-10
+        )
 
 
 def test_coulomb_friction_opens_a_hysteresis_loop_and_seed_friction_does_not():
@@ -47,8 +54,9 @@ def test_coulomb_friction_opens_a_hysteresis_loop_and_seed_friction_does_not():
     seed_curve = free_contraction_curve(plant.compiled(), 6e5, points_per_branch=7)
     up, down = seed_curve.contraction[:7], seed_curve.contraction[7:][::-1]
     assert np.array_equal(up, down)
-    coulomb = with_changes(plant, friction={"model": FrictionModel.COULOMB, "coefficient": 0.3,
-                                            "smoothing_velocity": 1e-3})
+    coulomb = with_changes(
+        plant, friction={"model": FrictionModel.COULOMB, "coefficient": 0.3, "smoothing_velocity": 1e-3}
+    )
     curve = free_contraction_curve(coulomb.compiled(), 6e5, points_per_branch=7)
     up, down = curve.contraction[:7], curve.contraction[7:][::-1]
     assert np.all(down[1:-1] > up[1:-1])  # friction holds it contracted on the way down
@@ -58,9 +66,11 @@ def test_coulomb_friction_opens_a_hysteresis_loop_and_seed_friction_does_not():
 def test_piecewise_stiffness_lets_a_heavy_load_stretch_the_muscle():
     """Seed 9.1: k_linear x for x <= 0; a vented muscle under M g sits at -M g / k_linear."""
     plant = load_plant("pam-23mm-full")
-    stretched = with_changes(plant, tube={"model": StiffnessModel.PIECEWISE, "extension_stiffness": 260e3,
-                                          "extension_damping": 500.0},
-                             load={"moving_mass": 3.2, "mounting": Mounting.HANGING})
+    stretched = with_changes(
+        plant,
+        tube={"model": StiffnessModel.PIECEWISE, "extension_stiffness": 260e3, "extension_damping": 500.0},
+        load={"moving_mass": 3.2, "mounting": Mounting.HANGING},
+    )
     x = equilibrium_contraction(stretched.compiled(), 0.0)
     assert x == pytest.approx(-3.2 * 9.80665 / 260e3, rel=1e-9)
     hard = with_changes(plant, load={"moving_mass": 3.2, "mounting": Mounting.HANGING})
@@ -90,18 +100,31 @@ def test_mooney_rivlin_equilibrium_minimizes_the_potential_energy(pressure):
 
     def potential(x: float) -> float:
         length = g.relaxed_length - x
-        energy = mooney_rivlin_energy(length, g.braid_length, g.turns, g.relaxed_length, g.relaxed_diameter,
-                                      t.wall_thickness, t.c1, t.c2)
+        energy = mooney_rivlin_energy(
+            length,
+            g.braid_length,
+            g.turns,
+            g.relaxed_length,
+            g.relaxed_diameter,
+            t.wall_thickness,
+            t.c1,
+            t.c2,
+        )
         return energy - pressure * volume(length, g.braid_length, g.turns)
 
-    best = minimize_scalar(potential, bounds=(0.0, 0.99 * g.contraction_limit), method="bounded",
-                           options={"xatol": 1e-10})
-    assert equilibrium_contraction(plant.compiled(), pressure, external_tension=0.0) == pytest.approx(best.x, abs=1e-7)
+    best = minimize_scalar(
+        potential, bounds=(0.0, 0.99 * g.contraction_limit), method="bounded", options={"xatol": 1e-10}
+    )
+    assert equilibrium_contraction(plant.compiled(), pressure, external_tension=0.0) == pytest.approx(
+        best.x, abs=1e-7
+    )
 
 
 def test_no_equilibrium_is_an_error_that_names_the_fix():
-    plant = with_changes(load_plant("pam-23mm-full"),
-                         tube={"model": StiffnessModel.PIECEWISE, "extension_stiffness": 1.0, "extension_damping": 1.0},
-                         load={"moving_mass": 100.0, "mounting": Mounting.HANGING})
+    plant = with_changes(
+        load_plant("pam-23mm-full"),
+        tube={"model": StiffnessModel.PIECEWISE, "extension_stiffness": 1.0, "extension_damping": 1.0},
+        load={"moving_mass": 100.0, "mounting": Mounting.HANGING},
+    )
     with pytest.raises(EquilibriumError, match="extension_stiffness"):
         equilibrium_contraction(plant.compiled(), 0.0)

@@ -42,8 +42,9 @@ def test_a_settled_filter_holds_a_constant(cutoff, order):
 
 
 def test_a_settled_estimator_sees_no_motion():
-    settings = sg.EstimatorSettings(position_cutoff=300.0, derivative_cutoff=100.0, derivative_order=1,
-                                    observer_cutoff=0.5)
+    settings = sg.EstimatorSettings(
+        position_cutoff=300.0, derivative_cutoff=100.0, derivative_order=1, observer_cutoff=0.5
+    )
     out = _estimate(settings, np.full(200, 12.7e-3))
     np.testing.assert_allclose(out[:, 0], 12.7e-3, rtol=1e-12)
     assert np.max(np.abs(out[:, 1:5])) < 1e-9
@@ -105,10 +106,13 @@ def test_noise_is_repeatable_under_a_seed():
     assert sg.sensor_noise(20000, 3).std() == pytest.approx(1.0, abs=0.02)
 
 
-@pytest.mark.parametrize("field, value, message", [
-    ("position_noise", -1.0, "position_noise"),
-    ("delay_samples", 2, "delay_samples"),
-])
+@pytest.mark.parametrize(
+    "field, value, message",
+    [
+        ("position_noise", -1.0, "position_noise"),
+        ("delay_samples", 2, "delay_samples"),
+    ],
+)
 def test_bad_sensor_settings_are_refused(field, value, message):
     with pytest.raises(ValueError, match=message):
         sg.SensorSettings(**{field: value})

@@ -34,8 +34,9 @@ def test_cavitation_without_entrained_air_stops_with_negative_pressure():
     assert "t = " in result.message and "pressure" in result.message
     assert result.time[-1] <= result.failure_time  # no samples past the failure
     with pytest.raises(SimulationError) as caught:
-        simulate_open_loop(plant.compiled(), slider.initial_state(), np.full(100, 10.0), 1e-3, 1e-5,
-                           raise_on_failure=True)
+        simulate_open_loop(
+            plant.compiled(), slider.initial_state(), np.full(100, 10.0), 1e-3, 1e-5, raise_on_failure=True
+        )
     assert caught.value.result.status == Status.NEGATIVE_PRESSURE
 
 
@@ -47,9 +48,12 @@ def test_with_entrained_air_the_same_run_completes():
 
 def test_overshooting_the_braid_limit_is_reported():
     """A soft, undamped, light muscle overshoots the neutral angle."""
-    plant = with_changes(load_plant("pam-23mm-linear"), tube={"stiffness": 1.0},
-                         load={"damping": 0.0, "moving_mass": 0.01})
-    result = simulate_open_loop(plant.compiled(), slider.initial_state(0.0, 0.0, 5e5), np.zeros(200), 1e-3, 1e-5)
+    plant = with_changes(
+        load_plant("pam-23mm-linear"), tube={"stiffness": 1.0}, load={"damping": 0.0, "moving_mass": 0.01}
+    )
+    result = simulate_open_loop(
+        plant.compiled(), slider.initial_state(0.0, 0.0, 5e5), np.zeros(200), 1e-3, 1e-5
+    )
     assert result.status == Status.BRAID_LIMIT
     assert result.failure_state[0] >= plant.geometry.contraction_limit * 0.999
 
@@ -59,7 +63,9 @@ def test_a_non_finite_state_is_reported_at_its_step():
     Coulomb friction 0/0 at rest: the first step is NaN and the run stops there."""
     plant = load_plant("pam-23mm-full")
     plant = with_changes(plant, friction={"model": FrictionModel.COULOMB, "smoothing_velocity": 0.0})
-    result = simulate_open_loop(plant.compiled(), slider.initial_state(0.0, 0.0, 2e5), np.full(5, 1.0), 1e-3, 1e-4)
+    result = simulate_open_loop(
+        plant.compiled(), slider.initial_state(0.0, 0.0, 2e5), np.full(5, 1.0), 1e-3, 1e-4
+    )
     assert result.status == Status.NON_FINITE
     assert result.failure_time == pytest.approx(1e-4)
     assert "non-finite" in result.message
@@ -77,9 +83,19 @@ def test_a_weak_braid_balloons_instead_of_failing():
 def test_rk4_agrees_with_the_adaptive_reference(name):
     plant = load_plant(name)
     commands = square_wave(2.0, plant.valve.max_command, 1.0, 1e-3)
-    fast = simulate_open_loop(plant.compiled(), slider.initial_state(), commands, 1e-3, 1e-4, record_period=1e-3)
-    reference = simulate_open_loop(plant.compiled(), slider.initial_state(), commands, 1e-3, 1e-4, record_period=1e-3,
-                                   method="RK45", rtol=1e-9)
+    fast = simulate_open_loop(
+        plant.compiled(), slider.initial_state(), commands, 1e-3, 1e-4, record_period=1e-3
+    )
+    reference = simulate_open_loop(
+        plant.compiled(),
+        slider.initial_state(),
+        commands,
+        1e-3,
+        1e-4,
+        record_period=1e-3,
+        method="RK45",
+        rtol=1e-9,
+    )
     assert fast.ok and reference.ok
     assert fast.time.shape == reference.time.shape
     assert np.abs(fast.contraction - reference.contraction).max() < 2e-6  # m, of a ~30 mm stroke
@@ -107,7 +123,9 @@ def test_plain_python_path_matches_the_compiled_one():
         "print(json.dumps(r.states[-1].tolist()))\n"
     )
     env = {**os.environ, "FAMSIM_NOJIT": "1"}
-    completed = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, check=True)
+    completed = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, env=env, check=True
+    )
     plain = np.array(json.loads(completed.stdout))
     p = load_plant("pam-23mm-full").compiled()
     compiled = simulate_open_loop(p, slider.initial_state(), np.full(20, 10.0), 1e-3, 1e-4).states[-1]
@@ -118,23 +136,39 @@ def test_plain_python_path_matches_the_compiled_one():
 def test_a_dropped_load_lands_on_the_hard_stop_and_stays(method):
     """A vented muscle released at 10 mm under a 5 kg hanging load falls onto x = 0 and rests
     there: no integrator lets it through the stop (seed 8.1.4: 0 <= x)."""
-    plant = with_changes(load_plant("pam-23mm-linear"), load={"moving_mass": 5.0, "mounting": Mounting.HANGING})
-    result = simulate_open_loop(plant.compiled(), slider.initial_state(0.01, 0.0, 0.0), np.full(200, -10.0), 1e-3, 1e-4,
-                                method=method, record_period=1e-3)
+    plant = with_changes(
+        load_plant("pam-23mm-linear"), load={"moving_mass": 5.0, "mounting": Mounting.HANGING}
+    )
+    result = simulate_open_loop(
+        plant.compiled(),
+        slider.initial_state(0.01, 0.0, 0.0),
+        np.full(200, -10.0),
+        1e-3,
+        1e-4,
+        method=method,
+        record_period=1e-3,
+    )
     assert result.ok
     assert result.contraction.min() >= 0.0
     landed = np.flatnonzero(result.contraction == 0.0)
     assert landed.size and 0.01 < result.time[landed[0]] < 0.05  # it fell, it did not start there
     # it stays: exactly for the fixed-step runner, within a rounding error for the adaptive ones
     resting = 0.0 if method == "rk4" else 1e-15
-    assert np.all(result.contraction[landed[0]:] <= resting)
-    assert np.all(np.abs(result.velocity[landed[0]:]) <= resting)
+    assert np.all(result.contraction[landed[0] :] <= resting)
+    assert np.all(np.abs(result.velocity[landed[0] :]) <= resting)
 
 
 def test_the_reference_reports_a_failure_where_the_fixed_step_runner_does():
-    plant = with_changes(load_plant("pam-23mm-linear"), tube={"stiffness": 1.0},
-                         load={"damping": 0.0, "moving_mass": 0.01})
-    args = (plant.compiled(), slider.initial_state(0.0, 0.0, 5e5), np.r_[np.zeros(3), np.full(197, 1.0)], 1e-3, 1e-5)
+    plant = with_changes(
+        load_plant("pam-23mm-linear"), tube={"stiffness": 1.0}, load={"damping": 0.0, "moving_mass": 0.01}
+    )
+    args = (
+        plant.compiled(),
+        slider.initial_state(0.0, 0.0, 5e5),
+        np.r_[np.zeros(3), np.full(197, 1.0)],
+        1e-3,
+        1e-5,
+    )
     fixed = simulate_open_loop(*args)
     reference = simulate_open_loop(*args, method="RK45", rtol=1e-9)
     assert fixed.status == reference.status == Status.BRAID_LIMIT

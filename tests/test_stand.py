@@ -40,12 +40,20 @@ def test_stepping_the_stand_gives_the_fused_loop(law):
     assert plant.valve.bandwidth == 100.0
     law_run = next(item for item in experiment.laws if item.name == law)
     trajectory = square_like(11.8e-3, 5.4e-3, 0.5, cycles=1)
-    controller = Controller(law_run.law, law_run.tuning_start, PERIOD, experiment.estimator, model=law_run.model)
+    controller = Controller(
+        law_run.law, law_run.tuning_start, PERIOD, experiment.estimator, model=law_run.model
+    )
     fused = simulate_closed_loop(plant, controller, trajectory, sensors=SENSORS, dt=DT, seed=7)
     assert fused.ok
     samples = fused.record.shape[0] - 1
-    stand = SimulatedStand(plant, SENSORS, sample_period=PERIOD, dt=DT, duration=trajectory.duration,
-                           initial_position=trajectory.initial_position)
+    stand = SimulatedStand(
+        plant,
+        SENSORS,
+        sample_period=PERIOD,
+        dt=DT,
+        duration=trajectory.duration,
+        initial_position=trajectory.initial_position,
+    )
     positions, commands = _drive(stand, controller, trajectory, samples, seed=7)
     np.testing.assert_array_equal(positions, fused.contraction)
     np.testing.assert_array_equal(commands, fused.command[:-1])
@@ -55,13 +63,28 @@ def test_stepping_the_stand_gives_the_fused_loop(law):
 def test_stand_with_faults_matches_the_fused_loop():
     plant = load_plant("pam-23mm-linear")
     trajectory = square_like(11.8e-3, 5.4e-3, 0.5, cycles=1)
-    controller = Controller("qsmc", Gains(lam=20.0, q=1.0, eta=5.0, phi=0.05, kp=2e-4), PERIOD,
-                            EstimatorSettings(position_cutoff=300.0, derivative_cutoff=300.0))
-    faults = (Fault("noise-burst", 0.2, 0.1, "position", 2e-5), Fault("supply-drop", 0.4, 0.2, magnitude=0.5),
-              Fault("stuck-valve", 0.7, 0.05), Fault("slow-valve", 0.8, 0.1, magnitude=5.0))
+    controller = Controller(
+        "qsmc",
+        Gains(lam=20.0, q=1.0, eta=5.0, phi=0.05, kp=2e-4),
+        PERIOD,
+        EstimatorSettings(position_cutoff=300.0, derivative_cutoff=300.0),
+    )
+    faults = (
+        Fault("noise-burst", 0.2, 0.1, "position", 2e-5),
+        Fault("supply-drop", 0.4, 0.2, magnitude=0.5),
+        Fault("stuck-valve", 0.7, 0.05),
+        Fault("slow-valve", 0.8, 0.1, magnitude=5.0),
+    )
     fused = simulate_closed_loop(plant, controller, trajectory, sensors=SENSORS, dt=DT, seed=3, faults=faults)
-    stand = SimulatedStand(plant, SENSORS, sample_period=PERIOD, dt=DT, duration=trajectory.duration,
-                           initial_position=trajectory.initial_position, faults=faults)
+    stand = SimulatedStand(
+        plant,
+        SENSORS,
+        sample_period=PERIOD,
+        dt=DT,
+        duration=trajectory.duration,
+        initial_position=trajectory.initial_position,
+        faults=faults,
+    )
     positions, _ = _drive(stand, controller, trajectory, fused.record.shape[0] - 1, seed=3)
     np.testing.assert_array_equal(positions, fused.contraction)
     healthy = simulate_closed_loop(plant, controller, trajectory, sensors=SENSORS, dt=DT, seed=3)

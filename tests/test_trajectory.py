@@ -37,11 +37,14 @@ def test_transition_is_symmetric_about_its_midpoint():
     assert early + late == pytest.approx(1.0, abs=1e-14)
 
 
-@pytest.mark.parametrize("trajectory", [
-    tr.transition(1e-3, 7e-3, 0.8),
-    tr.sine(15.88e-3, 12.7e-3, 1.0, 3.0),
-    tr.square_like(11.8e-3, 5.4e-3, 5.0, 1, rest_time=10.0),
-])
+@pytest.mark.parametrize(
+    "trajectory",
+    [
+        tr.transition(1e-3, 7e-3, 0.8),
+        tr.sine(15.88e-3, 12.7e-3, 1.0, 3.0),
+        tr.square_like(11.8e-3, 5.4e-3, 5.0, 1, rest_time=10.0),
+    ],
+)
 def test_derivatives_match_finite_differences(trajectory):
     times = np.linspace(0.05, trajectory.duration - 0.05, 97)
     _finite_difference_check(trajectory, times)
@@ -93,13 +96,16 @@ def test_then_appends_in_time():
     assert both.evaluate(3.0).position[0] == pytest.approx(3.0)
 
 
-@pytest.mark.parametrize("build, message", [
-    (lambda: tr.transition(0.0, 1.0, 0.0), "positive"),
-    (lambda: tr.square_like(0.0, 1.0, 1.0, 0), "at least one cycle"),
-    (lambda: tr.step(0.0, 1.0, 5.0, 3.0), "inside the run"),
-    (lambda: tr.sine(0.0, 1.0, -1.0, 1.0), "frequency"),
-    (lambda: tr.setpoints([1.0], [1.0, 2.0]), "as many hold times"),
-])
+@pytest.mark.parametrize(
+    "build, message",
+    [
+        (lambda: tr.transition(0.0, 1.0, 0.0), "positive"),
+        (lambda: tr.square_like(0.0, 1.0, 1.0, 0), "at least one cycle"),
+        (lambda: tr.step(0.0, 1.0, 5.0, 3.0), "inside the run"),
+        (lambda: tr.sine(0.0, 1.0, -1.0, 1.0), "frequency"),
+        (lambda: tr.setpoints([1.0], [1.0, 2.0]), "as many hold times"),
+    ],
+)
 def test_bad_trajectories_are_refused(build, message):
     with pytest.raises(ValueError, match=message):
         build()

@@ -29,8 +29,10 @@ def _interval_lines(fit) -> list[str]:  # noqa: ANN001
     for e in fit.estimates.values():
         unit = f" {e.unit}" if e.unit else ""
         if e.name == "braid_angle":
-            lines.append(f"  theta0 = {math.degrees(e.value):.4f} deg, 95% [{math.degrees(e.low):.4f}, "
-                         f"{math.degrees(e.high):.4f}] deg")
+            lines.append(
+                f"  theta0 = {math.degrees(e.value):.4f} deg, 95% [{math.degrees(e.low):.4f}, "
+                f"{math.degrees(e.high):.4f}] deg"
+            )
         else:
             lines.append(f"  {e.name} = {e.value:.5g}{unit}, 95% [{e.low:.5g}, {e.high:.5g}]{unit}")
     return lines
@@ -49,39 +51,51 @@ def main() -> None:
             f"(end model {PRESET_END_MODEL}, fitted: {', '.join(fit.estimates)}; on lengths and forces). Accuracy:",
             f"  max {a.max_force_percent:.2f}% of max force {a.max_force:.0f} N (RMS {a.rms_force_percent:.2f}%);",
             f"  max {a.max_stroke_percent:.2f}% of stroke (0.25 L0) on the P > 0 curves (P = 0: flat, force only);",
-            "  per pressure [kPa]: " + ", ".join(
-                f"{s.pressure / 1e3:.0f}: " + (f"{s.max_stroke_percent:.1f}% stroke / " if s.pressure > 0 else "")
-                + f"{s.max_force_percent:.1f}% force" for s in a.series),
+            "  per pressure [kPa]: "
+            + ", ".join(
+                f"{s.pressure / 1e3:.0f}: "
+                + (f"{s.max_stroke_percent:.1f}% stroke / " if s.pressure > 0 else "")
+                + f"{s.max_force_percent:.1f}% force"
+                for s in a.series
+            ),
             "  the muscle would contract past Festo's rated 25% at high pressure (the catalog's own 600 kPa force at",
             "  25% is still positive): geometry.contraction_stop holds it at 0.25 L0, as Festo's rating asks.",
             f"  fitted on 5 curves, the {held['held_out_kpa']} kPa curves predicted within "
             f"{held['held_out_max_percent_of_stroke']:.1f}% of stroke, {held['held_out_max_percent_of_max_force']:.1f}% of force.",
-            "The issue's target, 3% of stroke and 3% of max force: " + ("met." if a.within_target else
-            "not met (see famsim reproduce, Festo section, for why)."),
+            "The issue's target, 3% of stroke and 3% of max force: "
+            + ("met." if a.within_target else "not met (see famsim reproduce, Festo section, for why)."),
             "Fitted constants (95% intervals):",
             *_interval_lines(fit),
         ]
         document = fitted_document(start_document(muscle, PRESET_END_MODEL), fit, muscle)
         document["preset"]["description"] = start_document(muscle)["preset"]["description"]
         document["geometry"]["contraction_stop"] = RATED_STOP
-        (PRESETS / f"{muscle}.toml").write_text(document_to_toml(document, "\n".join(header)), encoding="utf-8")
+        (PRESETS / f"{muscle}.toml").write_text(
+            document_to_toml(document, "\n".join(header)), encoding="utf-8"
+        )
         print(f"wrote {muscle}: {a.summary()}")
     dmsp10, angle = scaled_dmsp10(fits["festo-dmsp-20"].plant)
-    document = fitted_document(start_document("festo-dmsp-20", PRESET_END_MODEL), fits["festo-dmsp-20"], "festo-dmsp-10")
+    document = fitted_document(
+        start_document("festo-dmsp-20", PRESET_END_MODEL), fits["festo-dmsp-20"], "festo-dmsp-10"
+    )
     document["geometry"]["relaxed_diameter"] = "10 mm"
     document["geometry"]["braid_angle"] = f"{math.degrees(angle):.6g} deg"
     document["tube"]["wall_thickness"] = f"{dmsp10.tube.wall_thickness * 1e3:.6g} mm"
     document["valve"]["max_area"] = "0.5 mm^2"
     document["geometry"]["contraction_stop"] = RATED_STOP
-    document["preset"]["description"] = ("Festo DMSP-10 fluidic muscle (10 mm bore, 630 N at 600 kPa), scaled from "
-                                         "the DMSP-20 fit (no catalog curve).")
+    document["preset"]["description"] = (
+        "Festo DMSP-10 fluidic muscle (10 mm bore, 630 N at 600 kPa), scaled from "
+        "the DMSP-20 fit (no catalog curve)."
+    )
     header = [
         "famsim preset festo-dmsp-10: written by tools/derive_festo_presets.py. No catalog curve: the DMSP-20 fit's",
         "tube constants (C1, C2, C3: intensive) at a 10 mm bore with half the DMSP-20's wall, and the braid angle",
         f"solved ({math.degrees(angle):.3f} deg) so that the force at L0 and 600 kPa is Festo's 630 N. Accuracy unknown:",
         "no data to compare with.",
     ]
-    (PRESETS / "festo-dmsp-10.toml").write_text(document_to_toml(document, "\n".join(header)), encoding="utf-8")
+    (PRESETS / "festo-dmsp-10.toml").write_text(
+        document_to_toml(document, "\n".join(header)), encoding="utf-8"
+    )
     print("wrote festo-dmsp-10")
 
 

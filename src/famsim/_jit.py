@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import hashlib
 import os
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 JIT_ENABLED: bool = os.environ.get("FAMSIM_NOJIT", "") not in ("1", "true", "yes")
 
@@ -32,7 +33,9 @@ def _source_digest() -> str:
 def cache_folder() -> str:
     """Where this version of famsim keeps its compiled code."""
     base = os.environ.get("FAMSIM_CACHE_DIR") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "famsim", "numba",
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
+        "famsim",
+        "numba",
     )
     return os.path.join(base, _source_digest())
 
@@ -52,10 +55,12 @@ def _prune_old_caches(current: str) -> None:
     base = Path(current).parent
     if Path(current).exists() or not base.is_dir():
         return
-    versions = sorted((p for p in base.iterdir() if p.is_dir()), key=lambda p: p.stat().st_mtime, reverse=True)
+    versions = sorted(
+        (p for p in base.iterdir() if p.is_dir()), key=lambda p: p.stat().st_mtime, reverse=True
+    )
     import shutil
 
-    for stale in versions[KEPT_CACHE_VERSIONS - 1:]:
+    for stale in versions[KEPT_CACHE_VERSIONS - 1 :]:
         shutil.rmtree(stale, ignore_errors=True)
 
 

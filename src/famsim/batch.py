@@ -9,8 +9,9 @@ is the unit issue 5's sweeps build on.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from typing import Callable, Sequence, TypeVar
+from typing import TypeVar
 
 from famsim.closed_loop import ClosedLoopResult, simulate_closed_loop
 from famsim.control.controller import Controller
@@ -26,7 +27,9 @@ def _broadcast(value: Item | Sequence[Item], count: int, name: str, single: type
         return [value] * count
     values = list(value)  # type: ignore[arg-type]
     if len(values) != count:
-        raise ValueError(f"{name} has {len(values)} entries for a batch of {count} runs; give one, or {count}")
+        raise ValueError(
+            f"{name} has {len(values)} entries for a batch of {count} runs; give one, or {count}"
+        )
     return values
 
 
@@ -60,8 +63,15 @@ def simulate_batch(
         raise ValueError(f"workers must be at least 1 (got {workers})")
 
     def run(index: int) -> ClosedLoopResult:
-        result = simulate_closed_loop(plant_list[index], controller_list[index], trajectory,
-                                      sensors=sensor_list[index], dt=dt, seed=int(seeds[index]), method=method)
+        result = simulate_closed_loop(
+            plant_list[index],
+            controller_list[index],
+            trajectory,
+            sensors=sensor_list[index],
+            dt=dt,
+            seed=int(seeds[index]),
+            method=method,
+        )
         if on_result is not None:
             on_result(index, result)
         return result

@@ -20,8 +20,8 @@ covariance (``t`` with ``n - k`` degrees of freedom), transformed back from loga
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -48,7 +48,7 @@ class C3Sample:
     c3: float
 
     @classmethod
-    def from_plant(cls, plant: PlantParameters) -> "C3Sample":
+    def from_plant(cls, plant: PlantParameters) -> C3Sample:
         if plant.tube.model == StiffnessModel.LINEAR:
             raise C3RegressionError(f"{plant.name} has a linear tube, no C3; give Mooney-Rivlin presets")
         if plant.tube.c3 <= 0.0:
@@ -84,10 +84,17 @@ class PowerLaw:
     def to_dict(self) -> dict:
         def clean(x: float) -> float | None:
             return float(x) if math.isfinite(x) else None
-        return {"variables": list(self.variables), "intercept": self.intercept,
-                "exponents": self.exponents, "standard_errors": {k: clean(v) for k, v in self.standard_errors.items()},
-                "residual_sd_log": clean(self.residual_sd), "r_squared": clean(self.r_squared),
-                "samples": self.samples, "form": "ln C3 = intercept + sum(exponent * ln variable); SI units"}
+
+        return {
+            "variables": list(self.variables),
+            "intercept": self.intercept,
+            "exponents": self.exponents,
+            "standard_errors": {k: clean(v) for k, v in self.standard_errors.items()},
+            "residual_sd_log": clean(self.residual_sd),
+            "r_squared": clean(self.r_squared),
+            "samples": self.samples,
+            "form": "ln C3 = intercept + sum(exponent * ln variable); SI units",
+        }
 
 
 @dataclass(frozen=True)
@@ -101,8 +108,12 @@ class C3Prediction:
     note: str = ""
 
     def to_dict(self) -> dict:
-        return {"c3": self.value, "interval_95": [self.low, self.high], "geometry_si": self.geometry,
-                "note": self.note}
+        return {
+            "c3": self.value,
+            "interval_95": [self.low, self.high],
+            "geometry_si": self.geometry,
+            "note": self.note,
+        }
 
 
 @dataclass(frozen=True)
@@ -118,7 +129,11 @@ class C3Regression:
         """C3 for ``L0`` [m], ``theta0`` [rad], ``D0`` [m] from the combined regression."""
         from scipy.stats import t as student
 
-        values = {"relaxed_length": relaxed_length, "braid_angle": braid_angle, "relaxed_diameter": relaxed_diameter}
+        values = {
+            "relaxed_length": relaxed_length,
+            "braid_angle": braid_angle,
+            "relaxed_diameter": relaxed_diameter,
+        }
         for name, value in values.items():
             if not value > 0.0:
                 raise C3RegressionError(f"the geometry's {name} ({value:g}) must be positive")
@@ -127,36 +142,62 @@ class C3Regression:
         centre = law.predict_log(values)
         dof = law.samples - row.size
         if dof < 1:
-            raise C3RegressionError(f"{law.samples} actuators leave no degree of freedom for an uncertainty of the "
-                                    f"combined regression ({row.size} coefficients); fit more actuators")
-        spread = math.sqrt(law.residual_sd ** 2 + float(row @ law.covariance @ row))
+            raise C3RegressionError(
+                f"{law.samples} actuators leave no degree of freedom for an uncertainty of the "
+                f"combined regression ({row.size} coefficients); fit more actuators"
+            )
+        spread = math.sqrt(law.residual_sd**2 + float(row @ law.covariance @ row))
         half = float(student.ppf(0.975, dof)) * spread
-        note = "; ".join(f"{v} is the same on every fitted actuator ({self.samples[0].value(v):.6g} SI) and is not "
-                         f"in the regression: the prediction holds for that value" for v in self.constant)
+        note = "; ".join(
+            f"{v} is the same on every fitted actuator ({self.samples[0].value(v):.6g} SI) and is not "
+            f"in the regression: the prediction holds for that value"
+            for v in self.constant
+        )
         return C3Prediction(math.exp(centre), math.exp(centre - half), math.exp(centre + half), values, note)
 
     def to_dict(self) -> dict:
-        return {"samples": [{"name": s.name, "relaxed_length_m": s.relaxed_length, "braid_angle_rad": s.braid_angle,
-                             "relaxed_diameter_m": s.relaxed_diameter, "c3": s.c3} for s in self.samples],
-                "single": {v: law.to_dict() for v, law in self.single.items()},
-                "combined": self.combined.to_dict(),
-                "left_out_constant": list(self.constant)}
+        return {
+            "samples": [
+                {
+                    "name": s.name,
+                    "relaxed_length_m": s.relaxed_length,
+                    "braid_angle_rad": s.braid_angle,
+                    "relaxed_diameter_m": s.relaxed_diameter,
+                    "c3": s.c3,
+                }
+                for s in self.samples
+            ],
+            "single": {v: law.to_dict() for v, law in self.single.items()},
+            "combined": self.combined.to_dict(),
+            "left_out_constant": list(self.constant),
+        }
 
 
 def _log_fit(samples: Sequence[C3Sample], variables: tuple[str, ...]) -> PowerLaw:
     target = np.log([s.c3 for s in samples])
-    design = np.column_stack([np.ones(len(samples))] + [np.log([s.value(v) for s in samples]) for v in variables])
+    design = np.column_stack(
+        [np.ones(len(samples))] + [np.log([s.value(v) for s in samples]) for v in variables]
+    )
     coefficients, *_ = np.linalg.lstsq(design, target, rcond=None)
     residuals = target - design @ coefficients
     dof = len(samples) - design.shape[1]
     variance = float(residuals @ residuals) / dof if dof > 0 else math.nan
-    covariance = variance * np.linalg.inv(design.T @ design) if dof > 0 else np.full((design.shape[1],) * 2, np.nan)
+    covariance = (
+        variance * np.linalg.inv(design.T @ design) if dof > 0 else np.full((design.shape[1],) * 2, np.nan)
+    )
     spread = float(np.sum((target - target.mean()) ** 2))
     r_squared = 1.0 - float(residuals @ residuals) / spread if spread > 0 else math.nan
     errors = np.sqrt(np.diag(covariance))
-    return PowerLaw(variables, float(coefficients[0]), {v: float(c) for v, c in zip(variables, coefficients[1:])},
-                    {v: float(e) for v, e in zip(variables, errors[1:])}, math.sqrt(variance), r_squared,
-                    len(samples), covariance)
+    return PowerLaw(
+        variables,
+        float(coefficients[0]),
+        {v: float(c) for v, c in zip(variables, coefficients[1:])},
+        {v: float(e) for v, e in zip(variables, errors[1:])},
+        math.sqrt(variance),
+        r_squared,
+        len(samples),
+        covariance,
+    )
 
 
 def fit_c3_regression(samples: Sequence[C3Sample]) -> C3Regression:
@@ -171,11 +212,16 @@ def fit_c3_regression(samples: Sequence[C3Sample]) -> C3Regression:
     varying = tuple(v for v in VARIABLES if np.ptp(np.log([s.value(v) for s in samples])) > 1e-9)
     constant = tuple(v for v in VARIABLES if v not in varying)
     if not varying:
-        raise C3RegressionError("all the actuators have the same L0, theta0 and D0; C3 cannot be related to geometry")
+        raise C3RegressionError(
+            "all the actuators have the same L0, theta0 and D0; C3 cannot be related to geometry"
+        )
     single = {v: _log_fit(samples, (v,)) for v in varying}
-    design = np.column_stack([np.ones(len(samples))] + [np.log([s.value(v) for s in samples]) for v in varying])
+    design = np.column_stack(
+        [np.ones(len(samples))] + [np.log([s.value(v) for s in samples]) for v in varying]
+    )
     if np.linalg.matrix_rank(design) < design.shape[1]:
         raise C3RegressionError(
             f"the actuators' {', '.join(varying)} vary together (one is a power of the others), so the combined "
-            f"regression cannot separate them; add actuators that vary them independently")
+            f"regression cannot separate them; add actuators that vary them independently"
+        )
     return C3Regression(samples, single, _log_fit(samples, varying), constant)

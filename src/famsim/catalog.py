@@ -64,20 +64,39 @@ def start_document(muscle: str, end_model: str = "none", angle_deg: float = RATE
     """The preset document a fit starts from: Festo's bore, a 200 mm nominal length, a
     Mooney-Rivlin tube with C3, shop air at 6 bar, no friction, a rigid braid."""
     _, bore, rated, area = MUSCLES[muscle]
-    geometry = {"relaxed_length": NOMINAL_LENGTH, "relaxed_diameter": bore, "braid_angle": f"{angle_deg:.6g} deg",
-                "dead_volume": "2 cm^3"}
+    geometry = {
+        "relaxed_length": NOMINAL_LENGTH,
+        "relaxed_diameter": bore,
+        "braid_angle": f"{angle_deg:.6g} deg",
+        "dead_volume": "2 cm^3",
+    }
     if end_model != "none":
         geometry["end_model"] = end_model
         if end_model == "tondu-lopez":
             geometry["end_factor"] = 1.05
     return {
-        "preset": {"name": muscle, "description": f"Festo {muscle[6:].upper()} fluidic muscle ({bore} bore, "
-                                                  f"{rated} at 600 kPa), fitted to its catalog force map."},
+        "preset": {
+            "name": muscle,
+            "description": f"Festo {muscle[6:].upper()} fluidic muscle ({bore} bore, "
+            f"{rated} at 600 kPa), fitted to its catalog force map.",
+        },
         "geometry": geometry,
         "load": {"moving_mass": "0.5 kg", "damping": "30 N*s/m", "mounting": "horizontal"},
-        "tube": {"model": "mooney-rivlin", "c1": "0.3 MPa", "c2": "0 MPa", "c3": 0.5, "wall_thickness": "1 mm"},
-        "fluid": {"kind": "pneumatic", "supply_pressure": "600 kPa", "rated_pressure": "600 kPa",
-                  "atmospheric_pressure": "101.325 kPa", "polytropic_index": 1.2, "temperature": "293.15 K"},
+        "tube": {
+            "model": "mooney-rivlin",
+            "c1": "0.3 MPa",
+            "c2": "0 MPa",
+            "c3": 0.5,
+            "wall_thickness": "1 mm",
+        },
+        "fluid": {
+            "kind": "pneumatic",
+            "supply_pressure": "600 kPa",
+            "rated_pressure": "600 kPa",
+            "atmospheric_pressure": "101.325 kPa",
+            "polytropic_index": 1.2,
+            "temperature": "293.15 K",
+        },
         "valve": {"model": "orifice", "max_command": "10 V", "max_area": area, "discharge_coefficient": 0.8},
     }
 
@@ -95,20 +114,31 @@ def _parameters(end_model: str, fit_angle: bool) -> tuple[str, ...]:
     return tuple((["braid_angle"] if fit_angle else []) + names)
 
 
-def fit_catalog(muscle: str, end_model: str, fit_angle: bool, data: ForceMapData | None = None,
-                metric: str = "both") -> FitResult:
+def fit_catalog(
+    muscle: str, end_model: str, fit_angle: bool, data: ForceMapData | None = None, metric: str = "both"
+) -> FitResult:
     """One fit of the study (module docstring); ``metric`` as :func:`famsim.forcemap.fit_force_map`."""
     plant = start_plant(muscle, end_model)
-    return fit_force_map(plant, [catalog(muscle) if data is None else data], _parameters(end_model, fit_angle),
-                         starts_deg=ANGLE_STARTS_DEG if fit_angle else (), metric=metric)
+    return fit_force_map(
+        plant,
+        [catalog(muscle) if data is None else data],
+        _parameters(end_model, fit_angle),
+        starts_deg=ANGLE_STARTS_DEG if fit_angle else (),
+        metric=metric,
+    )
 
 
 def preset_fit(muscle: str, data: ForceMapData | None = None) -> FitResult:
     """The fit a preset is written from (:data:`PRESET_END_MODEL`, :data:`PRESET_PARAMETERS`),
     on lengths and forces together."""
     plant = start_plant(muscle, PRESET_END_MODEL)
-    return fit_force_map(plant, [catalog(muscle) if data is None else data], PRESET_PARAMETERS[muscle],
-                         starts_deg=ANGLE_STARTS_DEG, metric="both")
+    return fit_force_map(
+        plant,
+        [catalog(muscle) if data is None else data],
+        PRESET_PARAMETERS[muscle],
+        starts_deg=ANGLE_STARTS_DEG,
+        metric="both",
+    )
 
 
 def catalog_study() -> list[dict]:
@@ -120,13 +150,18 @@ def catalog_study() -> list[dict]:
             for fit_angle in (False, True):
                 fit = fit_catalog(muscle, end_model, fit_angle, data)
                 a = fit.accuracy
-                rows.append({
-                    "muscle": muscle, "end_model": end_model, "braid_angle": "fitted" if fit_angle else "fixed 25 deg",
-                    "theta0_deg": math.degrees(fit.plant.geometry.relaxed_braid_angle),
-                    "max_percent_of_max_force": a.max_force_percent, "rms_percent_of_max_force": a.rms_force_percent,
-                    "max_percent_of_stroke_pressurised": a.max_stroke_percent,
-                    "parameters": {n: e.to_dict() for n, e in fit.estimates.items()},
-                })
+                rows.append(
+                    {
+                        "muscle": muscle,
+                        "end_model": end_model,
+                        "braid_angle": "fitted" if fit_angle else "fixed 25 deg",
+                        "theta0_deg": math.degrees(fit.plant.geometry.relaxed_braid_angle),
+                        "max_percent_of_max_force": a.max_force_percent,
+                        "rms_percent_of_max_force": a.rms_force_percent,
+                        "max_percent_of_stroke_pressurised": a.max_stroke_percent,
+                        "parameters": {n: e.to_dict() for n, e in fit.estimates.items()},
+                    }
+                )
     return rows
 
 
@@ -136,14 +171,18 @@ def held_out_prediction(muscle: str, held_out_kpa: tuple[float, ...] = HELD_OUT_
     held = np.isin(np.round(data.pressure / 1e3), held_out_kpa)
     fit = preset_fit(muscle, data.select(~held, f"{data.source} (fitting curves)"))
     predicted = force_map_accuracy(fit.plant, [data.select(held, f"{data.source} (held out)")])
-    return {"muscle": muscle, "held_out_kpa": list(held_out_kpa),
-            "fitting_max_percent_of_stroke": fit.accuracy.max_stroke_percent,
-            "fitting_max_percent_of_max_force": fit.accuracy.max_force_percent,
-            "held_out_max_percent_of_stroke": predicted.max_stroke_percent,
-            "held_out_max_percent_of_max_force": predicted.max_force_percent,
-            "held_out_series": [s.to_dict() for s in predicted.series],
-            # the scales of the held-out errors are the held-out curves' own stroke and max force
-            "held_out_stroke_m": predicted.stroke, "held_out_max_force_n": predicted.max_force}
+    return {
+        "muscle": muscle,
+        "held_out_kpa": list(held_out_kpa),
+        "fitting_max_percent_of_stroke": fit.accuracy.max_stroke_percent,
+        "fitting_max_percent_of_max_force": fit.accuracy.max_force_percent,
+        "held_out_max_percent_of_stroke": predicted.max_stroke_percent,
+        "held_out_max_percent_of_max_force": predicted.max_force_percent,
+        "held_out_series": [s.to_dict() for s in predicted.series],
+        # the scales of the held-out errors are the held-out curves' own stroke and max force
+        "held_out_stroke_m": predicted.stroke,
+        "held_out_max_force_n": predicted.max_force,
+    }
 
 
 def scaled_dmsp10(dmsp20: PlantParameters) -> tuple[PlantParameters, float]:

@@ -11,8 +11,9 @@ import argparse
 import json
 import math
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Sequence
+from typing import TYPE_CHECKING
 
 from famsim import __version__
 from famsim.config import ConfigError, load_plant, preset_names, to_si
@@ -52,7 +53,7 @@ def cmd_presets(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def derived_quantities(plant: "PlantParameters") -> dict:
+def derived_quantities(plant: PlantParameters) -> dict:
     """``b``, ``n``, ``theta0`` and ``max_stroke`` (SI) and the plant kind of a preset."""
     from famsim.plant import plant_kind
     from famsim.quasistatic import max_stroke
@@ -88,25 +89,37 @@ def cmd_show(args: argparse.Namespace) -> int:
     print(f"  turns n             {d['n']:9.4f}")
     print(f"  braid angle theta0  {d['theta0_deg']:9.3f} deg")
     print(f"  contraction limit   {d['contraction_limit'] * 1e3:9.3f} mm  (rigid braid, 54.74 deg)")
-    print(f"  max stroke          {d['max_stroke'] * 1e3:9.3f} mm  (free, at {plant.fluid.rated_pressure / 1e3:g} kPa)")
+    print(
+        f"  max stroke          {d['max_stroke'] * 1e3:9.3f} mm  (free, at {plant.fluid.rated_pressure / 1e3:g} kPa)"
+    )
     print(f"  dead volume         {plant.dead_volume * 1e6:9.3f} cm^3")
     from famsim.fields import declared_fields
 
-    for section in ("tube", "friction", "braid", "fluid", "valve", "load") + (("mullins",) if plant.mullins.enabled else ()):
+    for section in ("tube", "friction", "braid", "fluid", "valve", "load") + (
+        ("mullins",) if plant.mullins.enabled else ()
+    ):
         print(f"  [{section}]  (SI units)")
         values = getattr(plant, section)
         for entry in declared_fields(type(values)):  # each key with its unit, as declared in famsim.params
             unit = entry.declaration.unit or ""
-            if section == "friction" and entry.key == "coefficient" and plant.friction.model.name == "COULOMB":
+            if (
+                section == "friction"
+                and entry.key == "coefficient"
+                and plant.friction.model.name == "COULOMB"
+            ):
                 unit = ""
             print(f"    {entry.key} = {data[section][entry.attribute]}{' ' + unit if unit else ''}")
     return EXIT_OK
 
 
-def _validation_settings(args: argparse.Namespace, plant: PlantParameters) -> "ValidationSettings":
+def _validation_settings(args: argparse.Namespace, plant: PlantParameters) -> ValidationSettings:
     from famsim.validation import ValidationSettings
 
-    amplitude = plant.valve.max_command if args.amplitude is None else _quantity(args.amplitude, "V", "--amplitude", '"10 V"')
+    amplitude = (
+        plant.valve.max_command
+        if args.amplitude is None
+        else _quantity(args.amplitude, "V", "--amplitude", '"10 V"')
+    )
     settings = ValidationSettings(
         duration=_quantity(args.duration, "s", "--duration", '"10 s"'),
         step=_quantity(args.step, "s", "--step", '"0.1 ms"'),
@@ -117,18 +130,25 @@ def _validation_settings(args: argparse.Namespace, plant: PlantParameters) -> "V
     if settings.amplitude <= 0:
         raise UsageError(f"--amplitude ({args.amplitude}) must be positive")
     if settings.duration < settings.command_period:
-        raise UsageError(f"--duration ({args.duration}) must be at least one command period "
-                         f"(--command-period {args.command_period})")
+        raise UsageError(
+            f"--duration ({args.duration}) must be at least one command period "
+            f"(--command-period {args.command_period})"
+        )
     from famsim.preflight import PreflightError, check_run_size
 
     try:
-        warn(check_run_size(settings.duration, settings.record_period, settings.step, runs=3,
-                            where="--duration/--step"))
+        warn(
+            check_run_size(
+                settings.duration, settings.record_period, settings.step, runs=3, where="--duration/--step"
+            )
+        )
     except PreflightError as error:
         raise UsageError(str(error)) from None
     if settings.amplitude > plant.valve.max_command:
-        raise UsageError(f"--amplitude ({settings.amplitude:g} V) exceeds the valve's max_command "
-                         f"({plant.valve.max_command:g} V); lower it")
+        raise UsageError(
+            f"--amplitude ({settings.amplitude:g} V) exceeds the valve's max_command "
+            f"({plant.valve.max_command:g} V); lower it"
+        )
     from famsim.simulate import steps_per_sample
 
     try:
@@ -157,21 +177,24 @@ def cmd_validate(args: argparse.Namespace) -> int:
     settings = _validation_settings(args, plant)
     announce_compilation()
     result = run_validation(plant, out, settings, figures=not args.no_figures)
-    print(f"{plant.name}: max stroke {result.max_stroke * 1e3:.3f} mm at {plant.fluid.rated_pressure / 1e3:g} kPa")
+    print(
+        f"{plant.name}: max stroke {result.max_stroke * 1e3:.3f} mm at {plant.fluid.rated_pressure / 1e3:g} kPa"
+    )
     failed = 0
     for frequency, run in result.square_waves.items():
-        print(f"  {frequency:g} Hz square wave: {run.message}; "
-              f"contraction up to {run.contraction.max() * 1e3:.3f} mm")
+        print(
+            f"  {frequency:g} Hz square wave: {run.message}; "
+            f"contraction up to {run.contraction.max() * 1e3:.3f} mm"
+        )
         failed += not run.ok
     print(f"wrote {len(result.files)} files to {args.out}")
     return EXIT_FAILED_RUN if failed else EXIT_OK
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from famsim.reproduce import reproduce
-
-    from famsim.experiments.spec import builtin_experiments
     from famsim.experiments.joint import joint_experiments  # hook: joint experiments
+    from famsim.experiments.spec import builtin_experiments
+    from famsim.reproduce import reproduce
 
     out = _output_folder(args.out)
     chosen = None
@@ -179,8 +202,10 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         chosen = [name.strip() for name in args.experiments.split(",") if name.strip()]
         for name in chosen:
             if name not in builtin_experiments() + joint_experiments():
-                raise UsageError(f"--experiments: {name!r} is not a built-in experiment; choose from "
-                                 f"{', '.join(builtin_experiments() + joint_experiments())} (comma-separated)")
+                raise UsageError(
+                    f"--experiments: {name!r} is not a built-in experiment; choose from "
+                    f"{', '.join(builtin_experiments() + joint_experiments())} (comma-separated)"
+                )
     announce_compilation()
     return reproduce(out, chosen)
 
@@ -193,7 +218,11 @@ def cmd_experiments(args: argparse.Namespace) -> int:
         print(f"{name:18s} {spec.title}")
         if args.paths:
             print(f"{'':18s} {builtin_path(name)}")
-    from famsim.experiments.joint import joint_experiment_folder, joint_experiments, load_joint_experiment  # hook
+    from famsim.experiments.joint import (
+        joint_experiment_folder,
+        joint_experiments,
+        load_joint_experiment,
+    )  # hook
 
     for name in joint_experiments():
         print(f"{name:18s} {load_joint_experiment(name).title}")
@@ -204,12 +233,11 @@ def cmd_experiments(args: argparse.Namespace) -> int:
 
 def cmd_run(args: argparse.Namespace) -> int:
     from famsim.experiments import figure_folders, run_and_write
+    from famsim.experiments.joint import is_joint_experiment  # hook: joint experiments
     from famsim.experiments.report import render_report
     from famsim.experiments.spec import load_experiment
     from famsim.files import atomic_write_text
     from famsim.report import markdown_to_html
-
-    from famsim.experiments.joint import is_joint_experiment  # hook: joint experiments
 
     if is_joint_experiment(args.experiment):
         return _run_joint(args)
@@ -217,7 +245,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     out = _output_folder(args.out)
     warn(spec.warnings)
     announce_compilation()
-    outcomes = run_and_write([spec], out, nested=False, figures=not args.no_figures, label=f"running {spec.name}")
+    outcomes = run_and_write(
+        [spec], out, nested=False, figures=not args.no_figures, label=f"running {spec.name}"
+    )
     heading = f"famsim: {spec.title}"
     markdown = render_report(outcomes, heading, figure_folders(outcomes, nested=False))
     atomic_write_text(out / "report.md", markdown)
@@ -245,7 +275,9 @@ def _run_joint(args: argparse.Namespace) -> int:
     atomic_write_text(out / "report.md", markdown)
     atomic_write_text(out / "report.html", markdown_to_html(markdown, spec.title))
     failed = [r for r in outcome.runs if r.status != "success"]
-    print(f"wrote {out / 'report.html'} and {out / 'results.json'} ({len(outcome.runs)} runs, {len(failed)} failed)")
+    print(
+        f"wrote {out / 'report.html'} and {out / 'results.json'} ({len(outcome.runs)} runs, {len(failed)} failed)"
+    )
     for run in failed:
         print(f"  {run.law} on {run.trajectory} at {run.pressure_sum / 1e3:g} kPa: {run.message}")
     return EXIT_FAILED_RUN if failed else EXIT_OK
@@ -262,32 +294,50 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers ({args.workers}) must be at least 1")
     out = _output_folder(args.out)
-    print(f"{spec.name}: {spec.run_count} runs ({spec.grid_points} grid points x {spec.samples} samples x "
-          f"{len(spec.laws)} laws x {len(spec.scenarios)} scenarios) of {spec.experiment.name} / "
-          f"{spec.trajectory.name}", flush=True)
+    print(
+        f"{spec.name}: {spec.run_count} runs ({spec.grid_points} grid points x {spec.samples} samples x "
+        f"{len(spec.laws)} laws x {len(spec.scenarios)} scenarios) of {spec.experiment.name} / "
+        f"{spec.trajectory.name}",
+        flush=True,
+    )
     announce_compilation()
     try:
-        outcome = run_sweep(spec, out, scheduler=args.scheduler, workers=args.workers, restart=args.restart,
-                            figures=not args.no_figures)
+        outcome = run_sweep(
+            spec,
+            out,
+            scheduler=args.scheduler,
+            workers=args.workers,
+            restart=args.restart,
+            figures=not args.no_figures,
+        )
     except (JournalError, SweepError) as error:
         raise UsageError(str(error)) from None
     except KeyboardInterrupt:
-        print(f"famsim: interrupted; the finished runs are in {out / 'journal.jsonl'}: run the same command "
-              "again to resume", file=sys.stderr)
+        print(
+            f"famsim: interrupted; the finished runs are in {out / 'journal.jsonl'}: run the same command "
+            "again to resume",
+            file=sys.stderr,
+        )
         return 130
-    print(f"ran {outcome.ran} runs in {outcome.elapsed:.1f} s ({outcome.runs_per_second:.1f} runs/s)"
-          + (f"; {outcome.resumed} were already done" if outcome.resumed else ""))
-    print(f"{'law':12s} {'scenario':22s} {'runs':>5s} {'safe':>6s} {'in tol':>6s} {'RMS median':>11s} "
-          f"{'RMS p95':>9s} {'max |e|':>9s}")
+    print(
+        f"ran {outcome.ran} runs in {outcome.elapsed:.1f} s ({outcome.runs_per_second:.1f} runs/s)"
+        + (f"; {outcome.resumed} were already done" if outcome.resumed else "")
+    )
+    print(
+        f"{'law':12s} {'scenario':22s} {'runs':>5s} {'safe':>6s} {'in tol':>6s} {'RMS median':>11s} "
+        f"{'RMS p95':>9s} {'max |e|':>9s}"
+    )
     for group in outcome.summary["groups"]:
         rms, peak = group["rms_error_m"], group["max_abs_error_m"]
 
         def mm(value: float | None) -> str:
             return "-" if value is None else f"{value * 1e3:.4g}"
 
-        print(f"{group['law']:12s} {group['scenario'][:22]:22s} {group['runs']:5d} {group['share_safe']:6.0%} "
-              f"{group['share_in_tolerance']:6.0%} {mm(rms['median']):>8s} mm {mm(rms['p95']):>6s} mm "
-              f"{mm(peak['max']):>6s} mm")
+        print(
+            f"{group['law']:12s} {group['scenario'][:22]:22s} {group['runs']:5d} {group['share_safe']:6.0%} "
+            f"{group['share_in_tolerance']:6.0%} {mm(rms['median']):>8s} mm {mm(rms['p95']):>6s} mm "
+            f"{mm(peak['max']):>6s} mm"
+        )
         for excursion in group["excursions"][:3]:
             when = "" if excursion["time_s"] is None else f" at {excursion['time_s']:.3f} s"
             print(f"    run {excursion['run_id']} left the safe range{when}: {excursion['reason']}")
@@ -303,7 +353,9 @@ def _add_validation_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--step", default="0.1 ms", help="RK4 integrator step (default: 0.1 ms)")
     parser.add_argument("--command-period", default="1 ms", help="command sample period (default: 1 ms)")
     parser.add_argument("--record-period", default="1 ms", help="spacing of written samples (default: 1 ms)")
-    parser.add_argument("--amplitude", default=None, help="square-wave amplitude (default: the valve's max_command)")
+    parser.add_argument(
+        "--amplitude", default=None, help="square-wave amplitude (default: the valve's max_command)"
+    )
     parser.add_argument("--no-figures", action="store_true", help="write CSV and JSON only")
 
 
@@ -326,29 +378,49 @@ def build_parser() -> argparse.ArgumentParser:
     _add_validation_options(validate)
     validate.set_defaults(handler=cmd_validate)
 
-    experiments = commands.add_parser("experiments", help="list the built-in experiment files (the seed's chapter 7)")
+    experiments = commands.add_parser(
+        "experiments", help="list the built-in experiment files (the seed's chapter 7)"
+    )
     experiments.add_argument("--paths", action="store_true", help="also print where each file is, to copy it")
     experiments.set_defaults(handler=cmd_experiments)
 
-    run = commands.add_parser("run", help="run one experiment file: tune, run, write results.json and a report")
+    run = commands.add_parser(
+        "run", help="run one experiment file: tune, run, write results.json and a report"
+    )
     run.add_argument("experiment", help="a built-in experiment name or the path of an experiment TOML file")
     run.add_argument("--out", required=True, help="output folder")
     run.add_argument("--no-figures", action="store_true", help="write CSV and JSON only")
     run.set_defaults(handler=cmd_run)
 
-    reproduce = commands.add_parser("reproduce", help="run every validation and seed experiment and write a report")
+    reproduce = commands.add_parser(
+        "reproduce", help="run every validation and seed experiment and write a report"
+    )
     reproduce.add_argument("--out", default="out", help="output folder (default: out)")
-    reproduce.add_argument("--experiments", default=None,
-                           help="comma-separated built-in experiments to run (default: all; see famsim experiments)")
+    reproduce.add_argument(
+        "--experiments",
+        default=None,
+        help="comma-separated built-in experiments to run (default: all; see famsim experiments)",
+    )
     reproduce.set_defaults(handler=cmd_reproduce)
-    sweep = commands.add_parser("sweep", help="Monte Carlo and grid sweeps of an experiment, with faults; resumable")
+    sweep = commands.add_parser(
+        "sweep", help="Monte Carlo and grid sweeps of an experiment, with faults; resumable"
+    )
     sweep.add_argument("spec", help="the sweep TOML file")
     sweep.add_argument("--out", required=True, help="output folder (started again on it, a sweep resumes)")
-    sweep.add_argument("--scheduler", default=None, help="a Dask scheduler address, tcp://HOST:PORT (default: the "
-                       "spec's sweep.scheduler, else threads here)")
-    sweep.add_argument("--workers", type=int, default=None, help="threads here (default: the machine's cores)")
-    sweep.add_argument("--restart", action="store_true", help="discard every run already in --out (this sweep's "
-                       "or another's) and start again")
+    sweep.add_argument(
+        "--scheduler",
+        default=None,
+        help="a Dask scheduler address, tcp://HOST:PORT (default: the "
+        "spec's sweep.scheduler, else threads here)",
+    )
+    sweep.add_argument(
+        "--workers", type=int, default=None, help="threads here (default: the machine's cores)"
+    )
+    sweep.add_argument(
+        "--restart",
+        action="store_true",
+        help="discard every run already in --out (this sweep's or another's) and start again",
+    )
     sweep.add_argument("--no-figures", action="store_true", help="write the table and summary only")
     sweep.set_defaults(handler=cmd_sweep)
     _add_fit_commands(commands)
@@ -357,11 +429,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 # ---- fit and compare (issue 4): handlers dispatch to famsim.identify and famsim.c3 ----------
 
+
 def _fitted_out_path(text: str) -> Path:
     path = Path(text)
     if path.suffix != ".toml":
-        raise UsageError(f"--out ({text}) must name a .toml file, e.g. --out fitted.toml, so that "
-                         f"famsim show and famsim validate accept it")
+        raise UsageError(
+            f"--out ({text}) must name a .toml file, e.g. --out fitted.toml, so that "
+            f"famsim show and famsim validate accept it"
+        )
     if path.is_dir():
         raise UsageError(f"--out ({text}) is a folder; give the path of the fitted preset file")
     return path
@@ -375,11 +450,15 @@ def _fit_start(args: argparse.Namespace) -> PlantParameters:
     args.start_document = args.preset
     if args.muscle is None:
         if is_rig(args.preset):
-            raise UsageError(f"--preset {args.preset} is a rig of two muscles; fit one of them with --muscle flexor "
-                             f"or --muscle extensor")
+            raise UsageError(
+                f"--preset {args.preset} is a rig of two muscles; fit one of them with --muscle flexor "
+                f"or --muscle extensor"
+            )
         return load_plant(args.preset)
     if not is_rig(args.preset):
-        raise UsageError(f"--muscle {args.muscle}: --preset {args.preset} is one muscle, not a rig; leave --muscle out")
+        raise UsageError(
+            f"--muscle {args.muscle}: --preset {args.preset} is one muscle, not a rig; leave --muscle out"
+        )
     rig = load_rig(args.preset)
     reference = rig.flexor_name if args.muscle == "flexor" else rig.extensor_name
     if reference not in preset_names():  # a file named relative to the rig file
@@ -411,8 +490,10 @@ def _finish_fit(args: argparse.Namespace, fit: object) -> int:
         print("\n".join(lines))
         print(f"wrote {out}")
     if not fit.accuracy.within_seed_accuracy:
-        print(f"famsim: warning: the fitted model is outside the seed's accuracy: {fit.accuracy.summary()}",
-              file=sys.stderr)
+        print(
+            f"famsim: warning: the fitted model is outside the seed's accuracy: {fit.accuracy.summary()}",
+            file=sys.stderr,
+        )
     return EXIT_OK if fit.least_squares.success else EXIT_FAILED_RUN
 
 
@@ -424,28 +505,45 @@ def cmd_fit_quasi_static(args: argparse.Namespace) -> int:
     plant = _fit_start(args)
     from famsim.identify import fit_name
 
-    names = tuple(fit_name(n.strip()) for n in args.parameters.split(",") if n.strip()) if args.parameters else None
+    names = (
+        tuple(fit_name(n.strip()) for n in args.parameters.split(",") if n.strip())
+        if args.parameters
+        else None
+    )
     from famsim.data import is_force_map, read_force_map
 
     maps = [path for path in args.data if is_force_map(path)]
     if maps:
         if len(maps) != len(args.data):
-            raise UsageError("give force maps (files with a force column) or load-at-equilibrium files, not both")
+            raise UsageError(
+                "give force maps (files with a force column) or load-at-equilibrium files, not both"
+            )
         if args.mullins:
-            raise UsageError("--mullins: a force map carries no loading history (no recorded order of loading) "
-                             "to inform the Mullins softening; fit without --mullins")
+            raise UsageError(
+                "--mullins: a force map carries no loading history (no recorded order of loading) "
+                "to inform the Mullins softening; fit without --mullins"
+            )
         if args.stiffness != "mooney-rivlin":
-            raise UsageError("--stiffness linear: a force map stretches the muscle past L0; fit a Mooney-Rivlin tube")
+            raise UsageError(
+                "--stiffness linear: a force map stretches the muscle past L0; fit a Mooney-Rivlin tube"
+            )
         from famsim.forcemap import fit_force_map
 
         data = [read_force_map(path) for path in args.data]
         announce_compilation()
-        fit = fit_force_map(plant, data, names, fit_geometry=args.fit_geometry,
-                            starts_deg=(20.0, 30.0) if args.fit_geometry or (names and "braid_angle" in names) else ())
+        fit = fit_force_map(
+            plant,
+            data,
+            names,
+            fit_geometry=args.fit_geometry,
+            starts_deg=(20.0, 30.0) if args.fit_geometry or (names and "braid_angle" in names) else (),
+        )
         return _finish_fit(args, fit)
     if names is not None or args.fit_geometry:
-        raise UsageError("--parameters and --fit-geometry are implemented for force maps (a force column) only; "
-                         "fit load-at-equilibrium files with --stiffness and --mullins")
+        raise UsageError(
+            "--parameters and --fit-geometry are implemented for force maps (a force column) only; "
+            "fit load-at-equilibrium files with --stiffness and --mullins"
+        )
     tests = [read_quasi_static(path) for path in args.data]
     announce_compilation()
     fit = fit_quasi_static(plant, tests, stiffness=args.stiffness, mullins=args.mullins)
@@ -476,8 +574,10 @@ def cmd_fit_c3(args: argparse.Namespace) -> int:
     if args.predict:
         length, angle, diameter = args.predict
         prediction = regression.predict(
-            _quantity(length, "m", "--predict L0", '"190 mm"'), _quantity(angle, "rad", "--predict THETA0", '"25 deg"'),
-            _quantity(diameter, "m", "--predict D0", '"12.7 mm"'))
+            _quantity(length, "m", "--predict L0", '"190 mm"'),
+            _quantity(angle, "rad", "--predict THETA0", '"25 deg"'),
+            _quantity(diameter, "m", "--predict D0", '"12.7 mm"'),
+        )
         summary["prediction"] = prediction.to_dict()
     from famsim import plot
 
@@ -488,13 +588,17 @@ def cmd_fit_c3(args: argparse.Namespace) -> int:
         return EXIT_OK
     law = regression.combined
     terms = " ".join(f"{v}^{law.exponents[v]:.4g}" for v in law.variables)
-    print(f"C3 = {math.exp(law.intercept):.6g} {terms}  (SI; {law.samples} actuators, R^2 {law.r_squared:.3f})")
+    print(
+        f"C3 = {math.exp(law.intercept):.6g} {terms}  (SI; {law.samples} actuators, R^2 {law.r_squared:.3f})"
+    )
     if regression.constant:
         print(f"  left out, the same on every actuator: {', '.join(regression.constant)}")
     if args.predict:
         p = summary["prediction"]
-        print(f"  predicted C3 = {p['c3']:.6g}, 95% prediction interval [{p['interval_95'][0]:.6g}, "
-              f"{p['interval_95'][1]:.6g}]")
+        print(
+            f"  predicted C3 = {p['c3']:.6g}, 95% prediction interval [{p['interval_95'][0]:.6g}, "
+            f"{p['interval_95'][1]:.6g}]"
+        )
     print(f"wrote {len(figures) + 1} files to {out}")
     return EXIT_OK
 
@@ -514,17 +618,23 @@ def cmd_compare(args: argparse.Namespace) -> int:
         if kind in metrics:
             m = metrics[kind]
             verdict = "within" if m["within_seed_accuracy"] else "OUTSIDE"
-            print(f"{plant.name}, {kind.replace('_', '-')}: error % of max stroke {m['max_stroke_m'] * 1e3:.3f} mm: "
-                  f"max {m['overall']['max_abs_percent']:.2f}, mean {m['overall']['mean_abs_percent']:.2f}; "
-                  f"{verdict} the seed's {m['rule']}")
+            print(
+                f"{plant.name}, {kind.replace('_', '-')}: error % of max stroke {m['max_stroke_m'] * 1e3:.3f} mm: "
+                f"max {m['overall']['max_abs_percent']:.2f}, mean {m['overall']['mean_abs_percent']:.2f}; "
+                f"{verdict} the seed's {m['rule']}"
+            )
     print(f"wrote {len(metrics['written'])} files to {args.out}")
     return EXIT_OK
 
 
 def _add_fit_options(parser: argparse.ArgumentParser, preset_help: str) -> None:
     parser.add_argument("--preset", required=True, help=preset_help + "; or a rig, with --muscle")
-    parser.add_argument("--muscle", choices=("flexor", "extensor"), default=None,
-                        help="fit one muscle of the rig --preset names (its own preset is written back fitted)")
+    parser.add_argument(
+        "--muscle",
+        choices=("flexor", "extensor"),
+        default=None,
+        help="fit one muscle of the rig --preset names (its own preset is written back fitted)",
+    )
     parser.add_argument("--out", required=True, help="the fitted preset to write (.toml)")
     parser.add_argument("--json", action="store_true", help="print the summary as one JSON object, SI units")
 
@@ -532,35 +642,60 @@ def _add_fit_options(parser: argparse.ArgumentParser, preset_help: str) -> None:
 def _add_fit_commands(commands: argparse._SubParsersAction) -> None:
     fit = commands.add_parser("fit", help="fit model constants to measurements (quasi-static, dynamic, C3)")
     modes = fit.add_subparsers(dest="mode", required=True, parser_class=_Parser)
-    quasi = modes.add_parser("quasi-static", help="tube constants C1, C2, C3 (or k), optionally Mullins r, m, beta")
-    quasi.add_argument("data", nargs="+", help="quasi-static CSV or Parquet files, in the order they were run")
+    quasi = modes.add_parser(
+        "quasi-static", help="tube constants C1, C2, C3 (or k), optionally Mullins r, m, beta"
+    )
+    quasi.add_argument(
+        "data", nargs="+", help="quasi-static CSV or Parquet files, in the order they were run"
+    )
     _add_fit_options(quasi, "the starting preset (name or TOML file)")
-    quasi.add_argument("--stiffness", choices=("mooney-rivlin", "linear"), default="mooney-rivlin",
-                       help="tube model to fit (default: mooney-rivlin)")
+    quasi.add_argument(
+        "--stiffness",
+        choices=("mooney-rivlin", "linear"),
+        default="mooney-rivlin",
+        help="tube model to fit (default: mooney-rivlin)",
+    )
     quasi.add_argument("--mullins", action="store_true", help="also fit Ogden-Roxburgh r, m, beta")
-    quasi.add_argument("--parameters", default=None,
-                       help="force maps: which to fit, comma-separated, by their TOML keys, from braid_angle, c1, c2, "
-                            "c3, wall_thickness, end_factor (default: c1,c2,c3; theta0 is accepted for braid_angle)")
-    quasi.add_argument("--fit-geometry", action="store_true",
-                       help="force maps: also fit the braid angle (b and n follow at fixed L0, D0) and the end "
-                            "model's constant (wall_thickness or end_factor)")
+    quasi.add_argument(
+        "--parameters",
+        default=None,
+        help="force maps: which to fit, comma-separated, by their TOML keys, from braid_angle, c1, c2, "
+        "c3, wall_thickness, end_factor (default: c1,c2,c3; theta0 is accepted for braid_angle)",
+    )
+    quasi.add_argument(
+        "--fit-geometry",
+        action="store_true",
+        help="force maps: also fit the braid angle (b and n follow at fixed L0, D0) and the end "
+        "model's constant (wall_thickness or end_factor)",
+    )
     quasi.set_defaults(handler=cmd_fit_quasi_static)
-    dynamic = modes.add_parser("dynamic", help="damping, friction, valve gain and dead volume from dynamic runs")
+    dynamic = modes.add_parser(
+        "dynamic", help="damping, friction, valve gain and dead volume from dynamic runs"
+    )
     dynamic.add_argument("data", nargs="+", help="dynamic CSV or Parquet files")
     _add_fit_options(dynamic, "the starting preset, e.g. a quasi-static fit's output")
-    dynamic.add_argument("--parameters", default="damping,coefficient,valve,dead_volume",
-                         help="which to fit, comma-separated (default: damping,coefficient,valve,dead_volume; valve is "
-                              "flow_gain or max_area by the valve; the older c, mu_k are accepted)")
+    dynamic.add_argument(
+        "--parameters",
+        default="damping,coefficient,valve,dead_volume",
+        help="which to fit, comma-separated (default: damping,coefficient,valve,dead_volume; valve is "
+        "flow_gain or max_area by the valve; the older c, mu_k are accepted)",
+    )
     dynamic.set_defaults(handler=cmd_fit_dynamic)
     c3 = modes.add_parser("c3", help="C3 against L0, theta0 and D0 from several fitted presets")
     c3.add_argument("presets", nargs="+", help="fitted presets (names or TOML files), at least 3")
     c3.add_argument("--out", required=True, help="output folder for the figures and c3_regression.json")
-    c3.add_argument("--predict", nargs=3, metavar=("L0", "THETA0", "D0"),
-                    help='predict C3 for a geometry, e.g. --predict "190 mm" "25 deg" "12.7 mm"')
+    c3.add_argument(
+        "--predict",
+        nargs=3,
+        metavar=("L0", "THETA0", "D0"),
+        help='predict C3 for a geometry, e.g. --predict "190 mm" "25 deg" "12.7 mm"',
+    )
     c3.add_argument("--json", action="store_true", help="print the summary as one JSON object, SI units")
     c3.set_defaults(handler=cmd_fit_c3)
 
-    comparison = commands.add_parser("compare", help="a preset against measurements: figures and seed accuracy")
+    comparison = commands.add_parser(
+        "compare", help="a preset against measurements: figures and seed accuracy"
+    )
     comparison.add_argument("data", nargs="+", help="quasi-static and/or dynamic CSV or Parquet files")
     comparison.add_argument("--preset", required=True, help="a preset name or the path of a TOML file")
     comparison.add_argument("--out", required=True, help="output folder")
@@ -569,7 +704,9 @@ def _add_fit_commands(commands: argparse._SubParsersAction) -> None:
     comparison.set_defaults(handler=cmd_compare)
 
 
-COMPILING_NOTICE = "famsim: compiling the model for this machine (once after an install or upgrade, about 20 s)"
+COMPILING_NOTICE = (
+    "famsim: compiling the model for this machine (once after an install or upgrade, about 20 s)"
+)
 
 
 def warn(warnings: Sequence[str]) -> None:

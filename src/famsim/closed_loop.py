@@ -21,8 +21,8 @@ runner and its scipy reference already fill that one, and a newcomer looks for "
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 import threading
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -34,21 +34,49 @@ from famsim.control.base import CONTROLLER_STATE
 from famsim.control.base import MAX_COMMAND as MAX_COMMAND_GAIN
 from famsim.control.controller import Controller, controller_settle, controller_step
 from famsim.faults import (
-    SENSOR_KINDS, Fault, apply_sensor_faults, encode_faults, no_faults, valve_faults_at,
+    SENSOR_KINDS,
+    Fault,
+    apply_sensor_faults,
+    encode_faults,
+    no_faults,
+    valve_faults_at,
 )
 from famsim.integrate import method as integration_method
 from famsim.params import PlantParameters
 from famsim.rigs import slider
 from famsim.signal import (
-    DELAY_SAMPLES, FORCE_NOISE, FORCE_RESOLUTION, POSITION_NOISE, POSITION_RESOLUTION, PRESSURE_NOISE,
-    PRESSURE_RESOLUTION, SensorSettings, measure, noise_for,
+    DELAY_SAMPLES,
+    FORCE_NOISE,
+    FORCE_RESOLUTION,
+    POSITION_NOISE,
+    POSITION_RESOLUTION,
+    PRESSURE_NOISE,
+    PRESSURE_RESOLUTION,
+    SensorSettings,
+    measure,
+    noise_for,
 )
 from famsim.simulate import SimulationError, Status, _failure_message, steps_per_sample
 from famsim.trajectory import Trajectory, reference_at
 
 # Columns of the record the compiled loop writes, one row per sample.
-(TIME, CONTRACTION, VELOCITY, PRESSURE, COMMAND, DESIRED, DESIRED_VELOCITY, DESIRED_ACCELERATION, DESIRED_JERK,
- MEASURED_POSITION, MEASURED_PRESSURE, MEASURED_TENSION, SURFACE, TENSION, VALVE) = range(15)
+(
+    TIME,
+    CONTRACTION,
+    VELOCITY,
+    PRESSURE,
+    COMMAND,
+    DESIRED,
+    DESIRED_VELOCITY,
+    DESIRED_ACCELERATION,
+    DESIRED_JERK,
+    MEASURED_POSITION,
+    MEASURED_PRESSURE,
+    MEASURED_TENSION,
+    SURFACE,
+    TENSION,
+    VALVE,
+) = range(15)
 RECORD_COLUMNS = 15
 _RATE_STEP = 1e-6  # [s] central difference of the load-cell force for the exact-state estimator
 
@@ -88,10 +116,27 @@ def _outlined_acceleration(time: float, contraction: float, velocity: float, pre
 
 @njit(inline="never", nogil=True)
 def run_closed_loop(
-    p_model, z0: np.ndarray, segments: np.ndarray, law: int, gains: np.ndarray, coefficients: np.ndarray,
-    exact: bool, sensors: np.ndarray, noise: np.ndarray, samples: int, steps: int, dt: float,
-    a: np.ndarray, b: np.ndarray, c: np.ndarray, stages: int, faults: np.ndarray,
-    burst_noise: np.ndarray, plant_variants, phase_starts: np.ndarray, phase_variants: np.ndarray,
+    p_model,
+    z0: np.ndarray,
+    segments: np.ndarray,
+    law: int,
+    gains: np.ndarray,
+    coefficients: np.ndarray,
+    exact: bool,
+    sensors: np.ndarray,
+    noise: np.ndarray,
+    samples: int,
+    steps: int,
+    dt: float,
+    a: np.ndarray,
+    b: np.ndarray,
+    c: np.ndarray,
+    stages: int,
+    faults: np.ndarray,
+    burst_noise: np.ndarray,
+    plant_variants,
+    phase_starts: np.ndarray,
+    phase_variants: np.ndarray,
 ):
     """The compiled loop over the slider rig (:mod:`famsim.rigs.slider`, the valve's lag a
     state). ``plant_variants`` are compiled plants, the healthy one first; ``faults`` and
@@ -140,24 +185,43 @@ def run_closed_loop(
             reference = reference_at(segments, time)
             tension = plant_model.interaction_force(time, z[0], plant)
             row = min(k, noise.shape[0] - 1)
-            measured_position = measure(z[0], sensors[POSITION_RESOLUTION], sensors[POSITION_NOISE], noise[row, 0])
-            measured_pressure = measure(z[2], sensors[PRESSURE_RESOLUTION], sensors[PRESSURE_NOISE], noise[row, 1])
-            measured_tension = measure(tension, sensors[FORCE_RESOLUTION], sensors[FORCE_NOISE], noise[row, 2])
+            measured_position = measure(
+                z[0], sensors[POSITION_RESOLUTION], sensors[POSITION_NOISE], noise[row, 0]
+            )
+            measured_pressure = measure(
+                z[2], sensors[PRESSURE_RESOLUTION], sensors[PRESSURE_NOISE], noise[row, 1]
+            )
+            measured_tension = measure(
+                tension, sensors[FORCE_RESOLUTION], sensors[FORCE_NOISE], noise[row, 2]
+            )
             exact_states = (0.0, 0.0, 0.0, 0.0)
             if exact:
                 accel = _outlined_acceleration(time, z[0], z[1], z[2], plant)
-                rate = (plant_model.interaction_force(time + _RATE_STEP, z[0] + z[1] * _RATE_STEP, plant)
-                        - plant_model.interaction_force(time - _RATE_STEP, z[0] - z[1] * _RATE_STEP, plant)) / (
-                            2 * _RATE_STEP)
+                rate = (
+                    plant_model.interaction_force(time + _RATE_STEP, z[0] + z[1] * _RATE_STEP, plant)
+                    - plant_model.interaction_force(time - _RATE_STEP, z[0] - z[1] * _RATE_STEP, plant)
+                ) / (2 * _RATE_STEP)
                 exact_states = (z[0], z[1], accel, rate)
                 measured_position, measured_pressure, measured_tension = z[0], z[2], tension
             if fault_count > 0:
                 readings[0], readings[1], readings[2] = measured_position, measured_pressure, measured_tension
                 apply_sensor_faults(faults, k, burst_noise, held, readings, previous)
                 measured_position, measured_pressure, measured_tension = readings[0], readings[1], readings[2]
-            command, surface = controller_step(law, gains, coefficients, state, time, measured_position,
-                                               measured_pressure, measured_tension, reference, sample_period, p_model,
-                                               exact, exact_states)
+            command, surface = controller_step(
+                law,
+                gains,
+                coefficients,
+                state,
+                time,
+                measured_position,
+                measured_pressure,
+                measured_tension,
+                reference,
+                sample_period,
+                p_model,
+                exact,
+                exact_states,
+            )
             applied = command
             if delayed:
                 applied = pending
@@ -185,8 +249,9 @@ def run_closed_loop(
                 lag, stuck = valve_faults_at(faults, k, lag_rate)
                 if stuck:  # the valve's target is where it is: held exactly, at any lag
                     valve_command = z[slider.VALVE]
-            status, taken = slider.advance(time, valve_command, lag, plant, dt, a, b, c, stages, steps, rates, z,
-                                           no_record, 0, 0)
+            status, taken = slider.advance(
+                time, valve_command, lag, plant, dt, a, b, c, stages, steps, rates, z, no_record, 0, 0
+            )
             if status != 0:
                 return record[: k + 1], status, k * steps + taken, z
     return record, 0, samples * steps, z
@@ -215,13 +280,16 @@ def resting_state(plant: PlantParameters, contraction: float) -> np.ndarray:
     low, high = 0.0, params.fluid.supply_pressure
     if net(low) >= 0.0:
         if contraction > 0.0:
-            raise ValueError(f"the plant cannot rest at {contraction * 1e3:.4g} mm: it contracts further even "
-                             "unpressurized; start the reference lower")
+            raise ValueError(
+                f"the plant cannot rest at {contraction * 1e3:.4g} mm: it contracts further even "
+                "unpressurized; start the reference lower"
+            )
         return slider.initial_state(contraction)
     if net(high) < 0.0:
         raise ValueError(
             f"the plant cannot hold {contraction * 1e3:.4g} mm at rest even at the supply pressure "
-            f"({high / 1e3:.4g} kPa gauge); start the reference lower or lighten the load")
+            f"({high / 1e3:.4g} kPa gauge); start the reference lower or lighten the load"
+        )
     pressure = brentq(net, low, high, xtol=1e-9 * max(high, params.fluid.atmospheric_pressure))
     return slider.initial_state(contraction, 0.0, pressure)
 
@@ -355,24 +423,51 @@ def simulate_closed_loop(
     gains[MAX_COMMAND_GAIN] = min(gains[MAX_COMMAND_GAIN], plant.valve.max_command)
     faults = tuple(faults)
     if faults:
-        if controller.estimator.exact and any(fault.kind in SENSOR_KINDS for fault in faults if isinstance(fault, Fault)):
-            raise ValueError("sensor faults act on the readings, which an exact estimator does not use (it hands the "
-                             "law the plant's true states); give the controller the stand's estimator")
+        if controller.estimator.exact and any(
+            fault.kind in SENSOR_KINDS for fault in faults if isinstance(fault, Fault)
+        ):
+            raise ValueError(
+                "sensor faults act on the readings, which an exact estimator does not use (it hands the "
+                "law the plant's true states); give the controller the stand's estimator"
+            )
         encoded = encode_faults(faults, plant, sample_period=sample_period, samples=samples, dt=dt, seed=seed)
     else:
         encoded = no_faults(plant)
     record, status_code, failed_step, failed_state = run_closed_loop(
-        controller.model_tree(params), z0, trajectory.segments, controller.code, gains,
-        controller.filter_coefficients(), controller.estimator.exact, sensors.to_vector(), noise, samples, steps,
-        dt, a, b, c, stages, encoded.table, encoded.burst_noise, plant_list(tuple(encoded.plant_variants)),
-        encoded.phase_starts, encoded.phase_variants,
+        controller.model_tree(params),
+        z0,
+        trajectory.segments,
+        controller.code,
+        gains,
+        controller.filter_coefficients(),
+        controller.estimator.exact,
+        sensors.to_vector(),
+        noise,
+        samples,
+        steps,
+        dt,
+        a,
+        b,
+        c,
+        stages,
+        encoded.table,
+        encoded.burst_noise,
+        plant_list(tuple(encoded.plant_variants)),
+        encoded.phase_starts,
+        encoded.phase_variants,
     )
     status = Status(int(status_code))
     failed = status != Status.SUCCESS
     failure_time = failed_step * dt if failed else math.nan
     failure_state = np.array(failed_state) if failed else np.full(slider.STATE_COUNT, np.nan)
-    result = ClosedLoopResult(record, status, _failure_message(status, failure_time, failure_state), sample_period,
-                              failure_time, failure_state)
+    result = ClosedLoopResult(
+        record,
+        status,
+        _failure_message(status, failure_time, failure_state),
+        sample_period,
+        failure_time,
+        failure_state,
+    )
     if raise_on_failure and failed:
         raise SimulationError(result)  # type: ignore[arg-type]
     return result

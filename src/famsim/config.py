@@ -23,8 +23,17 @@ from typing import Any
 from famsim.fields import ALL, Declaration, declared_fields, enum_choices
 from famsim.geometry import NEUTRAL_BRAID_ANGLE, BraidGeometry
 from famsim.params import (
-    MAX_DISTURBANCE_POINTS, TABLES, BraidParameters, EndParameters, FluidParameters, FrictionModel,
-    FrictionParameters, LoadParameters, MullinsParameters, PlantParameters, TubeParameters, ValveParameters,
+    MAX_DISTURBANCE_POINTS,
+    TABLES,
+    BraidParameters,
+    EndParameters,
+    FluidParameters,
+    FrictionParameters,
+    LoadParameters,
+    MullinsParameters,
+    PlantParameters,
+    TubeParameters,
+    ValveParameters,
 )
 
 
@@ -49,20 +58,33 @@ def _spec_of(declaration: Declaration) -> Spec:
     return Spec(declaration.unit, declaration.example, declaration.minimum, declaration.strict)
 
 
-
-def _schema() -> tuple[dict[str, dict[str, Spec]], dict[tuple[str, str], tuple[str, ...]],
-                       dict[tuple[str, str], tuple[str, ...]]]:
+def _schema() -> tuple[
+    dict[str, dict[str, Spec]], dict[tuple[str, str], tuple[str, ...]], dict[tuple[str, str], tuple[str, ...]]
+]:
     """The preset schema, generated from the parameter declarations (:mod:`famsim.params`):
     every TOML key with its unit and bounds, and for each model choice the keys it needs and
     the keys it also accepts."""
-    schema: dict[str, dict[str, Spec]] = {"preset": {
-        "name": Spec(None, '"my-muscle"'), "description": Spec(None, '"what this actuator is"'),
-        "base": Spec(None, '"festo-dmsp-20"'),  # inheritance: merged by resolve_base before validation
-    }}
+    schema: dict[str, dict[str, Spec]] = {
+        "preset": {
+            "name": Spec(None, '"my-muscle"'),
+            "description": Spec(None, '"what this actuator is"'),
+            "base": Spec(None, '"festo-dmsp-20"'),  # inheritance: merged by resolve_base before validation
+        }
+    }
     required: dict[tuple[str, str], tuple[str, ...]] = {}
     optional: dict[tuple[str, str], tuple[str, ...]] = {}
-    for cls in (BraidGeometry, PlantParameters, EndParameters, LoadParameters, TubeParameters, FrictionParameters,
-                BraidParameters, FluidParameters, ValveParameters, MullinsParameters):
+    for cls in (
+        BraidGeometry,
+        PlantParameters,
+        EndParameters,
+        LoadParameters,
+        TubeParameters,
+        FrictionParameters,
+        BraidParameters,
+        FluidParameters,
+        ValveParameters,
+        MullinsParameters,
+    ):
         entries = [entry for entry in declared_fields(cls) if entry.declaration.in_toml]
         if not entries:
             continue
@@ -79,10 +101,19 @@ def _schema() -> tuple[dict[str, dict[str, Spec]], dict[tuple[str, str], tuple[s
             continue
         table = TABLES[cls]
         for choice in enum_choices(selector.annotation):
-            needs = tuple(entry.key for entry in entries if entry is not selector and (
-                entry.declaration.needed_by == ALL or choice in entry.declaration.needed_by))
-            accepts = tuple(entry.key for entry in entries if entry is not selector and entry.key not in needs and (
-                entry.declaration.allowed_by == ALL or choice in entry.declaration.allowed_by))
+            needs = tuple(
+                entry.key
+                for entry in entries
+                if entry is not selector
+                and (entry.declaration.needed_by == ALL or choice in entry.declaration.needed_by)
+            )
+            accepts = tuple(
+                entry.key
+                for entry in entries
+                if entry is not selector
+                and entry.key not in needs
+                and (entry.declaration.allowed_by == ALL or choice in entry.declaration.allowed_by)
+            )
             required[(table, choice)] = needs
             optional[(table, choice)] = accepts
     return schema, required, optional
@@ -108,11 +139,25 @@ def _suggest(word: str, known: list[str]) -> str:
 
 
 def _dimension_name(unit: str) -> str:
-    return {"m": "a length", "m^2": "an area", "m^3": "a volume", "kg": "a mass", "Pa": "a pressure",
-            "rad": "an angle", "s": "a time", "N": "a force", "V": "a voltage", "K": "a temperature",
-            "N/m": "a stiffness", "N*s/m": "a damping coefficient", "m/s": "a velocity",
-            "kg/(s*V)": "a mass flow per volt", "kg/m^3": "a density",
-            "J/(kg*K)": "a specific gas constant", "s/m": "a friction coefficient in s/m"}.get(unit, unit)
+    return {
+        "m": "a length",
+        "m^2": "an area",
+        "m^3": "a volume",
+        "kg": "a mass",
+        "Pa": "a pressure",
+        "rad": "an angle",
+        "s": "a time",
+        "N": "a force",
+        "V": "a voltage",
+        "K": "a temperature",
+        "N/m": "a stiffness",
+        "N*s/m": "a damping coefficient",
+        "m/s": "a velocity",
+        "kg/(s*V)": "a mass flow per volt",
+        "kg/m^3": "a density",
+        "J/(kg*K)": "a specific gas constant",
+        "s/m": "a friction coefficient in s/m",
+    }.get(unit, unit)
 
 
 def to_si(value: Any, unit: str, where: str, example: str) -> float:
@@ -124,14 +169,18 @@ def to_si(value: Any, unit: str, where: str, example: str) -> float:
             if not math.isfinite(value):
                 raise ConfigError(f"`{where}`: {value!r} is not finite; give a finite value, e.g. {example}")
             return float(value)
-        raise ConfigError(f"`{where}`: {value!r} has no unit; write it as a string with its unit, e.g. {example}")
+        raise ConfigError(
+            f"`{where}`: {value!r} has no unit; write it as a string with its unit, e.g. {example}"
+        )
     if not isinstance(value, str):
         raise ConfigError(f"`{where}`: {value!r} is not a quantity; write e.g. {example}")
     registry = _units()
     try:
         quantity = registry.Quantity(value.strip())
     except Exception:
-        raise ConfigError(f"`{where}`: cannot read {value!r} as a quantity with a unit; write e.g. {example}") from None
+        raise ConfigError(
+            f"`{where}`: cannot read {value!r} as a quantity with a unit; write e.g. {example}"
+        ) from None
     try:
         converted = quantity.to(unit if unit else "dimensionless")
     except Exception:
@@ -168,7 +217,9 @@ class _Table:
             bad = value <= spec.minimum if spec.strict else value < spec.minimum
             if bad:
                 bound = "greater than" if spec.strict else "at least"
-                raise ConfigError(f"`{where}` ({self.data[key]!r}) must be {bound} {spec.minimum:g}; correct it")
+                raise ConfigError(
+                    f"`{where}` ({self.data[key]!r}) must be {bound} {spec.minimum:g}; correct it"
+                )
         return value
 
     def optional(self, key: str, default: float, unit: str | None = None) -> float:
@@ -190,7 +241,9 @@ class _Table:
         value = self.data[key]
         if not isinstance(value, str) or value not in spec.choices:
             hint = _suggest(str(value), list(spec.choices))
-            raise ConfigError(f"`{where}` ({value!r}) is not one of {', '.join(spec.choices)}; {hint}choose one")
+            raise ConfigError(
+                f"`{where}` ({value!r}) is not one of {', '.join(spec.choices)}; {hint}choose one"
+            )
         return value
 
     def flag(self, key: str) -> bool:
@@ -210,14 +263,18 @@ def _check_keys(document: dict[str, Any]) -> None:
     """Unknown tables and keys, and keys the chosen model does not use, are errors."""
     for table, content in document.items():
         if table not in SCHEMA:
-            raise ConfigError(f"`{table}` is not a known table; {_suggest(table, list(SCHEMA))}"
-                              f"known tables: {', '.join(SCHEMA)}")
+            raise ConfigError(
+                f"`{table}` is not a known table; {_suggest(table, list(SCHEMA))}"
+                f"known tables: {', '.join(SCHEMA)}"
+            )
         if not isinstance(content, dict):
             raise ConfigError(f"`{table}` must be a table ([{table}])")
         for key in content:
             if key not in SCHEMA[table]:
-                raise ConfigError(f"`{table}.{key}` is not a known key; {_suggest(key, list(SCHEMA[table]))}"
-                                  f"known keys: {', '.join(SCHEMA[table])}")
+                raise ConfigError(
+                    f"`{table}.{key}` is not a known key; {_suggest(key, list(SCHEMA[table]))}"
+                    f"known keys: {', '.join(SCHEMA[table])}"
+                )
     for table in REQUIRED_TABLES:
         if table not in document:
             raise ConfigError(f"the [{table}] table is missing; add it (see the presets for an example)")
@@ -229,27 +286,34 @@ def _check_keys(document: dict[str, Any]) -> None:
         allowed = set(REQUIRED_BY_CHOICE[(table, chosen)]) | set(OPTIONAL_BY_CHOICE.get((table, chosen), ()))
         for key in content:
             if key != selector and key not in allowed:
-                raise ConfigError(f"`{table}.{key}` is not used by the {chosen} {selector}; remove it "
-                                  f"(the {chosen} {selector} takes: {', '.join(sorted(allowed)) or 'nothing more'})")
+                raise ConfigError(
+                    f"`{table}.{key}` is not used by the {chosen} {selector}; remove it "
+                    f"(the {chosen} {selector} takes: {', '.join(sorted(allowed)) or 'nothing more'})"
+                )
         for key in REQUIRED_BY_CHOICE[(table, chosen)]:
             if key not in content:
                 spec = SCHEMA[table][key]
-                raise ConfigError(f"`{table}.{key}` is missing; the {chosen} {selector} needs it, "
-                                  f"e.g. {key} = {spec.example}")
+                raise ConfigError(
+                    f"`{table}.{key}` is missing; the {chosen} {selector} needs it, "
+                    f"e.g. {key} = {spec.example}"
+                )
 
 
 def _geometry(table: _Table) -> BraidGeometry:
     length = table.number("relaxed_length")
     diameter = table.number("relaxed_diameter")
     if table.has("braid_angle") == table.has("braid_length"):
-        raise ConfigError("give exactly one of `geometry.braid_angle` and `geometry.braid_length` "
-                          "(the other follows from `relaxed_length`)")
+        raise ConfigError(
+            "give exactly one of `geometry.braid_angle` and `geometry.braid_length` "
+            "(the other follows from `relaxed_length`)"
+        )
     if table.has("braid_length"):
         braid = table.number("braid_length")
         if length >= braid:
             raise ConfigError(
                 f"`geometry.relaxed_length` ({table.data['relaxed_length']}) must be shorter than the braid length "
-                f"`geometry.braid_length` ({table.data['braid_length']}); lengthen the braid or shorten the muscle")
+                f"`geometry.braid_length` ({table.data['braid_length']}); lengthen the braid or shorten the muscle"
+            )
         geometry = BraidGeometry.from_braid_length(length, diameter, braid)
     else:
         angle = table.number("braid_angle")
@@ -260,7 +324,8 @@ def _geometry(table: _Table) -> BraidGeometry:
         raise ConfigError(
             f"the relaxed braid angle ({math.degrees(geometry.relaxed_braid_angle):.2f} deg) must be below "
             f"54.74 deg, where the muscle stops pulling; use a smaller `geometry.braid_angle` or a braid "
-            f"length below {length * math.sqrt(3):.4g} m (sqrt(3) L0)")
+            f"length below {length * math.sqrt(3):.4g} m (sqrt(3) L0)"
+        )
     return geometry
 
 
@@ -279,7 +344,11 @@ def _read(cls: type, table: _Table, skip: tuple[str, ...] = (), units: dict[str,
     values: dict[str, Any] = {}
     for entry in declared_fields(cls):
         declaration = entry.declaration
-        if not declaration.in_toml or entry.attribute in skip or (declaration.table or TABLES[cls]) != table.name:
+        if (
+            not declaration.in_toml
+            or entry.attribute in skip
+            or (declaration.table or TABLES[cls]) != table.name
+        ):
             continue
         key = entry.key
         present = [name for name in (key, *declaration.aliases) if table.has(name)]
@@ -305,73 +374,106 @@ def _parse(document: dict[str, Any]) -> PlantParameters:
     _check_keys(document)
     tables = {name: _Table(document.get(name, {}), name) for name in SCHEMA}
     preset, geo, tube, fric, braid, fluid, valve = (
-        tables[k] for k in ("preset", "geometry", "tube", "friction", "braid", "fluid", "valve"))
+        tables[k] for k in ("preset", "geometry", "tube", "friction", "braid", "fluid", "valve")
+    )
     geometry = _geometry(geo)
     top = _read(PlantParameters, geo)  # dead_volume, contraction_stop
     if top.get("contraction_stop", 0.0) >= geometry.contraction_limit:
-        raise ConfigError(f"`geometry.contraction_stop` ({geo.data['contraction_stop']}) must be below the braid's "
-                          f"contraction limit ({geometry.contraction_limit * 1e3:.4g} mm); lower it, or 0 for none")
+        raise ConfigError(
+            f"`geometry.contraction_stop` ({geo.data['contraction_stop']}) must be below the braid's "
+            f"contraction limit ({geometry.contraction_limit * 1e3:.4g} mm); lower it, or 0 for none"
+        )
 
     tube_parameters = TubeParameters(**_read(TubeParameters, tube))
     tube_model = tube.choice("model")
     if tube_model != "linear" and tube_parameters.c1 + tube_parameters.c2 <= 0.0:
         raise ConfigError("`tube.c1` + `tube.c2` must be positive: the tube needs some stiffness")
     if tube_model != "linear" and tube_parameters.wall_thickness >= geometry.relaxed_diameter / 2:
-        raise ConfigError(f"`tube.wall_thickness` ({tube.data['wall_thickness']}) must be less than half of "
-                          f"`geometry.relaxed_diameter` ({geo.data['relaxed_diameter']})")
+        raise ConfigError(
+            f"`tube.wall_thickness` ({tube.data['wall_thickness']}) must be less than half of "
+            f"`geometry.relaxed_diameter` ({geo.data['relaxed_diameter']})"
+        )
 
     friction_model = fric.choice("model") if fric.has("model") else "none"
     # the coefficient's unit is the model's: s/m in the seed's viscous form, none in Coulomb's
-    friction = FrictionParameters(**_read(FrictionParameters, fric, units={
-        "coefficient": {"seed": "s/m", "coulomb": "", "none": ""}[friction_model]}))
+    friction = FrictionParameters(
+        **_read(
+            FrictionParameters,
+            fric,
+            units={"coefficient": {"seed": "s/m", "coulomb": "", "none": ""}[friction_model]},
+        )
+    )
 
     deformation = braid.flag("deformation")
     if deformation:
         for key in ("fiber_count", "fiber_area", "fiber_modulus"):
             braid.number(key)
     elif any(braid.has(k) for k in ("fiber_count", "fiber_area", "fiber_modulus")):
-        raise ConfigError("`braid` fibre properties are given but `braid.deformation` is false; "
-                          "set deformation = true or remove them")
+        raise ConfigError(
+            "`braid` fibre properties are given but `braid.deformation` is false; "
+            "set deformation = true or remove them"
+        )
     braid_parameters = BraidParameters(**_read(BraidParameters, braid))
 
     kind = fluid.choice("kind")
     fluid_parameters = FluidParameters(**_read(FluidParameters, fluid))
     if fluid_parameters.air_fraction >= 1.0:
-        raise ConfigError(f"`fluid.air_fraction` ({fluid.data['air_fraction']}) is a volume fraction below 1; "
-                          f"typical entrained air is 0.001 to 0.01")
+        raise ConfigError(
+            f"`fluid.air_fraction` ({fluid.data['air_fraction']}) is a volume fraction below 1; "
+            f"typical entrained air is 0.001 to 0.01"
+        )
     if fluid_parameters.rated_pressure > fluid_parameters.supply_pressure:
-        raise ConfigError(f"`fluid.rated_pressure` ({fluid.data['rated_pressure']}) must not exceed "
-                          f"`fluid.supply_pressure` ({fluid.data['supply_pressure']}); lower it or raise the supply")
+        raise ConfigError(
+            f"`fluid.rated_pressure` ({fluid.data['rated_pressure']}) must not exceed "
+            f"`fluid.supply_pressure` ({fluid.data['supply_pressure']}); lower it or raise the supply"
+        )
     if kind == "hydraulic" and fluid_parameters.tank_pressure >= fluid_parameters.supply_pressure:
-        raise ConfigError(f"`fluid.tank_pressure` ({fluid.data['tank_pressure']}) must be below "
-                          f"`fluid.supply_pressure` ({fluid.data['supply_pressure']}); lower the tank pressure")
+        raise ConfigError(
+            f"`fluid.tank_pressure` ({fluid.data['tank_pressure']}) must be below "
+            f"`fluid.supply_pressure` ({fluid.data['supply_pressure']}); lower the tank pressure"
+        )
 
     valve_model = valve.choice("model")
     if valve_model not in VALVES_FOR_FLUID[kind]:
-        raise ConfigError(f"`valve.model` ({valve_model!r}) does not fit a {kind} chamber; "
-                          f"use {' or '.join(repr(v) for v in VALVES_FOR_FLUID[kind])}")
+        raise ConfigError(
+            f"`valve.model` ({valve_model!r}) does not fit a {kind} chamber; "
+            f"use {' or '.join(repr(v) for v in VALVES_FOR_FLUID[kind])}"
+        )
     valve_parameters = ValveParameters(**_read(ValveParameters, valve))
 
     load = tables["load"]
     load_parameters = LoadParameters(**_read(LoadParameters, load))
     times, tensions = load_parameters.disturbance_times, load_parameters.disturbance_tensions
     if len(times) != len(tensions):
-        raise ConfigError(f"`load.disturbance_times` has {len(times)} entries but `load.disturbance_tensions` "
-                          f"has {len(tensions)}; give one tension per time")
+        raise ConfigError(
+            f"`load.disturbance_times` has {len(times)} entries but `load.disturbance_tensions` "
+            f"has {len(tensions)}; give one tension per time"
+        )
     for index, (before, after) in enumerate(zip(times, times[1:])):
         if after <= before:
             raw = load.data["disturbance_times"]
-            raise ConfigError(f"`load.disturbance_times` must increase strictly, but entry {index + 1} "
-                              f"({raw[index + 1]!r}) does not follow entry {index} ({raw[index]!r}); sort them")
+            raise ConfigError(
+                f"`load.disturbance_times` must increase strictly, but entry {index + 1} "
+                f"({raw[index + 1]!r}) does not follow entry {index} ({raw[index]!r}); sort them"
+            )
     if len(times) > MAX_DISTURBANCE_POINTS:
-        raise ConfigError(f"`load.disturbance_times` has {len(times)} points; at most {MAX_DISTURBANCE_POINTS} "
-                          f"are supported; resample the disturbance more coarsely")
+        raise ConfigError(
+            f"`load.disturbance_times` has {len(times)} points; at most {MAX_DISTURBANCE_POINTS} "
+            f"are supported; resample the disturbance more coarsely"
+        )
     return PlantParameters(
-        name=preset.text("name", "unnamed"), description=preset.text("description", ""),
-        geometry=geometry, tube=tube_parameters, friction=friction,
-        braid=braid_parameters, fluid=fluid_parameters, valve=valve_parameters, load=load_parameters,
+        name=preset.text("name", "unnamed"),
+        description=preset.text("description", ""),
+        geometry=geometry,
+        tube=tube_parameters,
+        friction=friction,
+        braid=braid_parameters,
+        fluid=fluid_parameters,
+        valve=valve_parameters,
+        load=load_parameters,
         mullins=_mullins(tables["mullins"], tube_model, geometry),
-        ends=_ends(geo, tube_model), **top,
+        ends=_ends(geo, tube_model),
+        **top,
     )
 
 
@@ -382,13 +484,19 @@ def _ends(table: _Table, tube_model: str) -> EndParameters:
     ends = EndParameters(**_read(EndParameters, table))
     model = ends.model
     if table.has("end_factor") and model != EndModel.TONDU_LOPEZ:
-        raise ConfigError("`geometry.end_factor` is Tondu & Lopez's correction factor; set "
-                          "`geometry.end_model` = \"tondu-lopez\" or remove it")
+        raise ConfigError(
+            "`geometry.end_factor` is Tondu & Lopez's correction factor; set "
+            '`geometry.end_model` = "tondu-lopez" or remove it'
+        )
     if model == EndModel.TONDU_LOPEZ and not table.has("end_factor"):
-        raise ConfigError("`geometry.end_factor` is missing; the tondu-lopez end model needs it, e.g. end_factor = 1.2")
+        raise ConfigError(
+            "`geometry.end_factor` is missing; the tondu-lopez end model needs it, e.g. end_factor = 1.2"
+        )
     if model == EndModel.CHOU_HANNAFORD and tube_model == "linear":
-        raise ConfigError("the chou-hannaford end model uses `tube.wall_thickness`; use `tube.model` = "
-                          "\"mooney-rivlin\" or \"piecewise\", or another `geometry.end_model`")
+        raise ConfigError(
+            "the chou-hannaford end model uses `tube.wall_thickness`; use `tube.model` = "
+            '"mooney-rivlin" or "piecewise", or another `geometry.end_model`'
+        )
     return ends
 
 
@@ -397,12 +505,16 @@ def _mullins(table: _Table, tube_model: str, geometry: BraidGeometry) -> Mullins
     if not table.data:
         return MullinsParameters()
     if tube_model == "linear":
-        raise ConfigError("the [mullins] table softens a Mooney-Rivlin tube; use `tube.model` = "
-                          "\"mooney-rivlin\" or \"piecewise\", or remove [mullins]")
+        raise ConfigError(
+            "the [mullins] table softens a Mooney-Rivlin tube; use `tube.model` = "
+            '"mooney-rivlin" or "piecewise", or remove [mullins]'
+        )
     prior = table.optional("prior_contraction", 0.0)
     if prior >= geometry.contraction_limit:
-        raise ConfigError(f"`mullins.prior_contraction` ({table.data['prior_contraction']}) must be below the "
-                          f"braid's contraction limit ({geometry.contraction_limit * 1e3:.4g} mm); lower it")
+        raise ConfigError(
+            f"`mullins.prior_contraction` ({table.data['prior_contraction']}) must be below the "
+            f"braid's contraction limit ({geometry.contraction_limit * 1e3:.4g} mm); lower it"
+        )
     return MullinsParameters(**_read(MullinsParameters, table))
 
 
@@ -431,19 +543,25 @@ def read_document(preset_or_path: str | Path, _seen: tuple[str, ...] = ()) -> tu
         text = (resources.files("famsim") / "presets" / f"{text_name}.toml").read_text(encoding="utf-8")
     elif path.suffix == ".toml" or path.exists():
         if not path.is_file():
-            raise ConfigError(f"{text_name}: no such file; give a preset name ({', '.join(preset_names())}) "
-                              f"or the path of a TOML file")
+            raise ConfigError(
+                f"{text_name}: no such file; give a preset name ({', '.join(preset_names())}) "
+                f"or the path of a TOML file"
+            )
         source = str(path)
         try:
             text = path.read_text(encoding="utf-8")
         except UnicodeDecodeError as error:
-            raise ConfigError(f"{source}: not a UTF-8 text file ({error.reason} at byte {error.start}); "
-                              f"save it as UTF-8 TOML") from None
+            raise ConfigError(
+                f"{source}: not a UTF-8 text file ({error.reason} at byte {error.start}); "
+                f"save it as UTF-8 TOML"
+            ) from None
         except OSError as error:
             raise ConfigError(f"{source}: cannot be read ({error.strerror})") from None
     else:
         hint = _suggest(text_name, preset_names())
-        raise ConfigError(f"{text_name!r} is neither a preset nor a file; {hint}presets: {', '.join(preset_names())}")
+        raise ConfigError(
+            f"{text_name!r} is neither a preset nor a file; {hint}presets: {', '.join(preset_names())}"
+        )
     try:
         document = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
@@ -452,8 +570,9 @@ def read_document(preset_or_path: str | Path, _seen: tuple[str, ...] = ()) -> tu
     return resolve_base(document, source, folder, _seen), source
 
 
-def resolve_base(document: dict[str, Any], source: str, folder: Path | None = None,
-                 _seen: tuple[str, ...] = ()) -> dict[str, Any]:
+def resolve_base(
+    document: dict[str, Any], source: str, folder: Path | None = None, _seen: tuple[str, ...] = ()
+) -> dict[str, Any]:
     """Preset inheritance: a document whose ``[preset] base`` names a preset (or a TOML file,
     relative to ``folder``) is that base's document with this one's keys laid over it, table
     by table, key by key; ``base`` itself is dropped. Runs before validation, so the merged
@@ -462,7 +581,9 @@ def resolve_base(document: dict[str, Any], source: str, folder: Path | None = No
     if base is None:
         return document
     if not isinstance(base, str) or not base.strip():
-        raise ConfigError(f"{source}: `preset.base` ({base!r}) must be a preset name or the path of a TOML file")
+        raise ConfigError(
+            f"{source}: `preset.base` ({base!r}) must be a preset name or the path of a TOML file"
+        )
     reference = base.strip()
     if folder is not None and reference.endswith(".toml") and not Path(reference).is_absolute():
         reference = str(folder / reference)
@@ -472,7 +593,9 @@ def resolve_base(document: dict[str, Any], source: str, folder: Path | None = No
         parent, _ = read_document(reference, _seen + (source,))
     except ConfigError as error:
         raise ConfigError(f"{source}: `preset.base`: {error}") from None
-    merged = {table: dict(content) if isinstance(content, dict) else content for table, content in parent.items()}
+    merged = {
+        table: dict(content) if isinstance(content, dict) else content for table, content in parent.items()
+    }
     for table, content in document.items():
         if isinstance(content, dict) and isinstance(merged.get(table), dict):
             merged[table].update(content)
@@ -493,8 +616,11 @@ def document_to_toml(document: dict[str, Any], header: str = "") -> str:
         if isinstance(item, bool):
             return "true" if item else "false"
         if isinstance(item, (int, float)):
-            return repr(item) if not isinstance(item, float) or math.isfinite(item) else ("nan" if item != item else
-                                                                                          ("inf" if item > 0 else "-inf"))
+            return (
+                repr(item)
+                if not isinstance(item, float) or math.isfinite(item)
+                else ("nan" if item != item else ("inf" if item > 0 else "-inf"))
+            )
         if isinstance(item, str):
             return json.dumps(item, ensure_ascii=False)
         if isinstance(item, list):

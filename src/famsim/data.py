@@ -57,7 +57,12 @@ class DataError(ConfigError):
 
 
 QUANTITY_UNITS: dict[str, str] = {
-    "pressure": "Pa", "contraction": "m", "load": "N", "time": "s", "command": "V", "force": "N",
+    "pressure": "Pa",
+    "contraction": "m",
+    "load": "N",
+    "time": "s",
+    "command": "V",
+    "force": "N",
     "relative contraction": "",
 }
 """Each known quantity and the SI unit it is converted to."""
@@ -140,18 +145,23 @@ def _raw_columns(path: Path) -> tuple[list[str], list[list[object]]]:
         with path.open(newline="", encoding="utf-8-sig") as stream:
             rows = list(csv.reader(stream))
     except UnicodeDecodeError as error:
-        raise DataError(f"{path}: not a UTF-8 text file ({error.reason} at byte {error.start}); "
-                        f"save it as UTF-8 CSV") from None
+        raise DataError(
+            f"{path}: not a UTF-8 text file ({error.reason} at byte {error.start}); save it as UTF-8 CSV"
+        ) from None
     rows = [row for row in rows if any(cell.strip() for cell in row)]
     if not rows:
-        raise DataError(f"{path}: the file is empty; it needs a header such as "
-                        f"'pressure [kPa],contraction [mm]' and one row per sample")
+        raise DataError(
+            f"{path}: the file is empty; it needs a header such as "
+            f"'pressure [kPa],contraction [mm]' and one row per sample"
+        )
     header = [cell.strip() for cell in rows[0]]
     columns: list[list[object]] = [[] for _ in header]
     for number, row in enumerate(rows[1:], start=1):
         if len(row) != len(header):
-            raise DataError(f"{path}, row {number} (line {number + 1}): {len(row)} cells for {len(header)} "
-                            f"columns; give every row one value per column")
+            raise DataError(
+                f"{path}, row {number} (line {number + 1}): {len(row)} cells for {len(header)} "
+                f"columns; give every row one value per column"
+            )
         for column, cell in zip(columns, row):
             column.append(cell)
     return header, columns
@@ -169,27 +179,42 @@ def _parse_header(path: Path, header: list[str]) -> dict[str, tuple[int, str]]:
             try:
                 quantity, unit = split_column_name(name)
             except ValueError:
-                raise DataError(f"{where}: no unit in brackets; name it like 'pressure [kPa]' "
-                                f"(known quantities: {', '.join(QUANTITY_UNITS)})") from None
+                raise DataError(
+                    f"{where}: no unit in brackets; name it like 'pressure [kPa]' "
+                    f"(known quantities: {', '.join(QUANTITY_UNITS)})"
+                ) from None
             if quantity not in QUANTITY_UNITS:
                 close = difflib.get_close_matches(quantity, known, n=1)
                 hint = f"did you mean `{close[0]}`? " if close else ""
                 raise DataError(f"{where}: unknown quantity {quantity!r}; {hint}known: {', '.join(known)}")
             try:
-                to_si(f"1 {unit}", QUANTITY_UNITS[quantity], name, f"'{quantity} [{_example_unit(quantity)}]'")
+                to_si(
+                    f"1 {unit}", QUANTITY_UNITS[quantity], name, f"'{quantity} [{_example_unit(quantity)}]'"
+                )
             except ConfigError:
-                raise DataError(f"{where}: {unit!r} is not a unit of {quantity} (SI: {QUANTITY_UNITS[quantity]}); "
-                                f"use e.g. '{quantity} [{_example_unit(quantity)}]'") from None
+                raise DataError(
+                    f"{where}: {unit!r} is not a unit of {quantity} (SI: {QUANTITY_UNITS[quantity]}); "
+                    f"use e.g. '{quantity} [{_example_unit(quantity)}]'"
+                ) from None
         if quantity in found:
-            raise DataError(f"{where}: a second {quantity} column (the first is column {found[quantity][0] + 1}); "
-                            f"keep one")
+            raise DataError(
+                f"{where}: a second {quantity} column (the first is column {found[quantity][0] + 1}); "
+                f"keep one"
+            )
         found[quantity] = (index, unit)
     return found
 
 
 def _example_unit(quantity: str) -> str:
-    return {"pressure": "kPa", "contraction": "mm", "load": "N", "time": "s", "command": "V", "force": "N",
-            "relative contraction": "1"}[quantity]
+    return {
+        "pressure": "kPa",
+        "contraction": "mm",
+        "load": "N",
+        "time": "s",
+        "command": "V",
+        "force": "N",
+        "relative contraction": "1",
+    }[quantity]
 
 
 def _numbers(path: Path, header: str, cells: list[object], unit: str, si_unit: str) -> np.ndarray:
@@ -200,11 +225,14 @@ def _numbers(path: Path, header: str, cells: list[object], unit: str, si_unit: s
         try:
             value = float(cell) if not isinstance(cell, str) else float(cell.strip())
         except (TypeError, ValueError):
-            raise DataError(f"{path}, row {row}, column {header!r}: {cell!r} is not a number; "
-                            f"give a number in {unit}") from None
+            raise DataError(
+                f"{path}, row {row}, column {header!r}: {cell!r} is not a number; give a number in {unit}"
+            ) from None
         if not math.isfinite(value):
-            raise DataError(f"{path}, row {row}, column {header!r}: {cell!r} is not finite; remove the row "
-                            f"or fill in the value")
+            raise DataError(
+                f"{path}, row {row}, column {header!r}: {cell!r} is not finite; remove the row "
+                f"or fill in the value"
+            )
         values[row - 1] = value * factor
     return values
 
@@ -217,22 +245,30 @@ def read_columns(path: str | Path, kind: DataKind) -> dict[str, np.ndarray]:
     allowed = REQUIRED[kind] + OPTIONAL[kind]
     for quantity, (index, _) in found.items():
         if quantity not in allowed:
-            raise DataError(f"{path}, column {index + 1} ({header[index]!r}): a {kind.value} file does not take "
-                            f"{quantity}; remove the column (a {kind.value} file takes: {', '.join(allowed)})")
+            raise DataError(
+                f"{path}, column {index + 1} ({header[index]!r}): a {kind.value} file does not take "
+                f"{quantity}; remove the column (a {kind.value} file takes: {', '.join(allowed)})"
+            )
     if kind == DataKind.QUASI_STATIC and "relative contraction" in found:
         if "contraction" in found:
             raise DataError(f"{path}: both a contraction and a relative contraction column; keep one")
         if "force" not in found:
-            raise DataError(f"{path}: a relative contraction is read in force maps only; add the force column "
-                            f"('force [N]') or give 'contraction [mm]'")
+            raise DataError(
+                f"{path}: a relative contraction is read in force maps only; add the force column "
+                f"('force [N]') or give 'contraction [mm]'"
+            )
         found["contraction"] = found.pop("relative contraction")
         found["relative"] = (found["contraction"][0], "")
     if "force" in found and "load" in found and kind == DataKind.QUASI_STATIC:
-        raise DataError(f"{path}: a force map (force at a held length) takes no load column; keep one of them")
+        raise DataError(
+            f"{path}: a force map (force at a held length) takes no load column; keep one of them"
+        )
     for quantity in REQUIRED[kind]:
         if quantity not in found:
-            raise DataError(f"{path}: no {quantity} column; a {kind.value} file needs "
-                            f"{', '.join(REQUIRED[kind])}, e.g. '{quantity} [{_example_unit(quantity)}]'")
+            raise DataError(
+                f"{path}: no {quantity} column; a {kind.value} file needs "
+                f"{', '.join(REQUIRED[kind])}, e.g. '{quantity} [{_example_unit(quantity)}]'"
+            )
     rows = len(raw[0]) if raw else 0
     if rows == 0:
         raise DataError(f"{path}: the file has a header but no data rows; add one row per sample")
@@ -244,8 +280,10 @@ def read_columns(path: str | Path, kind: DataKind) -> dict[str, np.ndarray]:
             cells = [str(c).strip() for c in raw[index]]
             for row, cell in enumerate(cells, start=1):
                 if cell not in BRANCH_NAMES:
-                    raise DataError(f"{path}, row {row}, column {header[index]!r}: {cell!r} is not "
-                                    f"{' or '.join(BRANCH_NAMES)}; correct it or remove the column")
+                    raise DataError(
+                        f"{path}, row {row}, column {header[index]!r}: {cell!r} is not "
+                        f"{' or '.join(BRANCH_NAMES)}; correct it or remove the column"
+                    )
             columns[quantity] = np.array(cells)
         else:
             si_unit = "" if (quantity == "contraction" and "relative" in found) else QUANTITY_UNITS[quantity]
@@ -259,8 +297,10 @@ def read_columns(path: str | Path, kind: DataKind) -> dict[str, np.ndarray]:
             row = int(bad[0]) + 2
             name = header[found["time"][0]]
             cells = raw[found["time"][0]]
-            raise DataError(f"{path}, row {row}, column {name!r}: time {cells[row - 1]!r} is not after the previous "
-                            f"row's {cells[row - 2]!r}; time must increase: sort the rows or remove the repeated sample")
+            raise DataError(
+                f"{path}, row {row}, column {name!r}: time {cells[row - 1]!r} is not after the previous "
+                f"row's {cells[row - 2]!r}; time must increase: sort the rows or remove the repeated sample"
+            )
     return columns
 
 
@@ -312,11 +352,17 @@ class ForceMapData:
         """Contraction [m] for a muscle of ``relaxed_length`` [m]."""
         return self.contraction * relaxed_length if self.relative else self.contraction
 
-    def select(self, keep: np.ndarray, source: str | None = None) -> "ForceMapData":
+    def select(self, keep: np.ndarray, source: str | None = None) -> ForceMapData:
         """The rows where ``keep`` is true (e.g. some pressures held out of a fit)."""
         keep = np.asarray(keep, dtype=bool)
-        return ForceMapData(source or self.source, self.pressure[keep], self.contraction[keep], self.force[keep],
-                            self.relative, series_labels(self.pressure[keep]))
+        return ForceMapData(
+            source or self.source,
+            self.pressure[keep],
+            self.contraction[keep],
+            self.force[keep],
+            self.relative,
+            series_labels(self.pressure[keep]),
+        )
 
 
 def is_force_map(path: str | Path) -> bool:
@@ -329,19 +375,28 @@ def read_force_map(path: str | Path) -> ForceMapData:
     """A force map: ``pressure``, ``contraction`` or ``relative contraction [1]``, ``force``."""
     columns = read_columns(path, DataKind.QUASI_STATIC)
     if "force" not in columns:
-        raise DataError(f"{path}: no force column; a force map gives the force at each held length, "
-                        f"e.g. 'force [N]'")
+        raise DataError(
+            f"{path}: no force column; a force map gives the force at each held length, e.g. 'force [N]'"
+        )
     pressure = columns["pressure"]
-    return ForceMapData(str(path), pressure, columns["contraction"], columns["force"], "relative" in columns,
-                        series_labels(pressure))
+    return ForceMapData(
+        str(path),
+        pressure,
+        columns["contraction"],
+        columns["force"],
+        "relative" in columns,
+        series_labels(pressure),
+    )
 
 
 def read_quasi_static(path: str | Path) -> QuasiStaticData:
     """A quasi-static test (pressure, contraction, optional load and branch), SI units."""
     columns = read_columns(path, DataKind.QUASI_STATIC)
     if "force" in columns:
-        raise DataError(f"{path}: a force map (force at a held length); read it with read_force_map "
-                        f"(famsim fit quasi-static and famsim compare do)")
+        raise DataError(
+            f"{path}: a force map (force at a held length); read it with read_force_map "
+            f"(famsim fit quasi-static and famsim compare do)"
+        )
     pressure = columns["pressure"]
     load = columns.get("load", np.zeros_like(pressure))
     if "branch" in columns:
@@ -371,10 +426,19 @@ def read_dynamic(path: str | Path) -> DynamicData:
     off = np.abs(time - grid) > UNIFORM_TOLERANCE * period
     if off.any():
         row = int(np.flatnonzero(off)[0]) + 1
-        raise DataError(f"{path}, row {row}, column 'time': {time[row - 1]:.9g} s is off the uniform grid of "
-                        f"{period:.6g} s from {time[0]:.9g} s; resample the run to a uniform period")
-    return DynamicData(str(path), time - time[0], columns["command"], columns["pressure"], columns["contraction"],
-                       columns.get("force"), period)
+        raise DataError(
+            f"{path}, row {row}, column 'time': {time[row - 1]:.9g} s is off the uniform grid of "
+            f"{period:.6g} s from {time[0]:.9g} s; resample the run to a uniform period"
+        )
+    return DynamicData(
+        str(path),
+        time - time[0],
+        columns["command"],
+        columns["pressure"],
+        columns["contraction"],
+        columns.get("force"),
+        period,
+    )
 
 
 def detect_kind(path: str | Path) -> DataKind:

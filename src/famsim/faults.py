@@ -58,7 +58,7 @@ FAULT_KINDS: dict[str, str] = {
     "sensor-dropout": "the sensor reads `magnitude` instead of the plant (default 0) [m, Pa or N, the sensor's unit]",
     "stuck-sensor": "the sensor holds the reading of the sample before the fault; no magnitude",
     "noise-burst": "white noise of standard deviation `magnitude` [m, Pa or N, the sensor's unit] added to the "
-                   "reading",
+    "reading",
     "encoder-glitch": "the position reading is offset by `magnitude` [m] (lost or extra encoder counts)",
     "stuck-valve": "the valve stays where it was when the fault started; no magnitude",
     "slow-valve": "the valve lags as a first order with corner frequency `magnitude` [Hz]",
@@ -77,15 +77,24 @@ SENSOR_KINDS = ("sensor-dropout", "stuck-sensor", "noise-burst", "encoder-glitch
 VALVE_KINDS = ("stuck-valve", "slow-valve")
 PLANT_KINDS = ("supply-drop", "load-step")
 _MAGNITUDE_UNITS = {"encoder-glitch": "m", "slow-valve": "Hz", "supply-drop": "", "load-step": "N"}
-_MAGNITUDE_EXAMPLES = {"position": '"0.5 mm"', "pressure": '"20 kPa"', "force": '"2 N"', "encoder-glitch": '"0.5 mm"',
-                       "slow-valve": '"10 Hz"', "supply-drop": "0.5", "load-step": '"20 N"'}
+_MAGNITUDE_EXAMPLES = {
+    "position": '"0.5 mm"',
+    "pressure": '"20 kPa"',
+    "force": '"2 N"',
+    "encoder-glitch": '"0.5 mm"',
+    "slow-valve": '"10 Hz"',
+    "supply-drop": "0.5",
+    "load-step": '"20 N"',
+}
 
 # ---- the fault table the compiled loop reads: one row per fault -------------------------------
 KIND, SENSOR, START_SAMPLE, END_SAMPLE, MAGNITUDE, AUXILIARY = range(6)
 FAULT_COLUMNS = 6
 # AUXILIARY: the noise column of a burst; the valve's decay per integrator step of a slow valve
 KIND_CODES: dict[str, int] = {kind: code for code, kind in enumerate(FAULT_KINDS)}
-SENSOR_DROPOUT, STUCK_SENSOR, NOISE_BURST, ENCODER_GLITCH, STUCK_VALVE, SLOW_VALVE, SUPPLY_DROP, LOAD_STEP = range(8)
+SENSOR_DROPOUT, STUCK_SENSOR, NOISE_BURST, ENCODER_GLITCH, STUCK_VALVE, SLOW_VALVE, SUPPLY_DROP, LOAD_STEP = (
+    range(8)
+)
 # the compiled code tells sensor kinds by code <= ENCODER_GLITCH: keep the kinds in this order
 assert [KIND_CODES[kind] for kind in SENSOR_KINDS + VALVE_KINDS + PLANT_KINDS] == list(range(8))
 SENSOR_CODES: dict[str, int] = {sensor: code for code, sensor in enumerate(SENSORS)}
@@ -135,23 +144,37 @@ class Fault:
     def __post_init__(self) -> None:
         if not isinstance(self.kind, str) or self.kind not in FAULT_KINDS:
             hint = _suggest(self.kind, list(FAULT_KINDS)) if isinstance(self.kind, str) else ""
-            raise FaultFieldError("kind", f"fault kind {self.kind!r} is unknown; {hint}choose one of "
-                                          f"{', '.join(FAULT_KINDS)}")
-        start, duration, magnitude = (_real("start", self.start), _real("duration", self.duration),
-                                      _real("magnitude", self.magnitude))
+            raise FaultFieldError(
+                "kind", f"fault kind {self.kind!r} is unknown; {hint}choose one of {', '.join(FAULT_KINDS)}"
+            )
+        start, duration, magnitude = (
+            _real("start", self.start),
+            _real("duration", self.duration),
+            _real("magnitude", self.magnitude),
+        )
         if not (math.isfinite(start) and start >= 0.0):
-            raise FaultFieldError("start", f"fault start must be a finite time of at least 0 s (got {start!r} s); "
-                                           "give the time into the run the fault begins, e.g. 8.0")
+            raise FaultFieldError(
+                "start",
+                f"fault start must be a finite time of at least 0 s (got {start!r} s); "
+                "give the time into the run the fault begins, e.g. 8.0",
+            )
         if not duration > 0.0:  # NaN fails too
-            raise FaultFieldError("duration", f"fault duration must be positive (got {duration!r} s); give how long "
-                                              "it lasts, e.g. 0.2, or inf for the rest of the run")
+            raise FaultFieldError(
+                "duration",
+                f"fault duration must be positive (got {duration!r} s); give how long "
+                "it lasts, e.g. 0.2, or inf for the rest of the run",
+            )
         if self.sensor not in SENSORS:
             hint = _suggest(self.sensor, list(SENSORS)) if isinstance(self.sensor, str) else ""
-            raise FaultFieldError("sensor", f"fault sensor {self.sensor!r} is unknown; {hint}choose one of "
-                                            f"{', '.join(SENSORS)}")
+            raise FaultFieldError(
+                "sensor", f"fault sensor {self.sensor!r} is unknown; {hint}choose one of {', '.join(SENSORS)}"
+            )
         if self.kind == "encoder-glitch" and self.sensor != "position":
-            raise FaultFieldError("sensor", f"an encoder glitch acts on the position reading, not on {self.sensor!r}; "
-                                            "leave sensor at 'position', or use a sensor-dropout or noise-burst")
+            raise FaultFieldError(
+                "sensor",
+                f"an encoder glitch acts on the position reading, not on {self.sensor!r}; "
+                "leave sensor at 'position', or use a sensor-dropout or noise-burst",
+            )
         magnitude = self._checked_magnitude(magnitude)
         object.__setattr__(self, "start", start)
         object.__setattr__(self, "duration", duration)
@@ -161,31 +184,48 @@ class Fault:
         kind, unit = self.kind, self.unit
         if kind in ("stuck-sensor", "stuck-valve"):
             if not math.isnan(magnitude):
-                raise FaultFieldError("magnitude", f"a {kind} fault takes no magnitude (got {magnitude!r}); leave it out")
+                raise FaultFieldError(
+                    "magnitude", f"a {kind} fault takes no magnitude (got {magnitude!r}); leave it out"
+                )
             return magnitude
         if kind == "sensor-dropout":
             if math.isnan(magnitude):
                 return 0.0
             if not math.isfinite(magnitude):
-                raise FaultFieldError("magnitude", f"a sensor-dropout reads a finite value (got {magnitude!r} {unit}); "
-                                                   "give the value the sensor reads while it is out, or leave it out for 0")
+                raise FaultFieldError(
+                    "magnitude",
+                    f"a sensor-dropout reads a finite value (got {magnitude!r} {unit}); "
+                    "give the value the sensor reads while it is out, or leave it out for 0",
+                )
             return magnitude
         if math.isnan(magnitude):
             raise FaultFieldError("magnitude", f"a {kind} fault needs a magnitude: {FAULT_KINDS[kind]}")
         if kind == "noise-burst" and not (math.isfinite(magnitude) and magnitude > 0.0):
-            raise FaultFieldError("magnitude", f"a noise-burst's magnitude is a standard deviation and must be positive "
-                                               f"and finite (got {magnitude!r} {unit}); e.g. "
-                                               f"{_MAGNITUDE_EXAMPLES[self.sensor]}")
+            raise FaultFieldError(
+                "magnitude",
+                f"a noise-burst's magnitude is a standard deviation and must be positive "
+                f"and finite (got {magnitude!r} {unit}); e.g. "
+                f"{_MAGNITUDE_EXAMPLES[self.sensor]}",
+            )
         if kind == "slow-valve" and not (math.isfinite(magnitude) and magnitude > 0.0):
-            raise FaultFieldError("magnitude", f"a slow-valve's magnitude is the valve's corner frequency and must be "
-                                               f"positive and finite (got {magnitude!r} Hz); a valve of 0 Hz is a "
-                                               "stuck-valve")
+            raise FaultFieldError(
+                "magnitude",
+                f"a slow-valve's magnitude is the valve's corner frequency and must be "
+                f"positive and finite (got {magnitude!r} Hz); a valve of 0 Hz is a "
+                "stuck-valve",
+            )
         if kind == "supply-drop" and not 0.0 <= magnitude < 1.0:
-            raise FaultFieldError("magnitude", f"a supply-drop's magnitude is the supply pressure left as a fraction of "
-                                               f"nominal, in [0, 1) (got {magnitude!r}); e.g. 0.5 for half the supply")
+            raise FaultFieldError(
+                "magnitude",
+                f"a supply-drop's magnitude is the supply pressure left as a fraction of "
+                f"nominal, in [0, 1) (got {magnitude!r}); e.g. 0.5 for half the supply",
+            )
         if kind in ("encoder-glitch", "load-step") and not (math.isfinite(magnitude) and magnitude != 0.0):
-            raise FaultFieldError("magnitude", f"a {kind}'s magnitude must be finite and not zero (got {magnitude!r} "
-                                               f"{unit}); e.g. {_MAGNITUDE_EXAMPLES[kind]}")
+            raise FaultFieldError(
+                "magnitude",
+                f"a {kind}'s magnitude must be finite and not zero (got {magnitude!r} "
+                f"{unit}); e.g. {_MAGNITUDE_EXAMPLES[kind]}",
+            )
         return magnitude
 
     @property
@@ -215,7 +255,9 @@ class Fault:
 
     def describe(self) -> str:
         """One line for a report, e.g. ``position sensor drops out from 8 s for 0.2 s``."""
-        window = f"from {self.start:g} s" + (" on" if math.isinf(self.duration) else f" for {self.duration:g} s")
+        window = f"from {self.start:g} s" + (
+            " on" if math.isinf(self.duration) else f" for {self.duration:g} s"
+        )
         value = f"{self.magnitude:g} {self.unit}"
         sensor = f"{self.sensor} sensor"
         what = {
@@ -247,33 +289,45 @@ def fault_from_table(table: dict, where: str) -> Fault:
     :class:`famsim.config.ConfigError` naming ``where.key``, the value and the fix.
     """
     if not isinstance(table, dict):
-        raise ConfigError(f"`{where}` must be a table such as {{ kind = \"stuck-sensor\", sensor = \"position\", "
-                          f"start = \"8 s\", duration = \"0.2 s\" }} (got {table!r})")
+        raise ConfigError(
+            f'`{where}` must be a table such as {{ kind = "stuck-sensor", sensor = "position", '
+            f'start = "8 s", duration = "0.2 s" }} (got {table!r})'
+        )
     for key in table:
         if key not in _TABLE_KEYS:
-            raise ConfigError(f"`{where}.{key}` is not a fault field; {_suggest(str(key), list(_TABLE_KEYS))}"
-                              f"a fault has {', '.join(_TABLE_KEYS)}")
+            raise ConfigError(
+                f"`{where}.{key}` is not a fault field; {_suggest(str(key), list(_TABLE_KEYS))}"
+                f"a fault has {', '.join(_TABLE_KEYS)}"
+            )
     kind = table.get("kind")
     if kind is None:
         raise ConfigError(f"`{where}` needs `kind`, one of {', '.join(FAULT_KINDS)}")
     if not isinstance(kind, str) or kind not in FAULT_KINDS:
         hint = _suggest(kind, list(FAULT_KINDS)) if isinstance(kind, str) else ""
-        raise ConfigError(f"`{where}.kind`: {kind!r} is not a fault kind; {hint}choose one of {', '.join(FAULT_KINDS)}")
+        raise ConfigError(
+            f"`{where}.kind`: {kind!r} is not a fault kind; {hint}choose one of {', '.join(FAULT_KINDS)}"
+        )
     sensor = table.get("sensor", "position")
     if not isinstance(sensor, str) or sensor not in SENSORS:
         hint = _suggest(sensor, list(SENSORS)) if isinstance(sensor, str) else ""
-        raise ConfigError(f"`{where}.sensor`: {sensor!r} is not a sensor; {hint}choose one of {', '.join(SENSORS)}")
+        raise ConfigError(
+            f"`{where}.sensor`: {sensor!r} is not a sensor; {hint}choose one of {', '.join(SENSORS)}"
+        )
     if "sensor" in table and kind not in SENSOR_KINDS:
         raise ConfigError(f"`{where}.sensor`: a {kind} fault acts on no sensor (got {sensor!r}); remove it")
     if "start" not in table:
-        raise ConfigError(f"`{where}` needs `start`, the time into the run the fault begins, e.g. \"8 s\"")
+        raise ConfigError(f'`{where}` needs `start`, the time into the run the fault begins, e.g. "8 s"')
     start = to_si(table["start"], "s", f"{where}.start", '"8 s"')
-    duration = to_si(table["duration"], "s", f"{where}.duration", '"0.2 s"') if "duration" in table else math.inf
+    duration = (
+        to_si(table["duration"], "s", f"{where}.duration", '"0.2 s"') if "duration" in table else math.inf
+    )
     magnitude = math.nan
     if "magnitude" in table:
         if kind in ("stuck-sensor", "stuck-valve"):
-            raise ConfigError(f"`{where}.magnitude`: a {kind} fault takes no magnitude (got {table['magnitude']!r}); "
-                              "remove it")
+            raise ConfigError(
+                f"`{where}.magnitude`: a {kind} fault takes no magnitude (got {table['magnitude']!r}); "
+                "remove it"
+            )
         unit = SENSOR_UNITS[sensor] if kind in ("sensor-dropout", "noise-burst") else _MAGNITUDE_UNITS[kind]
         example = _MAGNITUDE_EXAMPLES[sensor if kind in ("sensor-dropout", "noise-burst") else kind]
         magnitude = to_si(table["magnitude"], unit, f"{where}.magnitude", example)
@@ -307,8 +361,13 @@ class EncodedFaults:
 
 def no_faults(plant: PlantParameters) -> EncodedFaults:
     """The encoding of a run without faults: one phase on the healthy plant."""
-    return EncodedFaults(np.zeros((0, FAULT_COLUMNS)), np.zeros((0, 0)), (plant.compiled(),),
-                         np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64))
+    return EncodedFaults(
+        np.zeros((0, FAULT_COLUMNS)),
+        np.zeros((0, 0)),
+        (plant.compiled(),),
+        np.zeros(1, dtype=np.int64),
+        np.zeros(1, dtype=np.int64),
+    )
 
 
 def first_sample_from(time: float, sample_period: float, samples: int) -> int:
@@ -319,8 +378,15 @@ def first_sample_from(time: float, sample_period: float, samples: int) -> int:
     return int(min(samples + 1, max(0, math.ceil(time / sample_period - _EDGE_TOLERANCE))))
 
 
-def encode_faults(faults: Sequence[Fault], plant: PlantParameters, *, sample_period: float, samples: int,
-                  dt: float, seed: int) -> EncodedFaults:
+def encode_faults(
+    faults: Sequence[Fault],
+    plant: PlantParameters,
+    *,
+    sample_period: float,
+    samples: int,
+    dt: float,
+    seed: int,
+) -> EncodedFaults:
     """:class:`EncodedFaults` for ``faults`` on ``plant`` (its valve's own bandwidth
     included), a run of ``samples`` sample periods of ``sample_period`` [s], integrator
     step ``dt`` [s] and noise ``seed``.
@@ -335,11 +401,15 @@ def encode_faults(faults: Sequence[Fault], plant: PlantParameters, *, sample_per
         return no_faults(plant)
     for index, fault in enumerate(faults):
         if not isinstance(fault, Fault):
-            raise TypeError(f"faults[{index}] is {fault!r}, not a famsim.faults.Fault; build it with "
-                            "Fault(kind, start, ...) or fault_from_table")
+            raise TypeError(
+                f"faults[{index}] is {fault!r}, not a famsim.faults.Fault; build it with "
+                "Fault(kind, start, ...) or fault_from_table"
+            )
         if fault.kind == "slow-valve" and valve_bandwidth > 0.0 and fault.magnitude >= valve_bandwidth:
-            raise ValueError(f"faults[{index}] ({fault.describe()}) is not slower than the valve's own "
-                             f"{valve_bandwidth:g} Hz; give a corner frequency below it")
+            raise ValueError(
+                f"faults[{index}] ({fault.describe()}) is not slower than the valve's own "
+                f"{valve_bandwidth:g} Hz; give a corner frequency below it"
+            )
     table = np.zeros((len(faults), FAULT_COLUMNS))
     bursts = 0
     for row, fault in zip(table, faults):
@@ -353,8 +423,11 @@ def encode_faults(faults: Sequence[Fault], plant: PlantParameters, *, sample_per
             bursts += 1
         elif fault.kind == "slow-valve":
             row[AUXILIARY] = 2.0 * math.pi * fault.magnitude  # the lag's rate [1/s]
-    burst_noise = (np.random.default_rng([seed, 1]).standard_normal((samples + 1, bursts)) if bursts
-                   else np.zeros((0, 0)))
+    burst_noise = (
+        np.random.default_rng([seed, 1]).standard_normal((samples + 1, bursts))
+        if bursts
+        else np.zeros((0, 0))
+    )
     variants, starts, phase_variants = _plant_phases(faults, table, plant, samples)
     return EncodedFaults(table, burst_noise, variants, starts, phase_variants)
 
@@ -376,7 +449,9 @@ def _plant_phases(faults: tuple[Fault, ...], table: np.ndarray, plant: PlantPara
         if not phase_variants or phase_variants[-1] != variant:
             starts.append(edge)
             phase_variants.append(variant)
-    variants = tuple(_faulted_plant(plant, [faults[index] for index in active]).compiled() for active in combinations)
+    variants = tuple(
+        _faulted_plant(plant, [faults[index] for index in active]).compiled() for active in combinations
+    )
     return variants, np.array(starts, dtype=np.int64), np.array(phase_variants, dtype=np.int64)
 
 
@@ -387,8 +462,9 @@ def _faulted_plant(plant: PlantParameters, active: list[Fault]) -> PlantParamete
     a one-point script, which holds its value at every time)."""
     drops = [fault.magnitude for fault in active if fault.kind == "supply-drop"]
     if drops:
-        plant = plant.replace(fluid=dataclasses.replace(
-            plant.fluid, supply_pressure=plant.fluid.supply_pressure * min(drops)))
+        plant = plant.replace(
+            fluid=dataclasses.replace(plant.fluid, supply_pressure=plant.fluid.supply_pressure * min(drops))
+        )
     steps = [fault.magnitude for fault in active if fault.kind == "load-step"]
     if steps:
         added = math.fsum(steps)
@@ -396,15 +472,23 @@ def _faulted_plant(plant: PlantParameters, active: list[Fault]) -> PlantParamete
         if not load.disturbance_times:
             load = dataclasses.replace(load, disturbance_times=(0.0,), disturbance_tensions=(added,))
         else:
-            load = dataclasses.replace(load, disturbance_tensions=tuple(t + added for t in load.disturbance_tensions))
+            load = dataclasses.replace(
+                load, disturbance_tensions=tuple(t + added for t in load.disturbance_tensions)
+            )
         plant = plant.replace(load=load)
     return plant
 
 
 # ---- what the compiled loop does with the table ---------------------------------------------------------
 @njit
-def apply_sensor_faults(faults: np.ndarray, sample: int, burst_noise: np.ndarray, held: np.ndarray,
-                        readings: np.ndarray, previous: np.ndarray) -> None:
+def apply_sensor_faults(
+    faults: np.ndarray,
+    sample: int,
+    burst_noise: np.ndarray,
+    held: np.ndarray,
+    readings: np.ndarray,
+    previous: np.ndarray,
+) -> None:
     """Turn the healthy ``readings`` of ``sample`` (position [m], pressure [Pa], tension [N],
     in place) into the faulted ones, in the order of the table. ``previous`` holds the
     readings the controller got at the sample before (updated here); ``held`` the value each
@@ -473,8 +557,10 @@ class SafeRange:
             if not math.isfinite(getattr(self, name)):
                 raise ValueError(f"safe range {name} must be finite (got {getattr(self, name)!r})")
         if not self.min_contraction < self.max_contraction:
-            raise ValueError(f"safe range min_contraction ({self.min_contraction:g} m) must be below max_contraction "
-                             f"({self.max_contraction:g} m)")
+            raise ValueError(
+                f"safe range min_contraction ({self.min_contraction:g} m) must be below max_contraction "
+                f"({self.max_contraction:g} m)"
+            )
         if not self.max_pressure > 0.0:
             raise ValueError(f"safe range max_pressure must be positive (got {self.max_pressure:g} Pa gauge)")
 
@@ -500,12 +586,16 @@ class SafeRange:
             lowest = -EXTENSION_ALLOWANCE * relaxed_length
         else:
             lowest = -HARD_STOP_TOLERANCE
-        return cls(lowest, plant.geometry.contraction_limit,
-                   plant.fluid.supply_pressure * (1.0 + PRESSURE_TOLERANCE))
+        return cls(
+            lowest, plant.geometry.contraction_limit, plant.fluid.supply_pressure * (1.0 + PRESSURE_TOLERANCE)
+        )
 
     def to_dict(self) -> dict:
-        return {"min_contraction": self.min_contraction, "max_contraction": self.max_contraction,
-                "max_pressure": self.max_pressure}
+        return {
+            "min_contraction": self.min_contraction,
+            "max_contraction": self.max_contraction,
+            "max_pressure": self.max_pressure,
+        }
 
 
 @dataclass(frozen=True)
@@ -539,23 +629,35 @@ def first_excursion(result: ClosedLoopResult, safe: SafeRange) -> Excursion | No
 
     record = result.record
     contraction, pressure = record[:, CONTRACTION], record[:, PRESSURE]
-    inside = ((contraction >= safe.min_contraction) & (contraction <= safe.max_contraction)
-              & (pressure <= safe.max_pressure))
+    inside = (
+        (contraction >= safe.min_contraction)
+        & (contraction <= safe.max_contraction)
+        & (pressure <= safe.max_pressure)
+    )
     if not inside.all():
         index = int(np.argmin(inside))
         time, x, p = float(record[index, TIME]), float(contraction[index]), float(pressure[index])
         if not math.isfinite(x):
             return Excursion(time, f"contraction {x!r} is not finite", "contraction")
         if x > safe.max_contraction:
-            return Excursion(time, f"contraction {x * 1e3:.4g} mm above the stroke limit "
-                                   f"{safe.max_contraction * 1e3:.4g} mm", "contraction")
+            return Excursion(
+                time,
+                f"contraction {x * 1e3:.4g} mm above the stroke limit {safe.max_contraction * 1e3:.4g} mm",
+                "contraction",
+            )
         if x < safe.min_contraction:
-            return Excursion(time, f"contraction {x * 1e3:.4g} mm below the stroke limit "
-                                   f"{safe.min_contraction * 1e3:.4g} mm", "contraction")
+            return Excursion(
+                time,
+                f"contraction {x * 1e3:.4g} mm below the stroke limit {safe.min_contraction * 1e3:.4g} mm",
+                "contraction",
+            )
         if not math.isfinite(p):
             return Excursion(time, f"pressure {p!r} is not finite", "pressure")
-        return Excursion(time, f"pressure {_pressure_text(p)} above the limit {_pressure_text(safe.max_pressure)}",
-                         "pressure")
+        return Excursion(
+            time,
+            f"pressure {_pressure_text(p)} above the limit {_pressure_text(safe.max_pressure)}",
+            "pressure",
+        )
     if result.status != Status.SUCCESS:
         return Excursion(float(result.failure_time), result.message, "runner")
     return None

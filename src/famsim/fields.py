@@ -154,8 +154,10 @@ def mirror_type(cls: type) -> type:
     mirror.__module__ = cls.__module__
     # importable under its name, so that numba's cache and pickle (Dask) can find it
     setattr(sys.modules[cls.__module__], mirror.__name__, mirror)
-    mirror.__doc__ = (f"The compiled mirror of :class:`{cls.__module__}.{cls.__name__}` (same names, SI; "
-                      f"see :mod:`famsim.fields`).")
+    mirror.__doc__ = (
+        f"The compiled mirror of :class:`{cls.__module__}.{cls.__name__}` (same names, SI; "
+        f"see :mod:`famsim.fields`)."
+    )
     _MIRRORS[cls] = mirror
     return mirror
 
@@ -243,8 +245,9 @@ def format_bound(declaration: Declaration) -> str:
     return ", ".join(parts)
 
 
-def reference_rows(cls: type, table_of: dict[type, str], recurse: bool = True
-                   ) -> list[tuple[str, str, str, str, str, str]]:
+def reference_rows(
+    cls: type, table_of: dict[type, str], recurse: bool = True
+) -> list[tuple[str, str, str, str, str, str]]:
     """``(table, key, unit, bounds, used by, description)`` for every TOML field under ``cls``,
     in declaration order (``recurse=False``: its own fields only)."""
     rows = []

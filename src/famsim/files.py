@@ -14,10 +14,12 @@ import json
 import os
 import re
 import tempfile
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
+
 
 def _read_umask() -> int:
     mask = os.umask(0)

@@ -36,19 +36,25 @@ factor ``k`` (:mod:`famsim.muscle.end_effects`).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
 from famsim._jit import njit
 from famsim.data import ForceMapData
 from famsim.identify import (
-    FitError, FitResult, LeastSquaresResult, Unknown, _channels_vector, robust_least_squares, with_values,
+    FitError,
+    FitResult,
+    LeastSquaresResult,
+    Unknown,
+    _channels_vector,
+    robust_least_squares,
+    with_values,
 )
+from famsim.muscle.end_effects import EndModel
 from famsim.params import PlantParameters, StiffnessModel, compiled
 from famsim.quasistatic import static_residual
-from famsim.muscle.end_effects import EndModel
 
 FORCE_MAP_THRESHOLD = 3.0
 """[%] the issue's target: max error at most 3% of stroke and 3% of maximum force."""
@@ -63,8 +69,9 @@ def _forces(p: tuple, pressures: np.ndarray, contractions: np.ndarray, signs: np
 
 
 @njit(inline="never")
-def _holding_contraction(p: tuple, pressure: float, force: float, measured: float, low: float, high: float,
-                         step: float) -> float:
+def _holding_contraction(
+    p: tuple, pressure: float, force: float, measured: float, low: float, high: float, step: float
+) -> float:
     """The contraction [m] nearest ``measured`` at which the model holds ``force`` [N] at
     ``pressure`` [Pa]: from ``measured``, steps of ``step`` [m] outwards on both sides
     (within ``[low, high]``) to the first sign change, refined by bisection; the nearer of
@@ -99,11 +106,20 @@ def _holding_contraction(p: tuple, pressure: float, force: float, measured: floa
 
 
 @njit(inline="never")
-def _holding_all(p: tuple, pressures: np.ndarray, forces: np.ndarray, measured: np.ndarray, low: float, high: float,
-                 step: float) -> np.ndarray:
+def _holding_all(
+    p: tuple,
+    pressures: np.ndarray,
+    forces: np.ndarray,
+    measured: np.ndarray,
+    low: float,
+    high: float,
+    step: float,
+) -> np.ndarray:
     out = np.empty(pressures.shape[0])
     for index in range(pressures.shape[0]):
-        out[index] = _holding_contraction(p, pressures[index], forces[index], measured[index], low, high, step)
+        out[index] = _holding_contraction(
+            p, pressures[index], forces[index], measured[index], low, high, step
+        )
     return out
 
 
@@ -114,7 +130,9 @@ def model_forces(plant: PlantParameters, data: ForceMapData, relaxed_length: flo
     return _forces(compiled(plant), data.pressure, x, np.ones_like(x))
 
 
-def holding_contractions(plant: PlantParameters, data: ForceMapData, step_fraction: float = 2e-3) -> np.ndarray:
+def holding_contractions(
+    plant: PlantParameters, data: ForceMapData, step_fraction: float = 2e-3
+) -> np.ndarray:
     """The model's contraction [m] holding each measured force at its pressure, the root
     nearest the measured contraction (module docstring); ``step_fraction`` of ``L0`` is
     the search step. NaN on the ``P = 0`` points (not a stroke error: module docstring)."""
@@ -123,8 +141,15 @@ def holding_contractions(plant: PlantParameters, data: ForceMapData, step_fracti
     low = -(plant.geometry.braid_length - length) * (1.0 - 1e-6)  # the straight braid, L = b
     high = plant.geometry.contraction_limit * (1.0 - 1e-6)
     measured = data.contraction_at(length)
-    out = _holding_all(p, data.pressure.astype(float), data.force.astype(float), measured.astype(float), low, high,
-                       step_fraction * length)
+    out = _holding_all(
+        p,
+        data.pressure.astype(float),
+        data.force.astype(float),
+        measured.astype(float),
+        low,
+        high,
+        step_fraction * length,
+    )
     return np.where(data.pressure > 0.0, out, np.nan)
 
 
@@ -140,9 +165,13 @@ class SeriesAccuracy:
     def to_dict(self) -> dict:
         def clean(v: float) -> float | None:
             return float(v) if math.isfinite(v) else None
-        return {"pressure_pa": self.pressure, "points": self.points,
-                "max_abs_percent_of_stroke": clean(self.max_stroke_percent),
-                "max_abs_percent_of_max_force": clean(self.max_force_percent)}
+
+        return {
+            "pressure_pa": self.pressure,
+            "points": self.points,
+            "max_abs_percent_of_stroke": clean(self.max_stroke_percent),
+            "max_abs_percent_of_max_force": clean(self.max_force_percent),
+        }
 
 
 @dataclass(frozen=True)
@@ -171,7 +200,7 @@ class ForceMapAccuracy:
 
     @property
     def rms_force_percent(self) -> float:
-        return float(np.sqrt(np.mean(self.force_errors ** 2))) / self.max_force * 100.0
+        return float(np.sqrt(np.mean(self.force_errors**2))) / self.max_force * 100.0
 
     @property
     def max_stroke_percent(self) -> float:
@@ -188,25 +217,34 @@ class ForceMapAccuracy:
 
     @property
     def within_target(self) -> bool:
-        return bool(self.max_force_percent <= FORCE_MAP_THRESHOLD and self.max_stroke_percent <= FORCE_MAP_THRESHOLD)
+        return bool(
+            self.max_force_percent <= FORCE_MAP_THRESHOLD and self.max_stroke_percent <= FORCE_MAP_THRESHOLD
+        )
 
     def to_dict(self) -> dict:
-        return {"kind": "force-map", "stroke_m": self.stroke, "max_force_n": self.max_force,
-                "stroke_is": "the largest contraction in the data; % of stroke on the P > 0 curves only "
-                             "(at P = 0 the curve is flat: the holding length is undetermined)",
-                "max_force_is": "the largest |force| in the data",
-                "max_abs_percent_of_stroke": self.max_stroke_percent,
-                "max_abs_percent_of_max_force": self.max_force_percent,
-                "rms_percent_of_max_force": self.rms_force_percent,
-                "threshold_percent": FORCE_MAP_THRESHOLD, "within_target": self.within_target,
-                "series": [s.to_dict() for s in self.series]}
+        return {
+            "kind": "force-map",
+            "stroke_m": self.stroke,
+            "max_force_n": self.max_force,
+            "stroke_is": "the largest contraction in the data; % of stroke on the P > 0 curves only "
+            "(at P = 0 the curve is flat: the holding length is undetermined)",
+            "max_force_is": "the largest |force| in the data",
+            "max_abs_percent_of_stroke": self.max_stroke_percent,
+            "max_abs_percent_of_max_force": self.max_force_percent,
+            "rms_percent_of_max_force": self.rms_force_percent,
+            "threshold_percent": FORCE_MAP_THRESHOLD,
+            "within_target": self.within_target,
+            "series": [s.to_dict() for s in self.series],
+        }
 
     def summary(self) -> str:
         verdict = "within" if self.within_target else "OUTSIDE"
-        return (f"force-map error: max {self.max_force_percent:.2f}% of max force {self.max_force:.0f} N "
-                f"(RMS {self.rms_force_percent:.2f}%), max {self.max_stroke_percent:.2f}% of stroke "
-                f"{self.stroke * 1e3:.2f} mm (the largest contraction in the data; P > 0 curves); {verdict} "
-                f"{FORCE_MAP_THRESHOLD:g}% in both")
+        return (
+            f"force-map error: max {self.max_force_percent:.2f}% of max force {self.max_force:.0f} N "
+            f"(RMS {self.rms_force_percent:.2f}%), max {self.max_stroke_percent:.2f}% of stroke "
+            f"{self.stroke * 1e3:.2f} mm (the largest contraction in the data; P > 0 curves); {verdict} "
+            f"{FORCE_MAP_THRESHOLD:g}% in both"
+        )
 
 
 def force_map_accuracy(plant: PlantParameters, maps: Sequence[ForceMapData]) -> ForceMapAccuracy:
@@ -228,7 +266,11 @@ def force_map_accuracy(plant: PlantParameters, maps: Sequence[ForceMapData]) -> 
         keep = series_ids == label
         fe, de = np.abs(force_errors[keep]), np.abs(displacement[keep])
         pressure = float(pressures[keep][0])
-        worst = float(np.max(np.where(np.isfinite(de), de, np.inf))) / stroke * 100.0 if pressure > 0.0 else math.nan
+        worst = (
+            float(np.max(np.where(np.isfinite(de), de, np.inf))) / stroke * 100.0
+            if pressure > 0.0
+            else math.nan
+        )
         series.append(SeriesAccuracy(pressure, int(keep.sum()), worst, float(fe.max()) / max_force * 100.0))
     return ForceMapAccuracy(stroke, max_force, tuple(series), force_errors, displacement, pressurised)
 
@@ -255,35 +297,58 @@ def default_parameters(plant: PlantParameters, fit_geometry: bool) -> tuple[str,
 def force_map_unknowns(plant: PlantParameters, names: Sequence[str]) -> list[Unknown]:
     """Starts (the preset's values), bounds and scales of the named parameters."""
     if plant.tube.model == StiffnessModel.LINEAR:
-        raise FitError(f"preset {plant.name} has a linear tube; a force map is fitted with a Mooney-Rivlin tube "
-                       f"(it is stretched past L0): start from a preset with tube.model = \"mooney-rivlin\"")
+        raise FitError(
+            f"preset {plant.name} has a linear tube; a force map is fitted with a Mooney-Rivlin tube "
+            f'(it is stretched past L0): start from a preset with tube.model = "mooney-rivlin"'
+        )
     tube = plant.tube
     rubber = max(tube.c1 + tube.c2, 1e4)
     unknowns = []
     for name in names:
         if name == "braid_angle":
-            unknowns.append(Unknown("braid_angle", "rad", plant.geometry.relaxed_braid_angle, math.radians(5.0),
-                                    math.radians(50.0), 0.1))
+            unknowns.append(
+                Unknown(
+                    "braid_angle",
+                    "rad",
+                    plant.geometry.relaxed_braid_angle,
+                    math.radians(5.0),
+                    math.radians(50.0),
+                    0.1,
+                )
+            )
         elif name == "c1":
-            unknowns.append(Unknown("c1", "Pa", tube.c1 if tube.c1 > 0 else 0.5 * rubber, 0.0, np.inf, rubber))
+            unknowns.append(
+                Unknown("c1", "Pa", tube.c1 if tube.c1 > 0 else 0.5 * rubber, 0.0, np.inf, rubber)
+            )
         elif name == "c2":
-            unknowns.append(Unknown("c2", "Pa", tube.c2 if tube.c2 > 0 else 0.1 * rubber, 0.0, np.inf, rubber))
+            unknowns.append(
+                Unknown("c2", "Pa", tube.c2 if tube.c2 > 0 else 0.1 * rubber, 0.0, np.inf, rubber)
+            )
         elif name == "c3":
-            unknowns.append(Unknown("c3", "", tube.c3 if tube.c3 > 0 else 1.0, 0.0, np.inf, max(tube.c3, 1.0)))
+            unknowns.append(
+                Unknown("c3", "", tube.c3 if tube.c3 > 0 else 1.0, 0.0, np.inf, max(tube.c3, 1.0))
+            )
         elif name == "wall_thickness":
             if plant.ends.model != EndModel.CHOU_HANNAFORD:
-                raise FitError("the wall thickness is fitted with the chou-hannaford end model only (else it "
-                               "only scales c1, c2 and c3); set `geometry.end_model` = \"chou-hannaford\"")
+                raise FitError(
+                    "the wall thickness is fitted with the chou-hannaford end model only (else it "
+                    'only scales c1, c2 and c3); set `geometry.end_model` = "chou-hannaford"'
+                )
             d0 = plant.geometry.relaxed_diameter
-            unknowns.append(Unknown("wall_thickness", "m", tube.wall_thickness, 1e-3 * d0, 0.2 * d0,
-                                    tube.wall_thickness))
+            unknowns.append(
+                Unknown("wall_thickness", "m", tube.wall_thickness, 1e-3 * d0, 0.2 * d0, tube.wall_thickness)
+            )
         elif name == "end_factor":
             if plant.ends.model != EndModel.TONDU_LOPEZ:
-                raise FitError("end_factor is Tondu & Lopez's factor; set `geometry.end_model` = \"tondu-lopez\"")
+                raise FitError(
+                    'end_factor is Tondu & Lopez\'s factor; set `geometry.end_model` = "tondu-lopez"'
+                )
             unknowns.append(Unknown("end_factor", "", plant.ends.factor, 1.0, 3.0, 1.0))
         else:
-            raise FitError(f"{name!r} cannot be fitted to a force map; choose from "
-                           f"{', '.join(GEOMETRY_NAMES + TUBE_NAMES)}")
+            raise FitError(
+                f"{name!r} cannot be fitted to a force map; choose from "
+                f"{', '.join(GEOMETRY_NAMES + TUBE_NAMES)}"
+            )
     if not unknowns:
         raise FitError("nothing to fit: choose at least one of " + ", ".join(GEOMETRY_NAMES + TUBE_NAMES))
     return unknowns
@@ -293,8 +358,14 @@ METRICS = ("both", "stroke", "force")
 """What a force-map fit minimises (module docstring)."""
 
 
-def fit_force_map(plant: PlantParameters, maps: Sequence[ForceMapData], parameters: Sequence[str] | None = None,
-                  fit_geometry: bool = False, starts_deg: Sequence[float] = (), metric: str = "both") -> FitResult:
+def fit_force_map(
+    plant: PlantParameters,
+    maps: Sequence[ForceMapData],
+    parameters: Sequence[str] | None = None,
+    fit_geometry: bool = False,
+    starts_deg: Sequence[float] = (),
+    metric: str = "both",
+) -> FitResult:
     """Fit the named parameters (default :func:`default_parameters`) to force maps.
 
     ``metric`` says which residuals: ``"force"``, the force errors [N] at every point;
@@ -321,7 +392,7 @@ def fit_force_map(plant: PlantParameters, maps: Sequence[ForceMapData], paramete
         raise FitError(f"force-map metric {metric!r} is not one of {', '.join(METRICS)}")
     pressurised = pressures > 0.0
     if metric != "force" and not pressurised.any():
-        raise FitError("a stroke metric needs force-map points at P > 0; use metric \"force\"")
+        raise FitError('a stroke metric needs force-map points at P > 0; use metric "force"')
     p_held, f_held, x_held = pressures[pressurised], measured[pressurised], contractions[pressurised]
     channel_names = {"force": ["force"], "stroke": ["stroke"], "both": ["stroke", "force"]}[metric]
 
@@ -341,16 +412,30 @@ def fit_force_map(plant: PlantParameters, maps: Sequence[ForceMapData], paramete
     best_cost = math.inf
     angles = [None] + [math.radians(a) for a in starts_deg] if "braid_angle" in names else [None]
     for angle in angles:
-        trial = unknowns if angle is None else [
-            Unknown(u.name, u.unit, angle, u.lower, u.upper, u.scale) if u.name == "braid_angle" else u for u in unknowns]
+        trial = (
+            unknowns
+            if angle is None
+            else [
+                Unknown(u.name, u.unit, angle, u.lower, u.upper, u.scale) if u.name == "braid_angle" else u
+                for u in unknowns
+            ]
+        )
         result = robust_least_squares(channels, trial, channel_names)
         residuals = channels(np.array([result.estimates[n].value for n in names]))
-        cost = sum(float(np.sum(np.where(np.isfinite(r), r, 1e3) ** 2)) / result.noise[c] ** 2
-                   for r, c in zip(residuals, channel_names))
+        cost = sum(
+            float(np.sum(np.where(np.isfinite(r), r, 1e3) ** 2)) / result.noise[c] ** 2
+            for r, c in zip(residuals, channel_names)
+        )
         if cost < best_cost:
             best, best_cost = result, cost
     assert best is not None
     fitted = with_values(plant, best.values())
     accuracy = force_map_accuracy(fitted, maps)
-    return FitResult("force-map", fitted, best, accuracy, tuple(m.source for m in maps),
-                     {"parameters": list(names), "metric": metric})
+    return FitResult(
+        "force-map",
+        fitted,
+        best,
+        accuracy,
+        tuple(m.source for m in maps),
+        {"parameters": list(names), "metric": metric},
+    )

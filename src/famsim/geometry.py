@@ -93,21 +93,54 @@ class BraidGeometry:
         ``theta0`` [rad], braid angle to the axis at ``L0``.
     """
 
-    relaxed_length: float = declared(unit="m", example='"150 mm"', description="L0, unpressurized length of the braided section", minimum=0.0, strict=True, needed_by=("*",))
-    relaxed_diameter: float = declared(unit="m", example='"23 mm"', description="D0, diameter at L0", minimum=0.0, strict=True, needed_by=("*",))
-    braid_length: float = declared(unit="m", example='"165 mm"', description="b, fibre length end cap to end cap (give it or braid_angle)", minimum=0.0, strict=True)
-    turns: float = declared(unit="", example="1.0", description="n, turns of one fibre around the axis (derived)", in_toml=False)
-    relaxed_braid_angle: float = declared(unit="rad", example='"25 deg"', key="braid_angle", description="theta0, braid angle to the axis at L0 (give it or braid_length)", minimum=0.0, strict=True)
+    relaxed_length: float = declared(
+        unit="m",
+        example='"150 mm"',
+        description="L0, unpressurized length of the braided section",
+        minimum=0.0,
+        strict=True,
+        needed_by=("*",),
+    )
+    relaxed_diameter: float = declared(
+        unit="m",
+        example='"23 mm"',
+        description="D0, diameter at L0",
+        minimum=0.0,
+        strict=True,
+        needed_by=("*",),
+    )
+    braid_length: float = declared(
+        unit="m",
+        example='"165 mm"',
+        description="b, fibre length end cap to end cap (give it or braid_angle)",
+        minimum=0.0,
+        strict=True,
+    )
+    turns: float = declared(
+        unit="", example="1.0", description="n, turns of one fibre around the axis (derived)", in_toml=False
+    )
+    relaxed_braid_angle: float = declared(
+        unit="rad",
+        example='"25 deg"',
+        key="braid_angle",
+        description="theta0, braid angle to the axis at L0 (give it or braid_length)",
+        minimum=0.0,
+        strict=True,
+    )
 
     @classmethod
-    def from_angle(cls, relaxed_length: float, relaxed_diameter: float, relaxed_braid_angle: float) -> "BraidGeometry":
+    def from_angle(
+        cls, relaxed_length: float, relaxed_diameter: float, relaxed_braid_angle: float
+    ) -> BraidGeometry:
         """Geometry from ``L0`` [m], ``D0`` [m] and ``theta0`` [rad]."""
         braid_length = relaxed_length / math.cos(relaxed_braid_angle)
         turns = braid_length * math.sin(relaxed_braid_angle) / (math.pi * relaxed_diameter)
         return cls(relaxed_length, relaxed_diameter, braid_length, turns, relaxed_braid_angle)
 
     @classmethod
-    def from_braid_length(cls, relaxed_length: float, relaxed_diameter: float, braid_length: float) -> "BraidGeometry":
+    def from_braid_length(
+        cls, relaxed_length: float, relaxed_diameter: float, braid_length: float
+    ) -> BraidGeometry:
         """Geometry from ``L0`` [m], ``D0`` [m] and the fibre length ``b`` [m] (``L0 < b``)."""
         return cls.from_angle(relaxed_length, relaxed_diameter, math.acos(relaxed_length / braid_length))
 

@@ -34,8 +34,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
 
 import numpy as np
 
@@ -75,8 +75,16 @@ _upper_bracket = njit(inline="never")(quasistatic_upper_bracket)
 
 
 @njit(inline="never")
-def _root(pressure: float, sign: float, tension: float, low: float, high: float, f_low: float, f_high: float,
-          p: tuple) -> float:
+def _root(
+    pressure: float,
+    sign: float,
+    tension: float,
+    low: float,
+    high: float,
+    f_low: float,
+    f_high: float,
+    p: tuple,
+) -> float:
     """Illinois regula falsi on a bracket with ``f_low > 0 > f_high``: superlinear and safe."""
     tolerance = 1e-15 * p.geometry.relaxed_length + 1e-16
     side = 0
@@ -154,14 +162,19 @@ def quasi_static_contractions(plant: PlantParameters, tests: Sequence[QuasiStati
     params = plant.compiled()
     for index in range(pressures.shape[0]):
         if largest != params.mullins.prior_contraction:
-            params = plant.replace(mullins=dataclasses.replace(plant.mullins, prior_contraction=largest)).compiled()
-        out[index] = _rest_contraction(float(pressures[index]), float(signs[index]), float(tensions[index]), params)
+            params = plant.replace(
+                mullins=dataclasses.replace(plant.mullins, prior_contraction=largest)
+            ).compiled()
+        out[index] = _rest_contraction(
+            float(pressures[index]), float(signs[index]), float(tensions[index]), params
+        )
         if out[index] > largest:
             largest = float(out[index])
     return out
 
 
 # ---- the estimator -------------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class Estimate:
@@ -187,9 +200,15 @@ class Estimate:
     def to_dict(self) -> dict:
         def clean(value: float) -> float | None:
             return float(value) if math.isfinite(value) else None
-        return {"value": self.value, "unit": self.unit, "standard_error": clean(self.standard_error),
-                "interval_95": [clean(self.low), clean(self.high)], "at_bound": self.at_bound,
-                "initial": self.initial}
+
+        return {
+            "value": self.value,
+            "unit": self.unit,
+            "standard_error": clean(self.standard_error),
+            "interval_95": [clean(self.low), clean(self.high)],
+            "at_bound": self.at_bound,
+            "initial": self.initial,
+        }
 
 
 @dataclass(frozen=True)
@@ -221,7 +240,9 @@ class Unknown:
 
 
 def robust_least_squares(
-    channels: Callable[[np.ndarray], Sequence[np.ndarray]], unknowns: Sequence[Unknown], channel_names: Sequence[str],
+    channels: Callable[[np.ndarray], Sequence[np.ndarray]],
+    unknowns: Sequence[Unknown],
+    channel_names: Sequence[str],
 ) -> LeastSquaresResult:
     """Bounded, robust least squares with linearised 95% intervals (module docstring).
 
@@ -236,8 +257,10 @@ def robust_least_squares(
     lower = np.array([u.lower for u in unknowns]) / scale
     upper = np.array([u.upper for u in unknowns]) / scale
     inside = 1e-6 * (1.0 + np.abs(lower))  # least_squares needs a start strictly inside the bounds
-    start = np.minimum(np.maximum(np.array([u.initial for u in unknowns]) / scale, lower + inside),
-                       np.where(np.isfinite(upper), upper * (1.0 - 1e-6), np.inf))
+    start = np.minimum(
+        np.maximum(np.array([u.initial for u in unknowns]) / scale, lower + inside),
+        np.where(np.isfinite(upper), upper * (1.0 - 1e-6), np.inf),
+    )
     evaluations = 0
 
     def stacked(theta: np.ndarray, weights: np.ndarray) -> np.ndarray:
@@ -249,12 +272,27 @@ def robust_least_squares(
 
     # first pass: channels in comparable units, each scaled by its residual at the start
     first_weights = np.array([_start_scale(np.asarray(r, dtype=float)) for r in channels(start * scale)])
-    first = least_squares(stacked, start, bounds=(lower, upper), args=(first_weights,), x_scale=1.0,
-                          diff_step=1e-7, method="trf")
+    first = least_squares(
+        stacked,
+        start,
+        bounds=(lower, upper),
+        args=(first_weights,),
+        x_scale=1.0,
+        diff_step=1e-7,
+        method="trf",
+    )
     residuals = [np.asarray(r, dtype=float) for r in channels(first.x * scale)]
     noise = np.array([_noise_level(r) for r in residuals])
-    second = least_squares(stacked, first.x, bounds=(lower, upper), args=(noise,), loss="soft_l1", f_scale=3.0,
-                           diff_step=1e-7, method="trf")
+    second = least_squares(
+        stacked,
+        first.x,
+        bounds=(lower, upper),
+        args=(noise,),
+        loss="soft_l1",
+        f_scale=3.0,
+        diff_step=1e-7,
+        method="trf",
+    )
     weighted = second.fun
     count, unknown_count = weighted.shape[0], len(unknowns)
     dof = max(count - unknown_count, 1)
@@ -274,23 +312,35 @@ def robust_least_squares(
         value = float(second.x[index] * scale[index])
         if second.active_mask[index] != 0:  # at its bound: written as the bound, not 3.4e-13 of it
             value = float(unknown.lower if second.active_mask[index] < 0 else unknown.upper)
-        error = float(math.sqrt(covariance[index, index]) * scale[index]) if math.isfinite(covariance[index, index]) \
+        error = (
+            float(math.sqrt(covariance[index, index]) * scale[index])
+            if math.isfinite(covariance[index, index])
             else math.nan
+        )
         at_bound = bool(second.active_mask[index] != 0)
         # the linearised interval, clipped to the bounds the parameter cannot leave
-        low, high = (max(value - quantile * error, unknown.lower), min(value + quantile * error, unknown.upper)) \
-            if not at_bound else (math.nan, math.nan)
-        estimates[unknown.name] = Estimate(unknown.name, unknown.unit, value, error, low, high, at_bound,
-                                           unknown.initial)
+        low, high = (
+            (max(value - quantile * error, unknown.lower), min(value + quantile * error, unknown.upper))
+            if not at_bound
+            else (math.nan, math.nan)
+        )
+        estimates[unknown.name] = Estimate(
+            unknown.name, unknown.unit, value, error, low, high, at_bound, unknown.initial
+        )
     return LeastSquaresResult(
-        estimates, bool(second.success), str(second.message), evaluations,
-        {name: float(level) for name, level in zip(channel_names, noise)}, count, rank_deficient,
+        estimates,
+        bool(second.success),
+        str(second.message),
+        evaluations,
+        {name: float(level) for name, level in zip(channel_names, noise)},
+        count,
+        rank_deficient,
     )
 
 
 def _start_scale(residuals: np.ndarray) -> float:
     finite = residuals[np.isfinite(residuals)]
-    rms = float(np.sqrt(np.mean(finite ** 2))) if finite.size else 0.0
+    rms = float(np.sqrt(np.mean(finite**2))) if finite.size else 0.0
     return rms if rms > 0.0 else 1.0
 
 
@@ -305,6 +355,7 @@ def _noise_level(residuals: np.ndarray) -> float:
 
 
 # ---- accuracy --------------------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class BranchAccuracy:
@@ -342,22 +393,31 @@ class Accuracy:
         return bool(value <= self.threshold)
 
     def to_dict(self) -> dict:
-        return {"kind": self.kind, "max_stroke_m": self.max_stroke, "threshold_percent": self.threshold,
-                "criterion": self.criterion, "rule": f"{self.criterion} |error| <= {self.threshold:g}% of max stroke",
-                "within_seed_accuracy": self.within_seed_accuracy,
-                "pressurizing": self.pressurizing.to_dict(), "depressurizing": self.depressurizing.to_dict(),
-                "overall": self.overall.to_dict()}
+        return {
+            "kind": self.kind,
+            "max_stroke_m": self.max_stroke,
+            "threshold_percent": self.threshold,
+            "criterion": self.criterion,
+            "rule": f"{self.criterion} |error| <= {self.threshold:g}% of max stroke",
+            "within_seed_accuracy": self.within_seed_accuracy,
+            "pressurizing": self.pressurizing.to_dict(),
+            "depressurizing": self.depressurizing.to_dict(),
+            "overall": self.overall.to_dict(),
+        }
 
     def summary(self) -> str:
         verdict = "within" if self.within_seed_accuracy else "OUTSIDE"
 
         def branch_max(branch: BranchAccuracy) -> str:  # an empty branch has no error, not nan
             return f"{branch.max_abs_percent:.2f}" if branch.points else "no data"
-        return (f"{self.kind} error, % of max stroke {self.max_stroke * 1e3:.3f} mm (the largest measured "
-                f"contraction): max {self.overall.max_abs_percent:.2f}, mean {self.overall.mean_abs_percent:.2f} "
-                f"(pressurizing max {branch_max(self.pressurizing)}, depressurizing max "
-                f"{branch_max(self.depressurizing)}); {verdict} the seed's {self.criterion} "
-                f"{self.threshold:g}%")
+
+        return (
+            f"{self.kind} error, % of max stroke {self.max_stroke * 1e3:.3f} mm (the largest measured "
+            f"contraction): max {self.overall.max_abs_percent:.2f}, mean {self.overall.mean_abs_percent:.2f} "
+            f"(pressurizing max {branch_max(self.pressurizing)}, depressurizing max "
+            f"{branch_max(self.depressurizing)}); {verdict} the seed's {self.criterion} "
+            f"{self.threshold:g}%"
+        )
 
 
 def _branch(errors: np.ndarray, stroke: float) -> BranchAccuracy:
@@ -365,11 +425,14 @@ def _branch(errors: np.ndarray, stroke: float) -> BranchAccuracy:
         return BranchAccuracy(0, math.nan, math.nan, math.nan)
     percent = np.abs(errors) / stroke * 100.0
     percent = np.where(np.isfinite(percent), percent, np.inf)  # no model answer counts as unbounded error
-    return BranchAccuracy(int(errors.size), float(percent.max()), float(percent.mean()),
-                          float(math.sqrt(np.mean(percent ** 2))))
+    return BranchAccuracy(
+        int(errors.size), float(percent.max()), float(percent.mean()), float(math.sqrt(np.mean(percent**2)))
+    )
 
 
-def displacement_accuracy(model: np.ndarray, measured: np.ndarray, pressurizing: np.ndarray, kind: str) -> Accuracy:
+def displacement_accuracy(
+    model: np.ndarray, measured: np.ndarray, pressurizing: np.ndarray, kind: str
+) -> Accuracy:
     """Error of ``model`` against ``measured`` contraction [m] as % of the largest measured one.
 
     ``pressurizing`` (bool per point) splits the branches; ``kind`` is ``"quasi-static"``
@@ -380,12 +443,22 @@ def displacement_accuracy(model: np.ndarray, measured: np.ndarray, pressurizing:
         raise FitError("the data never contract: the maximum stroke, the scale of every error, is zero")
     errors = np.asarray(model, dtype=float) - np.asarray(measured, dtype=float)
     pressurizing = np.asarray(pressurizing, dtype=bool)
-    threshold, criterion = (QUASI_STATIC_THRESHOLD, "max") if kind == "quasi-static" else (DYNAMIC_THRESHOLD, "mean")
-    return Accuracy(kind, stroke, _branch(errors[pressurizing], stroke), _branch(errors[~pressurizing], stroke),
-                    _branch(errors, stroke), threshold, criterion)
+    threshold, criterion = (
+        (QUASI_STATIC_THRESHOLD, "max") if kind == "quasi-static" else (DYNAMIC_THRESHOLD, "mean")
+    )
+    return Accuracy(
+        kind,
+        stroke,
+        _branch(errors[pressurizing], stroke),
+        _branch(errors[~pressurizing], stroke),
+        _branch(errors, stroke),
+        threshold,
+        criterion,
+    )
 
 
 # ---- parameters: where each lives in the vector and in the typed parameters ----------------
+
 
 @dataclass(frozen=True)
 class Slot:
@@ -418,8 +491,15 @@ def _fittable_slots() -> dict[str, Slot]:
             continue
         table = declaration.table or (name.split(".")[0] if "." in name else "")
         section, attribute = (path[0], path[1]) if len(path) == 2 else ("", path[0])
-        slots[entry.key] = Slot(entry.key, section, attribute, declaration.unit or "", table, entry.key,
-                                _example_unit(declaration.example))
+        slots[entry.key] = Slot(
+            entry.key,
+            section,
+            attribute,
+            declaration.unit or "",
+            table,
+            entry.key,
+            _example_unit(declaration.example),
+        )
     return slots
 
 
@@ -429,8 +509,15 @@ SLOTS: dict[str, Slot] = _fittable_slots()
 (``plant.TABLE.KEY``) and a fit's JSON all use."""
 
 FIT_ALIASES: dict[str, str] = {
-    "k": "stiffness", "c": "damping", "mu_k": "coefficient", "psi": "flow_gain", "k_av": "max_area",
-    "theta0": "braid_angle", "mullins_r": "r", "mullins_m": "m", "mullins_beta": "beta",
+    "k": "stiffness",
+    "c": "damping",
+    "mu_k": "coefficient",
+    "psi": "flow_gain",
+    "k_av": "max_area",
+    "theta0": "braid_angle",
+    "mullins_r": "r",
+    "mullins_m": "m",
+    "mullins_beta": "beta",
 }
 """Older names of fit parameters, still accepted by ``--parameters`` (``k_av`` was the area
 per volt; its one name is now the area at full command, ``max_area``)."""
@@ -468,10 +555,12 @@ def _channels_vector(plant: PlantParameters, names: Sequence[str]) -> Callable[[
 
     def vector(values: np.ndarray) -> PlantParameters:
         return with_values(plant, {name: float(value) for name, value in zip(names, values)})
+
     return vector
 
 
 # ---- quasi-static fit ------------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class FitResult:
@@ -491,30 +580,41 @@ class FitResult:
     def to_dict(self) -> dict:
         ls = self.least_squares
         return {
-            "fit": self.kind, "data": list(self.sources), "preset": self.plant.name,
-            "success": ls.success, "message": ls.message, "points": ls.points,
-            "model_evaluations": ls.evaluations, "rank_deficient": ls.rank_deficient,
+            "fit": self.kind,
+            "data": list(self.sources),
+            "preset": self.plant.name,
+            "success": ls.success,
+            "message": ls.message,
+            "points": ls.points,
+            "model_evaluations": ls.evaluations,
+            "rank_deficient": ls.rank_deficient,
             "noise": ls.noise,
             "estimates": {name: e.to_dict() for name, e in ls.estimates.items()},
-            "accuracy": self.accuracy.to_dict(), **self.extra,
+            "accuracy": self.accuracy.to_dict(),
+            **self.extra,
         }
 
 
 MULLINS_NAMES = ("r", "m", "beta")
 
 
-def quasi_static_unknowns(plant: PlantParameters, stiffness: str, mullins: bool,
-                          tests: Sequence[QuasiStaticData]) -> list[Unknown]:
+def quasi_static_unknowns(
+    plant: PlantParameters, stiffness: str, mullins: bool, tests: Sequence[QuasiStaticData]
+) -> list[Unknown]:
     """What a quasi-static fit estimates, its starting values (the preset's) and bounds."""
     if stiffness == "linear":
         if mullins:
-            raise FitError("the Mullins effect softens a Mooney-Rivlin tube; fit it with --stiffness mooney-rivlin")
+            raise FitError(
+                "the Mullins effect softens a Mooney-Rivlin tube; fit it with --stiffness mooney-rivlin"
+            )
         start = plant.tube.stiffness or _linear_stiffness_guess(plant, tests)
         return [Unknown("stiffness", "N/m", start, 0.0, np.inf, start)]
     if plant.tube.model == StiffnessModel.LINEAR or plant.tube.wall_thickness <= 0.0:
-        raise FitError(f"preset {plant.name} has a linear tube; a Mooney-Rivlin fit needs the tube's "
-                       f"`tube.wall_thickness`: start from a preset with tube.model = \"mooney-rivlin\", "
-                       f"or fit --stiffness linear")
+        raise FitError(
+            f"preset {plant.name} has a linear tube; a Mooney-Rivlin fit needs the tube's "
+            f'`tube.wall_thickness`: start from a preset with tube.model = "mooney-rivlin", '
+            f"or fit --stiffness linear"
+        )
     c1, c2, c3 = plant.tube.c1, plant.tube.c2, plant.tube.c3
     rubber = max(c1 + c2, 1e4)
     unknowns = [
@@ -548,7 +648,9 @@ def _linear_stiffness_guess(plant: PlantParameters, tests: Sequence[QuasiStaticD
 
 
 def fit_quasi_static(
-    plant: PlantParameters, tests: Sequence[QuasiStaticData], stiffness: str = "mooney-rivlin",
+    plant: PlantParameters,
+    tests: Sequence[QuasiStaticData],
+    stiffness: str = "mooney-rivlin",
     mullins: bool = False,
 ) -> FitResult:
     """Estimate the tube constants from quasi-static tests (module docstring).
@@ -573,8 +675,10 @@ def fit_quasi_static(
         raise FitError(f"stiffness {stiffness!r} is not 'mooney-rivlin' or 'linear'")
     start = plant
     if stiffness == "linear" and plant.tube.model != StiffnessModel.LINEAR:
-        start = plant.replace(tube=dataclasses.replace(plant.tube, model=StiffnessModel.LINEAR),
-                              mullins=dataclasses.replace(plant.mullins, r=0.0))
+        start = plant.replace(
+            tube=dataclasses.replace(plant.tube, model=StiffnessModel.LINEAR),
+            mullins=dataclasses.replace(plant.mullins, r=0.0),
+        )
     if stiffness == "mooney-rivlin" and not mullins and plant.mullins.enabled:
         mullins = True  # a preset with Mullins softening is fitted with it
     unknowns = quasi_static_unknowns(start, stiffness, mullins, tests)
@@ -593,8 +697,14 @@ def fit_quasi_static(
         fitted = fitted.replace(mullins=dataclasses.replace(fitted.mullins, prior_contraction=largest))
     pressurizing = np.concatenate([t.pressurizing for t in tests])
     accuracy = displacement_accuracy(model, measured, pressurizing, "quasi-static")
-    return FitResult("quasi-static", fitted, result, accuracy, tuple(t.source for t in tests),
-                     {"stiffness": stiffness, "mullins": mullins})
+    return FitResult(
+        "quasi-static",
+        fitted,
+        result,
+        accuracy,
+        tuple(t.source for t in tests),
+        {"stiffness": stiffness, "mullins": mullins},
+    )
 
 
 # ---- dynamic fit -----------------------------------------------------------------------------
@@ -623,8 +733,9 @@ def simulate_recorded(plant_vector: PlantParameters, run: DynamicData, initial_p
     return simulate_open_loop(plant_vector, z0, run.command, period, period / steps, record_period=period)
 
 
-def _dynamic_response(vector: np.ndarray, run: DynamicData, initial_pressure: float | None = None
-                      ) -> tuple[np.ndarray, np.ndarray]:
+def _dynamic_response(
+    vector: np.ndarray, run: DynamicData, initial_pressure: float | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Simulated (contraction, pressure) at the data's samples; NaN after a failed run."""
     try:
         result = simulate_recorded(vector, run, initial_pressure)
@@ -653,16 +764,23 @@ def dynamic_unknowns(plant: PlantParameters, which: Sequence[str] = DYNAMIC_NAME
             if plant.friction.model == FrictionModel.NONE:
                 continue
             if plant.friction.model != FrictionModel.SEED:
-                raise FitError("fitting the friction coefficient is implemented for the seed's friction form "
-                               "(friction.model = \"seed\"); fit the others with --parameters damping,valve,dead_volume")
+                raise FitError(
+                    "fitting the friction coefficient is implemented for the seed's friction form "
+                    '(friction.model = "seed"); fit the others with --parameters damping,valve,dead_volume'
+                )
             start = plant.friction.coefficient or 0.1
             unknowns.append(Unknown("coefficient", "s/m", start, 0.0, np.inf, max(start, 1e-3)))
         elif name == "valve":
             if plant.valve.model == ValveModel.LINEAR:
-                unknowns.append(Unknown("flow_gain", "kg/(s*V)", plant.valve.flow_gain, 0.0, np.inf,
-                                        plant.valve.flow_gain))
+                unknowns.append(
+                    Unknown(
+                        "flow_gain", "kg/(s*V)", plant.valve.flow_gain, 0.0, np.inf, plant.valve.flow_gain
+                    )
+                )
             else:
-                unknowns.append(Unknown("max_area", "m^2", plant.valve.max_area, 0.0, np.inf, plant.valve.max_area))
+                unknowns.append(
+                    Unknown("max_area", "m^2", plant.valve.max_area, 0.0, np.inf, plant.valve.max_area)
+                )
         elif name == "dead_volume":
             start = plant.dead_volume or 1e-6
             unknowns.append(Unknown("dead_volume", "m^3", start, 0.0, np.inf, max(start, 1e-7)))
@@ -673,7 +791,9 @@ def dynamic_unknowns(plant: PlantParameters, which: Sequence[str] = DYNAMIC_NAME
     return unknowns
 
 
-def fit_dynamic(plant: PlantParameters, runs: Sequence[DynamicData], which: Sequence[str] = DYNAMIC_NAMES) -> FitResult:
+def fit_dynamic(
+    plant: PlantParameters, runs: Sequence[DynamicData], which: Sequence[str] = DYNAMIC_NAMES
+) -> FitResult:
     """Estimate the load's ``damping`` [N s/m], the friction ``coefficient`` [s/m], the
     valve's gain (``flow_gain`` [kg/(s V)] or its effective area ``max_area`` [m^2]) and the
     ``dead_volume`` [m^3] from dynamic runs.
@@ -694,21 +814,33 @@ def fit_dynamic(plant: PlantParameters, runs: Sequence[DynamicData], which: Sequ
     band = 0.01 * plant.fluid.supply_pressure
     for index, run in enumerate(runs):
         first = float(run.pressure[0])
-        unknowns.append(Unknown(f"initial_pressure_{index}", "Pa", first, -plant.fluid.atmospheric_pressure,
-                                plant.fluid.supply_pressure + band, band))
+        unknowns.append(
+            Unknown(
+                f"initial_pressure_{index}",
+                "Pa",
+                first,
+                -plant.fluid.atmospheric_pressure,
+                plant.fluid.supply_pressure + band,
+                band,
+            )
+        )
     measured_x = np.concatenate([r.contraction for r in runs])
     measured_p = np.concatenate([r.pressure for r in runs])
 
     def channels(values: np.ndarray) -> list[np.ndarray]:
-        p = vector(values[:len(names)])
-        responses = [_dynamic_response(p, r, P0) for r, P0 in zip(runs, values[len(names):])]
-        return [np.concatenate([x for x, _ in responses]) - measured_x,
-                np.concatenate([P for _, P in responses]) - measured_p]
+        p = vector(values[: len(names)])
+        responses = [_dynamic_response(p, r, P0) for r, P0 in zip(runs, values[len(names) :])]
+        return [
+            np.concatenate([x for x, _ in responses]) - measured_x,
+            np.concatenate([P for _, P in responses]) - measured_p,
+        ]
 
     result = robust_least_squares(channels, unknowns, ["contraction", "pressure"])
     fitted = with_values(plant, {name: result.estimates[name].value for name in names})
     accuracy = dynamic_accuracy(fitted, runs)
-    return FitResult("dynamic", fitted, result, accuracy, tuple(r.source for r in runs), {"parameters": names})
+    return FitResult(
+        "dynamic", fitted, result, accuracy, tuple(r.source for r in runs), {"parameters": names}
+    )
 
 
 def dynamic_accuracy(plant: PlantParameters, runs: Sequence[DynamicData]) -> Accuracy:
@@ -727,13 +859,16 @@ def check_rest_states(plant: PlantParameters, tests: Sequence[QuasiStaticData]) 
     model = quasi_static_contractions(plant, tests)
     missing = np.flatnonzero(~np.isfinite(model))
     if missing.size:
-        raise EquilibriumError(f"{plant.name} has no rest state below the braid limit at "
-                               f"{np.concatenate([t.pressure for t in tests])[missing[0]]:g} Pa "
-                               f"(point {missing[0] + 1}); check the tube constants")
+        raise EquilibriumError(
+            f"{plant.name} has no rest state below the braid limit at "
+            f"{np.concatenate([t.pressure for t in tests])[missing[0]]:g} Pa "
+            f"(point {missing[0] + 1}); check the tube constants"
+        )
     return model
 
 
 # ---- the fitted preset file ------------------------------------------------------------------
+
 
 def _in_unit_of(value: float, si_unit: str, original: object, fallback_unit: str) -> object:
     """``value`` [SI] written in the unit of the file's ``original`` entry (or ``fallback_unit``)."""
@@ -781,16 +916,19 @@ def fitted_document(document: dict, fit: FitResult, name: str) -> dict:
             "r": float(f"{plant.mullins.r:.7g}"),
             "m": _in_unit_of(plant.mullins.m, "Pa", original.get("m"), "kPa"),
             "beta": float(f"{plant.mullins.beta:.7g}"),
-            "prior_contraction": _in_unit_of(plant.mullins.prior_contraction, "m", original.get("prior_contraction"),
-                                             "mm"),
+            "prior_contraction": _in_unit_of(
+                plant.mullins.prior_contraction, "m", original.get("prior_contraction"), "mm"
+            ),
         }
     return out
 
 
 def fit_report_lines(fit: FitResult) -> list[str]:
     """What a person reads about a fit: values, 95% intervals, accuracy (SI units)."""
-    lines = [f"famsim fit {fit.kind}: {fit.least_squares.points} residuals from {', '.join(fit.sources)}; "
-             f"{fit.least_squares.message}"]
+    lines = [
+        f"famsim fit {fit.kind}: {fit.least_squares.points} residuals from {', '.join(fit.sources)}; "
+        f"{fit.least_squares.message}"
+    ]
     for estimate in fit.estimates.values():
         unit = f" {estimate.unit}" if estimate.unit else ""
         if estimate.at_bound:
@@ -806,6 +944,7 @@ def fit_report_lines(fit: FitResult) -> list[str]:
 
 # ---- famsim compare --------------------------------------------------------------------------
 
+
 def read_measurements(paths: Sequence[str]) -> tuple[list[QuasiStaticData], list[DynamicData]]:
     """Every file read and checked before any work (a bad one stops all, nothing written)."""
     from famsim.data import DataKind, detect_kind, read_dynamic, read_quasi_static
@@ -820,8 +959,13 @@ def read_measurements(paths: Sequence[str]) -> tuple[list[QuasiStaticData], list
     return tests, runs
 
 
-def compare(plant: PlantParameters, tests: Sequence[QuasiStaticData], runs: Sequence[DynamicData], out,  # noqa: ANN001
-            figures: bool = True) -> dict:
+def compare(
+    plant: PlantParameters,
+    tests: Sequence[QuasiStaticData],
+    runs: Sequence[DynamicData],
+    out,  # noqa: ANN001
+    figures: bool = True,
+) -> dict:
     """Model against measurements (:func:`read_measurements`): per file a CSV of data and
     model, the model-vs-data and error figures (seed figures A.1-A.4, A.11-A.14 for
     quasi-static files; A.5-A.10, A.15-A.20 style for dynamic ones), and ``metrics.json`` with
@@ -838,30 +982,51 @@ def compare(plant: PlantParameters, tests: Sequence[QuasiStaticData], runs: Sequ
         model = quasi_static_contractions(plant, tests)
         start = 0
         for test in tests:
-            piece = model[start:start + test.pressure.shape[0]]
+            piece = model[start : start + test.pressure.shape[0]]
             start += test.pressure.shape[0]
             accuracy = displacement_accuracy(piece, test.contraction, test.pressurizing, "quasi-static")
             metrics["files"][test.source] = accuracy.to_dict()
             stem = Path(test.source).stem
             error = (piece - test.contraction) / accuracy.max_stroke * 100.0
             written.append(out / f"{stem}_comparison.csv")
-            write_csv(written[-1], {
-                column_name("pressure", "Pa"): test.pressure, column_name("contraction", "m"): test.contraction,
-                column_name("model contraction", "m"): piece, column_name("error", "% of max stroke"): error,
-                "branch": ["pressurizing" if f else "depressurizing" for f in test.pressurizing],
-            })
+            write_csv(
+                written[-1],
+                {
+                    column_name("pressure", "Pa"): test.pressure,
+                    column_name("contraction", "m"): test.contraction,
+                    column_name("model contraction", "m"): piece,
+                    column_name("error", "% of max stroke"): error,
+                    "branch": ["pressurizing" if f else "depressurizing" for f in test.pressurizing],
+                },
+            )
             if figures:
                 from famsim import plot
 
-                written.append(plot.quasi_static_comparison_figure(
-                    test.pressure, test.contraction, piece, test.pressurizing, f"{plant.name} against {stem}",
-                    out / f"{stem}_model.png"))
-                written.append(plot.quasi_static_error_figure(
-                    test.pressure, error, test.pressurizing, QUASI_STATIC_THRESHOLD,
-                    f"{plant.name} against {stem}: displacement error", out / f"{stem}_error.png"))
+                written.append(
+                    plot.quasi_static_comparison_figure(
+                        test.pressure,
+                        test.contraction,
+                        piece,
+                        test.pressurizing,
+                        f"{plant.name} against {stem}",
+                        out / f"{stem}_model.png",
+                    )
+                )
+                written.append(
+                    plot.quasi_static_error_figure(
+                        test.pressure,
+                        error,
+                        test.pressurizing,
+                        QUASI_STATIC_THRESHOLD,
+                        f"{plant.name} against {stem}: displacement error",
+                        out / f"{stem}_error.png",
+                    )
+                )
         pressurizing = np.concatenate([t.pressurizing for t in tests])
         measured = np.concatenate([t.contraction for t in tests])
-        metrics["quasi_static"] = displacement_accuracy(model, measured, pressurizing, "quasi-static").to_dict()
+        metrics["quasi_static"] = displacement_accuracy(
+            model, measured, pressurizing, "quasi-static"
+        ).to_dict()
     if runs:
         vector = plant
         for run in runs:
@@ -871,21 +1036,42 @@ def compare(plant: PlantParameters, tests: Sequence[QuasiStaticData], runs: Sequ
             stem = Path(run.source).stem
             error = (contraction - run.contraction) / accuracy.max_stroke * 100.0
             written.append(out / f"{stem}_comparison.csv")
-            write_csv(written[-1], {
-                column_name("time", "s"): run.time, column_name("command", "V"): run.command,
-                column_name("pressure", "Pa"): run.pressure, column_name("model pressure", "Pa"): pressure,
-                column_name("contraction", "m"): run.contraction,
-                column_name("model contraction", "m"): contraction, column_name("error", "% of max stroke"): error,
-            })
+            write_csv(
+                written[-1],
+                {
+                    column_name("time", "s"): run.time,
+                    column_name("command", "V"): run.command,
+                    column_name("pressure", "Pa"): run.pressure,
+                    column_name("model pressure", "Pa"): pressure,
+                    column_name("contraction", "m"): run.contraction,
+                    column_name("model contraction", "m"): contraction,
+                    column_name("error", "% of max stroke"): error,
+                },
+            )
             if figures:
                 from famsim import plot
 
-                written.append(plot.dynamic_comparison_figure(
-                    run.time, run.command, run.pressure, pressure, run.contraction, contraction,
-                    f"{plant.name} against {stem}", out / f"{stem}_model.png"))
-                written.append(plot.dynamic_error_figure(
-                    run.time, error, DYNAMIC_THRESHOLD, f"{plant.name} against {stem}: displacement error",
-                    out / f"{stem}_error.png"))
+                written.append(
+                    plot.dynamic_comparison_figure(
+                        run.time,
+                        run.command,
+                        run.pressure,
+                        pressure,
+                        run.contraction,
+                        contraction,
+                        f"{plant.name} against {stem}",
+                        out / f"{stem}_model.png",
+                    )
+                )
+                written.append(
+                    plot.dynamic_error_figure(
+                        run.time,
+                        error,
+                        DYNAMIC_THRESHOLD,
+                        f"{plant.name} against {stem}: displacement error",
+                        out / f"{stem}_error.png",
+                    )
+                )
         metrics["dynamic"] = dynamic_accuracy(plant, runs).to_dict()
     written.append(out / "metrics.json")
     metrics["written"] = [str(p) for p in written]

@@ -12,8 +12,8 @@ systems the tests integrate against matrix exponentials, from :func:`combine_sta
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -60,7 +60,8 @@ METHODS: dict[str, Tableau] = {
     "heun": _tableau("heun", 2, [[0.0, 0.0], [1.0, 0.0]], [0.5, 0.5]),
     "rk3": _tableau("rk3", 3, [[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [-1.0, 2.0, 0.0]], [1 / 6, 2 / 3, 1 / 6]),
     "rk4": _tableau(
-        "rk4", 4,
+        "rk4",
+        4,
         [[0.0, 0.0, 0.0, 0.0], [0.5, 0.0, 0.0, 0.0], [0.0, 0.5, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]],
         [1 / 6, 1 / 3, 1 / 3, 1 / 6],
     ),

@@ -237,7 +237,9 @@ def _settled_samples(
         try:
             start, end = (float(bound) for bound in window)
         except (TypeError, ValueError):
-            raise ValueError(f"windows[{index}] must be a pair (start, end) of times in s; got {window!r}") from None
+            raise ValueError(
+                f"windows[{index}] must be a pair (start, end) of times in s; got {window!r}"
+            ) from None
         if not (math.isfinite(start) and math.isfinite(end) and start <= end):
             raise ValueError(f"windows[{index}] = {window!r} is not an interval (start <= end, both finite)")
         tail_start = start + settle_fraction * (end - start)

@@ -72,28 +72,73 @@ class TubeParameters:
     ``c3`` and ``wall_thickness``; the piecewise model's extension stiffness and damping."""
 
     model: StiffnessModel = declared(
-        unit=None, example='"mooney-rivlin"', description="tube stiffness model", selector=True, needed_by=ALL)
+        unit=None, example='"mooney-rivlin"', description="tube stiffness model", selector=True, needed_by=ALL
+    )
     stiffness: float = declared(
-        0.0, unit="N/m", example='"3 N/mm"', description="k, linear tube stiffness [seed 6.19]", minimum=0.0,
-        needed_by=("linear",), allowed_by=("linear",))
+        0.0,
+        unit="N/m",
+        example='"3 N/mm"',
+        description="k, linear tube stiffness [seed 6.19]",
+        minimum=0.0,
+        needed_by=("linear",),
+        allowed_by=("linear",),
+    )
     c1: float = declared(
-        0.0, unit="Pa", example='"0.2 MPa"', description="Mooney-Rivlin C1", minimum=0.0,
-        needed_by=MOONEY_RIVLIN_TUBES, allowed_by=MOONEY_RIVLIN_TUBES)
+        0.0,
+        unit="Pa",
+        example='"0.2 MPa"',
+        description="Mooney-Rivlin C1",
+        minimum=0.0,
+        needed_by=MOONEY_RIVLIN_TUBES,
+        allowed_by=MOONEY_RIVLIN_TUBES,
+    )
     c2: float = declared(
-        0.0, unit="Pa", example='"0.02 MPa"', description="Mooney-Rivlin C2", minimum=0.0,
-        needed_by=MOONEY_RIVLIN_TUBES, allowed_by=MOONEY_RIVLIN_TUBES)
+        0.0,
+        unit="Pa",
+        example='"0.02 MPa"',
+        description="Mooney-Rivlin C2",
+        minimum=0.0,
+        needed_by=MOONEY_RIVLIN_TUBES,
+        allowed_by=MOONEY_RIVLIN_TUBES,
+    )
     c3: float = declared(
-        0.0, unit="", example="0.5", description="C3, the braid's constraint on the tube [reconstructed 4.22]",
-        minimum=0.0, needed_by=MOONEY_RIVLIN_TUBES, allowed_by=MOONEY_RIVLIN_TUBES)
+        0.0,
+        unit="",
+        example="0.5",
+        description="C3, the braid's constraint on the tube [reconstructed 4.22]",
+        minimum=0.0,
+        needed_by=MOONEY_RIVLIN_TUBES,
+        allowed_by=MOONEY_RIVLIN_TUBES,
+    )
     wall_thickness: float = declared(
-        0.0, unit="m", example='"1.5 mm"', description="t, tube wall thickness", minimum=0.0, strict=True,
-        needed_by=MOONEY_RIVLIN_TUBES, allowed_by=MOONEY_RIVLIN_TUBES)
+        0.0,
+        unit="m",
+        example='"1.5 mm"',
+        description="t, tube wall thickness",
+        minimum=0.0,
+        strict=True,
+        needed_by=MOONEY_RIVLIN_TUBES,
+        allowed_by=MOONEY_RIVLIN_TUBES,
+    )
     extension_stiffness: float = declared(
-        0.0, unit="N/m", example='"260 N/mm"', description="stiffness for x <= 0 (piecewise model, seed 9.1)",
-        minimum=0.0, strict=True, needed_by=("piecewise",), allowed_by=("piecewise",))
+        0.0,
+        unit="N/m",
+        example='"260 N/mm"',
+        description="stiffness for x <= 0 (piecewise model, seed 9.1)",
+        minimum=0.0,
+        strict=True,
+        needed_by=("piecewise",),
+        allowed_by=("piecewise",),
+    )
     extension_damping: float = declared(
-        0.0, unit="N*s/m", example='"500 N*s/m"', description="damping for x < 0 (piecewise model)", minimum=0.0,
-        needed_by=("piecewise",), allowed_by=("piecewise",))
+        0.0,
+        unit="N*s/m",
+        example='"500 N*s/m"',
+        description="damping for x < 0 (piecewise model)",
+        minimum=0.0,
+        needed_by=("piecewise",),
+        allowed_by=("piecewise",),
+    )
 
 
 @dataclass(frozen=True)
@@ -101,34 +146,79 @@ class FrictionParameters:
     """Braid-on-tube kinetic friction."""
 
     model: FrictionModel = declared(
-        FrictionModel.NONE, unit=None, example='"seed"', description="friction model (default none)", selector=True)
+        FrictionModel.NONE,
+        unit=None,
+        example='"seed"',
+        description="friction model (default none)",
+        selector=True,
+    )
     coefficient: float = declared(
-        0.0, unit="s/m", example='"0.05 s/m" (seed) or 0.3 (coulomb)',
-        description="mu_k: [s/m] in the seed form, [-] in the Coulomb form", minimum=0.0,
-        needed_by=FRICTION_MODELS, allowed_by=FRICTION_MODELS)
+        0.0,
+        unit="s/m",
+        example='"0.05 s/m" (seed) or 0.3 (coulomb)',
+        description="mu_k: [s/m] in the seed form, [-] in the Coulomb form",
+        minimum=0.0,
+        needed_by=FRICTION_MODELS,
+        allowed_by=FRICTION_MODELS,
+    )
     contact_points: float = declared(
-        0.0, unit="", example="48", description="N, braid crossings touching the tube", minimum=0.0, strict=True,
-        needed_by=FRICTION_MODELS, allowed_by=FRICTION_MODELS)
+        0.0,
+        unit="",
+        example="48",
+        description="N, braid crossings touching the tube",
+        minimum=0.0,
+        strict=True,
+        needed_by=FRICTION_MODELS,
+        allowed_by=FRICTION_MODELS,
+    )
     contact_area: float = declared(
-        0.0, unit="m^2", example='"1 mm^2"', description="A_b, contact area of one crossing", minimum=0.0,
-        strict=True, needed_by=FRICTION_MODELS, allowed_by=FRICTION_MODELS)
+        0.0,
+        unit="m^2",
+        example='"1 mm^2"',
+        description="A_b, contact area of one crossing",
+        minimum=0.0,
+        strict=True,
+        needed_by=FRICTION_MODELS,
+        allowed_by=FRICTION_MODELS,
+    )
     smoothing_velocity: float = declared(
-        0.0, unit="m/s", example='"1 mm/s"', description="v_s, tanh smoothing of the Coulomb form", minimum=0.0,
-        strict=True, needed_by=("coulomb",), allowed_by=("coulomb",))
+        0.0,
+        unit="m/s",
+        example='"1 mm/s"',
+        description="v_s, tanh smoothing of the Coulomb form",
+        minimum=0.0,
+        strict=True,
+        needed_by=("coulomb",),
+        allowed_by=("coulomb",),
+    )
 
 
 @dataclass(frozen=True)
 class BraidParameters:
     """Braid fibres, used when ``deformation`` is on (the braid stretches under load)."""
 
-    deformation: bool = declared(False, unit=None, example="true", description="the braid stretches under load")
+    deformation: bool = declared(
+        False, unit=None, example="true", description="the braid stretches under load"
+    )
     fiber_count: float = declared(
-        0.0, unit="", example="48", description="N_b, number of yarns", minimum=0.0, strict=True)
+        0.0, unit="", example="48", description="N_b, number of yarns", minimum=0.0, strict=True
+    )
     fiber_area: float = declared(
-        0.0, unit="m^2", example='"0.25 mm^2"', description="A_f, cross-section of one yarn", minimum=0.0,
-        strict=True)
+        0.0,
+        unit="m^2",
+        example='"0.25 mm^2"',
+        description="A_f, cross-section of one yarn",
+        minimum=0.0,
+        strict=True,
+    )
     fiber_modulus: float = declared(
-        0.0, unit="Pa", example='"70 GPa"', description="E_f, the yarn's Young's modulus", minimum=0.0, strict=True)
+        0.0,
+        unit="Pa",
+        example='"70 GPa"',
+        description="E_f, the yarn's Young's modulus",
+        minimum=0.0,
+        strict=True,
+    )
 
 
 PNEUMATIC_ONLY = ("pneumatic",)
@@ -141,37 +231,98 @@ class FluidParameters:
     ``rated_pressure`` is the pressure at which ``max_stroke`` is quoted."""
 
     kind: FluidKind = declared(
-        unit=None, example='"pneumatic"', description="working fluid", selector=True, needed_by=ALL)
+        unit=None, example='"pneumatic"', description="working fluid", selector=True, needed_by=ALL
+    )
     supply_pressure: float = declared(
-        unit="Pa", example='"620 kPa"', description="supply pressure (gauge)", minimum=0.0, strict=True,
-        needed_by=ALL)
+        unit="Pa",
+        example='"620 kPa"',
+        description="supply pressure (gauge)",
+        minimum=0.0,
+        strict=True,
+        needed_by=ALL,
+    )
     rated_pressure: float = declared(
-        unit="Pa", example='"620 kPa"', description="pressure the stroke is quoted at (gauge)", minimum=0.0,
-        strict=True, needed_by=ALL)
+        unit="Pa",
+        example='"620 kPa"',
+        description="pressure the stroke is quoted at (gauge)",
+        minimum=0.0,
+        strict=True,
+        needed_by=ALL,
+    )
     atmospheric_pressure: float = declared(
-        101_325.0, unit="Pa", example='"101.325 kPa"', description="ambient pressure (absolute)", minimum=0.0,
-        strict=True, needed_by=ALL)
+        101_325.0,
+        unit="Pa",
+        example='"101.325 kPa"',
+        description="ambient pressure (absolute)",
+        minimum=0.0,
+        strict=True,
+        needed_by=ALL,
+    )
     polytropic_index: float = declared(
-        1.0, unit="", example="1.0", description="gamma, polytropic index of the gas", minimum=1.0,
-        needed_by=PNEUMATIC_ONLY, allowed_by=PNEUMATIC_ONLY)
+        1.0,
+        unit="",
+        example="1.0",
+        description="gamma, polytropic index of the gas",
+        minimum=1.0,
+        needed_by=PNEUMATIC_ONLY,
+        allowed_by=PNEUMATIC_ONLY,
+    )
     gas_constant: float = declared(
-        GAS_CONSTANT_AIR, unit="J/(kg*K)", example='"287.058 J/(kg*K)"', description="R, specific gas constant",
-        minimum=0.0, strict=True, allowed_by=PNEUMATIC_ONLY)
+        GAS_CONSTANT_AIR,
+        unit="J/(kg*K)",
+        example='"287.058 J/(kg*K)"',
+        description="R, specific gas constant",
+        minimum=0.0,
+        strict=True,
+        allowed_by=PNEUMATIC_ONLY,
+    )
     temperature: float = declared(
-        293.15, unit="K", example='"293.15 K"', description="T, gas temperature", minimum=0.0, strict=True,
-        needed_by=PNEUMATIC_ONLY, allowed_by=PNEUMATIC_ONLY)
+        293.15,
+        unit="K",
+        example='"293.15 K"',
+        description="T, gas temperature",
+        minimum=0.0,
+        strict=True,
+        needed_by=PNEUMATIC_ONLY,
+        allowed_by=PNEUMATIC_ONLY,
+    )
     bulk_modulus: float = declared(
-        0.0, unit="Pa", example='"1 GPa"', description="beta, bulk modulus of the liquid", minimum=0.0,
-        strict=True, needed_by=HYDRAULIC_ONLY, allowed_by=HYDRAULIC_ONLY)
+        0.0,
+        unit="Pa",
+        example='"1 GPa"',
+        description="beta, bulk modulus of the liquid",
+        minimum=0.0,
+        strict=True,
+        needed_by=HYDRAULIC_ONLY,
+        allowed_by=HYDRAULIC_ONLY,
+    )
     density: float = declared(
-        0.0, unit="kg/m^3", example='"870 kg/m^3"', description="rho, density of the liquid", minimum=0.0,
-        strict=True, needed_by=HYDRAULIC_ONLY, allowed_by=HYDRAULIC_ONLY)
+        0.0,
+        unit="kg/m^3",
+        example='"870 kg/m^3"',
+        description="rho, density of the liquid",
+        minimum=0.0,
+        strict=True,
+        needed_by=HYDRAULIC_ONLY,
+        allowed_by=HYDRAULIC_ONLY,
+    )
     tank_pressure: float = declared(
-        0.0, unit="Pa", example='"0 kPa"', description="return line pressure (gauge)", minimum=0.0,
-        needed_by=HYDRAULIC_ONLY, allowed_by=HYDRAULIC_ONLY)
+        0.0,
+        unit="Pa",
+        example='"0 kPa"',
+        description="return line pressure (gauge)",
+        minimum=0.0,
+        needed_by=HYDRAULIC_ONLY,
+        allowed_by=HYDRAULIC_ONLY,
+    )
     air_fraction: float = declared(
-        0.0, unit="", example="0.005", description="X0, entrained air by volume at atmospheric pressure",
-        minimum=0.0, allowed_by=HYDRAULIC_ONLY)
+        0.0,
+        unit="",
+        example="0.005",
+        description="X0, entrained air by volume at atmospheric pressure",
+        minimum=0.0,
+        allowed_by=HYDRAULIC_ONLY,
+    )
 
 
 ORIFICE_VALVES = ("orifice", "servo")
@@ -185,30 +336,74 @@ class ValveParameters:
     COMPILED_DERIVED = ("area_gain", "lag_rate")
 
     model: ValveModel = declared(
-        unit=None, example='"orifice"', description="valve model", selector=True, needed_by=ALL)
+        unit=None, example='"orifice"', description="valve model", selector=True, needed_by=ALL
+    )
     max_command: float = declared(
-        unit="V", example='"10 V"', description="u_max, the command is clipped to +-u_max", minimum=0.0,
-        strict=True, needed_by=ALL)
+        unit="V",
+        example='"10 V"',
+        description="u_max, the command is clipped to +-u_max",
+        minimum=0.0,
+        strict=True,
+        needed_by=ALL,
+    )
     flow_gain: float = declared(
-        0.0, unit="kg/(s*V)", example='"0.25 g/(s*V)"', description="Psi, mass flow per volt [seed 6.23]",
-        minimum=0.0, strict=True, needed_by=("linear",), allowed_by=("linear",))
+        0.0,
+        unit="kg/(s*V)",
+        example='"0.25 g/(s*V)"',
+        description="Psi, mass flow per volt [seed 6.23]",
+        minimum=0.0,
+        strict=True,
+        needed_by=("linear",),
+        allowed_by=("linear",),
+    )
     limit_band: float = declared(
-        0.0, unit="Pa", example='"10 kPa"',
+        0.0,
+        unit="Pa",
+        example='"10 kPa"',
         description="band over which the linear valve's flow fades at supply and exhaust [reconstructed]",
-        minimum=0.0, strict=True, needed_by=("linear",), allowed_by=("linear",))
+        minimum=0.0,
+        strict=True,
+        needed_by=("linear",),
+        allowed_by=("linear",),
+    )
     max_area: float = declared(
-        0.0, unit="m^2", example='"5 mm^2"', description="effective flow area at max_command", minimum=0.0,
-        strict=True, needed_by=ORIFICE_VALVES, allowed_by=ORIFICE_VALVES)
+        0.0,
+        unit="m^2",
+        example='"5 mm^2"',
+        description="effective flow area at max_command",
+        minimum=0.0,
+        strict=True,
+        needed_by=ORIFICE_VALVES,
+        allowed_by=ORIFICE_VALVES,
+    )
     discharge_coefficient: float = declared(
-        0.0, unit="", example="0.61", description="C_D (servo) or Cf (orifice)", minimum=0.0, strict=True,
-        needed_by=ORIFICE_VALVES, allowed_by=ORIFICE_VALVES)
+        0.0,
+        unit="",
+        example="0.61",
+        description="C_D (servo) or Cf (orifice)",
+        minimum=0.0,
+        strict=True,
+        needed_by=ORIFICE_VALVES,
+        allowed_by=ORIFICE_VALVES,
+    )
     laminar_pressure_drop: float = declared(
-        0.0, unit="Pa", example='"50 kPa"', description="below it the servo valve's flow is linear in dP",
-        minimum=0.0, strict=True, needed_by=("servo",), allowed_by=("servo",))
+        0.0,
+        unit="Pa",
+        example='"50 kPa"',
+        description="below it the servo valve's flow is linear in dP",
+        minimum=0.0,
+        strict=True,
+        needed_by=("servo",),
+        allowed_by=("servo",),
+    )
     bandwidth: float = declared(
-        0.0, unit="Hz", example='"100 Hz"',
+        0.0,
+        unit="Hz",
+        example='"100 Hz"',
         description="corner frequency of the valve's first-order lag; 0: it follows the command at once "
-                    "[reconstructed]", minimum=0.0)
+        "[reconstructed]",
+        minimum=0.0,
+    )
 
     @property
     def area_gain(self) -> float:
@@ -229,22 +424,43 @@ class LoadParameters:
     COMPILED_DERIVED = ("gravity_force",)
 
     moving_mass: float = declared(
-        unit="kg", example='"0.5 kg"', description="M, the moving mass", minimum=0.0, strict=True, needed_by=ALL)
+        unit="kg",
+        example='"0.5 kg"',
+        description="M, the moving mass",
+        minimum=0.0,
+        strict=True,
+        needed_by=ALL,
+    )
     damping: float = declared(
-        unit="N*s/m", example='"20 N*s/m"', description="c, viscous damping of the load", minimum=0.0,
-        needed_by=ALL)
+        unit="N*s/m",
+        example='"20 N*s/m"',
+        description="c, viscous damping of the load",
+        minimum=0.0,
+        needed_by=ALL,
+    )
     mounting: Mounting = declared(
-        Mounting.HORIZONTAL, unit=None, example='"horizontal"', description="which way gravity acts on the mass",
-        needed_by=ALL)
+        Mounting.HORIZONTAL,
+        unit=None,
+        example='"horizontal"',
+        description="which way gravity acts on the mass",
+        needed_by=ALL,
+    )
     environment_stiffness: float = declared(
-        0.0, unit="N/m", example='"0.876 N/mm"', description="k_env, environment spring on the load cell",
-        minimum=0.0)
+        0.0,
+        unit="N/m",
+        example='"0.876 N/mm"',
+        description="k_env, environment spring on the load cell",
+        minimum=0.0,
+    )
     environment_rest_contraction: float = declared(
-        0.0, unit="m", example='"0 mm"', description="x_env, contraction at which the spring is relaxed")
+        0.0, unit="m", example='"0 mm"', description="x_env, contraction at which the spring is relaxed"
+    )
     disturbance_times: tuple[float, ...] = declared(
-        (), unit="s", example='["0 s", "1 s"]', description="times of the scripted tension's points")
+        (), unit="s", example='["0 s", "1 s"]', description="times of the scripted tension's points"
+    )
     disturbance_tensions: tuple[float, ...] = declared(
-        (), unit="N", example='["0 N", "20 N"]', description="the scripted tension at those times")
+        (), unit="N", example='["0 N", "20 N"]', description="the scripted tension at those times"
+    )
 
     @property
     def gravity_force(self) -> float:
@@ -262,15 +478,31 @@ class MullinsParameters:
     """Ogden-Roxburgh softening of the tube (:mod:`famsim.muscle.mullins`); ``r = 0`` means none."""
 
     r: float = declared(
-        0.0, unit="", example="2.0", description="Ogden-Roxburgh r (> 1); 0 turns the effect off", minimum=1.0,
-        strict=True, needed_by=ALL)
+        0.0,
+        unit="",
+        example="2.0",
+        description="Ogden-Roxburgh r (> 1); 0 turns the effect off",
+        minimum=1.0,
+        strict=True,
+        needed_by=ALL,
+    )
     m: float = declared(
-        0.0, unit="Pa", example='"20 kPa"', description="Ogden-Roxburgh m (an energy density)", minimum=0.0,
-        strict=True, needed_by=ALL)
+        0.0,
+        unit="Pa",
+        example='"20 kPa"',
+        description="Ogden-Roxburgh m (an energy density)",
+        minimum=0.0,
+        strict=True,
+        needed_by=ALL,
+    )
     beta: float = declared(0.0, unit="", example="0.1", description="Ogden-Roxburgh beta", minimum=0.0)
     prior_contraction: float = declared(
-        0.0, unit="m", example='"30 mm"', description="largest contraction the tube was loaded to before",
-        minimum=0.0)
+        0.0,
+        unit="m",
+        example='"30 mm"',
+        description="largest contraction the tube was loaded to before",
+        minimum=0.0,
+    )
 
     @property
     def enabled(self) -> bool:
@@ -293,11 +525,22 @@ class EndParameters:
     ``[geometry]`` table. Chou & Hannaford's wall uses the tube's ``wall_thickness``."""
 
     model: EndModel = declared(
-        EndModel.NONE, unit=None, example='"chou-hannaford"', key="end_model", table="geometry",
-        description="end effects and non-ideal geometry (default none: Gaylord's cylinder)")
+        EndModel.NONE,
+        unit=None,
+        example='"chou-hannaford"',
+        key="end_model",
+        table="geometry",
+        description="end effects and non-ideal geometry (default none: Gaylord's cylinder)",
+    )
     factor: float = declared(
-        1.0, unit="", example="1.2", key="end_factor", table="geometry", minimum=1.0,
-        description="Tondu & Lopez's correction factor k (>= 1; the tondu-lopez end model)")
+        1.0,
+        unit="",
+        example="1.2",
+        key="end_factor",
+        table="geometry",
+        minimum=1.0,
+        description="Tondu & Lopez's correction factor k (>= 1; the tondu-lopez end model)",
+    )
 
 
 @dataclass(frozen=True)
@@ -308,8 +551,13 @@ class PlantParameters:
     description: str
     geometry: BraidGeometry
     dead_volume: float = declared(
-        unit="m^3", example='"5 cm^3"', description="V_d, volume of fittings and hoses", minimum=0.0,
-        needed_by=ALL, table="geometry")
+        unit="m^3",
+        example='"5 cm^3"',
+        description="V_d, volume of fittings and hoses",
+        minimum=0.0,
+        needed_by=ALL,
+        table="geometry",
+    )
     tube: TubeParameters = None  # type: ignore[assignment]
     friction: FrictionParameters = FrictionParameters()
     braid: BraidParameters = BraidParameters()
@@ -319,9 +567,14 @@ class PlantParameters:
     mullins: MullinsParameters = MullinsParameters()
     ends: EndParameters = EndParameters()
     contraction_stop: float = declared(
-        0.0, unit="m", example='"50 mm"', minimum=0.0, table="geometry",
+        0.0,
+        unit="m",
+        example='"50 mm"',
+        minimum=0.0,
+        table="geometry",
         description="an end stop: the contraction cannot exceed it (a muscle's rated stroke, e.g. 25 % of L0 for "
-                    "Festo's); 0: none")
+        "Festo's); 0: none",
+    )
 
     def compiled(self):  # noqa: ANN201 - the generated NamedTuple type
         """The compiled mirror the model functions read (:func:`famsim.fields.compile_tree`),
@@ -332,7 +585,7 @@ class PlantParameters:
             object.__setattr__(self, "_compiled", mirror)
         return mirror
 
-    def replace(self, **changes: object) -> "PlantParameters":
+    def replace(self, **changes: object) -> PlantParameters:
         """A copy with top-level fields replaced (``dataclasses.replace``)."""
         return dataclasses.replace(self, **changes)
 
@@ -340,6 +593,7 @@ class PlantParameters:
         """Plain JSON-able dictionary (enums as their lower-case names), with the derived
         ``valve.area_gain``, ``mullins.ratio`` and ``mullins.energy`` that ``famsim show``
         has always printed."""
+
         def convert(value: object) -> object:
             if isinstance(value, IntEnum):
                 return value.name.lower().replace("_", "-")
@@ -350,6 +604,7 @@ class PlantParameters:
             if isinstance(value, float) and not math.isfinite(value):
                 return None
             return value
+
         document = convert(self)
         document["valve"]["area_gain"] = convert(self.valve.area_gain)  # type: ignore[index]
         document["mullins"]["ratio"] = self.mullins.r  # type: ignore[index]
@@ -358,8 +613,14 @@ class PlantParameters:
 
 
 TABLES: dict[type, str] = {
-    BraidGeometry: "geometry", TubeParameters: "tube", FrictionParameters: "friction", BraidParameters: "braid",
-    FluidParameters: "fluid", ValveParameters: "valve", LoadParameters: "load", MullinsParameters: "mullins",
+    BraidGeometry: "geometry",
+    TubeParameters: "tube",
+    FrictionParameters: "friction",
+    BraidParameters: "braid",
+    FluidParameters: "fluid",
+    ValveParameters: "valve",
+    LoadParameters: "load",
+    MullinsParameters: "mullins",
     EndParameters: "geometry",
 }
 """The TOML table of each parameter class of a preset."""
@@ -372,7 +633,7 @@ def without_disturbance(plant: PlantParameters) -> PlantParameters:
     return plant.replace(load=dataclasses.replace(plant.load, disturbance_times=(), disturbance_tensions=()))
 
 
-def compiled(plant: "PlantParameters | object"):  # noqa: ANN201 - the compiled mirror
+def compiled(plant: PlantParameters | object):  # noqa: ANN201 - the compiled mirror
     """The compiled mirror of ``plant``: built from a :class:`PlantParameters`, or ``plant``
     itself when it is one already (what the model functions take)."""
     return plant.compiled() if isinstance(plant, PlantParameters) else plant

@@ -19,18 +19,20 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from famsim._jit import njit
 from famsim.fluid import hydraulic, pneumatic
 from famsim.geometry import (
-    gaylord_area, minimum_length, volume, volume_braid_derivative, volume_length_derivative,
+    gaylord_area,
+    minimum_length,
+    volume,
+    volume_braid_derivative,
+    volume_length_derivative,
 )
 from famsim.muscle.braid import braid_axial_stiffness, stretched_braid_length, stretched_braid_sensitivities
+from famsim.muscle.end_effects import corrected_area, corrected_volume
 from famsim.muscle.friction import friction_force, relative_braid_velocity
 from famsim.muscle.mullins import softening_factor
 from famsim.muscle.stiffness import c3_constraint_force, linear_tube_force, mooney_rivlin_force
-from famsim.muscle.end_effects import corrected_area, corrected_volume
 
 PLANT_KINDS: dict[str, str] = {
     "pam-linear": "seed 6.19-6.23: linear tube stiffness, no friction, pneumatic chamber",
@@ -76,7 +78,9 @@ def braid_state(contraction: float, pressure: float, p):
     length = p.geometry.relaxed_length - contraction
     braid_length = p.geometry.braid_length
     if p.braid.deformation:
-        stiffness = braid_axial_stiffness(p.geometry.turns, p.braid.fiber_count, p.braid.fiber_area, p.braid.fiber_modulus)
+        stiffness = braid_axial_stiffness(
+            p.geometry.turns, p.braid.fiber_count, p.braid.fiber_area, p.braid.fiber_modulus
+        )
         braid_length = stretched_braid_length(pressure, length, braid_length, stiffness)
     return length, braid_length
 
@@ -87,30 +91,61 @@ def tube_force(contraction: float, pressure: float, length: float, braid_length:
     model = p.tube.model
     if model == _LINEAR_TUBE:
         return linear_tube_force(contraction, p.tube.stiffness)
-    constraint = c3_constraint_force(pressure, length, braid_length, p.geometry.turns, p.tube.wall_thickness, p.tube.c3)
+    constraint = c3_constraint_force(
+        pressure, length, braid_length, p.geometry.turns, p.tube.wall_thickness, p.tube.c3
+    )
     if model == _PIECEWISE and contraction <= 0.0:
         return linear_tube_force(contraction, p.tube.extension_stiffness) + constraint
     elastic = mooney_rivlin_force(
-        length, braid_length, p.geometry.turns, p.geometry.relaxed_length, p.geometry.relaxed_diameter, p.tube.wall_thickness, p.tube.c1, p.tube.c2,
+        length,
+        braid_length,
+        p.geometry.turns,
+        p.geometry.relaxed_length,
+        p.geometry.relaxed_diameter,
+        p.tube.wall_thickness,
+        p.tube.c1,
+        p.tube.c2,
     )
     if p.mullins.r > 0.0:  # Ogden-Roxburgh softening after a prior loading (famsim.muscle.mullins)
         elastic *= softening_factor(
-            contraction, p.mullins.prior_contraction, length, braid_length, p.geometry.turns, p.geometry.relaxed_length,
-            p.geometry.relaxed_diameter, p.tube.c1, p.tube.c2, p.mullins.r, p.mullins.m, p.mullins.beta,
+            contraction,
+            p.mullins.prior_contraction,
+            length,
+            braid_length,
+            p.geometry.turns,
+            p.geometry.relaxed_length,
+            p.geometry.relaxed_diameter,
+            p.tube.c1,
+            p.tube.c2,
+            p.mullins.r,
+            p.mullins.m,
+            p.mullins.beta,
         )
     return elastic + constraint
 
 
 @njit
 def muscle_force_at(
-    contraction: float, velocity: float, pressure: float, length: float, braid_length: float, p,
+    contraction: float,
+    velocity: float,
+    pressure: float,
+    length: float,
+    braid_length: float,
+    p,
 ) -> float:
     """:func:`muscle_force` for a braid state ``(L, b)`` the caller already has."""
     if p.ends.model == 0:
         actuation = pressure * gaylord_area(length, braid_length, p.geometry.turns)
     else:  # end effects and non-ideal geometry (famsim.muscle.end_effects)
-        actuation = pressure * corrected_area(p.ends.model, length, braid_length, p.geometry.turns,
-                                              p.geometry.relaxed_length, p.ends.factor, p.tube.wall_thickness)
+        actuation = pressure * corrected_area(
+            p.ends.model,
+            length,
+            braid_length,
+            p.geometry.turns,
+            p.geometry.relaxed_length,
+            p.ends.factor,
+            p.tube.wall_thickness,
+        )
     damping = p.load.damping
     if p.tube.model == _PIECEWISE and contraction < 0.0:
         damping = p.tube.extension_damping
@@ -119,10 +154,17 @@ def muscle_force_at(
     if model != _NO_FRICTION:  # the sliding velocity costs a square root and a division
         sliding = relative_braid_velocity(velocity, length, braid_length)
         friction = friction_force(
-            model, pressure, sliding, p.friction.coefficient, p.friction.contact_points, p.friction.contact_area,
+            model,
+            pressure,
+            sliding,
+            p.friction.coefficient,
+            p.friction.contact_points,
+            p.friction.contact_area,
             p.friction.smoothing_velocity,
         )
-    return actuation - tube_force(contraction, pressure, length, braid_length, p) - damping * velocity - friction
+    return (
+        actuation - tube_force(contraction, pressure, length, braid_length, p) - damping * velocity - friction
+    )
 
 
 @njit
@@ -173,7 +215,9 @@ def net_force(time: float, contraction: float, velocity: float, pressure: float,
 @njit
 def acceleration(time: float, contraction: float, velocity: float, pressure: float, p) -> float:
     """``xdd`` [m/s^2], held at zero while the mass rests on the hard stop at ``x = 0``."""
-    return _stopped_acceleration(contraction, velocity, net_force(time, contraction, velocity, pressure, p), p)
+    return _stopped_acceleration(
+        contraction, velocity, net_force(time, contraction, velocity, pressure, p), p
+    )
 
 
 @njit
@@ -199,13 +243,34 @@ def chamber_volume_at(contraction: float, pressure: float, length: float, braid_
     else:  # the same corrected volume whose -dV/dL is the force's area (famsim.muscle.end_effects);
         # the braid-stretch sensitivity below stays Gaylord's (a second-order term)
         model = p.ends.model
-        total = corrected_volume(model, length, braid_length, turns, p.geometry.relaxed_length, p.ends.factor,
-                                 p.tube.wall_thickness) + p.dead_volume
-        along_length = -corrected_area(model, length, braid_length, turns, p.geometry.relaxed_length,
-                                       p.ends.factor, p.tube.wall_thickness)
+        total = (
+            corrected_volume(
+                model,
+                length,
+                braid_length,
+                turns,
+                p.geometry.relaxed_length,
+                p.ends.factor,
+                p.tube.wall_thickness,
+            )
+            + p.dead_volume
+        )
+        along_length = -corrected_area(
+            model,
+            length,
+            braid_length,
+            turns,
+            p.geometry.relaxed_length,
+            p.ends.factor,
+            p.tube.wall_thickness,
+        )
     if p.braid.deformation:
-        stiffness = braid_axial_stiffness(turns, p.braid.fiber_count, p.braid.fiber_area, p.braid.fiber_modulus)
-        braid_per_pressure, braid_per_length = stretched_braid_sensitivities(pressure, length, braid_length, stiffness)
+        stiffness = braid_axial_stiffness(
+            turns, p.braid.fiber_count, p.braid.fiber_area, p.braid.fiber_modulus
+        )
+        braid_per_pressure, braid_per_length = stretched_braid_sensitivities(
+            pressure, length, braid_length, stiffness
+        )
         along_braid = volume_braid_derivative(length, braid_length, turns)
         return total, -(along_length + along_braid * braid_per_length), along_braid * braid_per_pressure
     return total, -along_length, 0.0
@@ -223,36 +288,67 @@ def valve_gain(pressure: float, side: float, p) -> float:
     """Flow per volt on one side of the valve: kg/(s V) pneumatic, m^3/(s V) hydraulic."""
     model = p.valve.model
     if model == _LINEAR_VALVE:
-        return pneumatic.linear_valve_gain(pressure, side, p.valve.flow_gain, p.fluid.supply_pressure, p.valve.limit_band)
+        return pneumatic.linear_valve_gain(
+            pressure, side, p.valve.flow_gain, p.fluid.supply_pressure, p.valve.limit_band
+        )
     if model == _ORIFICE_VALVE:
         return pneumatic.orifice_valve_gain(
-            pressure, side, p.valve.area_gain, p.valve.discharge_coefficient, p.fluid.supply_pressure,
-            p.fluid.atmospheric_pressure, p.fluid.temperature,
+            pressure,
+            side,
+            p.valve.area_gain,
+            p.valve.discharge_coefficient,
+            p.fluid.supply_pressure,
+            p.fluid.atmospheric_pressure,
+            p.fluid.temperature,
         )
     return hydraulic.servo_valve_gain(
-        pressure, side, p.valve.area_gain, p.valve.discharge_coefficient, p.fluid.supply_pressure, p.fluid.tank_pressure,
-        p.fluid.density, p.valve.laminar_pressure_drop,
+        pressure,
+        side,
+        p.valve.area_gain,
+        p.valve.discharge_coefficient,
+        p.fluid.supply_pressure,
+        p.fluid.tank_pressure,
+        p.fluid.density,
+        p.valve.laminar_pressure_drop,
     )
 
 
 @njit
 def pressure_rate_coefficients_at(
-    contraction: float, velocity: float, pressure: float, side: float, length: float, braid_length: float,
+    contraction: float,
+    velocity: float,
+    pressure: float,
+    side: float,
+    length: float,
+    braid_length: float,
     p,
 ):
     """:func:`pressure_rate_coefficients` for a braid state ``(L, b)`` the caller already has."""
     total, per_contraction, per_pressure = chamber_volume_at(contraction, pressure, length, braid_length, p)
     if p.fluid.kind == _PNEUMATIC:
         drift, per_flow = pneumatic.chamber_pressure_coefficients(
-            pressure + p.fluid.atmospheric_pressure, total, per_contraction, per_pressure, velocity,
-            p.fluid.polytropic_index, p.fluid.gas_constant, p.fluid.temperature,
+            pressure + p.fluid.atmospheric_pressure,
+            total,
+            per_contraction,
+            per_pressure,
+            velocity,
+            p.fluid.polytropic_index,
+            p.fluid.gas_constant,
+            p.fluid.temperature,
         )
     else:
         modulus = hydraulic.effective_bulk_modulus(
-            pressure + p.fluid.atmospheric_pressure, p.fluid.bulk_modulus, p.fluid.air_fraction, p.fluid.atmospheric_pressure,
+            pressure + p.fluid.atmospheric_pressure,
+            p.fluid.bulk_modulus,
+            p.fluid.air_fraction,
+            p.fluid.atmospheric_pressure,
         )
         drift, per_flow = hydraulic.chamber_pressure_coefficients(
-            total, per_contraction, per_pressure, velocity, modulus,
+            total,
+            per_contraction,
+            per_pressure,
+            velocity,
+            modulus,
         )
     return drift, per_flow * valve_gain(pressure, side, p)
 
@@ -277,7 +373,9 @@ def derivatives(time: float, contraction: float, velocity: float, pressure: floa
     command = saturate_command(command, p)
     side = 1.0 if command >= 0.0 else -1.0
     length, braid_length = braid_state(contraction, pressure, p)
-    drift, gain = pressure_rate_coefficients_at(contraction, velocity, pressure, side, length, braid_length, p)
+    drift, gain = pressure_rate_coefficients_at(
+        contraction, velocity, pressure, side, length, braid_length, p
+    )
     external = p.load.gravity_force + interaction_force(time, contraction, p)
     force = muscle_force_at(contraction, velocity, pressure, length, braid_length, p) - external
     return velocity, _stopped_acceleration(contraction, velocity, force, p), drift + gain * command
@@ -331,14 +429,22 @@ def affine_form_sides(time: float, contraction: float, velocity: float, accel: f
     scale_p = _RELATIVE_STEP * max(abs(p.fluid.supply_pressure), p.fluid.atmospheric_pressure)
     d_time = 0.0
     if p.load.disturbance_times_count > 0:  # only the scripted tension depends on time
-        d_time = (_outlined_net_force(time + _TIME_STEP, contraction, velocity, pressure, p)
-                  - _outlined_net_force(time - _TIME_STEP, contraction, velocity, pressure, p)) / (2.0 * _TIME_STEP)
-    d_contraction = (_outlined_net_force(time, contraction + scale_x, velocity, pressure, p)
-                     - _outlined_net_force(time, contraction - scale_x, velocity, pressure, p)) / (2.0 * scale_x)
-    d_velocity = (_outlined_net_force(time, contraction, velocity + _VELOCITY_STEP, pressure, p)
-                  - _outlined_net_force(time, contraction, velocity - _VELOCITY_STEP, pressure, p)) / (2.0 * _VELOCITY_STEP)
-    d_pressure = (_outlined_net_force(time, contraction, velocity, pressure + scale_p, p)
-                  - _outlined_net_force(time, contraction, velocity, pressure - scale_p, p)) / (2.0 * scale_p)
+        d_time = (
+            _outlined_net_force(time + _TIME_STEP, contraction, velocity, pressure, p)
+            - _outlined_net_force(time - _TIME_STEP, contraction, velocity, pressure, p)
+        ) / (2.0 * _TIME_STEP)
+    d_contraction = (
+        _outlined_net_force(time, contraction + scale_x, velocity, pressure, p)
+        - _outlined_net_force(time, contraction - scale_x, velocity, pressure, p)
+    ) / (2.0 * scale_x)
+    d_velocity = (
+        _outlined_net_force(time, contraction, velocity + _VELOCITY_STEP, pressure, p)
+        - _outlined_net_force(time, contraction, velocity - _VELOCITY_STEP, pressure, p)
+    ) / (2.0 * _VELOCITY_STEP)
+    d_pressure = (
+        _outlined_net_force(time, contraction, velocity, pressure + scale_p, p)
+        - _outlined_net_force(time, contraction, velocity, pressure - scale_p, p)
+    ) / (2.0 * scale_p)
     # the drift of Pd = a + b u is the same on both valve sides; only the valve's gain differs
     drift, gain_fill = pressure_rate_coefficients(contraction, velocity, pressure, 1.0, p)
     gain_vent = pressure_rate_coefficients(contraction, velocity, pressure, -1.0, p)[1]
@@ -348,7 +454,9 @@ def affine_form_sides(time: float, contraction: float, velocity: float, accel: f
 
 
 @njit
-def affine_form(time: float, contraction: float, velocity: float, accel: float, pressure: float, side: float, p):
+def affine_form(
+    time: float, contraction: float, velocity: float, accel: float, pressure: float, side: float, p
+):
     """``(f [m/s^3], g [m/(s^3 V)])`` on one valve side (``side`` +1 filling, -1 venting);
     see :func:`affine_form_sides`."""
     f, g_fill, g_vent = affine_form_sides(time, contraction, velocity, accel, pressure, p)

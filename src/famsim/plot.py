@@ -58,8 +58,9 @@ LAW_COLORS = ("tab:red", "goldenrod", "tab:green", "tab:purple")
 """One colour per law, in the order of the seed's figures (red dashed, then yellow dashed)."""
 
 
-def tracking_figure(runs: list, title: str, path: Path, *, command_limit: float | None = None,
-                    valve_bandwidth: float = 0.0) -> Path:
+def tracking_figure(
+    runs: list, title: str, path: Path, *, command_limit: float | None = None, valve_bandwidth: float = 0.0
+) -> Path:
     """The seed's control figures and what drives them: desired and actual contraction [mm]
     on top, the tracking error [mm], then the valve command [V] and the gauge pressure
     [kPa], one line per law. ``runs`` holds ``(label, result, message)`` with ``result`` a
@@ -72,7 +73,8 @@ def tracking_figure(runs: list, title: str, path: Path, *, command_limit: float 
     from famsim.metrics import command_activity
 
     figure, (top, error_axis, command_axis, pressure_axis) = plt.subplots(
-        4, 1, figsize=(7.5, 8.5), sharex=True, gridspec_kw={"height_ratios": [3, 2, 2, 2]})
+        4, 1, figsize=(7.5, 8.5), sharex=True, gridspec_kw={"height_ratios": [3, 2, 2, 2]}
+    )
     drawn_reference = False
     notes = []
     for index, (label, result, message) in enumerate(runs):
@@ -87,25 +89,34 @@ def tracking_figure(runs: list, title: str, path: Path, *, command_limit: float 
         error_axis.plot(result.time, result.error * 1e3, "--", lw=1.0, color=color, label=label)
         command_label = label
         if command_limit is not None and result.record.shape[0] > 1:
-            activity = command_activity(result.time, result.command, limit=command_limit,
-                                        valve_bandwidth=valve_bandwidth)
-            command_label = (f"{label}: {activity.saturated_fraction:.0%} saturated, "
-                             f"{activity.sign_changes_per_s:.3g} valve reversals/s")
-        command_axis.step(result.time, result.command, where="post", lw=0.7, color=color, alpha=0.85,
-                          label=command_label)
+            activity = command_activity(
+                result.time, result.command, limit=command_limit, valve_bandwidth=valve_bandwidth
+            )
+            command_label = (
+                f"{label}: {activity.saturated_fraction:.0%} saturated, "
+                f"{activity.sign_changes_per_s:.3g} valve reversals/s"
+            )
+        command_axis.step(
+            result.time, result.command, where="post", lw=0.7, color=color, alpha=0.85, label=command_label
+        )
         pressure_axis.plot(result.time, result.pressure / 1e3, "-", lw=0.9, color=color, label=label)
         if not result.ok:
             notes.append(f"{label}: {result.message}")
     if command_limit is not None:
         # scaled to the commands, so that a small chatter shows; the limits when they are reached
-        largest = max([float(abs(r.command).max()) for _, r, _ in runs if r is not None and r.record.shape[0]] + [0.0])
+        largest = max(
+            [float(abs(r.command).max()) for _, r, _ in runs if r is not None and r.record.shape[0]] + [0.0]
+        )
         reach = min(1.1 * command_limit, max(1.15 * largest, 0.02 * command_limit))
         if largest >= 0.5 * command_limit:
             for level in (command_limit, -command_limit):
                 command_axis.axhline(level, color="0.3", ls=":", lw=0.9)
         command_axis.set_ylim(-reach, reach)
-        command_axis.set_title(f"command limits ±{command_limit:g} V" + ("" if largest >= 0.5 * command_limit
-                                                                        else " (off the scale)"), fontsize=7)
+        command_axis.set_title(
+            f"command limits ±{command_limit:g} V"
+            + ("" if largest >= 0.5 * command_limit else " (off the scale)"),
+            fontsize=7,
+        )
     top.set_ylabel("contraction [mm]")
     error_axis.set_ylabel("error [mm]")
     command_axis.set_ylabel("command [V]")
@@ -129,12 +140,18 @@ def stiffness_figure(runs: list, title: str, path: Path) -> Path:
     for label, result, stiffness in runs:
         if result is None or result.record.shape[0] == 0:
             continue
-        line, = axis.plot(-result.error * 1e3, result.tension, ".", ms=1.5, label=f"{label}")
+        (line,) = axis.plot(-result.error * 1e3, result.tension, ".", ms=1.5, label=f"{label}")
         span = max(abs(result.tension).max(), 1e-9)
         if stiffness == stiffness and stiffness > 0:  # not NaN
             reach = span / stiffness * 1e3
-            axis.plot([-reach, reach], [-span, span], "-", color=line.get_color(), lw=0.8,
-                      label=f"{label} desired {stiffness:.4g} N/m")
+            axis.plot(
+                [-reach, reach],
+                [-span, span],
+                "-",
+                color=line.get_color(),
+                lw=0.8,
+                label=f"{label} desired {stiffness:.4g} N/m",
+            )
     axis.set_xlabel("lengthening -e [mm]")
     axis.set_ylabel("load-cell tension [N]")
     axis.grid(True, alpha=0.3)
@@ -144,6 +161,7 @@ def stiffness_figure(runs: list, title: str, path: Path) -> Path:
 
 
 # ---- model against data (famsim compare, famsim fit; seed figures A.1-A.4, A.11-A.14) ----
+
 
 def _branch_masks(pressurizing):  # noqa: ANN001, ANN202 - bool array
     import numpy as np
@@ -156,8 +174,12 @@ def quasi_static_comparison_figure(pressure, measured, model, pressurizing, titl
     """Measured (markers) and modelled (lines) contraction [mm] against pressure [kPa], by branch."""
     figure, axis = plt.subplots(figsize=(6, 4))
     for (branch, mask), colour in zip(_branch_masks(pressurizing), ("C0", "C1")):
-        axis.plot(pressure[mask] / 1e3, measured[mask] * 1e3, "o", ms=3, color=colour, label=f"data, {branch.value}")
-        axis.plot(pressure[mask] / 1e3, model[mask] * 1e3, "-", color=colour, lw=1, label=f"model, {branch.value}")
+        axis.plot(
+            pressure[mask] / 1e3, measured[mask] * 1e3, "o", ms=3, color=colour, label=f"data, {branch.value}"
+        )
+        axis.plot(
+            pressure[mask] / 1e3, model[mask] * 1e3, "-", color=colour, lw=1, label=f"model, {branch.value}"
+        )
     axis.set_xlabel("pressure [kPa]")
     axis.set_ylabel("contraction [mm]")
     axis.set_title(title, fontsize=9)
@@ -166,7 +188,9 @@ def quasi_static_comparison_figure(pressure, measured, model, pressurizing, titl
     return _save(figure, path)
 
 
-def quasi_static_error_figure(pressure, error_percent, pressurizing, threshold: float, title: str, path: Path) -> Path:  # noqa: ANN001
+def quasi_static_error_figure(
+    pressure, error_percent, pressurizing, threshold: float, title: str, path: Path
+) -> Path:  # noqa: ANN001
     """Model minus data as % of the maximum stroke against pressure, by branch, with the seed's band."""
     figure, axis = plt.subplots(figsize=(6, 3.5))
     for (branch, mask), style in zip(_branch_masks(pressurizing), ("o", "s")):
@@ -186,8 +210,16 @@ def _error_axis(axis: plt.Axes, threshold: float, x_label: str, title: str) -> N
     axis.grid(True, alpha=0.3)
 
 
-def dynamic_comparison_figure(time, command, pressure, model_pressure, contraction, model_contraction,  # noqa: ANN001
-                              title: str, path: Path) -> Path:
+def dynamic_comparison_figure(
+    time,
+    command,
+    pressure,
+    model_pressure,
+    contraction,
+    model_contraction,  # noqa: ANN001
+    title: str,
+    path: Path,
+) -> Path:
     """Command, then measured and modelled pressure and contraction against time."""
     figure, axes = plt.subplots(3, 1, figsize=(7, 6), sharex=True)
     axes[0].step(time, command, where="post")
@@ -226,7 +258,11 @@ def c3_figures(regression, out: Path) -> list[Path]:  # noqa: ANN001 - famsim.c3
     paths = []
     samples = regression.samples
     c3 = np.array([s.c3 for s in samples])
-    for variable, name in (("relaxed_length", "length"), ("braid_angle", "angle"), ("relaxed_diameter", "diameter")):
+    for variable, name in (
+        ("relaxed_length", "length"),
+        ("braid_angle", "angle"),
+        ("relaxed_diameter", "diameter"),
+    ):
         values = np.array([s.value(variable) for s in samples])
         figure, axis = plt.subplots(figsize=(5, 3.5))
         axis.plot(values * DISPLAY_SCALE[variable], c3, "o")
@@ -234,8 +270,12 @@ def c3_figures(regression, out: Path) -> list[Path]:  # noqa: ANN001 - famsim.c3
         if law is not None:
             grid = np.linspace(values.min(), values.max(), 50)
             fitted = np.exp(law.intercept + law.exponents[variable] * np.log(grid))
-            axis.plot(grid * DISPLAY_SCALE[variable], fitted, "-",
-                      label=f"C3 ~ {variable}^{law.exponents[variable]:.3g} (R^2 {law.r_squared:.2f})")
+            axis.plot(
+                grid * DISPLAY_SCALE[variable],
+                fitted,
+                "-",
+                label=f"C3 ~ {variable}^{law.exponents[variable]:.3g} (R^2 {law.r_squared:.2f})",
+            )
             axis.legend(fontsize=7)
         else:
             axis.set_title("the same on every actuator: no fit", fontsize=8)

@@ -86,8 +86,16 @@ def _duration(seconds: float) -> str:
     return f"{seconds:.3g} s"
 
 
-def check_run_size(duration: float, record_period: float, integrator_step: float, *, stages: int = 4,
-                   runs: int = 1, where: str = "the run", memory: int | None = None) -> list[str]:
+def check_run_size(
+    duration: float,
+    record_period: float,
+    integrator_step: float,
+    *,
+    stages: int = 4,
+    runs: int = 1,
+    where: str = "the run",
+    memory: int | None = None,
+) -> list[str]:
     """Refuse a run too large for the machine; warn about a slow one.
 
     Parameters
@@ -104,8 +112,11 @@ def check_run_size(duration: float, record_period: float, integrator_step: float
     -------
     Warnings (one line each), empty when the run is quick.
     """
-    for value, name in ((duration, "duration"), (record_period, "sample period"),
-                        (integrator_step, "integrator step")):
+    for value, name in (
+        (duration, "duration"),
+        (record_period, "sample period"),
+        (integrator_step, "integrator step"),
+    ):
         if not (math.isfinite(value) and value > 0.0):
             raise PreflightError(f"{where}: the {name} must be a positive number of seconds (got {value!r})")
     memory = machine_memory() if memory is None else memory
@@ -115,7 +126,8 @@ def check_run_size(duration: float, record_period: float, integrator_step: float
         raise PreflightError(
             f"{where}: {_duration(duration)} at {1 / record_period:g} samples/s keeps {samples:.3g} samples, about "
             f"{_size(need)}, more than {MEMORY_SHARE:.0%} of this machine's {_size(memory)}; shorten it (at most "
-            f"about {_duration(MEMORY_SHARE * memory / BYTES_PER_SAMPLE * record_period)}) or sample less often")
+            f"about {_duration(MEMORY_SHARE * memory / BYTES_PER_SAMPLE * record_period)}) or sample less often"
+        )
     steps = duration / integrator_step
     seconds = steps * stages * SECONDS_PER_STAGE
     if seconds > MAX_RUN_SECONDS:
@@ -123,10 +135,13 @@ def check_run_size(duration: float, record_period: float, integrator_step: float
         raise PreflightError(
             f"{where}: {steps:.3g} integrator steps of {integrator_step:.3g} s over {_duration(duration)} would take "
             f"about {_duration(seconds)} per run; raise the integrator step (0.1 ms is the seed's; at least "
-            f"{fastest:.2g} s to finish within {_duration(MAX_RUN_SECONDS)}) or shorten the run")
+            f"{fastest:.2g} s to finish within {_duration(MAX_RUN_SECONDS)}) or shorten the run"
+        )
     if seconds * runs > SLOW_RUN_SECONDS:
-        return [f"{where}: {runs} run(s) of {steps:.3g} integrator steps each, expected to take about "
-                f"{_duration(seconds * runs)} in all (a coarser integrator step or a shorter run is quicker)"]
+        return [
+            f"{where}: {runs} run(s) of {steps:.3g} integrator steps each, expected to take about "
+            f"{_duration(seconds * runs)} in all (a coarser integrator step or a shorter run is quicker)"
+        ]
     return []
 
 
@@ -154,10 +169,13 @@ def check_frequency(trajectory, sample_period: float, valve_bandwidth: float, wh
         raise PreflightError(
             f"{where}: the reference carries content up to {content:.4g} Hz, at or above the controller's Nyquist "
             f"frequency {nyquist:.4g} Hz (a {sample_period:g} s sample period): the controller cannot see it; "
-            f"lower its frequency below {nyquist / 5:.3g} Hz or sample faster")
+            f"lower its frequency below {nyquist / 5:.3g} Hz or sample faster"
+        )
     if valve_bandwidth > 0.0 and content > valve_bandwidth:
-        return [f"{where}: the reference carries content up to {content:.4g} Hz, above the valve's "
-                f"{valve_bandwidth:.4g} Hz bandwidth: the valve cannot follow it; slow the reference"]
+        return [
+            f"{where}: the reference carries content up to {content:.4g} Hz, above the valve's "
+            f"{valve_bandwidth:.4g} Hz bandwidth: the valve cannot follow it; slow the reference"
+        ]
     return []
 
 
@@ -188,8 +206,10 @@ def check_stroke(plant, trajectory, where: str, positions: np.ndarray) -> None: 
     vector = plant.compiled()
     lowest, highest = float(positions.min()), float(positions.max())
     if lowest < 0.0:
-        raise PreflightError(f"{where}: the reference reaches {lowest * 1e3:.4g} mm; a contraction cannot be "
-                             "negative: raise the offset or lower the amplitude")
+        raise PreflightError(
+            f"{where}: the reference reaches {lowest * 1e3:.4g} mm; a contraction cannot be "
+            "negative: raise the offset or lower the amplitude"
+        )
     try:
         resting_state(vector, highest)
     except ValueError:
@@ -198,7 +218,8 @@ def check_stroke(plant, trajectory, where: str, positions: np.ndarray) -> None: 
             f"{where}: the reference reaches {highest * 1e3:.4g} mm, beyond the {stroke * 1e3:.4g} mm the stand "
             f"can hold with its supply pressure ({plant.fluid.supply_pressure / 1e3:.4g} kPa gauge): the muscle "
             f"would sit on its limit with the valve saturated; keep offset + amplitude below "
-            f"{stroke * 1e3:.4g} mm") from None
+            f"{stroke * 1e3:.4g} mm"
+        ) from None
 
 
 def flow_demand(plant, trajectory, points: int = 200) -> tuple[float, float]:  # noqa: ANN001
@@ -225,8 +246,14 @@ def flow_demand(plant, trajectory, points: int = 200) -> tuple[float, float]:  #
         if needed[k] < 0.0 and pressure[k] < low_pressure:  # venting near zero gauge: the load does the work
             continue
         command = limit if needed[k] > 0.0 else -limit
-        given = derivatives(float(time[k]), float(reference.position[k]), float(reference.velocity[k]),
-                            float(pressure[k]), command, params)[2]
+        given = derivatives(
+            float(time[k]),
+            float(reference.position[k]),
+            float(reference.velocity[k]),
+            float(pressure[k]),
+            command,
+            params,
+        )[2]
         if given == 0.0 or (given > 0.0) != (needed[k] > 0.0):
             share = math.inf if needed[k] != 0.0 else 0.0
         else:
@@ -236,8 +263,14 @@ def flow_demand(plant, trajectory, points: int = 200) -> tuple[float, float]:  #
     return peak, when
 
 
-def check_trajectory(plant, trajectory, *, sample_period: float, valve_bandwidth: float,  # noqa: ANN001
-                     where: str) -> tuple[list[str], bool]:
+def check_trajectory(
+    plant,
+    trajectory,
+    *,
+    sample_period: float,
+    valve_bandwidth: float,  # noqa: ANN001
+    where: str,
+) -> tuple[list[str], bool]:
     """Every check of a trajectory on a stand: ``(warnings, demands saturation)``; raises
     :class:`PreflightError` for a trajectory no run should try."""
     warnings = check_frequency(trajectory, sample_period, valve_bandwidth, where)
@@ -248,7 +281,9 @@ def check_trajectory(plant, trajectory, *, sample_period: float, valve_bandwidth
     demands = share > 1.0
     if demands:
         shown = "more than" if math.isinf(share) else f"{share:.3g} times"
-        warnings.append(f"{where}: the reference asks for {shown} the flow the valve supplies (estimate, at "
-                        f"{when:.3g} s): the valve will saturate and the muscle lag; slow it (a longer transition, "
-                        "a lower frequency or a smaller amplitude) unless that is the point")
+        warnings.append(
+            f"{where}: the reference asks for {shown} the flow the valve supplies (estimate, at "
+            f"{when:.3g} s): the valve will saturate and the muscle lag; slow it (a longer transition, "
+            "a lower frequency or a smaller amplitude) unless that is the point"
+        )
     return warnings, demands

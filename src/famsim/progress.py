@@ -24,7 +24,7 @@ class Progress:
         self._lock = threading.Lock()  # runs may report from worker threads
         self._last_line = 0.0
 
-    def __enter__(self) -> "Progress":
+    def __enter__(self) -> Progress:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -49,8 +49,9 @@ class Progress:
         width = 24
         filled = int(width * self.done / max(self.total, 1))
         bar = "#" * filled + "-" * (width - filled)
-        line = (f"{self.label} [{bar}] {self.done}/{self.total} {what} "
-                f"({elapsed:.1f} s, ETA {remaining:.1f} s)")
+        line = (
+            f"{self.label} [{bar}] {self.done}/{self.total} {what} ({elapsed:.1f} s, ETA {remaining:.1f} s)"
+        )
         if self.interactive:
             self.stream.write("\r" + line.ljust(100))
         else:

@@ -22,9 +22,9 @@ import numpy as np
 from scipy.optimize import brentq
 
 from famsim._jit import njit
+from famsim.geometry import minimum_length
 from famsim.muscle.friction import friction_force_limit
 from famsim.params import PlantParameters, StiffnessModel, compiled
-from famsim.geometry import minimum_length
 from famsim.plant import braid_state, interaction_force, muscle_force
 
 
@@ -42,11 +42,14 @@ class Branch(str, Enum):
 
 
 @njit
-def static_residual(contraction: float, pressure: float, friction_sign: float, external_tension: float, p) -> float:
+def static_residual(
+    contraction: float, pressure: float, friction_sign: float, external_tension: float, p
+) -> float:
     """Net static force on the end cap along the contraction [N] (see the module docstring)."""
     force = muscle_force(contraction, 0.0, pressure, p)
-    holding = friction_force_limit(p.friction.model, pressure, p.friction.coefficient, p.friction.contact_points,
-                                   p.friction.contact_area)
+    holding = friction_force_limit(
+        p.friction.model, pressure, p.friction.coefficient, p.friction.contact_points, p.friction.contact_area
+    )
     return force - friction_sign * holding - external_tension
 
 
@@ -65,7 +68,10 @@ def _upper_bracket(pressure: float, p) -> float:
 
 
 def equilibrium_contraction(
-    p: PlantParameters, pressure: float, branch: Branch = Branch.PRESSURIZING, external_tension: float | None = None,
+    p: PlantParameters,
+    pressure: float,
+    branch: Branch = Branch.PRESSURIZING,
+    external_tension: float | None = None,
 ) -> float:
     """Contraction [m] at rest at gauge ``pressure`` [Pa].
 
@@ -76,6 +82,7 @@ def equilibrium_contraction(
     sign = branch.friction_sign
     p = compiled(p)
     if external_tension is None:
+
         def residual(x: float) -> float:
             return static_residual(x, pressure, sign, p.load.gravity_force + interaction_force(0.0, x, p), p)
     else:
@@ -98,15 +105,18 @@ def equilibrium_contraction(
                 raise EquilibriumError(
                     f"no equilibrium at {pressure:g} Pa: the load and the tube's C3 term stretch the muscle past "
                     f"its straight braid (L = b = {p.geometry.braid_length:.4g} m); raise `tube.extension_stiffness` "
-                    f"or lower `tube.c3` or the load")
+                    f"or lower `tube.c3` or the load"
+                )
             low = max(2.0 * low, longest)
         return float(brentq(residual, low, 0.0, xtol=1e-13, rtol=1e-12))
     stop = p.contraction_stop
     if 0.0 < stop < high and residual(stop) >= 0.0:
         return stop  # held at the end stop
     if not residual(high) < 0.0:
-        raise EquilibriumError(f"no equilibrium below the braid limit at {pressure:g} Pa: the muscle would "
-                               f"contract to the neutral braid angle; check the tube constants")
+        raise EquilibriumError(
+            f"no equilibrium below the braid limit at {pressure:g} Pa: the muscle would "
+            f"contract to the neutral braid angle; check the tube constants"
+        )
     return float(brentq(residual, 0.0, high, xtol=1e-13, rtol=1e-12))
 
 
@@ -125,7 +135,9 @@ def free_contraction_curve(p, rated_pressure: float, points_per_branch: int = 41
     down = up[::-1]
     pressures = np.concatenate((up, down))
     branches = (Branch.PRESSURIZING,) * points_per_branch + (Branch.DEPRESSURIZING,) * points_per_branch
-    contraction = np.array([equilibrium_contraction(p, P, b, external_tension=0.0) for P, b in zip(pressures, branches)])
+    contraction = np.array(
+        [equilibrium_contraction(p, P, b, external_tension=0.0) for P, b in zip(pressures, branches)]
+    )
     return FreeContraction(pressures, contraction, branches)
 
 

@@ -14,8 +14,14 @@ def markdown_to_html(markdown: str, title: str) -> str:
     def flush_table() -> None:
         if not table:
             return
-        cells = [[c.strip() for c in line.strip("|").split("|")] for line in table if not set(line) <= set("|-")]
-        body.append("<table><thead><tr>" + "".join(f"<th>{html.escape(c)}</th>" for c in cells[0]) + "</tr></thead><tbody>")
+        cells = [
+            [c.strip() for c in line.strip("|").split("|")] for line in table if not set(line) <= set("|-")
+        ]
+        body.append(
+            "<table><thead><tr>"
+            + "".join(f"<th>{html.escape(c)}</th>" for c in cells[0])
+            + "</tr></thead><tbody>"
+        )
         for cell_row in cells[1:]:
             body.append("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in cell_row) + "</tr>")
         body.append("</tbody></table>")
@@ -40,8 +46,12 @@ def markdown_to_html(markdown: str, title: str) -> str:
         elif line:
             body.append(f"<p>{html.escape(line)}</p>")
     flush_table()
-    style = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}"
-             "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:3px 8px;text-align:right}"
-             "td:first-child{text-align:left}img{margin:4px}")
-    return (f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
-            f"<style>{style}</style></head><body>" + "\n".join(body) + "</body></html>\n")
+    style = (
+        "body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}"
+        "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:3px 8px;text-align:right}"
+        "td:first-child{text-align:left}img{margin:4px}"
+    )
+    return (
+        f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
+        f"<style>{style}</style></head><body>" + "\n".join(body) + "</body></html>\n"
+    )

@@ -19,12 +19,14 @@ from pathlib import Path
 
 from famsim.config import load_plant, preset_names
 from famsim.files import atomic_write_text, write_json
-from famsim.report import markdown_to_html
 from famsim.progress import Progress
 from famsim.quasistatic import max_stroke
+from famsim.report import markdown_to_html
 from famsim.validation import SQUARE_WAVE_FREQUENCIES, ValidationSettings, frequency_label, run_validation
 
-SETTINGS = ValidationSettings(duration=10.0, step=1e-4, command_period=1e-3, record_period=1e-3, amplitude=10.0)
+SETTINGS = ValidationSettings(
+    duration=10.0, step=1e-4, command_period=1e-3, record_period=1e-3, amplitude=10.0
+)
 """The validation runs of the report: 10 s at 10 kHz RK4, 1 kHz commands, full amplitude."""
 
 STROKE_TARGETS_M = {"pam": 34e-3, "ham": 32.3e-3}
@@ -43,15 +45,16 @@ def reproduce(out: Path, experiments: list[str] | None = None) -> int:
     """Run it all into ``out``; ``experiments`` limits the control part to those built-in
     experiment names (default: all). Returns the exit status."""
     from famsim.experiments import figure_folders, run_and_write
+    from famsim.experiments.joint import joint_experiments  # hook: joint experiments
     from famsim.experiments.report import render_section
     from famsim.experiments.spec import builtin_experiments, load_experiment
-
-    from famsim.experiments.joint import joint_experiments  # hook: joint experiments
 
     out = Path(out)
     joint_names = [n for n in joint_experiments() if experiments is None or n in experiments]
     experiments = None if experiments is None else [n for n in experiments if n not in joint_names]
-    specs = [load_experiment(name) for name in (builtin_experiments() if experiments is None else experiments)]
+    specs = [
+        load_experiment(name) for name in (builtin_experiments() if experiments is None else experiments)
+    ]
     from famsim.cli import warn
 
     for spec in specs:
@@ -72,17 +75,21 @@ def reproduce(out: Path, experiments: list[str] | None = None) -> int:
                 "braid_elongation_m": braid_elongation(plant) if plant.braid.deformation else None,
                 "square_waves": {
                     frequency_label(f): {
-                        "status": r.status.name.lower(), "message": r.message,
+                        "status": r.status.name.lower(),
+                        "message": r.message,
                         "max_contraction_m": float(r.contraction.max()),
                         "max_pressure_pa": float(r.pressure.max()),
-                    } for f, r in result.square_waves.items()
+                    }
+                    for f, r in result.square_waves.items()
                 },
             }
             rows.append(row)
             progress.advance(name)
     validation_elapsed = time.perf_counter() - started
-    write_json(out / "validation.json", {"settings": dataclasses.asdict(SETTINGS), "presets": rows,
-                                         "elapsed_s": validation_elapsed})
+    write_json(
+        out / "validation.json",
+        {"settings": dataclasses.asdict(SETTINGS), "presets": rows, "elapsed_s": validation_elapsed},
+    )
     outcomes = run_and_write(specs, out, nested=True, label="experiments") if specs else []
     from famsim.sweep.robustness import render_section as render_robustness
     from famsim.sweep.robustness import run_studies, studies_document
@@ -119,8 +126,9 @@ def _joint_sections(out: Path, names: list[str]) -> str:
 
     text = "\n## Joint experiments (famsim's; the seed has no joint)\n" if names else ""
     for name in names:
-        _, section = run_and_write_joint(load_joint_experiment(name), out / "experiments" / name,
-                                         figure_folder=f"experiments/{name}")
+        _, section = run_and_write_joint(
+            load_joint_experiment(name), out / "experiments" / name, figure_folder=f"experiments/{name}"
+        )
         text += "\n" + "\n".join(_demote(section))
     return text
 
@@ -134,7 +142,8 @@ def _control_preamble(outcomes: list, elapsed: float) -> list[str]:
     runs = [run for outcome in outcomes for run in outcome.runs]
     failed = [run for run in runs if run.status != "success"]
     return [
-        "## Control experiments (seed chapter 7)", "",
+        "## Control experiments (seed chapter 7)",
+        "",
         f"{len(outcomes)} experiment files, {len(runs)} closed-loop runs ({len(failed)} failed), every number in "
         "`results.json`. Each law runs with the seed's gains converted to SI (the seed tuned them on its hardware, in "
         "its signal units, so they need not suit famsim's stand: each section says whether they do) and with gains "
@@ -142,7 +151,8 @@ def _control_preamble(outcomes: list, elapsed: float) -> list[str]:
         "fitted to the seed's reported errors. famsim's stands are the nominal models with sensors, filters, one "
         "sample of delay and a first-order valve; the seed's hardware had effects no model here has, so famsim's "
         "errors are expected to be smaller than the seed's, and the claims that compare laws are the ones to read.",
-        f"Total time of the reproduction: {elapsed:.1f} s.", "",
+        f"Total time of the reproduction: {elapsed:.1f} s.",
+        "",
     ]
 
 
@@ -189,17 +199,27 @@ def render_markdown(rows: list[dict], elapsed: float) -> str:
     ]
     for row in rows:
         difference = "–" if row["stroke_error_pct"] is None else f"{row['stroke_error_pct']:+.3f}"
-        lines.append(f"| {row['preset']} | {_mm(row['max_stroke_m'])} | {_mm(row['target_stroke_m'])} | "
-                     f"{difference} | {_mm(row['braid_elongation_m'])} |")
+        lines.append(
+            f"| {row['preset']} | {_mm(row['max_stroke_m'])} | {_mm(row['target_stroke_m'])} | "
+            f"{difference} | {_mm(row['braid_elongation_m'])} |"
+        )
     lines += ["", "## Model claims of the seed", ""] + _verdicts(rows)
-    lines += ["", "## Square-wave responses", "",
-              "A HAM's pressure can pass its supply pressure for a moment: when the valve closes on a moving mass, "
-              "the mass compresses the oil, and the servo valve then flows back to supply.", "",
-              "| preset | wave | status | max contraction [mm] | max pressure [kPa] |", "|---|---|---|---|---|"]
+    lines += [
+        "",
+        "## Square-wave responses",
+        "",
+        "A HAM's pressure can pass its supply pressure for a moment: when the valve closes on a moving mass, "
+        "the mass compresses the oil, and the servo valve then flows back to supply.",
+        "",
+        "| preset | wave | status | max contraction [mm] | max pressure [kPa] |",
+        "|---|---|---|---|---|",
+    ]
     for row in rows:
         for label, wave in row["square_waves"].items():
-            lines.append(f"| {row['preset']} | {label} | {wave['status']} | {_mm(wave['max_contraction_m'])} | "
-                         f"{wave['max_pressure_pa'] / 1e3:.1f} |")
+            lines.append(
+                f"| {row['preset']} | {label} | {wave['status']} | {_mm(wave['max_contraction_m'])} | "
+                f"{wave['max_pressure_pa'] / 1e3:.1f} |"
+            )
     lines += ["", "## Figures", ""]
     for row in rows:
         name = row["preset"]
@@ -221,10 +241,15 @@ def festo_study() -> dict:
     presets = {}
     for muscle in MUSCLES:
         fit = preset_fit(muscle)
-        presets[muscle] = {"accuracy": fit.accuracy.to_dict(),
-                           "estimates": {n: e.to_dict() for n, e in fit.estimates.items()}}
-    return {"study": catalog_study(), "presets": presets,
-            "held_out": [held_out_prediction(muscle) for muscle in MUSCLES]}
+        presets[muscle] = {
+            "accuracy": fit.accuracy.to_dict(),
+            "estimates": {n: e.to_dict() for n, e in fit.estimates.items()},
+        }
+    return {
+        "study": catalog_study(),
+        "presets": presets,
+        "held_out": [held_out_prediction(muscle) for muscle in MUSCLES],
+    }
 
 
 def render_festo(festo: dict) -> list[str]:
@@ -232,7 +257,8 @@ def render_festo(festo: dict) -> list[str]:
     import math
 
     lines = [
-        "## Festo DMSP presets: fits to the catalog force maps", "",
+        "## Festo DMSP presets: fits to the catalog force maps",
+        "",
         "Festo's datasheet force maps of the DMSP-20 and DMSP-40 (force at held relative contraction, 0 to "
         "600 kPa; `src/famsim/data/festo/`). Errors as % of the largest |force| in the data (the literature's "
         "measure) and as % of stroke, the stroke being Festo's rated 25% of L0 (the largest contraction in "
@@ -241,43 +267,62 @@ def render_festo(festo: dict) -> list[str]:
         "flat, -270 N at 12.5% and -287 N at 25% on the DMSP-20: the holding length is undetermined; that "
         "curve counts in the force measure). Every fit minimises both errors together (two channels weighted "
         "by their own noise level; famsim.forcemap.fit_force_map). Target of issue 12: 3% in both. "
-        "`inf`: at some point the model holds that force at no length.", "",
+        "`inf`: at some point the model holds that force at no length.",
+        "",
         "| muscle | end model | braid angle | theta0 [deg] | max % of max force | RMS % of max force | "
-        "max % of stroke (P > 0) |", "|---|---|---|---|---|---|---|",
+        "max % of stroke (P > 0) |",
+        "|---|---|---|---|---|---|---|",
     ]
     for row in festo["study"]:
-        lines.append(f"| {row['muscle']} | {row['end_model']} | {row['braid_angle']} | {row['theta0_deg']:.2f} | "
-                     f"{row['max_percent_of_max_force']:.2f} | {row['rms_percent_of_max_force']:.2f} | "
-                     f"{row['max_percent_of_stroke_pressurised']:.2f} |")
-    lines += ["", "The presets (Gaylord's cylinder, braid angle fitted; DMSP-20: C2 and C3 held at their bound 0) "
-              "and their 95% intervals:", ""]
+        lines.append(
+            f"| {row['muscle']} | {row['end_model']} | {row['braid_angle']} | {row['theta0_deg']:.2f} | "
+            f"{row['max_percent_of_max_force']:.2f} | {row['rms_percent_of_max_force']:.2f} | "
+            f"{row['max_percent_of_stroke_pressurised']:.2f} |"
+        )
+    lines += [
+        "",
+        "The presets (Gaylord's cylinder, braid angle fitted; DMSP-20: C2 and C3 held at their bound 0) "
+        "and their 95% intervals:",
+        "",
+    ]
     for muscle, preset in festo["presets"].items():
         parts = []
         for name, e in preset["estimates"].items():
             low, high = e["interval_95"]
             if name == "braid_angle":
-                parts.append(f"theta0 {math.degrees(e['value']):.3f} deg [{math.degrees(low):.3f}, {math.degrees(high):.3f}]")
+                parts.append(
+                    f"theta0 {math.degrees(e['value']):.3f} deg [{math.degrees(low):.3f}, {math.degrees(high):.3f}]"
+                )
             else:
                 parts.append(f"{name} {e['value']:.4g} [{low:.4g}, {high:.4g}] {e['unit']}".rstrip())
         a = preset["accuracy"]
-        lines.append(f"- {muscle}: {'; '.join(parts)}. Max {a['max_abs_percent_of_max_force']:.2f}% of max force, "
-                     f"{a['max_abs_percent_of_stroke']:.2f}% of stroke: "
-                     f"{'within' if a['within_target'] else 'outside'} the 3% target.")
+        lines.append(
+            f"- {muscle}: {'; '.join(parts)}. Max {a['max_abs_percent_of_max_force']:.2f}% of max force, "
+            f"{a['max_abs_percent_of_stroke']:.2f}% of stroke: "
+            f"{'within' if a['within_target'] else 'outside'} the 3% target."
+        )
     lines += ["", "Fitted on five pressure curves, predicting the other two (target: 4% of stroke):", ""]
     for held in festo["held_out"]:
-        lines.append(f"- {held['muscle']}: held out {', '.join(f'{p:g}' for p in held['held_out_kpa'])} kPa: "
-                     f"max {held['held_out_max_percent_of_stroke']:.1f}% of stroke, "
-                     f"{held['held_out_max_percent_of_max_force']:.2f}% of max force (of the held-out curves' own "
-                     f"stroke {held['held_out_stroke_m'] * 1e3:.1f} mm and max force {held['held_out_max_force_n']:.0f} N)"
-                     f": {'met' if held['held_out_max_percent_of_stroke'] <= 4.0 else 'not met'}.")
-    lines += ["", "Why the DMSP-20 misses: at -4% (stretched) its catalog force grows by 2.56 N/kPa, hardly more "
-              "than at L0 (2.53 N/kPa), where Gaylord's cylinder at any braid angle that fits the rest grows by "
-              "about 3.0 N/kPa; none of the corrections (Tondu & Lopez, Chou & Hannaford) flattens the area in "
-              "stretch. The 200 kPa point at 12% (112 N) lies above the chord of its neighbours on a curve that is "
-              "convex elsewhere: a reading error of about 50 N (2% of max force), 9% of stroke on that flat curve. "
-              "A free quartic in contraction for the area and for the tube force (10 constants, no physics) fitted "
-              "the same way still leaves 3.6% of stroke (DMSP-20) and 3.3% (DMSP-40): the digitised curves "
-              "themselves limit the stroke measure to about 3%.", "",
-              "The DMSP-10 preset has no curve: it is the DMSP-20's fit at a 10 mm bore, its "
-              "braid angle solved for Festo's 630 N at 600 kPa (tools/derive_festo_presets.py).", ""]
+        lines.append(
+            f"- {held['muscle']}: held out {', '.join(f'{p:g}' for p in held['held_out_kpa'])} kPa: "
+            f"max {held['held_out_max_percent_of_stroke']:.1f}% of stroke, "
+            f"{held['held_out_max_percent_of_max_force']:.2f}% of max force (of the held-out curves' own "
+            f"stroke {held['held_out_stroke_m'] * 1e3:.1f} mm and max force {held['held_out_max_force_n']:.0f} N)"
+            f": {'met' if held['held_out_max_percent_of_stroke'] <= 4.0 else 'not met'}."
+        )
+    lines += [
+        "",
+        "Why the DMSP-20 misses: at -4% (stretched) its catalog force grows by 2.56 N/kPa, hardly more "
+        "than at L0 (2.53 N/kPa), where Gaylord's cylinder at any braid angle that fits the rest grows by "
+        "about 3.0 N/kPa; none of the corrections (Tondu & Lopez, Chou & Hannaford) flattens the area in "
+        "stretch. The 200 kPa point at 12% (112 N) lies above the chord of its neighbours on a curve that is "
+        "convex elsewhere: a reading error of about 50 N (2% of max force), 9% of stroke on that flat curve. "
+        "A free quartic in contraction for the area and for the tube force (10 constants, no physics) fitted "
+        "the same way still leaves 3.6% of stroke (DMSP-20) and 3.3% (DMSP-40): the digitised curves "
+        "themselves limit the stroke measure to about 3%.",
+        "",
+        "The DMSP-10 preset has no curve: it is the DMSP-20's fit at a 10 mm bore, its "
+        "braid angle solved for Festo's 630 N at 600 kPa (tools/derive_festo_presets.py).",
+        "",
+    ]
     return lines

@@ -66,7 +66,9 @@ def _designed(cutoff: float, sample_period: float, order: int) -> tuple[float, .
 
 
 @njit
-def filter_step(coefficients: np.ndarray, offset: int, state: np.ndarray, state_offset: int, value: float) -> float:
+def filter_step(
+    coefficients: np.ndarray, offset: int, state: np.ndarray, state_offset: int, value: float
+) -> float:
     """One sample of the filter whose coefficients start at ``offset`` and whose three
     states start at ``state_offset``; updates the states in place, returns the output."""
     c, s = offset, state_offset
@@ -80,11 +82,14 @@ def filter_step(coefficients: np.ndarray, offset: int, state: np.ndarray, state_
 
 
 @njit
-def filter_settle(coefficients: np.ndarray, offset: int, state: np.ndarray, state_offset: int, value: float) -> None:
+def filter_settle(
+    coefficients: np.ndarray, offset: int, state: np.ndarray, state_offset: int, value: float
+) -> None:
     """Set the states as if ``value`` had been the input forever (output = input at DC)."""
     c, s = offset, state_offset
     gain = (coefficients[c] + coefficients[c + 1] + coefficients[c + 2] + coefficients[c + 3]) / (
-        1.0 + coefficients[c + 4] + coefficients[c + 5] + coefficients[c + 6])
+        1.0 + coefficients[c + 4] + coefficients[c + 5] + coefficients[c + 6]
+    )
     output = gain * value
     state[s + 2] = coefficients[c + 3] * value - coefficients[c + 6] * output
     state[s + 1] = coefficients[c + 2] * value - coefficients[c + 5] * output + state[s + 2]
@@ -127,8 +132,14 @@ class LowPassFilter:
 
 # ---- the estimator: filters on the measured signals --------------------------------------------
 # Filter blocks of the estimator, in its coefficient array.
-POSITION_FILTER, VELOCITY_FILTER, ACCELERATION_FILTER, OBSERVER_VELOCITY_FILTER, OBSERVER_ACCELERATION_FILTER, \
-    FORCE_RATE_FILTER = range(6)
+(
+    POSITION_FILTER,
+    VELOCITY_FILTER,
+    ACCELERATION_FILTER,
+    OBSERVER_VELOCITY_FILTER,
+    OBSERVER_ACCELERATION_FILTER,
+    FORCE_RATE_FILTER,
+) = range(6)
 ESTIMATOR_FILTERS = 6
 ESTIMATOR_COEFFICIENTS = ESTIMATOR_FILTERS * FILTER_COEFFICIENTS
 # Estimator state: three states per filter, then the previous filtered position, velocity and force.
@@ -151,19 +162,38 @@ class EstimatorSettings:
     """
 
     position_cutoff: float = declared(
-        0.0, unit="Hz", example='"300 Hz"', description="LPF1 on the measured position (0: none)", minimum=0.0)
-    position_order: int = declared(3, unit="", example="3", description="its order (1-3)", minimum=1.0, maximum=3.0,
-                                   integer=True)
+        0.0, unit="Hz", example='"300 Hz"', description="LPF1 on the measured position (0: none)", minimum=0.0
+    )
+    position_order: int = declared(
+        3, unit="", example="3", description="its order (1-3)", minimum=1.0, maximum=3.0, integer=True
+    )
     derivative_cutoff: float = declared(
-        0.0, unit="Hz", example='"300 Hz"', description="filter on the difference quotients (0: none)", minimum=0.0)
-    derivative_order: int = declared(3, unit="", example="3", description="its order (1-3)", minimum=1.0,
-                                     maximum=3.0, integer=True)
+        0.0,
+        unit="Hz",
+        example='"300 Hz"',
+        description="filter on the difference quotients (0: none)",
+        minimum=0.0,
+    )
+    derivative_order: int = declared(
+        3, unit="", example="3", description="its order (1-3)", minimum=1.0, maximum=3.0, integer=True
+    )
     observer_cutoff: float = declared(
-        0.0, unit="Hz", example='"0.5 Hz"', description="LPF2 on the observer's derivatives (0: none)", minimum=0.0)
-    observer_order: int = declared(3, unit="", example="3", description="its order (1-3)", minimum=1.0,
-                                   maximum=3.0, integer=True)
-    exact: bool = declared(False, unit=None, example="false",
-                           description="hand the law the plant's true states (simulation only)", in_toml=False)
+        0.0,
+        unit="Hz",
+        example='"0.5 Hz"',
+        description="LPF2 on the observer's derivatives (0: none)",
+        minimum=0.0,
+    )
+    observer_order: int = declared(
+        3, unit="", example="3", description="its order (1-3)", minimum=1.0, maximum=3.0, integer=True
+    )
+    exact: bool = declared(
+        False,
+        unit=None,
+        example="false",
+        description="hand the law the plant's true states (simulation only)",
+        in_toml=False,
+    )
 
     def coefficients(self, sample_period: float) -> np.ndarray:
         """The estimator's six filter blocks, flattened."""
@@ -181,9 +211,16 @@ class EstimatorSettings:
 @njit
 def estimator_settle(coefficients: np.ndarray, state: np.ndarray, position: float, force: float) -> None:
     """Start the estimator at rest at ``position`` [m] with load-cell force ``force`` [N]."""
-    filter_settle(coefficients, POSITION_FILTER * FILTER_COEFFICIENTS, state, POSITION_FILTER * FILTER_STATES, position)
-    for block in (VELOCITY_FILTER, ACCELERATION_FILTER, OBSERVER_VELOCITY_FILTER, OBSERVER_ACCELERATION_FILTER,
-                  FORCE_RATE_FILTER):
+    filter_settle(
+        coefficients, POSITION_FILTER * FILTER_COEFFICIENTS, state, POSITION_FILTER * FILTER_STATES, position
+    )
+    for block in (
+        VELOCITY_FILTER,
+        ACCELERATION_FILTER,
+        OBSERVER_VELOCITY_FILTER,
+        OBSERVER_ACCELERATION_FILTER,
+        FORCE_RATE_FILTER,
+    ):
         filter_settle(coefficients, block * FILTER_COEFFICIENTS, state, block * FILTER_STATES, 0.0)
     state[PREVIOUS_POSITION] = position
     state[PREVIOUS_VELOCITY] = 0.0
@@ -196,19 +233,25 @@ def _filtered(coefficients: np.ndarray, block: int, state: np.ndarray, value: fl
 
 
 @njit
-def estimator_step(coefficients: np.ndarray, state: np.ndarray, position: float, force: float, sample_period: float):
+def estimator_step(
+    coefficients: np.ndarray, state: np.ndarray, position: float, force: float, sample_period: float
+):
     """One sample of the estimator.
 
     Returns ``(x [m], xd [m/s], xdd [m/s^2], observer xd, observer xdd, force rate [N/s])``.
     """
     filtered_position = _filtered(coefficients, POSITION_FILTER, state, position)
-    velocity = _filtered(coefficients, VELOCITY_FILTER, state,
-                         (filtered_position - state[PREVIOUS_POSITION]) / sample_period)
-    acceleration = _filtered(coefficients, ACCELERATION_FILTER, state,
-                             (velocity - state[PREVIOUS_VELOCITY]) / sample_period)
+    velocity = _filtered(
+        coefficients, VELOCITY_FILTER, state, (filtered_position - state[PREVIOUS_POSITION]) / sample_period
+    )
+    acceleration = _filtered(
+        coefficients, ACCELERATION_FILTER, state, (velocity - state[PREVIOUS_VELOCITY]) / sample_period
+    )
     observer_velocity = _filtered(coefficients, OBSERVER_VELOCITY_FILTER, state, velocity)
     observer_acceleration = _filtered(coefficients, OBSERVER_ACCELERATION_FILTER, state, acceleration)
-    force_rate = _filtered(coefficients, FORCE_RATE_FILTER, state, (force - state[PREVIOUS_FORCE]) / sample_period)
+    force_rate = _filtered(
+        coefficients, FORCE_RATE_FILTER, state, (force - state[PREVIOUS_FORCE]) / sample_period
+    )
     state[PREVIOUS_POSITION] = filtered_position
     state[PREVIOUS_VELOCITY] = velocity
     state[PREVIOUS_FORCE] = force
@@ -217,8 +260,15 @@ def estimator_step(coefficients: np.ndarray, state: np.ndarray, position: float,
 
 # ---- sensors -------------------------------------------------------------------------------------
 # Slots of the sensor vector the runner reads.
-POSITION_RESOLUTION, POSITION_NOISE, PRESSURE_RESOLUTION, PRESSURE_NOISE, FORCE_RESOLUTION, FORCE_NOISE, \
-    DELAY_SAMPLES = range(7)
+(
+    POSITION_RESOLUTION,
+    POSITION_NOISE,
+    PRESSURE_RESOLUTION,
+    PRESSURE_NOISE,
+    FORCE_RESOLUTION,
+    FORCE_NOISE,
+    DELAY_SAMPLES,
+) = range(7)
 SENSOR_SLOTS = 7
 NOISE_CHANNELS = 3  # position, pressure, force
 
@@ -234,27 +284,54 @@ class SensorSettings:
     """
 
     position_resolution: float = declared(
-        0.0, unit="m", example='"1 um"', description="encoder count (0: continuous)", minimum=0.0)
+        0.0, unit="m", example='"1 um"', description="encoder count (0: continuous)", minimum=0.0
+    )
     position_noise: float = declared(
-        0.0, unit="m", example='"10 um"', description="standard deviation of white noise on the position",
-        minimum=0.0)
+        0.0,
+        unit="m",
+        example='"10 um"',
+        description="standard deviation of white noise on the position",
+        minimum=0.0,
+    )
     pressure_resolution: float = declared(
-        0.0, unit="Pa", example='"0.1 kPa"', description="pressure transducer resolution", minimum=0.0)
+        0.0, unit="Pa", example='"0.1 kPa"', description="pressure transducer resolution", minimum=0.0
+    )
     pressure_noise: float = declared(
-        0.0, unit="Pa", example='"0.5 kPa"', description="standard deviation of white noise on the pressure",
-        minimum=0.0)
+        0.0,
+        unit="Pa",
+        example='"0.5 kPa"',
+        description="standard deviation of white noise on the pressure",
+        minimum=0.0,
+    )
     force_resolution: float = declared(
-        0.0, unit="N", example='"0.01 N"', description="load cell resolution", minimum=0.0)
+        0.0, unit="N", example='"0.01 N"', description="load cell resolution", minimum=0.0
+    )
     force_noise: float = declared(
-        0.0, unit="N", example='"0.1 N"', description="standard deviation of white noise on the load cell",
-        minimum=0.0)
+        0.0,
+        unit="N",
+        example='"0.1 N"',
+        description="standard deviation of white noise on the load cell",
+        minimum=0.0,
+    )
     delay_samples: int = declared(
-        0, unit="", example="1", description="computational delay of the command: 0 or 1 sample", minimum=0.0,
-        maximum=1.0, integer=True)
+        0,
+        unit="",
+        example="1",
+        description="computational delay of the command: 0 or 1 sample",
+        minimum=0.0,
+        maximum=1.0,
+        integer=True,
+    )
 
     def __post_init__(self) -> None:
-        for name in ("position_resolution", "position_noise", "pressure_resolution", "pressure_noise",
-                     "force_resolution", "force_noise"):
+        for name in (
+            "position_resolution",
+            "position_noise",
+            "pressure_resolution",
+            "pressure_noise",
+            "force_resolution",
+            "force_noise",
+        ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"sensor {name} must be zero or positive (got {value!r})")
@@ -262,8 +339,17 @@ class SensorSettings:
             raise ValueError(f"sensor delay_samples must be 0 or 1 (got {self.delay_samples!r})")
 
     def to_vector(self) -> np.ndarray:
-        return np.array([self.position_resolution, self.position_noise, self.pressure_resolution,
-                         self.pressure_noise, self.force_resolution, self.force_noise, float(self.delay_samples)])
+        return np.array(
+            [
+                self.position_resolution,
+                self.position_noise,
+                self.pressure_resolution,
+                self.pressure_noise,
+                self.force_resolution,
+                self.force_noise,
+                float(self.delay_samples),
+            ]
+        )
 
 
 def sensor_noise(samples: int, seed: int) -> np.ndarray:
@@ -293,4 +379,3 @@ def quantize(value: float, resolution: float) -> float:
 def measure(value: float, resolution: float, noise_scale: float, unit_noise: float) -> float:
     """A sensor reading: the true ``value`` plus scaled noise, then quantized."""
     return quantize(value + noise_scale * unit_noise, resolution)
-

@@ -48,7 +48,7 @@ class Status(IntEnum):
 class SimulationError(RuntimeError):
     """Raised for a failed run when ``raise_on_failure=True``; carries the result."""
 
-    def __init__(self, result: "SimulationResult") -> None:
+    def __init__(self, result: SimulationResult) -> None:
         super().__init__(result.message)
         self.result = result
 
@@ -109,8 +109,16 @@ def _failure_message(status: Status, time: float, state: np.ndarray) -> str:
 
 @njit(inline="never")
 def _run_fixed_step(
-    p, z0: np.ndarray, commands: np.ndarray, steps_per_command: int, dt: float,
-    a: np.ndarray, b: np.ndarray, c: np.ndarray, stages: int, record_every: int,
+    p,
+    z0: np.ndarray,
+    commands: np.ndarray,
+    steps_per_command: int,
+    dt: float,
+    a: np.ndarray,
+    b: np.ndarray,
+    c: np.ndarray,
+    stages: int,
+    record_every: int,
 ):
     """Integrate under held commands; record every ``record_every`` steps.
 
@@ -129,8 +137,23 @@ def _run_fixed_step(
     lag_rate = p.valve.lag_rate
     for sample in range(commands.shape[0]):
         first = sample * steps_per_command
-        status, taken = slider.advance(first * dt, commands[sample], lag_rate, p, dt, a, b, c, stages,
-                                       steps_per_command, rates, z, states, first, record_every)
+        status, taken = slider.advance(
+            first * dt,
+            commands[sample],
+            lag_rate,
+            p,
+            dt,
+            a,
+            b,
+            c,
+            stages,
+            steps_per_command,
+            rates,
+            z,
+            states,
+            first,
+            record_every,
+        )
         if status != 0:
             failed = first + taken
             return states[: (failed - 1) // record_every + 1], status, failed, z
@@ -185,14 +208,18 @@ def simulate_open_loop(
     commands = np.ascontiguousarray(commands, dtype=float)
     z0 = np.ascontiguousarray(z0, dtype=float)
     if z0.shape != (slider.STATE_COUNT,):
-        raise ValueError(f"z0 must be the slider's {slider.STATE_COUNT} states {slider.STATE_NAMES}, not shape "
-                         f"{z0.shape}; build it with famsim.rigs.slider.initial_state")
+        raise ValueError(
+            f"z0 must be the slider's {slider.STATE_COUNT} states {slider.STATE_NAMES}, not shape "
+            f"{z0.shape}; build it with famsim.rigs.slider.initial_state"
+        )
     params = plant.compiled() if isinstance(plant, PlantParameters) else plant
     per_command = steps_per_sample(command_period, dt)
     record_every = 1 if record_period is None else steps_per_sample(record_period, dt, "record period")
     if (commands.shape[0] * per_command) % record_every:
-        raise ValueError(f"the run ({commands.shape[0] * command_period:g} s) is not a whole number of record "
-                         f"periods ({record_period:g} s); choose a record period that divides it")
+        raise ValueError(
+            f"the run ({commands.shape[0] * command_period:g} s) is not a whole number of record "
+            f"periods ({record_period:g} s); choose a record period that divides it"
+        )
     limit = params.valve.max_command
     applied = np.clip(commands, -limit, limit)
     if method in _SCIPY_METHODS:
@@ -200,16 +227,33 @@ def simulate_open_loop(
     else:
         a, b, c, stages = integration_method(method).padded()
         states, status_code, failed_step, failed_state = _run_fixed_step(
-            params, z0, applied, per_command, dt, a, b, c, stages, record_every,
+            params,
+            z0,
+            applied,
+            per_command,
+            dt,
+            a,
+            b,
+            c,
+            stages,
+            record_every,
         )
         status = Status(int(status_code))
         time = np.arange(states.shape[0]) * dt * record_every
         failure_time = failed_step * dt if status != Status.SUCCESS else math.nan
-        failure_state = failed_state.copy() if status != Status.SUCCESS else np.full(slider.STATE_COUNT, np.nan)
+        failure_state = (
+            failed_state.copy() if status != Status.SUCCESS else np.full(slider.STATE_COUNT, np.nan)
+        )
         index = np.minimum((np.arange(states.shape[0]) * record_every) // per_command, applied.shape[0] - 1)
         result = SimulationResult(
-            time, states, applied[index], status, _failure_message(status, failure_time, failure_state),
-            failure_time, failure_state, method,
+            time,
+            states,
+            applied[index],
+            status,
+            _failure_message(status, failure_time, failure_state),
+            failure_time,
+            failure_state,
+            method,
         )
     if raise_on_failure and not result.ok:
         raise SimulationError(result)
@@ -220,8 +264,14 @@ _SCIPY_METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 
 
 def _simulate_scipy(
-    p: tuple, z0: np.ndarray, commands: np.ndarray, command_period: float, record_period: float,
-    method: str, rtol: float, atol: float | None,
+    p: tuple,
+    z0: np.ndarray,
+    commands: np.ndarray,
+    command_period: float,
+    record_period: float,
+    method: str,
+    rtol: float,
+    atol: float | None,
 ) -> SimulationResult:
     """The adaptive reference: ``solve_ivp`` over each stretch of constant command, so that no
     step straddles a command change.
@@ -272,10 +322,18 @@ def _simulate_scipy(
     states[0] = z
     filled = 1
 
-    def partial(status: Status, time: float, state: np.ndarray, message: str | None = None) -> SimulationResult:
+    def partial(
+        status: Status, time: float, state: np.ndarray, message: str | None = None
+    ) -> SimulationResult:
         return SimulationResult(
-            grid[:filled], states[:filled], _held(commands, grid[:filled], command_period), status,
-            message or _failure_message(status, time, state), time, state.copy(), method,
+            grid[:filled],
+            states[:filled],
+            _held(commands, grid[:filled], command_period),
+            status,
+            message or _failure_message(status, time, state),
+            time,
+            state.copy(),
+            method,
         )
 
     initial = Status(int(slider.check_state(z, p)))
@@ -291,14 +349,25 @@ def _simulate_scipy(
             recorded = grid[(grid > time + 1e-12) & (grid <= segment_end + 1e-12)]
             points = np.minimum(np.append(recorded, segment_end), segment_end)
             solution = solve_ivp(
-                slider.rhs, (time, segment_end), z, method=method, t_eval=np.unique(points), args=(command, p),
-                events=events, rtol=rtol, atol=atol_vector,
+                slider.rhs,
+                (time, segment_end),
+                z,
+                method=method,
+                t_eval=np.unique(points),
+                args=(command, p),
+                events=events,
+                rtol=rtol,
+                atol=atol_vector,
             )
             if solution.status < 0:
                 where = float(solution.t[-1]) if solution.t.size else time
                 state = solution.y[:, -1] if solution.t.size else z
-                return partial(Status.SOLVER_FAILED, where, state,
-                               f"stopped at t = {where:.6g} s: the adaptive solver failed ({solution.message})")
+                return partial(
+                    Status.SOLVER_FAILED,
+                    where,
+                    state,
+                    f"stopped at t = {where:.6g} s: the adaptive solver failed ({solution.message})",
+                )
             for k, sample_time in enumerate(solution.t):
                 code = Status(int(slider.check_state(solution.y[:, k], p)))
                 if code != Status.SUCCESS:
@@ -310,7 +379,9 @@ def _simulate_scipy(
                     slider.enforce_stop(states[filled], p)
                     filled += 1
             if solution.status == 1:  # a terminal event
-                index = next(i for i, times in enumerate(solution.t_events) if times.size and events[i].terminal)
+                index = next(
+                    i for i, times in enumerate(solution.t_events) if times.size and events[i].terminal
+                )
                 event_time = float(solution.t_events[index][0])
                 event_state = solution.y_events[index][0].copy()
                 if index in failures:
@@ -320,8 +391,9 @@ def _simulate_scipy(
             else:
                 time, z = segment_end, solution.y[:, -1].copy()
                 slider.enforce_stop(z, p)
-    return SimulationResult(grid, states, _held(commands, grid, command_period), Status.SUCCESS, "completed",
-                            method=method)
+    return SimulationResult(
+        grid, states, _held(commands, grid, command_period), Status.SUCCESS, "completed", method=method
+    )
 
 
 def _held(commands: np.ndarray, time: np.ndarray, command_period: float) -> np.ndarray:

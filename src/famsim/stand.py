@@ -89,8 +89,18 @@ class SimulatedStand:
         holding its load with the pressure that balances it
     """
 
-    def __init__(self, plant: PlantParameters, sensors: SensorSettings, *, sample_period: float, dt: float,
-                 duration: float, method: str = "rk4", faults: Sequence = (), initial_position: float = 0.0) -> None:
+    def __init__(
+        self,
+        plant: PlantParameters,
+        sensors: SensorSettings,
+        *,
+        sample_period: float,
+        dt: float,
+        duration: float,
+        method: str = "rk4",
+        faults: Sequence = (),
+        initial_position: float = 0.0,
+    ) -> None:
         from famsim.simulate import steps_per_sample
 
         self.plant = plant
@@ -115,8 +125,14 @@ class SimulatedStand:
         self.seed = int(seed)
         self.noise = noise_for(self.sensors, self.samples + 1, self.seed)
         if self.faults:
-            self.encoded = encode_faults(self.faults, self.plant, sample_period=self.sample_period,
-                                         samples=self.samples, dt=self.dt, seed=self.seed)
+            self.encoded = encode_faults(
+                self.faults,
+                self.plant,
+                sample_period=self.sample_period,
+                samples=self.samples,
+                dt=self.dt,
+                seed=self.seed,
+            )
         else:
             self.encoded = no_faults(self.plant)
         self.healthy = self.encoded.plant_variants[0]
@@ -138,11 +154,15 @@ class SimulatedStand:
     def _read(self, sample: int) -> tuple[float, float, float]:
         s = self._sensor_vector
         z = self.state
-        tension = plant_model.interaction_force(sample * self.sample_period, z[slider.CONTRACTION], self._plant_now())
+        tension = plant_model.interaction_force(
+            sample * self.sample_period, z[slider.CONTRACTION], self._plant_now()
+        )
         row = min(sample, self.noise.shape[0] - 1)
-        return (measure(z[slider.CONTRACTION], s[0], s[1], self.noise[row, 0]),
-                measure(z[slider.PRESSURE], s[2], s[3], self.noise[row, 1]),
-                measure(tension, s[4], s[5], self.noise[row, 2]))
+        return (
+            measure(z[slider.CONTRACTION], s[0], s[1], self.noise[row, 0]),
+            measure(z[slider.PRESSURE], s[2], s[3], self.noise[row, 1]),
+            measure(tension, s[4], s[5], self.noise[row, 2]),
+        )
 
     def _measurement(self, status: int = 0) -> Measurement:
         position, pressure, tension = self._read(self.sample)
@@ -150,8 +170,14 @@ class SimulatedStand:
             from famsim.faults import apply_sensor_faults
 
             self.readings[:] = (position, pressure, tension)
-            apply_sensor_faults(self.encoded.table, self.sample, self.encoded.burst_noise, self.held, self.readings,
-                                self.previous)
+            apply_sensor_faults(
+                self.encoded.table,
+                self.sample,
+                self.encoded.burst_noise,
+                self.held,
+                self.readings,
+                self.previous,
+            )
             position, pressure, tension = (float(v) for v in self.readings)
         return Measurement(position, pressure, tension, self.sample * self.sample_period, status)
 
@@ -161,7 +187,9 @@ class SimulatedStand:
         if self.sample < 0:
             raise RuntimeError("reset the stand before stepping it")
         if self.sample >= self.samples:
-            raise RuntimeError(f"the stand was set up for {self.samples} samples; make it with a longer duration")
+            raise RuntimeError(
+                f"the stand was set up for {self.samples} samples; make it with a longer duration"
+            )
         command = float(command)
         if not math.isfinite(command):
             raise ValueError(f"the command must be finite (got {command!r} V)")
@@ -175,8 +203,23 @@ class SimulatedStand:
             lag, stuck = valve_faults_at(self.encoded.table, self.sample, plant.valve.lag_rate)
         target = self.state[slider.VALVE] if stuck else applied
         a, b, c, stages = self.tableau
-        status, _ = slider.advance(self.sample * self.sample_period, target, lag, plant, self.dt, a, b, c, stages,
-                                   self.steps, self._rates, self.state, self._no_record, 0, 0)
+        status, _ = slider.advance(
+            self.sample * self.sample_period,
+            target,
+            lag,
+            plant,
+            self.dt,
+            a,
+            b,
+            c,
+            stages,
+            self.steps,
+            self._rates,
+            self.state,
+            self._no_record,
+            0,
+            0,
+        )
         self.sample += 1
         if status != 0:
             raise StandStopped(f"the simulated stand stopped at sample {self.sample}: status {status}")

@@ -10,8 +10,8 @@ after the last segment the reference holds its final value.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -51,16 +51,24 @@ def segment_value(row: np.ndarray, time: float):
         tau = min(max((time - row[START]) / duration, 0.0), 1.0)
         shape, slope, curvature, jerk = transition_shape(tau)
         rise = row[SECOND] - row[FIRST]
-        return (row[FIRST] + rise * shape, rise * slope / duration,
-                rise * curvature / duration**2, rise * jerk / duration**3)
+        return (
+            row[FIRST] + rise * shape,
+            rise * slope / duration,
+            rise * curvature / duration**2,
+            rise * jerk / duration**3,
+        )
     if kind == SINE:
         omega = 2.0 * math.pi * row[THIRD]
         angle = omega * (min(time, row[END]) - row[START]) + row[FOURTH]
         amplitude = row[SECOND]
         if time > row[END]:  # held at the end: position only
             return row[FIRST] + amplitude * math.sin(angle), 0.0, 0.0, 0.0
-        return (row[FIRST] + amplitude * math.sin(angle), amplitude * omega * math.cos(angle),
-                -amplitude * omega**2 * math.sin(angle), -amplitude * omega**3 * math.cos(angle))
+        return (
+            row[FIRST] + amplitude * math.sin(angle),
+            amplitude * omega * math.cos(angle),
+            -amplitude * omega**2 * math.sin(angle),
+            -amplitude * omega**3 * math.cos(angle),
+        )
     return row[FIRST], 0.0, 0.0, 0.0
 
 
@@ -137,15 +145,22 @@ class Trajectory:
         values = _evaluate(self.segments, times)
         return ReferenceSamples(times, values[:, 0], values[:, 1], values[:, 2], values[:, 3])
 
-    def then(self, other: "Trajectory", name: str | None = None) -> "Trajectory":
+    def then(self, other: Trajectory, name: str | None = None) -> Trajectory:
         """This trajectory followed by ``other`` (shifted to start where this one ends)."""
         shifted = other.segments.copy()
         shifted[:, [START, END]] += self.duration - other.segments[0, START]
         return Trajectory(np.vstack([self.segments, shifted]), name or f"{self.name}+{other.name}")
 
 
-def _row(start: float, end: float, kind: int, first: float, second: float = 0.0, third: float = 0.0,
-         fourth: float = 0.0) -> list[float]:
+def _row(
+    start: float,
+    end: float,
+    kind: int,
+    first: float,
+    second: float = 0.0,
+    third: float = 0.0,
+    fourth: float = 0.0,
+) -> list[float]:
     return [start, end, float(kind), first, second, third, fourth]
 
 
@@ -162,11 +177,18 @@ def hold(position: float, duration: float, name: str = "hold") -> Trajectory:
 
 def transition(initial: float, final: float, duration: float, name: str = "transition") -> Trajectory:
     """A seventh-order rest-to-rest move from ``initial`` to ``final`` [m] in ``duration`` [s]."""
-    return Trajectory(np.array([_row(0.0, _positive(duration, "the transition time"), TRANSITION, initial, final)]), name)
+    return Trajectory(
+        np.array([_row(0.0, _positive(duration, "the transition time"), TRANSITION, initial, final)]), name
+    )
 
 
 def square_like(
-    offset: float, amplitude: float, transition_time: float, cycles: int, *, rest_time: float = 0.0,
+    offset: float,
+    amplitude: float,
+    transition_time: float,
+    cycles: int,
+    *,
+    rest_time: float = 0.0,
     name: str = "square-like",
 ) -> Trajectory:
     """Alternate between ``offset - amplitude`` and ``offset + amplitude`` [m].
@@ -194,12 +216,18 @@ def square_like(
     return Trajectory(np.array(rows), name)
 
 
-def sine(offset: float, amplitude: float, frequency: float, duration: float, *, name: str = "sine") -> Trajectory:
+def sine(
+    offset: float, amplitude: float, frequency: float, duration: float, *, name: str = "sine"
+) -> Trajectory:
     """``offset - amplitude cos(2 pi f t)`` [m]: a sine of ``frequency`` [Hz] that starts at
     rest at its lowest point, so the run starts without a velocity error."""
     _positive(frequency, "the sine frequency (Hz)")
-    return Trajectory(np.array([_row(0.0, _positive(duration, "the duration"), SINE, offset, amplitude, frequency,
-                                     -math.pi / 2)]), name)
+    return Trajectory(
+        np.array(
+            [_row(0.0, _positive(duration, "the duration"), SINE, offset, amplitude, frequency, -math.pi / 2)]
+        ),
+        name,
+    )
 
 
 def step(initial: float, final: float, step_time: float, duration: float, name: str = "step") -> Trajectory:
@@ -207,11 +235,18 @@ def step(initial: float, final: float, step_time: float, duration: float, name: 
     true step: its derivatives are zero (the jump itself has none)."""
     if not 0.0 < step_time < duration:
         raise ValueError(f"the step time ({step_time} s) must lie inside the run (0, {duration} s)")
-    return Trajectory(np.array([_row(0.0, step_time, HOLD, initial), _row(step_time, duration, HOLD, final)]), name)
+    return Trajectory(
+        np.array([_row(0.0, step_time, HOLD, initial), _row(step_time, duration, HOLD, final)]), name
+    )
 
 
-def setpoints(values: Sequence[float], hold_times: Sequence[float], *, transition_time: float = 0.0,
-              name: str = "set points") -> Trajectory:
+def setpoints(
+    values: Sequence[float],
+    hold_times: Sequence[float],
+    *,
+    transition_time: float = 0.0,
+    name: str = "set points",
+) -> Trajectory:
     """A sequence of set points [m], each held for its ``hold_times`` entry [s]; joined by
     steps, or by seventh-order transitions of ``transition_time`` [s] when it is positive."""
     if len(values) == 0 or len(values) != len(hold_times):

@@ -19,8 +19,8 @@ import numpy as np
 
 from famsim.files import column_name, write_csv, write_json
 from famsim.params import PlantParameters
-from famsim.rigs import slider
 from famsim.quasistatic import FreeContraction, free_contraction_curve, max_stroke
+from famsim.rigs import slider
 from famsim.simulate import SimulationResult, simulate_open_loop
 
 SQUARE_WAVE_FREQUENCIES: tuple[float, ...] = (0.5, 1.0, 2.0)
@@ -73,56 +73,81 @@ class ValidationResult:
     files: list[Path]
 
 
-def square_wave_response(plant: PlantParameters, frequency: float, settings: ValidationSettings) -> SimulationResult:
+def square_wave_response(
+    plant: PlantParameters, frequency: float, settings: ValidationSettings
+) -> SimulationResult:
     """The plant's response to a square-wave command at ``frequency`` [Hz]."""
     commands = square_wave(frequency, settings.amplitude, settings.duration, settings.command_period)
     return simulate_open_loop(
-        plant, slider.initial_state(), commands, settings.command_period, settings.step,
+        plant,
+        slider.initial_state(),
+        commands,
+        settings.command_period,
+        settings.step,
         record_period=settings.record_period,
     )
 
 
-def run_validation(plant: PlantParameters, out: Path, settings: ValidationSettings, figures: bool = True) -> ValidationResult:
+def run_validation(
+    plant: PlantParameters, out: Path, settings: ValidationSettings, figures: bool = True
+) -> ValidationResult:
     """Run the free-contraction curve and the three square waves; write CSV, PNG and JSON."""
     if settings.amplitude > plant.valve.max_command:
-        raise ValueError(f"the square-wave amplitude ({settings.amplitude:g} V) exceeds the valve's "
-                         f"max_command ({plant.valve.max_command:g} V); lower it")
+        raise ValueError(
+            f"the square-wave amplitude ({settings.amplitude:g} V) exceeds the valve's "
+            f"max_command ({plant.valve.max_command:g} V); lower it"
+        )
     out = Path(out)
     vector = plant.compiled()
     curve = free_contraction_curve(vector, plant.fluid.rated_pressure, settings.points_per_branch)
     stroke = max_stroke(vector, plant.fluid.rated_pressure)
     files = [out / "free_contraction.csv"]
-    write_csv(files[0], {
-        column_name("pressure", "Pa"): curve.pressure,
-        column_name("contraction", "m"): curve.contraction,
-        "branch": [b.value for b in curve.branch],
-    })
+    write_csv(
+        files[0],
+        {
+            column_name("pressure", "Pa"): curve.pressure,
+            column_name("contraction", "m"): curve.contraction,
+            "branch": [b.value for b in curve.branch],
+        },
+    )
     responses: dict[float, SimulationResult] = {}
     for frequency in SQUARE_WAVE_FREQUENCIES:
         result = square_wave_response(plant, frequency, settings)
         responses[frequency] = result
         path = out / f"square_{frequency_label(frequency)}.csv"
-        write_csv(path, {
-            column_name("time", "s"): result.time,
-            column_name("command", "V"): result.command,
-            column_name("pressure", "Pa"): result.pressure,
-            column_name("contraction", "m"): result.contraction,
-        })
+        write_csv(
+            path,
+            {
+                column_name("time", "s"): result.time,
+                column_name("command", "V"): result.command,
+                column_name("pressure", "Pa"): result.pressure,
+                column_name("contraction", "m"): result.contraction,
+            },
+        )
         files.append(path)
     if figures:
         from famsim import plot
 
         files.append(plot.free_contraction_figure(curve, plant.name, out / "free_contraction.png"))
         for frequency, result in responses.items():
-            files.append(plot.square_wave_figure(result, f"{plant.name}, {frequency:g} Hz square wave",
-                                                 out / f"square_{frequency_label(frequency)}.png"))
+            files.append(
+                plot.square_wave_figure(
+                    result,
+                    f"{plant.name}, {frequency:g} Hz square wave",
+                    out / f"square_{frequency_label(frequency)}.png",
+                )
+            )
     summary = {
         "preset": plant.name,
         "max_stroke_m": stroke,
         "rated_pressure_pa": plant.fluid.rated_pressure,
-        "settings": {"duration_s": settings.duration, "step_s": settings.step,
-                     "command_period_s": settings.command_period, "record_period_s": settings.record_period,
-                     "amplitude_v": settings.amplitude},
+        "settings": {
+            "duration_s": settings.duration,
+            "step_s": settings.step,
+            "command_period_s": settings.command_period,
+            "record_period_s": settings.record_period,
+            "amplitude_v": settings.amplitude,
+        },
         "square_waves": [square_wave_summary(f, r) for f, r in responses.items()],
         "parameters": plant.to_dict(),
     }

@@ -7,19 +7,28 @@ import math
 import numpy as np
 import pytest
 
+from famsim import trajectory as tr
 from famsim.control.joint import (
-    CONTROLLER_STATE, INTEGRAL_ERROR, MAX_COMMAND, PREVIOUS_EXTENSOR, PREVIOUS_FLEXOR, JointController, JointGains,
-    check_joint_gains, joint_pid_command, joint_smc_command,
+    CONTROLLER_STATE,
+    INTEGRAL_ERROR,
+    MAX_COMMAND,
+    PREVIOUS_EXTENSOR,
+    PREVIOUS_FLEXOR,
+    JointController,
+    JointGains,
+    check_joint_gains,
+    joint_pid_command,
+    joint_smc_command,
 )
 from famsim.rigs import antagonist as joint
 from famsim.rigs.antagonist_file import load_rig
 from famsim.rigs.joint_loop import simulate_joint_closed_loop
 from famsim.signal import EstimatorSettings
-from famsim import trajectory as tr
 
 SMC = JointGains(lam=30.0, eta=20.0, phi=2.0, kp=1.0, sum_rate=10.0, pressure_sum=600e3)
-PID = JointGains(kp=2e5, ki=2e6, kd=1e4, derivative_pole=100.0, sum_gain=1e-4, difference_gain=2e-4,
-                pressure_sum=600e3)
+PID = JointGains(
+    kp=2e5, ki=2e6, kd=1e4, derivative_pole=100.0, sum_gain=1e-4, difference_gain=2e-4, pressure_sum=600e3
+)
 
 
 @pytest.fixture(scope="module")
@@ -42,12 +51,18 @@ def test_the_smc_commands_give_the_jerk_and_the_pressure_sum_rate_it_asks_for(p)
     gains = SMC.to_vector()
     state = np.zeros(CONTROLLER_STATE)
     error, error_rate, error_accel, desired_jerk = 0.002, -0.01, 0.05, 1.5
-    u_f, u_e, surface = joint_smc_command(state, error, error_rate, error_accel, desired_jerk, z[0], z[1], accel,
-                                          z[2], z[3], 1e-3, gains, p)
+    u_f, u_e, surface = joint_smc_command(
+        state, error, error_rate, error_accel, desired_jerk, z[0], z[1], accel, z[2], z[3], 1e-3, gains, p
+    )
     assert abs(u_f) < 10 and abs(u_e) < 10 and u_f * u_e != 0.0
     lam = SMC.lam
-    wanted_jerk = (desired_jerk - 3 * lam * error_accel - 3 * lam**2 * error_rate - lam**3 * error
-                   - SMC.eta * abs(surface) * max(-1.0, min(1.0, surface / SMC.phi)))
+    wanted_jerk = (
+        desired_jerk
+        - 3 * lam * error_accel
+        - 3 * lam**2 * error_rate
+        - lam**3 * error
+        - SMC.eta * abs(surface) * max(-1.0, min(1.0, surface / SMC.phi))
+    )
     wanted_sum_rate = -SMC.sum_rate * (z[2] + z[3] - SMC.pressure_sum)
     jerk, sum_rate = _jerk_and_sum_rate(p, z, (u_f, u_e))
     assert jerk == pytest.approx(wanted_jerk, rel=1e-4)

@@ -8,13 +8,12 @@ import math
 import numpy as np
 import pytest
 
+from conftest import with_changes
 from famsim import plant as plant_model
 from famsim.config import load_plant
-from famsim.control import Controller, Gains, Measurement
-from famsim.control import base
+from famsim.control import Controller, Gains, Measurement, base
 from famsim.control.controller import controller_step
 from famsim.signal import EstimatorSettings
-from conftest import with_changes
 
 EXACT = EstimatorSettings(exact=True)
 NO_LIMIT = 1e9  # [V]: an unsaturated command, so the law's own algebra is what is tested
@@ -22,21 +21,36 @@ NO_LIMIT = 1e9  # [V]: an unsaturated command, so the law's own algebra is what 
 
 def _exact_step(controller: Controller, state, time, z, reference, p, tension=0.0, tension_rate=0.0):
     accel = plant_model.acceleration(time, z[0], z[1], z[2], p)
-    return controller_step(controller.code, controller.gain_vector(), controller.filter_coefficients(), state, time,
-                           z[0], z[2], tension, reference, controller.sample_period, controller.model_tree(p), True,
-                           (z[0], z[1], accel, tension_rate))
+    return controller_step(
+        controller.code,
+        controller.gain_vector(),
+        controller.filter_coefficients(),
+        state,
+        time,
+        z[0],
+        z[2],
+        tension,
+        reference,
+        controller.sample_period,
+        controller.model_tree(p),
+        True,
+        (z[0], z[1], accel, tension_rate),
+    )
 
 
 def _surface_rate(gains: Gains, error, error_rate, error_accel, error_jerk):
-    rate = gains.lam ** gains.q
+    rate = gains.lam**gains.q
     return error_jerk + 3 * rate * error_accel + 3 * rate**2 * error_rate + rate**3 * error
 
 
-@pytest.mark.parametrize("preset, law, reaching", [
-    ("pam-23mm-linear", "smc", "proportional"),
-    ("pam-23mm-full", "smc", "classical"),
-    ("ham-a12-full", "ham-smc", "proportional"),
-])
+@pytest.mark.parametrize(
+    "preset, law, reaching",
+    [
+        ("pam-23mm-linear", "smc", "proportional"),
+        ("pam-23mm-full", "smc", "classical"),
+        ("ham-a12-full", "ham-smc", "proportional"),
+    ],
+)
 def test_model_based_smc_gives_sd_equal_to_minus_r_of_s(preset, law, reaching):
     """With exact f, g and states, sd = -r(s) at any state, so s sd <= 0 everywhere."""
     plant = load_plant(preset)
@@ -49,8 +63,12 @@ def test_model_based_smc_gives_sd_equal_to_minus_r_of_s(preset, law, reaching):
     checked = 0
     for _ in range(40):
         z = np.array([rng.uniform(0.004, 0.02), rng.uniform(-0.05, 0.05), rng.uniform(0.2, 0.8) * supply])
-        reference = (z[0] + rng.uniform(-2e-3, 2e-3), rng.uniform(-0.05, 0.05), rng.uniform(-0.5, 0.5),
-                     rng.uniform(-5, 5))
+        reference = (
+            z[0] + rng.uniform(-2e-3, 2e-3),
+            rng.uniform(-0.05, 0.05),
+            rng.uniform(-0.5, 0.5),
+            rng.uniform(-5, 5),
+        )
         state = controller.init(Measurement(z[0]))
         state[base.INTEGRAL_ERROR] = rng.uniform(-1e-4, 1e-4)
         command, surface = _exact_step(controller, state, 0.0, z, reference, p)
@@ -62,8 +80,9 @@ def test_model_based_smc_gives_sd_equal_to_minus_r_of_s(preset, law, reaching):
         error_jerk = f + g * command - reference[3]
         rate = _surface_rate(gains, error, error_rate, error_accel, error_jerk)
         lam = gains.lam
-        expected_surface = (error_accel + 3 * lam * error_rate + 3 * lam**2 * error
-                            + lam**3 * state[base.INTEGRAL_ERROR])  # int(e) already includes this sample
+        expected_surface = (
+            error_accel + 3 * lam * error_rate + 3 * lam**2 * error + lam**3 * state[base.INTEGRAL_ERROR]
+        )  # int(e) already includes this sample
         assert surface == pytest.approx(expected_surface, rel=1e-9, abs=1e-12)
         reach = base.reaching_term(surface, gains.to_vector())
         assert rate == pytest.approx(-reach, rel=1e-6, abs=1e-6 * abs(reference[3]) + 1e-9)
@@ -76,14 +95,26 @@ def test_smic_gives_sd_equal_to_minus_r_of_s_with_a_spring_environment():
     plant = load_plant("ham-a12-full")
     plant = with_changes(plant, load={"environment_stiffness": 2000.0, "environment_rest_contraction": 0.002})
     p = plant.compiled()
-    gains = Gains(kp=1.0, eta=25.4, phi=254.0, virtual_mass=0.45, virtual_damping=1.75, virtual_stiffness=876.0,
-                  reaching="classical", max_command=NO_LIMIT)
+    gains = Gains(
+        kp=1.0,
+        eta=25.4,
+        phi=254.0,
+        virtual_mass=0.45,
+        virtual_damping=1.75,
+        virtual_stiffness=876.0,
+        reaching="classical",
+        max_command=NO_LIMIT,
+    )
     controller = Controller("smic", gains, 1e-3, EXACT, model=plant)
     rng = np.random.default_rng(9)
     for _ in range(30):
         z = np.array([rng.uniform(0.004, 0.02), rng.uniform(-0.05, 0.05), rng.uniform(1e6, 5e6)])
-        reference = (z[0] + rng.uniform(-2e-3, 2e-3), rng.uniform(-0.05, 0.05), rng.uniform(-0.5, 0.5),
-                     rng.uniform(-5, 5))
+        reference = (
+            z[0] + rng.uniform(-2e-3, 2e-3),
+            rng.uniform(-0.05, 0.05),
+            rng.uniform(-0.5, 0.5),
+            rng.uniform(-5, 5),
+        )
         tension = plant_model.interaction_force(0.0, z[0], p)
         tension_rate = plant.load.environment_stiffness * z[1]
         state = controller.init(Measurement(z[0], z[2], tension))
@@ -94,8 +125,12 @@ def test_smic_gives_sd_equal_to_minus_r_of_s_with_a_spring_environment():
         error_rate, error_accel = z[1] - reference[1], accel - reference[2]
         error_jerk = f + g * command - reference[3]
         force_rate = -tension_rate
-        rate = (force_rate / gains.virtual_mass - error_jerk
-                - (gains.virtual_damping * error_accel + gains.virtual_stiffness * error_rate) / gains.virtual_mass)
+        rate = (
+            force_rate / gains.virtual_mass
+            - error_jerk
+            - (gains.virtual_damping * error_accel + gains.virtual_stiffness * error_rate)
+            / gains.virtual_mass
+        )
         reach = base.reaching_term(surface, gains.to_vector())
         assert rate == pytest.approx(-reach, rel=1e-6, abs=1e-6)
         assert surface * rate <= 1e-12 * abs(surface)
@@ -110,8 +145,9 @@ def test_smc_keeps_the_error_inside_the_boundary_layer_bound():
     plant = load_plant("pam-23mm-linear")
     gains = Gains(lam=20.0, eta=50.0, phi=0.02, kp=1.0)
     controller = Controller("smc", gains, 1e-4, EXACT, model=plant)
-    run = simulate_closed_loop(plant, controller, square_like(11.8e-3, 5.4e-3, 2.0, 1), sensors=SensorSettings(),
-                               dt=2e-5)
+    run = simulate_closed_loop(
+        plant, controller, square_like(11.8e-3, 5.4e-3, 2.0, 1), sensors=SensorSettings(), dt=2e-5
+    )
     assert run.ok, run.message
     assert np.max(np.abs(run.command)) < plant.valve.max_command  # the bound assumes no saturation
     assert np.max(np.abs(run.surface)) <= gains.phi
@@ -127,8 +163,10 @@ def test_lic_holds_the_virtual_stiffness_under_a_constant_pull():
     from famsim.trajectory import hold
 
     pull = 60.0  # [N]
-    plant = with_changes(load_plant("ham-a12-linear"), load={"disturbance_times": (0.0, 0.5),
-                                                       "disturbance_tensions": (0.0, pull)})
+    plant = with_changes(
+        load_plant("ham-a12-linear"),
+        load={"disturbance_times": (0.0, 0.5), "disturbance_tensions": (0.0, pull)},
+    )
     gains = Gains(kp=0.03, virtual_mass=0.0, virtual_damping=1e3, virtual_stiffness=20e3)
     controller = Controller("lic", gains, 1e-3, EXACT)
     run = simulate_closed_loop(plant, controller, hold(12.7e-3, 8.0), sensors=SensorSettings(), dt=1e-4)
@@ -142,8 +180,10 @@ def test_smic_holds_the_virtual_stiffness_under_a_constant_pull():
     from famsim.trajectory import hold
 
     pull = 60.0
-    plant = with_changes(load_plant("ham-a12-full"), load={"disturbance_times": (0.0, 0.5),
-                                                     "disturbance_tensions": (0.0, pull)})
+    plant = with_changes(
+        load_plant("ham-a12-full"),
+        load={"disturbance_times": (0.0, 0.5), "disturbance_tensions": (0.0, pull)},
+    )
     gains = Gains(kp=1.0, eta=20.0, phi=0.5, virtual_mass=2.0, virtual_damping=300.0, virtual_stiffness=20e3)
     controller = Controller("smic", gains, 1e-3, EXACT, model=plant)
     run = simulate_closed_loop(plant, controller, hold(12.7e-3, 4.0), sensors=SensorSettings(), dt=1e-4)
@@ -182,7 +222,9 @@ def test_pi_control_of_a_first_order_plant_matches_the_analytic_closed_loop():
 
 def test_pid_derivative_is_the_filtered_derivative():
     """With Kp = Ki = 0, a ramp error e = -v t gives u -> Kd v (the filter's steady state)."""
-    controller = Controller("pid", Gains(kp=0.0, ki=0.0, kd=0.5, derivative_pole=100.0, max_command=1e9), 1e-4)
+    controller = Controller(
+        "pid", Gains(kp=0.0, ki=0.0, kd=0.5, derivative_pole=100.0, max_command=1e9), 1e-4
+    )
     state = controller.init(Measurement(0.0))
     speed = 0.02
     for k in range(2000):
@@ -191,7 +233,9 @@ def test_pid_derivative_is_the_filtered_derivative():
 
 
 def test_pid_integral_does_not_wind_up_while_saturated():
-    controller = Controller("pid", Gains(kp=1000.0, ki=5e4, kd=0.0, derivative_pole=100.0, max_command=1.0), 1e-3)
+    controller = Controller(
+        "pid", Gains(kp=1000.0, ki=5e4, kd=0.0, derivative_pole=100.0, max_command=1.0), 1e-3
+    )
     state = controller.init(Measurement(0.0))
     for k in range(500):  # far from the set point, the output saturates
         u, state = controller.step(state, k * 1e-3, Measurement(0.0), (0.5, 0.0, 0.0, 0.0))
@@ -202,8 +246,9 @@ def test_pid_integral_does_not_wind_up_while_saturated():
 
 def test_commands_stay_finite_and_within_saturation():
     plant = load_plant("pam-23mm-linear")
-    controller = Controller("smc", Gains(lam=40.0, eta=10.0, phi=0.05, kp=1.0, max_command=10.0), 1e-3, EXACT,
-                            model=plant)
+    controller = Controller(
+        "smc", Gains(lam=40.0, eta=10.0, phi=0.05, kp=1.0, max_command=10.0), 1e-3, EXACT, model=plant
+    )
     p = plant.compiled()
     # at rest at the supply pressure the valve has no authority left to fill (g = 0), and the
     # reference asks for more contraction

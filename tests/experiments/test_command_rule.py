@@ -14,8 +14,9 @@ from famsim.metrics import command_activity, rms_error, sign_changes
 def _activity(spec, law, trajectory, gains):
     result = simulate(spec, law, trajectory, gains)
     assert result.ok
-    activity = command_activity(result.time, result.command, limit=command_limit(spec, gains),
-                                valve_bandwidth=spec.valve_bandwidth)
+    activity = command_activity(
+        result.time, result.command, limit=command_limit(spec, gains), valve_bandwidth=spec.valve_bandwidth
+    )
     return result, activity
 
 
@@ -38,9 +39,17 @@ def test_a_chattering_qsmc_on_a_slow_sine_is_rejected_though_it_never_saturates(
     gives that kind of command: never at the limit, swinging across the valve's dead band some
     30 times a second with a chatter of about 0.1 mm; the rule rejects it for its reversals
     alone, while the tuned kp (the tuning start) is accepted."""
-    spec, law, sine = _case_study_1(law="qsmc", trajectory={
-        "name": "sine-0.3", "kind": "sine", "offset": "11.8 mm", "amplitude": "5.4 mm", "frequency": "0.3 Hz",
-        "duration": "6 s"})
+    spec, law, sine = _case_study_1(
+        law="qsmc",
+        trajectory={
+            "name": "sine-0.3",
+            "kind": "sine",
+            "offset": "11.8 mm",
+            "amplitude": "5.4 mm",
+            "frequency": "0.3 Hz",
+            "duration": "6 s",
+        },
+    )
     chattering = law.tuning_start.replace(lam=20.0, eta=113.0, phi=0.07, kp=2.5e-4)
     result, activity = _activity(spec, law, sine, chattering)
     assert activity.saturated_fraction < LIMITS.max_saturated_fraction
@@ -59,10 +68,21 @@ def test_a_limit_cycle_of_the_linear_model_smc_on_the_39_mm_pam_is_rejected():
     rise). lam = 120 1/s gives it on today's stand: a cycle at 40-48 Hz whose command swings
     +-5 V and more, saturating less than 5 % of the time (the saturation limit alone would pass
     it): the valve follows it across its dead band at twice the cycle's frequency."""
-    spec, law, square = _case_study_1(law="smc", stand={"plant": "pam-39mm-full", "model": "pam-39mm-linear"},
-                                      trajectory={"name": "square", "kind": "square-like", "offset": "15 mm",
-                                                  "amplitude": "8 mm", "transition_time": "2 s", "cycles": 1})
-    result, activity = _activity(spec, law, square, law.tuning_start.replace(lam=120.0, eta=20.0, phi=0.05, kp=1.0))
+    spec, law, square = _case_study_1(
+        law="smc",
+        stand={"plant": "pam-39mm-full", "model": "pam-39mm-linear"},
+        trajectory={
+            "name": "square",
+            "kind": "square-like",
+            "offset": "15 mm",
+            "amplitude": "8 mm",
+            "transition_time": "2 s",
+            "cycles": 1,
+        },
+    )
+    result, activity = _activity(
+        spec, law, square, law.tuning_start.replace(lam=120.0, eta=20.0, phi=0.05, kp=1.0)
+    )
     wobble = result.command - np.convolve(result.command, np.ones(101) / 101, mode="same")  # the cycle alone
     spectrum = np.abs(np.fft.rfft(wobble))
     frequency = np.fft.rfftfreq(wobble.size, spec.sample_period)
@@ -84,7 +104,9 @@ def test_a_well_tuned_pismc_dithering_at_rest_with_the_string_pot_noise_is_accep
     result, activity = _activity(spec, law, rest, law.tuning_start)
     duration = result.time[-1] - result.time[0]
     limit = command_limit(spec, law.tuning_start)
-    assert sign_changes(result.command, 0.01 * limit) / duration > LIMITS.max_sign_changes_per_s  # the old count
+    assert (
+        sign_changes(result.command, 0.01 * limit) / duration > LIMITS.max_sign_changes_per_s
+    )  # the old count
     assert activity.sign_changes_per_s < 1.0
     assert LIMITS.violations(activity.to_dict()) == (0.0, "")
     assert np.max(np.abs(result.error)) < 0.38e-3  # within the seed's 0.38 mm

@@ -23,7 +23,12 @@ def written(tmp_path_factory):
 
 def test_results_hold_every_run_with_metrics_in_radians_and_the_figures(written):
     spec, out, document = written
-    expected = {(law.name, t.name, total) for law in spec.laws for t in spec.trajectories for total in spec.pressure_sums}
+    expected = {
+        (law.name, t.name, total)
+        for law in spec.laws
+        for t in spec.trajectories
+        for total in spec.pressure_sums
+    }
     runs = {(r["law"], r["trajectory"], r["pressure_sum_pa"]): r for r in document["runs"]}
     assert set(runs) == expected and len(document["runs"]) == len(expected) == 12
     for run in runs.values():
@@ -48,8 +53,11 @@ def test_both_laws_keep_both_valves_within_the_command_rule_on_every_run(written
     _, _, document = written
     for run in document["runs"]:
         for side in ("flexor", "extensor"):
-            activity = {key[len(side) + 1:]: value for key, value in run["command_activity"].items()
-                        if key.startswith(side + "_")}
+            activity = {
+                key[len(side) + 1 :]: value
+                for key, value in run["command_activity"].items()
+                if key.startswith(side + "_")
+            }
             assert activity["command_hf_rms_fraction"] is not None
             assert LIMITS.violations(activity) == (0.0, ""), (run["law"], run["trajectory"], side)
 
@@ -61,8 +69,15 @@ def test_the_rule_would_reject_the_previous_smc(written):
     from famsim.experiments.joint import run_one
 
     smc = spec.laws[0]
-    old = smc.__class__(smc.name, smc.law, smc.label, smc.gains.replace(lam=30.0, eta=20.0, phi=2.0, observer_rate=0.0),
-                        smc.gain_notes)
+    old = smc.__class__(
+        smc.name,
+        smc.law,
+        smc.label,
+        smc.gains.replace(lam=30.0, eta=20.0, phi=2.0, observer_rate=0.0),
+        smc.gain_notes,
+    )
     run = run_one(spec, old, spec.trajectories[0], spec.pressure_sums[0])
-    activity = {key[len("flexor_"):]: value for key, value in run.activity.items() if key.startswith("flexor_")}
+    activity = {
+        key[len("flexor_") :]: value for key, value in run.activity.items() if key.startswith("flexor_")
+    }
     assert LIMITS.violations(activity)[0] > 0.0

@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from famsim.config import ConfigError
 from famsim.experiments import run_and_write
 from famsim.experiments.report import claim_verdict, render_report
 from famsim.experiments.run import SEED, TUNED, run_experiment
-from famsim.config import ConfigError
 from famsim.experiments.spec import METRIC_UNITS, Claim, load_experiment, parse_experiment
 
 SMALL = Path(__file__).with_name("small.toml")
@@ -78,10 +78,22 @@ def test_results_json_and_report_files(tmp_path, outcome):
         assert {"experiment", "law", "trajectory", "gains", "status", "metrics"} <= set(item)
         assert item["experiment"] == "small" and item["gains"] in ("seed", "tuned")
         assert set(item["metrics"]) <= set(METRIC_UNITS)
-        expected = {"max_abs_error_m", "rms_error_m", "mean_error_m", "steady_state_error_m", "steady_state_band_m",
-                    "settling_time_s", "lag_s", "powered_max_error_m", "unpowered_max_error_m",
-                    "saturated_fraction", "sign_changes_per_s", "command_variation_V_per_s", "command_hf_fraction",
-                    "command_hf_rms_fraction"}
+        expected = {
+            "max_abs_error_m",
+            "rms_error_m",
+            "mean_error_m",
+            "steady_state_error_m",
+            "steady_state_band_m",
+            "settling_time_s",
+            "lag_s",
+            "powered_max_error_m",
+            "unpowered_max_error_m",
+            "saturated_fraction",
+            "sign_changes_per_s",
+            "command_variation_V_per_s",
+            "command_hf_fraction",
+            "command_hf_rms_fraction",
+        }
         if item["trajectory"] == "step" and item["status"] == "success":
             expected.add("overshoot_m")
         assert set(item["metrics"]) == expected
@@ -95,8 +107,16 @@ def test_results_json_and_report_files(tmp_path, outcome):
 
 def test_a_run_that_cannot_start_appears_with_its_status_and_message(tmp_path):
     document = tomllib.loads(SMALL.read_text())
-    document["trajectories"].append({"name": "beyond", "kind": "step", "initial": "45 mm", "final": "46 mm",
-                                     "step_time": "0.1 s", "duration": "0.2 s"})
+    document["trajectories"].append(
+        {
+            "name": "beyond",
+            "kind": "step",
+            "initial": "45 mm",
+            "final": "46 mm",
+            "step_time": "0.1 s",
+            "duration": "0.2 s",
+        }
+    )
     with pytest.raises(ConfigError, match=r"\(beyond\): the reference reaches 46 mm, beyond the"):
         parse_experiment(document, "small.toml", SMALL.parent)  # refused before any run now
     # a stand that cannot start (a sweep's drawn plant, say) is still recorded, not raised

@@ -48,8 +48,12 @@ def test_pushes_go_into_the_plant_disturbance_table():
 
 
 def test_pushes_that_do_not_fit_apart_are_refused():
-    document = tomllib.loads(load_experiment("ham-impedance").source and
-                             Path(str(__import__("famsim.experiments.spec", fromlist=["x"]).builtin_path("ham-impedance"))).read_text())
+    document = tomllib.loads(
+        load_experiment("ham-impedance").source
+        and Path(
+            str(__import__("famsim.experiments.spec", fromlist=["x"]).builtin_path("ham-impedance"))
+        ).read_text()
+    )
     pushes = document["trajectories"][3]["pushes"]
     pushes.update(count=8, duration="1.2 s")
     with pytest.raises(ConfigError, match="do not fit apart"):
@@ -71,33 +75,51 @@ def _broken(edit) -> dict:
     return document
 
 
-@pytest.mark.parametrize("edit, message", [
-    (lambda d: d.update(stnad={}), "`stnad` is not a known table; did you mean `stand`"),
-    (lambda d: d["laws"][0].update(law="lqr"), "`laws[0].law` ('lqr') is not a famsim law"),
-    (lambda d: d["laws"][0]["seed_gains"].pop("eta"), "needs the gain 'eta'"),
-    (lambda d: d["laws"][0]["seed_gains"].update(lam="10 mm"), "`laws[0].seed_gains.lam`"),
-    (lambda d: d["stand"].update(integrator_step="0.3 ms"), "not a whole multiple"),
-    (lambda d: d["trajectories"][0].update(kind="zigzag"), "`trajectories[0].kind` ('zigzag') is not a trajectory kind"),
-    (lambda d: d["trajectories"][0].pop("amplitude"), "`trajectories[0].amplitude` is missing"),
-    (lambda d: d["trajectories"][0].update(offset="1 mm"), "cannot be negative"),
-    (lambda d: d["claims"][0].update(trajectories=["nope"]), "names trajectory 'nope'"),
-    (lambda d: d["experiment"].update(tune_on="nope"), "`experiment.tune_on` ('nope')"),
-    (lambda d: d["estimator"].update(position_cutoff="600 Hz"), "Nyquist"),
-    (lambda d: d["laws"][0]["tuning"].update(free=["ki"]), "does not use gain 'ki'"),
-    (lambda d: d["stand"].update(plant="pam-23mm-lineer"), "did you mean `pam-23mm-linear`"),
-    (lambda d: d["laws"][0].update(law="smc"), "model-based"),
-    (lambda d: d["sensors"].update(delay_samples=2), "`sensors.delay_samples` (2)"),
-    (lambda d: d["sensors"].update(position_noise="-1 um"), "`sensors`: sensor position_noise must be zero or positive"),
-    (lambda d: d["trajectories"][0].update(amplitude="-1 mm"), "`trajectories[0].amplitude` ('-1 mm') must not be negative"),
-    (lambda d: d["trajectories"][1].update(duration="3.0005 s"), "not a whole number of sample periods"),
-    (lambda d: d["stand"].update(valve_bandwidth="-5 Hz"), "`stand.valve_bandwidth`"),
-    (lambda d: d["laws"][0]["seed_gains"].update(eta="-10.2 mm/s^3"), "gain 'eta' of law 'qsmc' must be positive"),
-    (lambda d: d["laws"][0]["seed_gains"].update(q=0.5), "gain 'q' must be at least 1"),
-    (lambda d: d["laws"][0]["tuning"].update(free=["lam", "lam"]), "names a gain twice"),
-    (lambda d: d["laws"][0]["tuning"].update(free=["kd"]), "does not use gain 'kd'"),
-    (lambda d: d["experiment"].update(seed_tables="7.1"), "`experiment.seed_tables`"),
-    (lambda d: d["claims"][0].update(kind="lower", law="qsmc", than="qsmc"), "compares two different laws"),
-])
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (lambda d: d.update(stnad={}), "`stnad` is not a known table; did you mean `stand`"),
+        (lambda d: d["laws"][0].update(law="lqr"), "`laws[0].law` ('lqr') is not a famsim law"),
+        (lambda d: d["laws"][0]["seed_gains"].pop("eta"), "needs the gain 'eta'"),
+        (lambda d: d["laws"][0]["seed_gains"].update(lam="10 mm"), "`laws[0].seed_gains.lam`"),
+        (lambda d: d["stand"].update(integrator_step="0.3 ms"), "not a whole multiple"),
+        (
+            lambda d: d["trajectories"][0].update(kind="zigzag"),
+            "`trajectories[0].kind` ('zigzag') is not a trajectory kind",
+        ),
+        (lambda d: d["trajectories"][0].pop("amplitude"), "`trajectories[0].amplitude` is missing"),
+        (lambda d: d["trajectories"][0].update(offset="1 mm"), "cannot be negative"),
+        (lambda d: d["claims"][0].update(trajectories=["nope"]), "names trajectory 'nope'"),
+        (lambda d: d["experiment"].update(tune_on="nope"), "`experiment.tune_on` ('nope')"),
+        (lambda d: d["estimator"].update(position_cutoff="600 Hz"), "Nyquist"),
+        (lambda d: d["laws"][0]["tuning"].update(free=["ki"]), "does not use gain 'ki'"),
+        (lambda d: d["stand"].update(plant="pam-23mm-lineer"), "did you mean `pam-23mm-linear`"),
+        (lambda d: d["laws"][0].update(law="smc"), "model-based"),
+        (lambda d: d["sensors"].update(delay_samples=2), "`sensors.delay_samples` (2)"),
+        (
+            lambda d: d["sensors"].update(position_noise="-1 um"),
+            "`sensors`: sensor position_noise must be zero or positive",
+        ),
+        (
+            lambda d: d["trajectories"][0].update(amplitude="-1 mm"),
+            "`trajectories[0].amplitude` ('-1 mm') must not be negative",
+        ),
+        (lambda d: d["trajectories"][1].update(duration="3.0005 s"), "not a whole number of sample periods"),
+        (lambda d: d["stand"].update(valve_bandwidth="-5 Hz"), "`stand.valve_bandwidth`"),
+        (
+            lambda d: d["laws"][0]["seed_gains"].update(eta="-10.2 mm/s^3"),
+            "gain 'eta' of law 'qsmc' must be positive",
+        ),
+        (lambda d: d["laws"][0]["seed_gains"].update(q=0.5), "gain 'q' must be at least 1"),
+        (lambda d: d["laws"][0]["tuning"].update(free=["lam", "lam"]), "names a gain twice"),
+        (lambda d: d["laws"][0]["tuning"].update(free=["kd"]), "does not use gain 'kd'"),
+        (lambda d: d["experiment"].update(seed_tables="7.1"), "`experiment.seed_tables`"),
+        (
+            lambda d: d["claims"][0].update(kind="lower", law="qsmc", than="qsmc"),
+            "compares two different laws",
+        ),
+    ],
+)
 def test_bad_files_are_refused_with_the_field_and_the_fix(edit, message):
     with pytest.raises(ConfigError, match=None) as caught:
         parse_experiment(_broken(edit), "small.toml", SMALL.parent)

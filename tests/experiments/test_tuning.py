@@ -59,8 +59,10 @@ def test_a_set_over_the_limits_never_wins_however_small_its_error():
     assert result.within_limits
     assert 20.0 <= result.gains.lam <= 40.0  # as far up as the limit lets it go, within a factor of two
     rejected = [step for step in result.history if step.evaluation.reason]
-    assert rejected and all("valve reversals" in step.evaluation.reason and "/s > 10/s" in step.evaluation.reason
-                            for step in rejected)
+    assert rejected and all(
+        "valve reversals" in step.evaluation.reason and "/s > 10/s" in step.evaluation.reason
+        for step in rejected
+    )
     assert not any(step.kept for step in rejected)
 
 
@@ -71,11 +73,17 @@ def test_a_start_over_the_limits_walks_back_inside():
 
 def test_the_limits_name_each_excess():
     excess, reason = CommandLimits().violations(
-        {"saturated_fraction": 0.10, "sign_changes_per_s": 5.0, "command_hf_rms_fraction": 0.2})
+        {"saturated_fraction": 0.10, "sign_changes_per_s": 5.0, "command_hf_rms_fraction": 0.2}
+    )
     assert excess == pytest.approx(0.10 / 0.05 - 1 + 0.2 / 0.05 - 1)
-    assert reason == ("saturated 10% of samples > 5% of samples; "
-                      "RMS above the valve bandwidth 20% of the limit > 5% of the limit")
-    assert CommandLimits().violations({"saturated_fraction": 0.01, "command_hf_rms_fraction": None}) == (0.0, "")
+    assert reason == (
+        "saturated 10% of samples > 5% of samples; "
+        "RMS above the valve bandwidth 20% of the limit > 5% of the limit"
+    )
+    assert CommandLimits().violations({"saturated_fraction": 0.01, "command_hf_rms_fraction": None}) == (
+        0.0,
+        "",
+    )
 
 
 def _two_basins(gains: Gains) -> float:
@@ -87,8 +95,16 @@ def _two_basins(gains: Gains) -> float:
 def test_the_global_stage_finds_the_deeper_basin_a_local_search_misses():
     local = tune(_two_basins, Gains(lam=1.5), ["lam"], max_evaluations=60, factor=1.5)
     assert local.gains.lam == pytest.approx(2.0, rel=0.15)  # the coordinate search alone stays local
-    found = tune(_two_basins, Gains(lam=1.5), ["lam"], max_evaluations=60, factor=1.5, starts=12, spread=100.0,
-                 restarts=2)
+    found = tune(
+        _two_basins,
+        Gains(lam=1.5),
+        ["lam"],
+        max_evaluations=60,
+        factor=1.5,
+        starts=12,
+        spread=100.0,
+        restarts=2,
+    )
     assert found.gains.lam == pytest.approx(60.0, rel=0.15)
     assert found.objective < local.objective
 
@@ -100,4 +116,6 @@ def test_a_set_the_other_trajectories_reject_is_not_kept():
     result = tune(lambda g: 1.0 / g.lam, Gains(lam=5.0), ["lam"], max_evaluations=40, verify=verify)
     assert result.within_limits and 10.0 <= result.gains.lam <= 20.0
     assert result.verifications > 0
-    assert any("on another trajectory: sign changes 30/s" in step.evaluation.reason for step in result.history)
+    assert any(
+        "on another trajectory: sign changes 30/s" in step.evaluation.reason for step in result.history
+    )

@@ -3,12 +3,10 @@
 import math
 
 import pytest
+from relaxed_braid import B, N
 
 from famsim.geometry import diameter, gaylord_area
 from famsim.muscle.braid import braid_axial_stiffness, stretched_braid_length, stretched_braid_sensitivities
-from relaxed_braid import B, N
-
-
 
 
 def test_stretched_braid_satisfies_hookes_law_with_its_own_tension():
@@ -31,10 +29,14 @@ def test_stretched_braid_sensitivities_match_finite_differences():
     b = stretched_braid_length(pressure, length, B, stiffness)
     per_pressure, per_length = stretched_braid_sensitivities(pressure, length, b, stiffness)
     dp, dl = 10.0, 1e-7
-    numeric_p = (stretched_braid_length(pressure + dp, length, B, stiffness)
-                 - stretched_braid_length(pressure - dp, length, B, stiffness)) / (2 * dp)
-    numeric_l = (stretched_braid_length(pressure, length + dl, B, stiffness)
-                 - stretched_braid_length(pressure, length - dl, B, stiffness)) / (2 * dl)
+    numeric_p = (
+        stretched_braid_length(pressure + dp, length, B, stiffness)
+        - stretched_braid_length(pressure - dp, length, B, stiffness)
+    ) / (2 * dp)
+    numeric_l = (
+        stretched_braid_length(pressure, length + dl, B, stiffness)
+        - stretched_braid_length(pressure, length - dl, B, stiffness)
+    ) / (2 * dl)
     assert per_pressure == pytest.approx(numeric_p, rel=1e-6)
     assert per_length == pytest.approx(numeric_l, rel=1e-6)
 

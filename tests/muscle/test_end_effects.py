@@ -1,6 +1,5 @@
 import math
 
-import numpy as np
 import pytest
 
 from famsim.config import load_plant
@@ -15,16 +14,22 @@ L0, B, N, T = 0.2, 0.2 / math.cos(math.radians(24.0)), 2.3, 1e-3
 @pytest.mark.parametrize("length", [0.15, 0.19, 0.2, 0.205])
 def test_area_is_minus_the_volume_derivative(model, factor, length):
     step = 1e-7
-    derivative = (corrected_volume(model, length + step, B, N, L0, factor, T)
-                  - corrected_volume(model, length - step, B, N, L0, factor, T)) / (2 * step)
+    derivative = (
+        corrected_volume(model, length + step, B, N, L0, factor, T)
+        - corrected_volume(model, length - step, B, N, L0, factor, T)
+    ) / (2 * step)
     assert corrected_area(model, length, B, N, L0, factor, T) == pytest.approx(-derivative, rel=1e-6)
 
 
 def test_limits_are_gaylord():
     for length in (0.15, 0.2):
         gaylord = gaylord_area(length, B, N)
-        assert corrected_area(int(EndModel.TONDU_LOPEZ), length, B, N, L0, 1.0, T) == pytest.approx(gaylord, rel=1e-12)
-        assert corrected_area(int(EndModel.CHOU_HANNAFORD), length, B, N, L0, 1.0, 0.0) == pytest.approx(gaylord, rel=1e-12)
+        assert corrected_area(int(EndModel.TONDU_LOPEZ), length, B, N, L0, 1.0, T) == pytest.approx(
+            gaylord, rel=1e-12
+        )
+        assert corrected_area(int(EndModel.CHOU_HANNAFORD), length, B, N, L0, 1.0, 0.0) == pytest.approx(
+            gaylord, rel=1e-12
+        )
         assert corrected_volume(int(EndModel.NONE), length, B, N, L0, 1.0, T) == volume(length, B, N)
 
 
@@ -32,7 +37,9 @@ def test_chou_hannaford_closed_form_at_relaxed_length():
     # Chou & Hannaford eq. 8 at theta0: pi P [D_b t (2 sin - 1/sin) - t^2] with D_b = b / (n pi)
     sine = math.sin(math.acos(L0 / B))
     expected = gaylord_area(L0, B, N) + math.pi * (B / (N * math.pi) * T * (2 * sine - 1 / sine) - T * T)
-    assert corrected_area(int(EndModel.CHOU_HANNAFORD), L0, B, N, L0, 1.0, T) == pytest.approx(expected, rel=1e-12)
+    assert corrected_area(int(EndModel.CHOU_HANNAFORD), L0, B, N, L0, 1.0, T) == pytest.approx(
+        expected, rel=1e-12
+    )
 
 
 def test_plant_force_and_volume_are_consistent_for_the_festo_preset():
@@ -46,6 +53,7 @@ def test_plant_force_and_volume_are_consistent_for_the_festo_preset():
         # the tube's C3 term is the only other pressure-proportional force
         from famsim.muscle.stiffness import c3_constraint_force
         from famsim.plant import braid_state
+
         length, braid = braid_state(x, 3e5, p)
         c3 = c3_constraint_force(1.0, length, braid, p.geometry.turns, p.tube.wall_thickness, p.tube.c3)
         assert area == pytest.approx(dv - c3, rel=1e-6)

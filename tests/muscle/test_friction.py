@@ -3,13 +3,16 @@
 import math
 
 import pytest
-
-from famsim.muscle.friction import (
-    FRICTION_COULOMB, FRICTION_NONE, FRICTION_SEED, friction_force, friction_force_limit, relative_braid_velocity,
-)
 from relaxed_braid import B
 
-
+from famsim.muscle.friction import (
+    FRICTION_COULOMB,
+    FRICTION_NONE,
+    FRICTION_SEED,
+    friction_force,
+    friction_force_limit,
+    relative_braid_velocity,
+)
 
 
 def test_relative_velocity_matches_braid_kinematics():
@@ -37,5 +40,3 @@ def test_friction_forms():
     assert friction_force(FRICTION_SEED, *args(0.2, P=-5e4)) == 0.0  # no normal load below atmosphere
     assert friction_force_limit(FRICTION_COULOMB, 5e5, 0.8, 48, 1e-6) == pytest.approx(normal)
     assert friction_force_limit(FRICTION_SEED, 5e5, 0.8, 48, 1e-6) == 0.0
-
-

@@ -13,6 +13,7 @@ from importlib import resources
 
 import numpy as np
 import pytest
+from relaxed_braid import D0, L0, B, N
 
 from famsim.config import ConfigError, parse_plant
 from famsim.data import QuasiStaticData
@@ -23,7 +24,6 @@ from famsim.plant import tube_force
 from famsim.quasistatic import max_stroke
 from famsim.rigs import slider
 from famsim.simulate import simulate_open_loop
-from relaxed_braid import B, D0, L0, N
 
 C1, C2 = 2.5e5, 2.5e4
 
@@ -74,9 +74,13 @@ def test_a_preconditioned_tube_contracts_further_in_a_simulation() -> None:
     assert worn.mullins == MullinsParameters(2.0, 5e3, 0.1, 0.034)
     x, P = 0.02, 3e5
     length, braid = L0 - x, worn.geometry.braid_length
-    assert tube_force(x, P, length, braid, worn.compiled()) < tube_force(x, P, length, braid, plain.compiled())
+    assert tube_force(x, P, length, braid, worn.compiled()) < tube_force(
+        x, P, length, braid, plain.compiled()
+    )
     command = np.full(300, 4.0)  # fill part way, 0.3 s
-    runs = [simulate_open_loop(p.compiled(), slider.initial_state(), command, 1e-3, 1e-4) for p in (plain, worn)]
+    runs = [
+        simulate_open_loop(p.compiled(), slider.initial_state(), command, 1e-3, 1e-4) for p in (plain, worn)
+    ]
     assert all(r.ok for r in runs)
     assert runs[1].contraction[-1] > runs[0].contraction[-1] + 1e-4
 
@@ -97,13 +101,19 @@ def test_quasi_static_cycles_track_the_largest_contraction() -> None:
     assert x[10] == pytest.approx(x[31], abs=1e-12)  # both reach the virgin curve's top
 
 
-@pytest.mark.parametrize("table, message", [
-    ({"r": 1.0, "m": "5 kPa"}, r"`mullins.r` \(1.0\) must be greater than 1"),
-    ({"m": "5 kPa"}, r"`mullins.r` is missing"),
-    ({"r": 2.0, "m": "5 mm"}, r"`mullins.m`: '5 mm' is not a pressure"),
-    ({"r": 2.0, "m": "5 kPa", "prior_contraction": "80 mm"}, r"`mullins.prior_contraction` .* contraction limit"),
-    ({"r": 2.0, "m": "5 kPa", "ratio": 2}, r"`mullins.ratio` is not a known key"),
-])
+@pytest.mark.parametrize(
+    "table, message",
+    [
+        ({"r": 1.0, "m": "5 kPa"}, r"`mullins.r` \(1.0\) must be greater than 1"),
+        ({"m": "5 kPa"}, r"`mullins.r` is missing"),
+        ({"r": 2.0, "m": "5 mm"}, r"`mullins.m`: '5 mm' is not a pressure"),
+        (
+            {"r": 2.0, "m": "5 kPa", "prior_contraction": "80 mm"},
+            r"`mullins.prior_contraction` .* contraction limit",
+        ),
+        ({"r": 2.0, "m": "5 kPa", "ratio": 2}, r"`mullins.ratio` is not a known key"),
+    ],
+)
 def test_bad_mullins_tables_are_named(table: dict, message: str) -> None:
     with pytest.raises(ConfigError, match=message):
         with_mullins(table)

@@ -4,12 +4,10 @@ import math
 
 import numpy as np
 import pytest
+from relaxed_braid import D0, L0, WALL, B, N
 
 from famsim.geometry import diameter
 from famsim.muscle.stiffness import c3_constraint_force, mooney_rivlin_energy, mooney_rivlin_force
-from relaxed_braid import B, D0, L0, N, WALL
-
-
 
 
 def energy(length, c1=2.5e5, c2=2.5e4):
@@ -39,5 +37,3 @@ def test_c3_force_is_hoop_section_times_pressure():
     length, pressure, c3 = 0.13, 4e5, 2.5
     expected = c3 * pressure * math.pi * diameter(length, B, N) * WALL
     assert c3_constraint_force(pressure, length, B, N, WALL, c3) == pytest.approx(expected, rel=1e-14)
-
-

@@ -33,7 +33,9 @@ def _torque_written_here(rig, angle, flexor_pressure, extensor_pressure):
     docs/joint.md states them, written independently of the rig module."""
     r = rig.pulley_radius
     flexor = max(_static_force(rig.flexor, rig.flexor_precontraction + r * angle, flexor_pressure), 0.0)
-    extensor = max(_static_force(rig.extensor, rig.extensor_precontraction - r * angle, extensor_pressure), 0.0)
+    extensor = max(
+        _static_force(rig.extensor, rig.extensor_precontraction - r * angle, extensor_pressure), 0.0
+    )
     gravity = rig.link_mass * STANDARD_GRAVITY * rig.com_distance * math.sin(angle + rig.angle_offset)
     return r * (flexor - extensor) - gravity
 
@@ -45,8 +47,9 @@ def test_joint_stiffness_rises_with_the_pressure_sum_and_matches_the_torque_slop
         flexor, extensor = joint.resting_pressures(p, 0.0, total)
         assert flexor == pytest.approx(extensor, rel=1e-6)  # symmetric rig: equal pressures at theta = 0
         h = 1e-5  # rad
-        slope = (_torque_written_here(rig, h, flexor, extensor) - _torque_written_here(rig, -h, flexor, extensor)) / (
-            2 * h)
+        slope = (
+            _torque_written_here(rig, h, flexor, extensor) - _torque_written_here(rig, -h, flexor, extensor)
+        ) / (2 * h)
         stiffness = joint.joint_stiffness(0.0, flexor, extensor, p)
         assert stiffness == pytest.approx(-slope, rel=1e-4)
         stiffnesses.append(stiffness)
@@ -65,8 +68,9 @@ def test_the_angle_held_by_a_pressure_difference_is_the_quasi_static_torque_bala
     assert joint.advance(0.05, 0.0, 0.0, p, dt, a, b, c, stages, 40_000, z, work) == (0, 40_000)
     assert abs(z[joint.RATE]) < 1e-6
     assert p.angle_min < z[joint.ANGLE] < p.angle_max and z[joint.ANGLE] > 0.05  # flexed, off the stops
-    balance = brentq(lambda angle: _torque_written_here(rig, angle, z[2], z[3]), p.angle_min, p.angle_max,
-                     xtol=1e-12)
+    balance = brentq(
+        lambda angle: _torque_written_here(rig, angle, z[2], z[3]), p.angle_min, p.angle_max, xtol=1e-12
+    )
     assert z[joint.ANGLE] == pytest.approx(balance, abs=1e-6)
 
 
@@ -78,7 +82,10 @@ def test_a_slack_tendon_carries_no_tension_and_the_other_muscle_moves_the_joint_
     flexor, extensor = joint.tensions(angle, 0.0, 0.0, extensor_pressure, p)
     assert flexor == 0.0
     assert extensor == pytest.approx(
-        _static_force(rig.extensor, rig.extensor_precontraction - rig.pulley_radius * angle, extensor_pressure))
+        _static_force(
+            rig.extensor, rig.extensor_precontraction - rig.pulley_radius * angle, extensor_pressure
+        )
+    )
     z = np.array([angle, 0.0, 0.0, extensor_pressure, 0.0, 0.0])
     alone = _torque_written_here(rig, angle, 0.0, extensor_pressure)
     assert joint.rhs(0.0, z, (0.0, 0.0), p)[joint.RATE] == pytest.approx(alone / rig.inertia, rel=1e-12)
@@ -111,18 +118,25 @@ def _chamber_volume(muscle, contraction):
 def _energy_and_invariants(rig, z):
     """Mechanical energy [J] (kinetic, gravity, tube springs, gas) and each chamber's
     ``P_abs V^gamma``: closed-form, for the conservative rig."""
-    energy = 0.5 * rig.inertia * z[1] ** 2 + rig.link_mass * STANDARD_GRAVITY * rig.com_distance * (1 - math.cos(z[0]))
+    energy = 0.5 * rig.inertia * z[1] ** 2 + rig.link_mass * STANDARD_GRAVITY * rig.com_distance * (
+        1 - math.cos(z[0])
+    )
     invariants = []
-    for muscle, x0, sign, pressure in ((rig.flexor, rig.flexor_precontraction, 1.0, z[2]),
-                                       (rig.extensor, rig.extensor_precontraction, -1.0, z[3])):
+    for muscle, x0, sign, pressure in (
+        (rig.flexor, rig.flexor_precontraction, 1.0, z[2]),
+        (rig.extensor, rig.extensor_precontraction, -1.0, z[3]),
+    ):
         contraction = x0 + sign * rig.pulley_radius * z[0]
         volume = _chamber_volume(muscle, contraction)
         gamma, atmosphere = muscle.fluid.polytropic_index, muscle.fluid.atmospheric_pressure
         constant = (pressure + atmosphere) * volume**gamma
         invariants.append(constant)
         # the gas with the atmosphere around it: dU = -P_gauge dV
-        energy += 0.5 * muscle.tube.stiffness * contraction**2 + constant * volume ** (1 - gamma) / (gamma - 1) + (
-            atmosphere * volume)
+        energy += (
+            0.5 * muscle.tube.stiffness * contraction**2
+            + constant * volume ** (1 - gamma) / (gamma - 1)
+            + (atmosphere * volume)
+        )
     return energy, invariants
 
 

@@ -27,21 +27,29 @@ def test_the_built_in_rigs_load_in_si():
 
 
 def test_a_precontraction_outside_the_stroke_is_refused():
-    with pytest.raises(ConfigError, match=r"`joint.flexor_precontraction` \('40 mm'\) is outside the flexor's stroke "
-                                          r"\(0 to 34 mm.*choose a pre-contraction inside it"):
+    with pytest.raises(
+        ConfigError,
+        match=r"`joint.flexor_precontraction` \('40 mm'\) is outside the flexor's stroke "
+        r"\(0 to 34 mm.*choose a pre-contraction inside it",
+    ):
         parse_rig(_document(flexor_precontraction="40 mm"))
 
 
 def test_a_pulley_too_large_for_the_strokes_is_refused_with_the_largest_radius():
-    with pytest.raises(ConfigError, match=r"`joint.pulley_radius` \('30 mm'\).*outside its stroke.*at most 20.05 mm"):
+    with pytest.raises(
+        ConfigError, match=r"`joint.pulley_radius` \('30 mm'\).*outside its stroke.*at most 20.05 mm"
+    ):
         parse_rig(_document(pulley_radius="30 mm"))
 
 
 def test_a_missing_muscle_preset_is_refused():
     document = _document()
     document["muscles"]["extensor"] = "pam-23mm-ful"
-    with pytest.raises(ConfigError, match=r"`muscles.extensor` \('pam-23mm-ful'\) is neither a muscle preset nor a "
-                                          r"TOML file; did you mean `pam-23mm-full`"):
+    with pytest.raises(
+        ConfigError,
+        match=r"`muscles.extensor` \('pam-23mm-ful'\) is neither a muscle preset nor a "
+        r"TOML file; did you mean `pam-23mm-full`",
+    ):
         parse_rig(document)
 
 

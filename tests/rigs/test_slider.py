@@ -53,9 +53,16 @@ def test_split_valve_lag_converges_to_the_coupled_rhs_at_first_order():
     p = plant.compiled()
     commands = np.array([6.0] * 20 + [-3.0] * 20)  # 40 ms of a step up and down
     period = 1e-3
-    reference = solve_ivp(lambda t, z: slider.rhs(t, z, 6.0 if t < 0.02 else -3.0, p), (0.0, 0.04),
-                          slider.initial_state(), method="DOP853", rtol=1e-12, atol=1e-12,
-                          t_eval=[0.04], max_step=1e-4)
+    reference = solve_ivp(
+        lambda t, z: slider.rhs(t, z, 6.0 if t < 0.02 else -3.0, p),
+        (0.0, 0.04),
+        slider.initial_state(),
+        method="DOP853",
+        rtol=1e-12,
+        atol=1e-12,
+        t_eval=[0.04],
+        max_step=1e-4,
+    )
     errors = []
     for dt in (1e-4, 5e-5, 2.5e-5):
         run = simulate_open_loop(plant, slider.initial_state(), commands, period, dt, record_period=period)
@@ -70,8 +77,23 @@ def test_advance_holds_a_stuck_valve_exactly():
     p = plant.compiled()
     a, b, c, stages = method("rk4").padded()
     state = slider.initial_state(0.005, 0.0, 1e5, 2.5)
-    slider.advance(0.0, state[3], p.valve.lag_rate, p, 1e-4, a, b, c, stages, 10, slider.stage_rates(), state,
-                   np.empty((0, 4)), 0, 0)
+    slider.advance(
+        0.0,
+        state[3],
+        p.valve.lag_rate,
+        p,
+        1e-4,
+        a,
+        b,
+        c,
+        stages,
+        10,
+        slider.stage_rates(),
+        state,
+        np.empty((0, 4)),
+        0,
+        0,
+    )
     assert state[3] == 2.5
 
 
@@ -86,11 +108,16 @@ def test_end_stop_holds_the_contraction_at_the_rated_stroke():
     free = plant.replace(contraction_stop=0.0)
     assert max_stroke(free, plant.fluid.rated_pressure) > stop  # without the stop it contracts past it
     assert max_stroke(plant, plant.fluid.rated_pressure) == stop
-    assert equilibrium_contraction(plant, 50e3) == pytest.approx(equilibrium_contraction(free, 50e3))  # below it
-    fixed = simulate_open_loop(plant, slider.initial_state(), np.full(600, 10.0), 1e-3, 1e-4, record_period=1e-3)
+    assert equilibrium_contraction(plant, 50e3) == pytest.approx(
+        equilibrium_contraction(free, 50e3)
+    )  # below it
+    fixed = simulate_open_loop(
+        plant, slider.initial_state(), np.full(600, 10.0), 1e-3, 1e-4, record_period=1e-3
+    )
     assert fixed.ok and fixed.contraction.max() == stop and fixed.velocity[-1] == 0.0
-    reference = simulate_open_loop(plant, slider.initial_state(), np.full(600, 10.0), 1e-3, 1e-4,
-                                   record_period=1e-3, method="RK45")
+    reference = simulate_open_loop(
+        plant, slider.initial_state(), np.full(600, 10.0), 1e-3, 1e-4, record_period=1e-3, method="RK45"
+    )
     assert reference.ok and reference.contraction.max() == pytest.approx(stop, abs=1e-9)
     first = int(np.argmax(fixed.contraction >= stop))
     assert abs(first - int(np.argmax(reference.contraction >= stop - 1e-9))) <= 1  # they reach it together

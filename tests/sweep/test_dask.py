@@ -18,18 +18,28 @@ HERE = Path(__file__).parent
 def test_a_local_cluster_gives_the_local_table(tmp_path):  # noqa: ANN001
     spec = load_sweep(HERE / "small_sweep.toml")
     local = run_sweep(spec, tmp_path / "local", progress=False, figures=False)
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                  dashboard_address=None) as cluster:
-        remote = run_sweep(spec, tmp_path / "dask", scheduler=cluster.scheduler_address, progress=False,
-                           figures=False)
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    ) as cluster:
+        remote = run_sweep(
+            spec, tmp_path / "dask", scheduler=cluster.scheduler_address, progress=False, figures=False
+        )
     assert remote.ran == spec.run_count
     assert read_table(tmp_path / "dask" / "runs.parquet") == read_table(tmp_path / "local" / "runs.parquet")
     assert local.rows == remote.rows
 
 
 def test_an_unreachable_scheduler_is_named(tmp_path, capsys):  # noqa: ANN001
-    code = main(["sweep", str(HERE / "small_sweep.toml"), "--out", str(tmp_path / "b"),
-                 "--scheduler", "tcp://127.0.0.1:1"])
+    code = main(
+        [
+            "sweep",
+            str(HERE / "small_sweep.toml"),
+            "--out",
+            str(tmp_path / "b"),
+            "--scheduler",
+            "tcp://127.0.0.1:1",
+        ]
+    )
     assert code == 2
     error = capsys.readouterr().err
     assert "cannot reach the Dask scheduler at tcp://127.0.0.1:1" in error and "--scheduler" in error
@@ -42,8 +52,21 @@ def test_a_cluster_without_workers_is_an_error_not_a_traceback(tmp_path):  # noq
 
     with distributed.LocalCluster(n_workers=0, host="127.0.0.1", dashboard_address=None) as cluster:
         completed = subprocess.run(
-            [sys.executable, "-m", "famsim.cli", "sweep", str(HERE / "small_sweep.toml"), "--out", str(tmp_path / "o"),
-             "--scheduler", cluster.scheduler_address], capture_output=True, text=True, timeout=300)
+            [
+                sys.executable,
+                "-m",
+                "famsim.cli",
+                "sweep",
+                str(HERE / "small_sweep.toml"),
+                "--out",
+                str(tmp_path / "o"),
+                "--scheduler",
+                cluster.scheduler_address,
+            ],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
     assert completed.returncode == 2
     assert "No valid workers found" in completed.stderr and "run the same command again" in completed.stderr
     assert "Traceback" not in completed.stderr

@@ -32,8 +32,14 @@ def finished(tmp_path_factory):  # noqa: ANN001, ANN201
 
 def test_a_sweep_writes_its_table_summary_and_figures(finished):  # noqa: ANN001
     spec, out, outcome = finished
-    for name in ("runs.parquet", "summary.json", "error_distributions.png", "tolerance.png", "worst_case.png",
-                 JOURNAL_NAME):
+    for name in (
+        "runs.parquet",
+        "summary.json",
+        "error_distributions.png",
+        "tolerance.png",
+        "worst_case.png",
+        JOURNAL_NAME,
+    ):
         assert (out / name).stat().st_size > 0, name
     rows = read_table(out / "runs.parquet")
     assert [row["run_id"] for row in rows] == list(range(spec.run_count))
@@ -118,7 +124,7 @@ def test_a_folder_of_another_sweep_is_refused(finished, tmp_path, capsys):  # no
 def test_a_malformed_spec_exits_2_before_any_run(tmp_path, capsys):  # noqa: ANN001
     shutil.copy(HERE / "stand.toml", tmp_path / "stand.toml")
     bad = tmp_path / "bad.toml"
-    bad.write_text(SMALL.read_text().replace('relative = 0.2', 'relative = "20 %"', 1))
+    bad.write_text(SMALL.read_text().replace("relative = 0.2", 'relative = "20 %"', 1))
     out = tmp_path / "out"
     assert main(["sweep", str(bad), "--out", str(out)]) == 2
     error = capsys.readouterr().err
@@ -137,8 +143,11 @@ def test_a_killed_sweep_resumes_and_ends_with_the_uninterrupted_table(tmp_path):
     spec_path.write_text(text)
     spec = load_sweep(spec_path)
     killed = tmp_path / "killed"
-    process = subprocess.Popen(_cli("sweep", str(spec_path), "--out", str(killed), "--workers", "1", "--no-figures"),
-                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    process = subprocess.Popen(
+        _cli("sweep", str(spec_path), "--out", str(killed), "--workers", "1", "--no-figures"),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     journal = killed / JOURNAL_NAME
     deadline = time.monotonic() + 300
     try:
@@ -153,8 +162,12 @@ def test_a_killed_sweep_resumes_and_ends_with_the_uninterrupted_table(tmp_path):
     done = journal.read_bytes().count(b"\n") - 1
     assert 40 <= done < spec.run_count
     assert not (killed / "runs.parquet").exists()
-    resumed = subprocess.run(_cli("sweep", str(spec_path), "--out", str(killed), "--no-figures"),
-                             capture_output=True, text=True, timeout=600)
+    resumed = subprocess.run(
+        _cli("sweep", str(spec_path), "--out", str(killed), "--no-figures"),
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert resumed.returncode == 0, resumed.stderr
     assert f"{done} of {spec.run_count} runs already done" in resumed.stderr
     lines = journal.read_text().splitlines()
@@ -167,8 +180,13 @@ def test_a_killed_sweep_resumes_and_ends_with_the_uninterrupted_table(tmp_path):
 def test_progress_reports_count_and_eta(tmp_path, capsys):  # noqa: ANN001
     shutil.copy(HERE / "stand.toml", tmp_path / "stand.toml")
     spec_path = tmp_path / "sweep.toml"
-    spec_path.write_text(SMALL.read_text().replace("samples = 6", "samples = 1").replace(
-        'relative = 0.2\n\n[[vary]]\nfield = "plant.load.moving_mass"\nrelative = 0.2', 'relative = 0.2'))
+    spec_path.write_text(
+        SMALL.read_text()
+        .replace("samples = 6", "samples = 1")
+        .replace(
+            'relative = 0.2\n\n[[vary]]\nfield = "plant.load.moving_mass"\nrelative = 0.2', "relative = 0.2"
+        )
+    )
     assert main(["sweep", str(spec_path), "--out", str(tmp_path / "out"), "--no-figures"]) == 0
     captured = capsys.readouterr()
     assert "ETA" in captured.err and "8/8" in captured.err

@@ -76,7 +76,10 @@ def test_a_load_step_takes_every_run_out_of_the_safe_range_and_says_when(swept):
         stepped = _group(outcome, law, "load step")
         assert stepped["safe"] == 0 and len(stepped["excursions"]) == spec.samples
         for excursion in stepped["excursions"]:
-            assert excursion["quantity"] == "contraction" and "below the stroke limit 3 mm" in excursion["reason"]
+            assert (
+                excursion["quantity"] == "contraction"
+                and "below the stroke limit 3 mm" in excursion["reason"]
+            )
             # the time is that of the first recorded sample below the limit, after the step
             result = simulate_case(context, cases[excursion["run_id"]])
             below = np.flatnonzero(result.contraction < 3e-3)

@@ -59,37 +59,48 @@ def _change(path: str, value) -> dict:  # noqa: ANN001
     return document
 
 
-@pytest.mark.parametrize("path, value, words", [
-    ("sweep.experiment", "no-such-experiment", ["sweep.experiment", "no-such-experiment"]),
-    ("sweep.trajectory", "mov", ["sweep.trajectory", "'mov'", "did you mean `move`"]),
-    ("sweep.laws", ["smc", "pid"], ["sweep.laws", "'pid'", "choose from smc, qsmc"]),
-    ("sweep.laws", ["smc", "smc"], ["names a law twice"]),
-    ("sweep.gains", "best", ["sweep.gains", "'best'", "seed, tuning-start, tuned"]),
-    ("sweep.gains", "seed", ["no gains for smc, qsmc"]),
-    ("sweep.samples", 0, ["sweep.samples", "0", "whole number"]),
-    ("sweep.samples", 2.5, ["sweep.samples", "2.5"]),
-    ("sweep.scheduler", "localhost:8786", ["sweep.scheduler", "tcp://127.0.0.1:8786"]),
-    ("sweep.speed", 3, ["sweep.speed", "not a known key"]),
-    ("vary.0.field", "plant.tube.c9", ["vary[0].field", "plant.tube.c9", "did you mean"]),
-    ("vary.0.field", "plant.geometry.relaxed_length", ["vary[0].field", "not a field a sweep can vary"]),
-    ("vary.0.relative", 1.5, ["vary[0].relative", "1.5", "fraction between 0 and 1"]),
-    ("vary.0.low", "1 N/mm", ["vary[0]", "relative", "low + high"]),
-    ("vary.1.field", "plant.tube.stiffness", ["varies plant.tube.stiffness twice"]),
-    ("vary.2.values", ["20 1/s", "20 1/s"], ["vary[2].values", "repeats a value"]),
-    ("vary.2.values", ["20 mm"], ["vary[2].values[0]", "20 mm"]),
-    ("vary.2.field", "gains.kd", ["does not use gain 'kd'"]),
-    ("tolerance.rms_error", "1 mm", ["tolerance.rms_error", "did you mean `rms_error_m`"]),
-    ("tolerance.rms_error_m", "1 s", ["tolerance.rms_error_m", "1 s", "a length"]),
-    ("scenarios.0.faults", [], ["scenarios[0].faults", "non-empty list"]),
-    ("scenarios.0.faults", [{"kind": "stuck-valve", "start": "5 s"}], ["starts at 5 s", "after the 2 s run ends"]),
-    ("scenarios.0.faults", [{"kind": "valve-on-fire", "start": "1 s"}], ["scenarios[0].faults[0]", "valve-on-fire"]),
-    ("scenarios.0.name", NOMINAL_SCENARIO, ["scenario names must be unique"]),
-    ("safe.max_contraction", "-1 mm", ["safe", "must be below"]),
-    ("vary.2.values", ["-20 1/s", "40 1/s"], ["vary[2].values[0]", "-20", "lam"]),
-    ("vary.1.low", "-1 kg", ["vary[1]", "relative", "low + high"]),
-    ("tolerance.settling_time_s", "1 s", ["tolerance.settling_time_s", "has no step", "no run reports"]),
-    ("gains", {"smc": {"kd": "1 V*s/m"}}, ["gains.smc.kd", "does not use gain 'kd'"]),
-])
+@pytest.mark.parametrize(
+    "path, value, words",
+    [
+        ("sweep.experiment", "no-such-experiment", ["sweep.experiment", "no-such-experiment"]),
+        ("sweep.trajectory", "mov", ["sweep.trajectory", "'mov'", "did you mean `move`"]),
+        ("sweep.laws", ["smc", "pid"], ["sweep.laws", "'pid'", "choose from smc, qsmc"]),
+        ("sweep.laws", ["smc", "smc"], ["names a law twice"]),
+        ("sweep.gains", "best", ["sweep.gains", "'best'", "seed, tuning-start, tuned"]),
+        ("sweep.gains", "seed", ["no gains for smc, qsmc"]),
+        ("sweep.samples", 0, ["sweep.samples", "0", "whole number"]),
+        ("sweep.samples", 2.5, ["sweep.samples", "2.5"]),
+        ("sweep.scheduler", "localhost:8786", ["sweep.scheduler", "tcp://127.0.0.1:8786"]),
+        ("sweep.speed", 3, ["sweep.speed", "not a known key"]),
+        ("vary.0.field", "plant.tube.c9", ["vary[0].field", "plant.tube.c9", "did you mean"]),
+        ("vary.0.field", "plant.geometry.relaxed_length", ["vary[0].field", "not a field a sweep can vary"]),
+        ("vary.0.relative", 1.5, ["vary[0].relative", "1.5", "fraction between 0 and 1"]),
+        ("vary.0.low", "1 N/mm", ["vary[0]", "relative", "low + high"]),
+        ("vary.1.field", "plant.tube.stiffness", ["varies plant.tube.stiffness twice"]),
+        ("vary.2.values", ["20 1/s", "20 1/s"], ["vary[2].values", "repeats a value"]),
+        ("vary.2.values", ["20 mm"], ["vary[2].values[0]", "20 mm"]),
+        ("vary.2.field", "gains.kd", ["does not use gain 'kd'"]),
+        ("tolerance.rms_error", "1 mm", ["tolerance.rms_error", "did you mean `rms_error_m`"]),
+        ("tolerance.rms_error_m", "1 s", ["tolerance.rms_error_m", "1 s", "a length"]),
+        ("scenarios.0.faults", [], ["scenarios[0].faults", "non-empty list"]),
+        (
+            "scenarios.0.faults",
+            [{"kind": "stuck-valve", "start": "5 s"}],
+            ["starts at 5 s", "after the 2 s run ends"],
+        ),
+        (
+            "scenarios.0.faults",
+            [{"kind": "valve-on-fire", "start": "1 s"}],
+            ["scenarios[0].faults[0]", "valve-on-fire"],
+        ),
+        ("scenarios.0.name", NOMINAL_SCENARIO, ["scenario names must be unique"]),
+        ("safe.max_contraction", "-1 mm", ["safe", "must be below"]),
+        ("vary.2.values", ["-20 1/s", "40 1/s"], ["vary[2].values[0]", "-20", "lam"]),
+        ("vary.1.low", "-1 kg", ["vary[1]", "relative", "low + high"]),
+        ("tolerance.settling_time_s", "1 s", ["tolerance.settling_time_s", "has no step", "no run reports"]),
+        ("gains", {"smc": {"kd": "1 V*s/m"}}, ["gains.smc.kd", "does not use gain 'kd'"]),
+    ],
+)
 def test_a_bad_field_is_named_with_its_value_and_fix(path, value, words):  # noqa: ANN001
     with pytest.raises(ConfigError) as caught:
         parse(_change(path, value))
@@ -138,7 +149,9 @@ def test_a_missing_or_broken_file_is_named(tmp_path):  # noqa: ANN001
 def test_a_bound_below_what_a_stand_can_be_is_refused():
     document = small_document()
     document["vary"][1] = {"field": "plant.load.moving_mass", "low": "-1 kg", "high": "1 kg"}
-    with pytest.raises(ConfigError, match=r"vary\[1\].low.*must be greater than 0 for plant.load.moving_mass"):
+    with pytest.raises(
+        ConfigError, match=r"vary\[1\].low.*must be greater than 0 for plant.load.moving_mass"
+    ):
         parse(document)
     document["vary"][1] = {"field": "plant.load.moving_mass", "relative_std": 0.3}
     with pytest.raises(ConfigError, match=r"normal spread on plant.load.moving_mass reaches below 0"):

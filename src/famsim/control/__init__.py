@@ -5,5 +5,14 @@ antagonistic joint, as explicit-state sampled controllers [MODEL.md 6; docs/join
 from famsim.control.controller import LAWS, Controller, Gains, LawSpec, Measurement, check_gains
 from famsim.control.joint import JOINT_LAWS, JointController, JointGains
 
-__all__ = ["JOINT_LAWS", "LAWS", "Controller", "Gains", "JointController", "JointGains", "LawSpec", "Measurement",
-           "check_gains"]
+__all__ = [
+    "JOINT_LAWS",
+    "LAWS",
+    "Controller",
+    "Gains",
+    "JointController",
+    "JointGains",
+    "LawSpec",
+    "Measurement",
+    "check_gains",
+]

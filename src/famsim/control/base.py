@@ -60,8 +60,11 @@ class GainSet:
     def to_dict(self) -> dict:
         import dataclasses
 
-        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
-                if not (isinstance(getattr(self, f.name), float) and math.isnan(getattr(self, f.name)))}
+        return {
+            f.name: getattr(self, f.name)
+            for f in dataclasses.fields(self)
+            if not (isinstance(getattr(self, f.name), float) and math.isnan(getattr(self, f.name)))
+        }
 
 
 @njit
@@ -104,16 +107,25 @@ def limited_command(command: float, gains) -> float:
 
 
 @njit(inline="never")
-def observed_affine_form(time: float, position: float, velocity: float, acceleration: float, pressure: float,
-                         p_model):
+def observed_affine_form(
+    time: float, position: float, velocity: float, acceleration: float, pressure: float, p_model
+):
     """``(f, g_fill, g_vent)`` of the controller's model at the observed states [MODEL.md 5];
     compiled once here, not inlined, so the laws that call it stay small to compile."""
     return affine_form_sides(time, position, velocity, acceleration, pressure, p_model)
 
 
 @njit
-def model_based_command(core: float, gain: float, time: float, position: float, velocity: float,
-                        acceleration: float, pressure: float, p_model) -> float:
+def model_based_command(
+    core: float,
+    gain: float,
+    time: float,
+    position: float,
+    velocity: float,
+    acceleration: float,
+    pressure: float,
+    p_model,
+) -> float:
     """``gain (core - f) / g`` [V] with ``f, g`` of the model at the observed states, on the
     valve side given by the sign of the unconstrained command [MODEL.md 5].
 

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from functools import cached_property
 from enum import IntEnum
+from functools import cached_property
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -49,29 +49,69 @@ class LawSpec:
 
 
 LAWS: dict[str, LawSpec] = {
-    spec.name: spec for spec in (
-        LawSpec("smc", LawCode.SMC, ("lam", "eta", "phi", "kp"), True,
-                "model-based SMC with observation (seed 6.32; 6.51 with the HAM model)"),
-        LawSpec("ham-smc", LawCode.SMC, ("lam", "eta", "phi", "kp"), True,
-                "HAM position SMC (seed 6.51): SMC fed by the full HAM model"),
+    spec.name: spec
+    for spec in (
+        LawSpec(
+            "smc",
+            LawCode.SMC,
+            ("lam", "eta", "phi", "kp"),
+            True,
+            "model-based SMC with observation (seed 6.32; 6.51 with the HAM model)",
+        ),
+        LawSpec(
+            "ham-smc",
+            LawCode.SMC,
+            ("lam", "eta", "phi", "kp"),
+            True,
+            "HAM position SMC (seed 6.51): SMC fed by the full HAM model",
+        ),
         LawSpec("qsmc", LawCode.QSMC, ("lam", "q", "eta", "phi", "kp"), False, "model-free qSMC (seed 6.31)"),
-        LawSpec("pismc", LawCode.QSMC, ("lam", "q", "eta", "phi", "kp", "ki"), False,
-                "qSMC with integral action on the surface (seed table 7.3)"),
-        LawSpec("lic", LawCode.LIC, ("kp", "virtual_mass", "virtual_damping", "virtual_stiffness"), False,
-                "linear impedance control (seed 6.33)"),
-        LawSpec("smic", LawCode.SMIC, ("kp", "eta", "phi", "virtual_mass", "virtual_damping", "virtual_stiffness"),
-                True, "sliding mode impedance control (seed 6.38-6.43, re-derived); kp is Keq"),
-        LawSpec("pid", LawCode.PID, ("kp", "ki", "kd", "derivative_pole"), False,
-                "PID with filtered derivative and anti-windup (seed table 7.6)"),
+        LawSpec(
+            "pismc",
+            LawCode.QSMC,
+            ("lam", "q", "eta", "phi", "kp", "ki"),
+            False,
+            "qSMC with integral action on the surface (seed table 7.3)",
+        ),
+        LawSpec(
+            "lic",
+            LawCode.LIC,
+            ("kp", "virtual_mass", "virtual_damping", "virtual_stiffness"),
+            False,
+            "linear impedance control (seed 6.33)",
+        ),
+        LawSpec(
+            "smic",
+            LawCode.SMIC,
+            ("kp", "eta", "phi", "virtual_mass", "virtual_damping", "virtual_stiffness"),
+            True,
+            "sliding mode impedance control (seed 6.38-6.43, re-derived); kp is Keq",
+        ),
+        LawSpec(
+            "pid",
+            LawCode.PID,
+            ("kp", "ki", "kd", "derivative_pole"),
+            False,
+            "PID with filtered derivative and anti-windup (seed table 7.6)",
+        ),
     )
 }
 
 REACHING_FORMS = {"proportional": base.PROPORTIONAL_REACHING, "classical": base.CLASSICAL_REACHING}
 
 GAIN_UNITS: dict[str, str] = {
-    "lam": "1/s", "q": "", "eta": "depends on the reaching form", "phi": "surface unit", "kp": "depends on the law",
-    "ki": "depends on the law", "kd": "V*s/m", "derivative_pole": "1/s", "virtual_mass": "kg",
-    "virtual_damping": "N*s/m", "virtual_stiffness": "N/m", "desired_force": "N",
+    "lam": "1/s",
+    "q": "",
+    "eta": "depends on the reaching form",
+    "phi": "surface unit",
+    "kp": "depends on the law",
+    "ki": "depends on the law",
+    "kd": "V*s/m",
+    "derivative_pole": "1/s",
+    "virtual_mass": "kg",
+    "virtual_damping": "N*s/m",
+    "virtual_stiffness": "N/m",
+    "desired_force": "N",
 }
 
 
@@ -122,19 +162,23 @@ class Gains(base.GainSet):
         return vector
 
 
-
 def check_gains(law: str, gains: Gains) -> None:
     """Refuse a law that is unknown or misses a gain it needs, naming the fix."""
     if law not in LAWS:
         raise ValueError(f"unknown control law {law!r}; choose one of {', '.join(LAWS)}")
     if gains.reaching not in REACHING_FORMS:
-        raise ValueError(f"reaching form {gains.reaching!r} is unknown; choose one of {', '.join(REACHING_FORMS)}")
+        raise ValueError(
+            f"reaching form {gains.reaching!r} is unknown; choose one of {', '.join(REACHING_FORMS)}"
+        )
     for name in LAWS[law].required:
         value = getattr(gains, name)
         if not math.isfinite(value):
             raise ValueError(f"law {law!r} needs the gain {name!r} [{GAIN_UNITS[name]}]; add it to the gains")
-        must_be_positive = name in ("lam", "phi", "eta", "derivative_pole") or (
-            name == "virtual_mass" and law == "smic") or (name == "kp" and law not in ("pid", "lic"))
+        must_be_positive = (
+            name in ("lam", "phi", "eta", "derivative_pole")
+            or (name == "virtual_mass" and law == "smic")
+            or (name == "kp" and law not in ("pid", "lic"))
+        )
         if must_be_positive and value <= 0.0:
             raise ValueError(f"gain {name!r} of law {law!r} must be positive (got {value:g})")
         if value < 0.0:
@@ -146,9 +190,21 @@ def check_gains(law: str, gains: Gains) -> None:
 
 
 @njit
-def controller_step(law: int, gains: np.ndarray, coefficients: np.ndarray, state: np.ndarray, time: float,
-                    measured_position: float, measured_pressure: float, measured_tension: float, reference,
-                    sample_period: float, p_model, exact: bool, exact_states):
+def controller_step(
+    law: int,
+    gains: np.ndarray,
+    coefficients: np.ndarray,
+    state: np.ndarray,
+    time: float,
+    measured_position: float,
+    measured_pressure: float,
+    measured_tension: float,
+    reference,
+    sample_period: float,
+    p_model,
+    exact: bool,
+    exact_states,
+):
     """One sample of any famsim controller: ``(u [V] saturated, s)`` and ``state`` updated.
 
     ``reference`` is ``(x_D, xd_D, xdd_D, xddd_D)``; with ``exact`` the estimator is
@@ -161,7 +217,8 @@ def controller_step(law: int, gains: np.ndarray, coefficients: np.ndarray, state
         observed_velocity, observed_accel, tension_rate = velocity, accel, exact_states[3]
     else:
         position, velocity, accel, observed_velocity, observed_accel, tension_rate = estimator_step(
-            coefficients, state, measured_position, measured_tension, sample_period)
+            coefficients, state, measured_position, measured_tension, sample_period
+        )
     desired, desired_velocity, desired_accel, desired_jerk = reference
     error = position - desired
     error_rate = velocity - desired_velocity
@@ -169,17 +226,43 @@ def controller_step(law: int, gains: np.ndarray, coefficients: np.ndarray, state
     force = base.CONTROLLER_FORCE_SIGN * measured_tension
     force_rate = base.CONTROLLER_FORCE_SIGN * tension_rate
     if law == LawCode.SMC:
-        command, surface = smc_command(state, time, error, error_rate, error_accel, desired_jerk, position,
-                                       observed_velocity, observed_accel, measured_pressure, sample_period, gains,
-                                       p_model)
+        command, surface = smc_command(
+            state,
+            time,
+            error,
+            error_rate,
+            error_accel,
+            desired_jerk,
+            position,
+            observed_velocity,
+            observed_accel,
+            measured_pressure,
+            sample_period,
+            gains,
+            p_model,
+        )
     elif law == LawCode.QSMC:
-        command, surface = qsmc_command(state, error, error_rate, error_accel, desired_jerk, sample_period, gains)
+        command, surface = qsmc_command(
+            state, error, error_rate, error_accel, desired_jerk, sample_period, gains
+        )
     elif law == LawCode.LIC:
         command, surface = lic_command(force, error, error_rate, error_accel, gains)
     elif law == LawCode.SMIC:
-        command, surface = smic_command(time, force, force_rate, error, error_rate, error_accel, desired_jerk,
-                                        position, observed_velocity, observed_accel, measured_pressure, gains,
-                                        p_model)
+        command, surface = smic_command(
+            time,
+            force,
+            force_rate,
+            error,
+            error_rate,
+            error_accel,
+            desired_jerk,
+            position,
+            observed_velocity,
+            observed_accel,
+            measured_pressure,
+            gains,
+            p_model,
+        )
     else:
         command, surface = pid_command(state, error, sample_period, gains)
     command = base.limited_command(command, gains)
@@ -204,14 +287,16 @@ class Controller:
     gains: Gains
     sample_period: float
     estimator: EstimatorSettings = field(default_factory=EstimatorSettings)
-    model: "PlantParameters | None" = None
+    model: PlantParameters | None = None
 
     def __post_init__(self) -> None:
         check_gains(self.law, self.gains)
         if not (math.isfinite(self.sample_period) and self.sample_period > 0.0):
             raise ValueError(f"the controller sample period must be positive (got {self.sample_period!r} s)")
         if LAWS[self.law].model_based and self.model is None:
-            raise ValueError(f"law {self.law!r} is model-based: give the plant model it observes with (model=...)")
+            raise ValueError(
+                f"law {self.law!r} is model-based: give the plant model it observes with (model=...)"
+            )
 
     @property
     def code(self) -> int:
@@ -249,25 +334,46 @@ class Controller:
     def init(self, measurement: Measurement) -> np.ndarray:
         """The state of a controller at rest at this measurement."""
         state = np.zeros(base.CONTROLLER_STATE)
-        controller_settle(self.filter_coefficients(), state, float(measurement.position), float(measurement.tension))
+        controller_settle(
+            self.filter_coefficients(), state, float(measurement.position), float(measurement.tension)
+        )
         return state
 
-    def step(self, state: np.ndarray, time: float, measurement: Measurement,
-             reference: tuple[float, float, float, float]) -> tuple[float, np.ndarray]:
+    def step(
+        self,
+        state: np.ndarray,
+        time: float,
+        measurement: Measurement,
+        reference: tuple[float, float, float, float],
+    ) -> tuple[float, np.ndarray]:
         """``(u [V], new_state)``; ``state`` is not modified. The gains, filters and model
         are compiled once, when the controller is made."""
         new_state = np.array(state, dtype=float)
         command = self.step_in_place(new_state, time, measurement, reference)
         return command, new_state
 
-    def step_in_place(self, state: np.ndarray, time: float, measurement: Measurement,
-                      reference: tuple[float, float, float, float]) -> float:
+    def step_in_place(
+        self,
+        state: np.ndarray,
+        time: float,
+        measurement: Measurement,
+        reference: tuple[float, float, float, float],
+    ) -> float:
         """:meth:`step` advancing ``state`` in place (no copy): the real-time loop's form."""
         command, _ = controller_step(
-            self.code, self._compiled_gains, self._coefficients, state, float(time),
-            float(measurement.position), float(measurement.pressure), float(measurement.tension),
+            self.code,
+            self._compiled_gains,
+            self._coefficients,
+            state,
+            float(time),
+            float(measurement.position),
+            float(measurement.pressure),
+            float(measurement.tension),
             (float(reference[0]), float(reference[1]), float(reference[2]), float(reference[3])),
-            self.sample_period, self.model_tree(), False, (0.0, 0.0, 0.0, 0.0),
+            self.sample_period,
+            self.model_tree(),
+            False,
+            (0.0, 0.0, 0.0, 0.0),
         )
         return command
 

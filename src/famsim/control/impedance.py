@@ -20,29 +20,60 @@ from __future__ import annotations
 
 from famsim._jit import njit
 from famsim.control.base import (
-    DESIRED_FORCE, KP, VIRTUAL_DAMPING, VIRTUAL_MASS, VIRTUAL_STIFFNESS, model_based_command, reaching_term,
+    DESIRED_FORCE,
+    KP,
+    VIRTUAL_DAMPING,
+    VIRTUAL_MASS,
+    VIRTUAL_STIFFNESS,
+    model_based_command,
+    reaching_term,
 )
 
 
 @njit
 def lic_command(force: float, error: float, error_rate: float, error_acceleration: float, gains):
     """LIC: ``(u [V] unsaturated, impedance residual [N])``; ``force`` is ``F_int`` [N]."""
-    residual = (force - gains[DESIRED_FORCE] - gains[VIRTUAL_MASS] * error_acceleration
-                - gains[VIRTUAL_DAMPING] * error_rate - gains[VIRTUAL_STIFFNESS] * error)
+    residual = (
+        force
+        - gains[DESIRED_FORCE]
+        - gains[VIRTUAL_MASS] * error_acceleration
+        - gains[VIRTUAL_DAMPING] * error_rate
+        - gains[VIRTUAL_STIFFNESS] * error
+    )
     return gains[KP] * residual, residual
 
 
 @njit
-def smic_command(time: float, force: float, force_rate: float, error: float, error_rate: float,
-                 error_acceleration: float, desired_jerk: float, position: float, observed_velocity: float,
-                 observed_acceleration: float, pressure: float, gains, p_model):
+def smic_command(
+    time: float,
+    force: float,
+    force_rate: float,
+    error: float,
+    error_rate: float,
+    error_acceleration: float,
+    desired_jerk: float,
+    position: float,
+    observed_velocity: float,
+    observed_acceleration: float,
+    pressure: float,
+    gains,
+    p_model,
+):
     """SMIC: ``(u [V] unsaturated, s [m/s^2])``; ``force`` ``F_int`` [N], ``force_rate`` [N/s].
     ``KP`` holds the seed's ``Keq``."""
     mass = gains[VIRTUAL_MASS]
-    surface = ((force - gains[DESIRED_FORCE]) / mass - error_acceleration
-               - (gains[VIRTUAL_DAMPING] * error_rate + gains[VIRTUAL_STIFFNESS] * error) / mass)
-    core = (desired_jerk + (force_rate - gains[VIRTUAL_DAMPING] * error_acceleration
-                            - gains[VIRTUAL_STIFFNESS] * error_rate) / mass + reaching_term(surface, gains))
-    command = model_based_command(core, gains[KP], time, position, observed_velocity, observed_acceleration,
-                                  pressure, p_model)
+    surface = (
+        (force - gains[DESIRED_FORCE]) / mass
+        - error_acceleration
+        - (gains[VIRTUAL_DAMPING] * error_rate + gains[VIRTUAL_STIFFNESS] * error) / mass
+    )
+    core = (
+        desired_jerk
+        + (force_rate - gains[VIRTUAL_DAMPING] * error_acceleration - gains[VIRTUAL_STIFFNESS] * error_rate)
+        / mass
+        + reaching_term(surface, gains)
+    )
+    command = model_based_command(
+        core, gains[KP], time, position, observed_velocity, observed_acceleration, pressure, p_model
+    )
     return command, surface

@@ -49,8 +49,22 @@ from famsim.rigs.antagonist import affine_form, net_torque
 from famsim.signal import ESTIMATOR_STATE, EstimatorSettings, estimator_settle, estimator_step
 
 # ---- gain vector slots (SI) -------------------------------------------------------------------
-(LAMBDA, ETA, PHI, KP, KI, KD, DERIVATIVE_POLE, SUM_RATE, SUM_GAIN, PRESSURE_SUM, MAX_COMMAND, REACHING,
- DIFFERENCE_GAIN, OBSERVER_RATE) = range(14)
+(
+    LAMBDA,
+    ETA,
+    PHI,
+    KP,
+    KI,
+    KD,
+    DERIVATIVE_POLE,
+    SUM_RATE,
+    SUM_GAIN,
+    PRESSURE_SUM,
+    MAX_COMMAND,
+    REACHING,
+    DIFFERENCE_GAIN,
+    OBSERVER_RATE,
+) = range(14)
 GAIN_SLOTS = 14
 PROPORTIONAL_REACHING, CLASSICAL_REACHING = 0, 1
 REACHING_FORMS = {"proportional": PROPORTIONAL_REACHING, "classical": CLASSICAL_REACHING}
@@ -81,20 +95,41 @@ class JointLawSpec:
 
 
 JOINT_LAWS: dict[str, JointLawSpec] = {
-    spec.name: spec for spec in (
-        JointLawSpec("joint-smc", SMC_CODE, ("lam", "eta", "phi", "kp", "sum_rate", "pressure_sum"), True,
-                     "joint-angle SMC on the antagonist's affine form, common mode holding the pressure sum"),
-        JointLawSpec("joint-pid", PID_CODE,
-                     ("kp", "ki", "kd", "derivative_pole", "sum_gain", "difference_gain", "pressure_sum"), False, "PID on the joint angle commanding a pressure difference (inner loop, differential "
-                     "mode) with a pressure-sum loop (common mode)"),
+    spec.name: spec
+    for spec in (
+        JointLawSpec(
+            "joint-smc",
+            SMC_CODE,
+            ("lam", "eta", "phi", "kp", "sum_rate", "pressure_sum"),
+            True,
+            "joint-angle SMC on the antagonist's affine form, common mode holding the pressure sum",
+        ),
+        JointLawSpec(
+            "joint-pid",
+            PID_CODE,
+            ("kp", "ki", "kd", "derivative_pole", "sum_gain", "difference_gain", "pressure_sum"),
+            False,
+            "PID on the joint angle commanding a pressure difference (inner loop, differential "
+            "mode) with a pressure-sum loop (common mode)",
+        ),
     )
 }
 """The joint laws famsim offers, by name."""
 
 JOINT_GAIN_UNITS: dict[str, str] = {
-    "lam": "1/s", "eta": "1/s (proportional reaching) or rad/s^3 (classical)", "phi": "rad/s^2",
-    "kp": "- (joint-smc) or Pa/rad (joint-pid)", "ki": "Pa/(rad*s)", "kd": "Pa*s/rad", "derivative_pole": "1/s",
-    "sum_rate": "1/s", "sum_gain": "V/Pa", "difference_gain": "V/Pa", "observer_rate": "1/s", "pressure_sum": "Pa", "max_command": "V",
+    "lam": "1/s",
+    "eta": "1/s (proportional reaching) or rad/s^3 (classical)",
+    "phi": "rad/s^2",
+    "kp": "- (joint-smc) or Pa/rad (joint-pid)",
+    "ki": "Pa/(rad*s)",
+    "kd": "Pa*s/rad",
+    "derivative_pole": "1/s",
+    "sum_rate": "1/s",
+    "sum_gain": "V/Pa",
+    "difference_gain": "V/Pa",
+    "observer_rate": "1/s",
+    "pressure_sum": "Pa",
+    "max_command": "V",
 }
 """SI unit of each joint gain."""
 
@@ -123,15 +158,24 @@ class JointGains(GainSet):
 
     def to_vector(self) -> np.ndarray:
         vector = np.zeros(GAIN_SLOTS)
-        for slot, value in ((LAMBDA, self.lam), (ETA, self.eta), (PHI, self.phi), (KP, self.kp), (KI, self.ki),
-                            (KD, self.kd), (DERIVATIVE_POLE, self.derivative_pole), (SUM_RATE, self.sum_rate),
-                            (SUM_GAIN, self.sum_gain), (PRESSURE_SUM, self.pressure_sum),
-                            (MAX_COMMAND, self.max_command), (DIFFERENCE_GAIN, self.difference_gain),
-                            (OBSERVER_RATE, self.observer_rate)):
+        for slot, value in (
+            (LAMBDA, self.lam),
+            (ETA, self.eta),
+            (PHI, self.phi),
+            (KP, self.kp),
+            (KI, self.ki),
+            (KD, self.kd),
+            (DERIVATIVE_POLE, self.derivative_pole),
+            (SUM_RATE, self.sum_rate),
+            (SUM_GAIN, self.sum_gain),
+            (PRESSURE_SUM, self.pressure_sum),
+            (MAX_COMMAND, self.max_command),
+            (DIFFERENCE_GAIN, self.difference_gain),
+            (OBSERVER_RATE, self.observer_rate),
+        ):
             vector[slot] = value
         vector[REACHING] = REACHING_FORMS[self.reaching]
         return vector
-
 
 
 def check_joint_gains(law: str, gains: JointGains) -> None:
@@ -139,16 +183,24 @@ def check_joint_gains(law: str, gains: JointGains) -> None:
     if law not in JOINT_LAWS:
         raise ValueError(f"unknown joint law {law!r}; choose one of {', '.join(JOINT_LAWS)}")
     if gains.reaching not in REACHING_FORMS:
-        raise ValueError(f"reaching form {gains.reaching!r} is unknown; choose one of {', '.join(REACHING_FORMS)}")
+        raise ValueError(
+            f"reaching form {gains.reaching!r} is unknown; choose one of {', '.join(REACHING_FORMS)}"
+        )
     for name in JOINT_LAWS[law].required:
         value = getattr(gains, name)
         if not math.isfinite(value):
-            raise ValueError(f"law {law!r} needs the gain {name!r} [{JOINT_GAIN_UNITS[name]}]; add it to the gains")
-        if value < 0.0 or (value == 0.0 and name in ("lam", "phi", "eta", "kp", "derivative_pole", "pressure_sum",
-                                                    "difference_gain")):
+            raise ValueError(
+                f"law {law!r} needs the gain {name!r} [{JOINT_GAIN_UNITS[name]}]; add it to the gains"
+            )
+        if value < 0.0 or (
+            value == 0.0
+            and name in ("lam", "phi", "eta", "kp", "derivative_pole", "pressure_sum", "difference_gain")
+        ):
             raise ValueError(f"gain {name!r} of law {law!r} must be positive (got {value:g})")
     if not (math.isfinite(gains.observer_rate) and gains.observer_rate >= 0.0):
-        raise ValueError(f"gain 'observer_rate' must be 0 (no observer) or positive (got {gains.observer_rate:g} 1/s)")
+        raise ValueError(
+            f"gain 'observer_rate' must be 0 (no observer) or positive (got {gains.observer_rate:g} 1/s)"
+        )
     if not gains.max_command > 0.0:
         raise ValueError(f"max_command must be positive (got {gains.max_command:g} V)")
 
@@ -201,16 +253,35 @@ def _per_volt(demand: float, fill: float, vent: float) -> float:
 
 
 @njit
-def joint_smc_command(state, error: float, error_rate: float, error_accel: float, desired_jerk: float, angle: float,
-                      rate: float, accel: float, flexor_pressure: float, extensor_pressure: float,
-                      sample_period: float, gains, p_model):
+def joint_smc_command(
+    state,
+    error: float,
+    error_rate: float,
+    error_accel: float,
+    desired_jerk: float,
+    angle: float,
+    rate: float,
+    accel: float,
+    flexor_pressure: float,
+    extensor_pressure: float,
+    sample_period: float,
+    gains,
+    p_model,
+):
     """``(u_f, u_e [V] unsaturated, s [rad/s^2])`` of the joint SMC (module docstring)."""
     lam = gains[LAMBDA]
     _integrate_error(state, error, sample_period, gains)
     surface = error_accel + 3.0 * lam * error_rate + 3.0 * lam**2 * error + lam**3 * state[INTEGRAL_ERROR]
-    jerk = desired_jerk - 3.0 * lam * error_accel - 3.0 * lam**2 * error_rate - lam**3 * error - _reaching(surface, gains)
+    jerk = (
+        desired_jerk
+        - 3.0 * lam * error_accel
+        - 3.0 * lam**2 * error_rate
+        - lam**3 * error
+        - _reaching(surface, gains)
+    )
     f, c_f, c_e, a_f, a_e, b_f_fill, b_f_vent, b_e_fill, b_e_vent = affine_form(
-        angle, rate, accel, flexor_pressure, extensor_pressure, p_model)
+        angle, rate, accel, flexor_pressure, extensor_pressure, p_model
+    )
     sum_demand = -gains[SUM_RATE] * (flexor_pressure + extensor_pressure - gains[PRESSURE_SUM]) - a_f - a_e
     spread = c_f - c_e
     if not spread > 0.0:  # both tendons slack: no torque authority; hold the co-contraction
@@ -219,13 +290,17 @@ def joint_smc_command(state, error: float, error_rate: float, error_accel: float
         flexor_share = (p_model.inertia * (jerk - f) - c_e * sum_demand) / spread
     extensor_share = sum_demand - flexor_share
     kp = gains[KP]
-    return (kp * _per_volt(flexor_share, b_f_fill, b_f_vent), kp * _per_volt(extensor_share, b_e_fill, b_e_vent),
-            surface)
+    return (
+        kp * _per_volt(flexor_share, b_f_fill, b_f_vent),
+        kp * _per_volt(extensor_share, b_e_fill, b_e_vent),
+        surface,
+    )
 
 
 @njit
-def joint_pid_command(state, error: float, flexor_pressure: float, extensor_pressure: float, sample_period: float,
-                      gains):
+def joint_pid_command(
+    state, error: float, flexor_pressure: float, extensor_pressure: float, sample_period: float, gains
+):
     """``(u_f, u_e [V] unsaturated, e [rad])`` of the joint PID: the angle PID asks for a
     pressure difference ``dP_D = -(Kp e + Ki int(e) + D)`` [Pa], an inner proportional loop
     on the measured difference gives the differential command ``u_d = k_d (dP_D - (P_f - P_e))``,
@@ -233,7 +308,8 @@ def joint_pid_command(state, error: float, flexor_pressure: float, extensor_pres
     _integrate_error(state, error, sample_period, gains)
     pole = gains[DERIVATIVE_POLE]
     derivative = (state[PID_DERIVATIVE] + gains[KD] * pole * (error - state[PREVIOUS_ERROR])) / (
-        1.0 + pole * sample_period)
+        1.0 + pole * sample_period
+    )
     state[PID_DERIVATIVE] = derivative
     state[PREVIOUS_ERROR] = error
     difference_demand = -(gains[KP] * error + gains[KI] * state[INTEGRAL_ERROR] + derivative)
@@ -243,8 +319,16 @@ def joint_pid_command(state, error: float, flexor_pressure: float, extensor_pres
 
 
 @njit
-def joint_observer_step(state, time: float, measured_angle: float, flexor_pressure: float, extensor_pressure: float,
-                        sample_period: float, gains, p_model):
+def joint_observer_step(
+    state,
+    time: float,
+    measured_angle: float,
+    flexor_pressure: float,
+    extensor_pressure: float,
+    sample_period: float,
+    gains,
+    p_model,
+):
     """``(theta [rad], theta_d [rad/s], theta_dd [rad/s^2])`` from the model-based observer.
 
     An extended-state observer on the joint's mechanics: the model's acceleration from the
@@ -259,8 +343,10 @@ def joint_observer_step(state, time: float, measured_angle: float, flexor_pressu
     rate_gain = gains[OBSERVER_RATE]
     observed_angle, observed_rate = state[OBSERVED_ANGLE], state[OBSERVED_RATE]
     disturbance = state[OBSERVED_DISTURBANCE]
-    model_accel = net_torque(time, observed_angle, observed_rate, flexor_pressure, extensor_pressure,
-                             p_model) / p_model.inertia
+    model_accel = (
+        net_torque(time, observed_angle, observed_rate, flexor_pressure, extensor_pressure, p_model)
+        / p_model.inertia
+    )
     accel = model_accel + disturbance
     innovation = measured_angle - observed_angle
     state[OBSERVED_ANGLE] = observed_angle + sample_period * (observed_rate + 3.0 * rate_gain * innovation)
@@ -270,9 +356,21 @@ def joint_observer_step(state, time: float, measured_angle: float, flexor_pressu
 
 
 @njit
-def joint_controller_step(law: int, gains, coefficients, state, time: float, measured_angle: float,
-                          measured_flexor_pressure: float, measured_extensor_pressure: float, reference,
-                          sample_period: float, p_model, exact: bool, exact_states):
+def joint_controller_step(
+    law: int,
+    gains,
+    coefficients,
+    state,
+    time: float,
+    measured_angle: float,
+    measured_flexor_pressure: float,
+    measured_extensor_pressure: float,
+    reference,
+    sample_period: float,
+    p_model,
+    exact: bool,
+    exact_states,
+):
     """One sample of a joint law: ``(u_f, u_e [V] saturated, s)``, ``state`` updated.
 
     ``reference`` is ``(theta_D, theta_d_D, theta_dd_D, theta_ddd_D)``; with ``exact`` the
@@ -283,20 +381,42 @@ def joint_controller_step(law: int, gains, coefficients, state, time: float, mea
         observed_rate, observed_accel = rate, accel
     else:
         angle, rate, accel, observed_rate, observed_accel, _ = estimator_step(
-            coefficients, state, measured_angle, 0.0, sample_period)
+            coefficients, state, measured_angle, 0.0, sample_period
+        )
         if law == SMC_CODE and gains[OBSERVER_RATE] > 0.0:
-            angle, rate, accel = joint_observer_step(state, time, measured_angle, measured_flexor_pressure,
-                                                     measured_extensor_pressure, sample_period, gains, p_model)
+            angle, rate, accel = joint_observer_step(
+                state,
+                time,
+                measured_angle,
+                measured_flexor_pressure,
+                measured_extensor_pressure,
+                sample_period,
+                gains,
+                p_model,
+            )
             observed_rate, observed_accel = rate, accel
     desired, desired_rate, desired_accel, desired_jerk = reference
     error = angle - desired
     if law == SMC_CODE:
         flexor, extensor, surface = joint_smc_command(
-            state, error, rate - desired_rate, accel - desired_accel, desired_jerk, angle, observed_rate,
-            observed_accel, measured_flexor_pressure, measured_extensor_pressure, sample_period, gains, p_model)
+            state,
+            error,
+            rate - desired_rate,
+            accel - desired_accel,
+            desired_jerk,
+            angle,
+            observed_rate,
+            observed_accel,
+            measured_flexor_pressure,
+            measured_extensor_pressure,
+            sample_period,
+            gains,
+            p_model,
+        )
     else:
-        flexor, extensor, surface = joint_pid_command(state, error, measured_flexor_pressure,
-                                                      measured_extensor_pressure, sample_period, gains)
+        flexor, extensor, surface = joint_pid_command(
+            state, error, measured_flexor_pressure, measured_extensor_pressure, sample_period, gains
+        )
     limit = gains[MAX_COMMAND]
     flexor = _limited(flexor, limit)
     extensor = _limited(extensor, limit)
@@ -338,13 +458,32 @@ class JointController:
         joint_controller_settle(self.estimator.coefficients(self.sample_period), state, float(angle))
         return state
 
-    def step(self, state: np.ndarray, time: float, angle: float, flexor_pressure: float, extensor_pressure: float,
-             reference: tuple[float, float, float, float], model) -> tuple[float, float, np.ndarray]:
+    def step(
+        self,
+        state: np.ndarray,
+        time: float,
+        angle: float,
+        flexor_pressure: float,
+        extensor_pressure: float,
+        reference: tuple[float, float, float, float],
+        model,
+    ) -> tuple[float, float, np.ndarray]:
         """``(u_f, u_e [V], new_state)`` for one sample; ``model``: the rig's
         :class:`~famsim.rigs.antagonist.JointParameters` the SMC observes with."""
         new_state = np.array(state, dtype=float)
         flexor, extensor, _ = joint_controller_step(
-            self.code, self.gains.to_vector(), self.estimator.coefficients(self.sample_period), new_state, float(time),
-            float(angle), float(flexor_pressure), float(extensor_pressure), tuple(float(r) for r in reference),
-            self.sample_period, model, False, (0.0, 0.0, 0.0))
+            self.code,
+            self.gains.to_vector(),
+            self.estimator.coefficients(self.sample_period),
+            new_state,
+            float(time),
+            float(angle),
+            float(flexor_pressure),
+            float(extensor_pressure),
+            tuple(float(r) for r in reference),
+            self.sample_period,
+            model,
+            False,
+            (0.0, 0.0, 0.0),
+        )
         return flexor, extensor, new_state

@@ -9,7 +9,14 @@ from __future__ import annotations
 
 from famsim._jit import njit
 from famsim.control.base import (
-    DERIVATIVE_POLE, INTEGRAL_ERROR, KD, KI, KP, PID_DERIVATIVE, PREVIOUS_ERROR, integrate_unless_winding_up,
+    DERIVATIVE_POLE,
+    INTEGRAL_ERROR,
+    KD,
+    KI,
+    KP,
+    PID_DERIVATIVE,
+    PREVIOUS_ERROR,
+    integrate_unless_winding_up,
 )
 
 
@@ -19,7 +26,8 @@ def pid_command(state, error: float, sample_period: float, gains):
     integrate_unless_winding_up(state, INTEGRAL_ERROR, error, sample_period, gains)
     pole = gains[DERIVATIVE_POLE]
     derivative = (state[PID_DERIVATIVE] + gains[KD] * pole * (error - state[PREVIOUS_ERROR])) / (
-        1.0 + pole * sample_period)
+        1.0 + pole * sample_period
+    )
     state[PID_DERIVATIVE] = derivative
     state[PREVIOUS_ERROR] = error
     return -(gains[KP] * error + gains[KI] * state[INTEGRAL_ERROR] + derivative), error

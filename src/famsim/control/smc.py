@@ -22,41 +22,84 @@ from __future__ import annotations
 
 from famsim._jit import njit
 from famsim.control.base import (
-    INTEGRAL_ERROR, INTEGRAL_SURFACE, KI, KP, SURFACE_RATE, integrate_unless_winding_up, model_based_command,
+    INTEGRAL_ERROR,
+    INTEGRAL_SURFACE,
+    KI,
+    KP,
+    SURFACE_RATE,
+    integrate_unless_winding_up,
+    model_based_command,
     reaching_term,
 )
 
 
 @njit
-def _surface_and_core(state, error: float, error_rate: float, error_acceleration: float, desired_jerk: float,
-                      sample_period: float, gains):
+def _surface_and_core(
+    state,
+    error: float,
+    error_rate: float,
+    error_acceleration: float,
+    desired_jerk: float,
+    sample_period: float,
+    gains,
+):
     """``(s, core)``: the surface and the jerk the law asks for, ``xddd_D - 3 Lq edd -
     3 Lq^2 ed - Lq^3 e - r(s)`` [m/s^3]. Integrates ``e`` first (with anti-windup)."""
     rate = gains[SURFACE_RATE]
     integrate_unless_winding_up(state, INTEGRAL_ERROR, error, sample_period, gains)
-    surface = (error_acceleration + 3.0 * rate * error_rate + 3.0 * rate**2 * error
-               + rate**3 * state[INTEGRAL_ERROR])
-    core = (desired_jerk - 3.0 * rate * error_acceleration - 3.0 * rate**2 * error_rate - rate**3 * error
-            - reaching_term(surface, gains))
+    surface = (
+        error_acceleration + 3.0 * rate * error_rate + 3.0 * rate**2 * error + rate**3 * state[INTEGRAL_ERROR]
+    )
+    core = (
+        desired_jerk
+        - 3.0 * rate * error_acceleration
+        - 3.0 * rate**2 * error_rate
+        - rate**3 * error
+        - reaching_term(surface, gains)
+    )
     return surface, core
 
 
 @njit
-def smc_command(state, time: float, error: float, error_rate: float, error_acceleration: float, desired_jerk: float,
-                position: float, observed_velocity: float, observed_acceleration: float, pressure: float,
-                sample_period: float, gains, p_model):
+def smc_command(
+    state,
+    time: float,
+    error: float,
+    error_rate: float,
+    error_acceleration: float,
+    desired_jerk: float,
+    position: float,
+    observed_velocity: float,
+    observed_acceleration: float,
+    pressure: float,
+    sample_period: float,
+    gains,
+    p_model,
+):
     """Model-based SMC: ``(u [V] unsaturated, s [m/s^2])``."""
-    surface, core = _surface_and_core(state, error, error_rate, error_acceleration, desired_jerk, sample_period, gains)
-    command = model_based_command(core, gains[KP], time, position, observed_velocity, observed_acceleration,
-                                  pressure, p_model)
+    surface, core = _surface_and_core(
+        state, error, error_rate, error_acceleration, desired_jerk, sample_period, gains
+    )
+    command = model_based_command(
+        core, gains[KP], time, position, observed_velocity, observed_acceleration, pressure, p_model
+    )
     return command, surface
 
 
 @njit
-def qsmc_command(state, error: float, error_rate: float, error_acceleration: float, desired_jerk: float,
-                 sample_period: float, gains):
+def qsmc_command(
+    state,
+    error: float,
+    error_rate: float,
+    error_acceleration: float,
+    desired_jerk: float,
+    sample_period: float,
+    gains,
+):
     """Model-free qSMC, and PISMC when ``Ki > 0``: ``(u [V] unsaturated, s [m/s^2])``."""
-    surface, core = _surface_and_core(state, error, error_rate, error_acceleration, desired_jerk, sample_period, gains)
+    surface, core = _surface_and_core(
+        state, error, error_rate, error_acceleration, desired_jerk, sample_period, gains
+    )
     if gains[KI] != 0.0:
         integrate_unless_winding_up(state, INTEGRAL_SURFACE, surface, sample_period, gains)
         core -= gains[KI] * state[INTEGRAL_SURFACE]

@@ -13,12 +13,19 @@ from famsim.experiments.spec import ExperimentSpec, builtin_experiments, load_ex
 from famsim.files import write_json
 from famsim.progress import Progress
 
-__all__ = ["ExperimentOutcome", "ExperimentSpec", "builtin_experiments", "load_experiment", "run_and_write",
-           "run_experiment"]
+__all__ = [
+    "ExperimentOutcome",
+    "ExperimentSpec",
+    "builtin_experiments",
+    "load_experiment",
+    "run_and_write",
+    "run_experiment",
+]
 
 
-def run_and_write(specs: list[ExperimentSpec], out: Path, *, nested: bool, figures: bool = True,
-                  label: str = "experiments") -> list[ExperimentOutcome]:
+def run_and_write(
+    specs: list[ExperimentSpec], out: Path, *, nested: bool, figures: bool = True, label: str = "experiments"
+) -> list[ExperimentOutcome]:
     """Run each experiment with one progress bar, then write its files.
 
     ``nested``: each experiment's files go to ``out/experiments/<name>/`` (several files);
@@ -31,7 +38,9 @@ def run_and_write(specs: list[ExperimentSpec], out: Path, *, nested: bool, figur
     with Progress(sum(work_units(s) for s in specs), label) as progress:
         for spec in specs:
             outcome = run_experiment(spec, on_progress=lambda count, what: progress.advance(what, count))
-            write_experiment_files(outcome, out / "experiments" / spec.name if nested else out, figures=figures)
+            write_experiment_files(
+                outcome, out / "experiments" / spec.name if nested else out, figures=figures
+            )
             outcomes.append(outcome)
     write_json(out / "results.json", results_document(outcomes))
     return outcomes

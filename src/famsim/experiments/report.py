@@ -23,15 +23,24 @@ import numpy as np
 from famsim.experiments.run import SEED, TUNED, ExperimentOutcome, RunOutcome, command_limit
 from famsim.experiments.spec import METRIC_UNITS, Claim, ExperimentSpec
 from famsim.experiments.tuning import LIMITS
-from famsim.metrics import VALVE_DEADBAND_SHARE
 from famsim.files import atomic_write_text, column_name, write_json
-from famsim.metrics import percent_improvement
+from famsim.metrics import VALVE_DEADBAND_SHARE, percent_improvement
 
-_SCALE = {"m": (1e3, "mm"), "s": (1.0, "s"), "N/m": (1.0, "N/m"), "": (100.0, "%"), "1/s": (1.0, "1/s"),
-          "V/s": (1.0, "V/s")}
-_LABELS = {"saturated_fraction": "saturated", "sign_changes_per_s": "valve reversals", "command_variation_V_per_s":
-           "command variation", "command_hf_fraction": "power above the valve bandwidth",
-           "command_hf_rms_fraction": "RMS above the valve bandwidth"}
+_SCALE = {
+    "m": (1e3, "mm"),
+    "s": (1.0, "s"),
+    "N/m": (1.0, "N/m"),
+    "": (100.0, "%"),
+    "1/s": (1.0, "1/s"),
+    "V/s": (1.0, "V/s"),
+}
+_LABELS = {
+    "saturated_fraction": "saturated",
+    "sign_changes_per_s": "valve reversals",
+    "command_variation_V_per_s": "command variation",
+    "command_hf_fraction": "power above the valve bandwidth",
+    "command_hf_rms_fraction": "RMS above the valve bandwidth",
+}
 
 
 def _value(metric: str, value: float | None) -> str:
@@ -55,10 +64,14 @@ def write_time_series(path: Path, outcome: RunOutcome) -> None:
     if result is None:
         return
     columns = {
-        column_name("time", "s"): result.time, column_name("desired", "m"): result.desired,
-        column_name("contraction", "m"): result.contraction, column_name("error", "m"): result.error,
-        column_name("command", "V"): result.command, column_name("pressure", "Pa"): result.pressure,
-        column_name("tension", "N"): result.tension, column_name("surface", "law unit"): result.surface,
+        column_name("time", "s"): result.time,
+        column_name("desired", "m"): result.desired,
+        column_name("contraction", "m"): result.contraction,
+        column_name("error", "m"): result.error,
+        column_name("command", "V"): result.command,
+        column_name("pressure", "Pa"): result.pressure,
+        column_name("tension", "N"): result.tension,
+        column_name("surface", "law unit"): result.surface,
     }
     buffer = io.StringIO()
     buffer.write(",".join(columns) + "\n")
@@ -70,17 +83,31 @@ def write_experiment_files(outcome: ExperimentOutcome, folder: Path, *, figures:
     """Everything of one experiment under ``folder`` (see the module docstring)."""
     spec = outcome.spec
     folder = Path(folder)
-    write_json(folder / "experiment.json", {
-        "name": spec.name, "source": spec.source, "document": spec.document, "plant": spec.plant.to_dict(),
-        "model": spec.model.to_dict() if spec.model is not None else None,
-        "tuning": {name: {"gains": t.gains.to_dict(), "objective_rms_error_m": t.objective,
-                          "within_command_limits": t.within_limits, "over_limits_because": t.reason,
-                          "evaluations": t.evaluations, "verification_runs": t.verifications, "tuned_on": spec.tune_on,
-                          "command_limits": dataclasses.asdict(LIMITS),
-                          "history": [step.to_dict() for step in t.history]}
-                   for name, t in outcome.tunings.items()},
-        "elapsed_s": outcome.elapsed,
-    })
+    write_json(
+        folder / "experiment.json",
+        {
+            "name": spec.name,
+            "source": spec.source,
+            "document": spec.document,
+            "plant": spec.plant.to_dict(),
+            "model": spec.model.to_dict() if spec.model is not None else None,
+            "tuning": {
+                name: {
+                    "gains": t.gains.to_dict(),
+                    "objective_rms_error_m": t.objective,
+                    "within_command_limits": t.within_limits,
+                    "over_limits_because": t.reason,
+                    "evaluations": t.evaluations,
+                    "verification_runs": t.verifications,
+                    "tuned_on": spec.tune_on,
+                    "command_limits": dataclasses.asdict(LIMITS),
+                    "history": [step.to_dict() for step in t.history],
+                }
+                for name, t in outcome.tunings.items()
+            },
+            "elapsed_s": outcome.elapsed,
+        },
+    )
     for run in outcome.runs:
         write_time_series(folder / "runs" / f"{run.law}_{run.trajectory}_{run.gains_kind}.csv", run)
     if figures:
@@ -92,13 +119,19 @@ def write_experiment_files(outcome: ExperimentOutcome, folder: Path, *, figures:
                 if not runs:
                     continue
                 title = f"{spec.title}\n{trajectory.label}, {kind} gains"
-                tracking_figure([(r.law, r.result, r.message) for r in runs], title,
-                                folder / f"{trajectory.name}_{kind}.png",
-                                command_limit=max(command_limit(spec, r.gains) for r in runs),
-                                valve_bandwidth=spec.valve_bandwidth)
+                tracking_figure(
+                    [(r.law, r.result, r.message) for r in runs],
+                    title,
+                    folder / f"{trajectory.name}_{kind}.png",
+                    command_limit=max(command_limit(spec, r.gains) for r in runs),
+                    valve_bandwidth=spec.valve_bandwidth,
+                )
                 if trajectory.pushes is not None:
-                    stiffness_figure([(r.law, r.result, r.gains.virtual_stiffness) for r in runs], title,
-                                     folder / f"{trajectory.name}_{kind}_stiffness.png")
+                    stiffness_figure(
+                        [(r.law, r.result, r.gains.virtual_stiffness) for r in runs],
+                        title,
+                        folder / f"{trajectory.name}_{kind}_stiffness.png",
+                    )
 
 
 def results_document(outcomes: list[ExperimentOutcome]) -> list[dict]:
@@ -119,7 +152,11 @@ def tracking_verdict(spec: ExperimentSpec, run: RunOutcome) -> str:
         wanted = run.gains.virtual_stiffness
         if stiffness is None or not math.isfinite(wanted):
             return "completes"
-        verdict = "holds its stiffness" if abs(stiffness - wanted) <= 0.5 * wanted else "does not hold its stiffness"
+        verdict = (
+            "holds its stiffness"
+            if abs(stiffness - wanted) <= 0.5 * wanted
+            else "does not hold its stiffness"
+        )
         return f"{verdict} ({stiffness:.4g} N/m against {wanted:.4g} N/m)"
     positions = trajectory.trajectory.evaluate(np.linspace(0, trajectory.trajectory.duration, 400)).position
     span = max(float(np.ptp(positions)), 1e-3)
@@ -180,16 +217,25 @@ def render_section(outcome: ExperimentOutcome, figure_folder: str) -> list[str]:
     if spec.seed_tables:
         lines += [f"Seed tables {', '.join(spec.seed_tables)}. {spec.description}", ""]
     lines += [_stand_text(spec), ""]
-    lines += ["### Gains", "",
-              "Seed gains converted to SI as the file notes; tuned gains from famsim's automated tuning "
-              f"(the seed's one-gain-at-a-time procedure as a coordinate search, RMS error on `{spec.tune_on}`).",
-              "", "| law | gains | values (SI) | note |", "|---|---|---|---|"]
+    lines += [
+        "### Gains",
+        "",
+        "Seed gains converted to SI as the file notes; tuned gains from famsim's automated tuning "
+        f"(the seed's one-gain-at-a-time procedure as a coordinate search, RMS error on `{spec.tune_on}`).",
+        "",
+        "| law | gains | values (SI) | note |",
+        "|---|---|---|---|",
+    ]
     for law in spec.laws:
         if law.seed_gains is not None:
-            lines.append(f"| {law.name} | seed | {_gains_text(law.seed_gains.to_dict())} | {law.seed_gain_notes} |")
+            lines.append(
+                f"| {law.name} | seed | {_gains_text(law.seed_gains.to_dict())} | {law.seed_gain_notes} |"
+            )
         tuning = outcome.tunings[law.name]
-        lines.append(f"| {law.name} | tuned | {_gains_text(tuning.gains.to_dict())} | {tuning.evaluations} runs, "
-                     f"RMS {tuning.objective * 1e3:.4g} mm on {spec.tune_on} |")
+        lines.append(
+            f"| {law.name} | tuned | {_gains_text(tuning.gains.to_dict())} | {tuning.evaluations} runs, "
+            f"RMS {tuning.objective * 1e3:.4g} mm on {spec.tune_on} |"
+        )
     lines += ["", "### The seed's gains on the simulated stand", ""]
     for law in spec.laws:
         if law.seed_gains is None:
@@ -197,9 +243,13 @@ def render_section(outcome: ExperimentOutcome, figure_folder: str) -> list[str]:
         else:
             lines.append(f"- {law.label}: {_seed_gain_verdict(outcome, law.name)}.")
     if spec.reported:
-        lines += ["", "### famsim beside the seed", "",
-                  "| trajectory | law | metric | seed | famsim, seed gains | famsim, tuned gains |",
-                  "|---|---|---|---|---|---|"]
+        lines += [
+            "",
+            "### famsim beside the seed",
+            "",
+            "| trajectory | law | metric | seed | famsim, seed gains | famsim, tuned gains |",
+            "|---|---|---|---|---|---|",
+        ]
         for item in spec.reported:
             for metric, value in item.metrics.items():
                 cells = []
@@ -211,100 +261,159 @@ def render_section(outcome: ExperimentOutcome, figure_folder: str) -> list[str]:
                         cells.append(run.status)
                     else:
                         cells.append(_value(metric, run.metrics.get(metric)))
-                lines.append(f"| {item.trajectory} | {item.law} | {_metric_label(metric)} | {_value(metric, value)} | "
-                             f"{cells[0]} | {cells[1]} |")
+                lines.append(
+                    f"| {item.trajectory} | {item.law} | {_metric_label(metric)} | {_value(metric, value)} | "
+                    f"{cells[0]} | {cells[1]} |"
+                )
         lines += _misses(outcome)
     lines += _activity_section(outcome)
     if spec.claims:
-        lines += ["", "### The seed's claims, judged on famsim's stand (tuned gains)", "",
-                  "A comparison gives the claimed law's value, the other law's, and the improvement in percent "
-                  "(positive when the claimed law is better).", ""]
+        lines += [
+            "",
+            "### The seed's claims, judged on famsim's stand (tuned gains)",
+            "",
+            "A comparison gives the claimed law's value, the other law's, and the improvement in percent "
+            "(positive when the claimed law is better).",
+            "",
+        ]
         for claim in spec.claims:
             verdict, evidence = claim_verdict(outcome, claim)
-            lines.append(f"- \"{claim.text}\" **{verdict}**: {evidence}.")
-    lines += ["", "### All runs", "",
-              "| trajectory | law | gains | status | max abs error [mm] | RMS error [mm] | mean error [mm] | "
-              "steady state [mm] | settling [s] | lag [s] | powered max [mm] | unpowered max [mm] |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+            lines.append(f'- "{claim.text}" **{verdict}**: {evidence}.')
+    lines += [
+        "",
+        "### All runs",
+        "",
+        "| trajectory | law | gains | status | max abs error [mm] | RMS error [mm] | mean error [mm] | "
+        "steady state [mm] | settling [s] | lag [s] | powered max [mm] | unpowered max [mm] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for run in outcome.runs:
         m = run.metrics
-        cells = [_value(k, m.get(k)) for k in ("max_abs_error_m", "rms_error_m", "mean_error_m", "steady_state_error_m",
-                                                 "settling_time_s", "lag_s", "powered_max_error_m",
-                                                 "unpowered_max_error_m")]
-        lines.append(f"| {run.trajectory} | {run.law} | {run.gains_kind} | {run.status} | " + " | ".join(cells) + " |")
+        cells = [
+            _value(k, m.get(k))
+            for k in (
+                "max_abs_error_m",
+                "rms_error_m",
+                "mean_error_m",
+                "steady_state_error_m",
+                "settling_time_s",
+                "lag_s",
+                "powered_max_error_m",
+                "unpowered_max_error_m",
+            )
+        ]
+        lines.append(
+            f"| {run.trajectory} | {run.law} | {run.gains_kind} | {run.status} | " + " | ".join(cells) + " |"
+        )
     failures = [r for r in outcome.runs if r.status != "success"]
     if failures:
-        lines += ["", "Failed runs:", ""] + [f"- {r.law} on {r.trajectory} ({r.gains_kind} gains): {r.message}"
-                                               for r in failures]
+        lines += ["", "Failed runs:", ""] + [
+            f"- {r.law} on {r.trajectory} ({r.gains_kind} gains): {r.message}" for r in failures
+        ]
     pushes = [r for r in outcome.runs if "apparent_stiffness_n_per_m" in r.metrics]
     if pushes:
-        lines += ["", "Apparent stiffness under the pushes (load-cell tension against lengthening, least squares):", ""]
+        lines += [
+            "",
+            "Apparent stiffness under the pushes (load-cell tension against lengthening, least squares):",
+            "",
+        ]
         for run in pushes:
-            lines.append(f"- {run.law} ({run.gains_kind} gains): {run.metrics['apparent_stiffness_n_per_m']:.4g} N/m "
-                         f"against the desired Ke = {run.gains.virtual_stiffness:.4g} N/m")
+            lines.append(
+                f"- {run.law} ({run.gains_kind} gains): {run.metrics['apparent_stiffness_n_per_m']:.4g} N/m "
+                f"against the desired Ke = {run.gains.virtual_stiffness:.4g} N/m"
+            )
     lines += ["", "### Figures", ""]
     for trajectory in spec.trajectories:
         for kind in (SEED, TUNED):
             if any(r.trajectory == trajectory.name and r.gains_kind == kind for r in outcome.runs):
-                lines.append(f"![{trajectory.label}, {kind} gains]({figure_folder}/{trajectory.name}_{kind}.png)")
+                lines.append(
+                    f"![{trajectory.label}, {kind} gains]({figure_folder}/{trajectory.name}_{kind}.png)"
+                )
                 if trajectory.pushes is not None:
-                    lines.append(f"![stiffness, {kind} gains]({figure_folder}/{trajectory.name}_{kind}_stiffness.png)")
+                    lines.append(
+                        f"![stiffness, {kind} gains]({figure_folder}/{trajectory.name}_{kind}_stiffness.png)"
+                    )
     lines.append("")
     return lines
 
 
-_ACTIVITY = ("saturated_fraction", "sign_changes_per_s", "command_variation_V_per_s", "command_hf_fraction",
-             "command_hf_rms_fraction")
+_ACTIVITY = (
+    "saturated_fraction",
+    "sign_changes_per_s",
+    "command_variation_V_per_s",
+    "command_hf_fraction",
+    "command_hf_rms_fraction",
+)
 
 
 def _activity_section(outcome: ExperimentOutcome) -> list[str]:
     """The command each tuned law asks of the valve, beside the errors it buys."""
     spec = outcome.spec
-    lines = ["", "### What the valve is asked to do", "",
-             f"The tuning rule: a gain set whose command, on `{spec.tune_on}` or on any other trajectory that does not "
-             f"demand saturation, is at the command limit in more than {LIMITS.max_saturated_fraction:.0%} of its "
-             f"samples, reverses the valve more than {LIMITS.max_sign_changes_per_s:g} times a second (the valve's "
-             f"spool, following the command as a first-order lag at the valve bandwidth, crossing its dead band of "
-             f"±{VALVE_DEADBAND_SHARE:.0%} of the limit from one side to the other), or has an RMS above the valve "
-             f"bandwidth of more than {LIMITS.max_hf_rms_fraction:.0%} of the limit (content the valve cannot follow, "
-             "larger than its dead band) is rejected, whatever its error; among the sets within these limits the "
-             "lowest RMS error wins. Dither inside the dead band, a well-tuned law's answer to sensor noise at rest, "
-             "never switches the valve from fill to vent, and is allowed.", "",
-             "Each law with the seed's gains (where the seed gives them) and with the tuned ones.", "",
-             "| law | gains | trajectory | demands saturation | saturated [%] | valve reversals [1/s] | "
-             "command variation [V/s] | "
-             "power above the valve bandwidth [%] | RMS above the valve bandwidth [% of limit] | RMS error [mm] | "
-             "max abs error [mm] | within the limits |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "",
+        "### What the valve is asked to do",
+        "",
+        f"The tuning rule: a gain set whose command, on `{spec.tune_on}` or on any other trajectory that does not "
+        f"demand saturation, is at the command limit in more than {LIMITS.max_saturated_fraction:.0%} of its "
+        f"samples, reverses the valve more than {LIMITS.max_sign_changes_per_s:g} times a second (the valve's "
+        f"spool, following the command as a first-order lag at the valve bandwidth, crossing its dead band of "
+        f"±{VALVE_DEADBAND_SHARE:.0%} of the limit from one side to the other), or has an RMS above the valve "
+        f"bandwidth of more than {LIMITS.max_hf_rms_fraction:.0%} of the limit (content the valve cannot follow, "
+        "larger than its dead band) is rejected, whatever its error; among the sets within these limits the "
+        "lowest RMS error wins. Dither inside the dead band, a well-tuned law's answer to sensor noise at rest, "
+        "never switches the valve from fill to vent, and is allowed.",
+        "",
+        "Each law with the seed's gains (where the seed gives them) and with the tuned ones.",
+        "",
+        "| law | gains | trajectory | demands saturation | saturated [%] | valve reversals [1/s] | "
+        "command variation [V/s] | "
+        "power above the valve bandwidth [%] | RMS above the valve bandwidth [% of limit] | RMS error [mm] | "
+        "max abs error [mm] | within the limits |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     order = {law.name: index for index, law in enumerate(spec.laws)}
     for run in sorted(outcome.runs, key=lambda r: (order.get(r.law, 0), r.gains_kind != SEED)):
         trajectory = spec.trajectory(run.trajectory)
         m = run.metrics
         if run.status != "success" or "saturated_fraction" not in m:
-            lines.append(f"| {run.law} | {run.gains_kind} | {run.trajectory} | – | {run.status} | | | | | | | |")
+            lines.append(
+                f"| {run.law} | {run.gains_kind} | {run.trajectory} | – | {run.status} | | | | | | | |"
+            )
             continue
         excess, _ = LIMITS.violations(m)
         within = "yes" if excess == 0.0 else ("no (demanded)" if trajectory.demands_saturation else "**no**")
         cells = [_value(k, m.get(k)) for k in _ACTIVITY + ("rms_error_m", "max_abs_error_m")]
-        lines.append(f"| {run.law} | {run.gains_kind} | {run.trajectory} | "
-                     f"{'yes' if trajectory.demands_saturation else 'no'} | "
-                     + " | ".join(cells) + f" | {within} |")
+        lines.append(
+            f"| {run.law} | {run.gains_kind} | {run.trajectory} | "
+            f"{'yes' if trajectory.demands_saturation else 'no'} | " + " | ".join(cells) + f" | {within} |"
+        )
     tuned = [t for t in outcome.tunings.values() if not t.within_limits]
     for name, tuning in outcome.tunings.items():
         if not tuning.within_limits:
             lines.append(f"\n- {name}: the tuning found no gain set within the limits ({tuning.reason}).")
     for name, tuning in outcome.tunings.items():
-        over = [step.evaluation for step in tuning.history if step.evaluation.reason
-                and math.isfinite(step.evaluation.rms_error_m)]
+        over = [
+            step.evaluation
+            for step in tuning.history
+            if step.evaluation.reason and math.isfinite(step.evaluation.rms_error_m)
+        ]
         best_over = min(over, key=lambda e: e.rms_error_m, default=None)
         if best_over is not None and best_over.rms_error_m < tuning.objective:
-            lines.append(f"- {name}: the limits cost {tuning.objective / best_over.rms_error_m:.3g}x in RMS error on "
-                         f"`{spec.tune_on}`: {tuning.objective * 1e3:.4g} mm within them, against "
-                         f"{best_over.rms_error_m * 1e3:.4g} mm for the best set rejected ({best_over.reason}).")
+            lines.append(
+                f"- {name}: the limits cost {tuning.objective / best_over.rms_error_m:.3g}x in RMS error on "
+                f"`{spec.tune_on}`: {tuning.objective * 1e3:.4g} mm within them, against "
+                f"{best_over.rms_error_m * 1e3:.4g} mm for the best set rejected ({best_over.reason})."
+            )
     rejected = {name: t.rejected for name, t in outcome.tunings.items()}
-    lines += ["", "Tuning evaluations rejected for their command (reasons in `experiment.json`): "
-              + ", ".join(f"{name} {count} of {outcome.tunings[name].evaluations}" for name, count in rejected.items())
-              + "." + ("" if not tuned else "")]
+    lines += [
+        "",
+        "Tuning evaluations rejected for their command (reasons in `experiment.json`): "
+        + ", ".join(
+            f"{name} {count} of {outcome.tunings[name].evaluations}" for name, count in rejected.items()
+        )
+        + "."
+        + ("" if not tuned else ""),
+    ]
     if spec.warnings:
         lines += ["", "Checks before the runs:", ""] + [f"- {warning}" for warning in spec.warnings]
     return lines
@@ -312,8 +421,11 @@ def _activity_section(outcome: ExperimentOutcome) -> list[str]:
 
 def _limits_cost(tuning) -> float:  # noqa: ANN001 - TuningResult
     """The tuned RMS error over the best RMS error of a set rejected for its command (1 if none)."""
-    over = [step.evaluation.rms_error_m for step in tuning.history
-            if step.evaluation.reason and math.isfinite(step.evaluation.rms_error_m)]
+    over = [
+        step.evaluation.rms_error_m
+        for step in tuning.history
+        if step.evaluation.reason and math.isfinite(step.evaluation.rms_error_m)
+    ]
     return tuning.objective / min(over) if over and min(over) < tuning.objective else 1.0
 
 
@@ -321,8 +433,11 @@ def _misses(outcome: ExperimentOutcome) -> list[str]:
     """Where a tuned run's maximum error misses the seed's reported one, and why."""
     spec = outcome.spec
     lines = []
-    for item, metric in ((i, m) for i in spec.reported
-                         for m in ("max_abs_error_m", "powered_max_error_m", "unpowered_max_error_m")):
+    for item, metric in (
+        (i, m)
+        for i in spec.reported
+        for m in ("max_abs_error_m", "powered_max_error_m", "unpowered_max_error_m")
+    ):
         reported = item.metrics.get(metric)
         run = outcome.run(item.law, item.trajectory, TUNED)
         if reported is None or run is None or run.status != "success":
@@ -337,14 +452,21 @@ def _misses(outcome: ExperimentOutcome) -> list[str]:
         elif trajectory.kind == "step":
             reason = "a true step: its maximum error is the step itself"
         elif _limits_cost(outcome.tunings[item.law]) > 2.0:
-            reason = ("the command limits: every gain set the tuning found that tracks better breaks them "
-                      "(what they cost is below the table of what the valve is asked to do)")
+            reason = (
+                "the command limits: every gain set the tuning found that tracks better breaks them "
+                "(what they cost is below the table of what the valve is asked to do)"
+            )
         else:
             reason = "not explained by the checks before the run (famsim's stand differs from the seed's)"
-        what = {"max_abs_error_m": "maximum error", "powered_max_error_m": "maximum error of the powered stroke",
-                "unpowered_max_error_m": "maximum error of the unpowered stroke"}[metric]
-        lines.append(f"- {item.law} on {item.trajectory} misses the seed's {what} "
-                     f"({_value(metric, reported)} mm) with {_value(metric, ours)} mm: {reason}.")
+        what = {
+            "max_abs_error_m": "maximum error",
+            "powered_max_error_m": "maximum error of the powered stroke",
+            "unpowered_max_error_m": "maximum error of the unpowered stroke",
+        }[metric]
+        lines.append(
+            f"- {item.law} on {item.trajectory} misses the seed's {what} "
+            f"({_value(metric, reported)} mm) with {_value(metric, ours)} mm: {reason}."
+        )
     return ([""] + lines) if lines else []
 
 
@@ -362,14 +484,22 @@ def _stand_text(spec: ExperimentSpec) -> str:
     if s.delay_samples:
         sensors.append("one sample of delay")
     e = spec.estimator
-    filters = [f"{label} {cutoff:g} Hz (order {order})" for label, cutoff, order in (
-        ("position", e.position_cutoff, e.position_order), ("derivatives", e.derivative_cutoff, e.derivative_order),
-        ("observer", e.observer_cutoff, e.observer_order)) if cutoff]
+    filters = [
+        f"{label} {cutoff:g} Hz (order {order})"
+        for label, cutoff, order in (
+            ("position", e.position_cutoff, e.position_order),
+            ("derivatives", e.derivative_cutoff, e.derivative_order),
+            ("observer", e.observer_cutoff, e.observer_order),
+        )
+        if cutoff
+    ]
     model = f", controller model {spec.model_name}" if spec.model_name else ""
-    return (f"Stand: plant {spec.plant_name}{model}; control at {1 / spec.sample_period:g} Hz, "
-            f"{spec.method.upper()} at {1 / spec.integrator_step:g} Hz; valve bandwidth {spec.valve_bandwidth:g} Hz; "
-            f"sensors: {', '.join(sensors) or 'ideal'}; filters: {', '.join(filters) or 'none'}; noise seed "
-            f"{spec.noise_seed}.")
+    return (
+        f"Stand: plant {spec.plant_name}{model}; control at {1 / spec.sample_period:g} Hz, "
+        f"{spec.method.upper()} at {1 / spec.integrator_step:g} Hz; valve bandwidth {spec.valve_bandwidth:g} Hz; "
+        f"sensors: {', '.join(sensors) or 'ideal'}; filters: {', '.join(filters) or 'none'}; noise seed "
+        f"{spec.noise_seed}."
+    )
 
 
 def render_report(outcomes: list[ExperimentOutcome], heading: str, folder_of: dict[str, str]) -> str:

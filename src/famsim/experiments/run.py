@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -42,8 +42,13 @@ class RunOutcome:
 
     def to_dict(self) -> dict:
         return {
-            "experiment": self.experiment, "law": self.law, "trajectory": self.trajectory, "gains": self.gains_kind,
-            "status": self.status, "message": self.message, "metrics": self.metrics,
+            "experiment": self.experiment,
+            "law": self.law,
+            "trajectory": self.trajectory,
+            "gains": self.gains_kind,
+            "status": self.status,
+            "message": self.message,
+            "metrics": self.metrics,
             "gain_values": self.gains.to_dict(),
         }
 
@@ -69,13 +74,23 @@ def controller_for(spec: ExperimentSpec, law: LawRun, gains: Gains) -> Controlle
 def simulate(spec: ExperimentSpec, law: LawRun, trajectory: TrajectorySpec, gains: Gains) -> ClosedLoopResult:
     """One closed-loop run of the experiment's stand."""
     return simulate_closed_loop(
-        spec.plant_for(trajectory), controller_for(spec, law, gains), trajectory.trajectory, sensors=spec.sensors,
-        dt=spec.integrator_step, seed=spec.noise_seed, method=spec.method,
+        spec.plant_for(trajectory),
+        controller_for(spec, law, gains),
+        trajectory.trajectory,
+        sensors=spec.sensors,
+        dt=spec.integrator_step,
+        seed=spec.noise_seed,
+        method=spec.method,
     )
 
 
-def run_metrics(trajectory: TrajectorySpec, result: ClosedLoopResult, *, command_limit: float | None = None,
-                valve_bandwidth: float = 0.0) -> dict[str, float | None]:
+def run_metrics(
+    trajectory: TrajectorySpec,
+    result: ClosedLoopResult,
+    *,
+    command_limit: float | None = None,
+    valve_bandwidth: float = 0.0,
+) -> dict[str, float | None]:
     """The metrics of one run in SI (keys of :data:`famsim.experiments.spec.METRIC_UNITS`);
     with ``command_limit`` [V] also the command activity (:func:`famsim.metrics.command_activity`,
     the high-frequency share above ``valve_bandwidth`` [Hz])."""
@@ -90,8 +105,14 @@ def run_metrics(trajectory: TrajectorySpec, result: ClosedLoopResult, *, command
         step = (step[0], float(result.contraction[start]), step[2])
         if step[1] == step[2]:
             step = None
-    metrics = tracking_metrics(time_, result.contraction, result.desired, result.desired_velocity,
-                               rest_min_duration=trajectory.rest_min_duration, step=step).to_dict()
+    metrics = tracking_metrics(
+        time_,
+        result.contraction,
+        result.desired,
+        result.desired_velocity,
+        rest_min_duration=trajectory.rest_min_duration,
+        step=step,
+    ).to_dict()
     if trajectory.step is not None:
         start, initial, final = trajectory.step
         after = time_ >= start
@@ -104,8 +125,11 @@ def run_metrics(trajectory: TrajectorySpec, result: ClosedLoopResult, *, command
             fit = apparent_stiffness(-result.error[pushed], result.tension[pushed])
             metrics["apparent_stiffness_n_per_m"] = fit.stiffness
     if command_limit is not None:
-        metrics.update(command_activity(time_, result.command, limit=command_limit,
-                                        valve_bandwidth=valve_bandwidth).to_dict())
+        metrics.update(
+            command_activity(
+                time_, result.command, limit=command_limit, valve_bandwidth=valve_bandwidth
+            ).to_dict()
+        )
     return metrics
 
 
@@ -114,19 +138,32 @@ def command_limit(spec: ExperimentSpec, gains: Gains) -> float:
     return min(gains.max_command, spec.plant.valve.max_command)
 
 
-def outcome_of(spec: ExperimentSpec, law: LawRun, trajectory: TrajectorySpec, gains: Gains,
-               gains_kind: str) -> RunOutcome:
+def outcome_of(
+    spec: ExperimentSpec, law: LawRun, trajectory: TrajectorySpec, gains: Gains, gains_kind: str
+) -> RunOutcome:
     try:
         result = simulate(spec, law, trajectory, gains)
     except ValueError as error:  # a start the plant cannot rest at, say: recorded, not raised
         return RunOutcome(spec.name, law.name, trajectory.name, gains_kind, gains, "refused", str(error), {})
     status = result.status.name.lower()
-    return RunOutcome(spec.name, law.name, trajectory.name, gains_kind, gains, status, result.message,
-                      run_metrics(trajectory, result, command_limit=command_limit(spec, gains),
-                                  valve_bandwidth=spec.valve_bandwidth), result)
+    return RunOutcome(
+        spec.name,
+        law.name,
+        trajectory.name,
+        gains_kind,
+        gains,
+        status,
+        result.message,
+        run_metrics(
+            trajectory, result, command_limit=command_limit(spec, gains), valve_bandwidth=spec.valve_bandwidth
+        ),
+        result,
+    )
 
 
-def _judged(spec: ExperimentSpec, trajectory: TrajectorySpec, result: ClosedLoopResult, gains: Gains) -> Evaluation:
+def _judged(
+    spec: ExperimentSpec, trajectory: TrajectorySpec, result: ClosedLoopResult, gains: Gains
+) -> Evaluation:
     """A tuning run's score: its time-averaged RMS error (the number results.json reports)
     and how far its command goes over :data:`LIMITS` (none on a trajectory that demands it)."""
     if not result.ok:
@@ -134,14 +171,16 @@ def _judged(spec: ExperimentSpec, trajectory: TrajectorySpec, result: ClosedLoop
     rms = rms_error(result.error, time=result.time)
     if trajectory.demands_saturation:
         return Evaluation(rms)
-    activity = command_activity(result.time, result.command, limit=command_limit(spec, gains),
-                                valve_bandwidth=spec.valve_bandwidth).to_dict()
+    activity = command_activity(
+        result.time, result.command, limit=command_limit(spec, gains), valve_bandwidth=spec.valve_bandwidth
+    ).to_dict()
     excess, reason = LIMITS.violations(activity)
     return Evaluation(rms, excess, f"{trajectory.name}: {reason}" if reason else "")
 
 
-def tune_law(spec: ExperimentSpec, law: LawRun, workers: int = 2,
-             on_evaluation: Callable[[int], None] | None = None) -> TuningResult:
+def tune_law(
+    spec: ExperimentSpec, law: LawRun, workers: int = 2, on_evaluation: Callable[[int], None] | None = None
+) -> TuningResult:
     """Tune ``law`` on the experiment's ``tune_on`` trajectory: RMS error within the command
     limits (:mod:`famsim.experiments.tuning`), a global stage of ``law.tuning_starts`` sets,
     and every set the search keeps checked on the file's other trajectories that do not
@@ -162,9 +201,18 @@ def tune_law(spec: ExperimentSpec, law: LawRun, workers: int = 2,
                 worst = judged
         return worst
 
-    return tune(objective, law.tuning_start, law.tuning_free, workers=workers, on_evaluation=on_evaluation,
-                max_evaluations=law.tuning_evaluations, starts=law.tuning_starts, seed=spec.noise_seed, restarts=2,
-                verify=verify if others else None)
+    return tune(
+        objective,
+        law.tuning_start,
+        law.tuning_free,
+        workers=workers,
+        on_evaluation=on_evaluation,
+        max_evaluations=law.tuning_evaluations,
+        starts=law.tuning_starts,
+        seed=spec.noise_seed,
+        restarts=2,
+        verify=verify if others else None,
+    )
 
 
 def work_units(spec: ExperimentSpec) -> int:
@@ -173,8 +221,9 @@ def work_units(spec: ExperimentSpec) -> int:
     return sum(law.tuning_evaluations for law in spec.laws) + runs
 
 
-def run_experiment(spec: ExperimentSpec, *, workers: int = 2,
-                   on_progress: Callable[[int, str], None] | None = None) -> ExperimentOutcome:
+def run_experiment(
+    spec: ExperimentSpec, *, workers: int = 2, on_progress: Callable[[int, str], None] | None = None
+) -> ExperimentOutcome:
     """Tune every law, then run every (law, trajectory) with seed and tuned gains.
 
     ``on_progress(units, what)`` is called as work completes (units sum to

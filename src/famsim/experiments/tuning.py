@@ -41,9 +41,9 @@ Every evaluation, and why each rejected one was rejected, is in :attr:`TuningRes
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
 
 import numpy as np
 
@@ -75,10 +75,16 @@ class CommandLimits:
         all of them) and a sentence naming each broken limit with its value."""
         excess, reasons = 0.0, []
         for key, limit, text, scale, unit in (
-                ("saturated_fraction", self.max_saturated_fraction, "saturated", 100.0, "% of samples"),
-                ("sign_changes_per_s", self.max_sign_changes_per_s, "valve reversals", 1.0, "/s"),
-                ("command_hf_rms_fraction", self.max_hf_rms_fraction, "RMS above the valve bandwidth", 100.0,
-                 "% of the limit")):
+            ("saturated_fraction", self.max_saturated_fraction, "saturated", 100.0, "% of samples"),
+            ("sign_changes_per_s", self.max_sign_changes_per_s, "valve reversals", 1.0, "/s"),
+            (
+                "command_hf_rms_fraction",
+                self.max_hf_rms_fraction,
+                "RMS above the valve bandwidth",
+                100.0,
+                "% of the limit",
+            ),
+        ):
             value = metrics.get(key)
             if value is not None and value > limit:
                 excess += value / limit - 1.0
@@ -113,7 +119,7 @@ class Evaluation:
             return (2, math.inf, math.inf)
         return (1 if self.excess > 0.0 else 0, self.excess, self.rms_error_m)
 
-    def better_than(self, other: "Evaluation") -> bool:
+    def better_than(self, other: Evaluation) -> bool:
         return self.key() < other.key()
 
     def penalised(self) -> float:
@@ -137,10 +143,17 @@ class Step:
     kept: bool
 
     def to_dict(self) -> dict:
-        return {"stage": self.stage, "gain": self.gain, "value": None if math.isnan(self.value) else self.value,
-                "rms_error_m": self.evaluation.rms_error_m if math.isfinite(self.evaluation.rms_error_m) else None,
-                "over_limits": self.evaluation.excess if math.isfinite(self.evaluation.excess) else None,
-                "kept": self.kept, "rejected_because": self.evaluation.reason}
+        return {
+            "stage": self.stage,
+            "gain": self.gain,
+            "value": None if math.isnan(self.value) else self.value,
+            "rms_error_m": self.evaluation.rms_error_m
+            if math.isfinite(self.evaluation.rms_error_m)
+            else None,
+            "over_limits": self.evaluation.excess if math.isfinite(self.evaluation.excess) else None,
+            "kept": self.kept,
+            "rejected_because": self.evaluation.reason,
+        }
 
 
 @dataclass
@@ -218,14 +231,17 @@ def tune(
         """Keep ``gains`` as the record if it is within the limits and beats it (checked on the
         other trajectories first); returns the evaluation with any rejection found there."""
         nonlocal verifications
-        if not evaluation.accepted or (record[1] is not None and evaluation.rms_error_m >= record[1].rms_error_m):
+        if not evaluation.accepted or (
+            record[1] is not None and evaluation.rms_error_m >= record[1].rms_error_m
+        ):
             return evaluation
         if verify is not None:
             verifications += 1
             other = _safe(verify)(gains)
             if not other.accepted:
-                return Evaluation(evaluation.rms_error_m, max(other.excess, 1e-9),
-                                  f"on another trajectory: {other.reason}")
+                return Evaluation(
+                    evaluation.rms_error_m, max(other.excess, 1e-9), f"on another trajectory: {other.reason}"
+                )
         record[0], record[1] = gains, evaluation
         return evaluation
 
@@ -237,20 +253,23 @@ def tune(
         strata = np.array([rng.permutation(draws) for _ in free]).T
         exponents = -1.0 + 2.0 * (strata + rng.uniform(size=strata.shape)) / draws
         for row in exponents:
-            candidates.append(start.replace(**{name: getattr(start, name) * spread**x for name, x in zip(free, row)}))
+            candidates.append(
+                start.replace(**{name: getattr(start, name) * spread**x for name, x in zip(free, row)})
+            )
     scores = score(candidates)
     for index in sorted(range(len(candidates)), key=lambda i: scores[i].rms_error_m):
         scores[index] = consider(candidates[index], scores[index])
     for index, (candidate, evaluation) in enumerate(zip(candidates, scores)):
-        history.append(Step("start" if index == 0 else "global", "", math.nan, evaluation,
-                            candidate is record[0]))
+        history.append(
+            Step("start" if index == 0 else "global", "", math.nan, evaluation, candidate is record[0])
+        )
     # the search moves on the penalised error, so that it may cross sets over a limit on its way;
     # it starts from the best set within the limits (if the global stage found one), then from the
     # best distinct sets by penalised error, `restarts` origins in all
     order = sorted(range(len(candidates)), key=lambda i: scores[i].penalised())
     finite = [i for i in order if math.isfinite(scores[i].penalised())]
     inside = [i for i in finite if candidates[i] is record[0]]
-    origins = (inside + [i for i in finite if i not in inside])[:max(1, restarts)] or order[:1]
+    origins = (inside + [i for i in finite if i not in inside])[: max(1, restarts)] or order[:1]
     first_factor = factor
     best, best_score = candidates[origins[0]], scores[origins[0]]
     for number, origin in enumerate(origins):
@@ -269,18 +288,39 @@ def tune(
                 if up_score.penalised() <= down_score.penalised():
                     direction, trial, trial_score, other, other_score = factor, up, up_score, down, down_score
                 else:
-                    direction, trial, trial_score, other, other_score = 1.0 / factor, down, down_score, up, up_score
-                history.append(Step(f"search {number + 1}", name, getattr(other, name), other_score,
-                                    other is record[0]))
+                    direction, trial, trial_score, other, other_score = (
+                        1.0 / factor,
+                        down,
+                        down_score,
+                        up,
+                        up_score,
+                    )
+                history.append(
+                    Step(f"search {number + 1}", name, getattr(other, name), other_score, other is record[0])
+                )
                 pending: list[tuple[Gains, Evaluation]] = []  # runs further along the walk, in order
                 while True:
                     moved = _helps(trial_score, best_score)
-                    history.append(Step(f"search {number + 1}", name, getattr(trial, name), trial_score,
-                                        trial is record[0]))
+                    history.append(
+                        Step(
+                            f"search {number + 1}",
+                            name,
+                            getattr(trial, name),
+                            trial_score,
+                            trial is record[0],
+                        )
+                    )
                     if not moved:
                         for gains, evaluation in pending:  # run ahead, not reached
-                            history.append(Step(f"search {number + 1}", name, getattr(gains, name), evaluation,
-                                                gains is record[0]))
+                            history.append(
+                                Step(
+                                    f"search {number + 1}",
+                                    name,
+                                    getattr(gains, name),
+                                    evaluation,
+                                    gains is record[0],
+                                )
+                            )
                         break
                     best, best_score = trial, trial_score
                     improved = True
@@ -289,7 +329,7 @@ def tune(
                             break
                         # the walk runs two steps ahead at once (the two cores); the second counts only
                         # if the first helps
-                        ahead = [best.replace(**{name: getattr(best, name) * direction ** k}) for k in (1, 2)]
+                        ahead = [best.replace(**{name: getattr(best, name) * direction**k}) for k in (1, 2)]
                         pending = [(g, consider(g, e)) for g, e in zip(ahead, score(ahead))]
                     trial, trial_score = pending.pop(0)
             if improved and len(free) > 1:
@@ -300,12 +340,15 @@ def tune(
                     ratio = {n: getattr(best, n) / getattr(round_start, n) for n in free}
                     if all(abs(math.log(r)) < 1e-12 for r in ratio.values()):
                         break
-                    ahead = [best.replace(**{n: getattr(best, n) * r ** k for n, r in ratio.items()}) for k in (1, 2)]
+                    ahead = [
+                        best.replace(**{n: getattr(best, n) * r**k for n, r in ratio.items()}) for k in (1, 2)
+                    ]
                     ahead_scores = [consider(g, e) for g, e in zip(ahead, score(ahead))]
                     pick = min(range(2), key=lambda k: ahead_scores[k].penalised())
                     for gains, evaluation in zip(ahead, ahead_scores):
-                        history.append(Step(f"search {number + 1}", "pattern", math.nan, evaluation,
-                                            gains is record[0]))
+                        history.append(
+                            Step(f"search {number + 1}", "pattern", math.nan, evaluation, gains is record[0])
+                        )
                     if not _helps(ahead_scores[pick], best_score):
                         break
                     round_start, best, best_score = best, ahead[pick], ahead_scores[pick]
@@ -313,8 +356,15 @@ def tune(
                 factor = math.sqrt(factor)
     if record[0] is not None:
         return TuningResult(record[0], record[1].rms_error_m, evaluations, history, True, "", verifications)
-    return TuningResult(best, best_score.rms_error_m, evaluations, history, False,
-                        best_score.reason or "no set within the limits found", verifications)
+    return TuningResult(
+        best,
+        best_score.rms_error_m,
+        evaluations,
+        history,
+        False,
+        best_score.reason or "no set within the limits found",
+        verifications,
+    )
 
 
 MIN_GAIN = 1e-3

@@ -21,7 +21,10 @@ from famsim._jit import njit
 
 @njit
 def chamber_pressure_coefficients(
-    total_volume: float, volume_contraction_rate: float, volume_pressure_rate: float, velocity: float,
+    total_volume: float,
+    volume_contraction_rate: float,
+    volume_pressure_rate: float,
+    velocity: float,
     bulk_modulus: float,
 ):
     """``(drift [Pa/s], per_flow [Pa/m^3])`` with ``Pd = drift + per_flow * Q``.
@@ -34,7 +37,9 @@ def chamber_pressure_coefficients(
 
 
 @njit
-def effective_bulk_modulus(pressure_abs: float, liquid_modulus: float, air_fraction: float, atmospheric_pressure: float) -> float:
+def effective_bulk_modulus(
+    pressure_abs: float, liquid_modulus: float, air_fraction: float, atmospheric_pressure: float
+) -> float:
     """Bulk modulus [Pa] of oil carrying entrained air [standard; e.g. Merritt, Hydraulic
     Control Systems; isothermal air].
 
@@ -68,8 +73,14 @@ def orifice_velocity(pressure_drop: float, density: float, laminar_pressure_drop
 
 @njit
 def servo_valve_gain(
-    pressure: float, side: float, area_gain: float, discharge_coefficient: float, supply_pressure: float,
-    tank_pressure: float, density: float, laminar_pressure_drop: float,
+    pressure: float,
+    side: float,
+    area_gain: float,
+    discharge_coefficient: float,
+    supply_pressure: float,
+    tank_pressure: float,
+    density: float,
+    laminar_pressure_drop: float,
 ) -> float:
     """Volume flow per volt [m^3/(s V)]: ``Q = gain * u`` on the given side of the valve."""
     if side > 0.0:

@@ -35,8 +35,14 @@ the flow only within 0.5% of pressure equalization."""
 
 @njit
 def chamber_pressure_coefficients(
-    pressure_abs: float, total_volume: float, volume_contraction_rate: float, volume_pressure_rate: float,
-    velocity: float, polytropic_index: float, gas_constant: float, temperature: float,
+    pressure_abs: float,
+    total_volume: float,
+    volume_contraction_rate: float,
+    volume_pressure_rate: float,
+    velocity: float,
+    polytropic_index: float,
+    gas_constant: float,
+    temperature: float,
 ):
     """``(drift [Pa/s], per_flow [Pa/kg])`` with ``Pd = drift + per_flow * mdot``.
 
@@ -55,7 +61,9 @@ def chamber_pressure_coefficients(
 
 
 @njit
-def linear_valve_gain(pressure: float, side: float, flow_gain: float, supply_pressure: float, limit_band: float) -> float:
+def linear_valve_gain(
+    pressure: float, side: float, flow_gain: float, supply_pressure: float, limit_band: float
+) -> float:
     """Mass flow per volt [kg/(s V)] of the seed's linear valve ``mdot = Psi u`` [seed 6.23].
 
     [reconstructed limits] A real valve cannot fill above its supply nor vent below the
@@ -72,8 +80,11 @@ def linear_valve_gain(pressure: float, side: float, flow_gain: float, supply_pre
 
 
 assert HEAT_CAPACITY_RATIO == 1.4  # _subsonic_shape's exponents are sevenths because of it
-_EDGE_FLOW = SUBSONIC_FLOW_CONSTANT * SUBSONIC_LINEAR_RATIO ** (1.0 / HEAT_CAPACITY_RATIO) * math.sqrt(
-    1.0 - SUBSONIC_LINEAR_RATIO ** ((HEAT_CAPACITY_RATIO - 1.0) / HEAT_CAPACITY_RATIO))
+_EDGE_FLOW = (
+    SUBSONIC_FLOW_CONSTANT
+    * SUBSONIC_LINEAR_RATIO ** (1.0 / HEAT_CAPACITY_RATIO)
+    * math.sqrt(1.0 - SUBSONIC_LINEAR_RATIO ** ((HEAT_CAPACITY_RATIO - 1.0) / HEAT_CAPACITY_RATIO))
+)
 """The subsonic flux per unit ``P_up / sqrt(T)`` at :data:`SUBSONIC_LINEAR_RATIO`."""
 
 
@@ -110,8 +121,13 @@ def _subsonic_shape(ratio: float) -> float:
 
 @njit
 def orifice_valve_gain(
-    pressure: float, side: float, area_gain: float, discharge_coefficient: float, supply_pressure: float,
-    atmospheric_pressure: float, temperature: float,
+    pressure: float,
+    side: float,
+    area_gain: float,
+    discharge_coefficient: float,
+    supply_pressure: float,
+    atmospheric_pressure: float,
+    temperature: float,
 ) -> float:
     """Mass flow per volt [kg/(s V)] of a proportional valve whose effective area is
     ``area_gain |u|`` [m^2]: filling from ``supply_pressure`` (gauge) for ``side = +1``,

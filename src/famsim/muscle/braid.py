@@ -27,7 +27,9 @@ def braid_axial_stiffness(turns: float, fiber_count: float, fiber_area: float, f
 
 
 @njit
-def stretched_braid_length(pressure: float, length: float, braid_length: float, axial_stiffness: float) -> float:
+def stretched_braid_length(
+    pressure: float, length: float, braid_length: float, axial_stiffness: float
+) -> float:
     """Loaded fibre length ``b`` [m] at gauge ``pressure`` [Pa] and ``length`` [m].
 
     Returns ``inf`` when the load exceeds what the closed form can carry (``b0 P L >= K``),
@@ -41,7 +43,9 @@ def stretched_braid_length(pressure: float, length: float, braid_length: float, 
 
 
 @njit
-def stretched_braid_sensitivities(pressure: float, length: float, stretched_length: float, axial_stiffness: float):
+def stretched_braid_sensitivities(
+    pressure: float, length: float, stretched_length: float, axial_stiffness: float
+):
     """``(db/dP [m/Pa], db/dL [-])`` of :func:`stretched_braid_length` at its solution.
 
     From ``b = b0 / (1 - b0 P L / K)``: ``db/dP = b^2 L / K`` and ``db/dL = b^2 P / K``

@@ -56,8 +56,11 @@ class EndModel(IntEnum):
     CHOU_HANNAFORD = 2  #: bladder wall thickness [Chou & Hannaford 1996]
 
 
-END_MODEL_NAMES = {"none": EndModel.NONE, "tondu-lopez": EndModel.TONDU_LOPEZ,
-                   "chou-hannaford": EndModel.CHOU_HANNAFORD}
+END_MODEL_NAMES = {
+    "none": EndModel.NONE,
+    "tondu-lopez": EndModel.TONDU_LOPEZ,
+    "chou-hannaford": EndModel.CHOU_HANNAFORD,
+}
 
 _TONDU, _CHOU = int(EndModel.TONDU_LOPEZ), int(EndModel.CHOU_HANNAFORD)
 
@@ -74,7 +77,9 @@ def wall_area(length: float, braid_length: float, turns: float, wall_thickness: 
     added to the Gaylord area (negative below 45 deg)."""
     sine = math.sqrt(braid_length * braid_length - length * length) / braid_length
     braid_diameter = braid_length / (turns * math.pi)
-    return math.pi * (braid_diameter * wall_thickness * (2.0 * sine - 1.0 / sine) - wall_thickness * wall_thickness)
+    return math.pi * (
+        braid_diameter * wall_thickness * (2.0 * sine - 1.0 / sine) - wall_thickness * wall_thickness
+    )
 
 
 @njit
@@ -85,8 +90,15 @@ def wall_volume(length: float, braid_length: float, turns: float, wall_thickness
 
 
 @njit
-def corrected_area(model: int, length: float, braid_length: float, turns: float, relaxed_length: float,
-                   factor: float, wall_thickness: float) -> float:
+def corrected_area(
+    model: int,
+    length: float,
+    braid_length: float,
+    turns: float,
+    relaxed_length: float,
+    factor: float,
+    wall_thickness: float,
+) -> float:
     """Effective area ``-dV/dL`` [m^2] of the chosen end model (the Gaylord area for none)."""
     if model == _TONDU:
         return gaylord_area(effective_length(length, relaxed_length, factor), braid_length, turns)
@@ -97,8 +109,15 @@ def corrected_area(model: int, length: float, braid_length: float, turns: float,
 
 
 @njit
-def corrected_volume(model: int, length: float, braid_length: float, turns: float, relaxed_length: float,
-                     factor: float, wall_thickness: float) -> float:
+def corrected_volume(
+    model: int,
+    length: float,
+    braid_length: float,
+    turns: float,
+    relaxed_length: float,
+    factor: float,
+    wall_thickness: float,
+) -> float:
     """Chamber volume [m^3] of the chosen end model, without dead volume; its ``-d/dL`` is
     :func:`corrected_area` (the tests hold the two against each other)."""
     if model == _TONDU:

@@ -35,8 +35,13 @@ def relative_braid_velocity(velocity: float, length: float, braid_length: float)
 
 @njit
 def friction_force(
-    model: int, pressure: float, sliding_velocity: float, coefficient: float, contact_points: float,
-    contact_area: float, smoothing_velocity: float,
+    model: int,
+    pressure: float,
+    sliding_velocity: float,
+    coefficient: float,
+    contact_points: float,
+    contact_area: float,
+    smoothing_velocity: float,
 ) -> float:
     """Friction [N] opposing contraction (positive when ``sliding_velocity`` > 0)."""
     if model == FRICTION_NONE:
@@ -48,7 +53,9 @@ def friction_force(
 
 
 @njit
-def friction_force_limit(model: int, pressure: float, coefficient: float, contact_points: float, contact_area: float) -> float:
+def friction_force_limit(
+    model: int, pressure: float, coefficient: float, contact_points: float, contact_area: float
+) -> float:
     """The quasi-static (``v_rel`` -> +inf direction) friction magnitude [N].
 
     Zero for the seed's viscous form, ``mu_k N A_b P`` for the Coulomb form.

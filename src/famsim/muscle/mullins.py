@@ -39,7 +39,9 @@ from famsim.muscle.stiffness import mooney_rivlin_energy_density
 
 
 @njit
-def ogden_roxburgh_factor(energy: float, max_energy: float, ratio: float, energy_scale: float, beta: float) -> float:
+def ogden_roxburgh_factor(
+    energy: float, max_energy: float, ratio: float, energy_scale: float, beta: float
+) -> float:
     """Damage variable ``eta`` [-] at energy density ``energy`` [Pa] after a maximum ``max_energy`` [Pa].
 
     ``ratio`` r [-] (> 1), ``energy_scale`` m [Pa], ``beta`` [-].
@@ -51,8 +53,17 @@ def ogden_roxburgh_factor(energy: float, max_energy: float, ratio: float, energy
 
 @njit
 def softening_factor(
-    contraction: float, max_contraction: float, length: float, braid_length: float, turns: float,
-    relaxed_length: float, relaxed_diameter: float, c1: float, c2: float, ratio: float, energy_scale: float,
+    contraction: float,
+    max_contraction: float,
+    length: float,
+    braid_length: float,
+    turns: float,
+    relaxed_length: float,
+    relaxed_diameter: float,
+    c1: float,
+    c2: float,
+    ratio: float,
+    energy_scale: float,
     beta: float,
 ) -> float:
     """``eta`` [-] at ``contraction`` [m] for a tube loaded before to ``max_contraction`` [m].
@@ -62,8 +73,16 @@ def softening_factor(
     """
     if contraction >= max_contraction:
         return 1.0
-    energy = mooney_rivlin_energy_density(length, braid_length, turns, relaxed_length, relaxed_diameter, c1, c2)
+    energy = mooney_rivlin_energy_density(
+        length, braid_length, turns, relaxed_length, relaxed_diameter, c1, c2
+    )
     max_energy = mooney_rivlin_energy_density(
-        relaxed_length - max_contraction, braid_length, turns, relaxed_length, relaxed_diameter, c1, c2,
+        relaxed_length - max_contraction,
+        braid_length,
+        turns,
+        relaxed_length,
+        relaxed_diameter,
+        c1,
+        c2,
     )
     return ogden_roxburgh_factor(energy, max_energy, ratio, energy_scale, beta)

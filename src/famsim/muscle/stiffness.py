@@ -36,7 +36,9 @@ def linear_tube_force(contraction: float, stiffness: float) -> float:
 
 
 @njit
-def _stretches(length: float, braid_length: float, turns: float, relaxed_length: float, relaxed_diameter: float):
+def _stretches(
+    length: float, braid_length: float, turns: float, relaxed_length: float, relaxed_diameter: float
+):
     """Axial, hoop and radial stretches [-] and their derivatives with respect to L [1/m]."""
     root = math.sqrt(braid_length * braid_length - length * length)
     axial = length / relaxed_length
@@ -56,18 +58,31 @@ def _rubber_volume(relaxed_length: float, relaxed_diameter: float, wall_thicknes
 
 @njit
 def mooney_rivlin_energy(
-    length: float, braid_length: float, turns: float, relaxed_length: float, relaxed_diameter: float,
-    wall_thickness: float, c1: float, c2: float,
+    length: float,
+    braid_length: float,
+    turns: float,
+    relaxed_length: float,
+    relaxed_diameter: float,
+    wall_thickness: float,
+    c1: float,
+    c2: float,
 ) -> float:
     """Stored elastic energy of the tube ``U = V_r W`` [J] at ``length`` [m]."""
-    density = mooney_rivlin_energy_density(length, braid_length, turns, relaxed_length, relaxed_diameter, c1, c2)
+    density = mooney_rivlin_energy_density(
+        length, braid_length, turns, relaxed_length, relaxed_diameter, c1, c2
+    )
     return _rubber_volume(relaxed_length, relaxed_diameter, wall_thickness) * density
 
 
 @njit
 def mooney_rivlin_energy_density(
-    length: float, braid_length: float, turns: float, relaxed_length: float, relaxed_diameter: float,
-    c1: float, c2: float,
+    length: float,
+    braid_length: float,
+    turns: float,
+    relaxed_length: float,
+    relaxed_diameter: float,
+    c1: float,
+    c2: float,
 ) -> float:
     """Strain energy density ``W = C1 (I1 - 3) + C2 (I2 - 3)`` [Pa = J/m^3] at ``length`` [m]."""
     a, h, r, _, _, _ = _stretches(length, braid_length, turns, relaxed_length, relaxed_diameter)
@@ -78,8 +93,14 @@ def mooney_rivlin_energy_density(
 
 @njit
 def mooney_rivlin_force(
-    length: float, braid_length: float, turns: float, relaxed_length: float, relaxed_diameter: float,
-    wall_thickness: float, c1: float, c2: float,
+    length: float,
+    braid_length: float,
+    turns: float,
+    relaxed_length: float,
+    relaxed_diameter: float,
+    wall_thickness: float,
+    c1: float,
+    c2: float,
 ) -> float:
     """``F_MR = -dU/dL`` [N]: the tube's elastic force resisting contraction.
 
@@ -103,14 +124,24 @@ def mooney_rivlin_force(
     inverse_hoop_squared = axial_squared * radial_squared  # 1/h^2 = a^2 r^2
     radial_rate = q - inverse_length
     first_rate = 2.0 * (axial_squared * inverse_length - q * hoop_squared + radial_rate * radial_squared)
-    second_rate = -2.0 * (inverse_length * inverse_axial_squared - q * inverse_hoop_squared
-                          + radial_rate * axial_squared * hoop_squared)
-    return -_rubber_volume(relaxed_length, relaxed_diameter, wall_thickness) * (c1 * first_rate + c2 * second_rate)
+    second_rate = -2.0 * (
+        inverse_length * inverse_axial_squared
+        - q * inverse_hoop_squared
+        + radial_rate * axial_squared * hoop_squared
+    )
+    return -_rubber_volume(relaxed_length, relaxed_diameter, wall_thickness) * (
+        c1 * first_rate + c2 * second_rate
+    )
 
 
 @njit
 def c3_constraint_force(
-    pressure: float, length: float, braid_length: float, turns: float, wall_thickness: float, c3: float,
+    pressure: float,
+    length: float,
+    braid_length: float,
+    turns: float,
+    wall_thickness: float,
+    c3: float,
 ) -> float:
     """``F_C3 = C3 P pi D(L) t`` [N] [reconstructed, see the module docstring]."""
     return c3 * pressure * math.pi * diameter(length, braid_length, turns) * wall_thickness

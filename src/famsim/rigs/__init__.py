@@ -15,9 +15,10 @@ A new rig is one module plus one line in :data:`RIGS`.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from types import ModuleType
-from typing import Any, Callable
+from typing import Any
 
 from famsim.rigs import antagonist, slider
 
@@ -39,10 +40,20 @@ class Rig:
     outputs: Callable[..., Any]
 
     @classmethod
-    def from_module(cls, module: ModuleType) -> "Rig":
-        return cls(module.NAME, module, module.STATE_NAMES, module.STATE_UNITS, module.INPUT_NAMES,
-                   module.INPUT_UNITS, module.OUTPUT_NAMES, module.OUTPUT_UNITS, module.PARAMETERS, module.rhs,
-                   module.outputs)
+    def from_module(cls, module: ModuleType) -> Rig:
+        return cls(
+            module.NAME,
+            module,
+            module.STATE_NAMES,
+            module.STATE_UNITS,
+            module.INPUT_NAMES,
+            module.INPUT_UNITS,
+            module.OUTPUT_NAMES,
+            module.OUTPUT_UNITS,
+            module.PARAMETERS,
+            module.rhs,
+            module.outputs,
+        )
 
     @property
     def state_count(self) -> int:

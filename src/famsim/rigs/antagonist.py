@@ -35,25 +35,36 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 
 from famsim import plant
 from famsim._jit import njit
-from famsim.integrate import MAX_STAGES, combine_stages, stage_state
 from famsim.fields import ALL, compile_tree, declared, mirror_type
+from famsim.integrate import MAX_STAGES, combine_stages, stage_state
 from famsim.params import STANDARD_GRAVITY, LoadParameters, PlantParameters
 
 NAME = "antagonist"
 STATE_NAMES: tuple[str, ...] = (
-    "angle", "angular_rate", "flexor_pressure", "extensor_pressure", "flexor_valve", "extensor_valve")
+    "angle",
+    "angular_rate",
+    "flexor_pressure",
+    "extensor_pressure",
+    "flexor_valve",
+    "extensor_valve",
+)
 STATE_UNITS: tuple[str, ...] = ("rad", "rad/s", "Pa", "Pa", "V", "V")
 ANGLE, RATE, FLEXOR_PRESSURE, EXTENSOR_PRESSURE, FLEXOR_VALVE, EXTENSOR_VALVE = range(6)
 STATE_COUNT = 6
 INPUT_NAMES: tuple[str, ...] = ("flexor_command", "extensor_command")
 INPUT_UNITS: tuple[str, ...] = ("V", "V")
-OUTPUT_NAMES: tuple[str, ...] = ("angle", "flexor_pressure", "extensor_pressure", "flexor_tension", "extensor_tension")
+OUTPUT_NAMES: tuple[str, ...] = (
+    "angle",
+    "flexor_pressure",
+    "extensor_pressure",
+    "flexor_tension",
+    "extensor_tension",
+)
 OUTPUT_UNITS: tuple[str, ...] = ("rad", "Pa", "Pa", "N", "N")
 
 # status codes: the muscle's (famsim.plant) for the flexor, + EXTENSOR_STATUS for the extensor
@@ -94,37 +105,77 @@ class JointRig:
     flexor: PlantParameters
     extensor: PlantParameters
     pulley_radius: float = declared(
-        unit="m", example='"15 mm"', minimum=0.0, strict=True, needed_by=ALL,
-        description="pulley radius r the tendons wind on")
+        unit="m",
+        example='"15 mm"',
+        minimum=0.0,
+        strict=True,
+        needed_by=ALL,
+        description="pulley radius r the tendons wind on",
+    )
     inertia: float = declared(
-        unit="kg*m^2", example='"0.02 kg*m^2"', minimum=0.0, strict=True, needed_by=ALL,
-        description="moment of inertia about the joint axis, link included")
+        unit="kg*m^2",
+        example='"0.02 kg*m^2"',
+        minimum=0.0,
+        strict=True,
+        needed_by=ALL,
+        description="moment of inertia about the joint axis, link included",
+    )
     damping: float = declared(
-        unit="N*m*s/rad", example='"0.05 N*m*s/rad"', minimum=0.0, needed_by=ALL,
-        description="viscous damping at the joint")
+        unit="N*m*s/rad",
+        example='"0.05 N*m*s/rad"',
+        minimum=0.0,
+        needed_by=ALL,
+        description="viscous damping at the joint",
+    )
     link_mass: float = declared(
-        unit="kg", example='"0.5 kg"', minimum=0.0, needed_by=ALL, description="link mass, for the gravity torque")
+        unit="kg",
+        example='"0.5 kg"',
+        minimum=0.0,
+        needed_by=ALL,
+        description="link mass, for the gravity torque",
+    )
     com_distance: float = declared(
-        unit="m", example='"100 mm"', minimum=0.0, needed_by=ALL,
-        description="distance from the axis to the link's centre of mass")
+        unit="m",
+        example='"100 mm"',
+        minimum=0.0,
+        needed_by=ALL,
+        description="distance from the axis to the link's centre of mass",
+    )
     angle_offset: float = declared(
-        unit="rad", example='"0 deg"', needed_by=ALL, description="the link hangs straight down at theta = -offset")
+        unit="rad",
+        example='"0 deg"',
+        needed_by=ALL,
+        description="the link hangs straight down at theta = -offset",
+    )
     flexor_precontraction: float = declared(
-        unit="m", example='"14 mm"', needed_by=ALL, description="flexor contraction x0_f at theta = 0")
+        unit="m", example='"14 mm"', needed_by=ALL, description="flexor contraction x0_f at theta = 0"
+    )
     extensor_precontraction: float = declared(
-        unit="m", example='"14 mm"', needed_by=ALL, description="extensor contraction x0_e at theta = 0")
+        unit="m", example='"14 mm"', needed_by=ALL, description="extensor contraction x0_e at theta = 0"
+    )
     angle_min: float = declared(
-        unit="rad", example='"-40 deg"', needed_by=ALL, description="lower joint limit (hard stop)")
+        unit="rad", example='"-40 deg"', needed_by=ALL, description="lower joint limit (hard stop)"
+    )
     angle_max: float = declared(
-        unit="rad", example='"40 deg"', needed_by=ALL, description="upper joint limit (hard stop)")
+        unit="rad", example='"40 deg"', needed_by=ALL, description="upper joint limit (hard stop)"
+    )
     valve_bandwidth: float = declared(
-        unit="Hz", example='"100 Hz"', minimum=0.0, needed_by=ALL,
-        description="first-order corner of both valves (0: the valve follows at once)")
+        unit="Hz",
+        example='"100 Hz"',
+        minimum=0.0,
+        needed_by=ALL,
+        description="first-order corner of both valves (0: the valve follows at once)",
+    )
     load_torque: float = declared(
-        0.0, unit="N*m", example='"1 N*m"', in_toml=False,
-        description="a step load torque on the joint (positive flexes), set by an experiment")
+        0.0,
+        unit="N*m",
+        example='"1 N*m"',
+        in_toml=False,
+        description="a step load torque on the joint (positive flexes), set by an experiment",
+    )
     load_time: float = declared(
-        0.0, unit="s", example='"1 s"', in_toml=False, description="when the load torque starts")
+        0.0, unit="s", example='"1 s"', in_toml=False, description="when the load torque starts"
+    )
 
     def parameters(self, *, load_torque: float | None = None, load_time: float | None = None):  # noqa: ANN201
         """The compiled parameter tree (:data:`JointParameters`): the muscles without their
@@ -136,12 +187,16 @@ class JointRig:
             rig = rig.replace(load_time=float(load_time))
         return compile_tree(rig)
 
-    def replace(self, **changes: object) -> "JointRig":
+    def replace(self, **changes: object) -> JointRig:
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict:
         """JSON-able: the joint's fields in SI, the muscles by preset name and in full."""
-        data = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name not in ("flexor", "extensor")}
+        data = {
+            f.name: getattr(self, f.name)
+            for f in dataclasses.fields(self)
+            if f.name not in ("flexor", "extensor")
+        }
         data["flexor_parameters"] = self.flexor.to_dict()
         data["extensor_parameters"] = self.extensor.to_dict()
         return data
@@ -179,8 +234,10 @@ def tendon_tension(contraction: float, velocity: float, pressure: float, muscle)
 def tensions(angle: float, rate: float, flexor_pressure: float, extensor_pressure: float, p):
     """``(T_f, T_e)`` [N] at a joint state and the chamber pressures [Pa]."""
     r = p.pulley_radius
-    return (tendon_tension(flexor_contraction(angle, p), r * rate, flexor_pressure, p.flexor),
-            tendon_tension(extensor_contraction(angle, p), -r * rate, extensor_pressure, p.extensor))
+    return (
+        tendon_tension(flexor_contraction(angle, p), r * rate, flexor_pressure, p.flexor),
+        tendon_tension(extensor_contraction(angle, p), -r * rate, extensor_pressure, p.extensor),
+    )
 
 
 @njit
@@ -197,7 +254,9 @@ def external_torque(time: float, angle: float, rate: float, p) -> float:
 
 
 @njit
-def net_torque(time: float, angle: float, rate: float, flexor_pressure: float, extensor_pressure: float, p) -> float:
+def net_torque(
+    time: float, angle: float, rate: float, flexor_pressure: float, extensor_pressure: float, p
+) -> float:
     """Net torque on the link [N m], ignoring the hard stops."""
     flexor, extensor = tensions(angle, rate, flexor_pressure, extensor_pressure, p)
     return p.pulley_radius * (flexor - extensor) + external_torque(time, angle, rate, p)
@@ -219,8 +278,9 @@ def _muscle_rates(contraction: float, velocity: float, pressure: float, valve: f
     side = 1.0 if valve >= 0.0 else -1.0
     length, braid_length = plant.braid_state(contraction, pressure, muscle)
     force = plant.muscle_force_at(contraction, velocity, pressure, length, braid_length, muscle)
-    drift, gain = plant.pressure_rate_coefficients_at(contraction, velocity, pressure, side, length, braid_length,
-                                                      muscle)
+    drift, gain = plant.pressure_rate_coefficients_at(
+        contraction, velocity, pressure, side, length, braid_length, muscle
+    )
     return (force if force > 0.0 else 0.0), drift + gain * valve
 
 
@@ -240,9 +300,12 @@ def rhs_into(time: float, z, u, p, out) -> None:
         out[FLEXOR_VALVE] = 0.0
         out[EXTENSOR_VALVE] = 0.0
     r = p.pulley_radius
-    tension_f, rate_f = _muscle_rates(flexor_contraction(angle, p), r * rate, z[FLEXOR_PRESSURE], valve_f, p.flexor)
-    tension_e, rate_e = _muscle_rates(extensor_contraction(angle, p), -r * rate, z[EXTENSOR_PRESSURE], valve_e,
-                                      p.extensor)
+    tension_f, rate_f = _muscle_rates(
+        flexor_contraction(angle, p), r * rate, z[FLEXOR_PRESSURE], valve_f, p.flexor
+    )
+    tension_e, rate_e = _muscle_rates(
+        extensor_contraction(angle, p), -r * rate, z[EXTENSOR_PRESSURE], valve_e, p.extensor
+    )
     torque = r * (tension_f - tension_e) + external_torque(time, angle, rate, p)
     out[ANGLE] = rate
     out[RATE] = _stopped_acceleration(angle, rate, torque, p)
@@ -306,8 +369,9 @@ def work_array() -> np.ndarray:
 
 
 @njit
-def advance(time: float, command_f: float, command_e: float, p, dt: float, a, b, c, stages: int, steps: int, z,
-            work) -> tuple[int, int]:
+def advance(
+    time: float, command_f: float, command_e: float, p, dt: float, a, b, c, stages: int, steps: int, z, work
+) -> tuple[int, int]:
     """Advance ``z`` in place by ``steps`` explicit Runge-Kutta steps of ``dt`` [s] under held
     commands [V], the hard stops and the range check after each step. ``a, b, c, stages``
     from :meth:`famsim.integrate.Tableau.padded`, ``work`` from :func:`work_array`. Returns
@@ -345,12 +409,18 @@ def _tension_partials(contraction: float, velocity: float, pressure: float, musc
     if force <= 0.0:
         return 0.0, 0.0, 0.0, 0.0
     hx, hv, hp = _CONTRACTION_STEP, _VELOCITY_STEP, _RELATIVE_PRESSURE_STEP * pressure_scale
-    per_x = (_outlined_force(contraction + hx, velocity, pressure, muscle)
-             - _outlined_force(contraction - hx, velocity, pressure, muscle)) / (2.0 * hx)
-    per_v = (_outlined_force(contraction, velocity + hv, pressure, muscle)
-             - _outlined_force(contraction, velocity - hv, pressure, muscle)) / (2.0 * hv)
-    per_p = (_outlined_force(contraction, velocity, pressure + hp, muscle)
-             - _outlined_force(contraction, velocity, pressure - hp, muscle)) / (2.0 * hp)
+    per_x = (
+        _outlined_force(contraction + hx, velocity, pressure, muscle)
+        - _outlined_force(contraction - hx, velocity, pressure, muscle)
+    ) / (2.0 * hx)
+    per_v = (
+        _outlined_force(contraction, velocity + hv, pressure, muscle)
+        - _outlined_force(contraction, velocity - hv, pressure, muscle)
+    ) / (2.0 * hv)
+    per_p = (
+        _outlined_force(contraction, velocity, pressure + hp, muscle)
+        - _outlined_force(contraction, velocity, pressure - hp, muscle)
+    ) / (2.0 * hp)
     return force, per_x, per_v, per_p
 
 
@@ -359,10 +429,16 @@ def torque_partials(angle: float, rate: float, flexor_pressure: float, extensor_
     """``(dtau/dtheta [N m/rad], dtau/dtheta_d [N m s/rad], dtau/dP_f, dtau/dP_e [N m/Pa])``
     of the net torque at fixed pressures (hard stops and load steps aside)."""
     r = p.pulley_radius
-    _, fx, fv, fp = _tension_partials(flexor_contraction(angle, p), r * rate, flexor_pressure, p.flexor,
-                                      p.flexor.fluid.supply_pressure)
-    _, ex, ev, ep = _tension_partials(extensor_contraction(angle, p), -r * rate, extensor_pressure, p.extensor,
-                                      p.extensor.fluid.supply_pressure)
+    _, fx, fv, fp = _tension_partials(
+        flexor_contraction(angle, p), r * rate, flexor_pressure, p.flexor, p.flexor.fluid.supply_pressure
+    )
+    _, ex, ev, ep = _tension_partials(
+        extensor_contraction(angle, p),
+        -r * rate,
+        extensor_pressure,
+        p.extensor,
+        p.extensor.fluid.supply_pressure,
+    )
     gravity = p.link_mass * STANDARD_GRAVITY * p.com_distance * math.cos(angle + p.angle_offset)
     return r * r * (fx + ex) - gravity, r * r * (fv + ev) - p.damping, r * fp, -r * ep
 
@@ -388,14 +464,18 @@ def affine_form(angle: float, rate: float, accel: float, flexor_pressure: float,
     """
     r = p.pulley_radius
     per_angle, per_rate, c_f, c_e = torque_partials(angle, rate, flexor_pressure, extensor_pressure, p)
-    a_f, b_f_fill = plant.pressure_rate_coefficients(flexor_contraction(angle, p), r * rate, flexor_pressure, 1.0,
-                                                     p.flexor)
-    b_f_vent = plant.pressure_rate_coefficients(flexor_contraction(angle, p), r * rate, flexor_pressure, -1.0,
-                                                p.flexor)[1]
-    a_e, b_e_fill = plant.pressure_rate_coefficients(extensor_contraction(angle, p), -r * rate, extensor_pressure,
-                                                     1.0, p.extensor)
-    b_e_vent = plant.pressure_rate_coefficients(extensor_contraction(angle, p), -r * rate, extensor_pressure, -1.0,
-                                                p.extensor)[1]
+    a_f, b_f_fill = plant.pressure_rate_coefficients(
+        flexor_contraction(angle, p), r * rate, flexor_pressure, 1.0, p.flexor
+    )
+    b_f_vent = plant.pressure_rate_coefficients(
+        flexor_contraction(angle, p), r * rate, flexor_pressure, -1.0, p.flexor
+    )[1]
+    a_e, b_e_fill = plant.pressure_rate_coefficients(
+        extensor_contraction(angle, p), -r * rate, extensor_pressure, 1.0, p.extensor
+    )
+    b_e_vent = plant.pressure_rate_coefficients(
+        extensor_contraction(angle, p), -r * rate, extensor_pressure, -1.0, p.extensor
+    )[1]
     f = (per_angle * rate + per_rate * accel + c_f * a_f + c_e * a_e) / p.inertia
     return f, c_f, c_e, a_f, a_e, b_f_fill, b_f_vent, b_e_fill, b_e_vent
 
@@ -403,7 +483,9 @@ def affine_form(angle: float, rate: float, accel: float, flexor_pressure: float,
 # ---- rest states -------------------------------------------------------------------------------
 
 
-def resting_pressures(p: JointParameters, angle: float, pressure_sum: float, time: float = 0.0) -> tuple[float, float]:
+def resting_pressures(
+    p: JointParameters, angle: float, pressure_sum: float, time: float = 0.0
+) -> tuple[float, float]:
     """``(P_f, P_e)`` [Pa] with ``P_f + P_e = pressure_sum`` that hold the joint at rest at
     ``angle`` [rad] (the torque balance, solved by brentq on ``P_f``)."""
     from scipy.optimize import brentq
@@ -414,13 +496,17 @@ def resting_pressures(p: JointParameters, angle: float, pressure_sum: float, tim
     low = max(0.0, pressure_sum - p.extensor.fluid.supply_pressure)
     high = min(p.flexor.fluid.supply_pressure, pressure_sum)
     if not low < high:
-        raise ValueError(f"a pressure sum of {pressure_sum / 1e3:.4g} kPa cannot be shared by the two chambers "
-                         f"(supplies {p.flexor.fluid.supply_pressure / 1e3:.4g} and {p.extensor.fluid.supply_pressure / 1e3:.4g} "
-                         "kPa); choose a co-contraction between 0 and their sum")
+        raise ValueError(
+            f"a pressure sum of {pressure_sum / 1e3:.4g} kPa cannot be shared by the two chambers "
+            f"(supplies {p.flexor.fluid.supply_pressure / 1e3:.4g} and {p.extensor.fluid.supply_pressure / 1e3:.4g} "
+            "kPa); choose a co-contraction between 0 and their sum"
+        )
     if torque(low) > 0.0 or torque(high) < 0.0:
-        raise ValueError(f"the joint cannot rest at {math.degrees(angle):.4g} deg with a pressure sum of "
-                         f"{pressure_sum / 1e3:.4g} kPa: no split of it balances the torque; raise the "
-                         "co-contraction or move the start angle")
+        raise ValueError(
+            f"the joint cannot rest at {math.degrees(angle):.4g} deg with a pressure sum of "
+            f"{pressure_sum / 1e3:.4g} kPa: no split of it balances the torque; raise the "
+            "co-contraction or move the start angle"
+        )
     flexor = brentq(torque, low, high, xtol=1e-6)
     return flexor, pressure_sum - flexor
 
@@ -435,8 +521,10 @@ def failure_message(status: int, time: float, z: np.ndarray) -> str:
     """What broke, when and where, for a status of :func:`check_state`."""
     muscle = "extensor" if status >= EXTENSOR_STATUS else "flexor"
     code = status - EXTENSOR_STATUS if status >= EXTENSOR_STATUS else status
-    cause = {plant.STATUS_NON_FINITE: "a state became NaN or infinite",
-             plant.STATUS_NEGATIVE_PRESSURE: f"the {muscle}'s absolute pressure fell below zero",
-             plant.STATUS_BRAID_LIMIT: f"the {muscle} reached its braid's contraction limit"}.get(code, f"status {status}")
+    cause = {
+        plant.STATUS_NON_FINITE: "a state became NaN or infinite",
+        plant.STATUS_NEGATIVE_PRESSURE: f"the {muscle}'s absolute pressure fell below zero",
+        plant.STATUS_BRAID_LIMIT: f"the {muscle} reached its braid's contraction limit",
+    }.get(code, f"status {status}")
     state = ", ".join(f"{name} {value:.6g} {unit}" for name, value, unit in zip(STATE_NAMES, z, STATE_UNITS))
     return f"failed at t = {time:.6g} s: {cause} (state: {state})"

@@ -35,9 +35,15 @@ class JointField(NamedTuple):
 
 
 JOINT_FIELDS: dict[str, JointField] = {
-    entry.key: JointField(entry.declaration.unit or "", entry.declaration.example, entry.declaration.minimum,
-                          entry.declaration.strict, entry.declaration.description)
-    for entry in declared_fields(JointRig) if entry.declaration.in_toml
+    entry.key: JointField(
+        entry.declaration.unit or "",
+        entry.declaration.example,
+        entry.declaration.minimum,
+        entry.declaration.strict,
+        entry.declaration.description,
+    )
+    for entry in declared_fields(JointRig)
+    if entry.declaration.in_toml
 }
 """The ``[joint]`` keys, from :class:`famsim.rigs.antagonist.JointRig`'s declarations."""
 
@@ -83,7 +89,7 @@ def _number(table: dict, key: str) -> float:
 def _muscle(table: dict, key: str, folder: Path | None):
     where = f"muscles.{key}"
     if key not in table:
-        raise ConfigError(f"`{where}` is missing; name a muscle preset, e.g. {key} = \"pam-23mm-full\"")
+        raise ConfigError(f'`{where}` is missing; name a muscle preset, e.g. {key} = "pam-23mm-full"')
     reference = table[key]
     if not isinstance(reference, str):
         raise ConfigError(f"`{where}` ({reference!r}) must be a preset name or a TOML path in quotes")
@@ -93,8 +99,10 @@ def _muscle(table: dict, key: str, folder: Path | None):
     if folder is not None and not path.is_absolute():
         path = folder / path
     if path.suffix != ".toml" or not path.is_file():
-        raise ConfigError(f"`{where}` ({reference!r}) is neither a muscle preset nor a TOML file; "
-                          f"{_suggest(reference, preset_names())}presets: {', '.join(preset_names())}")
+        raise ConfigError(
+            f"`{where}` ({reference!r}) is neither a muscle preset nor a TOML file; "
+            f"{_suggest(reference, preset_names())}presets: {', '.join(preset_names())}"
+        )
     return reference, load_plant(path)
 
 
@@ -110,17 +118,23 @@ def _check_keys(document: dict[str, Any]) -> None:
     known = {"rig": RIG_KEYS, "muscles": MUSCLE_KEYS, "joint": tuple(JOINT_FIELDS)}
     for table, content in document.items():
         if table not in known:
-            raise ConfigError(f"`{table}` is not a table of a rig file; {_suggest(table, list(known))}"
-                              f"tables: {', '.join(known)}")
+            raise ConfigError(
+                f"`{table}` is not a table of a rig file; {_suggest(table, list(known))}"
+                f"tables: {', '.join(known)}"
+            )
         if not isinstance(content, dict):
             raise ConfigError(f"`{table}` must be a table ([{table}])")
         for key in content:
             if key not in known[table]:
-                raise ConfigError(f"`{table}.{key}` is not a known key; {_suggest(key, list(known[table]))}"
-                                  f"known keys: {', '.join(known[table])}")
+                raise ConfigError(
+                    f"`{table}.{key}` is not a known key; {_suggest(key, list(known[table]))}"
+                    f"known keys: {', '.join(known[table])}"
+                )
     for table in known:
         if table not in document:
-            raise ConfigError(f"the [{table}] table is missing; add it (see the built-in rigs, e.g. joint-pam-23mm)")
+            raise ConfigError(
+                f"the [{table}] table is missing; add it (see the built-in rigs, e.g. joint-pam-23mm)"
+            )
 
 
 def _parse(document: dict[str, Any], folder: Path | None) -> JointRig:
@@ -128,7 +142,7 @@ def _parse(document: dict[str, Any], folder: Path | None) -> JointRig:
     rig, muscles, joint = document["rig"], document["muscles"], document["joint"]
     kind = rig.get("kind", "antagonist")
     if kind != "antagonist":
-        raise ConfigError(f"`rig.kind` ({kind!r}) is not a rig famsim knows; use \"antagonist\"")
+        raise ConfigError(f'`rig.kind` ({kind!r}) is not a rig famsim knows; use "antagonist"')
     for key in ("name", "description"):
         if key in rig and not isinstance(rig[key], str):
             raise ConfigError(f"`rig.{key}` ({rig[key]!r}) must be a string")
@@ -136,11 +150,20 @@ def _parse(document: dict[str, Any], folder: Path | None) -> JointRig:
     extensor_name, extensor = _muscle(muscles, "extensor", folder)
     values = {key: _number(joint, key) for key in JOINT_FIELDS}
     if values["angle_min"] >= values["angle_max"]:
-        raise ConfigError(f"`joint.angle_min` ({joint['angle_min']!r}) must be below `joint.angle_max` "
-                          f"({joint['angle_max']!r}); swap or correct them")
+        raise ConfigError(
+            f"`joint.angle_min` ({joint['angle_min']!r}) must be below `joint.angle_max` "
+            f"({joint['angle_max']!r}); swap or correct them"
+        )
     _check_strokes(values, joint, flexor, extensor)
-    return JointRig(name=rig.get("name", "unnamed"), description=rig.get("description", ""),
-                    flexor_name=flexor_name, extensor_name=extensor_name, flexor=flexor, extensor=extensor, **values)
+    return JointRig(
+        name=rig.get("name", "unnamed"),
+        description=rig.get("description", ""),
+        flexor_name=flexor_name,
+        extensor_name=extensor_name,
+        flexor=flexor,
+        extensor=extensor,
+        **values,
+    )
 
 
 def muscle_stroke(muscle) -> float:  # noqa: ANN001 - PlantParameters
@@ -159,21 +182,26 @@ def _check_strokes(values: dict[str, float], joint: dict, flexor, extensor) -> N
         stroke = muscle_stroke(muscle)
         x0 = values[key]
         if not 0.0 < x0 < stroke:
-            raise ConfigError(f"`joint.{key}` ({joint[key]!r}) is outside the {name}'s stroke (0 to "
-                              f"{stroke * 1e3:.4g} mm at its rated pressure); choose a pre-contraction inside it")
+            raise ConfigError(
+                f"`joint.{key}` ({joint[key]!r}) is outside the {name}'s stroke (0 to "
+                f"{stroke * 1e3:.4g} mm at its rated pressure); choose a pre-contraction inside it"
+            )
         # the contraction x0 + sign r theta must stay in [0, stroke] over [angle_min, angle_max]
         most = x0 + r * max(sign * low, sign * high)
         least = x0 + r * min(sign * low, sign * high)
         if most > stroke or least < 0.0:
             reach = max(abs(low), abs(high))
-            largest = min((stroke - x0) / max(sign * low, sign * high, 1e-300),
-                          x0 / max(-sign * low, -sign * high, 1e-300))
+            largest = min(
+                (stroke - x0) / max(sign * low, sign * high, 1e-300),
+                x0 / max(-sign * low, -sign * high, 1e-300),
+            )
             raise ConfigError(
                 f"`joint.pulley_radius` ({joint['pulley_radius']!r}): over the joint range "
                 f"{math.degrees(low):.4g} to {math.degrees(high):.4g} deg the {name}'s contraction would run from "
                 f"{least * 1e3:.4g} to {most * 1e3:.4g} mm, outside its stroke (0 to {stroke * 1e3:.4g} mm); use a "
                 f"pulley radius of at most {largest * 1e3:.4g} mm, a narrower range than +-{math.degrees(reach):.4g} "
-                f"deg, or another pre-contraction")
+                f"deg, or another pre-contraction"
+            )
 
 
 def load_rig(name_or_path: str | Path) -> JointRig:
@@ -184,8 +212,10 @@ def load_rig(name_or_path: str | Path) -> JointRig:
     else:
         path, source = Path(text), text
         if not path.is_file():
-            raise ConfigError(f"{text!r} is neither a built-in rig nor a file; {_suggest(text, rig_names())}"
-                              f"rigs: {', '.join(rig_names())}")
+            raise ConfigError(
+                f"{text!r} is neither a built-in rig nor a file; {_suggest(text, rig_names())}"
+                f"rigs: {', '.join(rig_names())}"
+            )
     try:
         document = tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as error:
@@ -211,20 +241,28 @@ def show_rig(name_or_path: str | Path, as_json: bool) -> str:
         flexor, extensor = resting_pressures(p, 0.0, total)
         stiffness[f"{share:g}"] = joint_stiffness(0.0, flexor, extensor, p)
     data["derived"] = {
-        "flexor_stroke": muscle_stroke(rig.flexor), "extensor_stroke": muscle_stroke(rig.extensor),
+        "flexor_stroke": muscle_stroke(rig.flexor),
+        "extensor_stroke": muscle_stroke(rig.extensor),
         "joint_stiffness_at_rest_by_supply_share": stiffness,
     }
     if as_json:
         return json.dumps(data, indent=2)
     d = data["derived"]
-    lines = [f"{rig.name} (antagonist): {rig.description}",
-             f"  flexor   {rig.flexor_name:16s} stroke {d['flexor_stroke'] * 1e3:7.3f} mm, "
-             f"pre-contraction {rig.flexor_precontraction * 1e3:.3f} mm",
-             f"  extensor {rig.extensor_name:16s} stroke {d['extensor_stroke'] * 1e3:7.3f} mm, "
-             f"pre-contraction {rig.extensor_precontraction * 1e3:.3f} mm",
-             "  [joint]  (SI units)"]
-    lines += [f"    {key} = {getattr(rig, key)}    # [{spec.unit}] {spec.description}"
-              for key, spec in JOINT_FIELDS.items()]
-    lines += [f"  stiffness at rest, theta = 0, pressure sum {float(share) * 100:g}% of the supplies: "
-              f"{value:.4g} N m/rad" for share, value in stiffness.items()]
+    lines = [
+        f"{rig.name} (antagonist): {rig.description}",
+        f"  flexor   {rig.flexor_name:16s} stroke {d['flexor_stroke'] * 1e3:7.3f} mm, "
+        f"pre-contraction {rig.flexor_precontraction * 1e3:.3f} mm",
+        f"  extensor {rig.extensor_name:16s} stroke {d['extensor_stroke'] * 1e3:7.3f} mm, "
+        f"pre-contraction {rig.extensor_precontraction * 1e3:.3f} mm",
+        "  [joint]  (SI units)",
+    ]
+    lines += [
+        f"    {key} = {getattr(rig, key)}    # [{spec.unit}] {spec.description}"
+        for key, spec in JOINT_FIELDS.items()
+    ]
+    lines += [
+        f"  stiffness at rest, theta = 0, pressure sum {float(share) * 100:g}% of the supplies: "
+        f"{value:.4g} N m/rad"
+        for share, value in stiffness.items()
+    ]
     return "\n".join(lines)

@@ -14,15 +14,33 @@ from dataclasses import dataclass
 import numpy as np
 
 from famsim._jit import njit
-from famsim.control.joint import CONTROLLER_STATE, JointController, joint_controller_settle, joint_controller_step
+from famsim.control.joint import (
+    CONTROLLER_STATE,
+    JointController,
+    joint_controller_settle,
+    joint_controller_step,
+)
 from famsim.integrate import method as integration_method
 from famsim.rigs import antagonist as rig
 from famsim.signal import measure
 from famsim.simulate import steps_per_sample
 from famsim.trajectory import Trajectory, reference_at
 
-(TIME, ANGLE, RATE, FLEXOR_PRESSURE, EXTENSOR_PRESSURE, FLEXOR_COMMAND, EXTENSOR_COMMAND, DESIRED, DESIRED_RATE,
- FLEXOR_TENSION, EXTENSOR_TENSION, SURFACE, MEASURED_ANGLE) = range(13)
+(
+    TIME,
+    ANGLE,
+    RATE,
+    FLEXOR_PRESSURE,
+    EXTENSOR_PRESSURE,
+    FLEXOR_COMMAND,
+    EXTENSOR_COMMAND,
+    DESIRED,
+    DESIRED_RATE,
+    FLEXOR_TENSION,
+    EXTENSOR_TENSION,
+    SURFACE,
+    MEASURED_ANGLE,
+) = range(13)
 RECORD_COLUMNS = 13
 ANGLE_RESOLUTION, ANGLE_NOISE, PRESSURE_RESOLUTION, PRESSURE_NOISE, DELAY_SAMPLES = range(5)
 
@@ -40,8 +58,15 @@ class JointSensors:
     delay_samples: int = 0
 
     def to_vector(self) -> np.ndarray:
-        return np.array([self.angle_resolution, self.angle_noise, self.pressure_resolution, self.pressure_noise,
-                         float(self.delay_samples)])
+        return np.array(
+            [
+                self.angle_resolution,
+                self.angle_noise,
+                self.pressure_resolution,
+                self.pressure_noise,
+                float(self.delay_samples),
+            ]
+        )
 
 
 @njit(inline="never")
@@ -51,8 +76,25 @@ def _model_acceleration(time: float, z, p) -> float:
 
 
 @njit(inline="never", nogil=True)
-def run_joint_loop(p, p_model, z0, segments, law: int, gains, coefficients, exact: bool, sensors, noise,
-                   samples: int, steps: int, dt: float, a, b, c, stages: int):
+def run_joint_loop(
+    p,
+    p_model,
+    z0,
+    segments,
+    law: int,
+    gains,
+    coefficients,
+    exact: bool,
+    sensors,
+    noise,
+    samples: int,
+    steps: int,
+    dt: float,
+    a,
+    b,
+    c,
+    stages: int,
+):
     """The compiled loop. Returns ``(record (samples + 1, RECORD_COLUMNS), status, failed
     step, state)``; on a failure the record stops at the last good sample."""
     record = np.full((samples + 1, RECORD_COLUMNS), np.nan)
@@ -79,8 +121,20 @@ def run_joint_loop(p, p_model, z0, segments, law: int, gains, coefficients, exac
             exact_states = (z[0], z[1], _model_acceleration(time, z, p))
             angle, flexor_pressure, extensor_pressure = z[0], z[2], z[3]
         flexor, extensor, surface = joint_controller_step(
-            law, gains, coefficients, state, time, angle, flexor_pressure, extensor_pressure, reference,
-            sample_period, p_model, exact, exact_states)
+            law,
+            gains,
+            coefficients,
+            state,
+            time,
+            angle,
+            flexor_pressure,
+            extensor_pressure,
+            reference,
+            sample_period,
+            p_model,
+            exact,
+            exact_states,
+        )
         applied_f, applied_e = flexor, extensor
         if delayed:
             applied_f, applied_e = pending_f, pending_e
@@ -145,9 +199,17 @@ class JointLoopResult:
 
 
 def simulate_joint_closed_loop(
-    p: rig.JointParameters, controller: JointController, trajectory: Trajectory, *, model: rig.JointParameters,
-    sensors: JointSensors = JointSensors(), dt: float, duration: float | None = None, seed: int = 0,
-    method: str = "rk4", initial_state: np.ndarray | None = None,
+    p: rig.JointParameters,
+    controller: JointController,
+    trajectory: Trajectory,
+    *,
+    model: rig.JointParameters,
+    sensors: JointSensors = JointSensors(),
+    dt: float,
+    duration: float | None = None,
+    seed: int = 0,
+    method: str = "rk4",
+    initial_state: np.ndarray | None = None,
 ) -> JointLoopResult:
     """Run the joint ``p`` under ``controller`` tracking the angle ``trajectory`` [rad].
 
@@ -165,7 +227,9 @@ def simulate_joint_closed_loop(
     z0 = np.ascontiguousarray(initial_state, dtype=float)
     a, b, c, stages = integration_method(method).padded()
     noisy = sensors.angle_noise > 0.0 or sensors.pressure_noise > 0.0
-    noise = np.random.default_rng(seed).standard_normal((samples + 1, 3)) if noisy else np.zeros((samples + 1, 3))
+    noise = (
+        np.random.default_rng(seed).standard_normal((samples + 1, 3)) if noisy else np.zeros((samples + 1, 3))
+    )
     gains = controller.gains.to_vector()
     from famsim.control.joint import MAX_COMMAND
 
@@ -173,8 +237,24 @@ def simulate_joint_closed_loop(
     gains[MAX_COMMAND] = min(gains[MAX_COMMAND], p.flexor.valve.max_command, p.extensor.valve.max_command)
     exact = controller.estimator.exact
     record, status, failed_step, state = run_joint_loop(
-        p, model, z0, trajectory.segments, controller.code, gains, controller.estimator.coefficients(sample_period),
-        exact, sensors.to_vector(), noise, samples, steps, dt, a, b, c, stages)
+        p,
+        model,
+        z0,
+        trajectory.segments,
+        controller.code,
+        gains,
+        controller.estimator.coefficients(sample_period),
+        exact,
+        sensors.to_vector(),
+        noise,
+        samples,
+        steps,
+        dt,
+        a,
+        b,
+        c,
+        stages,
+    )
     status = int(status)
     message = "completed" if status == 0 else rig.failure_message(status, failed_step * dt, np.asarray(state))
     return JointLoopResult(record, status, message, sample_period)

@@ -32,9 +32,9 @@ import math
 import numpy as np
 
 from famsim._jit import njit
+from famsim.params import PlantParameters
 from famsim.plant import PIECEWISE_STIFFNESS, STATUS_NON_FINITE, interaction_force, muscle_limits
 from famsim.plant import derivatives as muscle_derivatives
-from famsim.params import PlantParameters
 
 NAME = "slider"
 PARAMETERS = PlantParameters
@@ -50,8 +50,16 @@ MAX_STAGES = 4
 
 
 @njit
-def derivatives(time: float, contraction: float, velocity: float, pressure: float, valve: float, command: float,
-                lag_rate: float, p):
+def derivatives(
+    time: float,
+    contraction: float,
+    velocity: float,
+    pressure: float,
+    valve: float,
+    command: float,
+    lag_rate: float,
+    p,
+):
     """``(xd [m/s], xdd [m/s^2], Pd [Pa/s], vd [V/s])`` for command ``command`` [V] with the
     valve's lag rate ``lag_rate = 2 pi f_v`` [1/s] (0: the valve acts on the command at once)."""
     if lag_rate > 0.0:
@@ -64,7 +72,9 @@ def derivatives(time: float, contraction: float, velocity: float, pressure: floa
 @njit
 def rhs_into(time: float, z: np.ndarray, command: float, p, out: np.ndarray) -> None:
     """Write ``zdot`` for state ``z`` and command ``command`` [V] into ``out`` (no allocation)."""
-    rates = derivatives(time, z[CONTRACTION], z[VELOCITY], z[PRESSURE], z[VALVE], command, p.valve.lag_rate, p)
+    rates = derivatives(
+        time, z[CONTRACTION], z[VELOCITY], z[PRESSURE], z[VALVE], command, p.valve.lag_rate, p
+    )
     out[CONTRACTION] = rates[0]
     out[VELOCITY] = rates[1]
     out[PRESSURE] = rates[2]
@@ -112,8 +122,20 @@ def check_state(z: np.ndarray, p) -> int:
 
 @njit
 def advance(
-    time: float, command: float, lag_rate: float, p, dt: float, a: np.ndarray, b: np.ndarray, c: np.ndarray,
-    stages: int, steps: int, rates: np.ndarray, state: np.ndarray, states: np.ndarray, first_step: int,
+    time: float,
+    command: float,
+    lag_rate: float,
+    p,
+    dt: float,
+    a: np.ndarray,
+    b: np.ndarray,
+    c: np.ndarray,
+    stages: int,
+    steps: int,
+    rates: np.ndarray,
+    state: np.ndarray,
+    states: np.ndarray,
+    first_step: int,
     record_every: int,
 ) -> tuple[int, int]:
     """Advance ``state`` (in place) by ``steps`` explicit RK steps of ``dt`` [s] from ``time``
@@ -152,13 +174,21 @@ def advance(
             stage_x = x + dt * (a[s, 0] * rates[0, 0] + a[s, 1] * rates[1, 0] + a[s, 2] * rates[2, 0])
             stage_v = v + dt * (a[s, 0] * rates[0, 1] + a[s, 1] * rates[1, 1] + a[s, 2] * rates[2, 1])
             stage_p = P + dt * (a[s, 0] * rates[0, 2] + a[s, 1] * rates[1, 2] + a[s, 2] * rates[2, 2])
-            rate_x, rate_v, rate_p = muscle_derivatives(start + c[s] * dt, stage_x, stage_v, stage_p, valve, p)
+            rate_x, rate_v, rate_p = muscle_derivatives(
+                start + c[s] * dt, stage_x, stage_v, stage_p, valve, p
+            )
             rates[s, 0] = rate_x
             rates[s, 1] = rate_v
             rates[s, 2] = rate_p
-        state[0] = x + dt * (b[0] * rates[0, 0] + b[1] * rates[1, 0] + b[2] * rates[2, 0] + b[3] * rates[3, 0])
-        state[1] = v + dt * (b[0] * rates[0, 1] + b[1] * rates[1, 1] + b[2] * rates[2, 1] + b[3] * rates[3, 1])
-        state[2] = P + dt * (b[0] * rates[0, 2] + b[1] * rates[1, 2] + b[2] * rates[2, 2] + b[3] * rates[3, 2])
+        state[0] = x + dt * (
+            b[0] * rates[0, 0] + b[1] * rates[1, 0] + b[2] * rates[2, 0] + b[3] * rates[3, 0]
+        )
+        state[1] = v + dt * (
+            b[0] * rates[0, 1] + b[1] * rates[1, 1] + b[2] * rates[2, 1] + b[3] * rates[3, 1]
+        )
+        state[2] = P + dt * (
+            b[0] * rates[0, 2] + b[1] * rates[1, 2] + b[2] * rates[2, 2] + b[3] * rates[3, 2]
+        )
         state[3] = valve
         enforce_stop(state, p)
         status = check_state(state, p)
@@ -179,7 +209,8 @@ def stage_rates() -> np.ndarray:
     return np.zeros((MAX_STAGES, STATE_COUNT))  # the valve's column stays 0: it is advanced exactly
 
 
-def initial_state(contraction: float = 0.0, velocity: float = 0.0, pressure: float = 0.0,
-                  valve: float = 0.0) -> np.ndarray:
+def initial_state(
+    contraction: float = 0.0, velocity: float = 0.0, pressure: float = 0.0, valve: float = 0.0
+) -> np.ndarray:
     """A slider state ``(x [m], xd [m/s], P [Pa], v [V])``."""
     return np.array([contraction, velocity, pressure, valve], dtype=float)

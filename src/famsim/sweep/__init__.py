@@ -18,22 +18,39 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from famsim.control.controller import Gains
 from famsim.files import write_json
 from famsim.progress import Progress
 from famsim.sweep.execute import (
-    RunCase, SweepError, expand, in_run_order, make_context, run_dask, run_local, simulate_case, stand_of,
+    RunCase,
+    SweepError,
+    expand,
+    in_run_order,
+    make_context,
+    run_dask,
+    run_local,
+    simulate_case,
+    stand_of,
 )
 from famsim.sweep.journal import Journal, JournalError
 from famsim.sweep.results import read_table, summarize, write_table
 from famsim.sweep.spec import SweepSpec, gains_before_overrides, load_sweep, parse_sweep
 
-__all__ = ["SweepError", "JournalError", "SweepOutcome", "load_sweep", "parse_sweep", "read_table", "resolve_gains",
-           "run_sweep"]
+__all__ = [
+    "SweepError",
+    "JournalError",
+    "SweepOutcome",
+    "load_sweep",
+    "parse_sweep",
+    "read_table",
+    "resolve_gains",
+    "run_sweep",
+]
 
 
 OUTPUT_FILES = ("runs.parquet", "summary.json", "error_distributions.png", "tolerance.png", "worst_case.png")
@@ -107,10 +124,14 @@ def run_sweep(
     """
     started = time.perf_counter()
     if gains is not None:
-        relative = [v.field for v in spec.variations if v.field.startswith("gains.") and v.relative is not None]
+        relative = [
+            v.field for v in spec.variations if v.field.startswith("gains.") and v.relative is not None
+        ]
         if relative:
-            raise ValueError(f"{', '.join(relative)} vary relative to the file's gains, not to the gains given "
-                             "here; give low and high in the sweep file instead")
+            raise ValueError(
+                f"{', '.join(relative)} vary relative to the file's gains, not to the gains given "
+                "here; give low and high in the sweep file instead"
+            )
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     digest = spec.digest()
@@ -127,9 +148,16 @@ def run_sweep(
     if existing is not None and "gains" in existing:
         resolved = _gains_from_json(existing["gains"])
     else:
-        resolved = (resolve_gains(spec, _say if progress else None) if gains is None else
-                    {name: value.replace(**spec.gain_overrides.get(name, {})) for name, value in gains.items()})
-    header = {"sweep": spec.name, "runs": spec.run_count, "gains": {k: v.to_dict() for k, v in resolved.items()}}
+        resolved = (
+            resolve_gains(spec, _say if progress else None)
+            if gains is None
+            else {name: value.replace(**spec.gain_overrides.get(name, {})) for name, value in gains.items()}
+        )
+    header = {
+        "sweep": spec.name,
+        "runs": spec.run_count,
+        "gains": {k: v.to_dict() for k, v in resolved.items()},
+    }
     context = make_context(spec, resolved)
     cases = expand(spec)
     with Journal.open(out, digest, header, restart=restart) as journal:
@@ -173,18 +201,24 @@ def run_sweep(
     return outcome
 
 
-def write_figures(spec: SweepSpec, context: Any, rows: list[dict[str, Any]], cases: list[RunCase],
-                  out: Path) -> list[Path]:
+def write_figures(
+    spec: SweepSpec, context: Any, rows: list[dict[str, Any]], cases: list[RunCase], out: Path
+) -> list[Path]:
     """The sweep's three figures; the worst run of each law is simulated again to draw it."""
     from famsim.sweep.figures import error_distribution_figure, tolerance_figure, worst_case_figure
 
-    files = [error_distribution_figure(spec, rows, out / "error_distributions.png"),
-             tolerance_figure(spec, rows, out / "tolerance.png")]
+    files = [
+        error_distribution_figure(spec, rows, out / "error_distributions.png"),
+        tolerance_figure(spec, rows, out / "tolerance.png"),
+    ]
     replays = []
     limits, bandwidths = [], []
     for law in spec.laws:
-        completed = [r for r in rows if r["law"] == law.name and r["status"] == "success"
-                     and r["max_abs_error_m"] is not None]
+        completed = [
+            r
+            for r in rows
+            if r["law"] == law.name and r["status"] == "success" and r["max_abs_error_m"] is not None
+        ]
         if not completed:
             continue
         worst = max(completed, key=lambda r: r["max_abs_error_m"])
@@ -194,8 +228,15 @@ def write_figures(spec: SweepSpec, context: Any, rows: list[dict[str, Any]], cas
         bandwidths.append(plant.valve.bandwidth)
         replays.append((f"{law.name}, run {worst['run_id']} ({worst['scenario']})", result, result.message))
     if replays:
-        files.append(worst_case_figure(spec, replays, out / "worst_case.png", command_limit=max(limits),
-                                       valve_bandwidth=min(bandwidths)))
+        files.append(
+            worst_case_figure(
+                spec,
+                replays,
+                out / "worst_case.png",
+                command_limit=max(limits),
+                valve_bandwidth=min(bandwidths),
+            )
+        )
     return files
 
 

@@ -16,9 +16,10 @@ import dataclasses
 import itertools
 import math
 import os
+from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from dataclasses import dataclass
-from typing import Any, Callable, Iterable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -30,7 +31,6 @@ from famsim.faults import Fault, SafeRange, first_excursion
 from famsim.params import PlantParameters
 from famsim.signal import SensorSettings
 from famsim.sweep.spec import SweepSpec, apply_values
-
 
 CONNECT_TIMEOUT = "5s"  # to reach a scheduler; a live one answers in milliseconds
 
@@ -69,9 +69,13 @@ class SweepContext:
 
 def make_context(spec: SweepSpec, gains: dict[str, Gains]) -> SweepContext:
     return SweepContext(
-        experiment=spec.experiment, trajectory=spec.trajectory, plant=spec.experiment.plant_for(spec.trajectory),
-        laws={law.name: law for law in spec.laws}, gains=dict(gains),
-        scenarios={scenario.name: scenario.faults for scenario in spec.scenarios}, safe_overrides=dict(spec.safe_overrides),
+        experiment=spec.experiment,
+        trajectory=spec.trajectory,
+        plant=spec.experiment.plant_for(spec.trajectory),
+        laws={law.name: law for law in spec.laws},
+        gains=dict(gains),
+        scenarios={scenario.name: scenario.faults for scenario in spec.scenarios},
+        safe_overrides=dict(spec.safe_overrides),
         tolerance=dict(spec.tolerance),
     )
 
@@ -92,7 +96,9 @@ def expand(spec: SweepSpec) -> list[RunCase]:
         sequence = np.random.SeedSequence(spec.seed, spawn_key=(sample,))
         values_sequence, noise_sequence = sequence.spawn(2)
         rng = np.random.default_rng(values_sequence)
-        draws.append((tuple((v.field, v.draw(rng)) for v in random), int(noise_sequence.generate_state(1)[0])))
+        draws.append(
+            (tuple((v.field, v.draw(rng)) for v in random), int(noise_sequence.generate_state(1)[0]))
+        )
     cases = []
     for point, grid_values in enumerate(points):
         for sample in range(spec.samples):
@@ -100,7 +106,9 @@ def expand(spec: SweepSpec) -> list[RunCase]:
             values = tuple((v.field, float(x)) for v, x in zip(grid, grid_values)) + drawn
             for law in spec.laws:
                 for scenario in spec.scenarios:
-                    cases.append(RunCase(len(cases), point, sample, law.name, scenario.name, noise_seed, values))
+                    cases.append(
+                        RunCase(len(cases), point, sample, law.name, scenario.name, noise_seed, values)
+                    )
     return cases
 
 
@@ -118,15 +126,30 @@ def simulate_case(context: SweepContext, case: RunCase) -> ClosedLoopResult:
     plant, sensors, gains = stand_of(context, case)
     # the controller keeps the law's nominal model: the varied stand is what it does not know
     controller = Controller(law.law, gains, experiment.sample_period, experiment.estimator, model=law.model)
-    return simulate_closed_loop(plant, controller, context.trajectory.trajectory, sensors=sensors,
-                                dt=experiment.integrator_step, seed=case.noise_seed, method=experiment.method,
-                                faults=context.scenarios[case.scenario])
+    return simulate_closed_loop(
+        plant,
+        controller,
+        context.trajectory.trajectory,
+        sensors=sensors,
+        dt=experiment.integrator_step,
+        seed=case.noise_seed,
+        method=experiment.method,
+        faults=context.scenarios[case.scenario],
+    )
 
 
 RESULT_COLUMNS: dict[str, str] = {
-    "status": "", "message": "", "failure_time_s": "s", "safe": "", "excursion_time_s": "s",
-    "excursion_quantity": "", "excursion_reason": "", "in_tolerance": "", "command_finite": "",
-    "command_within_limit": "", "max_abs_command_v": "V",
+    "status": "",
+    "message": "",
+    "failure_time_s": "s",
+    "safe": "",
+    "excursion_time_s": "s",
+    "excursion_quantity": "",
+    "excursion_reason": "",
+    "in_tolerance": "",
+    "command_finite": "",
+    "command_within_limit": "",
+    "max_abs_command_v": "V",
 }
 """Columns of a run's outcome after its parameters, with their SI units ("" for none)."""
 
@@ -140,21 +163,33 @@ def _finite_or_none(value: Any) -> float | None:
 
 def execute(context: SweepContext, case: RunCase) -> dict[str, Any]:
     """Run one case; its row of the sweep's table (JSON-able, SI, ``None`` for missing)."""
-    row: dict[str, Any] = {"run_id": case.run_id, "point": case.point, "sample": case.sample, "law": case.law,
-                           "scenario": case.scenario, "seed": case.noise_seed}
+    row: dict[str, Any] = {
+        "run_id": case.run_id,
+        "point": case.point,
+        "sample": case.sample,
+        "law": case.law,
+        "scenario": case.scenario,
+        "seed": case.noise_seed,
+    }
     row.update({name: value for name, value in case.values})
     outcome = dict.fromkeys(RESULT_COLUMNS)
     metrics: dict[str, float | None] = {}
     try:
         result = simulate_case(context, case)
     except ValueError as error:
-        outcome.update(status="refused", message=str(error), in_tolerance=False)  # not run: neither safe nor not
+        outcome.update(
+            status="refused", message=str(error), in_tolerance=False
+        )  # not run: neither safe nor not
     except Exception as error:  # noqa: BLE001 - a bug in one run is recorded, not allowed to lose the sweep
         outcome.update(status="error", message=f"{type(error).__name__}: {error}", in_tolerance=False)
     else:
         plant, _, gains = stand_of(context, case)
-        metrics = run_metrics(context.trajectory, result, command_limit=min(gains.max_command, plant.valve.max_command),
-                              valve_bandwidth=plant.valve.bandwidth)
+        metrics = run_metrics(
+            context.trajectory,
+            result,
+            command_limit=min(gains.max_command, plant.valve.max_command),
+            valve_bandwidth=plant.valve.bandwidth,
+        )
         # the default limits follow the drawn stand (its supply pressure, say); the file's override them
         safe = dataclasses.replace(SafeRange.for_plant(plant), **context.safe_overrides)
         excursion = first_excursion(result, safe)
@@ -162,8 +197,10 @@ def execute(context: SweepContext, case: RunCase) -> dict[str, Any]:
         limit = min(gains.max_command, plant.valve.max_command)
         finite = bool(np.all(np.isfinite(commands)))
         outcome.update(
-            status=result.status.name.lower(), message=result.message,
-            failure_time_s=_finite_or_none(result.failure_time), safe=excursion is None,
+            status=result.status.name.lower(),
+            message=result.message,
+            failure_time_s=_finite_or_none(result.failure_time),
+            safe=excursion is None,
             excursion_time_s=None if excursion is None else _finite_or_none(excursion.time),
             excursion_quantity=None if excursion is None else excursion.quantity,
             excursion_reason=None if excursion is None else excursion.reason,
@@ -171,8 +208,10 @@ def execute(context: SweepContext, case: RunCase) -> dict[str, Any]:
             command_within_limit=bool(finite and np.all(np.abs(commands) <= limit * (1 + 1e-12))),
             max_abs_command_v=_finite_or_none(np.max(np.abs(commands))) if commands.size else None,
         )
-        within = all(metrics.get(name) is not None and abs(metrics[name]) <= bound  # type: ignore[arg-type]
-                     for name, bound in context.tolerance.items())
+        within = all(
+            metrics.get(name) is not None and abs(metrics[name]) <= bound  # type: ignore[arg-type]
+            for name, bound in context.tolerance.items()
+        )
         outcome["in_tolerance"] = bool(result.ok and excursion is None and within)
     row.update(outcome)
     row.update({name: _finite_or_none(metrics.get(name)) for name in METRIC_UNITS})
@@ -185,11 +224,15 @@ def run_chunk(context: SweepContext, cases: Sequence[RunCase]) -> list[dict[str,
 
 
 def chunks(cases: Sequence[RunCase], size: int) -> list[list[RunCase]]:
-    return [list(cases[start:start + size]) for start in range(0, len(cases), size)]
+    return [list(cases[start : start + size]) for start in range(0, len(cases), size)]
 
 
-def run_local(context: SweepContext, cases: Sequence[RunCase], workers: int | None,
-              on_row: Callable[[dict[str, Any]], None]) -> None:
+def run_local(
+    context: SweepContext,
+    cases: Sequence[RunCase],
+    workers: int | None,
+    on_row: Callable[[dict[str, Any]], None],
+) -> None:
     """Run ``cases`` on ``workers`` threads here (default: the machine's cores), calling
     ``on_row`` from this thread as each run finishes. At most two runs per thread are queued
     ahead, so an interrupted sweep leaves little started and unrecorded."""
@@ -211,24 +254,35 @@ def run_local(context: SweepContext, cases: Sequence[RunCase], workers: int | No
             raise
 
 
-def run_dask(context: SweepContext, cases: Sequence[RunCase], address: str, chunk_size: int,
-             on_rows: Callable[[list[dict[str, Any]]], None]) -> None:
+def run_dask(
+    context: SweepContext,
+    cases: Sequence[RunCase],
+    address: str,
+    chunk_size: int,
+    on_rows: Callable[[list[dict[str, Any]]], None],
+) -> None:
     """Send ``cases`` in chunks to the Dask scheduler at ``address``; ``on_rows`` gets each
     chunk's rows as it comes back."""
     try:
         from distributed import Client, as_completed
     except ImportError as error:  # pragma: no cover - distributed is a dependency
-        raise SweepError(f"--scheduler needs Dask's distributed package ({error}); pip install distributed") from None
+        raise SweepError(
+            f"--scheduler needs Dask's distributed package ({error}); pip install distributed"
+        ) from None
     try:
         client = Client(address, timeout=CONNECT_TIMEOUT)
     except (OSError, TimeoutError) as error:
-        raise SweepError(f"cannot reach the Dask scheduler at {address} ({error}); start one (`dask scheduler`, "
-                         "then `dask worker ADDRESS` on each machine) or leave out --scheduler to run here") from None
+        raise SweepError(
+            f"cannot reach the Dask scheduler at {address} ({error}); start one (`dask scheduler`, "
+            "then `dask worker ADDRESS` on each machine) or leave out --scheduler to run here"
+        ) from None
     with client:
         futures = []
         try:
             shared = client.scatter(context, broadcast=True)
-            futures = [client.submit(run_chunk, shared, chunk, pure=False) for chunk in chunks(cases, chunk_size)]
+            futures = [
+                client.submit(run_chunk, shared, chunk, pure=False) for chunk in chunks(cases, chunk_size)
+            ]
             for future in as_completed(futures):
                 on_rows(future.result())
         except (KeyboardInterrupt, SystemExit):
@@ -236,10 +290,12 @@ def run_dask(context: SweepContext, cases: Sequence[RunCase], address: str, chun
             raise
         except Exception as error:  # noqa: BLE001 - no workers, a worker without famsim, a worker lost
             client.cancel(futures)
-            raise SweepError(f"the Dask cluster at {address} failed the sweep ({type(error).__name__}: {error}); "
-                             "check that it has workers and that each has famsim installed (`dask worker "
-                             f"{address}`). The runs finished so far are kept: run the same command again to "
-                             "resume") from None
+            raise SweepError(
+                f"the Dask cluster at {address} failed the sweep ({type(error).__name__}: {error}); "
+                "check that it has workers and that each has famsim installed (`dask worker "
+                f"{address}`). The runs finished so far are kept: run the same command again to "
+                "resume"
+            ) from None
 
 
 def in_run_order(rows: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:

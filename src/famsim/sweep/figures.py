@@ -25,14 +25,19 @@ def error_distribution_figure(spec: SweepSpec, rows: list[dict[str, Any]], path:
     scenario), with every run as a dot."""
     groups = _groups(spec, rows)
     figure, axes = plt.subplots(1, 2, figsize=(max(7.0, 1.1 * len(groups) + 3), 4.2))
-    for axis, metric, title in ((axes[0], "rms_error_m", "RMS error"), (axes[1], "max_abs_error_m", "max |error|")):
-        data = [[r[metric] * 1e3 for r in chosen if r["status"] == "success" and r[metric] is not None]
-                for _, chosen in groups]
+    for axis, metric, title in (
+        (axes[0], "rms_error_m", "RMS error"),
+        (axes[1], "max_abs_error_m", "max |error|"),
+    ):
+        data = [
+            [r[metric] * 1e3 for r in chosen if r["status"] == "success" and r[metric] is not None]
+            for _, chosen in groups
+        ]
         positions = list(range(1, len(groups) + 1))
         shown = [(p, d) for p, d in zip(positions, data) if d]
         if shown:
             axis.boxplot([d for _, d in shown], positions=[p for p, _ in shown], widths=0.5, showfliers=False)
-            for index, (position, values) in enumerate(shown):
+            for position, values in shown:
                 law_index = [law.name for law in spec.laws].index(groups[position - 1][1][0]["law"])
                 jitter = [position + 0.18 * ((i * 0.618) % 1 - 0.5) for i in range(len(values))]
                 axis.plot(jitter, values, ".", ms=3, alpha=0.5, color=LAW_COLORS[law_index % len(LAW_COLORS)])
@@ -46,7 +51,9 @@ def error_distribution_figure(spec: SweepSpec, rows: list[dict[str, Any]], path:
         axis.set_title(title, fontsize=9)
         axis.grid(True, alpha=0.3, which="both")
     figure.subplots_adjust(wspace=0.35)
-    figure.suptitle(f"{spec.name}: {spec.experiment.name} / {spec.trajectory.name}, {len(rows)} runs", fontsize=9)
+    figure.suptitle(
+        f"{spec.name}: {spec.experiment.name} / {spec.trajectory.name}, {len(rows)} runs", fontsize=9
+    )
     return _save(figure, path)
 
 
@@ -56,10 +63,19 @@ def tolerance_figure(spec: SweepSpec, rows: list[dict[str, Any]], path: Path) ->
     figure, axis = plt.subplots(figsize=(max(6.0, 0.9 * len(groups) + 2), 3.8))
     positions = list(range(len(groups)))
     shares_safe = [sum(bool(r["safe"]) for r in chosen) / max(len(chosen), 1) * 100 for _, chosen in groups]
-    shares_ok = [sum(bool(r["in_tolerance"]) for r in chosen) / max(len(chosen), 1) * 100 for _, chosen in groups]
-    axis.bar([p - 0.2 for p in positions], shares_safe, width=0.4, color="tab:blue", label="in the safe range")
-    axis.bar([p + 0.2 for p in positions], shares_ok, width=0.4, color="tab:green",
-             label="in tolerance" + ("" if spec.tolerance else " (no tolerance given: completed and safe)"))
+    shares_ok = [
+        sum(bool(r["in_tolerance"]) for r in chosen) / max(len(chosen), 1) * 100 for _, chosen in groups
+    ]
+    axis.bar(
+        [p - 0.2 for p in positions], shares_safe, width=0.4, color="tab:blue", label="in the safe range"
+    )
+    axis.bar(
+        [p + 0.2 for p in positions],
+        shares_ok,
+        width=0.4,
+        color="tab:green",
+        label="in tolerance" + ("" if spec.tolerance else " (no tolerance given: completed and safe)"),
+    )
     axis.set_xticks(positions, [label for label, _ in groups], fontsize=7)
     axis.set_ylabel("share of runs [%]")
     axis.set_ylim(0, 105)
@@ -69,10 +85,21 @@ def tolerance_figure(spec: SweepSpec, rows: list[dict[str, Any]], path: Path) ->
     return _save(figure, path)
 
 
-def worst_case_figure(spec: SweepSpec, replays: list[tuple[str, Any, str]], path: Path, *,
-                      command_limit: float | None = None, valve_bandwidth: float = 0.0) -> Path:
+def worst_case_figure(
+    spec: SweepSpec,
+    replays: list[tuple[str, Any, str]],
+    path: Path,
+    *,
+    command_limit: float | None = None,
+    valve_bandwidth: float = 0.0,
+) -> Path:
     """The worst run of each law (largest maximum error), replayed: desired and actual
     contraction, the error, the command (with its limits ``+-command_limit`` [V]) and the
     pressure; the legend counts valve reversals through the valve's lag at ``valve_bandwidth`` [Hz]."""
-    return tracking_figure(replays, f"{spec.name}: worst run of each law", path, command_limit=command_limit,
-                           valve_bandwidth=valve_bandwidth)
+    return tracking_figure(
+        replays,
+        f"{spec.name}: worst run of each law",
+        path,
+        command_limit=command_limit,
+        valve_bandwidth=valve_bandwidth,
+    )

@@ -34,8 +34,9 @@ class JournalError(ValueError):
 class Journal:
     """``Journal.open(folder, digest, header)``; ``append(row)`` per finished run; ``close()``."""
 
-    def __init__(self, path: Path, header: dict[str, Any], rows: dict[int, dict[str, Any]], handle: int,
-                 lock: int = -1) -> None:
+    def __init__(
+        self, path: Path, header: dict[str, Any], rows: dict[int, dict[str, Any]], handle: int, lock: int = -1
+    ) -> None:
         self.path = path
         self.header = header
         self.rows = rows
@@ -44,7 +45,7 @@ class Journal:
         self._last_sync = time.monotonic()
 
     @classmethod
-    def open(cls, folder: Path, digest: str, header: dict[str, Any], restart: bool = False) -> "Journal":
+    def open(cls, folder: Path, digest: str, header: dict[str, Any], restart: bool = False) -> Journal:
         """Open (or create) the journal in ``folder``.
 
         An existing journal of the same sweep (same ``digest``) is continued, and its header
@@ -60,7 +61,7 @@ class Journal:
             raise
 
     @classmethod
-    def _open(cls, path: Path, digest: str, header: dict[str, Any], restart: bool, lock: int) -> "Journal":
+    def _open(cls, path: Path, digest: str, header: dict[str, Any], restart: bool, lock: int) -> Journal:
         folder = path.parent
         rows: dict[int, dict[str, Any]] = {}
         kept_header: dict[str, Any] | None = None
@@ -73,7 +74,8 @@ class Journal:
             elif kept_header.get("digest") != digest:
                 raise JournalError(
                     f"{folder} holds runs of another sweep (digest {kept_header.get('digest')}, this one {digest}); "
-                    "use another --out folder, or --restart to discard those runs")
+                    "use another --out folder, or --restart to discard those runs"
+                )
             else:
                 with open(path, "r+b") as stream:  # drop a torn last line
                     stream.truncate(good_length)
@@ -95,7 +97,8 @@ class Journal:
         if header is not None and header.get("digest") != digest:
             raise JournalError(
                 f"{folder} holds runs of another sweep (digest {header.get('digest')}, this one {digest}); "
-                "use another --out folder, or --restart to discard those runs")
+                "use another --out folder, or --restart to discard those runs"
+            )
         return header
 
     def append(self, row: dict[str, Any]) -> None:
@@ -122,7 +125,7 @@ class Journal:
             os.close(self._lock)  # closing the descriptor releases the lock
             self._lock = -1
 
-    def __enter__(self) -> "Journal":
+    def __enter__(self) -> Journal:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -140,8 +143,10 @@ def _lock(folder: Path) -> int:
         fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
         os.close(handle)
-        raise JournalError(f"{folder}: another famsim sweep is running on this folder; wait for it, or use another "
-                           "--out folder") from None
+        raise JournalError(
+            f"{folder}: another famsim sweep is running on this folder; wait for it, or use another "
+            "--out folder"
+        ) from None
     return handle
 
 

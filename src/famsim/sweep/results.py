@@ -21,7 +21,14 @@ from famsim.files import atomic_write_bytes
 from famsim.sweep.execute import RESULT_COLUMNS
 from famsim.sweep.spec import SweepSpec
 
-IDENTITY_COLUMNS: dict[str, str] = {"run_id": "", "point": "", "sample": "", "law": "", "scenario": "", "seed": ""}
+IDENTITY_COLUMNS: dict[str, str] = {
+    "run_id": "",
+    "point": "",
+    "sample": "",
+    "law": "",
+    "scenario": "",
+    "seed": "",
+}
 _INTEGER_COLUMNS = {"run_id", "point", "sample", "seed"}
 _TEXT_COLUMNS = {"law", "scenario", "status", "message", "excursion_quantity", "excursion_reason"}
 _FLAG_COLUMNS = {"safe", "in_tolerance", "command_finite", "command_within_limit"}
@@ -53,8 +60,10 @@ def arrow_table(spec: SweepSpec, rows: list[dict[str, Any]]):  # noqa: ANN201 - 
             kind = pa.bool_()
         else:
             kind = pa.float64()
-            values = [None if v is None or (isinstance(v, float) and not math.isfinite(v)) else float(v)
-                      for v in values]
+            values = [
+                None if v is None or (isinstance(v, float) and not math.isfinite(v)) else float(v)
+                for v in values
+            ]
         arrays.append(pa.array(values, type=kind))
         fields.append(pa.field(name, kind))
     metadata = {"famsim": json.dumps({"units": units, "sweep": spec.name, "digest": spec.digest()})}
@@ -90,7 +99,9 @@ def _statistics(values: list[float]) -> dict[str, float | None]:
 EXCURSIONS_LISTED = 20
 
 
-def summarize(spec: SweepSpec, rows: list[dict[str, Any]], gains: dict[str, Any] | None = None) -> dict[str, Any]:
+def summarize(
+    spec: SweepSpec, rows: list[dict[str, Any]], gains: dict[str, Any] | None = None
+) -> dict[str, Any]:
     """``summary.json``: per law and scenario, how many runs completed, stayed in the safe
     range and in tolerance, the distribution of RMS and maximum error (completed runs), the
     worst run, and the runs that left the safe range with when and why; ``gains`` (each law's
@@ -105,40 +116,76 @@ def summarize(spec: SweepSpec, rows: list[dict[str, Any]], gains: dict[str, Any]
             safe = sum(r["safe"] is True for r in chosen)
             not_run = sum(r["status"] in ("refused", "error") for r in chosen)
             completed = [r for r in chosen if r["status"] == "success"]
-            worst = max(completed, key=lambda r: r["max_abs_error_m"] if r["max_abs_error_m"] is not None else -1,
-                        default=None)
-            groups.append({
-                "law": law.name, "scenario": scenario.name,
-                "faults": [fault.describe() for fault in scenario.faults],
-                "runs": len(chosen), "completed": len(completed), "not_run": not_run,
-                "safe": safe, "in_tolerance": sum(bool(r["in_tolerance"]) for r in chosen),
-                "share_safe": safe / len(chosen),
-                "share_in_tolerance": sum(bool(r["in_tolerance"]) for r in chosen) / len(chosen),
-                "commands_finite_and_saturated": all(bool(r["command_finite"]) and bool(r["command_within_limit"])
-                                                     for r in completed),
-                "rms_error_m": _statistics([r["rms_error_m"] for r in completed]),
-                "max_abs_error_m": _statistics([r["max_abs_error_m"] for r in completed]),
-                "worst_run": None if worst is None else {
-                    "run_id": worst["run_id"], "max_abs_error_m": worst["max_abs_error_m"],
-                    "values": {v.field: worst.get(v.field) for v in spec.variations}},
-                "statuses": {status: sum(r["status"] == status for r in chosen)
-                             for status in sorted({r["status"] for r in chosen})},
-                "excursions": [{"run_id": r["run_id"], "time_s": r["excursion_time_s"],
-                                "quantity": r["excursion_quantity"], "reason": r["excursion_reason"] or r["message"]}
-                               for r in unsafe[:EXCURSIONS_LISTED]],
-            })
+            worst = max(
+                completed,
+                key=lambda r: r["max_abs_error_m"] if r["max_abs_error_m"] is not None else -1,
+                default=None,
+            )
+            groups.append(
+                {
+                    "law": law.name,
+                    "scenario": scenario.name,
+                    "faults": [fault.describe() for fault in scenario.faults],
+                    "runs": len(chosen),
+                    "completed": len(completed),
+                    "not_run": not_run,
+                    "safe": safe,
+                    "in_tolerance": sum(bool(r["in_tolerance"]) for r in chosen),
+                    "share_safe": safe / len(chosen),
+                    "share_in_tolerance": sum(bool(r["in_tolerance"]) for r in chosen) / len(chosen),
+                    "commands_finite_and_saturated": all(
+                        bool(r["command_finite"]) and bool(r["command_within_limit"]) for r in completed
+                    ),
+                    "rms_error_m": _statistics([r["rms_error_m"] for r in completed]),
+                    "max_abs_error_m": _statistics([r["max_abs_error_m"] for r in completed]),
+                    "worst_run": None
+                    if worst is None
+                    else {
+                        "run_id": worst["run_id"],
+                        "max_abs_error_m": worst["max_abs_error_m"],
+                        "values": {v.field: worst.get(v.field) for v in spec.variations},
+                    },
+                    "statuses": {
+                        status: sum(r["status"] == status for r in chosen)
+                        for status in sorted({r["status"] for r in chosen})
+                    },
+                    "excursions": [
+                        {
+                            "run_id": r["run_id"],
+                            "time_s": r["excursion_time_s"],
+                            "quantity": r["excursion_quantity"],
+                            "reason": r["excursion_reason"] or r["message"],
+                        }
+                        for r in unsafe[:EXCURSIONS_LISTED]
+                    ],
+                }
+            )
     return {
-        "sweep": spec.name, "description": spec.description, "experiment": spec.experiment.name,
-        "trajectory": spec.trajectory.name, "laws": [law.name for law in spec.laws],
-        "scenarios": [s.name for s in spec.scenarios], "gains": spec.gain_source, "samples": spec.samples,
-        "grid_points": spec.grid_points, "runs": spec.run_count, "recorded": len(rows), "seed": spec.seed,
-        "digest": spec.digest(), "variations": [v.describe() for v in spec.variations],
+        "sweep": spec.name,
+        "description": spec.description,
+        "experiment": spec.experiment.name,
+        "trajectory": spec.trajectory.name,
+        "laws": [law.name for law in spec.laws],
+        "scenarios": [s.name for s in spec.scenarios],
+        "gains": spec.gain_source,
+        "samples": spec.samples,
+        "grid_points": spec.grid_points,
+        "runs": spec.run_count,
+        "recorded": len(rows),
+        "seed": spec.seed,
+        "digest": spec.digest(),
+        "variations": [v.describe() for v in spec.variations],
         "tolerance": spec.tolerance,
         "gain_values": {name: value.to_dict() for name, value in (gains or {}).items()},
-        "safe_range": {"nominal_stand": {"min_contraction_m": spec.safe.min_contraction,
-                                         "max_contraction_m": spec.safe.max_contraction,
-                                         "max_pressure_pa": spec.safe.max_pressure},
-                       "given": spec.safe_overrides,
-                       "note": "limits not given in [safe] follow each drawn stand (famsim.faults.SafeRange.for_plant)"},
-        "units": column_units(spec), "groups": groups,
+        "safe_range": {
+            "nominal_stand": {
+                "min_contraction_m": spec.safe.min_contraction,
+                "max_contraction_m": spec.safe.max_contraction,
+                "max_pressure_pa": spec.safe.max_pressure,
+            },
+            "given": spec.safe_overrides,
+            "note": "limits not given in [safe] follow each drawn stand (famsim.faults.SafeRange.for_plant)",
+        },
+        "units": column_units(spec),
+        "groups": groups,
     }

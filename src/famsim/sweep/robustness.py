@@ -88,10 +88,14 @@ def answer(study: RobustnessStudy, model_free: str = "qsmc", model_based: str = 
     free, based = _group(study, model_free), _group(study, model_based)
     free_ratio, based_ratio = degradation(study, model_free), degradation(study, model_based)
     if free_ratio is None or based_ratio is None:
-        return (f"No answer on {study.spec.experiment.name}: {model_free} or {model_based} has no nominal error to "
-                "compare with (its nominal run failed or tracked exactly), or none of its perturbed runs completed.")
+        return (
+            f"No answer on {study.spec.experiment.name}: {model_free} or {model_based} has no nominal error to "
+            "compare with (its nominal run failed or tracked exactly), or none of its perturbed runs completed."
+        )
     free_p95, based_p95 = free["rms_error_m"]["p95"], based["rms_error_m"]["p95"]
-    if free["completed"] != based["completed"]:  # a run that fails is worse than any error: fewer failures wins
+    if (
+        free["completed"] != based["completed"]
+    ):  # a run that fails is worse than any error: fewer failures wins
         verdict = "more robust than" if free["completed"] > based["completed"] else "less robust than"
     elif free_p95 * SIMILAR < based_p95:
         verdict = "more robust than"
@@ -99,22 +103,26 @@ def answer(study: RobustnessStudy, model_free: str = "qsmc", model_based: str = 
         verdict = "as robust as"
     else:
         verdict = "less robust than"
-    completed = (f"{free['completed']} of {free['runs']} {model_free} runs and {based['completed']} of "
-                 f"{based['runs']} {model_based} runs completed (the percentiles are over those)")
+    completed = (
+        f"{free['completed']} of {free['runs']} {model_free} runs and {based['completed']} of "
+        f"{based['runs']} {model_based} runs completed (the percentiles are over those)"
+    )
     if free_ratio > SIMILAR * based_ratio:
         spread = "grows more than"
     elif based_ratio > SIMILAR * free_ratio:
         spread = "grows less than"
     else:
         spread = "grows about as much as"
-    return (f"On this stand, the model-free {model_free} is **{verdict}** the model-based {model_based} under "
-            f"+-20 % on the tube, friction and load, judged by the 95th-percentile RMS error over the drawn stands: "
-            f"{_um(free_p95)} um against {_um(based_p95)} um (two within a factor {SIMILAR:g} count as equally robust). "
-            f"Relative to "
-            f"its own nominal error, {model_free}'s {spread} {model_based}'s: {free_ratio:.2f} times its nominal "
-            f"{_um(study.nominal_rms[model_free])} um, against {based_ratio:.2f} times "
-            f"{_um(study.nominal_rms[model_based])} um. {completed}; {free['safe']} and {based['safe']} stayed in the "
-            "safe range.")
+    return (
+        f"On this stand, the model-free {model_free} is **{verdict}** the model-based {model_based} under "
+        f"+-20 % on the tube, friction and load, judged by the 95th-percentile RMS error over the drawn stands: "
+        f"{_um(free_p95)} um against {_um(based_p95)} um (two within a factor {SIMILAR:g} count as equally robust). "
+        f"Relative to "
+        f"its own nominal error, {model_free}'s {spread} {model_based}'s: {free_ratio:.2f} times its nominal "
+        f"{_um(study.nominal_rms[model_free])} um, against {based_ratio:.2f} times "
+        f"{_um(study.nominal_rms[model_based])} um. {completed}; {free['safe']} and {based['safe']} stayed in the "
+        "safe range."
+    )
 
 
 def render_section(studies: list[RobustnessStudy]) -> list[str]:
@@ -122,20 +130,26 @@ def render_section(studies: list[RobustnessStudy]) -> list[str]:
     if not studies:
         return []
     lines = [
-        "## Robustness under model uncertainty", "",
+        "## Robustness under model uncertainty",
+        "",
         "Each experiment's laws, with the gains tuned on the nominal stand, run again on stands whose tube constants "
         "(C1, C2, C3), braid friction coefficient and load (moving mass and its damping) are each drawn uniformly "
         "within +-20 % of the preset's value; the controllers keep their nominal models. Every law meets the same "
         "drawn stands and the same sensor noise (a paired comparison). The seed (8.2.1) asks whether the model-free "
         "qSMC is as robust as the model-based SMC; 8.1.4 names the material constants as the main uncertainty. "
         "Errors in um; the degradation is the 95th percentile of the RMS error over its nominal value. "
-        "Every run is in `robustness/<sweep>/runs.parquet`.", "",
+        "Every run is in `robustness/<sweep>/runs.parquet`.",
+        "",
     ]
     for study in studies:
         spec = study.spec
-        lines += [f"### {spec.experiment.name}, {spec.trajectory.name}: {spec.samples} drawn stands", "",
-                  "| law | nominal RMS | median RMS | p95 RMS | max RMS | degradation | max abs error (max) | "
-                  "completed | safe |", "|---|---|---|---|---|---|---|---|---|"]
+        lines += [
+            f"### {spec.experiment.name}, {spec.trajectory.name}: {spec.samples} drawn stands",
+            "",
+            "| law | nominal RMS | median RMS | p95 RMS | max RMS | degradation | max abs error (max) | "
+            "completed | safe |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
         for law in spec.laws:
             group = _group(study, law.name)
             rms, peak = group["rms_error_m"], group["max_abs_error_m"]
@@ -143,24 +157,38 @@ def render_section(studies: list[RobustnessStudy]) -> list[str]:
             lines.append(
                 f"| {law.name} | {_um(study.nominal_rms.get(law.name))} | {_um(rms['median'])} | {_um(rms['p95'])} | "
                 f"{_um(rms['max'])} | {'–' if ratio is None else f'{ratio:.2f}'} | {_um(peak['max'])} | "
-                f"{group['completed']}/{group['runs']} | {group['safe']}/{group['runs']} |")
+                f"{group['completed']}/{group['runs']} | {group['safe']}/{group['runs']} |"
+            )
             for excursion in group["excursions"][:3]:
-                lines.append(f"|  | run {excursion['run_id']} left the safe range: {excursion['reason']} "
-                             "| | | | | | | |")
+                lines.append(
+                    f"|  | run {excursion['run_id']} left the safe range: {excursion['reason']} "
+                    "| | | | | | | |"
+                )
         lines.append("")
         for model_free, model_based in COMPARED:
             sentence = answer(study, model_free, model_based)
             if sentence:
                 lines += [sentence, ""]
-        lines += [f"![error distributions]({study.folder}/error_distributions.png)",
-                  f"![worst runs]({study.folder}/worst_case.png)", ""]
+        lines += [
+            f"![error distributions]({study.folder}/error_distributions.png)",
+            f"![worst runs]({study.folder}/worst_case.png)",
+            "",
+        ]
     return lines
 
 
 def studies_document(studies: list[RobustnessStudy]) -> list[dict[str, Any]]:
     """What ``robustness.json`` holds: each study's summary, nominal errors and degradations."""
-    return [{"sweep": s.spec.name, "experiment": s.spec.experiment.name, "trajectory": s.spec.trajectory.name,
-             "nominal_rms_error_m": s.nominal_rms,
-             "degradation": {law.name: degradation(s, law.name) for law in s.spec.laws},
-             "answers": [text for pair in COMPARED if (text := answer(s, *pair))], "summary": s.outcome.summary,
-             "elapsed_s": s.outcome.elapsed if math.isfinite(s.outcome.elapsed) else None} for s in studies]
+    return [
+        {
+            "sweep": s.spec.name,
+            "experiment": s.spec.experiment.name,
+            "trajectory": s.spec.trajectory.name,
+            "nominal_rms_error_m": s.nominal_rms,
+            "degradation": {law.name: degradation(s, law.name) for law in s.spec.laws},
+            "answers": [text for pair in COMPARED if (text := answer(s, *pair))],
+            "summary": s.outcome.summary,
+            "elapsed_s": s.outcome.elapsed if math.isfinite(s.outcome.elapsed) else None,
+        }
+        for s in studies
+    ]

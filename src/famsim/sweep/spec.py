@@ -43,27 +43,39 @@ import hashlib
 import json
 import math
 import tomllib
-from importlib import resources
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from famsim.config import ConfigError, _suggest, to_si
-from famsim.fields import field_paths, get_path, replace_path
 from famsim.control.controller import LAWS, Gains, check_gains
 from famsim.experiments.spec import (
-    _SENSOR_UNITS, METRIC_UNITS, ExperimentSpec, _check_keys, LawRun, TrajectorySpec, builtin_experiments, gain_unit,
-    gains_from_table, load_experiment,
+    _SENSOR_UNITS,
+    METRIC_UNITS,
+    ExperimentSpec,
+    LawRun,
+    TrajectorySpec,
+    _check_keys,
+    builtin_experiments,
+    gain_unit,
+    gains_from_table,
+    load_experiment,
 )
 from famsim.faults import Fault, SafeRange, fault_from_table
+from famsim.fields import field_paths, get_path, replace_path
 from famsim.params import PlantParameters
 from famsim.signal import SensorSettings
 
 GAIN_SOURCES = ("seed", "tuning-start", "tuned")
-STEP_METRICS = {"settling_time_s": "step", "lag_s": "step", "overshoot_m": "step",
-                "apparent_stiffness_n_per_m": "pushes"}
+STEP_METRICS = {
+    "settling_time_s": "step",
+    "lag_s": "step",
+    "overshoot_m": "step",
+    "apparent_stiffness_n_per_m": "pushes",
+}
 """Metrics only a trajectory with a step (or pushes) reports."""
 NOMINAL_SCENARIO = "nominal"
 FIELD_ROOTS = ("plant", "gains", "sensors", "stand")
@@ -94,7 +106,11 @@ def _plant_fields() -> dict[str, tuple[tuple[str, ...], Any]]:
     found = {}
     for name, (path, entry) in field_paths(PlantParameters).items():
         table = name.split(".")[0] if "." in name else ""
-        if entry.annotation is float and entry.declaration.in_toml and (table in _PLANT_SECTIONS or not table):
+        if (
+            entry.annotation is float
+            and entry.declaration.in_toml
+            and (table in _PLANT_SECTIONS or not table)
+        ):
             found[f"plant.{name}"] = (path, entry.declaration)
     return found
 
@@ -131,7 +147,9 @@ class Variation:
             return f"{self.field} over {len(self.values)} values from {min(self.values):.6g} to {max(self.values):.6g}{unit}"
         if self.relative is not None:
             spread = "+-" if self.kind == "uniform" else "std "
-            return f"{self.field} {self.kind} {spread}{self.relative * 100:g} % about {self.nominal:.6g}{unit}"
+            return (
+                f"{self.field} {self.kind} {spread}{self.relative * 100:g} % about {self.nominal:.6g}{unit}"
+            )
         if self.kind == "uniform":
             return f"{self.field} uniform on [{self.low:.6g}, {self.high:.6g}]{unit}"
         return f"{self.field} normal, mean {self.mean:.6g}, std {self.std:.6g}{unit}"
@@ -193,31 +211,60 @@ class SweepSpec:
         model (a preset or plant file may change under the same names), and famsim's version."""
         from famsim import __version__
 
-        sweep = {key: value for key, value in self.document.get("sweep", {}).items() if key not in RUN_ONLY_KEYS}
-        canonical = json.dumps({
-            "sweep": {**self.document, "sweep": sweep}, "experiment": self.experiment.document,
-            "plant": self.experiment.plant.to_dict(),
-            "models": {law.name: None if law.model is None else law.model.to_dict() for law in self.laws},
-            "famsim": __version__,
-        }, sort_keys=True, default=str)
+        sweep = {
+            key: value for key, value in self.document.get("sweep", {}).items() if key not in RUN_ONLY_KEYS
+        }
+        canonical = json.dumps(
+            {
+                "sweep": {**self.document, "sweep": sweep},
+                "experiment": self.experiment.document,
+                "plant": self.experiment.plant.to_dict(),
+                "models": {law.name: None if law.model is None else law.model.to_dict() for law in self.laws},
+                "famsim": __version__,
+            },
+            sort_keys=True,
+            default=str,
+        )
         return hashlib.sha256(canonical.encode("utf-8")).hexdigest()[:16]
 
 
 # ---- reading ---------------------------------------------------------------------------------------
 _TABLES = {
-    "sweep": ("name", "description", "experiment", "trajectory", "laws", "gains", "samples", "seed", "chunk_size",
-              "workers", "scheduler", "nominal"),
-    "vary": (), "tolerance": (), "safe": ("min_contraction", "max_contraction", "max_pressure"),
-    "scenarios": (), "gains": (),
+    "sweep": (
+        "name",
+        "description",
+        "experiment",
+        "trajectory",
+        "laws",
+        "gains",
+        "samples",
+        "seed",
+        "chunk_size",
+        "workers",
+        "scheduler",
+        "nominal",
+    ),
+    "vary": (),
+    "tolerance": (),
+    "safe": ("min_contraction", "max_contraction", "max_pressure"),
+    "scenarios": (),
+    "gains": (),
 }
 _VARY_KEYS = ("field", "relative", "low", "high", "mean", "std", "relative_std", "distribution", "values")
 
 
-def _integer(table: dict, key: str, where: str, default: int | None, low: int, high: int | None = None) -> int | None:
+def _integer(
+    table: dict, key: str, where: str, default: int | None, low: int, high: int | None = None
+) -> int | None:
     if key not in table:
         return default
     value = table[key]
-    if isinstance(value, bool) or not isinstance(value, int) or value < low or (high is not None and value > high):
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, int)
+        or value < low
+        or (high is not None and value > high)
+    ):
         span = f"from {low} to {high}" if high is not None else f"at least {low}"
         raise ConfigError(f"`{where}.{key}` ({value!r}) must be a whole number {span}")
     return value
@@ -226,7 +273,7 @@ def _integer(table: dict, key: str, where: str, default: int | None, low: int, h
 def _text(table: dict, key: str, where: str, default: str | None = None) -> str:
     if key not in table:
         if default is None:
-            raise ConfigError(f"`{where}.{key}` is missing; add it, e.g. {key} = \"...\"")
+            raise ConfigError(f'`{where}.{key}` is missing; add it, e.g. {key} = "..."')
         return default
     value = table[key]
     if not isinstance(value, str) or not value.strip():
@@ -242,14 +289,17 @@ def field_names(experiment: ExperimentSpec) -> list[str]:
     return names
 
 
-def _field_unit_and_nominal(path: str, spec: ExperimentSpec, laws: tuple[LawRun, ...], where: str,
-                            base_gains: dict[str, Gains]) -> tuple[str | None, float]:
+def _field_unit_and_nominal(
+    path: str, spec: ExperimentSpec, laws: tuple[LawRun, ...], where: str, base_gains: dict[str, Gains]
+) -> tuple[str | None, float]:
     """The SI unit of a varied field and its nominal value (the same for every law)."""
     known = field_names(spec)
     if path not in known:
-        raise ConfigError(f"`{where}.field` ({path!r}) is not a field a sweep can vary; {_suggest(path, known)}"
-                          f"fields start with {', '.join(FIELD_ROOTS)} (e.g. plant.tube.c1, gains.eta, "
-                          f"sensors.position_noise, stand.valve_bandwidth)")
+        raise ConfigError(
+            f"`{where}.field` ({path!r}) is not a field a sweep can vary; {_suggest(path, known)}"
+            f"fields start with {', '.join(FIELD_ROOTS)} (e.g. plant.tube.c1, gains.eta, "
+            f"sensors.position_noise, stand.valve_bandwidth)"
+        )
     parts = path.split(".")
     if path in _LEGACY_FIELDS:
         declared_field, unit = _LEGACY_FIELDS[path]
@@ -259,15 +309,17 @@ def _field_unit_and_nominal(path: str, spec: ExperimentSpec, laws: tuple[LawRun,
         return unit, float(nominal)
     if parts[0] == "plant":
         attributes, declaration = _PLANT_FIELDS[path]
-        unit = None if path[len("plant."):] in _UNITS_BY_MODEL else declaration.unit
+        unit = None if path[len("plant.") :] in _UNITS_BY_MODEL else declaration.unit
         return unit, float(get_path(spec.plant, attributes))
     if parts[0] == "sensors":
         return _SENSOR_UNITS[parts[1]], float(getattr(spec.sensors, parts[1]))
     name = parts[1]
     unused = [law.name for law in laws if name not in LAWS[law.law].required and name != "max_command"]
     if unused:
-        raise ConfigError(f"`{where}.field`: {', '.join(unused)} does not use gain {name!r}; vary it in a sweep of "
-                          "the laws that do, or leave it out")
+        raise ConfigError(
+            f"`{where}.field`: {', '.join(unused)} does not use gain {name!r}; vary it in a sweep of "
+            "the laws that do, or leave it out"
+        )
     units = {gain_unit(law.law, name, base_gains[law.name].reaching) for law in laws}
     nominals = {float(getattr(base_gains[law.name], name)) for law in laws}
     finite = {value for value in nominals if math.isfinite(value)}
@@ -278,8 +330,10 @@ def _field_unit_and_nominal(path: str, spec: ExperimentSpec, laws: tuple[LawRun,
 def _value(raw: Any, unit: str | None, where: str) -> float:
     if unit is None:  # no single unit: a plain number in SI
         if isinstance(raw, bool) or not isinstance(raw, (int, float)) or not math.isfinite(raw):
-            raise ConfigError(f"`{where}` ({raw!r}): this field has no single unit famsim knows (its unit differs "
-                              "between the laws, or depends on the model); give a plain number in SI")
+            raise ConfigError(
+                f"`{where}` ({raw!r}): this field has no single unit famsim knows (its unit differs "
+                "between the laws, or depends on the model); give a plain number in SI"
+            )
         return float(raw)
     example = f'"1 {unit}"' if unit else "1.0"
     return to_si(raw, unit, where, example)
@@ -299,14 +353,18 @@ def _lower_bound(path: str) -> tuple[float, bool] | None:
     return None
 
 
-def _check_value(path: str, value: float, where: str, laws: tuple[LawRun, ...], base_gains: dict[str, Gains]) -> None:
+def _check_value(
+    path: str, value: float, where: str, laws: tuple[LawRun, ...], base_gains: dict[str, Gains]
+) -> None:
     """Refuse a value (a grid value or a bound) that no run could use, before any run."""
     bound = _lower_bound(path)
     if bound is not None:
         minimum, strict = bound
         if value < minimum or (strict and value == minimum):
             word = "greater than" if strict else "at least"
-            raise ConfigError(f"`{where}` ({value:g} in SI) must be {word} {minimum:g} for {path}; correct it")
+            raise ConfigError(
+                f"`{where}` ({value:g} in SI) must be {word} {minimum:g} for {path}; correct it"
+            )
     if path.startswith("gains."):
         name = path.split(".")[1]
         for law in laws:
@@ -316,43 +374,63 @@ def _check_value(path: str, value: float, where: str, laws: tuple[LawRun, ...], 
                 raise ConfigError(f"`{where}` ({value:g} in SI): {error}") from None
 
 
-def _variation(table: Any, index: int, spec: ExperimentSpec, laws: tuple[LawRun, ...],
-               base_gains: dict[str, Gains]) -> Variation:
+def _variation(
+    table: Any, index: int, spec: ExperimentSpec, laws: tuple[LawRun, ...], base_gains: dict[str, Gains]
+) -> Variation:
     where = f"vary[{index}]"
     if not isinstance(table, dict):
-        raise ConfigError(f"`{where}` must be a table ([[vary]] field = \"plant.tube.c1\", relative = 0.2)")
+        raise ConfigError(f'`{where}` must be a table ([[vary]] field = "plant.tube.c1", relative = 0.2)')
     _check_keys(table, _VARY_KEYS, where)
     path = _text(table, "field", where)
     unit, nominal = _field_unit_and_nominal(path, spec, laws, where, base_gains)
-    given = {key for key in ("relative", "low", "high", "mean", "std", "relative_std", "values") if key in table}
-    distribution = _text(table, "distribution", where, "grid" if "values" in given else
-                         ("normal" if given & {"mean", "std", "relative_std"} else "uniform"))
-    forms = {"uniform": (("relative",), ("low", "high")), "normal": (("relative_std",), ("mean", "std")),
-             "grid": (("values",),)}
+    given = {
+        key for key in ("relative", "low", "high", "mean", "std", "relative_std", "values") if key in table
+    }
+    distribution = _text(
+        table,
+        "distribution",
+        where,
+        "grid" if "values" in given else ("normal" if given & {"mean", "std", "relative_std"} else "uniform"),
+    )
+    forms = {
+        "uniform": (("relative",), ("low", "high")),
+        "normal": (("relative_std",), ("mean", "std")),
+        "grid": (("values",),),
+    }
     if distribution not in forms:
         raise ConfigError(f"`{where}.distribution` ({distribution!r}) must be uniform, normal or grid")
     if not any(given == set(form) for form in forms[distribution]):
         wanted = " or ".join(" + ".join(form) for form in forms[distribution])
-        raise ConfigError(f"`{where}` ({path}) gives {', '.join(sorted(given)) or 'no spread'}; a {distribution} "
-                          f"variation takes {wanted}")
+        raise ConfigError(
+            f"`{where}` ({path}) gives {', '.join(sorted(given)) or 'no spread'}; a {distribution} "
+            f"variation takes {wanted}"
+        )
 
     def relative_of(key: str) -> float:
         value = table[key]
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 < value < 1.0:
-            raise ConfigError(f"`{where}.{key}` ({value!r}) must be a fraction between 0 and 1, e.g. 0.2 for 20 %")
+            raise ConfigError(
+                f"`{where}.{key}` ({value!r}) must be a fraction between 0 and 1, e.g. 0.2 for 20 %"
+            )
         other = "low and high" if key == "relative" else "mean and std"
         if math.isnan(nominal):
-            raise ConfigError(f"`{where}`: {path} has no single nominal value (the laws' values differ, or it is "
-                              f"not set), so there is nothing to spread about; give {other} instead")
+            raise ConfigError(
+                f"`{where}`: {path} has no single nominal value (the laws' values differ, or it is "
+                f"not set), so there is nothing to spread about; give {other} instead"
+            )
         if nominal == 0.0:
-            raise ConfigError(f"`{where}`: {path} is 0 on this stand, so a relative spread varies "
-                              f"nothing; give {other} instead")
+            raise ConfigError(
+                f"`{where}`: {path} is 0 on this stand, so a relative spread varies "
+                f"nothing; give {other} instead"
+            )
         return float(value)
 
     if distribution == "grid":
         raw = table["values"]
         if not isinstance(raw, list) or not raw:
-            raise ConfigError(f"`{where}.values` must be a non-empty list, e.g. values = [\"20 1/s\", \"40 1/s\"]")
+            raise ConfigError(
+                f'`{where}.values` must be a non-empty list, e.g. values = ["20 1/s", "40 1/s"]'
+            )
         values = tuple(_value(v, unit, f"{where}.values[{i}]") for i, v in enumerate(raw))
         for i, value in enumerate(values):
             _check_value(path, value, f"{where}.values[{i}]", laws, base_gains)
@@ -368,7 +446,9 @@ def _variation(table: Any, index: int, spec: ExperimentSpec, laws: tuple[LawRun,
             return Variation(path, "uniform", nominal, unit, low=low, high=high, relative=spread)
         low, high = _value(table["low"], unit, f"{where}.low"), _value(table["high"], unit, f"{where}.high")
         if not low < high:
-            raise ConfigError(f"`{where}`: low ({table['low']!r}) must be below high ({table['high']!r}); swap them")
+            raise ConfigError(
+                f"`{where}`: low ({table['low']!r}) must be below high ({table['high']!r}); swap them"
+            )
         _check_value(path, low, f"{where}.low", laws, base_gains)
         _check_value(path, high, f"{where}.high", laws, base_gains)
         return Variation(path, "uniform", nominal, unit, low=low, high=high)
@@ -384,22 +464,30 @@ def _variation(table: Any, index: int, spec: ExperimentSpec, laws: tuple[LawRun,
     bound = _lower_bound(path)
     if path.startswith("gains.") or (bound is not None and mean - NORMAL_REACH * std < bound[0]):
         floor = "zero" if bound is None else f"{bound[0]:g}"
-        raise ConfigError(f"`{where}`: a normal spread on {path} reaches below {floor} ({NORMAL_REACH:g} std under "
-                          "the mean), where no run could use it; give a smaller std, or a uniform low/high")
+        raise ConfigError(
+            f"`{where}`: a normal spread on {path} reaches below {floor} ({NORMAL_REACH:g} std under "
+            "the mean), where no run could use it; give a smaller std, or a uniform low/high"
+        )
     return Variation(path, "normal", nominal, unit, mean=mean, std=std, relative=relative)
 
 
 def _scenario(table: Any, index: int) -> Scenario:
     where = f"scenarios[{index}]"
     if not isinstance(table, dict):
-        raise ConfigError(f"`{where}` must be a table ([[scenarios]] name = \"...\", faults = [{{ kind = ... }}])")
+        raise ConfigError(
+            f'`{where}` must be a table ([[scenarios]] name = "...", faults = [{{ kind = ... }}])'
+        )
     _check_keys(table, ("name", "faults"), where)
     name = _text(table, "name", where)
     faults = table.get("faults")
     if not isinstance(faults, list) or not faults:
-        raise ConfigError(f"`{where}.faults` must be a non-empty list of fault tables, e.g. "
-                          "faults = [{ kind = \"stuck-valve\", start = \"8 s\", duration = \"1 s\" }]")
-    return Scenario(name, tuple(fault_from_table(item, f"{where}.faults[{i}]") for i, item in enumerate(faults)))
+        raise ConfigError(
+            f"`{where}.faults` must be a non-empty list of fault tables, e.g. "
+            'faults = [{ kind = "stuck-valve", start = "8 s", duration = "1 s" }]'
+        )
+    return Scenario(
+        name, tuple(fault_from_table(item, f"{where}.faults[{i}]") for i, item in enumerate(faults))
+    )
 
 
 def gains_before_overrides(law: LawRun, source: str) -> Gains:
@@ -410,7 +498,9 @@ def gains_before_overrides(law: LawRun, source: str) -> Gains:
     return law.tuning_start
 
 
-def parse_sweep(document: dict[str, Any], source: str = "<document>", folder: Path | None = None) -> SweepSpec:
+def parse_sweep(
+    document: dict[str, Any], source: str = "<document>", folder: Path | None = None
+) -> SweepSpec:
     """Validate a sweep document (parsed TOML) into SI; every error names its field."""
     try:
         return _parse(document, source, folder)
@@ -421,8 +511,10 @@ def parse_sweep(document: dict[str, Any], source: str = "<document>", folder: Pa
 def _parse(document: dict[str, Any], source: str, folder: Path | None) -> SweepSpec:
     for table in document:
         if table not in _TABLES:
-            raise ConfigError(f"`{table}` is not a known table; {_suggest(table, list(_TABLES))}"
-                              f"known tables: {', '.join(_TABLES)}")
+            raise ConfigError(
+                f"`{table}` is not a known table; {_suggest(table, list(_TABLES))}"
+                f"known tables: {', '.join(_TABLES)}"
+            )
     sweep = document.get("sweep")
     if not isinstance(sweep, dict):
         raise ConfigError("the [sweep] table is missing; add it with name, experiment and trajectory")
@@ -430,7 +522,11 @@ def _parse(document: dict[str, Any], source: str, folder: Path | None) -> SweepS
     name = _text(sweep, "name", "sweep")
     experiment_name = _text(sweep, "experiment", "sweep")
     reference = experiment_name
-    if experiment_name not in builtin_experiments() and folder is not None and not Path(reference).is_absolute():
+    if (
+        experiment_name not in builtin_experiments()
+        and folder is not None
+        and not Path(reference).is_absolute()
+    ):
         reference = str(folder / reference)
     try:
         experiment = load_experiment(reference)
@@ -439,17 +535,23 @@ def _parse(document: dict[str, Any], source: str, folder: Path | None) -> SweepS
     trajectories = [t.name for t in experiment.trajectories]
     trajectory_name = _text(sweep, "trajectory", "sweep", experiment.tune_on)
     if trajectory_name not in trajectories:
-        raise ConfigError(f"`sweep.trajectory` ({trajectory_name!r}) is not a trajectory of {experiment.name}; "
-                          f"{_suggest(trajectory_name, trajectories)}choose one of {', '.join(trajectories)}")
+        raise ConfigError(
+            f"`sweep.trajectory` ({trajectory_name!r}) is not a trajectory of {experiment.name}; "
+            f"{_suggest(trajectory_name, trajectories)}choose one of {', '.join(trajectories)}"
+        )
     law_names = [law.name for law in experiment.laws]
     chosen = sweep.get("laws", law_names)
     if not isinstance(chosen, list) or not chosen or not all(isinstance(n, str) for n in chosen):
-        raise ConfigError(f"`sweep.laws` ({chosen!r}) must be a non-empty list of law names, e.g. "
-                          f"laws = {json.dumps(law_names[:2])}")
+        raise ConfigError(
+            f"`sweep.laws` ({chosen!r}) must be a non-empty list of law names, e.g. "
+            f"laws = {json.dumps(law_names[:2])}"
+        )
     for law_name in chosen:
         if law_name not in law_names:
-            raise ConfigError(f"`sweep.laws`: {law_name!r} is not a law of {experiment.name}; "
-                              f"{_suggest(law_name, law_names)}choose from {', '.join(law_names)}")
+            raise ConfigError(
+                f"`sweep.laws`: {law_name!r} is not a law of {experiment.name}; "
+                f"{_suggest(law_name, law_names)}choose from {', '.join(law_names)}"
+            )
     if len(set(chosen)) != len(chosen):
         raise ConfigError(f"`sweep.laws` ({chosen!r}) names a law twice; list each once")
     laws = tuple(next(law for law in experiment.laws if law.name == n) for n in chosen)
@@ -459,28 +561,38 @@ def _parse(document: dict[str, Any], source: str, folder: Path | None) -> SweepS
     if gain_source == "seed":
         missing = [law.name for law in laws if law.seed_gains is None]
         if missing:
-            raise ConfigError(f"`sweep.gains` is \"seed\" but the seed gives no gains for {', '.join(missing)}; "
-                              "use \"tuning-start\" or \"tuned\", or leave those laws out")
+            raise ConfigError(
+                f'`sweep.gains` is "seed" but the seed gives no gains for {", ".join(missing)}; '
+                'use "tuning-start" or "tuned", or leave those laws out'
+            )
     overrides_table = document.get("gains", {})
     if not isinstance(overrides_table, dict):
-        raise ConfigError("`gains` must be a table of per-law tables, e.g. [gains.qsmc] eta = \"30 1/s\"")
+        raise ConfigError('`gains` must be a table of per-law tables, e.g. [gains.qsmc] eta = "30 1/s"')
     overrides: dict[str, dict[str, float]] = {}
     base_gains: dict[str, Gains] = {}
     for law in laws:
         base_gains[law.name] = gains_before_overrides(law, gain_source)
     for law_name, table in overrides_table.items():
         if law_name not in chosen:
-            raise ConfigError(f"`gains.{law_name}` is not a law of this sweep; {_suggest(law_name, chosen)}"
-                              f"laws: {', '.join(chosen)}")
+            raise ConfigError(
+                f"`gains.{law_name}` is not a law of this sweep; {_suggest(law_name, chosen)}"
+                f"laws: {', '.join(chosen)}"
+            )
         law = next(item for item in laws if item.name == law_name)
         if not isinstance(table, dict):
-            raise ConfigError(f"`gains.{law_name}` must be a table of gains, e.g. [gains.{law_name}] eta = \"30 1/s\"")
+            raise ConfigError(
+                f'`gains.{law_name}` must be a table of gains, e.g. [gains.{law_name}] eta = "30 1/s"'
+            )
         for key in table:
             if key in LAWS[law.law].required or key in ("max_command", "reaching"):
                 continue
-            raise ConfigError(f"`gains.{law_name}.{key}`: law {law.law!r} does not use gain {key!r}; it would change "
-                              f"nothing; set only {', '.join(LAWS[law.law].required)} or max_command")
-        parsed = gains_from_table(table, law.law, base_gains[law_name].reaching, f"gains.{law_name}", check=False)
+            raise ConfigError(
+                f"`gains.{law_name}.{key}`: law {law.law!r} does not use gain {key!r}; it would change "
+                f"nothing; set only {', '.join(LAWS[law.law].required)} or max_command"
+            )
+        parsed = gains_from_table(
+            table, law.law, base_gains[law_name].reaching, f"gains.{law_name}", check=False
+        )
         overrides[law_name] = {key: getattr(parsed, key) for key in table}
         base_gains[law_name] = base_gains[law_name].replace(**overrides[law_name])
         try:
@@ -501,48 +613,61 @@ def _parse(document: dict[str, Any], source: str, folder: Path | None) -> SweepS
     variations = tuple(_variation(item, i, experiment, laws, base_gains) for i, item in enumerate(vary))
     for index, variation in enumerate(variations):
         if variation.field.startswith("gains.") and variation.relative is not None and gain_source == "tuned":
-            raise ConfigError(f"`vary[{index}]`: a relative spread on {variation.field} would be about the tuning "
-                              "start, not the tuned value (known only after tuning); give low and high, or values")
+            raise ConfigError(
+                f"`vary[{index}]`: a relative spread on {variation.field} would be about the tuning "
+                "start, not the tuned value (known only after tuning); give low and high, or values"
+            )
     fields_seen = [v.field for v in variations]
     if len(set(fields_seen)) != len(fields_seen):
         twice = next(f for f in fields_seen if fields_seen.count(f) > 1)
         raise ConfigError(f"`vary` varies {twice} twice; give each field one [[vary]] table")
     grid_points = int(np.prod([len(v.values) for v in variations if v.kind == "grid"])) if variations else 1
     if samples > 1 and not any(v.kind != "grid" for v in variations):
-        raise ConfigError(f"`sweep.samples` is {samples}, but nothing is drawn at random ([[vary]] with relative, "
-                          "low/high or mean/std): every sample would be the same run; set samples = 1")
+        raise ConfigError(
+            f"`sweep.samples` is {samples}, but nothing is drawn at random ([[vary]] with relative, "
+            "low/high or mean/std): every sample would be the same run; set samples = 1"
+        )
 
     tolerance_table = document.get("tolerance", {})
     if not isinstance(tolerance_table, dict):
-        raise ConfigError("`tolerance` must be a table, e.g. [tolerance] rms_error_m = \"0.3 mm\"")
+        raise ConfigError('`tolerance` must be a table, e.g. [tolerance] rms_error_m = "0.3 mm"')
     tolerance: dict[str, float] = {}
     for key, raw in tolerance_table.items():
         if key not in METRIC_UNITS:
-            raise ConfigError(f"`tolerance.{key}` is not a metric; {_suggest(key, list(METRIC_UNITS))}"
-                              f"metrics: {', '.join(METRIC_UNITS)}")
+            raise ConfigError(
+                f"`tolerance.{key}` is not a metric; {_suggest(key, list(METRIC_UNITS))}"
+                f"metrics: {', '.join(METRIC_UNITS)}"
+            )
         needs = STEP_METRICS.get(key)
         chosen_trajectory = experiment.trajectory(trajectory_name)
-        if (needs == "step" and chosen_trajectory.step is None) or (needs == "pushes" and
-                                                                     chosen_trajectory.pushes is None):
-            raise ConfigError(f"`tolerance.{key}`: trajectory {trajectory_name!r} has no {needs}, so no run reports "
-                              f"{key}; remove it or sweep a trajectory with a {needs}")
+        if (needs == "step" and chosen_trajectory.step is None) or (
+            needs == "pushes" and chosen_trajectory.pushes is None
+        ):
+            raise ConfigError(
+                f"`tolerance.{key}`: trajectory {trajectory_name!r} has no {needs}, so no run reports "
+                f"{key}; remove it or sweep a trajectory with a {needs}"
+            )
         tolerance[key] = to_si(raw, METRIC_UNITS[key], f"tolerance.{key}", f'"1 {METRIC_UNITS[key]}"')
         if tolerance[key] < 0.0:
             raise ConfigError(f"`tolerance.{key}` ({raw!r}) must be zero or positive")
 
     safe_table = document.get("safe", {})
     if not isinstance(safe_table, dict):
-        raise ConfigError("`safe` must be a table, e.g. [safe] max_contraction = \"30 mm\"")
+        raise ConfigError('`safe` must be a table, e.g. [safe] max_contraction = "30 mm"')
     _check_keys(safe_table, _TABLES["safe"], "safe")
     default_safe = SafeRange.for_plant(experiment.plant)
     safe_units = {"min_contraction": "m", "max_contraction": "m", "max_pressure": "Pa"}
-    safe_values = {key: to_si(raw, safe_units[key], f"safe.{key}", f'"1 {"mm" if safe_units[key] == "m" else "kPa"}"')
-                   for key, raw in safe_table.items()}
+    safe_values = {
+        key: to_si(raw, safe_units[key], f"safe.{key}", f'"1 {"mm" if safe_units[key] == "m" else "kPa"}"')
+        for key, raw in safe_table.items()
+    }
     low = safe_values.get("min_contraction", default_safe.min_contraction)
     high = safe_values.get("max_contraction", default_safe.max_contraction)
     if not low < high:
-        raise ConfigError(f"`safe`: min_contraction ({low * 1e3:g} mm) must be below max_contraction "
-                          f"({high * 1e3:g} mm); correct one of them")
+        raise ConfigError(
+            f"`safe`: min_contraction ({low * 1e3:g} mm) must be below max_contraction "
+            f"({high * 1e3:g} mm); correct one of them"
+        )
     try:
         safe = dataclasses.replace(default_safe, **safe_values)
     except ValueError as error:
@@ -550,7 +675,9 @@ def _parse(document: dict[str, Any], source: str, folder: Path | None) -> SweepS
 
     nominal = sweep.get("nominal", True)
     if not isinstance(nominal, bool):
-        raise ConfigError(f"`sweep.nominal` ({nominal!r}) must be true or false (run a fault-free scenario too)")
+        raise ConfigError(
+            f"`sweep.nominal` ({nominal!r}) must be true or false (run a fault-free scenario too)"
+        )
     scenario_list = document.get("scenarios", [])
     if not isinstance(scenario_list, list):
         raise ConfigError("`scenarios` must be an array of tables ([[scenarios]])")
@@ -561,35 +688,59 @@ def _parse(document: dict[str, Any], source: str, folder: Path | None) -> SweepS
         raise ConfigError("`sweep.nominal` is false and there are no [[scenarios]]: nothing would run")
     scenario_names = [s.name for s in scenarios]
     if len(set(scenario_names)) != len(scenario_names):
-        raise ConfigError(f"scenario names must be unique (got {', '.join(scenario_names)}; "
-                          f"{NOMINAL_SCENARIO!r} is the fault-free one)")
+        raise ConfigError(
+            f"scenario names must be unique (got {', '.join(scenario_names)}; "
+            f"{NOMINAL_SCENARIO!r} is the fault-free one)"
+        )
     duration = experiment.trajectory(trajectory_name).trajectory.duration
     for scenario in scenarios:
         for fault in scenario.faults:
             if fault.start >= duration:
-                raise ConfigError(f"scenario {scenario.name!r}: a {fault.kind} fault starts at {fault.start:g} s, "
-                                  f"after the {duration:g} s run ends; start it earlier")
+                raise ConfigError(
+                    f"scenario {scenario.name!r}: a {fault.kind} fault starts at {fault.start:g} s, "
+                    f"after the {duration:g} s run ends; start it earlier"
+                )
 
     spec = SweepSpec(
-        name=name, description=_text(sweep, "description", "sweep", name), source=source, experiment=experiment,
-        experiment_name=experiment_name, trajectory=experiment.trajectory(trajectory_name), laws=laws,
-        gain_source=gain_source, gain_overrides=overrides, samples=samples, seed=seed, variations=variations,
-        scenarios=scenarios, tolerance=tolerance, safe=safe, safe_overrides=safe_values, chunk_size=chunk_size, workers=workers,
-        scheduler=scheduler, document=document,
+        name=name,
+        description=_text(sweep, "description", "sweep", name),
+        source=source,
+        experiment=experiment,
+        experiment_name=experiment_name,
+        trajectory=experiment.trajectory(trajectory_name),
+        laws=laws,
+        gain_source=gain_source,
+        gain_overrides=overrides,
+        samples=samples,
+        seed=seed,
+        variations=variations,
+        scenarios=scenarios,
+        tolerance=tolerance,
+        safe=safe,
+        safe_overrides=safe_values,
+        chunk_size=chunk_size,
+        workers=workers,
+        scheduler=scheduler,
+        document=document,
     )
     if grid_points * samples * len(laws) * len(scenarios) > 10_000_000:
-        raise ConfigError(f"the sweep has {spec.run_count} runs; famsim takes at most 10 million per sweep; "
-                          "split it")
+        raise ConfigError(
+            f"the sweep has {spec.run_count} runs; famsim takes at most 10 million per sweep; split it"
+        )
     return spec
 
 
 def check_scheduler(address: Any, where: str) -> str:
     """A Dask scheduler address must be ``tcp://HOST:PORT`` (or ``tls://``, ``inproc://``)."""
     if not isinstance(address, str) or "://" not in address or not address.split("://", 1)[1]:
-        raise ConfigError(f"`{where}` ({address!r}) must be a Dask scheduler address such as tcp://127.0.0.1:8786")
+        raise ConfigError(
+            f"`{where}` ({address!r}) must be a Dask scheduler address such as tcp://127.0.0.1:8786"
+        )
     protocol = address.split("://", 1)[0]
     if protocol not in ("tcp", "tls", "inproc", "ws", "wss", "ucx"):
-        raise ConfigError(f"`{where}` ({address!r}): {protocol!r} is not a Dask protocol; write tcp://HOST:PORT")
+        raise ConfigError(
+            f"`{where}` ({address!r}): {protocol!r} is not a Dask protocol; write tcp://HOST:PORT"
+        )
     return address
 
 
@@ -609,8 +760,10 @@ def load_sweep(path: str | Path) -> SweepSpec:
         path = builtin_sweep_path(str(path))
     path = Path(path)
     if not path.is_file():
-        raise ConfigError(f"{path}: no such sweep file; {_suggest(str(path), builtin_sweeps())}give the path of a "
-                          f"sweep TOML file or a built-in sweep: {', '.join(builtin_sweeps())}")
+        raise ConfigError(
+            f"{path}: no such sweep file; {_suggest(str(path), builtin_sweeps())}give the path of a "
+            f"sweep TOML file or a built-in sweep: {', '.join(builtin_sweeps())}"
+        )
     try:
         document = tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as error:
@@ -620,8 +773,9 @@ def load_sweep(path: str | Path) -> SweepSpec:
     return parse_sweep(document, str(path), path.parent)
 
 
-def apply_values(plant: PlantParameters, sensors: SensorSettings, gains: Gains,
-                 values: dict[str, float]) -> tuple[PlantParameters, SensorSettings, Gains]:
+def apply_values(
+    plant: PlantParameters, sensors: SensorSettings, gains: Gains, values: dict[str, float]
+) -> tuple[PlantParameters, SensorSettings, Gains]:
     """The stand, sensors and gains with ``values`` (field -> SI)."""
     sensor_changes: dict[str, float] = {}
     gain_changes: dict[str, float] = {}
