@@ -1,6 +1,7 @@
 """Force maps, the Festo catalog fits (issue 12) and preset inheritance."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -124,3 +125,127 @@ def test_summary_of_an_empty_branch_has_no_nan():
     )
     text = accuracy.summary()
     assert "nan" not in text and "depressurizing max no data" in text
+
+
+def _own_force_map(tmp_path, plant_name, bias_n=0.0):
+    """A force map the preset itself produces, written as a user's CSV, plus ``bias_n`` [N]."""
+    plant = load_plant(plant_name)
+    pressures = np.repeat([0.0, 300e3, 600e3], 6)
+    relative = np.tile(np.linspace(-0.02, 0.15, 6), 3)
+    from famsim.data import ForceMapData
+
+    blank = ForceMapData("own", pressures, relative, np.zeros_like(relative), True, series_labels(pressures))
+    force = model_forces(plant, blank, plant.geometry.relaxed_length) + bias_n
+    path = tmp_path / "own_map.csv"
+    from famsim.files import write_csv
+
+    write_csv(
+        path,
+        {"pressure [kPa]": pressures / 1e3, "relative contraction [1]": relative, "force [N]": force},
+    )
+    return path, force
+
+
+def test_compare_on_the_presets_own_force_map_is_exact(tmp_path, capsys):
+    path, force = _own_force_map(tmp_path, "festo-dmsp-40")
+    code = main(["compare", "--preset", "festo-dmsp-40", str(path), "--out", str(tmp_path / "cmp"), "--json"])
+    assert code == 0
+    import json
+
+    metrics = json.loads(capsys.readouterr().out)
+    overall = metrics["force_map"]
+    assert overall["max_abs_percent_of_max_force"] < 1e-9
+    # the holding lengths are roots found by bisection to machine precision
+    assert overall["max_abs_percent_of_stroke"] < 1e-6
+    assert overall["max_force_n"] == pytest.approx(np.abs(force).max())
+    names = {Path(p).name for p in metrics["written"]}
+    assert {"own_map_comparison.csv", "own_map_model.png", "own_map_error.png", "metrics.json"} <= names
+
+
+def test_compare_force_error_is_the_bias_over_the_largest_force(tmp_path, capsys):
+    bias = 12.5  # [N]
+    path, force = _own_force_map(tmp_path, "festo-dmsp-40", bias_n=bias)
+    code = main(["compare", "--preset", "festo-dmsp-40", str(path), "--out", str(tmp_path / "cmp")])
+    out = capsys.readouterr().out
+    assert code == 0 and "force map:" in out
+    import json
+
+    metrics = json.loads((tmp_path / "cmp" / "metrics.json").read_text())
+    expected = bias / np.abs(force).max() * 100.0  # the model is short by the bias everywhere
+    assert metrics["force_map"]["max_abs_percent_of_max_force"] == pytest.approx(expected, rel=1e-9)
+    table = np.genfromtxt(tmp_path / "cmp" / "own_map_comparison.csv", delimiter=",", names=True)
+    assert np.allclose(table["force_error__of_max_force"], -expected, rtol=1e-9)
+
+
+def _captured_figure(monkeypatch):
+    from famsim import plot
+
+    captured = []
+    monkeypatch.setattr(plot, "_save", lambda figure, path: captured.append(figure) or Path(path))
+    return plot, captured
+
+
+def test_force_map_figure_draws_one_curve_per_pressure(tmp_path, monkeypatch):
+    plot, captured = _captured_figure(monkeypatch)
+    from famsim.forcemap import compare_force_maps
+
+    data = catalog("festo-dmsp-20")
+    compare_force_maps(load_plant("festo-dmsp-20"), [data], tmp_path, figures=True)
+    model_figure = captured[0]
+    lines = model_figure.axes[0].get_lines()
+    pressures = sorted(set(data.pressure.tolist()))
+    # per pressure a marker series and a model line, plus the zero-force axis line
+    assert len(lines) == 2 * len(pressures) + 1
+    for line in lines[:-1]:  # no curve spans more than one pressure's range of lengths
+        x = np.asarray(line.get_xdata()) / 100.0
+        assert x.min() >= data.contraction.min() - 1e-12 and x.max() <= data.contraction.max() + 1e-12
+    assert len(model_figure.axes[0].get_legend().get_texts()) == len(pressures)
+
+
+def test_load_file_figure_has_no_line_from_one_load_to_the_next(monkeypatch):
+    plot, captured = _captured_figure(monkeypatch)
+    pressure = np.array([0.0, 300e3, 600e3, 300e3, 0.0, 0.0, 300e3, 600e3])
+    load = np.array([10.0] * 5 + [20.0] * 3)
+    contraction = pressure * 1e-8
+    pressurizing = np.array([True, True, True, False, False, True, True, True])
+    plot.quasi_static_comparison_figure(
+        pressure, contraction, contraction, pressurizing, "t", Path("x.png"), load=load
+    )
+    lines = captured[0].axes[0].get_lines()
+    # load 10 N: both branches; load 20 N: pressurizing only; each a data and a model line
+    assert len(lines) == 2 * 3
+    sizes = sorted(len(line.get_xdata()) for line in lines)
+    assert sizes == [2, 2, 3, 3, 3, 3]  # 10 N up: 3 rows, 10 N down: 2, 20 N up: 3
+
+
+def test_mullins_refused_when_the_data_never_reloads(tmp_path, capsys):
+    plant = load_plant("pam-23mm-full")
+    from famsim.data import QuasiStaticData
+    from famsim.identify import quasi_static_contractions, reloaded_rows
+
+    up = np.linspace(0.0, plant.fluid.rated_pressure, 10)
+    blank = QuasiStaticData("up", up, np.zeros_like(up), np.zeros_like(up), np.ones_like(up, dtype=bool))
+    x = quasi_static_contractions(plant, [blank])
+    assert reloaded_rows([QuasiStaticData("up", up, x, 0 * up, blank.pressurizing)]) == 0
+    # one cycle down again reloads below the maximum on every row but the top
+    cycle = np.concatenate([x, x[::-1][1:]])
+    down = QuasiStaticData("cycle", np.concatenate([up, up[::-1][1:]]), cycle, 0 * cycle, cycle > -1)
+    assert reloaded_rows([down]) == int(np.sum(x[::-1][1:] < x.max() - 1e-3 * x.max()))
+    from famsim.files import write_csv
+
+    write_csv(tmp_path / "up.csv", {"pressure [kPa]": up / 1e3, "contraction [mm]": x * 1e3})
+    code = main(
+        [
+            "fit",
+            "quasi-static",
+            str(tmp_path / "up.csv"),
+            "--preset",
+            "pam-23mm-full",
+            "--mullins",
+            "--out",
+            str(tmp_path / "x.toml"),
+        ]
+    )
+    err = capsys.readouterr().err
+    assert code == 2 and "no loading history" in err and err.count("\n") == 1
+    assert not (tmp_path / "x.toml").exists()

@@ -608,9 +608,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     out = _output_folder(args.out)
     plant = load_plant(args.preset)
-    tests, runs = read_measurements(args.data)
+    maps: list = []
+    tests, runs = read_measurements(args.data, maps)
     announce_compilation()
-    metrics = compare(plant, tests, runs, out, figures=not args.no_figures)
+    metrics = compare(plant, tests, runs, out, figures=not args.no_figures, maps=maps)
     if args.json:
         print(json.dumps(metrics, indent=2))
         return EXIT_OK
@@ -623,6 +624,15 @@ def cmd_compare(args: argparse.Namespace) -> int:
                 f"max {m['overall']['max_abs_percent']:.2f}, mean {m['overall']['mean_abs_percent']:.2f}; "
                 f"{verdict} the seed's {m['rule']}"
             )
+    if "force_map" in metrics:
+        m = metrics["force_map"]
+        verdict = "within" if m["within_target"] else "OUTSIDE"
+        print(
+            f"{plant.name}, force map: max {m['max_abs_percent_of_max_force']:.2f}% of max force "
+            f"{m['max_force_n']:.0f} N, max {m['max_abs_percent_of_stroke']:.2f}% of stroke "
+            f"{m['stroke_m'] * 1e3:.2f} mm (the largest contraction in the data; P > 0 curves); "
+            f"{verdict} {m['threshold_percent']:g}% in both"
+        )
     print(f"wrote {len(metrics['written'])} files to {args.out}")
     return EXIT_OK
 

@@ -439,3 +439,89 @@ def fit_force_map(
         tuple(m.source for m in maps),
         {"parameters": list(names), "metric": metric},
     )
+
+
+# ---- model against a force map (famsim compare) ----------------------------------------------
+
+CURVE_POINTS = 80
+"""Points of each modelled curve in the figures (the model is smooth between the data's lengths)."""
+
+
+def model_curve(plant: PlantParameters, pressure: float, contractions: np.ndarray) -> np.ndarray:
+    """The model's force [N] at gauge ``pressure`` [Pa] along ``contractions`` [m]."""
+    x = np.asarray(contractions, dtype=float)
+    return _forces(compiled(plant), np.full(x.shape[0], float(pressure)), x, np.ones_like(x))
+
+
+def compare_force_maps(plant: PlantParameters, maps: Sequence[ForceMapData], out, figures: bool = True):  # noqa: ANN001, ANN201
+    """``plant`` against force maps, for :func:`famsim.identify.compare`: per map a CSV of data
+    and model, the force-map figure (force against contraction, one curve per pressure, data
+    as markers and the model as lines, never a line from one pressure to the next) and its
+    error figure, under the folder ``out``.
+
+    Returns ``(files, overall, written)``: the accuracy per map and over all maps
+    (:meth:`ForceMapAccuracy.to_dict`, both % of stroke and % of maximum force), and the paths
+    written."""
+    from pathlib import Path
+
+    from famsim.files import column_name, write_csv
+
+    out = Path(out)
+    length = plant.geometry.relaxed_length
+    files: dict = {}
+    written: list[Path] = []
+    for data in maps:
+        accuracy = force_map_accuracy(plant, [data])
+        files[data.source] = accuracy.to_dict()
+        stem = Path(data.source).stem
+        contraction = data.contraction_at(length)
+        model_force = model_forces(plant, data, length)
+        holding = holding_contractions(plant, data)
+        force_error = (model_force - data.force) / accuracy.max_force * 100.0
+        stroke_error = (holding - contraction) / accuracy.stroke * 100.0
+        written.append(out / f"{stem}_comparison.csv")
+        write_csv(
+            written[-1],
+            {
+                column_name("pressure", "Pa"): data.pressure,
+                column_name("contraction", "m"): contraction,
+                column_name("force", "N"): data.force,
+                column_name("model force", "N"): model_force,
+                column_name("force error", "% of max force"): force_error,
+                column_name("model holding contraction", "m"): holding,
+                column_name("displacement error", "% of stroke"): stroke_error,
+                column_name("series", "1"): data.series,
+            },
+        )
+        if figures:
+            from famsim import plot
+
+            curves = []
+            for label in dict.fromkeys(data.series.tolist()):
+                keep = data.series == label
+                pressure = float(data.pressure[keep][0])
+                grid = np.linspace(contraction[keep].min(), contraction[keep].max(), CURVE_POINTS)
+                curves.append(
+                    plot.ForceMapCurve(
+                        pressure,
+                        contraction[keep],
+                        data.force[keep],
+                        grid,
+                        model_curve(plant, pressure, grid),
+                        force_error[keep],
+                        stroke_error[keep],
+                    )
+                )
+            title = f"{plant.name} against {stem}"
+            written.append(plot.force_map_figure(curves, length, title, out / f"{stem}_model.png"))
+            written.append(
+                plot.force_map_error_figure(
+                    curves,
+                    length,
+                    FORCE_MAP_THRESHOLD,
+                    f"{title}: errors ({accuracy.stroke * 1e3:.2f} mm stroke, {accuracy.max_force:.0f} N max force)",
+                    out / f"{stem}_error.png",
+                )
+            )
+    overall = force_map_accuracy(plant, maps).to_dict()
+    return files, overall, written

@@ -647,6 +647,31 @@ def _linear_stiffness_guess(plant: PlantParameters, tests: Sequence[QuasiStaticD
     return max(float(force / contraction[index]), 1.0)
 
 
+RELOAD_TOLERANCE = 1e-3
+"""[-] of the relaxed length: how far below the largest contraction so far a row must lie to
+count as unloaded or reloaded (below it, measurement noise on a monotone loading)."""
+
+
+def reloaded_rows(tests: Sequence[QuasiStaticData], prior_contraction: float = 0.0) -> int:
+    """How many rows of ``tests`` (in their order, one history) lie below the largest
+    contraction [m] reached before them (``prior_contraction`` before the first), by more
+    than :data:`RELOAD_TOLERANCE` of the stroke seen: the rows on which the Ogden-Roxburgh
+    softening acts. With none, the Mullins constants cannot change the fit (the tube is only
+    ever loaded to a new maximum, where the softening factor is one)."""
+    largest = max(float(prior_contraction), 0.0)
+    stroke = max(
+        largest, max((float(np.max(t.contraction)) for t in tests if t.contraction.size), default=0.0)
+    )
+    margin = RELOAD_TOLERANCE * stroke
+    count = 0
+    for test in tests:
+        for value in test.contraction:
+            if value < largest - margin:
+                count += 1
+            largest = max(largest, float(value))
+    return count
+
+
 def fit_quasi_static(
     plant: PlantParameters,
     tests: Sequence[QuasiStaticData],
@@ -678,6 +703,12 @@ def fit_quasi_static(
         start = plant.replace(
             tube=dataclasses.replace(plant.tube, model=StiffnessModel.LINEAR),
             mullins=dataclasses.replace(plant.mullins, r=0.0),
+        )
+    if mullins and not reloaded_rows(tests, plant.mullins.prior_contraction):
+        raise FitError(
+            "--mullins: the data carries no loading history to inform the Mullins softening (no row "
+            "returns below the largest contraction reached before it, so r, m and beta change nothing the "
+            "data shows); give a test that unloads or reloads below its maximum, or fit without --mullins"
         )
     if stiffness == "mooney-rivlin" and not mullins and plant.mullins.enabled:
         mullins = True  # a preset with Mullins softening is fitted with it
@@ -945,15 +976,28 @@ def fit_report_lines(fit: FitResult) -> list[str]:
 # ---- famsim compare --------------------------------------------------------------------------
 
 
-def read_measurements(paths: Sequence[str]) -> tuple[list[QuasiStaticData], list[DynamicData]]:
-    """Every file read and checked before any work (a bad one stops all, nothing written)."""
-    from famsim.data import DataKind, detect_kind, read_dynamic, read_quasi_static
+def read_measurements(
+    paths: Sequence[str], maps: list | None = None
+) -> tuple[list[QuasiStaticData], list[DynamicData]]:
+    """Every file read and checked before any work (a bad one stops all, nothing written).
+    Force maps (quasi-static files with a force column) are refused unless a list ``maps`` is
+    given to collect them into (:class:`famsim.data.ForceMapData`)."""
+    from famsim.data import (
+        DataKind,
+        detect_kind,
+        is_force_map,
+        read_dynamic,
+        read_force_map,
+        read_quasi_static,
+    )
 
     tests: list[QuasiStaticData] = []
     runs: list[DynamicData] = []
     for path in paths:
         if detect_kind(path) == DataKind.DYNAMIC:
             runs.append(read_dynamic(path))
+        elif maps is not None and is_force_map(path):
+            maps.append(read_force_map(path))
         else:
             tests.append(read_quasi_static(path))
     return tests, runs
@@ -965,12 +1009,15 @@ def compare(
     runs: Sequence[DynamicData],
     out,  # noqa: ANN001
     figures: bool = True,
+    maps: Sequence = (),
 ) -> dict:
     """Model against measurements (:func:`read_measurements`): per file a CSV of data and
     model, the model-vs-data and error figures (seed figures A.1-A.4, A.11-A.14 for
-    quasi-static files; A.5-A.10, A.15-A.20 style for dynamic ones), and ``metrics.json`` with
-    the seed's accuracy per file and per kind, all under the folder ``out``. Quasi-static
-    files are one loading history, in the order given. Returns the metrics."""
+    quasi-static files; A.5-A.10, A.15-A.20 style for dynamic ones; force against length,
+    one curve per pressure, for force maps, :func:`famsim.forcemap.compare_force_maps`), and
+    ``metrics.json`` with the seed's accuracy per file and per kind (force maps: % of stroke
+    and % of maximum force), all under the folder ``out``. Quasi-static files are one
+    loading history, in the order given. Returns the metrics."""
     from pathlib import Path
 
     from famsim.files import column_name, write_csv, write_json
@@ -1010,6 +1057,7 @@ def compare(
                         test.pressurizing,
                         f"{plant.name} against {stem}",
                         out / f"{stem}_model.png",
+                        load=test.load,
                     )
                 )
                 written.append(
@@ -1073,6 +1121,13 @@ def compare(
                     )
                 )
         metrics["dynamic"] = dynamic_accuracy(plant, runs).to_dict()
+    if maps:
+        from famsim.forcemap import compare_force_maps
+
+        files, overall, paths = compare_force_maps(plant, maps, out, figures=figures)
+        metrics["files"].update(files)
+        metrics["force_map"] = overall
+        written.extend(paths)
     written.append(out / "metrics.json")
     metrics["written"] = [str(p) for p in written]
     write_json(written[-1], metrics)

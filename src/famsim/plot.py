@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import io
 from pathlib import Path
+from typing import NamedTuple
 
 import matplotlib
+import numpy as np
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -164,27 +166,57 @@ def stiffness_figure(runs: list, title: str, path: Path) -> Path:
 
 
 def _branch_masks(pressurizing):  # noqa: ANN001, ANN202 - bool array
-    import numpy as np
-
     flags = np.asarray(pressurizing, dtype=bool)
     return ((Branch.PRESSURIZING, flags), (Branch.DEPRESSURIZING, ~flags))
 
 
-def quasi_static_comparison_figure(pressure, measured, model, pressurizing, title: str, path: Path) -> Path:  # noqa: ANN001
-    """Measured (markers) and modelled (lines) contraction [mm] against pressure [kPa], by branch."""
+def quasi_static_comparison_figure(
+    pressure,
+    measured,
+    model,
+    pressurizing,
+    title: str,
+    path: Path,
+    load=None,  # noqa: ANN001 - arrays
+) -> Path:
+    """Measured (markers) and modelled (lines) contraction [mm] against pressure [kPa], by
+    branch; with ``load`` [N], one curve per load held (a series) and branch, so that no line
+    runs from one load's curve into the next."""
     figure, axis = plt.subplots(figsize=(6, 4))
-    for (branch, mask), colour in zip(_branch_masks(pressurizing), ("C0", "C1")):
-        axis.plot(
-            pressure[mask] / 1e3, measured[mask] * 1e3, "o", ms=3, color=colour, label=f"data, {branch.value}"
-        )
-        axis.plot(
-            pressure[mask] / 1e3, model[mask] * 1e3, "-", color=colour, lw=1, label=f"model, {branch.value}"
-        )
+    load = np.zeros_like(np.asarray(pressure, dtype=float)) if load is None else np.asarray(load, dtype=float)
+    series = np.zeros(load.shape[0], dtype=int)
+    series[1:] = np.cumsum(load[1:] != load[:-1])
+    labels = list(dict.fromkeys(series.tolist()))
+    for number, label in enumerate(labels):
+        in_series = series == label
+        held = f", {load[in_series][0]:.4g} N" if len(labels) > 1 else ""
+        for (branch, mask), colour, marker in zip(_branch_masks(pressurizing), ("C0", "C1"), ("o", "s")):
+            if len(labels) > 1:
+                colour = f"C{number % 10}"
+            rows = mask & in_series
+            if not rows.any():
+                continue
+            axis.plot(
+                pressure[rows] / 1e3,
+                measured[rows] * 1e3,
+                marker,
+                ms=3,
+                color=colour,
+                label=f"data, {branch.value}{held}",
+            )
+            axis.plot(
+                pressure[rows] / 1e3,
+                model[rows] * 1e3,
+                "-" if branch == Branch.PRESSURIZING else "--",
+                color=colour,
+                lw=1,
+                label=f"model, {branch.value}{held}",
+            )
     axis.set_xlabel("pressure [kPa]")
     axis.set_ylabel("contraction [mm]")
     axis.set_title(title, fontsize=9)
     axis.grid(True, alpha=0.3)
-    axis.legend(fontsize=7)
+    axis.legend(fontsize=6 if len(labels) > 1 else 7)
     return _save(figure, path)
 
 
@@ -243,6 +275,71 @@ def dynamic_error_figure(time, error_percent, threshold: float, title: str, path
     figure, axis = plt.subplots(figsize=(7, 3))
     axis.plot(time, error_percent)
     _error_axis(axis, threshold, "time [s]", f"{title} (dashed: seed's mean {threshold:g}%)")
+    return _save(figure, path)
+
+
+class ForceMapCurve(NamedTuple):
+    """One pressure of a force map, for the figures: the data, the model on a fine grid, and
+    the errors at the data's points."""
+
+    pressure: float  # [Pa] gauge
+    contraction: np.ndarray  # [m] held lengths of the data
+    force: np.ndarray  # [N] measured
+    grid: np.ndarray  # [m] the model's contractions
+    model_force: np.ndarray  # [N] the model along grid
+    force_error_percent: np.ndarray  # model minus data, % of max force
+    stroke_error_percent: np.ndarray  # holding length minus data, % of stroke (NaN at P = 0)
+
+
+def _relative(contraction, relaxed_length: float):  # noqa: ANN001, ANN202
+    return contraction / relaxed_length * 100.0
+
+
+def force_map_figure(curves: list[ForceMapCurve], relaxed_length: float, title: str, path: Path) -> Path:
+    """Force [N] against relative contraction [% of L0], one colour per pressure: the data as
+    markers, the model as a line over the same lengths (no line joins two pressures)."""
+    figure, axis = plt.subplots(figsize=(6.5, 4.5))
+    for index, curve in enumerate(curves):
+        colour = f"C{index % 10}"
+        axis.plot(
+            _relative(curve.contraction, relaxed_length),
+            curve.force,
+            "o",
+            ms=3.5,
+            color=colour,
+            label=f"{curve.pressure / 1e3:.0f} kPa",
+        )
+        axis.plot(_relative(curve.grid, relaxed_length), curve.model_force, "-", lw=1, color=colour)
+    axis.axhline(0.0, color="0.6", lw=0.6)
+    axis.set_xlabel("contraction [% of L0]")
+    axis.set_ylabel("force [N]")
+    axis.set_title(f"{title} (markers: data; lines: model)", fontsize=9)
+    axis.grid(True, alpha=0.3)
+    axis.legend(fontsize=7, ncol=2)
+    return _save(figure, path)
+
+
+def force_map_error_figure(
+    curves: list[ForceMapCurve], relaxed_length: float, threshold: float, title: str, path: Path
+) -> Path:
+    """The model's errors on a force map against relative contraction, per pressure: force as
+    % of the largest measured force (top) and holding length as % of stroke (bottom, P > 0)."""
+    figure, axes = plt.subplots(2, 1, figsize=(6.5, 5.5), sharex=True)
+    for index, curve in enumerate(curves):
+        colour = f"C{index % 10}"
+        x = _relative(curve.contraction, relaxed_length)
+        label = f"{curve.pressure / 1e3:.0f} kPa"
+        axes[0].plot(x, curve.force_error_percent, "o-", ms=3, lw=0.8, color=colour, label=label)
+        if curve.pressure > 0.0:
+            axes[1].plot(x, curve.stroke_error_percent, "o-", ms=3, lw=0.8, color=colour, label=label)
+    for axis, unit in zip(axes, ("% of max force", "% of stroke")):
+        for level in (threshold, -threshold):
+            axis.axhline(level, color="0.5", ls="--", lw=0.8)
+        axis.set_ylabel(f"error [{unit}]")
+        axis.grid(True, alpha=0.3)
+    axes[1].set_xlabel("contraction [% of L0]")
+    axes[0].set_title(f"{title} (dashed: {threshold:g}%)", fontsize=9)
+    axes[0].legend(fontsize=7, ncol=2)
     return _save(figure, path)
 
 
