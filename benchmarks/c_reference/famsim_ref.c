@@ -25,6 +25,8 @@
  * derived values included), the gain vector, the filter coefficients (scipy's Butterworth
  * design), the sensors, the segment table and the initial state (famsim's resting_state).
  *
+ * Build: cc -std=c99 -O2 -ffp-contract=off -o famsim_ref famsim_ref.c -lm (optionally specialised,
+ * see SPECIALISED below).
  * Usage: famsim_ref CASE_FILE REPEAT [RECORD_OUT]
  *   runs the loop REPEAT times, prints {"times_s": [...], "status": n} on stdout and, with
  *   RECORD_OUT, writes the last run's record ((samples + 1) x 15 doubles, famsim's columns).
@@ -76,6 +78,29 @@ typedef struct {
     int ends_model;
 } Plant;
 
+/* ---- model selection: read at run time, or fixed at compile time -------------------------
+ * Built with -DSPECIALISED -DSPEC_TUBE=.. -DSPEC_FRICTION=.. -DSPEC_BRAID=.. -DSPEC_FLUID=..
+ * -DSPEC_VALVE=.. -DSPEC_LAW=.., the model codes are constants: the compiler drops the
+ * branches and the code of every model the case does not use (what issue 17 part 1 asks of
+ * famsim's compiled plants), and the program refuses a case of another combination. The
+ * arithmetic is the same either way (no -ffast-math: nothing is folded that IEEE rounding
+ * would notice), so both builds give the same record. */
+#ifdef SPECIALISED
+#define TUBE_MODEL(p) SPEC_TUBE
+#define FRICTION_MODEL(p) SPEC_FRICTION
+#define BRAID_DEFORMATION(p) SPEC_BRAID
+#define FLUID_KIND(p) SPEC_FLUID
+#define VALVE_MODEL(p) SPEC_VALVE
+#define LAW(cs) SPEC_LAW
+#else
+#define TUBE_MODEL(p) ((p)->tube_model)
+#define FRICTION_MODEL(p) ((p)->friction_model)
+#define BRAID_DEFORMATION(p) ((p)->braid_deformation)
+#define FLUID_KIND(p) ((p)->fluid_kind)
+#define VALVE_MODEL(p) ((p)->valve_model)
+#define LAW(cs) ((cs)->law)
+#endif
+
 /* ---- small helpers with numba's semantics ------------------------------------------------- */
 static double fmin2(double a, double b) { return a < b ? a : b; }
 static double fmax2(double a, double b) { return a > b ? a : b; }
@@ -101,7 +126,7 @@ static void braid_state(double contraction, double pressure, const Plant *p, dou
 {
     *length = p->relaxed_length - contraction;
     *braid = p->braid_length;
-    if (p->braid_deformation) {
+    if (BRAID_DEFORMATION(p)) {
         double stiffness = braid_axial_stiffness(p);
         double load = fmax2(pressure, 0.0);
         double denominator = 1.0 - p->braid_length * load * (*length) / stiffness;
@@ -131,7 +156,7 @@ static double mooney_rivlin_force(double length, double braid, const Plant *p)
 
 static double tube_force(double contraction, double pressure, double length, double braid, const Plant *p)
 {
-    if (p->tube_model == LINEAR_TUBE) return p->stiffness * contraction;
+    if (TUBE_MODEL(p) == LINEAR_TUBE) return p->stiffness * contraction;
     double constraint = p->c3 * pressure * PI * diameter(length, braid, p->turns) * p->wall_thickness;
     return mooney_rivlin_force(length, braid, p) + constraint;
 }
@@ -142,10 +167,10 @@ static double muscle_force_at(double contraction, double velocity, double pressu
 {
     double actuation = pressure * gaylord_area(length, braid, p->turns);
     double friction = 0.0;
-    if (p->friction_model != FRICTION_NONE) {
+    if (FRICTION_MODEL(p) != FRICTION_NONE) {
         double sliding = velocity * (1.0 + length / sqrt(braid * braid - length * length));
         double normal = p->friction_coefficient * p->contact_points * p->contact_area * fmax2(pressure, 0.0);
-        friction = p->friction_model == FRICTION_SEED ? normal * sliding
+        friction = FRICTION_MODEL(p) == FRICTION_SEED ? normal * sliding
                                                        : normal * tanh(sliding / p->smoothing_velocity);
     }
     return actuation - tube_force(contraction, pressure, length, braid, p) - p->damping * velocity - friction;
@@ -183,7 +208,7 @@ static double net_force(double time, double contraction, double velocity, double
 
 static double stopped_acceleration(double contraction, double velocity, double force, const Plant *p)
 {
-    if (p->tube_model != PIECEWISE && contraction <= 0.0 && velocity <= 0.0 && force < 0.0) return 0.0;
+    if (TUBE_MODEL(p) != PIECEWISE && contraction <= 0.0 && velocity <= 0.0 && force < 0.0) return 0.0;
     double stop = p->contraction_stop;
     if (stop > 0.0 && contraction >= stop && velocity >= 0.0 && force > 0.0) return 0.0;
     return force / p->moving_mass;
@@ -196,7 +221,7 @@ static void chamber_volume_at(double pressure, double length, double braid, cons
     double n = p->turns;
     double along_length = volume_length_derivative(length, braid, n);
     *total = volume(length, braid, n) + p->dead_volume;
-    if (p->braid_deformation) {
+    if (BRAID_DEFORMATION(p)) {
         double stiffness = braid_axial_stiffness(p);
         double braid_per_pressure = 0.0, braid_per_length = 0.0;
         if (!(pressure <= 0.0)) {
@@ -252,12 +277,12 @@ static double orifice_velocity(double drop, double density, double laminar)
 
 static double valve_gain(double pressure, double side, const Plant *p)
 {
-    if (p->valve_model == LINEAR_VALVE) {
+    if (VALVE_MODEL(p) == LINEAR_VALVE) {
         double margin = side > 0.0 ? p->supply_pressure - pressure : pressure;
         double fraction = fmin2(fmax2(margin / p->limit_band, 0.0), 1.0);
         return p->flow_gain * fraction;
     }
-    if (p->valve_model == ORIFICE_VALVE) {
+    if (VALVE_MODEL(p) == ORIFICE_VALVE) {
         double chamber = pressure + p->atmospheric_pressure, flux;
         if (side > 0.0)
             flux = orifice_flow_function(p->supply_pressure + p->atmospheric_pressure, chamber, p->temperature);
@@ -275,7 +300,7 @@ static void pressure_rate_coefficients_at(double velocity, double pressure, doub
 {
     double total, per_contraction, per_pressure, per_flow;
     chamber_volume_at(pressure, length, braid, p, &total, &per_contraction, &per_pressure);
-    if (p->fluid_kind == PNEUMATIC) {
+    if (FLUID_KIND(p) == PNEUMATIC) {
         double absolute = pressure + p->atmospheric_pressure, gamma = p->polytropic_index;
         double scale = gamma / (total + gamma * absolute * per_pressure);
         *drift = -scale * absolute * per_contraction * velocity;
@@ -329,7 +354,7 @@ static int muscle_limits(double contraction, double pressure, const Plant *p)
 /* ---- the rig: famsim.rigs.slider.advance with RK4 ----------------------------------------- */
 static void enforce_stop(double *z, const Plant *p)
 {
-    if (p->tube_model != PIECEWISE && z[0] < 0.0) {
+    if (TUBE_MODEL(p) != PIECEWISE && z[0] < 0.0) {
         z[0] = 0.0;
         if (z[1] < 0.0) z[1] = 0.0;
     }
@@ -610,7 +635,7 @@ static int run_closed_loop(const Case *cs, double *record, int *rows)
         double measured_position = quantize(z[0], cs->position_resolution);
         double measured_pressure = quantize(z[2], cs->pressure_resolution);
         double measured_tension = quantize(tension, cs->force_resolution);
-        double command = controller_step(cs->law, cs->gains, cs->coefficients, state, time, measured_position,
+        double command = controller_step(LAW(cs), cs->gains, cs->coefficients, state, time, measured_position,
                                          measured_pressure, measured_tension, reference, sample_period,
                                          &cs->model, &surface);
         double applied = command;
@@ -750,6 +775,11 @@ static int read_plant_field(FILE *file, const char *key, Case *cs, unsigned char
 
 static void check_supported(const Plant *p, const char *which)
 {
+#ifdef SPECIALISED
+    if (p->tube_model != SPEC_TUBE || p->friction_model != SPEC_FRICTION || p->braid_deformation != SPEC_BRAID
+        || p->fluid_kind != SPEC_FLUID || p->valve_model != SPEC_VALVE)
+        fail("this build is specialised for other models than the case's: ", which);
+#endif
     if (p->tube_model == PIECEWISE) fail("the piecewise tube is not in this reference: ", which);
     if (p->mullins_r > 0.0) fail("Mullins softening is not in this reference: ", which);
     if (p->ends_model != 0) fail("end effects are not in this reference: ", which);
@@ -802,6 +832,9 @@ static void read_case(const char *path, Case *cs)
         if (have_model && !seen[1][i]) fail("the case file misses model.", PLANT_FIELDS[i].key);
     }
     if (cs->law != LAW_QSMC && cs->law != LAW_SMC) fail("only the qSMC/PISMC and SMC laws are in this reference", NULL);
+#ifdef SPECIALISED
+    if (cs->law != SPEC_LAW) fail("this build is specialised for another law than the case's", NULL);
+#endif
     if (cs->law == LAW_SMC && !have_model) fail("the SMC law needs model.* fields", NULL);
     if (cs->samples < 1 || cs->steps < 1 || !(cs->dt > 0.0)) fail("samples, steps and dt must be positive", NULL);
     check_supported(&cs->plant, "plant");

@@ -39,14 +39,36 @@ def compiler() -> str | None:
     return None
 
 
-def build(folder: Path, cc: str | None = None) -> Path:
-    """Compile ``famsim_ref.c`` into ``folder`` and return the program's path."""
+def specialisation(prepared: Prepared) -> tuple[str, ...]:
+    """The ``-D`` flags that fix ``prepared``'s model codes and law at compile time."""
+    p = prepared.plant.compiled()
+    return (
+        "-DSPECIALISED",
+        f"-DSPEC_TUBE={int(p.tube.model)}",
+        f"-DSPEC_FRICTION={int(p.friction.model)}",
+        f"-DSPEC_BRAID={int(bool(p.braid.deformation))}",
+        f"-DSPEC_FLUID={int(p.fluid.kind)}",
+        f"-DSPEC_VALVE={int(p.valve.model)}",
+        f"-DSPEC_LAW={int(prepared.controller.code)}",
+    )
+
+
+def build(
+    folder: Path, cc: str | None = None, specialised_for: Prepared | None = None, name: str = ""
+) -> Path:
+    """Compile ``famsim_ref.c`` into ``folder`` and return the program's path: the generic
+    build (model codes read from the case file), or with ``specialised_for`` one whose model
+    codes and law are that case's, fixed at compile time."""
     cc = cc or compiler()
     if cc is None:
         raise RuntimeError("no C compiler found (set CC, or install cc/gcc/clang)")
-    program = Path(folder) / "famsim_ref"
+    flags = specialisation(specialised_for) if specialised_for is not None else ()
+    program = Path(folder) / f"famsim_ref{name}"
     subprocess.run(
-        [cc, *CFLAGS, "-o", str(program), str(SOURCE), "-lm"], check=True, capture_output=True, text=True
+        [cc, *CFLAGS, *flags, "-o", str(program), str(SOURCE), "-lm"],
+        check=True,
+        capture_output=True,
+        text=True,
     )
     return program
 
