@@ -48,7 +48,7 @@ for folder in (HERE, HERE / "c_reference"):
     if str(folder) not in sys.path:
         sys.path.insert(0, str(folder))
 
-import reference  # noqa: E402
+import c_reference as reference  # noqa: E402
 from bench_open_loop import load_average, machine, update_readme  # noqa: E402
 
 BEGIN_MARK = "<!-- c reference results:begin (written by bench_c_reference.py --update-readme) -->"

@@ -1,0 +1,73 @@
+"""The C reference of famsim's closed loop (benchmarks/c_reference) computes what famsim does.
+
+benchmarks/bench_c_reference.py measures famsim against this C program; these tests keep the
+reference honest, so that it cannot drift from the model: on 2 s of each benchmark case the
+C program's record must match famsim's run (contraction, command and pressure; famsim's
+arithmetic is reproduced operation by operation, so they agree to rounding, in practice
+exactly). Skipped only when no C compiler is present. No timing here.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks" / "c_reference"))
+
+import c_reference as reference  # noqa: E402
+
+pytestmark = pytest.mark.skipif(reference.compiler() is None, reason="no C compiler (cc, gcc or clang)")
+
+SHORT_RUN = 2.0  # [s] of each case's trajectory
+
+
+@pytest.fixture(scope="module")
+def program(tmp_path_factory) -> Path:
+    return reference.build(tmp_path_factory.mktemp("c-reference"))
+
+
+@pytest.mark.parametrize("name", ["pam-linear-qsmc-ideal", "pam-full-qsmc", "ham-full-smc"])
+def test_the_c_reference_reproduces_famsims_closed_loop(program, tmp_path, name):
+    prepared = reference.prepare(reference.cases(duration=SHORT_RUN)[name])
+    result = prepared.simulate()
+    assert result.ok
+    case_file = tmp_path / "case.txt"
+    reference.write_case(case_file, prepared)
+    c_run = reference.run(program, case_file, 1, tmp_path / "record.bin")
+    assert c_run["status"] == 0
+    assert c_run["record"].shape == result.record.shape == (2001, result.record.shape[1])
+    agreement = reference.agreement(result.record, c_run["record"])
+    # the runs move: a reference that held still would agree with nothing
+    assert np.ptp(result.contraction) > 1e-4 and np.ptp(result.pressure) > 1e3
+    assert agreement["relative"] <= 1e-9, agreement
+
+
+def test_a_specialised_build_gives_the_same_record_and_refuses_other_models(tmp_path):
+    cases = reference.cases(duration=0.2)
+    linear = reference.prepare(cases["pam-linear-qsmc-ideal"])
+    full = reference.prepare(cases["pam-full-qsmc"])
+    special = reference.build(tmp_path, specialised_for=linear, name="-linear")
+    generic = reference.build(tmp_path)
+    reference.write_case(tmp_path / "linear.txt", linear)
+    reference.write_case(tmp_path / "full.txt", full)
+    one = reference.run(special, tmp_path / "linear.txt", 1, tmp_path / "a.bin")["record"]
+    other = reference.run(generic, tmp_path / "linear.txt", 1, tmp_path / "b.bin")["record"]
+    assert np.array_equal(one, other, equal_nan=True)
+    refused = subprocess.run([str(special), str(tmp_path / "full.txt"), "1"], capture_output=True, text=True)
+    assert refused.returncode == 2 and "specialised" in refused.stderr
+
+
+def test_the_c_reference_refuses_a_parameter_it_does_not_model(program, tmp_path):
+    """A field famsim adds to its plant must not be silently ignored by the reference."""
+    prepared = reference.prepare(reference.cases(duration=0.2)["pam-linear-qsmc-ideal"])
+    case_file = tmp_path / "case.txt"
+    reference.write_case(case_file, prepared)
+    with case_file.open("a", encoding="utf-8") as handle:
+        handle.write("plant.tube.new_term 1.0\n")
+    done = subprocess.run([str(program), str(case_file), "1"], capture_output=True, text=True)
+    assert done.returncode == 2
+    assert "plant.tube.new_term" in done.stderr
