@@ -56,21 +56,23 @@ END_MARK = "<!-- c reference results:end -->"
 TARGETS = {"pam-linear-qsmc-ideal": 1.3, "pam-full-qsmc": 1.5, "ham-full-smc": 1.5}
 
 
-def timed_runs(function, repeat: int) -> list[float]:
-    """Seconds of ``repeat`` calls, the garbage collector off (as :mod:`timeit` does)."""
-    times = []
+def timed_runs(function, repeat: int) -> tuple[list[float], list[float]]:
+    """Wall-clock and thread CPU seconds of ``repeat`` calls, the garbage collector off (as
+    :mod:`timeit` does)."""
+    wall, cpu = [], []
     enabled = gc.isenabled()
     gc.collect()
     gc.disable()
     try:
         for _ in range(repeat):
-            start = time.perf_counter()
+            start, start_cpu = time.perf_counter(), time.thread_time()
             function()
-            times.append(time.perf_counter() - start)
+            cpu.append(time.thread_time() - start_cpu)
+            wall.append(time.perf_counter() - start)
     finally:
         if enabled:
             gc.enable()
-    return times
+    return wall, cpu
 
 
 def main() -> None:
@@ -93,7 +95,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="famsim-c-reference-") as scratch:
         folder = Path(scratch)
         program = reference.build(folder, cc)
-        prepared, agreements, case_files, specialised = {}, {}, {}, {}
+        prepared, agreements, case_files, specialised, lean = {}, {}, {}, {}, {}
         for name in names:
             ready = reference.prepare(all_cases[name])
             result = ready.simulate()  # compiles, or loads the cache
@@ -105,71 +107,106 @@ def main() -> None:
             if c_run["status"] != 0:
                 raise SystemExit(f"the C reference's run of {name} failed with status {c_run['status']}")
             specialised[name] = reference.build(folder, cc, specialised_for=ready, name=f"-{name}")
-            c_special = reference.run(specialised[name], case_file, 1, folder / f"{name}.special")
-            agreements[name] = reference.agreement(result.record, c_run["record"])
-            agreements[name]["identical"] = bool(
-                np.array_equal(result.record, c_run["record"], equal_nan=True)
-                and np.array_equal(result.record, c_special["record"], equal_nan=True)
+            lean[name] = reference.build(
+                folder, cc, specialised_for=ready, name=f"-lean-{name}", reciprocals=True
             )
+            c_special = reference.run(specialised[name], case_file, 1, folder / f"{name}.special")
+            c_lean = reference.run(lean[name], case_file, 1, folder / f"{name}.lean")
+            agreements[name] = {
+                "identical": bool(
+                    np.array_equal(result.record, c_run["record"], equal_nan=True)
+                    and np.array_equal(result.record, c_special["record"], equal_nan=True)
+                ),
+                "generic": reference.agreement(result.record, c_run["record"]),
+                "lean": reference.agreement(result.record, c_lean["record"]),
+                "lean_identical": bool(np.array_equal(result.record, c_lean["record"], equal_nan=True)),
+            }
             prepared[name], case_files[name] = ready, case_file
         box = machine()
-        times: dict[str, dict[str, list[float]]] = {
-            n: {"famsim": [], "kernel": [], "c": [], "c_special": []} for n in names
-        }
+        sides = ("famsim", "kernel", "c", "c_special", "c_lean")
+        times = {clock: {n: {side: [] for side in sides} for n in names} for clock in ("wall", "cpu")}
         for round_index in range(args.rounds):
             for name in names:
                 ready = prepared[name]
-                times[name]["famsim"] += timed_runs(ready.simulate, args.repeat)
-                times[name]["kernel"] += timed_runs(ready.kernel, args.repeat)
-                times[name]["c"] += reference.run(program, case_files[name], args.repeat)["times_s"]
-                times[name]["c_special"] += reference.run(specialised[name], case_files[name], args.repeat)[
-                    "times_s"
-                ]
+                for side, function in (("famsim", ready.simulate), ("kernel", ready.kernel)):
+                    wall, cpu = timed_runs(function, args.repeat)
+                    times["wall"][name][side] += wall
+                    times["cpu"][name][side] += cpu
+                for side, binary in (
+                    ("c", program),
+                    ("c_special", specialised[name]),
+                    ("c_lean", lean[name]),
+                ):
+                    c_times = reference.run(binary, case_files[name], args.repeat)
+                    times["wall"][name][side] += c_times["times_s"]
+                    times["cpu"][name][side] += c_times["cpu_s"]
             print(f"round {round_index + 1} of {args.rounds} done", file=sys.stderr)
         load_end = load_average()
-
-    def stats(values: list[float]) -> tuple[float, float]:
-        return min(values) * 1e3, statistics.median(values) * 1e3
 
     described = ", ".join(f"{key} {value}" for key, value in box.items())
     lines = [
         f"Machine: {described}; load average at the end {load_end}. The machine was shared with other "
-        f"agents' work while this ran (2 cores; see the load averages), so absolute times are "
-        f"noisy; the ratios compare runs taken alternately under the same load. C: `{Path(cc).name} "
+        f"agents' work while this ran (2 cores; see the load averages): the tables give each run's "
+        f"thread CPU time (the time it was on a core; what a quiet machine's wall clock would show, "
+        f"less the cache and core sharing) and, second, its wall-clock time. C: `{Path(cc).name} "
         f"{' '.join(reference.CFLAGS)}`. {args.rounds} alternating rounds of {args.repeat} runs per side "
-        "and case; best and median over all rounds.",
+        "and case; best / median over all rounds, ratios of the medians (of the bests in brackets). "
+        "C lean: the specialised build multiplying by reciprocals of constant divisors (rounds "
+        "differently; see the agreement table).",
         "",
-        "| case | famsim `simulate_closed_loop` [ms] | famsim compiled loop [ms] | C generic [ms] | "
-        "C specialised [ms] | famsim / C specialised | famsim / C generic | compiled loop / C specialised | "
-        "target | agreement |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for clock, title in (("cpu", "CPU time"), ("wall", "Wall-clock time")):
+        lines += [
+            f"{title}:",
+            "",
+            "| case | famsim `simulate_closed_loop` [ms] | famsim compiled loop [ms] | C generic [ms] | "
+            "C specialised [ms] | C lean [ms] | famsim / C specialised | famsim / C lean | "
+            "famsim / C generic | target (against C specialised) |",
+            "|---|---|---|---|---|---|---|---|---|---|",
+        ]
+        for name in names:
+            measured = times[clock][name]
+            best = {side: min(measured[side]) * 1e3 for side in sides}
+            median = {side: statistics.median(measured[side]) * 1e3 for side in sides}
+
+            def cell(side: str) -> str:
+                return f"{best[side]:.1f} / {median[side]:.1f}"  # noqa: B023 - used at once
+
+            def ratio(side: str) -> str:
+                return f"{median['famsim'] / median[side]:.2f} ({best['famsim'] / best[side]:.2f})"  # noqa: B023
+
+            headline = median["famsim"] / median["c_special"]
+            verdict = "met" if headline <= TARGETS[name] else "missed"
+            lines.append(
+                f"| {name} | {cell('famsim')} | {cell('kernel')} | {cell('c')} | {cell('c_special')} | "
+                f"{cell('c_lean')} | **{ratio('c_special')}** | {ratio('c_lean')} | {ratio('c')} | "
+                f"<= {TARGETS[name]} ({verdict}) |"
+            )
+        lines.append("")
+    lines += [
+        "Agreement with famsim's record (20,001 samples): ",
+        "",
+        "| case | C generic and C specialised | C lean: max abs contraction, command, pressure (largest relative) |",
+        "|---|---|---|",
     ]
     for name in names:
-        famsim_best, famsim_median = stats(times[name]["famsim"])
-        kernel_best, kernel_median = stats(times[name]["kernel"])
-        c_best, c_median = stats(times[name]["c"])
-        special_best, special_median = stats(times[name]["c_special"])
         agree = agreements[name]
-        agreed = (
+        generic = agree["generic"]
+        same = (
             "bit-identical (all 15 columns)"
             if agree["identical"]
-            else f"max abs {agree['contraction_m']:.2g} m, {agree['command_V']:.2g} V, "
-            f"{agree['pressure_Pa']:.2g} Pa"
+            else f"max abs {generic['contraction_m']:.2g} m, {generic['command_V']:.2g} V, "
+            f"{generic['pressure_Pa']:.2g} Pa"
         )
-        ratio = famsim_median / special_median
-        verdict = "met" if ratio <= TARGETS[name] else "missed"
-        lines.append(
-            f"| {name} | {famsim_best:.1f} / {famsim_median:.1f} | {kernel_best:.1f} / {kernel_median:.1f} | "
-            f"{c_best:.1f} / {c_median:.1f} | {special_best:.1f} / {special_median:.1f} | "
-            f"**{ratio:.2f}** ({famsim_best / special_best:.2f}) | {famsim_median / c_median:.2f} "
-            f"({famsim_best / c_best:.2f}) | {kernel_median / special_median:.2f} | <= {TARGETS[name]} ({verdict}) "
-            f"| {agreed} |"
+        lean_agree = agree["lean"]
+        lean_text = (
+            "bit-identical"
+            if agree["lean_identical"]
+            else f"{lean_agree['contraction_m']:.2g} m, {lean_agree['command_V']:.2g} V, "
+            f"{lean_agree['pressure_Pa']:.2g} Pa ({lean_agree['relative']:.1g})"
         )
-    lines += [
-        "",
-        "Times are best / median; ratios of the medians (of the bests in brackets).",
-    ]
-    text = "\n".join(lines)
+        lines.append(f"| {name} | {same} | {lean_text} |")
+    text = "\n".join(lines).rstrip()
     print(text)
     if args.update_readme:
         update_readme(text, BEGIN_MARK, END_MARK)

@@ -22,7 +22,8 @@ same 20,001 states and commands for every variant (the linear PAM's closed-loop 
 state vector and summing two rates so nothing is optimised away; ``--passes`` times over
 the states make one timed call (short, about a millisecond, so that the best of many calls
 is one the other processes on the machine did not interrupt); best and median of
-``--repeat`` calls, in ns per rhs call.
+``--repeat`` calls, in ns of thread CPU time per rhs call (the machine is shared: CPU time
+leaves out the time another process held the core).
 The loop's own cost (copying the state, summing) is in every row: the differences between
 rows are the terms' costs. Rounds alternate the variants so they share the machine's load.
 
@@ -134,16 +135,16 @@ def main() -> None:
         for label, mirror in plants.items():
             for chained in (True, False):
                 for _ in range(per_round):
-                    start = time.perf_counter()
+                    start = time.thread_time()
                     sweep(states, commands, mirror, args.passes, chained)
-                    times[label, chained].append((time.perf_counter() - start) / calls * 1e9)
+                    times[label, chained].append((time.thread_time() - start) / calls * 1e9)
     load_end = load_average()
     described = ", ".join(f"{key} {value}" for key, value in box.items())
     base_label = next(iter(plants))
     base_chained, base_free = min(times[base_label, True]), min(times[base_label, False])
     lines = [
         f"Machine: {described}; load average at the end {load_end} (shared with other agents' work: "
-        f"absolute numbers are noisy, rows were timed alternately under the same load). "
+        f"times are thread CPU time, rows were timed alternately under the same load). "
         f"{args.rounds} rounds of {per_round} calls of {calls:,} rhs calls per variant.",
         "",
         "| plant variant | chained (latency) ns per call: best / median | its best minus the linear "

@@ -46,7 +46,7 @@ def test_the_c_reference_reproduces_famsims_closed_loop(program, tmp_path, name)
     assert agreement["relative"] <= 1e-9, agreement
 
 
-def test_a_specialised_build_gives_the_same_record_and_refuses_other_models(tmp_path):
+def test_the_specialised_and_lean_builds_agree_and_refuse_other_models(tmp_path):
     cases = reference.cases(duration=0.2)
     linear = reference.prepare(cases["pam-linear-qsmc-ideal"])
     full = reference.prepare(cases["pam-full-qsmc"])
@@ -57,6 +57,11 @@ def test_a_specialised_build_gives_the_same_record_and_refuses_other_models(tmp_
     one = reference.run(special, tmp_path / "linear.txt", 1, tmp_path / "a.bin")["record"]
     other = reference.run(generic, tmp_path / "linear.txt", 1, tmp_path / "b.bin")["record"]
     assert np.array_equal(one, other, equal_nan=True)
+    # the lean build (reciprocals of constant divisors) rounds differently but computes the same
+    lean = reference.build(tmp_path, specialised_for=full, name="-lean", reciprocals=True)
+    full_record = full.simulate().record
+    lean_record = reference.run(lean, tmp_path / "full.txt", 1, tmp_path / "c.bin")["record"]
+    assert reference.agreement(full_record, lean_record)["relative"] <= 1e-9
     refused = subprocess.run([str(special), str(tmp_path / "full.txt"), "1"], capture_output=True, text=True)
     assert refused.returncode == 2 and "specialised" in refused.stderr
 

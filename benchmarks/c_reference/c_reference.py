@@ -54,15 +54,22 @@ def specialisation(prepared: Prepared) -> tuple[str, ...]:
 
 
 def build(
-    folder: Path, cc: str | None = None, specialised_for: Prepared | None = None, name: str = ""
+    folder: Path,
+    cc: str | None = None,
+    specialised_for: Prepared | None = None,
+    name: str = "",
+    reciprocals: bool = False,
 ) -> Path:
     """Compile ``famsim_ref.c`` into ``folder`` and return the program's path: the generic
     build (model codes read from the case file), or with ``specialised_for`` one whose model
-    codes and law are that case's, fixed at compile time."""
+    codes and law are that case's, fixed at compile time; ``reciprocals`` multiplies by the
+    reciprocals of constant divisors (the lean build: agrees to rounding, not bit for bit)."""
     cc = cc or compiler()
     if cc is None:
         raise RuntimeError("no C compiler found (set CC, or install cc/gcc/clang)")
     flags = specialisation(specialised_for) if specialised_for is not None else ()
+    if reciprocals:
+        flags = (*flags, "-DRECIPROCALS")
     program = Path(folder) / f"famsim_ref{name}"
     subprocess.run(
         [cc, *CFLAGS, *flags, "-o", str(program), str(SOURCE), "-lm"],

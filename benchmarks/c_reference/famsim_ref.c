@@ -28,7 +28,8 @@
  * Build: cc -std=c99 -O2 -ffp-contract=off -o famsim_ref famsim_ref.c -lm (optionally specialised,
  * see SPECIALISED below).
  * Usage: famsim_ref CASE_FILE REPEAT [RECORD_OUT]
- *   runs the loop REPEAT times, prints {"times_s": [...], "status": n} on stdout and, with
+ *   runs the loop REPEAT times, prints {"times_s": [...], "cpu_s": [...], "status": n, "rows": n}
+ *   on stdout (wall-clock and thread CPU seconds of each run) and, with
  *   RECORD_OUT, writes the last run's record ((samples + 1) x 15 doubles, famsim's columns).
  * Exit status: 0 on success, 2 on bad input.
  */
@@ -76,6 +77,13 @@ typedef struct {
     /* refused when set */
     double mullins_r;
     int ends_model;
+    /* parameter-only subexpressions, computed once by derive() (used by the specialised build) */
+    double per_area, braid_stiffness, braid_volume_denominator, hoop_denominator_squared, rubber_volume;
+    double diameter_denominator, sqrt_temperature, laminar_slope, relaxed_length_squared;
+    /* reciprocals of the constant divisors (used by the RECIPROCALS build) */
+    double inverse_braid_volume_denominator, inverse_diameter_denominator, inverse_relaxed_length_squared;
+    double inverse_hoop_denominator_squared, inverse_braid_stiffness, inverse_moving_mass, inverse_sqrt_temperature;
+    double inverse_limit_band, inverse_density, inverse_subsonic_band;
 } Plant;
 
 /* ---- model selection: read at run time, or fixed at compile time -------------------------
@@ -84,8 +92,23 @@ typedef struct {
  * branches and the code of every model the case does not use (what issue 17 part 1 asks of
  * famsim's compiled plants), and the program refuses a case of another combination. The
  * arithmetic is the same either way (no -ffast-math: nothing is folded that IEEE rounding
- * would notice), so both builds give the same record. */
+ * would notice), so both builds give the same record. The specialised build also computes
+ * the subexpressions that depend on parameters only (1 / (4 pi n^2), sqrt(T), the braid's
+ * stiffness, ...) once per run instead of at every call, as a C programmer would: the same
+ * expressions, so the same bits. DERIVED(p, field, expression) is that choice.
+ *
+ * Built with -DRECIPROCALS as well (the "lean" build), every division by a parameter-only
+ * divisor (the mass, the valve's band, the braid's stiffness, sqrt(T), ...) becomes a
+ * multiplication by its reciprocal, computed once: DIVIDE(x, p, inverse, divisor). That
+ * rounds differently (within an ulp per operation), so the lean build agrees with famsim
+ * to rounding, not bit for bit; it is what a C programmer after speed would write. */
+#ifdef RECIPROCALS
+#define DIVIDE(x, p, inverse, divisor) ((x) * (p)->inverse)
+#else
+#define DIVIDE(x, p, inverse, divisor) ((x) / (divisor))
+#endif
 #ifdef SPECIALISED
+#define DERIVED(p, name, expression) ((p)->name)
 #define TUBE_MODEL(p) SPEC_TUBE
 #define FRICTION_MODEL(p) SPEC_FRICTION
 #define BRAID_DEFORMATION(p) SPEC_BRAID
@@ -93,6 +116,7 @@ typedef struct {
 #define VALVE_MODEL(p) SPEC_VALVE
 #define LAW(cs) SPEC_LAW
 #else
+#define DERIVED(p, name, expression) (expression)
 #define TUBE_MODEL(p) ((p)->tube_model)
 #define FRICTION_MODEL(p) ((p)->friction_model)
 #define BRAID_DEFORMATION(p) ((p)->braid_deformation)
@@ -108,18 +132,30 @@ static double sq(double x) { return x * x; }           /* numba's x ** 2 */
 static double cube(double x) { return x * (x * x); }   /* numba's x ** 3 */
 
 /* ---- geometry (famsim/geometry.py) -------------------------------------------------------- */
-static double per_area(double turns) { return 1.0 / (4.0 * PI * turns * turns); }
-static double volume(double L, double b, double n) { return L * (b * b - L * L) * per_area(n); }
-static double volume_length_derivative(double L, double b, double n) { return (b * b - 3.0 * L * L) * per_area(n); }
-static double volume_braid_derivative(double L, double b, double n) { return b * L / (2.0 * PI * n * n); }
-static double gaylord_area(double L, double b, double n) { return (3.0 * L * L - b * b) * per_area(n); }
-static double diameter(double L, double b, double n) { return sqrt(b * b - L * L) / (n * PI); }
+#define PER_AREA(p) DERIVED(p, per_area, 1.0 / (4.0 * PI * (p)->turns * (p)->turns))
+static double volume(double L, double b, const Plant *p) { return L * (b * b - L * L) * PER_AREA(p); }
+static double volume_length_derivative(double L, double b, const Plant *p)
+{
+    return (b * b - 3.0 * L * L) * PER_AREA(p);
+}
+static double volume_braid_derivative(double L, double b, const Plant *p)
+{
+    return DIVIDE(b * L, p, inverse_braid_volume_denominator,
+                  DERIVED(p, braid_volume_denominator, 2.0 * PI * p->turns * p->turns));
+}
+static double gaylord_area(double L, double b, const Plant *p) { return (3.0 * L * L - b * b) * PER_AREA(p); }
+static double diameter(double L, double b, const Plant *p)
+{
+    return DIVIDE(sqrt(b * b - L * L), p, inverse_diameter_denominator,
+                  DERIVED(p, diameter_denominator, p->turns * PI));
+}
 static double inverse_sqrt3;
 
 /* ---- braid (famsim/muscle/braid.py) ------------------------------------------------------- */
 static double braid_axial_stiffness(const Plant *p)
 {
-    return 2.0 * PI * p->turns * p->turns * p->fiber_count * p->fiber_modulus * p->fiber_area;
+    return DERIVED(p, braid_stiffness,
+                   2.0 * PI * p->turns * p->turns * p->fiber_count * p->fiber_modulus * p->fiber_area);
 }
 
 static void braid_state(double contraction, double pressure, const Plant *p, double *length, double *braid)
@@ -128,8 +164,9 @@ static void braid_state(double contraction, double pressure, const Plant *p, dou
     *braid = p->braid_length;
     if (BRAID_DEFORMATION(p)) {
         double stiffness = braid_axial_stiffness(p);
+        (void)stiffness; /* unused by the RECIPROCALS build */
         double load = fmax2(pressure, 0.0);
-        double denominator = 1.0 - p->braid_length * load * (*length) / stiffness;
+        double denominator = 1.0 - DIVIDE(p->braid_length * load * (*length), p, inverse_braid_stiffness, stiffness);
         *braid = denominator <= 0.0 ? INFINITY : p->braid_length / denominator;
     }
 }
@@ -138,26 +175,30 @@ static void braid_state(double contraction, double pressure, const Plant *p, dou
 static double mooney_rivlin_force(double length, double braid, const Plant *p)
 {
     double L0 = p->relaxed_length, D0 = p->relaxed_diameter;
+    (void)L0; /* unused when DERIVED reads the precomputed values */
+    (void)D0;
     double free_ = braid * braid - length * length;
     double inverse_length = 1.0 / length;
     double q = length / free_;
-    double axial_squared = length * length / (L0 * L0);
-    double hoop_squared = free_ / sq(p->turns * PI * D0);
+    double L0_squared = DERIVED(p, relaxed_length_squared, L0 * L0);
+    double axial_squared = DIVIDE(length * length, p, inverse_relaxed_length_squared, L0_squared);
+    double hoop_squared = DIVIDE(free_, p, inverse_hoop_denominator_squared,
+                                 DERIVED(p, hoop_denominator_squared, sq(p->turns * PI * D0)));
     double radial_squared = 1.0 / (axial_squared * hoop_squared);
-    double inverse_axial_squared = L0 * L0 * inverse_length * inverse_length;
+    double inverse_axial_squared = L0_squared * inverse_length * inverse_length;
     double inverse_hoop_squared = axial_squared * radial_squared;
     double radial_rate = q - inverse_length;
     double first_rate = 2.0 * (axial_squared * inverse_length - q * hoop_squared + radial_rate * radial_squared);
     double second_rate = -2.0 * (inverse_length * inverse_axial_squared - q * inverse_hoop_squared
                                  + radial_rate * axial_squared * hoop_squared);
-    double rubber = PI * D0 * p->wall_thickness * L0;
+    double rubber = DERIVED(p, rubber_volume, PI * D0 * p->wall_thickness * L0);
     return -rubber * (p->c1 * first_rate + p->c2 * second_rate);
 }
 
 static double tube_force(double contraction, double pressure, double length, double braid, const Plant *p)
 {
     if (TUBE_MODEL(p) == LINEAR_TUBE) return p->stiffness * contraction;
-    double constraint = p->c3 * pressure * PI * diameter(length, braid, p->turns) * p->wall_thickness;
+    double constraint = p->c3 * pressure * PI * diameter(length, braid, p) * p->wall_thickness;
     return mooney_rivlin_force(length, braid, p) + constraint;
 }
 
@@ -165,7 +206,7 @@ static double tube_force(double contraction, double pressure, double length, dou
 static double muscle_force_at(double contraction, double velocity, double pressure, double length,
                               double braid, const Plant *p)
 {
-    double actuation = pressure * gaylord_area(length, braid, p->turns);
+    double actuation = pressure * gaylord_area(length, braid, p);
     double friction = 0.0;
     if (FRICTION_MODEL(p) != FRICTION_NONE) {
         double sliding = velocity * (1.0 + length / sqrt(braid * braid - length * length));
@@ -211,25 +252,25 @@ static double stopped_acceleration(double contraction, double velocity, double f
     if (TUBE_MODEL(p) != PIECEWISE && contraction <= 0.0 && velocity <= 0.0 && force < 0.0) return 0.0;
     double stop = p->contraction_stop;
     if (stop > 0.0 && contraction >= stop && velocity >= 0.0 && force > 0.0) return 0.0;
-    return force / p->moving_mass;
+    return DIVIDE(force, p, inverse_moving_mass, p->moving_mass);
 }
 
 /* ---- chamber and valve (famsim/plant.py, famsim/fluid) ------------------------------------ */
 static void chamber_volume_at(double pressure, double length, double braid, const Plant *p, double *total,
                               double *per_contraction, double *per_pressure)
 {
-    double n = p->turns;
-    double along_length = volume_length_derivative(length, braid, n);
-    *total = volume(length, braid, n) + p->dead_volume;
+    double along_length = volume_length_derivative(length, braid, p);
+    *total = volume(length, braid, p) + p->dead_volume;
     if (BRAID_DEFORMATION(p)) {
         double stiffness = braid_axial_stiffness(p);
+        (void)stiffness; /* unused by the RECIPROCALS build */
         double braid_per_pressure = 0.0, braid_per_length = 0.0;
         if (!(pressure <= 0.0)) {
-            double scale = braid * braid / stiffness;
+            double scale = DIVIDE(braid * braid, p, inverse_braid_stiffness, stiffness);
             braid_per_pressure = scale * length;
             braid_per_length = scale * pressure;
         }
-        double along_braid = volume_braid_derivative(length, braid, n);
+        double along_braid = volume_braid_derivative(length, braid, p);
         *per_contraction = -(along_length + along_braid * braid_per_length);
         *per_pressure = along_braid * braid_per_pressure;
         return;
@@ -252,7 +293,7 @@ static double subsonic_shape(double ratio)
     return two_sevenths * two_sevenths * seventh * sqrt(1.0 - two_sevenths);
 }
 
-static double orifice_flow_function(double upstream, double downstream, double temperature)
+static double orifice_flow_function(double upstream, double downstream, const Plant *p)
 {
     double direction = 1.0;
     if (downstream > upstream) {
@@ -261,37 +302,38 @@ static double orifice_flow_function(double upstream, double downstream, double t
         upstream = downstream;
         downstream = swap;
     }
-    double scale = direction * upstream / sqrt(temperature);
+    double scale = DIVIDE(direction * upstream, p, inverse_sqrt_temperature,
+                          DERIVED(p, sqrt_temperature, sqrt(p->temperature)));
     double ratio = downstream / upstream;
     if (ratio <= CRITICAL_PRESSURE_RATIO) return CHOKED_FLOW_CONSTANT * scale;
     if (ratio <= SUBSONIC_LINEAR_RATIO) return SUBSONIC_FLOW_CONSTANT * scale * subsonic_shape(ratio);
-    return scale * edge_flow * (1.0 - ratio) / (1.0 - SUBSONIC_LINEAR_RATIO);
+    return DIVIDE(scale * edge_flow * (1.0 - ratio), p, inverse_subsonic_band, (1.0 - SUBSONIC_LINEAR_RATIO));
 }
 
-static double orifice_velocity(double drop, double density, double laminar)
+static double orifice_velocity(double drop, const Plant *p)
 {
     double magnitude = fabs(drop);
-    if (magnitude >= laminar) return copysign(sqrt(2.0 * magnitude / density), drop);
-    return drop * sqrt(2.0 / (density * laminar));
+    if (magnitude >= p->laminar_pressure_drop) return copysign(sqrt(DIVIDE(2.0 * magnitude, p, inverse_density, p->density)), drop);
+    return drop * DERIVED(p, laminar_slope, sqrt(2.0 / (p->density * p->laminar_pressure_drop)));
 }
 
 static double valve_gain(double pressure, double side, const Plant *p)
 {
     if (VALVE_MODEL(p) == LINEAR_VALVE) {
         double margin = side > 0.0 ? p->supply_pressure - pressure : pressure;
-        double fraction = fmin2(fmax2(margin / p->limit_band, 0.0), 1.0);
+        double fraction = fmin2(fmax2(DIVIDE(margin, p, inverse_limit_band, p->limit_band), 0.0), 1.0);
         return p->flow_gain * fraction;
     }
     if (VALVE_MODEL(p) == ORIFICE_VALVE) {
         double chamber = pressure + p->atmospheric_pressure, flux;
         if (side > 0.0)
-            flux = orifice_flow_function(p->supply_pressure + p->atmospheric_pressure, chamber, p->temperature);
+            flux = orifice_flow_function(p->supply_pressure + p->atmospheric_pressure, chamber, p);
         else
-            flux = orifice_flow_function(chamber, p->atmospheric_pressure, p->temperature);
+            flux = orifice_flow_function(chamber, p->atmospheric_pressure, p);
         return p->discharge_coefficient * p->area_gain * flux;
     }
     double drop = side > 0.0 ? p->supply_pressure - pressure : pressure - p->tank_pressure;
-    return p->area_gain * p->discharge_coefficient * orifice_velocity(drop, p->density, p->laminar_pressure_drop);
+    return p->area_gain * p->discharge_coefficient * orifice_velocity(drop, p);
 }
 
 /* (drift [Pa/s], gain [Pa/(s V)]) with Pd = drift + gain u on one side of the valve */
@@ -773,6 +815,29 @@ static int read_plant_field(FILE *file, const char *key, Case *cs, unsigned char
     return 0;
 }
 
+static void derive(Plant *p)
+{
+    p->per_area = 1.0 / (4.0 * PI * p->turns * p->turns);
+    p->braid_stiffness = 2.0 * PI * p->turns * p->turns * p->fiber_count * p->fiber_modulus * p->fiber_area;
+    p->braid_volume_denominator = 2.0 * PI * p->turns * p->turns;
+    p->hoop_denominator_squared = sq(p->turns * PI * p->relaxed_diameter);
+    p->rubber_volume = PI * p->relaxed_diameter * p->wall_thickness * p->relaxed_length;
+    p->diameter_denominator = p->turns * PI;
+    p->sqrt_temperature = sqrt(p->temperature);
+    p->laminar_slope = sqrt(2.0 / (p->density * p->laminar_pressure_drop));
+    p->relaxed_length_squared = p->relaxed_length * p->relaxed_length;
+    p->inverse_braid_volume_denominator = 1.0 / p->braid_volume_denominator;
+    p->inverse_diameter_denominator = 1.0 / p->diameter_denominator;
+    p->inverse_relaxed_length_squared = 1.0 / p->relaxed_length_squared;
+    p->inverse_hoop_denominator_squared = 1.0 / p->hoop_denominator_squared;
+    p->inverse_braid_stiffness = 1.0 / p->braid_stiffness;
+    p->inverse_moving_mass = 1.0 / p->moving_mass;
+    p->inverse_sqrt_temperature = 1.0 / p->sqrt_temperature;
+    p->inverse_limit_band = 1.0 / p->limit_band;
+    p->inverse_density = 1.0 / p->density;
+    p->inverse_subsonic_band = 1.0 / (1.0 - SUBSONIC_LINEAR_RATIO);
+}
+
 static void check_supported(const Plant *p, const char *which)
 {
 #ifdef SPECIALISED
@@ -837,14 +902,16 @@ static void read_case(const char *path, Case *cs)
 #endif
     if (cs->law == LAW_SMC && !have_model) fail("the SMC law needs model.* fields", NULL);
     if (cs->samples < 1 || cs->steps < 1 || !(cs->dt > 0.0)) fail("samples, steps and dt must be positive", NULL);
+    derive(&cs->plant);
+    derive(&cs->model);
     check_supported(&cs->plant, "plant");
     if (have_model) check_supported(&cs->model, "model");
 }
 
-static double now(void)
+static double clock_seconds(clockid_t which)
 {
     struct timespec t;
-    clock_gettime(CLOCK_MONOTONIC, &t);
+    clock_gettime(which, &t);
     return t.tv_sec + 1e-9 * t.tv_nsec;
 }
 
@@ -861,17 +928,24 @@ int main(int argc, char **argv)
     size_t cells = (size_t)(cs.samples + 1) * RECORD_COLUMNS;
     double *record = NULL;
     int status = 0, rows = 0;
-    printf("{\"times_s\": [");
+    double *wall = malloc(repeat * sizeof(double)), *cpu = malloc(repeat * sizeof(double));
+    if (!wall || !cpu) fail("out of memory", NULL);
     for (int r = 0; r < repeat; r++) {
-        double start = now();
+        double start = clock_seconds(CLOCK_MONOTONIC), start_cpu = clock_seconds(CLOCK_THREAD_CPUTIME_ID);
         record = malloc(cells * sizeof(double)); /* famsim allocates its record every run */
         if (!record) fail("out of memory", NULL);
         status = run_closed_loop(&cs, record, &rows);
-        double elapsed = now() - start;
-        printf("%s%.9g", r ? ", " : "", elapsed);
+        cpu[r] = clock_seconds(CLOCK_THREAD_CPUTIME_ID) - start_cpu;
+        wall[r] = clock_seconds(CLOCK_MONOTONIC) - start;
         if (r + 1 < repeat) free(record);
     }
+    printf("{\"times_s\": [");
+    for (int r = 0; r < repeat; r++) printf("%s%.9g", r ? ", " : "", wall[r]);
+    printf("], \"cpu_s\": [");
+    for (int r = 0; r < repeat; r++) printf("%s%.9g", r ? ", " : "", cpu[r]);
     printf("], \"status\": %d, \"rows\": %d}\n", status, rows);
+    free(wall);
+    free(cpu);
     if (argc > 3) {
         FILE *out = fopen(argv[3], "wb");
         if (!out || fwrite(record, sizeof(double), cells, out) != cells) fail("cannot write ", argv[3]);
