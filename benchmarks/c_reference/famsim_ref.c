@@ -21,12 +21,12 @@
  * faults) are refused with a message, never approximated.
  *
  * What famsim prepares outside its compiled loop is read from a case file written by
- * benchmarks/bench_c_reference.py: the compiled plant's numbers (famsim's parameter tree,
+ * benchmarks/c_reference/c_reference.py: the compiled plant's numbers (famsim's parameter tree,
  * derived values included), the gain vector, the filter coefficients (scipy's Butterworth
  * design), the sensors, the segment table and the initial state (famsim's resting_state).
  *
- * Build: cc -std=c99 -O2 -ffp-contract=off -o famsim_ref famsim_ref.c -lm (optionally specialised,
- * see SPECIALISED below).
+ * Build: cc -std=c99 -O2 -ffp-contract=off -o famsim_ref famsim_ref.c -lm (the generic build);
+ * -DSPECIALISED with the model codes (specialised) and -DRECIPROCALS (lean): see below.
  * Usage: famsim_ref CASE_FILE REPEAT [RECORD_OUT]
  *   runs the loop REPEAT times, prints {"times_s": [...], "cpu_s": [...], "status": n, "rows": n}
  *   on stdout (wall-clock and thread CPU seconds of each run) and, with
