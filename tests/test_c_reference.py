@@ -9,6 +9,7 @@ exactly). Skipped only when no C compiler is present. No timing here.
 
 from __future__ import annotations
 
+import dataclasses
 import subprocess
 import sys
 from pathlib import Path
@@ -44,6 +45,37 @@ def test_the_c_reference_reproduces_famsims_closed_loop(program, tmp_path, name)
     # the runs move: a reference that held still would agree with nothing
     assert np.ptp(result.contraction) > 1e-4 and np.ptp(result.pressure) > 1e3
     assert agreement["relative"] <= 1e-9, agreement
+
+
+def test_the_c_reference_follows_the_paths_the_benchmark_cases_leave_out(program, tmp_path):
+    """Gravity, an environment spring, a scripted disturbance, Coulomb friction and PISMC."""
+    from famsim.config import load_plant
+    from famsim.params import FrictionModel, Mounting
+
+    full = load_plant("pam-23mm-full")
+    plant = full.replace(
+        load=dataclasses.replace(
+            full.load,
+            mounting=Mounting.HANGING,
+            environment_stiffness=200.0,
+            environment_rest_contraction=0.002,
+            disturbance_times=(0.5, 1.0, 1.5),
+            disturbance_tensions=(0.0, 5.0, -3.0),
+        ),
+        friction=dataclasses.replace(
+            full.friction, model=FrictionModel.COULOMB, coefficient=0.3, smoothing_velocity=0.01
+        ),
+    )
+    case = dict(reference.cases(duration=SHORT_RUN)["pam-full-qsmc"])
+    case.update(plant=plant, law="pismc", gains=dict(lam=40.0, q=2.0, eta=50.0, phi=0.05, kp=1e-6, ki=5.0))
+    prepared = reference.prepare(case)
+    result = prepared.simulate()
+    assert result.ok
+    assert np.ptp(result.tension) > 1.0  # the spring and the disturbance act
+    reference.write_case(tmp_path / "case.txt", prepared)
+    c_run = reference.run(program, tmp_path / "case.txt", 1, tmp_path / "record.bin")
+    assert c_run["status"] == 0
+    assert reference.agreement(result.record, c_run["record"])["relative"] <= 1e-9
 
 
 def test_the_specialised_and_lean_builds_agree_and_refuse_other_models(tmp_path):

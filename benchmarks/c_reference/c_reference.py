@@ -171,8 +171,11 @@ def prepare(case: dict) -> Prepared:
     from famsim.signal import noise_for
     from famsim.simulate import steps_per_sample
 
-    plant = with_valve_bandwidth(load_plant(case["plant"]), case["bandwidth"])
-    model = load_plant(case["model"]) if case["model"] else None
+    def named(plant):  # noqa: ANN001, ANN202 - a preset name or PlantParameters
+        return load_plant(plant) if isinstance(plant, str) else plant
+
+    plant = with_valve_bandwidth(named(case["plant"]), case["bandwidth"])
+    model = named(case["model"]) if case["model"] else None
     controller = Controller(case["law"], Gains(**case["gains"]), 1e-3, case["estimator"], model=model)
     trajectory = case["trajectory"]
     duration = trajectory.duration if case.get("duration") is None else float(case["duration"])
