@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import argparse
 import gc
-import os
 import statistics
 import sys
 import tempfile
@@ -206,6 +205,18 @@ def main() -> None:
             f"{lean_agree['pressure_Pa']:.2g} Pa ({lean_agree['relative']:.1g})"
         )
         lines.append(f"| {name} | {same} | {lean_text} |")
+    disagreeing = [
+        name
+        for name in names
+        if max(agreements[name]["generic"]["relative"], agreements[name]["lean"]["relative"]) > 1e-9
+    ]
+    if disagreeing:
+        lines += [
+            "",
+            f"**The C reference disagrees with famsim beyond 1e-9 (relative) on {', '.join(disagreeing)}**: "
+            "the model and the reference have drifted apart; the ratios compare different work.",
+        ]
+        print(f"bench_c_reference: the C reference disagrees with famsim on {disagreeing}", file=sys.stderr)
     text = "\n".join(lines).rstrip()
     print(text)
     if args.update_readme:
@@ -214,5 +225,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    os.environ.setdefault("PYTHONHASHSEED", "0")
     main()
