@@ -30,7 +30,8 @@ test: $(VENV)/.installed-test
 reproduce: $(VENV)/.installed
 	$(BIN)/famsim reproduce --out $(OUT)
 
-# speed benchmarks (a few minutes): open loop against scipy, closed loop against python-control
+# speed benchmarks (a few minutes): open loop against scipy, closed loop against python-control,
+# the closed loop against a plain C reference of the same model (built with the system's cc)
 # (a benchmark-only dependency, pinned here). BENCH_ARGS go to both scripts (e.g.
 # BENCH_ARGS=--update-readme); OPEN_LOOP_ARGS, CLOSED_LOOP_ARGS and SWEEP_ARGS to one each.
 bench: $(VENV)/.installed-test
@@ -38,6 +39,7 @@ bench: $(VENV)/.installed-test
 	$(BIN)/python benchmarks/bench_open_loop.py $(BENCH_ARGS) $(OPEN_LOOP_ARGS)
 	$(BIN)/python benchmarks/bench_closed_loop.py $(BENCH_ARGS) $(CLOSED_LOOP_ARGS)
 	$(BIN)/python benchmarks/bench_sweep.py $(BENCH_ARGS) $(SWEEP_ARGS)
+	$(BIN)/python benchmarks/bench_c_reference.py $(BENCH_ARGS)
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache
