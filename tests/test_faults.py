@@ -416,7 +416,8 @@ def _every_fault(spec) -> list[Fault]:
 
 
 def test_the_stands_cover_every_law():
-    assert {law.law for _, law, _ in STANDS} == set(LAWS)
+    # statefeedback has no experiment file: tests/interop/test_statefeedback.py runs it under every fault
+    assert {law.law for _, law, _ in STANDS} == set(LAWS) - {"statefeedback"}
 
 
 @pytest.mark.parametrize(

@@ -22,6 +22,7 @@ from famsim.control import base
 from famsim.control.impedance import lic_command, smic_command
 from famsim.control.pid import pid_command
 from famsim.control.smc import qsmc_command, smc_command
+from famsim.control.statefeedback import StateFeedbackGains, statefeedback_command
 from famsim.signal import EstimatorSettings, estimator_settle, estimator_step
 from famsim.stand import Measurement
 
@@ -35,6 +36,7 @@ class LawCode(IntEnum):
     LIC = 2
     SMIC = 3
     PID = 4
+    STATEFEEDBACK = 5
 
 
 @dataclass(frozen=True)
@@ -93,6 +95,13 @@ LAWS: dict[str, LawSpec] = {
             ("kp", "ki", "kd", "derivative_pole"),
             False,
             "PID with filtered derivative and anti-windup (seed table 7.6)",
+        ),
+        LawSpec(
+            "statefeedback",
+            LawCode.STATEFEEDBACK,
+            (),
+            False,
+            "state feedback u = u_ref - K (z - z_ref) - k_i int(e) (an LQR, say); gains: StateFeedbackGains",
         ),
     )
 }
@@ -166,6 +175,11 @@ def check_gains(law: str, gains: Gains) -> None:
     """Refuse a law that is unknown or misses a gain it needs, naming the fix."""
     if law not in LAWS:
         raise ValueError(f"unknown control law {law!r}; choose one of {', '.join(LAWS)}")
+    if (law == "statefeedback") != isinstance(gains, StateFeedbackGains):
+        raise ValueError(
+            f"law {law!r} and gains {type(gains).__name__} do not go together: the state-feedback law takes "
+            "famsim.control.statefeedback.StateFeedbackGains (K and its operating point), every other law Gains"
+        )
     if gains.reaching not in REACHING_FORMS:
         raise ValueError(
             f"reaching form {gains.reaching!r} is unknown; choose one of {', '.join(REACHING_FORMS)}"
@@ -262,6 +276,10 @@ def controller_step(
             measured_pressure,
             gains,
             p_model,
+        )
+    elif law == LawCode.STATEFEEDBACK:
+        command, surface = statefeedback_command(
+            state, position, velocity, measured_pressure, desired, desired_velocity, sample_period, gains
         )
     else:
         command, surface = pid_command(state, error, sample_period, gains)
