@@ -13,9 +13,9 @@ The law, at each sample, with the slider's state ``z = (x, xd, P, v)`` [m, m/s, 
 ``N_x``, ``N_u`` are the reference gains of the linear model (the equilibrium it predicts for
 a contraction ``x_0 + r``: :meth:`StateFeedbackGains.from_design` solves for them), so that a
 set point away from the operating point is held without waiting for the integral. A muscle's
-holding pressure is far from linear in its contraction (the PAM 23 mm needs 60% more pressure
-per mm at 6 mm than the linear model at 17 mm predicts), and with a pressure gain in ``K`` a
-wrong pressure reference is a position error (``K_x e_x = -K_P e_P`` at rest). So the
+holding pressure is not linear in its contraction (linearised at 17 mm, the PAM 23 mm's model
+puts the pressure that holds 6.4 mm at 36 kPa; the muscle needs 47 kPa), and with a pressure
+gain in ``K`` a wrong pressure reference is a position error (``K_x e_x = -K_P e_P`` at rest). So the
 pressure entry of ``z_ref`` may come instead from a table of the rig's own holding pressures
 over the stroke (``hold_contractions``, ``hold_pressures``; linear interpolation, held at the
 ends): gain scheduling of the reference only, ``K`` stays the one design.
