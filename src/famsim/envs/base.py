@@ -17,9 +17,12 @@ FAILURE_REWARD = -100.0
 """The reward of the step on which the rig leaves its physical range (the episode ends)."""
 
 
-def reward(error: float, error_scale: float, change: np.ndarray, limits: np.ndarray, penalty: float) -> float:
-    """``-(error / error_scale)^2 - penalty * sum((change / limits)^2)`` (module docstring)."""
-    activity = float(np.sum((np.asarray(change) / np.asarray(limits)) ** 2))
+def reward(error: float, error_scale: float, changes, limits, penalty: float) -> float:  # noqa: ANN001
+    """``-(error / error_scale)^2 - penalty * sum((change / limit)^2)`` over the inputs
+    (module docstring); plain floats, since it runs every step."""
+    activity = 0.0
+    for change, limit in zip(changes, limits):
+        activity += (float(change) / float(limit)) ** 2
     return -((error / error_scale) ** 2) - penalty * activity
 
 

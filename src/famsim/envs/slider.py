@@ -113,6 +113,7 @@ class SliderEnv(gymnasium.Env):
         low = np.array([-length, -atmosphere, -np.inf, -length, -np.inf, -self.max_command], dtype=np.float32)
         high = np.array([length, 4.0 * supply, np.inf, length, np.inf, self.max_command], dtype=np.float32)
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        self._low, self._high = low, high
         self.history = History(1)
         self.previous_command = 0.0
 
@@ -145,11 +146,9 @@ class SliderEnv(gymnasium.Env):
         self.previous_command = command
         self._record()
         error = self._error()
-        step_reward = reward(
-            error, self.error_scale, np.array([change]), np.array([self.max_command]), self.command_penalty
-        )
+        step_reward = reward(error, self.error_scale, (change,), (self.max_command,), self.command_penalty)
         truncated = self.stand.sample >= self.stand.samples
-        return self._observation(measurement), step_reward, False, truncated, self._info(command)
+        return self._observation(measurement), step_reward, False, truncated, self._info(command, error)
 
     def render(self):  # noqa: ANN201
         if self.render_mode != "rgb_array":
@@ -181,9 +180,9 @@ class SliderEnv(gymnasium.Env):
             desired_velocity,
             self.previous_command,
         )
-        return np.clip(
-            np.array(values, dtype=np.float32), self.observation_space.low, self.observation_space.high
-        )
+        observation = np.array(values, dtype=np.float32)
+        np.clip(observation, self._low, self._high, out=observation)
+        return observation
 
     def _observation_from_state(self, command: float) -> np.ndarray:
         """After a failure the stand gives no reading: the last true state, clipped into the space."""
@@ -205,11 +204,11 @@ class SliderEnv(gymnasium.Env):
                 self._time(), self.stand.state[0], self._reference()[0], np.array([self.stand.applied])
             )
 
-    def _info(self, command: float) -> dict[str, Any]:
+    def _info(self, command: float, error: float | None = None) -> dict[str, Any]:
         return {
             "time": self._time(),
-            "state": np.array(self.stand.state, dtype=float),
-            "error": self._error(),
+            "state": self.stand.state.copy(),
+            "error": self._error() if error is None else error,
             "command": float(command),
             "status": 0,
         }
