@@ -185,3 +185,42 @@ def test_under_every_fault_the_command_stays_finite_and_saturated():
         commands = result.command[np.isfinite(result.time)]
         assert np.all(np.isfinite(commands)), fault.kind
         assert np.all(np.abs(commands) <= 10.0), fault.kind
+
+
+def test_an_experiment_file_cannot_name_the_law_without_its_design():
+    import tomllib
+
+    from famsim.config import ConfigError
+    from famsim.experiments.spec import builtin_path, parse_experiment
+
+    document = tomllib.loads(builtin_path("pam-case-study-1").read_text(encoding="utf-8"))
+    document["laws"][1]["law"] = "statefeedback"
+    with pytest.raises(ConfigError, match=r"statefeedback law's gains are a design .* made in Python"):
+        parse_experiment(document, "case")
+
+
+def test_it_runs_in_an_experiment_like_any_law():
+    """An experiment's stand and runner take the law as a LawRun with its design as gains."""
+    import dataclasses
+
+    from famsim.experiments.run import command_limit, run_metrics, simulate
+    from famsim.experiments.spec import load_experiment
+
+    case = load_experiment("pam-case-study-1")
+    design = dataclasses.replace(
+        case.laws[1], name="lqr", law="statefeedback", label="LQR", seed_gains=None, tuning_start=GAINS
+    )
+    gains = GAINS.replace(command_delay=1)
+    square = case.trajectory("square")
+    run = simulate(case, design, square, gains)
+    direct = simulate_closed_loop(
+        case.plant,
+        Controller("statefeedback", gains, case.sample_period, case.estimator),
+        square.trajectory,
+        sensors=case.sensors,
+        dt=case.integrator_step,
+        seed=case.noise_seed,
+    )
+    np.testing.assert_array_equal(run.record, direct.record)
+    metrics = run_metrics(square, run, command_limit=command_limit(case, gains), valve_bandwidth=100.0)
+    assert metrics["max_abs_error_m"] < 1e-3 and metrics["saturated_fraction"] < 0.05

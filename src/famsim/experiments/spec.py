@@ -491,6 +491,11 @@ def _law(
             f"`{where}.law` ({law!r}) is not a famsim law; {_suggest(law, list(LAWS))}"
             f"choose one of {', '.join(LAWS)}"
         )
+    if law == "statefeedback":
+        raise ConfigError(
+            f"`{where}.law`: the statefeedback law's gains are a design (K about an operating point), made "
+            "in Python (famsim.interop.control.state_feedback_gains) and run with famsim.experiments.run.simulate"
+        )
     name = _text(table, "name", where, law)
     reaching = _text(table, "reaching", where, "proportional")
     seed_reaching = _text(table, "seed_reaching", where, reaching)
