@@ -134,3 +134,20 @@ def test_the_vector_form_is_one_environment_per_seed():
         np.testing.assert_array_equal(observations[index], first)
         np.testing.assert_array_equal(stepped[index], single.step(actions[index])[0])
     vector.close()
+
+
+def test_check_env_passes_with_rendering():
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*infinity.*")
+        check_env(gymnasium.make(famsim.envs.SLIDER_ID, trajectory=SHORT, render_mode="rgb_array").unwrapped)
+
+
+def test_a_clear_message_without_gymnasium(monkeypatch):
+    import importlib.util
+    import sys
+
+    monkeypatch.setitem(sys.modules, "gymnasium", None)
+    spec = importlib.util.spec_from_file_location("famsim_envs_copy", famsim.envs.__file__)
+    module = importlib.util.module_from_spec(spec)
+    with pytest.raises(ImportError, match=r"pip install 'famsim\[interop\]'"):
+        spec.loader.exec_module(module)
