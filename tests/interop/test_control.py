@@ -84,10 +84,10 @@ def test_joint_linearisation_matches_central_differences_at_rest_and_moving():
 def test_the_valve_kink_takes_the_chosen_side():
     """At rest the valve sits at 0 V, where the orifice's fill and vent gains differ."""
     rest = ic.equilibrium("slider", PLANT, STROKE / 2)
-    p = PLANT.compiled()
-    pressure = rest.state[slider.PRESSURE]
     from famsim import plant as plant_model
 
+    p = PLANT.compiled()
+    pressure = rest.state[slider.PRESSURE]
     fill = plant_model.pressure_rate_coefficients(rest.state[0], 0.0, pressure, 1.0, p)[1]
     vent = plant_model.pressure_rate_coefficients(rest.state[0], 0.0, pressure, -1.0, p)[1]
     assert fill > 2.0 * vent  # a real asymmetry, not a rounding
@@ -101,9 +101,12 @@ def test_without_valve_lag_the_valve_state_is_left_out():
     rest = ic.equilibrium("slider", plant, STROKE / 2)
     linear = ic.linearize("slider", plant, rest)
     assert list(linear.state_labels) == ["contraction", "velocity", "pressure"]
-    a, b, _, _ = ic.jacobians("slider", plant, rest)
+    a, _, _, _ = ic.jacobians("slider", plant, rest)
     np.testing.assert_array_equal(linear.A, a[:3, :3])
-    assert linear.B[2, 0] == pytest.approx(a[2, 3] if a[2, 3] else b[2, 0])
+    assert not np.any(a[:, 3])  # the valve state neither moves nor acts
+    # the command acts on the chamber as the lagging valve's state does
+    lagging = ic.linearize("slider", PLANT, ic.equilibrium("slider", PLANT, STROKE / 2))
+    assert linear.B[2, 0] == pytest.approx(lagging.A[2, 3], rel=1e-9)
     assert np.linalg.matrix_rank(control.ctrb(linear.A, linear.B)) == 3
 
 
