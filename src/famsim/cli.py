@@ -424,6 +424,9 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--no-figures", action="store_true", help="write the table and summary only")
     sweep.set_defaults(handler=cmd_sweep)
     _add_fit_commands(commands)
+    from famsim.hardware.cli import add_stand_commands  # hook: famsim stand serve|run (issue 11)
+
+    add_stand_commands(commands, _Parser)
     return parser
 
 

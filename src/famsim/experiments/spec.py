@@ -12,6 +12,9 @@ and changes its trajectory, law, gains, sensors or plant. Tables:
                   ``noise_seed``
 ``[sensors]``     :class:`famsim.signal.SensorSettings` fields with units
 ``[estimator]``   :class:`famsim.signal.EstimatorSettings` fields with units
+``[safety]``      optional limits of a run on a stand (``famsim stand run``): ``position_min``,
+                  ``position_max``, ``pressure_max``, ``command_rate_max``, ``watchdog_samples``,
+                  ``stale_samples`` (:class:`famsim.hardware.run.SafetyLimits`)
 ``[[trajectories]]``  ``name``, ``label``, ``kind`` and the kind's fields; optional ``pushes``
 ``[[laws]]``      ``name`` (the run's label), ``law`` (:data:`famsim.control.LAWS`), ``label``,
                   ``reaching`` (of the tuned law; default the seed's 6.29, "proportional"),
@@ -210,6 +213,14 @@ _TABLE_KEYS: dict[str, tuple[str, ...]] = {
     "sensors": tuple(entry.key for entry in declared_fields(SensorSettings)),
     "estimator": tuple(
         entry.key for entry in declared_fields(EstimatorSettings) if entry.declaration.in_toml
+    ),
+    "safety": (  # a stand's limits (famsim stand run; checked by famsim.hardware.run.safety_limits)
+        "position_min",
+        "position_max",
+        "pressure_max",
+        "command_rate_max",
+        "watchdog_samples",
+        "stale_samples",
     ),
     "trajectories": (),
     "laws": (),

@@ -1,0 +1,598 @@
+"""``famsim stand run``: one law on one trajectory of an experiment file, on a stand, in real time.
+
+The law, its gains and the trajectory come from the experiment file exactly as ``famsim
+run`` builds them (:mod:`famsim.experiments.run`); the stand is a :class:`HardwareStand`.
+Each sample the loop wakes at its absolute deadline, reads the newest measurement, checks
+the watchdog and the limits (:class:`SafetyLimits`), computes the command with the compiled
+controller step (:meth:`famsim.control.Controller.step_in_place`) and sends it; a row of the
+log goes into a preallocated ring buffer that another thread drains to disk. Any stop --
+the watchdog, a limit, the stand's own report, Ctrl-C or SIGTERM -- sends the vent command
+(every valve to exhaust) and ends the run with its reason; the log up to the stop is written.
+
+``log.csv`` is written as the run goes (whole lines, every few tens of milliseconds), so a
+run killed outright still leaves a readable log up to the kill; at the end it is rewritten
+atomically with ``log.parquet`` beside it, in the columns ``famsim fit dynamic`` and
+``famsim compare`` read (:mod:`famsim.data`).
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import signal
+import sys
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from famsim.closed_loop import (
+    COMMAND,
+    CONTRACTION,
+    DESIRED,
+    DESIRED_VELOCITY,
+    MEASURED_POSITION,
+    MEASURED_PRESSURE,
+    MEASURED_TENSION,
+    PRESSURE,
+    RECORD_COLUMNS,
+    TENSION,
+    TIME,
+    ClosedLoopResult,
+)
+from famsim.config import ConfigError, to_si
+from famsim.control.controller import Gains
+from famsim.experiments.run import RunOutcome, command_limit, controller_for, run_metrics
+from famsim.experiments.spec import ExperimentSpec, LawRun, TrajectorySpec
+from famsim.files import atomic_write_bytes, column_name, write_csv, write_json
+from famsim.hardware import protocol as wire
+from famsim.hardware.realtime import (
+    quieter_interpreter,
+    release_realtime,
+    request_realtime,
+    timing_summary,
+)
+from famsim.hardware.stand import HardwareStand
+from famsim.simulate import Status
+from famsim.stand import Measurement
+from famsim.trajectory import reference_at
+
+# ---- safety limits ---------------------------------------------------------------------------------
+SAFETY_KEYS = {
+    "position_min": "m",
+    "position_max": "m",
+    "pressure_max": "Pa",
+    "command_rate_max": "V/s",
+    "watchdog_samples": "",
+    "stale_samples": "",
+}
+"""The optional ``[safety]`` table of an experiment file, each key with its SI unit."""
+
+
+@dataclass(frozen=True)
+class SafetyLimits:
+    """What stops a run on a stand: the measured contraction outside ``[position_min,
+    position_max]`` [m], the measured pressure above ``pressure_max`` [Pa] gauge, a command
+    changing faster than ``command_rate_max`` [V/s], no new measurement for
+    ``watchdog_samples`` samples in a row, or the stand holding a command more than
+    ``stale_samples`` commands older than the newest sent."""
+
+    position_min: float
+    position_max: float
+    pressure_max: float
+    command_rate_max: float
+    watchdog_samples: int = 20
+    stale_samples: int = 20
+
+    def to_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+def safety_limits(spec: ExperimentSpec) -> SafetyLimits:
+    """The file's ``[safety]``, each key left out taken from the plant's limits: the stroke
+    from 10% of the braid's contraction limit below the hard stop to that limit, 5% over
+    the larger of the supply and rated pressures, and a full swing of the valve's command
+    range in one sample (no limit a law within the valve's range can break)."""
+    plant = spec.plant
+    table = spec.document.get("safety", {})
+    if not isinstance(table, dict):
+        raise ConfigError(f"{spec.source}: `safety` must be a table ([safety])")
+    limit = plant.geometry.contraction_limit
+    values: dict = {
+        "position_min": -0.1 * limit,
+        "position_max": limit,
+        "pressure_max": 1.05 * max(plant.fluid.supply_pressure, plant.fluid.rated_pressure),
+        "command_rate_max": 2.0 * plant.valve.max_command / spec.sample_period,
+        "watchdog_samples": 20,
+        "stale_samples": 20,
+    }
+    examples = {"m": '"20 mm"', "Pa": '"600 kPa"', "V/s": '"2000 V/s"'}
+    for key, raw in table.items():
+        unit = SAFETY_KEYS[key]  # the keys were checked when the file was read
+        where = f"{spec.source}: `safety.{key}`"
+        if unit == "":
+            if isinstance(raw, bool) or not isinstance(raw, int) or raw < 1:
+                raise ConfigError(f"{where} ({raw!r}) must be a whole number of samples, at least 1")
+            values[key] = raw
+        else:
+            values[key] = to_si(raw, unit, f"safety.{key}", examples[unit])
+    if not values["position_min"] < values["position_max"]:
+        raise ConfigError(f"{spec.source}: `safety.position_min` must be below `safety.position_max`")
+    if values["pressure_max"] <= 0.0 or values["command_rate_max"] <= 0.0:
+        raise ConfigError(
+            f"{spec.source}: `safety.pressure_max` and `safety.command_rate_max` must be positive"
+        )
+    return SafetyLimits(**values)
+
+
+# ---- the log -------------------------------------------------------------------------------------
+TRACE_COLUMNS = (
+    ("time", "s"),
+    ("command", "V"),  # held by the stand from this sample to the next
+    ("pressure", "Pa"),
+    ("contraction", "m"),
+    ("force", "N"),
+    ("desired", "m"),
+    ("desired velocity", "m/s"),
+    ("computed command", "V"),
+    ("sequence", "1"),
+    ("stand time", "s"),
+    ("fresh", "1"),
+    ("wakeup latency", "s"),
+    ("compute", "s"),
+)
+(
+    T_TIME,
+    T_HELD,
+    T_PRESSURE,
+    T_POSITION,
+    T_FORCE,
+    T_DESIRED,
+    T_DESIRED_VELOCITY,
+    T_COMPUTED,
+    T_SEQUENCE,
+    T_STAND_TIME,
+    T_FRESH,
+    T_WAKE,
+    T_COMPUTE,
+) = range(len(TRACE_COLUMNS))
+LOG_HEADER = "time [s],command [V],pressure [kPa],contraction [mm],force [N]\n"
+"""log.csv's columns: what ``famsim fit dynamic`` and ``famsim compare`` read."""
+
+
+class RingLog:
+    """Rows written by the loop into a preallocated ring, drained by a thread into the
+    run's full record and appended to ``log.csv`` as whole lines.
+
+    The loop only assigns into a row it was handed when the log was made (:meth:`row`) and
+    advances :attr:`written`; the thread copies what is new every ``drain_period`` [s]."""
+
+    def __init__(self, rows: int, stream: Path, capacity: int = 8192, drain_period: float = 0.02) -> None:
+        self.ring = np.zeros((capacity, len(TRACE_COLUMNS)))
+        self._views = [self.ring[i] for i in range(capacity)]  # made once: no allocation per sample
+        self.capacity = capacity
+        self.record = np.full((rows, len(TRACE_COLUMNS)), np.nan)
+        self.written = 0
+        self.drained = 0
+        self.overrun = 0
+        self.drain_period = drain_period
+        self.stream = os.open(stream, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
+        os.write(self.stream, LOG_HEADER.encode())
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._drain_loop, name="famsim-log", daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def row(self) -> np.ndarray:
+        """The ring's next row, to be filled and then :meth:`commit`-ted."""
+        return self._views[self.written % self.capacity]
+
+    def commit(self) -> None:
+        self.written += 1
+
+    def _drain_loop(self) -> None:
+        while not self._stop.wait(self.drain_period):
+            self._drain()
+        self._drain()
+
+    def _drain(self) -> None:
+        written = self.written
+        start = self.drained
+        if written - start > self.capacity:  # the loop lapped the ring: those rows are lost
+            self.overrun += written - start - self.capacity
+            start = written - self.capacity
+        if written <= start:
+            return
+        index = np.arange(start, min(written, self.record.shape[0]))
+        rows = self.ring[index % self.capacity]
+        self.record[index] = rows
+        lines = "".join(
+            f"{r[T_TIME]:.12g},{r[T_HELD]:.12g},{r[T_PRESSURE] * 1e-3:.12g},{r[T_POSITION] * 1e3:.12g},"
+            f"{r[T_FORCE]:.12g}\n"
+            for r in rows
+        )
+        os.write(self.stream, lines.encode())
+        self.drained = written
+
+    def close(self) -> np.ndarray:
+        """Stop the thread after a last drain; the rows written, in order."""
+        self._stop.set()
+        self._thread.join()
+        os.close(self.stream)
+        return self.record[: min(self.written, self.record.shape[0])]
+
+
+# ---- the run -------------------------------------------------------------------------------------
+@dataclass
+class StandRun:
+    """What one run on a stand gives: the outcome as results.json holds it, the stop's
+    ``reason`` (empty: the trajectory ran to its end), the log, timing and the limits."""
+
+    outcome: RunOutcome
+    reason: str
+    trace: np.ndarray
+    timing: dict
+    limits: SafetyLimits
+    result: ClosedLoopResult
+    protocol_error: str = ""
+
+
+class _Stop(Exception):
+    pass
+
+
+def run_on_stand(
+    spec: ExperimentSpec,
+    law: LawRun,
+    trajectory: TrajectorySpec,
+    gains: Gains,
+    gains_kind: str,
+    device: str,
+    out: Path,
+    *,
+    realtime: bool = True,
+    answer_timeout: float = 2.0,
+) -> StandRun:
+    """Run ``law`` with ``gains`` on ``trajectory`` on the stand at ``device``; the log
+    streams into ``out/log.csv``. Raises :class:`famsim.hardware.stand.DeviceError` or
+    :class:`famsim.hardware.protocol.ProtocolError` when the stand cannot be started."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    limits = safety_limits(spec)
+    gains = gains.replace(max_command=command_limit(spec, gains))
+    controller = controller_for(spec, law, gains)
+    period = spec.sample_period
+    samples = int(round(trajectory.trajectory.duration / period))
+    segments = trajectory.trajectory.segments
+    # compile (or load) the step and the reference before the stand's clock runs
+    warm = controller.init(Measurement(trajectory.trajectory.initial_position))
+    controller.step_in_place(
+        warm, 0.0, Measurement(trajectory.trajectory.initial_position), reference_at(segments, 0.0)
+    )
+    stand = HardwareStand(device, period, answer_timeout=answer_timeout)
+    measurement = stand.reset(spec.noise_seed)  # DeviceError / ProtocolError: nothing written yet
+    log = RingLog(samples + 1, out / "log.csv")
+    wake = np.zeros(samples + 1, dtype=np.int64)
+    deadline = np.zeros(samples + 1, dtype=np.int64)
+    sent = np.zeros(samples + 1, dtype=np.int64)
+    signalled: list[str] = []
+
+    def on_signal(number: int, frame: object) -> None:  # noqa: ARG001
+        signalled.append(signal.Signals(number).name)
+
+    previous_handlers = (
+        {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+        if threading.current_thread() is threading.main_thread()
+        else {}
+    )
+    scheduling = request_realtime(realtime)
+    # started after: the thread inherits the loop's core and priority, so that the scheduler
+    # does not preempt it for another process while it holds the interpreter's lock
+    log.start()
+    switch = quieter_interpreter()
+    state = controller.init(measurement)
+    reason, protocol_error = "", ""
+    missing = 0
+    previous_command = 0.0
+    rate_step = limits.command_rate_max * period
+    k = 0
+    try:
+        for k in range(samples + 1):
+            if k > 0:
+                measurement = stand.wait()
+            now = stand.wake_ns
+            latest = stand.latest
+            missing = 0 if stand.fresh else missing + 1
+            if missing >= limits.watchdog_samples:
+                raise _Stop(
+                    f"watchdog: no measurement from the stand for {missing} samples "
+                    f"({missing * period * 1e3:g} ms)"
+                )
+            if latest.status & wire.STATUS_RIG_STOPPED:
+                raise _Stop(f"the stand reports its rig stopped (status {latest.rig_status})")
+            if latest.status & wire.STATUS_VENTED and k > 0:
+                why = "its command timeout" if latest.status & wire.STATUS_TIMEOUT else "its own decision"
+                raise _Stop(f"the stand vented by {why}")
+            if stand.sequence - latest.command_sequence > limits.stale_samples and k > limits.stale_samples:
+                raise _Stop(
+                    f"watchdog: stale sequence: the stand holds command {latest.command_sequence}, "
+                    f"{stand.sequence - latest.command_sequence} behind the newest sent ({stand.sequence})"
+                )
+            position, pressure = measurement.position, measurement.pressure
+            if not limits.position_min <= position <= limits.position_max:
+                raise _Stop(
+                    f"limit: contraction {position * 1e3:.4g} mm outside [{limits.position_min * 1e3:.4g}, "
+                    f"{limits.position_max * 1e3:.4g}] mm (safety.position_min/position_max)"
+                )
+            if pressure > limits.pressure_max:
+                raise _Stop(
+                    f"limit: pressure {pressure * 1e-3:.4g} kPa above {limits.pressure_max * 1e-3:.4g} kPa "
+                    f"(safety.pressure_max)"
+                )
+            time_ = k * period
+            reference = reference_at(segments, time_)
+            command = controller.step_in_place(state, time_, measurement, reference)
+            if k > 0 and abs(command - previous_command) > rate_step:
+                raise _Stop(
+                    f"limit: the command changed by {abs(command - previous_command):.4g} V in one sample "
+                    f"({abs(command - previous_command) / period:.4g} V/s, over safety.command_rate_max "
+                    f"{limits.command_rate_max:.4g} V/s)"
+                )
+            previous_command = command
+            stand.send(command)
+            wake[k], deadline[k], sent[k] = now, stand.deadline_ns, stand.sent_ns
+            row = log.row()
+            row[T_TIME] = time_
+            row[T_HELD] = latest.held[0]
+            row[T_PRESSURE] = pressure
+            row[T_POSITION] = position
+            row[T_FORCE] = measurement.tension
+            row[T_DESIRED] = reference[0]
+            row[T_DESIRED_VELOCITY] = reference[1]
+            row[T_COMPUTED] = command
+            row[T_SEQUENCE] = latest.sequence
+            row[T_STAND_TIME] = latest.stand_time_ns * 1e-9
+            row[T_FRESH] = 1.0 if stand.fresh else 0.0
+            row[T_WAKE] = (now - stand.deadline_ns) * 1e-9
+            row[T_COMPUTE] = (stand.sent_ns - now) * 1e-9
+            log.commit()
+            if signalled:
+                raise _Stop(f"interrupted ({signalled[0]})")
+        k = samples + 1
+    except _Stop as stop:
+        reason = str(stop)
+    except wire.ProtocolError as error:
+        reason = protocol_error = str(error)
+    finally:
+        stand.vent(stop=True)
+        stand.close()
+        sys.setswitchinterval(switch)
+        release_realtime(scheduling)
+        for sig, handler in previous_handlers.items():
+            signal.signal(sig, handler)
+        trace = log.close()
+    rows = trace.shape[0]
+    timing = timing_summary(wake[:rows], deadline[:rows], sent[:rows], period, scheduling)
+    timing["log_rows_lost"] = log.overrun
+    timing["measurements_missing"] = int(np.count_nonzero(trace[:, T_FRESH] == 0.0)) if rows else 0
+    timing["measurements_out_of_order"] = stand.stale_dropped
+    result = _result_from_trace(trace, period, reason)
+    if reason.startswith("interrupted"):
+        status = "interrupted"
+    elif protocol_error:
+        status = "refused"
+    elif reason:
+        status = "stopped"
+    else:
+        status = "success"
+    metrics = (
+        run_metrics(
+            trajectory, result, command_limit=command_limit(spec, gains), valve_bandwidth=spec.valve_bandwidth
+        )
+        if rows >= 2
+        else {}
+    )
+    message = reason or f"ran the trajectory to its end ({samples * period:g} s) on {device}"
+    outcome = RunOutcome(
+        spec.name, law.name, trajectory.name, gains_kind, gains, status, message, metrics, result
+    )
+    return StandRun(outcome, reason, trace, timing, limits, result, protocol_error)
+
+
+def _result_from_trace(trace: np.ndarray, period: float, reason: str) -> ClosedLoopResult:
+    """The run as a :class:`ClosedLoopResult` of what the stand measured (a real stand knows
+    no true state: the measured contraction, pressure and tension stand in for it), so that
+    its metrics are computed by the same code as ``famsim run``'s."""
+    record = np.full((trace.shape[0], RECORD_COLUMNS), np.nan)
+    record[:, TIME] = trace[:, T_TIME]
+    record[:, CONTRACTION] = record[:, MEASURED_POSITION] = trace[:, T_POSITION]
+    record[:, PRESSURE] = record[:, MEASURED_PRESSURE] = trace[:, T_PRESSURE]
+    record[:, TENSION] = record[:, MEASURED_TENSION] = trace[:, T_FORCE]
+    record[:, COMMAND] = trace[:, T_HELD]
+    record[:, DESIRED] = trace[:, T_DESIRED]
+    record[:, DESIRED_VELOCITY] = trace[:, T_DESIRED_VELOCITY]
+    status = Status.SUCCESS
+    return ClosedLoopResult(record, status, reason or "success", period)
+
+
+# ---- writing ---------------------------------------------------------------------------------------
+def log_columns(trace: np.ndarray) -> dict[str, np.ndarray]:
+    """log.csv's columns, in the units a stand's logs usually have (kPa, mm)."""
+    return {
+        "time [s]": trace[:, T_TIME],
+        "command [V]": trace[:, T_HELD],
+        "pressure [kPa]": trace[:, T_PRESSURE] * 1e-3,
+        "contraction [mm]": trace[:, T_POSITION] * 1e3,
+        "force [N]": trace[:, T_FORCE],
+    }
+
+
+def write_log(out: Path, trace: np.ndarray) -> None:
+    """log.csv (atomically, over the one streamed during the run), log.parquet and the full
+    trace.csv."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    columns = log_columns(trace)
+    write_csv(out / "log.csv", columns)
+    buffer = io.BytesIO()
+    pq.write_table(
+        pa.table({name: pa.array(values, pa.float64()) for name, values in columns.items()}), buffer
+    )
+    atomic_write_bytes(out / "log.parquet", buffer.getvalue())
+    write_csv(
+        out / "trace.csv",
+        {column_name(name, unit): trace[:, i] for i, (name, unit) in enumerate(TRACE_COLUMNS)},
+    )
+
+
+def write_outputs(
+    spec: ExperimentSpec,
+    run: StandRun,
+    out: Path,
+    device: str,
+    simulated: RunOutcome | None,
+    figures: bool = True,
+) -> dict:
+    """Every file of a run in ``out``; returns the comparison with the simulation."""
+    out = Path(out)
+    write_log(out, run.trace)
+    write_json(out / "results.json", [run.outcome.to_dict()])
+    timing = dict(run.timing)
+    timing["device"] = device
+    timing["limits"] = run.limits.to_dict()
+    write_json(out / "timing.json", timing)
+    comparison = _comparison(run, simulated)
+    write_json(out / "comparison.json", comparison)
+    written_figures = []
+    if figures and run.trace.shape[0] >= 2:
+        written_figures = _figures(spec, run, simulated, out)
+    from famsim.files import atomic_write_text
+    from famsim.report import markdown_to_html
+
+    markdown = _report(spec, run, device, comparison, written_figures)
+    atomic_write_text(out / "report.md", markdown)
+    atomic_write_text(out / "report.html", markdown_to_html(markdown, f"famsim stand run: {spec.title}"))
+    return comparison
+
+
+def _comparison(run: StandRun, simulated: RunOutcome | None) -> dict:
+    hil = run.outcome.metrics.get("rms_error_m")
+    sim = simulated.metrics.get("rms_error_m") if simulated is not None else None
+    relative = None
+    if hil is not None and sim is not None and sim > 0 and run.outcome.status == "success":
+        relative = (hil - sim) / sim
+    return {
+        "stand_rms_error_m": hil,
+        "simulated_rms_error_m": sim,
+        "relative_difference": relative,
+        "simulated_status": simulated.status if simulated is not None else None,
+        "stand_status": run.outcome.status,
+        "measurements_missing": run.timing.get("measurements_missing"),
+        "missed_deadlines": run.timing.get("missed_deadlines"),
+    }
+
+
+def _figures(spec: ExperimentSpec, run: StandRun, simulated: RunOutcome | None, out: Path) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from famsim.plot import tracking_figure
+
+    runs = [("on the stand", run.result, run.reason)]
+    if simulated is not None and simulated.result is not None:
+        runs.append(("famsim run (simulated)", simulated.result, simulated.message))
+    tracking_figure(
+        runs,
+        f"{spec.title}\n{run.outcome.law} on {run.outcome.trajectory}, {run.outcome.gains_kind} gains",
+        out / "overlay.png",
+        command_limit=command_limit(spec, run.outcome.gains),
+        valve_bandwidth=spec.valve_bandwidth,
+    )
+    figure, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    trace = run.trace
+    wake = trace[:, T_WAKE] * 1e6
+    compute = trace[:, T_COMPUTE] * 1e6
+    axes[0].hist(wake, bins=60, color="C0")
+    axes[0].set_xlabel("wake-up latency [us]")
+    axes[0].set_ylabel("samples")
+    axes[0].set_yscale("log")
+    axes[1].hist(compute, bins=60, color="C1")
+    axes[1].set_xlabel("compute, wake to command sent [us]")
+    axes[1].set_yscale("log")
+    figure.suptitle(f"loop timing, {trace.shape[0]} samples at {spec.sample_period * 1e3:g} ms")
+    figure.tight_layout()
+    figure.savefig(out / "timing.png", dpi=110)
+    plt.close(figure)
+    return ["overlay.png", "timing.png"]
+
+
+def _ms(value: float | None) -> str:
+    return "-" if value is None else f"{value * 1e3:.4g} ms"
+
+
+def _us(value: float | None) -> str:
+    return "-" if value is None else f"{value * 1e6:.1f} us"
+
+
+def _report(spec: ExperimentSpec, run: StandRun, device: str, comparison: dict, figures: list[str]) -> str:
+    o = run.outcome
+    t = run.timing
+    lines = [
+        f"# famsim stand run: {spec.title}",
+        "",
+        f"{o.law} on {o.trajectory} ({o.gains_kind} gains) on the stand at `{device}`: **{o.status}**; {o.message}.",
+        "",
+        "| metric | on the stand | famsim run (simulated) |",
+        "|---|---|---|",
+    ]
+    hil, sim = comparison["stand_rms_error_m"], comparison["simulated_rms_error_m"]
+    lines.append(
+        f"| RMS error | {'-' if hil is None else f'{hil * 1e6:.2f} um'} | {'-' if sim is None else f'{sim * 1e6:.2f} um'} |"
+    )
+    for key in ("max_abs_error_m", "steady_state_band_m"):
+        value = o.metrics.get(key)
+        lines.append(f"| {key} | {'-' if value is None else f'{value * 1e6:.2f} um'} | |")
+    lines.append("")
+    if comparison["relative_difference"] is not None:
+        lines.append(
+            f"The RMS error on the stand differs from famsim run's by {comparison['relative_difference']:+.2%}. "
+            "The simulator on the wire is the same rig, sensors, noise seed and integrator as famsim run's; "
+            "what differs: the stand's error is computed from the measured contraction (quantized, noisy), "
+            "famsim run's from the true one, and a command that misses the stand's next sample "
+            f"(missed deadlines: {t.get('missed_deadlines')}, measurements missing: "
+            f"{t.get('measurements_missing')}) acts a sample later than in the simulation."
+        )
+        lines.append("")
+    lines += [
+        "## Timing",
+        "",
+        "| | |",
+        "|---|---|",
+        f"| samples | {t['samples']} |",
+        f"| period p50 / p99 / max | {_ms(t.get('period_p50_s'))} / {_ms(t.get('period_p99_s'))} / "
+        f"{_ms(t.get('period_max_s'))} |",
+        f"| wake-up latency p99 | {_us(t.get('wakeup_latency_p99_s'))} |",
+        f"| compute p99 | {_us(t.get('compute_p99_s'))} |",
+        f"| missed deadlines | {t.get('missed_deadlines')} ({t.get('missed_deadline_rule')}) |",
+        f"| real-time priority | {t['realtime_priority']} |",
+        "",
+    ]
+    for note in t.get("scheduling_notes", []):
+        lines.append(f"- {note}")
+    if t.get("scheduling_notes"):
+        lines.append("")
+    lines.append("## Safety limits")
+    lines.append("")
+    for key, value in run.limits.to_dict().items():
+        unit = SAFETY_KEYS[key]
+        lines.append(f"- {key} = {value:.6g}{' ' + unit if unit else ''}")
+    lines.append("")
+    for figure in figures:
+        lines.append(f"![{figure}]({figure})")
+        lines.append("")
+    return "\n".join(lines)

@@ -1,0 +1,355 @@
+"""``famsim stand serve``: a hardware-in-the-loop simulator of a slider stand on UDP.
+
+It behaves as a stand's microcontroller would (:mod:`famsim.hardware.protocol`): on a
+host's hello it starts a run at rest, then every sample period, on its own clock, it
+applies the newest command received (older ones arriving late are dropped), sends the
+measurement of that sample and integrates the rig over the period with the command held.
+The rig, its sensors (resolution, noise) and faults are famsim's
+:class:`famsim.stand.SimulatedStand`, integrated with fixed steps. The computational delay
+is not simulated: it is the real one, the command answering sample ``k`` reaching the stand
+before sample ``k + 1`` (one sample, as an experiment file's ``delay_samples = 1``), or
+later if the host or the wire is late.
+
+Impairments are injected on the wire (:class:`Impairments`): latency and jitter in both
+directions, packet loss, reordering (a datagram held one extra period) and silences (the
+stand sends nothing). When no command arrives for ``command_timeout`` the stand vents (every
+valve to exhaust) and stays vented for the rest of the run; so does a command with the vent
+flag. Loopback only: it binds 127.0.0.1.
+"""
+
+from __future__ import annotations
+
+import heapq
+import json
+import math
+import re
+import select
+import socket
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from famsim.hardware import protocol as wire
+from famsim.hardware.realtime import release_realtime, request_realtime
+from famsim.params import PlantParameters
+from famsim.signal import SensorSettings
+from famsim.stand import SimulatedStand, StandStopped
+
+LOOPBACK = "127.0.0.1"
+
+
+@dataclass(frozen=True)
+class Impairments:
+    """What the wire does to datagrams, each direction alike.
+
+    ``latency`` [s] added to every datagram; ``jitter`` [s] a further uniform 0..jitter;
+    ``loss`` the probability a datagram is dropped; ``reorder`` the probability one is held
+    an extra sample period (so that a later one overtakes it); ``silences`` ``(start [s],
+    length [s])`` spans in which the stand sends nothing; ``seed`` seeds the draws."""
+
+    latency: float = 0.0
+    jitter: float = 0.0
+    loss: float = 0.0
+    reorder: float = 0.0
+    silences: tuple[tuple[float, float], ...] = ()
+    seed: int = 0
+
+    def silent(self, time_: float) -> bool:
+        return any(start <= time_ < start + length for start, length in self.silences)
+
+
+@dataclass(frozen=True)
+class ServeSettings:
+    """A simulated stand: the plant, its sensors, the sample period [s], integrator step
+    ``dt`` [s] and ``method``, the noise ``seed``, the longest run ``duration`` [s], where it
+    rests at the start ``initial_position`` [m], ``faults``, the wire's ``impairments``, the
+    ``command_timeout`` [s] after which it vents, and ``idle_timeout`` [s], how long it waits
+    for a host's hello before it gives up."""
+
+    plant: PlantParameters
+    sensors: SensorSettings
+    sample_period: float = 1e-3
+    dt: float = 1e-4
+    method: str = "rk4"
+    seed: int = 0
+    duration: float = 600.0
+    initial_position: float = 0.0
+    faults: tuple = ()
+    impairments: Impairments = field(default_factory=Impairments)
+    command_timeout: float = 0.05
+    idle_timeout: float = 30.0
+    realtime: bool = True
+
+
+_STATUS = re.compile(r"status (\d+)")
+
+
+class StandSimulator:
+    """The simulator bound to ``127.0.0.1:port`` (0: any free port, see :attr:`port`)."""
+
+    def __init__(self, settings: ServeSettings, port: int = 0) -> None:
+        self.settings = settings
+        self.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.socket.bind((LOOPBACK, int(port)))
+        self.socket.setblocking(False)
+        self.port = self.socket.getsockname()[1]
+        self.rng = np.random.default_rng(settings.impairments.seed)
+        self.inbox: list = []  # (due ns, order, command)
+        self.outbox: list = []  # (due ns, order, bytes)
+        self.order = 0
+        self.summary: dict = {
+            "port": self.port,
+            "samples": 0,
+            "commands_received": 0,
+            "commands_stale": 0,
+            "datagrams_malformed": 0,
+            "malformed": None,
+            "measurements_sent": 0,
+            "measurements_dropped": 0,
+            "vented": False,
+            "vent_reason": None,
+            "vent_time_s": None,
+            "ended_by": None,
+        }
+        self.host: tuple | None = None
+
+    # ---- the wire -----------------------------------------------------------------------------
+    def _delay_ns(self) -> int | None:
+        """When a datagram is delivered from now [ns], or None when the wire drops it."""
+        imp = self.settings.impairments
+        if imp.loss > 0.0 and self.rng.random() < imp.loss:
+            return None
+        delay = imp.latency + (imp.jitter * self.rng.random() if imp.jitter > 0.0 else 0.0)
+        if imp.reorder > 0.0 and self.rng.random() < imp.reorder:
+            delay += self.settings.sample_period
+        return int(delay * 1e9)
+
+    def _receive(self) -> None:
+        """Read every datagram waiting; valid commands go to the inbox, through the wire."""
+        while True:
+            try:
+                data, address = self.socket.recvfrom(2048)
+            except (BlockingIOError, InterruptedError):
+                return
+            except ConnectionRefusedError:  # an ICMP error of an earlier send: the host went away
+                continue
+            now = time.monotonic_ns()
+            try:
+                command = wire.unpack_command(data)
+            except wire.ProtocolError as error:
+                self.summary["datagrams_malformed"] += 1
+                if self.summary["malformed"] is None:
+                    self.summary["malformed"] = str(error)
+                    print(f"famsim stand: refused a datagram from {address}: {error}", file=sys.stderr)
+                continue
+            if self.host is None:
+                self.host = address
+            if address != self.host:
+                continue  # one host per run
+            delay = self._delay_ns() if command.sequence > 0 else 0
+            if delay is None:
+                continue
+            self.order += 1
+            heapq.heappush(self.inbox, (now + delay, self.order, command))
+
+    def _send(self, data: bytes) -> None:
+        delay = self._delay_ns()
+        if delay is None:
+            self.summary["measurements_dropped"] += 1
+            return
+        self.order += 1
+        heapq.heappush(self.outbox, (time.monotonic_ns() + delay, self.order, data))
+
+    def _flush(self) -> None:
+        now = time.monotonic_ns()
+        while self.outbox and self.outbox[0][0] <= now:
+            _, _, data = heapq.heappop(self.outbox)
+            try:
+                self.socket.sendto(data, self.host)
+                self.summary["measurements_sent"] += 1
+            except OSError:  # the host's port closed: it is gone; the timeout will vent
+                pass
+
+    def _wait(self, deadline_ns: int) -> None:
+        """Until ``deadline_ns``: read commands as they arrive, send measurements when due;
+        select() while far from it, spin the last 0.2 ms."""
+        while True:
+            self._flush()
+            now = time.monotonic_ns()
+            if now >= deadline_ns:
+                return
+            until = deadline_ns if not self.outbox else min(deadline_ns, self.outbox[0][0])
+            remaining = until - now
+            if remaining > 200_000:
+                readable, _, _ = select.select([self.socket], [], [], (remaining - 200_000) * 1e-9)
+                if readable:
+                    self._receive()
+            else:
+                self._receive()
+
+    # ---- the run ------------------------------------------------------------------------------
+    def serve(self) -> dict:
+        """Wait for a host, run one session, return the summary (also what ``serve`` prints)."""
+        s = self.settings
+        readable, _, _ = select.select([self.socket], [], [], s.idle_timeout)
+        if readable:
+            self._receive()
+        if self.host is None or not self.inbox:
+            self.summary["ended_by"] = f"no host said hello within {s.idle_timeout:g} s"
+            return self.summary
+        scheduling = request_realtime(s.realtime, cpu=0)
+        try:
+            self._run()
+        finally:
+            release_realtime(scheduling)
+            self.summary["realtime_priority"] = scheduling.realtime_priority
+            self.summary["scheduling_notes"] = scheduling.notes
+        return self.summary
+
+    def _run(self) -> None:
+        s = self.settings
+        stand = SimulatedStand(
+            s.plant,
+            replace(s.sensors, delay_samples=0),  # the wire makes the delay
+            sample_period=s.sample_period,
+            dt=s.dt,
+            duration=s.duration,
+            method=s.method,
+            faults=s.faults,
+            initial_position=s.initial_position,
+        )
+        measurement = stand.reset(s.seed)
+        vent = -s.plant.valve.max_command  # every valve to exhaust
+        limit = s.plant.valve.max_command
+        period_ns = int(round(s.sample_period * 1e9))
+        timeout_samples = max(1, int(math.ceil(s.command_timeout / s.sample_period - 1e-9)))
+        held, held_sequence, last_command_sample = 0.0, 0, 0
+        vented, enabled, timed_out, stop = False, False, False, False
+        rig_status = 0
+        fault_windows = [(f.start, f.start + f.duration) for f in s.faults]
+        start_ns = time.monotonic_ns()
+        k = 0
+        while True:
+            deadline = start_ns + k * period_ns
+            self._wait(deadline)
+            self._receive()
+            now = time.monotonic_ns()
+            while self.inbox and self.inbox[0][0] <= now:
+                _, _, command = heapq.heappop(self.inbox)
+                if command.sequence == 0:
+                    last_command_sample = k  # a hello: the host is there
+                    continue
+                if command.sequence <= held_sequence:
+                    self.summary["commands_stale"] += 1
+                    continue
+                self.summary["commands_received"] += 1
+                held_sequence = command.sequence
+                last_command_sample = k
+                if command.flags & wire.FLAG_STOP:
+                    stop = True
+                if (command.flags & wire.FLAG_VENT or not command.flags & wire.FLAG_ENABLE) and not vented:
+                    vented = True
+                    self._vented(k, "the host sent the vent command", measurement.pressure)
+                elif not vented:
+                    enabled = True
+                    held = min(max(float(command.voltage[0]), -limit), limit)
+            if not vented and k - last_command_sample >= timeout_samples:
+                vented, timed_out = True, True
+                self._vented(
+                    k,
+                    f"no command for {timeout_samples} samples ({s.command_timeout:g} s)",
+                    measurement.pressure,
+                )
+            applied = vent if vented else held
+            time_ = k * s.sample_period
+            status = (
+                (wire.STATUS_VENTED if vented else 0)
+                | (wire.STATUS_ENABLED if enabled and not vented else 0)
+                | (wire.STATUS_TIMEOUT if timed_out else 0)
+                | (wire.STATUS_RIG_STOPPED if rig_status else 0)
+                | (wire.STATUS_FAULT if any(a <= time_ < b for a, b in fault_windows) else 0)
+            )
+            packet = wire.MeasurementPacket(
+                sequence=k,
+                stand_time_ns=now - start_ns,
+                status=status,
+                muscles=1,
+                rig_status=rig_status,
+                command_sequence=held_sequence,
+                position=float(measurement.position),
+                pressure=(float(measurement.pressure), 0.0),
+                tension=(float(measurement.tension), 0.0),
+                held=(applied, 0.0),
+            )
+            if not s.impairments.silent(time_):
+                self._send(packet.pack())
+            self.summary["samples"] = k + 1
+            self.summary["final_pressure_pa"] = float(stand.state[2])
+            self.summary["final_contraction_m"] = float(stand.state[0])
+            if stop:
+                self.summary["ended_by"] = "the host stopped the run"
+                break
+            if k + 1 >= stand.samples:
+                self.summary["ended_by"] = f"the stand's duration ({s.duration:g} s) is over"
+                break
+            if vented and k - last_command_sample > max(timeout_samples, int(1.0 / s.sample_period)):
+                self.summary["ended_by"] = "no command for 1 s after venting: the host is gone"
+                break
+            if not rig_status:
+                try:
+                    measurement = stand.step(applied)
+                except StandStopped as error:
+                    found = _STATUS.search(str(error))
+                    rig_status = int(found.group(1)) if found else 255
+                    self.summary["rig_stopped"] = str(error)
+                    if not vented:
+                        vented = True
+                        self._vented(k, f"the rig stopped: {error}", measurement.pressure)
+            k += 1
+        self._flush_all()
+
+    def _vented(self, sample: int, reason: str, pressure: float) -> None:
+        self.summary.update(
+            vented=True,
+            vent_reason=reason,
+            vent_time_s=sample * self.settings.sample_period,
+            pressure_at_vent_pa=float(pressure),
+        )
+        print(
+            f"famsim stand: vented at {sample * self.settings.sample_period:.3f} s: {reason}", file=sys.stderr
+        )
+
+    def _flush_all(self) -> None:
+        if self.outbox:
+            time.sleep(max(0.0, (self.outbox[-1][0] - time.monotonic_ns()) * 1e-9) + 0.002)
+        self.outbox.sort()
+        while self.outbox:
+            _, _, data = self.outbox.pop(0)
+            try:
+                self.socket.sendto(data, self.host)
+            except OSError:
+                break
+
+    def close(self) -> None:
+        self.socket.close()
+
+
+def parse_silences(texts: Sequence[str], to_seconds) -> tuple[tuple[float, float], ...]:  # noqa: ANN001
+    """``START,LENGTH`` pairs (unit strings) as ``(start [s], length [s])``."""
+    spans = []
+    for text in texts:
+        parts = text.split(",")
+        if len(parts) != 2:
+            raise ValueError(f'--silence ({text!r}) must be START,LENGTH, e.g. --silence "0.5 s,50 ms"')
+        start, length = (to_seconds(part.strip(), "--silence") for part in parts)
+        if start < 0 or length <= 0:
+            raise ValueError(f"--silence ({text!r}): the start must be >= 0 and the length positive")
+        spans.append((start, length))
+    return tuple(spans)
+
+
+def summary_line(summary: dict) -> str:
+    return json.dumps(summary, sort_keys=True)
