@@ -42,6 +42,7 @@ class Scheduling:
     cpu: int | None
     realtime_priority: bool
     notes: list[str]
+    previous_cpus: frozenset[int] | None = None
 
     def to_dict(self) -> dict:
         return {"cpu": self.cpu, "realtime_priority": self.realtime_priority, "notes": self.notes}
@@ -54,8 +55,10 @@ def request_realtime(enabled: bool = True, cpu: int | None = None) -> Scheduling
         return Scheduling(None, False, ["real-time scheduling not asked for (--no-realtime)"])
     notes: list[str] = []
     pinned: int | None = None
+    previous: frozenset[int] | None = None
     if hasattr(os, "sched_setaffinity"):
         allowed = sorted(os.sched_getaffinity(0))
+        previous = frozenset(allowed)
         target = allowed[-1] if cpu is None else cpu
         try:
             os.sched_setaffinity(0, {target})
@@ -76,14 +79,20 @@ def request_realtime(enabled: bool = True, cpu: int | None = None) -> Scheduling
             )
     else:
         notes.append("this system has no SCHED_FIFO")
-    return Scheduling(pinned, fifo, notes)
+    return Scheduling(pinned, fifo, notes, previous)
 
 
 def release_realtime(scheduling: Scheduling) -> None:
-    """Back to the normal scheduler (the files are written at normal priority)."""
+    """Back to the normal scheduler and every core the thread had (the files are written
+    at normal priority)."""
     if scheduling.realtime_priority:
         try:
             os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        except OSError:
+            pass
+    if scheduling.cpu is not None and scheduling.previous_cpus:
+        try:
+            os.sched_setaffinity(0, scheduling.previous_cpus)
         except OSError:
             pass
 
@@ -100,13 +109,14 @@ def quieter_interpreter() -> float:
 def timing_summary(
     wake_ns: np.ndarray,
     deadline_ns: np.ndarray,
+    ready_ns: np.ndarray,
     sent_ns: np.ndarray,
     sample_period: float,
     scheduling: Scheduling,
     miss_fraction: float = 0.5,
 ) -> dict:
     """timing.json: period percentiles from successive wake-ups, the wake-up latency (wake
-    minus deadline), the compute time (wake to command sent) and the deadlines missed: the
+    minus deadline), the compute time (measurement in hand to command sent) and the deadlines missed: the
     samples whose command left later than ``miss_fraction`` of a period after the deadline
     (the stand could not apply it at its next sample)."""
     samples = int(wake_ns.shape[0])
@@ -114,7 +124,7 @@ def timing_summary(
     if samples >= 2:
         periods = np.diff(wake_ns) * 1e-9
         latency = (wake_ns - deadline_ns) * 1e-9
-        compute = (sent_ns - wake_ns) * 1e-9
+        compute = (sent_ns - ready_ns) * 1e-9
         late = (sent_ns - deadline_ns) * 1e-9 > miss_fraction * sample_period
         result.update(
             {

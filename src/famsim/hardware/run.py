@@ -276,6 +276,7 @@ def run_on_stand(
     log = RingLog(samples + 1, out / "log.csv")
     wake = np.zeros(samples + 1, dtype=np.int64)
     deadline = np.zeros(samples + 1, dtype=np.int64)
+    ready = np.zeros(samples + 1, dtype=np.int64)
     sent = np.zeros(samples + 1, dtype=np.int64)
     signalled: list[str] = []
 
@@ -342,7 +343,7 @@ def run_on_stand(
                 )
             previous_command = command
             stand.send(command)
-            wake[k], deadline[k], sent[k] = now, stand.deadline_ns, stand.sent_ns
+            wake[k], deadline[k], ready[k], sent[k] = now, stand.deadline_ns, stand.ready_ns, stand.sent_ns
             row = log.row()
             row[T_TIME] = time_
             row[T_HELD] = latest.held[0]
@@ -356,7 +357,7 @@ def run_on_stand(
             row[T_STAND_TIME] = latest.stand_time_ns * 1e-9
             row[T_FRESH] = 1.0 if stand.fresh else 0.0
             row[T_WAKE] = (now - stand.deadline_ns) * 1e-9
-            row[T_COMPUTE] = (stand.sent_ns - now) * 1e-9
+            row[T_COMPUTE] = (stand.sent_ns - stand.ready_ns) * 1e-9
             log.commit()
             if signalled:
                 raise _Stop(f"interrupted ({signalled[0]})")
@@ -374,7 +375,8 @@ def run_on_stand(
             signal.signal(sig, handler)
         trace = log.close()
     rows = trace.shape[0]
-    timing = timing_summary(wake[:rows], deadline[:rows], sent[:rows], period, scheduling)
+    timing = timing_summary(wake[:rows], deadline[:rows], ready[:rows], sent[:rows], period, scheduling)
+    timing["deadlines_moved_to_the_stand_clock"] = stand.resynchronized
     timing["log_rows_lost"] = log.overrun
     timing["measurements_missing"] = int(np.count_nonzero(trace[:, T_FRESH] == 0.0)) if rows else 0
     timing["measurements_out_of_order"] = stand.stale_dropped
@@ -522,7 +524,7 @@ def _figures(spec: ExperimentSpec, run: StandRun, simulated: RunOutcome | None, 
     axes[0].set_ylabel("samples")
     axes[0].set_yscale("log")
     axes[1].hist(compute, bins=60, color="C1")
-    axes[1].set_xlabel("compute, wake to command sent [us]")
+    axes[1].set_xlabel("compute, measurement in hand to command sent [us]")
     axes[1].set_yscale("log")
     figure.suptitle(f"loop timing, {trace.shape[0]} samples at {spec.sample_period * 1e3:g} ms")
     figure.tight_layout()

@@ -113,6 +113,7 @@ class StandSimulator:
             "vent_reason": None,
             "vent_time_s": None,
             "ended_by": None,
+            "clock_slips": 0,
         }
         self.host: tuple | None = None
 
@@ -234,6 +235,11 @@ class StandSimulator:
         k = 0
         while True:
             deadline = start_ns + k * period_ns
+            late = time.monotonic_ns() - deadline
+            if late > period_ns:  # a stall of this process: slip the clock, as no timer-driven stand
+                start_ns += late  # would send a burst of samples to catch up
+                deadline += late
+                self.summary["clock_slips"] += 1
             self._wait(deadline)
             self._receive()
             now = time.monotonic_ns()

@@ -86,6 +86,8 @@ class HardwareStand:
         self.stale_dropped = 0  # measurements older than the newest, dropped
         self.received = 0
         self.wake_ns = 0
+        self.ready_ns = 0  # when the sample's measurement was in hand
+        self.resynchronized = 0  # deadlines moved to follow the stand's clock
         self.deadline_ns = 0
         self.sent_ns = 0
         self.start_ns = 0
@@ -131,7 +133,7 @@ class HardwareStand:
                 self.latest, self.fresh, self.received = packet, True, 1
                 self.sample = 0
                 self.start_ns = arrived
-                self.deadline_ns = self.wake_ns = arrived
+                self.deadline_ns = self.wake_ns = self.ready_ns = arrived
                 return self._measurement()
         self.close()
         why = " (nothing listens on that port)" if refused else ""
@@ -171,11 +173,29 @@ class HardwareStand:
         self.sent_ns = time.monotonic_ns()
 
     def wait(self) -> Measurement:
-        """Wait for the next deadline; the newest measurement (the last one if none came)."""
+        """Wait for the next deadline; the newest measurement (the last one if none came).
+
+        When no new measurement is in at the deadline, wait up to half a period for it; one
+        that comes then shows the stand's clock running behind the loop's (a stand's clock
+        drifts, a simulated one slips), and the loop's later deadlines move by as much: the
+        loop follows the stand's clock, never the other way."""
         self.sample += 1
         self.deadline_ns = self.start_ns + self.sample * self.period_ns + self.phase_ns
         self.wake_ns = wait_until(self.deadline_ns)
         self._drain()
+        if not self.fresh:
+            limit = self.deadline_ns + self.period_ns // 2
+            now = time.monotonic_ns()
+            while now < limit:
+                readable, _, _ = select.select([self.socket], [], [], (limit - now) * 1e-9)
+                now = time.monotonic_ns()
+                if readable:
+                    self._drain()
+                    if self.fresh:
+                        self.start_ns += now - self.deadline_ns
+                        self.resynchronized += 1
+                        break
+        self.ready_ns = time.monotonic_ns()
         return self._measurement()
 
     def step(self, command: float) -> Measurement:

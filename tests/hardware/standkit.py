@@ -1,0 +1,96 @@
+"""Helpers of the stand tests: a shortened PAM case study 1 file, simulators on loopback
+(``famsim stand serve`` subprocesses, started together: each takes seconds to import) and
+in-process runs of ``famsim stand run``."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from famsim.experiments.spec import builtin_path
+
+SHORT_TRAJECTORY = """[[trajectories]]
+name = "short"
+label = "square-like, 1 s transitions, 0.25 s rests"
+kind = "square-like"
+offset = "11.8 mm"
+amplitude = "5.4 mm"
+transition_time = "1 s"
+rest_time = "0.25 s"
+cycles = 1
+"""
+
+
+def short_experiment(folder: Path, safety: str = "", name: str = "short.toml") -> Path:
+    """PAM case study 1 (its stand, sensors, estimator, qSMC with its seed gains and tuning)
+    on one 2.75 s trajectory, with an optional ``[safety]`` table."""
+    text = builtin_path("pam-case-study-1").read_text(encoding="utf-8")
+    head = text.split("[[trajectories]]")[0].replace('tune_on = "square"', 'tune_on = "short"')
+    laws = text.split("[[laws]]")
+    qsmc = next(block for block in laws if block.strip().startswith('name = "qsmc"'))
+    qsmc = qsmc.split("[[reported]]")[0].split("[[claims]]")[0]
+    path = folder / name
+    path.write_text(head + (safety + "\n" if safety else "") + SHORT_TRAJECTORY + "\n[[laws]]" + qsmc)
+    return path
+
+
+def famsim_command(*argv: str) -> list[str]:
+    return [sys.executable, "-m", "famsim.cli", *argv]
+
+
+@dataclass
+class Server:
+    """A ``famsim stand serve`` subprocess on 127.0.0.1:port."""
+
+    process: subprocess.Popen
+    port: int
+
+    @property
+    def device(self) -> str:
+        return f"udp://127.0.0.1:{self.port}"
+
+    def summary(self, timeout: float = 60.0) -> dict:
+        """The session's summary (the last line it prints), once it has ended."""
+        out, err = self.process.communicate(timeout=timeout)
+        assert self.process.returncode == 0, err
+        return json.loads(out.strip().splitlines()[-1])
+
+
+def start_servers(experiment: Path, options: dict[str, list[str]]) -> dict[str, Server]:
+    """One simulator per entry, started at once, each waiting up to two minutes for a host."""
+    processes = {
+        name: subprocess.Popen(
+            famsim_command(
+                "stand",
+                "serve",
+                str(experiment),
+                "--port",
+                "0",
+                "--idle-timeout",
+                "120 s",
+                "--duration",
+                "10 s",
+                *extra,
+            ),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for name, extra in options.items()
+    }
+    servers = {}
+    for name, process in processes.items():
+        line = process.stdout.readline()
+        assert "serving" in line, process.stderr.read() if process.poll() is not None else line
+        servers[name] = Server(process, int(line.strip().rsplit(":", 1)[1]))
+    return servers
+
+
+def stop_servers(servers: dict[str, Server]) -> None:
+    for server in servers.values():
+        if server.process.poll() is None:
+            server.process.kill()
+            server.process.communicate()

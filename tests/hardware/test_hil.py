@@ -1,0 +1,150 @@
+"""Hardware in the loop on loopback: ``famsim stand run`` against ``famsim stand serve``.
+
+Each simulator is a subprocess started with the others (module fixture); each run is a few
+seconds of real time. Nothing here asserts timing: a loaded machine makes a run late, and
+what is asserted holds for a late run too (the watchdog's 20 samples, the 10% band).
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from standkit import famsim_command, short_experiment, start_servers, stop_servers
+
+from famsim.cli import main
+from famsim.data import read_dynamic
+from famsim.experiments.run import outcome_of
+from famsim.experiments.spec import load_experiment
+
+TIMING_KEYS = (
+    "samples",
+    "period_p50_s",
+    "period_p99_s",
+    "period_max_s",
+    "wakeup_latency_p99_s",
+    "compute_p99_s",
+    "missed_deadlines",
+    "realtime_priority",
+)
+
+
+@pytest.fixture(scope="module")
+def servers(experiment: Path):
+    started = start_servers(
+        experiment,
+        {
+            "track": [],
+            "watchdog": ["--loss", "0.05", "--silence", "1 s,50 ms", "--wire-seed", "3"],
+            "limit": [],
+            "killed": [],
+        },
+    )
+    yield started
+    stop_servers(started)
+
+
+def stand_run(experiment: Path, device: str, out: Path, *options: str) -> int:
+    return main(["stand", "run", str(experiment), "--device", device, "--out", str(out), *options])
+
+
+def test_hil_qsmc_tracks_as_famsim_run_does(servers, experiment, tmp_path, capsys):
+    """PAM case study 1's qSMC, tuned as famsim run tunes it, through the wire: its RMS
+    error within 10% of famsim run's simulation of the same file and seed."""
+    out = tmp_path / "run"
+    code = stand_run(experiment, servers["track"].device, out, "--gains", "tuned")
+    assert code == 0, capsys.readouterr().err
+    summary = servers["track"].summary()
+    assert summary["ended_by"] == "the host stopped the run"
+    comparison = json.loads((out / "comparison.json").read_text())
+    assert abs(comparison["relative_difference"]) <= 0.10, comparison
+    # the run's entry has famsim run's keys and metrics
+    (entry,) = json.loads((out / "results.json").read_text())
+    spec = load_experiment(experiment)
+    law = spec.laws[0]
+    reference = outcome_of(spec, law, spec.trajectories[0], law.tuning_start, "tuned").to_dict()
+    assert entry.keys() == reference.keys()
+    assert entry["metrics"].keys() == reference["metrics"].keys()
+    assert entry["status"] == "success"
+    # it tracked: the comparison is not of two runs that sat still
+    assert entry["metrics"]["rms_error_m"] < 0.1 * 5.4e-3 * 2
+    timing = json.loads((out / "timing.json").read_text())
+    assert all(key in timing for key in TIMING_KEYS)
+    assert timing["samples"] == 2751
+    # the log is what famsim fit dynamic reads, the same in both formats
+    csv, parquet = read_dynamic(out / "log.csv"), read_dynamic(out / "log.parquet")
+    assert csv.time.shape == (2751,)
+    np.testing.assert_allclose(csv.contraction, parquet.contraction, rtol=1e-11, atol=1e-15)
+    np.testing.assert_allclose(csv.command, parquet.command, rtol=1e-11, atol=1e-15)
+    assert np.ptp(csv.command) > 1.0 and np.ptp(csv.contraction) > 5e-3
+    assert (out / "overlay.png").stat().st_size > 0 and "RMS error" in (out / "report.md").read_text()
+
+
+def test_packet_loss_and_silence_trip_the_watchdog_and_the_stand_vents(servers, experiment, tmp_path):
+    """5% of datagrams lost each way does not stop the run (fewer than 20 in a row); the
+    50 ms without measurements from 1 s does: the host vents and the stand reports it."""
+    out = tmp_path / "run"
+    code = stand_run(experiment, servers["watchdog"].device, out, "--gains", "seed")
+    assert code == 1
+    (entry,) = json.loads((out / "results.json").read_text())
+    assert entry["status"] == "stopped"
+    assert entry["message"].startswith("watchdog: no measurement from the stand for 20 samples")
+    trace = np.genfromtxt(out / "trace.csv", delimiter=",", names=True)
+    fresh = trace["fresh_1"]
+    assert np.count_nonzero(fresh[:900] == 0.0) > 10  # measurements were lost before the silence
+    summary = servers["watchdog"].summary()
+    assert summary["measurements_dropped"] > 10
+    assert summary["vented"] and summary["vent_reason"] == "the host sent the vent command"
+    assert summary["ended_by"] == "the host stopped the run"
+
+
+def test_a_limit_breach_stops_the_run_with_its_reason(servers, tmp_path):
+    limited = short_experiment(tmp_path, '[safety]\nposition_max = "9 mm"\n', name="limited.toml")
+    out = tmp_path / "run"
+    code = stand_run(limited, servers["limit"].device, out, "--gains", "seed")
+    assert code == 1
+    (entry,) = json.loads((out / "results.json").read_text())
+    assert entry["status"] == "stopped"
+    assert "safety.position_min/position_max" in entry["message"] and "9 mm" in entry["message"]
+    log = read_dynamic(out / "log.csv")
+    assert log.contraction[-1] <= 9e-3 < log.contraction.max() + 1e-3  # it ran up to the limit
+    summary = servers["limit"].summary()
+    assert summary["vented"] and summary["vent_reason"] == "the host sent the vent command"
+
+
+def test_a_killed_run_leaves_a_readable_log_and_the_stand_vents(servers, experiment, tmp_path):
+    out = tmp_path / "run"
+    host = subprocess.Popen(
+        famsim_command(
+            "stand",
+            "run",
+            str(experiment),
+            "--device",
+            servers["killed"].device,
+            "--out",
+            str(out),
+            "--gains",
+            "seed",
+            "--no-figures",
+        ),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    log = out / "log.csv"
+    give_up = time.monotonic() + 90
+    while time.monotonic() < give_up and host.poll() is None:
+        if log.exists() and log.read_text().count("\n") > 500:
+            break
+        time.sleep(0.05)
+    assert host.poll() is None, host.communicate()
+    host.send_signal(signal.SIGKILL)
+    host.communicate()
+    data = read_dynamic(log)
+    assert 500 <= data.time.shape[0] < 2751
+    summary = servers["killed"].summary()
+    assert summary["vented"] and summary["vent_reason"].startswith("no command for 50 samples")
