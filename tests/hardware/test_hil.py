@@ -8,6 +8,7 @@ what is asserted holds for a late run too (the watchdog's 20 samples, the 10% ba
 from __future__ import annotations
 
 import json
+import re
 import signal
 import subprocess
 import time
@@ -43,6 +44,7 @@ def servers(experiment: Path):
             "watchdog": ["--loss", "0.05", "--silence", "1 s,50 ms", "--wire-seed", "3"],
             "limit": [],
             "killed": [],
+            "terminated": [],
         },
     )
     yield started
@@ -110,22 +112,24 @@ def test_a_limit_breach_stops_the_run_with_its_reason(servers, tmp_path):
     assert code == 1
     (entry,) = json.loads((out / "results.json").read_text())
     assert entry["status"] == "stopped"
-    assert "safety.position_min/position_max" in entry["message"] and "9 mm" in entry["message"]
+    assert re.fullmatch(
+        r"limit: contraction 9\.\d+ mm outside \[-5\.444, 9\] mm \(safety\.position_min/position_max\)",
+        entry["message"],
+    ), entry["message"]
     log = read_dynamic(out / "log.csv")
     assert log.contraction[-1] <= 9e-3 < log.contraction.max() + 1e-3  # it ran up to the limit
     summary = servers["limit"].summary()
     assert summary["vented"] and summary["vent_reason"] == "the host sent the vent command"
 
 
-def test_a_killed_run_leaves_a_readable_log_and_the_stand_vents(servers, experiment, tmp_path):
-    out = tmp_path / "run"
-    host = subprocess.Popen(
+def _host(experiment: Path, device: str, out: Path) -> subprocess.Popen:
+    return subprocess.Popen(
         famsim_command(
             "stand",
             "run",
             str(experiment),
             "--device",
-            servers["killed"].device,
+            device,
             "--out",
             str(out),
             "--gains",
@@ -134,17 +138,44 @@ def test_a_killed_run_leaves_a_readable_log_and_the_stand_vents(servers, experim
         ),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
+        text=True,
     )
-    log = out / "log.csv"
+
+
+def _when_logged(host: subprocess.Popen, log: Path, rows: int) -> None:
     give_up = time.monotonic() + 90
     while time.monotonic() < give_up and host.poll() is None:
-        if log.exists() and log.read_text().count("\n") > 500:
-            break
+        if log.exists() and log.read_text().count("\n") > rows:
+            return
         time.sleep(0.05)
-    assert host.poll() is None, host.communicate()
-    host.send_signal(signal.SIGKILL)
-    host.communicate()
-    data = read_dynamic(log)
+    raise AssertionError(f"the run ended or did not log {rows} rows: {host.communicate()}")
+
+
+def test_killed_and_terminated_runs_leave_their_log_and_the_stand_vents(servers, experiment, tmp_path):
+    """SIGKILL: no chance to vent or write, yet log.csv reads up to the kill and the stand
+    vents on its command timeout. SIGTERM: the run vents, stops and writes every file."""
+    killed, terminated = tmp_path / "killed", tmp_path / "terminated"
+    hosts = (
+        _host(experiment, servers["killed"].device, killed),
+        _host(experiment, servers["terminated"].device, terminated),
+    )  # started together: each takes seconds to import
+    _when_logged(hosts[0], killed / "log.csv", 500)
+    hosts[0].send_signal(signal.SIGKILL)
+    hosts[0].communicate()
+    _when_logged(hosts[1], terminated / "log.csv", 500)
+    hosts[1].send_signal(signal.SIGTERM)
+    _, err = hosts[1].communicate(timeout=60)
+    assert hosts[1].returncode == 130, err
+
+    data = read_dynamic(killed / "log.csv")
     assert 500 <= data.time.shape[0] < 2751
     summary = servers["killed"].summary()
     assert summary["vented"] and summary["vent_reason"].startswith("no command for 50 samples")
+
+    (entry,) = json.loads((terminated / "results.json").read_text())
+    assert (entry["status"], entry["message"]) == ("interrupted", "interrupted (SIGTERM)")
+    logged = read_dynamic(terminated / "log.parquet")
+    assert 500 <= logged.time.shape[0] < 2751
+    assert json.loads((terminated / "timing.json").read_text())["samples"] == logged.time.shape[0]
+    summary = servers["terminated"].summary()
+    assert summary["vented"] and summary["vent_reason"] == "the host sent the vent command"
