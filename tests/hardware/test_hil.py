@@ -7,6 +7,8 @@ what is asserted holds for a late run too (the watchdog's 20 samples, the 10% ba
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import re
 import signal
@@ -55,12 +57,21 @@ def stand_run(experiment: Path, device: str, out: Path, *options: str) -> int:
     return main(["stand", "run", str(experiment), "--device", device, "--out", str(out), *options])
 
 
-def test_hil_qsmc_tracks_as_famsim_run_does(servers, experiment, tmp_path, capsys):
-    """PAM case study 1's qSMC, tuned as famsim run tunes it, through the wire: its RMS
-    error within 10% of famsim run's simulation of the same file and seed."""
-    out = tmp_path / "run"
-    code = stand_run(experiment, servers["track"].device, out, "--gains", "tuned")
-    assert code == 0, capsys.readouterr().err
+@pytest.fixture(scope="module")
+def tracked(servers, experiment, tmp_path_factory):
+    """PAM case study 1's qSMC, tuned as famsim run tunes it, run through the wire:
+    (output folder, exit status, standard error)."""
+    out = tmp_path_factory.mktemp("tracked") / "run"
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        code = stand_run(experiment, servers["track"].device, out, "--gains", "tuned")
+    return out, code, err.getvalue()
+
+
+def test_hil_qsmc_tracks_as_famsim_run_does(tracked, servers, experiment):
+    """Its RMS error within 10% of famsim run's simulation of the same file and seed."""
+    out, code, err = tracked
+    assert code == 0, err
     summary = servers["track"].summary()
     assert summary["ended_by"] == "the host stopped the run"
     comparison = json.loads((out / "comparison.json").read_text())
@@ -85,6 +96,45 @@ def test_hil_qsmc_tracks_as_famsim_run_does(servers, experiment, tmp_path, capsy
     np.testing.assert_allclose(csv.command, parquet.command, rtol=1e-11, atol=1e-15)
     assert np.ptp(csv.command) > 1.0 and np.ptp(csv.contraction) > 5e-3
     assert (out / "overlay.png").stat().st_size > 0 and "RMS error" in (out / "report.md").read_text()
+
+
+START_PRESET = """[preset]
+base = "pam-23mm-full"
+name = "fit-start"
+[geometry]
+dead_volume = "6 cm^3"
+[load]
+damping = "50 N*s/m"
+[friction]
+coefficient = "0.6 s/m"
+[valve]
+max_area = "1.1 mm^2"
+bandwidth = "100 Hz"
+"""
+
+
+def test_the_hil_log_fits_back_to_the_simulators_parameters(tracked, experiment, tmp_path, capsys):
+    """famsim fit dynamic on the stand's log, from a start off by 20-70%, finds the
+    simulated stand's damping, friction, valve area and dead volume within its intervals."""
+    out, code, _ = tracked
+    assert code == 0
+    start = tmp_path / "start.toml"
+    start.write_text(START_PRESET)
+    fitted = tmp_path / "fitted.toml"
+    assert (
+        main(["fit", "dynamic", str(out / "log.csv"), "--preset", str(start), "--out", str(fitted), "--json"])
+        == 0
+    )
+    estimates = json.loads(capsys.readouterr().out)["estimates"]
+    truth = load_experiment(experiment).plant
+    for name, value in {
+        "damping": truth.load.damping,
+        "coefficient": truth.friction.coefficient,
+        "max_area": truth.valve.max_area,
+        "dead_volume": truth.dead_volume,
+    }.items():
+        low, high = estimates[name]["interval_95"]
+        assert low <= value <= high, (name, value, estimates[name])
 
 
 def test_packet_loss_and_silence_trip_the_watchdog_and_the_stand_vents(servers, experiment, tmp_path):

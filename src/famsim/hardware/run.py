@@ -316,7 +316,8 @@ def run_on_stand(
             if latest.status & wire.STATUS_VENTED and k > 0:
                 why = "its command timeout" if latest.status & wire.STATUS_TIMEOUT else "its own decision"
                 raise _Stop(f"the stand vented by {why}")
-            if stand.sequence - latest.command_sequence > limits.stale_samples and k > limits.stale_samples:
+            # judged on fresh measurements only: a stand that sends nothing is the case above
+            if stand.fresh and stand.sequence - latest.command_sequence > limits.stale_samples:
                 raise _Stop(
                     f"watchdog: stale sequence: the stand holds command {latest.command_sequence}, "
                     f"{stand.sequence - latest.command_sequence} behind the newest sent ({stand.sequence})"
