@@ -162,20 +162,27 @@ LOG_HEADER = "time [s],command [V],pressure [kPa],contraction [mm],force [N]\n"
 
 
 class RingLog:
-    """Rows written by the loop into a preallocated ring, drained by a thread into the
-    run's full record and appended to ``log.csv`` as whole lines.
+    """The loop's rows, written into a preallocated ring and drained by a thread into the
+    run's full trace; the same thread appends the stand's samples received so far
+    (``stand.table``, by sequence) to ``log.csv`` as whole lines.
 
     The loop only assigns into a row it was handed when the log was made (:meth:`row`) and
-    advances :attr:`written`; the thread copies what is new every ``drain_period`` [s]."""
+    advances :attr:`written`; the thread copies what is new every ``drain_period`` [s]. A
+    sample is streamed once two newer ones are in (a late one may still land before); a
+    sample never received is left out."""
 
-    def __init__(self, rows: int, stream: Path, capacity: int = 8192, drain_period: float = 0.02) -> None:
+    def __init__(
+        self, rows: int, stream: Path, stand: HardwareStand, capacity: int = 8192, drain_period: float = 0.02
+    ) -> None:
         self.ring = np.zeros((capacity, len(TRACE_COLUMNS)))
         self._views = [self.ring[i] for i in range(capacity)]  # made once: no allocation per sample
         self.capacity = capacity
         self.record = np.full((rows, len(TRACE_COLUMNS)), np.nan)
         self.written = 0
         self.drained = 0
+        self.streamed = 0  # stand samples up to here are in log.csv
         self.overrun = 0
+        self.stand = stand
         self.drain_period = drain_period
         self.stream = os.open(stream, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
         os.write(self.stream, LOG_HEADER.encode())
@@ -194,30 +201,31 @@ class RingLog:
 
     def _drain_loop(self) -> None:
         while not self._stop.wait(self.drain_period):
-            self._drain()
-        self._drain()
+            self._drain(final=False)
+        self._drain(final=True)
 
-    def _drain(self) -> None:
+    def _drain(self, final: bool) -> None:
         written = self.written
         start = self.drained
         if written - start > self.capacity:  # the loop lapped the ring: those rows are lost
             self.overrun += written - start - self.capacity
             start = written - self.capacity
-        if written <= start:
-            return
-        index = np.arange(start, min(written, self.record.shape[0]))
-        rows = self.ring[index % self.capacity]
-        self.record[index] = rows
-        lines = "".join(
-            f"{r[T_TIME]:.12g},{r[T_HELD]:.12g},{r[T_PRESSURE] * 1e-3:.12g},{r[T_POSITION] * 1e3:.12g},"
-            f"{r[T_FORCE]:.12g}\n"
-            for r in rows
-        )
-        os.write(self.stream, lines.encode())
-        self.drained = written
+        if written > start:
+            index = np.arange(start, min(written, self.record.shape[0]))
+            self.record[index] = self.ring[index % self.capacity]
+            self.drained = written
+        end = self.stand.newest + 1 if final else self.stand.newest - 1
+        if end > self.streamed:
+            table, got = self.stand.table, self.stand.got
+            lines = "".join(
+                f"{r[0]:.12g},{r[1]:.12g},{r[2] * 1e-3:.12g},{r[3] * 1e3:.12g},{r[4]:.12g}\n"
+                for r in table[self.streamed : end][got[self.streamed : end]]
+            )
+            os.write(self.stream, lines.encode())
+            self.streamed = end
 
     def close(self) -> np.ndarray:
-        """Stop the thread after a last drain; the rows written, in order."""
+        """Stop the thread after a last drain; the loop's rows, in order."""
         self._stop.set()
         self._thread.join()
         os.close(self.stream)
@@ -237,6 +245,7 @@ class StandRun:
     limits: SafetyLimits
     result: ClosedLoopResult
     protocol_error: str = ""
+    stand_samples: np.ndarray | None = None  # every stand sample received, by sequence (stand.TABLE_COLUMNS)
 
 
 class _Stop(Exception):
@@ -271,9 +280,9 @@ def run_on_stand(
     controller.step_in_place(
         warm, 0.0, Measurement(trajectory.trajectory.initial_position), reference_at(segments, 0.0)
     )
-    stand = HardwareStand(device, period, answer_timeout=answer_timeout)
+    stand = HardwareStand(device, period, answer_timeout=answer_timeout, samples=samples + 1)
     measurement = stand.reset(spec.noise_seed)  # DeviceError / ProtocolError: nothing written yet
-    log = RingLog(samples + 1, out / "log.csv")
+    log = RingLog(samples + 1, out / "log.csv", stand)
     wake = np.zeros(samples + 1, dtype=np.int64)
     deadline = np.zeros(samples + 1, dtype=np.int64)
     ready = np.zeros(samples + 1, dtype=np.int64)
@@ -398,10 +407,13 @@ def run_on_stand(
         else {}
     )
     message = reason or f"ran the trajectory to its end ({samples * period:g} s) on {device}"
+    samples_received = stand.table[: stand.newest + 1][stand.got[: stand.newest + 1]]
+    timing["stand_samples_received"] = int(samples_received.shape[0])
+    timing["stand_samples_missing"] = int(stand.newest + 1 - samples_received.shape[0])
     outcome = RunOutcome(
         spec.name, law.name, trajectory.name, gains_kind, gains, status, message, metrics, result
     )
-    return StandRun(outcome, reason, trace, timing, limits, result, protocol_error)
+    return StandRun(outcome, reason, trace, timing, limits, result, protocol_error, samples_received)
 
 
 def _result_from_trace(trace: np.ndarray, period: float, reason: str) -> ClosedLoopResult:
@@ -421,24 +433,26 @@ def _result_from_trace(trace: np.ndarray, period: float, reason: str) -> ClosedL
 
 
 # ---- writing ---------------------------------------------------------------------------------------
-def log_columns(trace: np.ndarray) -> dict[str, np.ndarray]:
-    """log.csv's columns, in the units a stand's logs usually have (kPa, mm)."""
+def log_columns(samples: np.ndarray) -> dict[str, np.ndarray]:
+    """log.csv's columns from the stand's samples (:data:`famsim.hardware.stand.TABLE_COLUMNS`),
+    in the units a stand's logs usually have (kPa, mm)."""
     return {
-        "time [s]": trace[:, T_TIME],
-        "command [V]": trace[:, T_HELD],
-        "pressure [kPa]": trace[:, T_PRESSURE] * 1e-3,
-        "contraction [mm]": trace[:, T_POSITION] * 1e3,
-        "force [N]": trace[:, T_FORCE],
+        "time [s]": samples[:, 0],
+        "command [V]": samples[:, 1],
+        "pressure [kPa]": samples[:, 2] * 1e-3,
+        "contraction [mm]": samples[:, 3] * 1e3,
+        "force [N]": samples[:, 4],
     }
 
 
-def write_log(out: Path, trace: np.ndarray) -> None:
-    """log.csv (atomically, over the one streamed during the run), log.parquet and the full
-    trace.csv."""
+def write_log(out: Path, samples: np.ndarray, trace: np.ndarray) -> None:
+    """log.csv (atomically, over the one streamed during the run) and log.parquet: one row
+    per sample of the stand received, by its sequence; trace.csv: one row per sample of the
+    loop, every column."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    columns = log_columns(trace)
+    columns = log_columns(samples)
     write_csv(out / "log.csv", columns)
     buffer = io.BytesIO()
     pq.write_table(
@@ -461,7 +475,7 @@ def write_outputs(
 ) -> dict:
     """Every file of a run in ``out``; returns the comparison with the simulation."""
     out = Path(out)
-    write_log(out, run.trace)
+    write_log(out, run.stand_samples, run.trace)
     write_json(out / "results.json", [run.outcome.to_dict()])
     timing = dict(run.timing)
     timing["device"] = device

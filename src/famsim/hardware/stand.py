@@ -21,9 +21,14 @@ import socket
 import time
 from urllib.parse import urlsplit
 
+import numpy as np
+
 from famsim.hardware import protocol as wire
 from famsim.hardware.realtime import wait_until
 from famsim.stand import Measurement
+
+TABLE_COLUMNS = ("time", "held", "pressure", "position", "tension")
+"""Columns of :attr:`HardwareStand.table` (SI: s, V, Pa, m, N)."""
 
 
 class DeviceError(ValueError):
@@ -70,7 +75,13 @@ class HardwareStand:
     """
 
     def __init__(
-        self, device: str, sample_period: float, *, answer_timeout: float = 2.0, phase: float = 0.25
+        self,
+        device: str,
+        sample_period: float,
+        *,
+        answer_timeout: float = 2.0,
+        phase: float = 0.25,
+        samples: int = 0,
     ) -> None:
         self.device = device
         self.address = parse_device(device)
@@ -91,6 +102,11 @@ class HardwareStand:
         self.deadline_ns = 0
         self.sent_ns = 0
         self.start_ns = 0
+        # every measurement received, by the stand's sequence (``samples`` rows; later ones are
+        # not kept): what the stand measured at each of its samples, late ones included
+        self.table = np.full((max(int(samples), 0), len(TABLE_COLUMNS)), np.nan)
+        self.got = np.zeros(self.table.shape[0], dtype=bool)
+        self.newest = -1  # the highest sequence in the table
 
     def _open(self) -> socket.socket:
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -131,6 +147,7 @@ class HardwareStand:
                 packet = wire.unpack_measurement(data)  # a ProtocolError says what is wrong
                 arrived = time.monotonic_ns()
                 self.latest, self.fresh, self.received = packet, True, 1
+                self._keep(packet)
                 self.sample = 0
                 self.start_ns = arrived
                 self.deadline_ns = self.wake_ns = self.ready_ns = arrived
@@ -141,6 +158,19 @@ class HardwareStand:
             f"the stand at {self.device} did not answer within {self.answer_timeout:g} s{why}; "
             f"start it (e.g. famsim stand serve PRESET --port {port}) or check the address"
         )
+
+    def _keep(self, packet: wire.MeasurementPacket) -> None:
+        sequence = packet.sequence
+        if sequence < self.table.shape[0]:
+            row = self.table[sequence]
+            row[0] = sequence * self.sample_period
+            row[1] = packet.held[0]
+            row[2] = packet.pressure[0]
+            row[3] = packet.position
+            row[4] = packet.tension[0]
+            self.got[sequence] = True
+            if sequence > self.newest:
+                self.newest = sequence
 
     def _measurement(self) -> Measurement:
         p = self.latest
@@ -161,6 +191,7 @@ class HardwareStand:
                 continue
             packet = wire.unpack_measurement(data)
             self.received += 1
+            self._keep(packet)
             if packet.sequence <= newest.sequence:
                 self.stale_dropped += 1
                 continue
