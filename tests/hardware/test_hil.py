@@ -45,8 +45,14 @@ def servers(experiment: Path):
             "track": [],
             "watchdog": ["--loss", "0.05", "--silence", "1 s,50 ms", "--wire-seed", "3"],
             "limit": [],
-            "killed": [],
-            "terminated": [],
+            # two sessions at once, so off the cores the others are pinned to, with timeouts
+            # no stall of a loaded machine reaches (the timeouts are not what they test)
+            "killed": ["--no-realtime", "--command-timeout", "0.5 s"],
+            "terminated": ["--no-realtime", "--command-timeout", "2 s"],
+            "fault": [
+                "--fault",
+                'kind = "encoder-glitch", start = "0.5 s", duration = "0.1 s", magnitude = "60 mm"',
+            ],
         },
     )
     yield started
@@ -94,7 +100,7 @@ def test_hil_qsmc_tracks_as_famsim_run_does(tracked, servers, experiment):
     # it tracked: the comparison is not of two runs that sat still
     assert entry["metrics"]["rms_error_m"] < 0.1 * 5.4e-3 * 2
     assert all(key in timing for key in TIMING_KEYS)
-    assert timing["samples"] == 2751
+    assert timing["samples"] > 2700 and timing["stand_samples_received"] == 2751
     # the log is what famsim fit dynamic reads, the same in both formats
     csv, parquet = read_dynamic(out / "log.csv"), read_dynamic(out / "log.parquet")
     assert csv.time.shape == (2751,)
@@ -180,6 +186,20 @@ def test_a_limit_breach_stops_the_run_with_its_reason(servers, tmp_path):
     assert summary["vented"] and summary["vent_reason"] == "the host sent the vent command"
 
 
+def test_a_fault_of_the_simulated_stand_reaches_the_loop_through_the_wire(servers, experiment, tmp_path):
+    """An encoder glitch of 60 mm from 0.5 s (famsim.faults, injected by the simulator):
+    the loop reads a contraction past the braid's limit and stops on it at that sample."""
+    out = tmp_path / "run"
+    assert stand_run(experiment, servers["fault"].device, out, "--gains", "seed") == 1
+    (entry,) = json.loads((out / "results.json").read_text())
+    assert entry["message"].startswith("limit: contraction 6")  # 60 mm + where it is
+    log = read_dynamic(out / "log.csv")
+    glitched = log.contraction > 0.06
+    first = int(np.argmax(glitched))
+    assert log.time[first] == pytest.approx(0.5) and glitched[first:].all()  # stopped on the glitch
+    assert servers["fault"].summary()["vent_reason"] == "the host sent the vent command"
+
+
 def _host(experiment: Path, device: str, out: Path) -> subprocess.Popen:
     return subprocess.Popen(
         famsim_command(
@@ -193,6 +213,7 @@ def _host(experiment: Path, device: str, out: Path) -> subprocess.Popen:
             "--gains",
             "seed",
             "--no-figures",
+            "--no-realtime",
         ),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -213,9 +234,10 @@ def test_killed_and_terminated_runs_leave_their_log_and_the_stand_vents(servers,
     """SIGKILL: no chance to vent or write, yet log.csv reads up to the kill and the stand
     vents on its command timeout. SIGTERM: the run vents, stops and writes every file."""
     killed, terminated = tmp_path / "killed", tmp_path / "terminated"
+    patient = short_experiment(tmp_path, "[safety]\nwatchdog_samples = 1000\nstale_samples = 1000\n")
     hosts = (
-        _host(experiment, servers["killed"].device, killed),
-        _host(experiment, servers["terminated"].device, terminated),
+        _host(patient, servers["killed"].device, killed),
+        _host(patient, servers["terminated"].device, terminated),
     )  # started together: each takes seconds to import
     _when_logged(hosts[0], killed / "log.csv", 500)
     hosts[0].send_signal(signal.SIGKILL)
@@ -228,13 +250,14 @@ def test_killed_and_terminated_runs_leave_their_log_and_the_stand_vents(servers,
     data = read_dynamic(killed / "log.csv")
     assert 500 <= data.time.shape[0] < 2751
     summary = servers["killed"].summary()
-    assert summary["vented"] and summary["vent_reason"].startswith("no command for 50 samples")
+    assert summary["vented"] and summary["vent_reason"].startswith("no command for 500 samples")
 
     (entry,) = json.loads((terminated / "results.json").read_text())
     assert (entry["status"], entry["message"]) == ("interrupted", "interrupted (SIGTERM)")
     logged = read_dynamic(terminated / "log.parquet")
     assert 500 <= logged.time.shape[0] < 2751
-    # the stand's samples received, against the loop's: the last may be in without its loop turn
-    assert 0 <= logged.time.shape[0] - json.loads((terminated / "timing.json").read_text())["samples"] <= 2
+    assert (
+        logged.time.shape[0] == json.loads((terminated / "timing.json").read_text())["stand_samples_received"]
+    )
     summary = servers["terminated"].summary()
     assert summary["vented"] and summary["vent_reason"] == "the host sent the vent command"

@@ -128,3 +128,28 @@ def test_a_bad_safety_table_is_refused_before_the_stand_is_touched(capsys, tmp_p
         stand.close()
     assert code == 2 and "safety.pressure_max" in one_error_line(err)
     assert stand.received == []
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--fault", 'kind = "stuck-brake", start = "1 s"'], "is not a fault kind"),
+        (["--fault", "kind = stuck"], "is not a TOML inline table"),
+        (["--loss", "1.5"], "--loss (1.5) must be a probability"),
+        (["--silence", "1 s"], "must be START,LENGTH"),
+        (["--port", "70000"], "--port (70000)"),
+        (["--latency", "5 mV"], "--latency"),
+    ],
+)
+def test_serve_refuses_bad_options_in_one_line(capsys, experiment, argv, message):
+    options = ["--port", "0", *argv] if "--port" not in argv else argv
+    code = main(["stand", "serve", str(experiment), *options])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert message in one_error_line(err)
+
+
+def test_serve_refuses_a_joint_rig(capsys):
+    code = main(["stand", "serve", "joint-pam-23mm", "--port", "0"])
+    assert code == 2
+    assert "is a joint rig" in one_error_line(capsys.readouterr().err)

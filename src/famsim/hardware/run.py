@@ -282,11 +282,12 @@ def run_on_stand(
     )
     stand = HardwareStand(device, period, answer_timeout=answer_timeout, samples=samples + 1)
     measurement = stand.reset(spec.noise_seed)  # DeviceError / ProtocolError: nothing written yet
-    log = RingLog(samples + 1, out / "log.csv", stand)
-    wake = np.zeros(samples + 1, dtype=np.int64)
-    deadline = np.zeros(samples + 1, dtype=np.int64)
-    ready = np.zeros(samples + 1, dtype=np.int64)
-    sent = np.zeros(samples + 1, dtype=np.int64)
+    turns = 2 * (samples + 1)  # loop turns allowed: one per sample, and as many again without news
+    log = RingLog(turns, out / "log.csv", stand)
+    wake = np.zeros(turns, dtype=np.int64)
+    deadline = np.zeros(turns, dtype=np.int64)
+    ready = np.zeros(turns, dtype=np.int64)
+    sent = np.zeros(turns, dtype=np.int64)
     signalled: list[str] = []
 
     def on_signal(number: int, frame: object) -> None:  # noqa: ARG001
@@ -309,7 +310,7 @@ def run_on_stand(
     rate_step = limits.command_rate_max * period
     k = 0
     try:
-        for k in range(samples + 1):
+        for k in range(turns):
             if k > 0:
                 measurement = stand.wait()
             now = stand.wake_ns
@@ -342,9 +343,13 @@ def run_on_stand(
                     f"limit: pressure {pressure * 1e-3:.4g} kPa above {limits.pressure_max * 1e-3:.4g} kPa "
                     f"(safety.pressure_max)"
                 )
-            time_ = k * period
+            # the stand's clock is the run's: the sample measured is the time of the reference
+            time_ = latest.sequence * period
             reference = reference_at(segments, time_)
-            command = controller.step_in_place(state, time_, measurement, reference)
+            if stand.fresh or k == 0:
+                command = controller.step_in_place(state, time_, measurement, reference)
+            else:  # nothing new: the last command again (it keeps the stand's timeout at bay)
+                command = previous_command
             if k > 0 and abs(command - previous_command) > rate_step:
                 raise _Stop(
                     f"limit: the command changed by {abs(command - previous_command):.4g} V in one sample "
@@ -371,7 +376,10 @@ def run_on_stand(
             log.commit()
             if signalled:
                 raise _Stop(f"interrupted ({signalled[0]})")
-        k = samples + 1
+            if latest.sequence >= samples:
+                break
+        else:
+            raise _Stop(f"the stand sent {stand.newest} of {samples} samples in {turns} turns of the loop")
     except _Stop as stop:
         reason = str(stop)
     except wire.ProtocolError as error:
@@ -419,7 +427,9 @@ def run_on_stand(
 def _result_from_trace(trace: np.ndarray, period: float, reason: str) -> ClosedLoopResult:
     """The run as a :class:`ClosedLoopResult` of what the stand measured (a real stand knows
     no true state: the measured contraction, pressure and tension stand in for it), so that
-    its metrics are computed by the same code as ``famsim run``'s."""
+    its metrics are computed by the same code as ``famsim run``'s. One row per sample the
+    loop had news of (a turn without a new measurement repeats one and is left out)."""
+    trace = trace[trace[:, T_FRESH] == 1.0]
     record = np.full((trace.shape[0], RECORD_COLUMNS), np.nan)
     record[:, TIME] = trace[:, T_TIME]
     record[:, CONTRACTION] = record[:, MEASURED_POSITION] = trace[:, T_POSITION]
