@@ -184,12 +184,15 @@ class RingLog:
         self.overrun = 0
         self.stand = stand
         self.drain_period = drain_period
-        self.stream = os.open(stream, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
-        os.write(self.stream, LOG_HEADER.encode())
+        self.path = stream
+        self.stream = -1
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._drain_loop, name="famsim-log", daemon=True)
 
     def start(self) -> None:
+        """Open log.csv (its header) and start draining."""
+        self.stream = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
+        os.write(self.stream, LOG_HEADER.encode())
         self._thread.start()
 
     def row(self) -> np.ndarray:
@@ -281,7 +284,6 @@ def run_on_stand(
         warm, 0.0, Measurement(trajectory.trajectory.initial_position), reference_at(segments, 0.0)
     )
     stand = HardwareStand(device, period, answer_timeout=answer_timeout, samples=samples + 1)
-    measurement = stand.reset(spec.noise_seed)  # DeviceError / ProtocolError: nothing written yet
     turns = 2 * (samples + 1)  # loop turns allowed: one per sample, and as many again without news
     log = RingLog(turns, out / "log.csv", stand)
     wake = np.zeros(turns, dtype=np.int64)
@@ -298,7 +300,15 @@ def run_on_stand(
         if threading.current_thread() is threading.main_thread()
         else {}
     )
+    # everything is made before the stand's first sample: from it on, the loop must keep up
     scheduling = request_realtime(realtime)
+    try:
+        measurement = stand.reset(spec.noise_seed)  # DeviceError / ProtocolError: nothing written
+    except BaseException:
+        release_realtime(scheduling)
+        for sig, handler in previous_handlers.items():
+            signal.signal(sig, handler)
+        raise
     # started after: the thread inherits the loop's core and priority, so that the scheduler
     # does not preempt it for another process while it holds the interpreter's lock
     log.start()
