@@ -85,6 +85,8 @@ def one_run(experiment: Path, gains: Path, out: Path, duration: float, realtime:
             f"{duration + 5} s",
             "--idle-timeout",
             "300 s",
+            "--command-timeout",
+            "1 s",  # as the run's watchdog: measure through a stall, do not stop at it
             *extra,
         ),
         stdout=subprocess.PIPE,
