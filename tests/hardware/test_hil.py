@@ -1,0 +1,263 @@
+"""Hardware in the loop on loopback: ``famsim stand run`` against ``famsim stand serve``.
+
+Each simulator is a subprocess started with the others (module fixture); each run is a few
+seconds of real time. Nothing here asserts timing: a loaded machine makes a run late, and
+what is asserted holds for a late run too (the watchdog's 20 samples, the 10% band).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import re
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from standkit import famsim_command, short_experiment, start_servers, stop_servers
+
+from famsim.cli import main
+from famsim.data import read_dynamic
+from famsim.experiments.run import outcome_of
+from famsim.experiments.spec import load_experiment
+
+TIMING_KEYS = (
+    "samples",
+    "period_p50_s",
+    "period_p99_s",
+    "period_max_s",
+    "wakeup_latency_p99_s",
+    "compute_p99_s",
+    "missed_deadlines",
+    "realtime_priority",
+)
+
+
+@pytest.fixture(scope="module")
+def servers(experiment: Path):
+    started = start_servers(
+        experiment,
+        {
+            "track": [],
+            "watchdog": ["--loss", "0.05", "--silence", "1 s,50 ms", "--wire-seed", "3"],
+            "limit": [],
+            # two sessions at once, so off the cores the others are pinned to, with timeouts
+            # no stall of a loaded machine reaches (the timeouts are not what they test)
+            "killed": ["--no-realtime", "--command-timeout", "0.5 s"],
+            "terminated": ["--no-realtime", "--command-timeout", "2 s"],
+            "fault": [
+                "--fault",
+                'kind = "encoder-glitch", start = "0.5 s", duration = "0.1 s", magnitude = "60 mm"',
+            ],
+        },
+    )
+    yield started
+    stop_servers(started)
+
+
+def stand_run(experiment: Path, device: str, out: Path, *options: str) -> int:
+    return main(["stand", "run", str(experiment), "--device", device, "--out", str(out), *options])
+
+
+@pytest.fixture(scope="module")
+def tracked(servers, experiment, tmp_path_factory):
+    """PAM case study 1's qSMC, tuned as famsim run tunes it, run through the wire:
+    (output folder, exit status, standard error)."""
+    out = tmp_path_factory.mktemp("tracked") / "run"
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        code = stand_run(experiment, servers["track"].device, out, "--gains", "tuned")
+    return out, code, err.getvalue()
+
+
+def test_hil_qsmc_tracks_as_famsim_run_does(tracked, servers, experiment):
+    """Its RMS error within 10% of famsim run's simulation of the same file and seed."""
+    out, code, err = tracked
+    assert code == 0, err
+    summary = servers["track"].summary()
+    assert summary["ended_by"] == "the host stopped the run"
+    comparison = json.loads((out / "comparison.json").read_text())
+    timing = json.loads((out / "timing.json").read_text())
+    late = timing["missed_deadlines"] + timing["measurements_missing"]
+    if late > 0.05 * timing["samples"]:  # the claim is about a loop that keeps its deadlines
+        pytest.skip(
+            f"this machine kept too few deadlines for the comparison ({late} of {timing['samples']} samples "
+            f"late, real-time priority {timing['realtime_priority']}); RMS {comparison}"
+        )
+    assert abs(comparison["relative_difference"]) <= 0.10, comparison
+    # the run's entry has famsim run's keys and metrics
+    (entry,) = json.loads((out / "results.json").read_text())
+    spec = load_experiment(experiment)
+    law = spec.laws[0]
+    reference = outcome_of(spec, law, spec.trajectories[0], law.tuning_start, "tuned").to_dict()
+    assert entry.keys() == reference.keys()
+    assert entry["metrics"].keys() == reference["metrics"].keys()
+    assert entry["status"] == "success"
+    # it tracked: the comparison is not of two runs that sat still
+    assert entry["metrics"]["rms_error_m"] < 0.1 * 5.4e-3 * 2
+    assert all(key in timing for key in TIMING_KEYS)
+    assert timing["samples"] > 2700 and timing["stand_samples_received"] == 2751
+    # the log is what famsim fit dynamic reads, the same in both formats
+    csv, parquet = read_dynamic(out / "log.csv"), read_dynamic(out / "log.parquet")
+    assert csv.time.shape == (2751,)
+    np.testing.assert_allclose(csv.contraction, parquet.contraction, rtol=1e-11, atol=1e-15)
+    np.testing.assert_allclose(csv.command, parquet.command, rtol=1e-11, atol=1e-15)
+    assert np.ptp(csv.command) > 1.0 and np.ptp(csv.contraction) > 5e-3
+    assert (out / "overlay.png").stat().st_size > 0 and "RMS error" in (out / "report.md").read_text()
+
+
+START_PRESET = """[preset]
+base = "pam-23mm-full"
+name = "fit-start"
+[geometry]
+dead_volume = "6 cm^3"
+[load]
+damping = "50 N*s/m"
+[friction]
+coefficient = "0.6 s/m"
+[valve]
+max_area = "1.1 mm^2"
+bandwidth = "100 Hz"
+"""
+
+
+def test_the_hil_log_fits_back_to_the_simulators_parameters(tracked, experiment, tmp_path, capsys):
+    """famsim fit dynamic on the stand's log, from a start off by 20-70%, finds the
+    simulated stand's damping, friction, valve area and dead volume within its intervals."""
+    out, code, _ = tracked
+    assert code == 0
+    start = tmp_path / "start.toml"
+    start.write_text(START_PRESET)
+    fitted = tmp_path / "fitted.toml"
+    assert (
+        main(["fit", "dynamic", str(out / "log.csv"), "--preset", str(start), "--out", str(fitted), "--json"])
+        == 0
+    )
+    estimates = json.loads(capsys.readouterr().out)["estimates"]
+    truth = load_experiment(experiment).plant
+    for name, value in {
+        "damping": truth.load.damping,
+        "coefficient": truth.friction.coefficient,
+        "max_area": truth.valve.max_area,
+        "dead_volume": truth.dead_volume,
+    }.items():
+        low, high = estimates[name]["interval_95"]
+        assert low <= value <= high, (name, value, estimates[name])
+
+
+def test_packet_loss_and_silence_trip_the_watchdog_and_the_stand_vents(servers, experiment, tmp_path):
+    """5% of datagrams lost each way does not stop the run (fewer than 20 in a row); the
+    50 ms without measurements from 1 s does: the host vents and the stand reports it."""
+    out = tmp_path / "run"
+    code = stand_run(experiment, servers["watchdog"].device, out, "--gains", "seed")
+    assert code == 1
+    (entry,) = json.loads((out / "results.json").read_text())
+    assert entry["status"] == "stopped"
+    assert entry["message"].startswith("watchdog: no measurement from the stand for 20 samples")
+    trace = np.genfromtxt(out / "trace.csv", delimiter=",", names=True)
+    fresh = trace["fresh_1"]
+    assert np.count_nonzero(fresh[:900] == 0.0) > 10  # measurements were lost before the silence
+    summary = servers["watchdog"].summary()
+    assert summary["measurements_dropped"] > 10
+    assert summary["vented"] and summary["vent_reason"] == "the host sent the vent command"
+    assert summary["ended_by"] == "the host stopped the run"
+
+
+def test_a_limit_breach_stops_the_run_with_its_reason(servers, tmp_path):
+    limited = short_experiment(tmp_path, '[safety]\nposition_max = "9 mm"\n', name="limited.toml")
+    out = tmp_path / "run"
+    code = stand_run(limited, servers["limit"].device, out, "--gains", "seed")
+    assert code == 1
+    (entry,) = json.loads((out / "results.json").read_text())
+    assert entry["status"] == "stopped"
+    assert re.fullmatch(
+        r"limit: contraction 9\.\d+ mm outside \[-5\.444, 9\] mm \(safety\.position_min/position_max\)",
+        entry["message"],
+    ), entry["message"]
+    log = read_dynamic(out / "log.csv")
+    # the stand's log ends at the breach: every sample before it within the limit
+    breach = int(np.argmax(log.contraction > 9e-3))
+    assert log.contraction[breach] > 9e-3 and breach >= log.time.shape[0] - 3
+    summary = servers["limit"].summary()
+    assert summary["vented"] and summary["vent_reason"] == "the host sent the vent command"
+
+
+def test_a_fault_of_the_simulated_stand_reaches_the_loop_through_the_wire(servers, experiment, tmp_path):
+    """An encoder glitch of 60 mm from 0.5 s (famsim.faults, injected by the simulator):
+    the loop reads a contraction past the braid's limit and stops on it at that sample."""
+    out = tmp_path / "run"
+    assert stand_run(experiment, servers["fault"].device, out, "--gains", "seed") == 1
+    (entry,) = json.loads((out / "results.json").read_text())
+    assert entry["message"].startswith("limit: contraction 6")  # 60 mm + where it is
+    log = read_dynamic(out / "log.csv")
+    glitched = log.contraction > 0.06
+    first = int(np.argmax(glitched))
+    assert log.time[first] == pytest.approx(0.5) and glitched[first:].all()  # stopped on the glitch
+    assert servers["fault"].summary()["vent_reason"] == "the host sent the vent command"
+
+
+def _host(experiment: Path, device: str, out: Path) -> subprocess.Popen:
+    return subprocess.Popen(
+        famsim_command(
+            "stand",
+            "run",
+            str(experiment),
+            "--device",
+            device,
+            "--out",
+            str(out),
+            "--gains",
+            "seed",
+            "--no-figures",
+            "--no-realtime",
+        ),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def _when_logged(host: subprocess.Popen, log: Path, rows: int) -> None:
+    give_up = time.monotonic() + 90
+    while time.monotonic() < give_up and host.poll() is None:
+        if log.exists() and log.read_text().count("\n") > rows:
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"the run ended or did not log {rows} rows: {host.communicate()}")
+
+
+def test_killed_and_terminated_runs_leave_their_log_and_the_stand_vents(servers, experiment, tmp_path):
+    """SIGKILL: no chance to vent or write, yet log.csv reads up to the kill and the stand
+    vents on its command timeout. SIGTERM: the run vents, stops and writes every file."""
+    killed, terminated = tmp_path / "killed", tmp_path / "terminated"
+    patient = short_experiment(tmp_path, "[safety]\nwatchdog_samples = 1000\nstale_samples = 1000\n")
+    hosts = (
+        _host(patient, servers["killed"].device, killed),
+        _host(patient, servers["terminated"].device, terminated),
+    )  # started together: each takes seconds to import
+    _when_logged(hosts[0], killed / "log.csv", 500)
+    hosts[0].send_signal(signal.SIGKILL)
+    hosts[0].communicate()
+    _when_logged(hosts[1], terminated / "log.csv", 500)
+    hosts[1].send_signal(signal.SIGTERM)
+    _, err = hosts[1].communicate(timeout=60)
+    assert hosts[1].returncode == 130, err
+
+    data = read_dynamic(killed / "log.csv")
+    assert 500 <= data.time.shape[0] < 2751
+    summary = servers["killed"].summary()
+    assert summary["vented"] and summary["vent_reason"].startswith("no command for 500 samples")
+
+    (entry,) = json.loads((terminated / "results.json").read_text())
+    assert (entry["status"], entry["message"]) == ("interrupted", "interrupted (SIGTERM)")
+    logged = read_dynamic(terminated / "log.parquet")
+    assert 500 <= logged.time.shape[0] < 2751
+    assert (
+        logged.time.shape[0] == json.loads((terminated / "timing.json").read_text())["stand_samples_received"]
+    )
+    summary = servers["terminated"].summary()
+    assert summary["vented"] and summary["vent_reason"] == "the host sent the vent command"
