@@ -30,7 +30,13 @@ from famsim.geometry import (
 )
 from famsim.muscle.braid import braid_axial_stiffness, stretched_braid_length, stretched_braid_sensitivities
 from famsim.muscle.end_effects import corrected_area, corrected_volume
-from famsim.muscle.friction import friction_force, relative_braid_velocity
+from famsim.muscle.friction import (
+    FRICTION_COULOMB,
+    FRICTION_SEED,
+    friction_force,
+    friction_force_limit,
+    relative_braid_velocity,
+)
 from famsim.muscle.mullins import softening_factor
 from famsim.muscle.stiffness import c3_constraint_force, linear_tube_force, mooney_rivlin_force
 
@@ -53,8 +59,11 @@ _NO_FRICTION = 0
 # natural scale of each variable: about eps^(1/3), the step that balances truncation
 # against round-off for a smooth function
 _RELATIVE_STEP = 1e-6
-_VELOCITY_STEP = 1e-7  # m/s; far below any friction smoothing velocity
 _TIME_STEP = 1e-7  # s
+# the velocity partial is analytic for the built-in friction models (see _velocity_partial);
+# a friction model without a known slope falls back on a central difference with this step,
+# relative to the friction's smoothing velocity
+_VELOCITY_STEP = 1e-4
 
 
 def plant_kind(parameters) -> str:  # noqa: ANN001 - PlantParameters (import cycle)
@@ -125,6 +134,15 @@ def tube_force(contraction: float, pressure: float, length: float, braid_length:
 
 
 @njit
+def damping_coefficient(contraction: float, p) -> float:
+    """Viscous damping [N s/m] at ``contraction`` [m]: the load's, or the piecewise tube's
+    extension damping while the muscle is stretched past its rest length (``x < 0``)."""
+    if p.tube.model == _PIECEWISE and contraction < 0.0:
+        return p.tube.extension_damping
+    return p.load.damping
+
+
+@njit
 def muscle_force_at(
     contraction: float,
     velocity: float,
@@ -146,9 +164,7 @@ def muscle_force_at(
             p.ends.factor,
             p.tube.wall_thickness,
         )
-    damping = p.load.damping
-    if p.tube.model == _PIECEWISE and contraction < 0.0:
-        damping = p.tube.extension_damping
+    damping = damping_coefficient(contraction, p)
     friction = 0.0
     model = p.friction.model
     if model != _NO_FRICTION:  # the sliding velocity costs a square root and a division
@@ -408,6 +424,51 @@ def _outlined_net_force(time: float, contraction: float, velocity: float, pressu
     return net_force(time, contraction, velocity, pressure, p)
 
 
+@njit(inline="never")
+def _velocity_partial(time: float, contraction: float, velocity: float, pressure: float, p) -> float:
+    """``dF/dxd`` [N s/m] of :func:`net_force`, analytic: the force depends on the velocity
+    only through the damping ``c xd`` and the friction ``F_f(v_rel)``, with
+    ``v_rel = xd (1 + L / sqrt(b^2 - L^2))`` linear in ``xd`` (``L`` and ``b`` do not depend on
+    it), so ``dF/dxd = -c - F_f'(v_rel) dv_rel/dxd``. The seed's friction is linear in
+    ``v_rel`` (slope ``mu_k N A_b P``); the Coulomb form's slope is
+    ``mu_k N A_b P (1 - tanh^2(v_rel / v_s)) / v_s``.
+
+    The central difference with an absolute step of 1e-7 m/s used before limited ``f`` to
+    about 3e-8 relative (round-off ``eps |F| / h``). A friction model without a known slope
+    gets a central difference of the whole force, step :data:`_VELOCITY_STEP` ``v_s``.
+    """
+    damping = damping_coefficient(contraction, p)
+    model = p.friction.model
+    if model == _NO_FRICTION:
+        return -damping
+    length, braid_length = braid_state(contraction, pressure, p)
+    per_velocity = relative_braid_velocity(1.0, length, braid_length)  # dv_rel/dxd
+    if model == FRICTION_SEED:  # linear in v_rel: its value at v_rel = 1 m/s is the slope
+        slope = friction_force(
+            model,
+            pressure,
+            1.0,
+            p.friction.coefficient,
+            p.friction.contact_points,
+            p.friction.contact_area,
+            p.friction.smoothing_velocity,
+        )
+    elif model == FRICTION_COULOMB:
+        smoothing = p.friction.smoothing_velocity
+        ratio = math.tanh(velocity * per_velocity / smoothing)
+        limit = friction_force_limit(
+            model, pressure, p.friction.coefficient, p.friction.contact_points, p.friction.contact_area
+        )
+        slope = limit * (1.0 - ratio * ratio) / smoothing
+    else:  # a model without a known slope: a central difference of the whole force
+        step = _VELOCITY_STEP * p.friction.smoothing_velocity
+        return (
+            _outlined_net_force(time, contraction, velocity + step, pressure, p)
+            - _outlined_net_force(time, contraction, velocity - step, pressure, p)
+        ) / (2.0 * step)
+    return -damping - slope * per_velocity
+
+
 @njit
 def affine_form_sides(time: float, contraction: float, velocity: float, accel: float, pressure: float, p):
     """``(f [m/s^3], g_fill, g_vent [m/(s^3 V)])`` with ``xddd = f + g u`` [MODEL.md section 5],
@@ -437,10 +498,7 @@ def affine_form_sides(time: float, contraction: float, velocity: float, accel: f
         _outlined_net_force(time, contraction + scale_x, velocity, pressure, p)
         - _outlined_net_force(time, contraction - scale_x, velocity, pressure, p)
     ) / (2.0 * scale_x)
-    d_velocity = (
-        _outlined_net_force(time, contraction, velocity + _VELOCITY_STEP, pressure, p)
-        - _outlined_net_force(time, contraction, velocity - _VELOCITY_STEP, pressure, p)
-    ) / (2.0 * _VELOCITY_STEP)
+    d_velocity = _velocity_partial(time, contraction, velocity, pressure, p)
     d_pressure = (
         _outlined_net_force(time, contraction, velocity, pressure + scale_p, p)
         - _outlined_net_force(time, contraction, velocity, pressure - scale_p, p)

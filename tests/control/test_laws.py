@@ -38,9 +38,38 @@ def _exact_step(controller: Controller, state, time, z, reference, p, tension=0.
     )
 
 
-def _surface_rate(gains: Gains, error, error_rate, error_accel, error_jerk):
-    rate = gains.lam**gains.q
-    return error_jerk + 3 * rate * error_accel + 3 * rate**2 * error_rate + rate**3 * error
+def _reaching(surface: float, gains: Gains) -> float:
+    """r(s) as MODEL.md 6 writes it, by hand: eta |s| sat(s/phi), or eta sat(s/phi)."""
+    layer = min(1.0, max(-1.0, surface / gains.phi))
+    return gains.eta * layer if gains.reaching == "classical" else gains.eta * abs(surface) * layer
+
+
+def _plant_jerk(p, z, command: float) -> float:
+    """xddd [m/s^3] of the plant under ``command``: the derivative of the plant's own
+    acceleration along its own vector field, by a Richardson-extrapolated central difference
+    (the affine form and the laws' algebra are not used)."""
+    rates = np.array(plant_model.derivatives(0.0, z[0], z[1], z[2], command, p))
+
+    def along(step: float) -> float:
+        moved = z + step * rates
+        return plant_model.acceleration(step, moved[0], moved[1], moved[2], p)
+
+    def central(step: float) -> float:
+        return (along(step) - along(-step)) / (2 * step)
+
+    # a step that moves the pressure by at most 100 Pa (commands of the unlimited valve can be
+    # large) and the contraction by at most 10 nm
+    h = min(1e-6, 100.0 / max(abs(rates[2]), 1e-300), 1e-8 / max(abs(rates[0]), 1e-300))
+    return (4 * central(h / 2) - central(h)) / 3
+
+
+def _unlimited_valve(plant):
+    """The plant with a valve that takes any command (the same flow per volt): the laws run
+    unsaturated here."""
+    valve = {"max_command": NO_LIMIT}
+    if math.isfinite(plant.valve.max_area):  # the orifice and servo valves' gain is area per volt
+        valve["max_area"] = plant.valve.max_area * NO_LIMIT / plant.valve.max_command
+    return with_changes(plant, valve=valve)
 
 
 @pytest.mark.parametrize(
@@ -52,15 +81,17 @@ def _surface_rate(gains: Gains, error, error_rate, error_accel, error_jerk):
     ],
 )
 def test_model_based_smc_gives_sd_equal_to_minus_r_of_s(preset, law, reaching):
-    """With exact f, g and states, sd = -r(s) at any state, so s sd <= 0 everywhere."""
-    plant = load_plant(preset)
+    """With exact states the plant's own jerk under the law's command makes
+    sd = eddd + 3 lam edd + 3 lam^2 ed + lam^3 e equal to -r(s), so s sd <= 0 everywhere;
+    the jerk is a finite difference of the plant's acceleration, r(s) written out here."""
+    plant = _unlimited_valve(load_plant(preset))
     p = plant.compiled()
     eta = 30.0 if reaching == "proportional" else 0.5
     gains = Gains(lam=40.0, eta=eta, phi=0.05, kp=1.0, reaching=reaching, max_command=NO_LIMIT)
     controller = Controller(law, gains, 1e-3, EXACT, model=plant)
     rng = np.random.default_rng(4)
     supply = plant.fluid.supply_pressure
-    checked = 0
+    lam = gains.lam
     for _ in range(40):
         z = np.array([rng.uniform(0.004, 0.02), rng.uniform(-0.05, 0.05), rng.uniform(0.2, 0.8) * supply])
         reference = (
@@ -70,30 +101,28 @@ def test_model_based_smc_gives_sd_equal_to_minus_r_of_s(preset, law, reaching):
             rng.uniform(-5, 5),
         )
         state = controller.init(Measurement(z[0]))
-        state[base.INTEGRAL_ERROR] = rng.uniform(-1e-4, 1e-4)
+        prior = rng.uniform(-1e-4, 1e-4)
+        state[base.INTEGRAL_ERROR] = prior
         command, surface = _exact_step(controller, state, 0.0, z, reference, p)
-        side = 1.0 if command >= 0 else -1.0
-        f, g = plant_model.affine_form(0.0, z[0], z[1], plant_model.acceleration(0.0, *z, p), z[2], side, p)
-        error = z[0] - reference[0]
-        error_rate = z[1] - reference[1]
-        error_accel = plant_model.acceleration(0.0, *z, p) - reference[2]
-        error_jerk = f + g * command - reference[3]
-        rate = _surface_rate(gains, error, error_rate, error_accel, error_jerk)
-        lam = gains.lam
-        expected_surface = (
-            error_accel + 3 * lam * error_rate + 3 * lam**2 * error + lam**3 * state[base.INTEGRAL_ERROR]
-        )  # int(e) already includes this sample
+        accel = plant_model.acceleration(0.0, *z, p)
+        error, error_rate, error_accel = z[0] - reference[0], z[1] - reference[1], accel - reference[2]
+        error_jerk = _plant_jerk(p, z, command) - reference[3]
+        integral = prior + error * 1e-3  # int(e) including this sample
+        expected_surface = error_accel + 3 * lam * error_rate + 3 * lam**2 * error + lam**3 * integral
         assert surface == pytest.approx(expected_surface, rel=1e-9, abs=1e-12)
-        reach = base.reaching_term(surface, gains.to_vector())
-        assert rate == pytest.approx(-reach, rel=1e-6, abs=1e-6 * abs(reference[3]) + 1e-9)
-        assert surface * rate <= 1e-12 * abs(surface)
-        checked += 1
-    assert checked == 40
+        rate = error_jerk + 3 * lam * error_accel + 3 * lam**2 * error_rate + lam**3 * error
+        scale = (
+            abs(error_jerk) + 3 * lam * abs(error_accel) + 3 * lam**2 * abs(error_rate) + lam**3 * abs(error)
+        )
+        assert rate == pytest.approx(-_reaching(surface, gains), abs=1e-6 * scale + 1e-9)
 
 
 def test_smic_gives_sd_equal_to_minus_r_of_s_with_a_spring_environment():
+    """s = (F_int - F_d)/Me - edd - (Be ed + Ke e)/Me with F_int = -k_env (x - x_env): its
+    rate under the plant's own jerk (finite difference) is -r(s), r(s) written out here."""
     plant = load_plant("ham-a12-full")
     plant = with_changes(plant, load={"environment_stiffness": 2000.0, "environment_rest_contraction": 0.002})
+    plant = _unlimited_valve(plant)
     p = plant.compiled()
     gains = Gains(
         kp=1.0,
@@ -107,6 +136,7 @@ def test_smic_gives_sd_equal_to_minus_r_of_s_with_a_spring_environment():
     )
     controller = Controller("smic", gains, 1e-3, EXACT, model=plant)
     rng = np.random.default_rng(9)
+    k_env, rest = 2000.0, 0.002
     for _ in range(30):
         z = np.array([rng.uniform(0.004, 0.02), rng.uniform(-0.05, 0.05), rng.uniform(1e6, 5e6)])
         reference = (
@@ -115,25 +145,24 @@ def test_smic_gives_sd_equal_to_minus_r_of_s_with_a_spring_environment():
             rng.uniform(-0.5, 0.5),
             rng.uniform(-5, 5),
         )
-        tension = plant_model.interaction_force(0.0, z[0], p)
-        tension_rate = plant.load.environment_stiffness * z[1]
+        tension = k_env * (z[0] - rest)
+        tension_rate = k_env * z[1]
         state = controller.init(Measurement(z[0], z[2], tension))
         command, surface = _exact_step(controller, state, 0.0, z, reference, p, tension, tension_rate)
         accel = plant_model.acceleration(0.0, *z, p)
-        side = 1.0 if command >= 0 else -1.0
-        f, g = plant_model.affine_form(0.0, z[0], z[1], accel, z[2], side, p)
-        error_rate, error_accel = z[1] - reference[1], accel - reference[2]
-        error_jerk = f + g * command - reference[3]
-        force_rate = -tension_rate
-        rate = (
-            force_rate / gains.virtual_mass
-            - error_jerk
-            - (gains.virtual_damping * error_accel + gains.virtual_stiffness * error_rate)
-            / gains.virtual_mass
+        error, error_rate, error_accel = z[0] - reference[0], z[1] - reference[1], accel - reference[2]
+        error_jerk = _plant_jerk(p, z, command) - reference[3]
+        mass, damping, stiffness = gains.virtual_mass, gains.virtual_damping, gains.virtual_stiffness
+        expected_surface = -tension / mass - error_accel - (damping * error_rate + stiffness * error) / mass
+        assert surface == pytest.approx(expected_surface, rel=1e-9)
+        rate = -tension_rate / mass - error_jerk - (damping * error_accel + stiffness * error_rate) / mass
+        scale = (
+            abs(tension_rate / mass)
+            + abs(error_jerk)
+            + (damping * abs(error_accel) + stiffness * abs(error_rate)) / mass
         )
-        reach = base.reaching_term(surface, gains.to_vector())
-        assert rate == pytest.approx(-reach, rel=1e-6, abs=1e-6)
-        assert surface * rate <= 1e-12 * abs(surface)
+        assert rate == pytest.approx(-_reaching(surface, gains), abs=1e-6 * scale + 1e-9)
+        assert surface * rate <= 1e-6 * scale * abs(surface)
 
 
 def test_smc_keeps_the_error_inside_the_boundary_layer_bound():

@@ -275,6 +275,7 @@ def controller_settle(coefficients: np.ndarray, state: np.ndarray, position: flo
     """A controller state at rest at ``position`` [m] with the load cell at ``tension`` [N]."""
     for index in range(state.shape[0]):
         state[index] = 0.0
+    state[base.PREVIOUS_ERROR] = math.nan  # PID: no previous sample yet (famsim.control.pid)
     estimator_settle(coefficients, state, position, tension)
 
 

@@ -1,0 +1,329 @@
+"""A small mutation run over famsim's physics and laws (issue 16; not part of ``make test``).
+
+Each mutant is one single-point change of one source file: a comparison flipped (``<`` to
+``>=`` and so on), an arithmetic operator swapped (``+``/``-``, ``*``/``/``, ``**`` to
+``*``), the operands of a ``-`` or ``/`` swapped, a unary minus dropped, ``min``/``max``
+exchanged, or a number constant changed (``c`` to ``2 c``, ``0`` to ``1``). The mutant is
+written into a private copy of the package and a targeted subset of the fast unit tests of
+that module runs on it in pure-Python mode (``FAMSIM_NOJIT=1``: numba would recompile on
+every change), with a timeout; the mutant is *killed* when a test fails (or errors, or
+times out) and *survives* when all pass.
+
+To keep the per-mutant cost at a second or two on a shared machine, the parent imports
+numpy, scipy, pint and pytest once and forks a child per mutant, which imports famsim from
+the mutated copy and runs ``pytest.main`` on the module's tests.
+
+Usage::
+
+    .venv/bin/python tools/mutate.py --list                  # the mutants, counted by module
+    .venv/bin/python tools/mutate.py --sample 40 --seed 1     # at most 40 a module, drawn at random
+    .venv/bin/python tools/mutate.py --module plant.py --only 12,57   # chosen mutants again
+
+Results go to ``out/mutation/results.jsonl`` (one line a mutant) and a summary is printed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import json
+import os
+import random
+import shutil
+import signal
+import sys
+import tempfile
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+PACKAGE = ROOT / "src" / "famsim"
+
+# the fast unit tests that exercise each module (pure-Python mode: seconds, not minutes)
+TESTS: dict[str, list[str]] = {
+    "muscle/braid.py": ["tests/muscle/test_braid.py", "tests/test_plant.py", "tests/test_physics.py"],
+    "muscle/end_effects.py": ["tests/muscle/test_end_effects.py", "tests/test_physics.py"],
+    "muscle/force.py": ["tests/test_geometry.py", "tests/test_physics.py"],
+    "muscle/friction.py": ["tests/muscle/test_friction.py", "tests/test_plant.py", "tests/test_physics.py"],
+    "muscle/mullins.py": ["tests/muscle/test_mullins.py", "tests/test_physics.py"],
+    "muscle/stiffness.py": ["tests/muscle/test_stiffness.py", "tests/test_physics.py"],
+    "fluid/pneumatic.py": ["tests/fluid/test_pneumatic.py", "tests/test_plant.py", "tests/test_physics.py"],
+    "fluid/hydraulic.py": ["tests/fluid/test_hydraulic.py", "tests/test_physics.py"],
+    "plant.py": ["tests/test_plant.py", "tests/test_physics.py"],
+    "integrate.py": ["tests/test_integrate.py"],
+    "control/base.py": ["tests/control/test_law_algebra.py", "tests/control/test_laws_fast.py"],
+    "control/smc.py": ["tests/control/test_law_algebra.py", "tests/control/test_laws_fast.py"],
+    "control/pid.py": ["tests/control/test_law_algebra.py", "tests/control/test_laws_fast.py"],
+    "control/impedance.py": ["tests/control/test_law_algebra.py", "tests/control/test_laws_fast.py"],
+    "control/controller.py": ["tests/control/test_law_algebra.py", "tests/control/test_laws_fast.py"],
+    "control/joint.py": ["tests/control/test_joint.py"],
+}
+
+COMPARISON_FLIPS = {
+    ast.Lt: ast.GtE,
+    ast.LtE: ast.Gt,
+    ast.Gt: ast.LtE,
+    ast.GtE: ast.Lt,
+    ast.Eq: ast.NotEq,
+    ast.NotEq: ast.Eq,
+}
+COMPARISON_STRICTNESS = {ast.Lt: ast.LtE, ast.LtE: ast.Lt, ast.Gt: ast.GtE, ast.GtE: ast.Gt}
+OPERATOR_SWAPS = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult, ast.Pow: ast.Mult}
+
+
+@dataclass
+class Mutant:
+    module: str  # path under src/famsim
+    index: int  # its number among the module's mutants (stable for a given source)
+    line: int
+    kind: str
+    before: str
+    after: str
+    status: str = ""  # killed | survived | timeout | error
+    seconds: float = 0.0
+    detail: str = ""
+
+
+def _segment(source_lines: list[str], node: ast.AST) -> tuple[int, int]:
+    """Character offsets of ``node`` in the source joined by newlines."""
+    starts = [0]
+    for line in source_lines:
+        starts.append(starts[-1] + len(line))
+    begin = starts[node.lineno - 1] + len(source_lines[node.lineno - 1].encode()[: node.col_offset].decode())
+    end = starts[node.end_lineno - 1] + len(
+        source_lines[node.end_lineno - 1].encode()[: node.end_col_offset].decode()
+    )
+    return begin, end
+
+
+def _replacements(node: ast.AST) -> list[tuple[str, ast.AST]]:
+    """``(kind, mutated node)`` pairs of the single-point changes of one node."""
+    out: list[tuple[str, ast.AST]] = []
+    if isinstance(node, ast.Compare) and len(node.ops) == 1:
+        op = type(node.ops[0])
+        if op in COMPARISON_FLIPS:
+            out.append(
+                ("comparison flip", ast.Compare(node.left, [COMPARISON_FLIPS[op]()], node.comparators))
+            )
+        if op in COMPARISON_STRICTNESS:
+            out.append(
+                (
+                    "comparison strictness",
+                    ast.Compare(node.left, [COMPARISON_STRICTNESS[op]()], node.comparators),
+                )
+            )
+    elif isinstance(node, ast.BinOp):
+        op = type(node.op)
+        if op in OPERATOR_SWAPS:
+            out.append(("operator swap", ast.BinOp(node.left, OPERATOR_SWAPS[op](), node.right)))
+        if op in (ast.Sub, ast.Div):
+            out.append(("operands swapped", ast.BinOp(node.right, node.op, node.left)))
+    elif isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
+        out.append(("sign flip", node.operand))
+    elif isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id in ("min", "max"):
+        other = "max" if node.func.id == "min" else "min"
+        out.append(("min/max swap", ast.Call(ast.Name(other, ast.Load()), node.args, node.keywords)))
+    elif (
+        isinstance(node, ast.Constant)
+        and isinstance(node.value, (int, float))
+        and not isinstance(node.value, bool)
+    ):
+        value = node.value
+        changed = 1 if value == 0 else value * 2
+        out.append(("constant", ast.Constant(type(value)(changed))))
+    return out
+
+
+class _FunctionBodies(ast.NodeVisitor):
+    """The nodes inside function bodies (not docstrings, annotations or decorators)."""
+
+    def __init__(self) -> None:
+        self.nodes: list[ast.AST] = []
+
+    def visit_FunctionDef(self, node: ast.FunctionDef) -> None:  # noqa: N802 - ast's naming
+        body = node.body
+        if (
+            body
+            and isinstance(body[0], ast.Expr)
+            and isinstance(getattr(body[0], "value", None), ast.Constant)
+        ):
+            body = body[1:]
+        for statement in body:
+            for inner in ast.walk(statement):
+                if isinstance(inner, (ast.JoinedStr, ast.FormattedValue)):
+                    continue
+                self.nodes.append(inner)
+
+    def visit_ClassDef(self, node: ast.ClassDef) -> None:  # noqa: N802
+        self.generic_visit(node)
+
+
+def _in_message(tree: ast.AST) -> set[int]:
+    """ids of nodes inside f-strings and ``raise`` statements (error wording, not physics)."""
+    skipped: set[int] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.JoinedStr, ast.Raise)):
+            skipped.update(id(inner) for inner in ast.walk(node))
+    return skipped
+
+
+def mutants_of(module: str) -> list[Mutant]:
+    path = PACKAGE / module
+    source = path.read_text()
+    tree = ast.parse(source)
+    lines = source.splitlines(keepends=True)
+    skipped = _in_message(tree)
+    visitor = _FunctionBodies()
+    visitor.visit(tree)
+    found: list[Mutant] = []
+    seen: set[tuple[int, int, str, str]] = set()
+    for node in visitor.nodes:
+        if id(node) in skipped or not hasattr(node, "lineno"):
+            continue
+        for kind, replacement in _replacements(node):
+            begin, end = _segment(lines, node)
+            before = source[begin:end]
+            after = ast.unparse(replacement)
+            if isinstance(replacement, (ast.BinOp, ast.Compare)):
+                after = f"({after})"
+            key = (begin, end, kind, after)
+            if key in seen:
+                continue
+            seen.add(key)
+            mutated = source[:begin] + after + source[end:]
+            try:
+                ast.parse(mutated)
+            except SyntaxError:
+                continue
+            found.append(Mutant(module, len(found), node.lineno, kind, before, after))
+            found[-1]._span = (begin, end)  # type: ignore[attr-defined]
+    return found
+
+
+def mutated_source(mutant: Mutant) -> str:
+    source = (PACKAGE / mutant.module).read_text()
+    begin, end = mutant._span  # type: ignore[attr-defined]
+    return source[:begin] + mutant.after + source[end:]
+
+
+def _run_child(copy: Path, mutant: Mutant, tests: list[str], log: Path) -> int:
+    """In the forked child: import famsim from the mutated copy, run the tests, exit."""
+    os.environ["FAMSIM_NOJIT"] = "1"
+    sys.dont_write_bytecode = True
+    sys.path.insert(0, str(copy.parent))
+    for name in [n for n in sys.modules if n == "famsim" or n.startswith("famsim.")]:
+        del sys.modules[name]
+    fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_TRUNC)
+    os.dup2(fd, 1)
+    os.dup2(fd, 2)
+    import pytest
+
+    code = pytest.main(["-x", "-q", "-p", "no:cacheprovider", "-p", "no:randomly", *tests])
+    return int(code)
+
+
+def run_mutant(copy: Path, mutant: Mutant, timeout: float) -> None:
+    target = copy / mutant.module
+    original = target.read_text()
+    target.write_text(mutated_source(mutant))
+    tests = [str(ROOT / t) for t in TESTS[mutant.module] if (ROOT / t).exists()]
+    log = copy.parent / "child.log"
+    started = time.monotonic()
+    pid = os.fork()
+    if pid == 0:  # the child
+        try:
+            os.chdir(ROOT)
+            code = _run_child(copy, mutant, tests, log)
+        except BaseException:  # noqa: BLE001 - anything the mutant breaks is a kill
+            code = 99
+        os._exit(code)
+    status = None
+    while time.monotonic() - started < timeout:
+        done, status = os.waitpid(pid, os.WNOHANG)
+        if done:
+            break
+        time.sleep(0.05)
+    else:
+        os.kill(pid, signal.SIGKILL)
+        os.waitpid(pid, 0)
+    target.write_text(original)
+    mutant.seconds = round(time.monotonic() - started, 2)
+    if status is None:
+        mutant.status = "timeout"
+        return
+    code = os.waitstatus_to_exitcode(status)
+    mutant.status = "survived" if code == 0 else "killed"
+    if code not in (0, 1):
+        mutant.status = "killed"
+        mutant.detail = f"exit {code}"
+    if mutant.status == "killed":
+        text = log.read_text(errors="replace").splitlines()
+        failed = [line for line in text if line.startswith(("FAILED", "ERROR"))]
+        mutant.detail = (failed[0] if failed else (text[-1] if text else mutant.detail))[:200]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--module", action="append", help="a module under src/famsim (repeatable)")
+    parser.add_argument("--sample", type=int, default=0, help="at most this many mutants a module (0: all)")
+    parser.add_argument("--seed", type=int, default=1, help="seed of the sample")
+    parser.add_argument("--only", help="comma-separated mutant numbers (with one --module)")
+    parser.add_argument("--timeout", type=float, default=60.0, help="seconds a mutant's tests may take")
+    parser.add_argument("--list", action="store_true", help="count the mutants and stop")
+    parser.add_argument("--out", default=str(ROOT / "out" / "mutation" / "results.jsonl"))
+    args = parser.parse_args(argv)
+    modules = args.module or list(TESTS)
+    plan: list[Mutant] = []
+    for module in modules:
+        if module not in TESTS:
+            parser.error(f"unknown module {module!r}; choose from {', '.join(TESTS)}")
+        found = mutants_of(module)
+        if args.only:
+            wanted = {int(i) for i in args.only.split(",")}
+            found = [m for m in found if m.index in wanted]
+        elif args.sample and len(found) > args.sample:
+            found = sorted(
+                random.Random(f"{args.seed}:{module}").sample(found, args.sample), key=lambda m: m.index
+            )
+        print(f"{module}: {len(mutants_of(module))} mutants, {len(found)} to run", flush=True)
+        plan.extend(found)
+    if args.list:
+        return 0
+    # preload what every child needs, so that each fork starts warm
+    import numpy  # noqa: F401
+    import pint  # noqa: F401
+    import pytest  # noqa: F401
+    import scipy.integrate  # noqa: F401
+    import scipy.optimize  # noqa: F401
+
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    workspace = Path(tempfile.mkdtemp(prefix="famsim-mutants-"))
+    copy = workspace / "famsim"
+    shutil.copytree(PACKAGE, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    counts: dict[str, int] = {}
+    try:
+        with out.open("a") as journal:
+            for number, mutant in enumerate(plan, 1):
+                run_mutant(copy, mutant, args.timeout)
+                counts[mutant.status] = counts.get(mutant.status, 0) + 1
+                record = {k: v for k, v in asdict(mutant).items()}
+                journal.write(json.dumps(record) + "\n")
+                journal.flush()
+                mark = "SURVIVED " if mutant.status == "survived" else ""
+                print(
+                    f"[{number}/{len(plan)}] {mark}{mutant.status} {mutant.module}:{mutant.line} #{mutant.index} "
+                    f"{mutant.kind}: {mutant.before!r} -> {mutant.after!r} ({mutant.seconds:.1f} s)",
+                    flush=True,
+                )
+    finally:
+        shutil.rmtree(workspace, ignore_errors=True)
+    detected = counts.get("killed", 0) + counts.get("timeout", 0)
+    total = sum(counts.values())
+    print(f"{total} mutants: {counts}; score {detected}/{total} = {detected / max(total, 1):.1%}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
