@@ -91,7 +91,9 @@ def test_the_velocity_partial_of_each_friction_form(friction):
         f_one, _, _ = affine_form_sides(0.0, x, v, 1.0, pressure, p)
         f_zero, _, _ = affine_form_sides(0.0, x, v, 0.0, pressure, p)
         h = 1e-3 * smoothing if friction == FrictionModel.COULOMB else 1e-3
-        expected = richardson(lambda d, v=v: net_force(0.0, x, v + d, pressure, p), h) / plant.load.moving_mass
+        expected = (
+            richardson(lambda d, v=v: net_force(0.0, x, v + d, pressure, p), h) / plant.load.moving_mass
+        )
         assert f_one - f_zero == pytest.approx(expected, rel=1e-9), (v, drift)
 
 
@@ -107,7 +109,9 @@ def test_f_sees_the_extension_damping_of_a_stretched_piecewise_tube():
     for x in (-2e-3, 5e-3):  # stretched, and contracted (the load's damping)
         f_one = affine_form_sides(0.0, x, 0.01, 1.0, 1e5, p)[0]
         f_zero = affine_form_sides(0.0, x, 0.01, 0.0, 1e5, p)[0]
-        expected = richardson(lambda d, x=x: net_force(0.0, x, 0.01 + d, 1e5, p), 1e-3) / plant.load.moving_mass
+        expected = (
+            richardson(lambda d, x=x: net_force(0.0, x, 0.01 + d, 1e5, p), 1e-3) / plant.load.moving_mass
+        )
         assert f_one - f_zero == pytest.approx(expected, rel=1e-9)
     stretched = (
         affine_form_sides(0.0, -2e-3, 0.01, 1.0, 1e5, p)[0]
