@@ -87,7 +87,16 @@ def test_too_few_or_collinear_actuators_are_refused() -> None:
 
 
 def test_presets_give_samples_with_their_geometry() -> None:
+    """The sample carries the numbers written in the preset file, read here with tomllib."""
+    import tomllib
+    from importlib import resources
+
+    text = resources.files("famsim").joinpath("presets", "ham-a12-full.toml").read_text()
+    document = tomllib.loads(text)
+    assert document["geometry"]["relaxed_length"] == "190 mm"
+    assert document["geometry"]["braid_angle"] == "25 deg"
     sample = C3Sample.from_plant(load_plant("ham-a12-full"))
-    assert sample.relaxed_length == pytest.approx(0.19)
-    assert sample.braid_angle == pytest.approx(math.radians(25.0))
-    assert sample.c3 == pytest.approx(1.99534)
+    assert sample.relaxed_length == pytest.approx(0.190, rel=1e-12)
+    assert sample.braid_angle == pytest.approx(25.0 * math.pi / 180.0, rel=1e-12)
+    assert sample.relaxed_diameter == pytest.approx(12.7e-3, rel=1e-12)
+    assert sample.c3 == document["tube"]["c3"]

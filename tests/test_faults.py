@@ -108,21 +108,35 @@ def window(fault: Fault, result: ClosedLoopResult) -> np.ndarray:
 
 
 # ---- runs without faults ----------------------------------------------------------------------------
-def test_a_run_without_faults_is_the_run_recorded_before_faults_existed():
-    """Values of this run recorded at commit 91bba0d (before famsim.faults); the runner was
-    compared there bit for bit on 30 runs of the experiment files' stands."""
+def test_a_run_without_faults_is_its_sensors_controller_and_plant_composed():
+    """No stored numbers: the record of a healthy run (one-sample delay, a 100 Hz valve lag)
+    is rebuilt from its parts. The readings are the seeded sensor model of the recorded true
+    states; the controller replayed on them gives the commands, which reach the valve one
+    sample late; the plant integrated open loop under those commands gives the recorded
+    states; and the muscle follows the rise."""
     sensors = dataclasses.replace(STAND_SENSORS, delay_samples=1)
     result = run(sensors=sensors, valve_bandwidth=100.0)
-    recorded = {
-        250: (0.00822171933382247, 60899.30281407749, -0.14706420375365328, 0.00822),
-        750: (0.015460796470202596, 145227.81800598683, -4.6778322240935175, 0.015458999999999999),
-        1500: (0.022208309229856803, 243288.48859737083, -2.9029012635688325, 0.022208),
-    }
-    for sample, values in recorded.items():
-        got = result.record[sample, [CONTRACTION, PRESSURE, COMMAND, MEASURED_POSITION]]
-        np.testing.assert_allclose(got, values, rtol=1e-12, atol=0.0)
-    # the sum over the record's columns of then (the valve's column, VALVE, came with the core redesign)
-    assert float(np.abs(result.record[:, :VALVE]).sum()) == pytest.approx(479809486.56031346, rel=1e-12)
+    record = result.record
+    readings = sensor_readings(result, sensors)
+    np.testing.assert_array_equal(record[:, [MEASURED_POSITION, MEASURED_PRESSURE, MEASURED_TENSION]], readings)
+    reference = RISE.evaluate(result.time)
+    state = QSMC.init(Measurement(*readings[0]))
+    commands = []
+    for k in range(record.shape[0]):
+        wanted = (reference.position[k], reference.velocity[k], reference.acceleration[k], reference.jerk[k])
+        command, state = QSMC.step(state, result.time[k], Measurement(*readings[k]), wanted)
+        commands.append(command)
+    applied = np.concatenate([[0.0], commands[:-1]])  # one sample late
+    np.testing.assert_allclose(record[:, COMMAND], applied, rtol=1e-12, atol=1e-12)
+    from famsim.closed_loop import resting_state, with_valve_bandwidth
+
+    lagged = with_valve_bandwidth(PLANT, 100.0)
+    z0 = resting_state(lagged.compiled(), RISE.initial_position)
+    replay = simulate_open_loop(lagged, z0, applied[:-1], PERIOD, DT, record_period=PERIOD)
+    assert replay.ok, replay.message
+    np.testing.assert_allclose(replay.contraction, record[:, CONTRACTION], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(replay.pressure, record[:, PRESSURE], rtol=1e-9, atol=1e-6)
+    assert record[-1, CONTRACTION] > 18e-3  # and the muscle did follow the rise from 8 mm to 20 mm
 
 
 @pytest.mark.parametrize("kind", list(FAULT_KINDS))
@@ -422,9 +436,14 @@ def test_the_stands_cover_every_law():
 @pytest.mark.parametrize(
     "spec, law, controller", STANDS, ids=[f"{s.name}-{law.name}" for s, law, _ in STANDS]
 )
-def test_every_law_keeps_its_command_finite_and_saturated_under_every_fault(spec, law, controller):
+def test_every_law_keeps_the_stand_in_its_physical_range_under_every_fault(spec, law, controller):
+    """The command is clipped by construction (checked, but that proves little); what can
+    fail is the plant side: the valve's own state, after its lag, within the valve's range;
+    the chamber never below vacuum nor far above the supply (a sudden load on a HAM may
+    push it above, which the safe range reports); every recorded state finite."""
     trajectory = spec.trajectories[0]
     limit = min(controller.gains.max_command, spec.plant.valve.max_command)
+    supply, atmosphere = spec.plant.fluid.supply_pressure, spec.plant.fluid.atmospheric_pressure
     for fault in _every_fault(spec):
         result = simulate_closed_loop(
             spec.plant_for(trajectory),
@@ -441,6 +460,12 @@ def test_every_law_keeps_its_command_finite_and_saturated_under_every_fault(spec
         assert result.record.shape[0] > 1, fault.describe()
         assert np.all(np.isfinite(result.command)), (law.name, fault.describe())
         assert np.abs(result.command).max() <= limit, (law.name, fault.describe())
+        valve = result.record[:, VALVE]
+        assert np.all(np.abs(valve) <= limit * (1 + 1e-12)), (law.name, fault.describe(), np.abs(valve).max())
+        pressure = result.pressure[np.isfinite(result.pressure)]
+        assert pressure.min() > -atmosphere, (law.name, fault.describe())
+        if fault.kind != "load-step":
+            assert pressure.max() <= 1.02 * supply, (law.name, fault.describe(), pressure.max() / supply)
         if result.ok:
             assert np.all(np.isfinite(result.record)), (law.name, fault.describe())
 

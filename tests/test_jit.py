@@ -5,9 +5,39 @@ import os
 from famsim import _jit
 
 
-def test_cache_folder_is_named_after_the_source():
-    assert os.path.basename(_jit.cache_folder()) == _jit._source_digest()
-    assert len(_jit._source_digest()) == 16
+def _package_copy(tmp_path):
+    """famsim's _jit.py alone in a package of its own, loaded from there: its digest is
+    then over the files of that folder, which the test can change."""
+    import importlib.util
+    import shutil
+
+    package = tmp_path / "pkg"
+    (package / "sub").mkdir(parents=True)
+    shutil.copy(_jit.__file__, package / "_jit.py")
+    (package / "model.py").write_text("x = 1\n")
+    (package / "sub" / "inner.py").write_text("y = 2\n")
+    spec = importlib.util.spec_from_file_location("jit_copy", package / "_jit.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return package, module
+
+
+def test_the_cache_folder_changes_with_any_byte_or_name_of_the_source_and_only_then(tmp_path, monkeypatch):
+    monkeypatch.setenv("FAMSIM_CACHE_DIR", str(tmp_path / "cache"))
+    package, module = _package_copy(tmp_path)
+    first = module.cache_folder()
+    assert os.path.dirname(first) == str(tmp_path / "cache")
+    assert module.cache_folder() == first  # stable while nothing changes
+    (package / "sub" / "inner.py").write_text("y = 3\n")  # one byte, in a subfolder
+    changed = module.cache_folder()
+    assert changed != first
+    (package / "sub" / "inner.py").write_text("y = 2\n")
+    assert module.cache_folder() == first  # the same source, the same folder
+    (package / "sub" / "inner.py").rename(package / "sub" / "other.py")  # a rename alone
+    assert module.cache_folder() not in (first, changed)
+    (package / "notes.txt").write_text("not source")  # only .py files count
+    (package / "sub" / "other.py").rename(package / "sub" / "inner.py")
+    assert module.cache_folder() == first
 
 
 def test_a_new_version_prunes_all_but_the_newest_caches(tmp_path):

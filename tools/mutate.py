@@ -3,7 +3,8 @@
 Each mutant is one single-point change of one source file: a comparison flipped (``<`` to
 ``>=`` and so on), an arithmetic operator swapped (``+``/``-``, ``*``/``/``, ``**`` to
 ``*``), the operands of a ``-`` or ``/`` swapped, a unary minus dropped, ``min``/``max``
-exchanged, or a number constant changed (``c`` to ``2 c``, ``0`` to ``1``). The mutant is
+exchanged, an augmented assignment's operator swapped (``-=`` to ``+=``), or a number
+constant changed (``c`` to ``2 c``, ``0`` to ``1``). The mutant is
 written into a private copy of the package and a targeted subset of the fast unit tests of
 that module runs on it in pure-Python mode (``FAMSIM_NOJIT=1``: numba would recompile on
 every change), with a timeout; the mutant is *killed* when a test fails (or errors, or
@@ -18,6 +19,7 @@ Usage::
     .venv/bin/python tools/mutate.py --list                  # the mutants, counted by module
     .venv/bin/python tools/mutate.py --sample 40 --seed 1     # at most 40 a module, drawn at random
     .venv/bin/python tools/mutate.py --module plant.py --only 12,57   # chosen mutants again
+    .venv/bin/python tools/mutate.py --module control/base.py --replace "surface / gains[PHI]=>surface / (2.0 * gains[PHI])"
 
 Results go to ``out/mutation/results.jsonl`` (one line a mutant) and a summary is printed.
 """
@@ -41,22 +43,33 @@ ROOT = Path(__file__).resolve().parent.parent
 PACKAGE = ROOT / "src" / "famsim"
 
 # the fast unit tests that exercise each module (pure-Python mode: seconds, not minutes)
+_LAWS = [
+    "tests/control/test_law_algebra.py",
+    "tests/control/test_laws.py::test_model_based_smc_gives_sd_equal_to_minus_r_of_s",
+    "tests/control/test_laws.py::test_smic_gives_sd_equal_to_minus_r_of_s_with_a_spring_environment",
+    "tests/control/test_laws.py::test_pi_control_of_a_first_order_plant_matches_the_analytic_closed_loop",
+    "tests/control/test_laws.py::test_pid_derivative_is_the_filtered_derivative",
+    "tests/control/test_laws.py::test_pid_integral_does_not_wind_up_while_saturated",
+    "tests/control/test_laws.py::test_commands_stay_finite_and_within_saturation",
+    "tests/control/test_laws.py::test_qsmc_and_pismc_push_the_error_back",
+]
+_PLANT = ["tests/test_affine_accuracy.py", "tests/test_plant.py", "tests/test_plant_dynamics.py"]
 TESTS: dict[str, list[str]] = {
-    "muscle/braid.py": ["tests/muscle/test_braid.py", "tests/test_plant.py", "tests/test_physics.py"],
-    "muscle/end_effects.py": ["tests/muscle/test_end_effects.py", "tests/test_physics.py"],
-    "muscle/force.py": ["tests/test_geometry.py", "tests/test_physics.py"],
-    "muscle/friction.py": ["tests/muscle/test_friction.py", "tests/test_plant.py", "tests/test_physics.py"],
-    "muscle/mullins.py": ["tests/muscle/test_mullins.py", "tests/test_physics.py"],
-    "muscle/stiffness.py": ["tests/muscle/test_stiffness.py", "tests/test_physics.py"],
-    "fluid/pneumatic.py": ["tests/fluid/test_pneumatic.py", "tests/test_plant.py", "tests/test_physics.py"],
-    "fluid/hydraulic.py": ["tests/fluid/test_hydraulic.py", "tests/test_physics.py"],
-    "plant.py": ["tests/test_plant.py", "tests/test_physics.py"],
+    "muscle/braid.py": ["tests/muscle/test_braid.py", *_PLANT],
+    "muscle/end_effects.py": ["tests/muscle/test_end_effects.py"],
+    "muscle/force.py": ["tests/test_geometry.py"],
+    "muscle/friction.py": ["tests/muscle/test_friction.py", *_PLANT],
+    "muscle/mullins.py": ["tests/muscle/test_mullins.py"],
+    "muscle/stiffness.py": ["tests/muscle/test_stiffness.py", "tests/test_plant_dynamics.py"],
+    "fluid/pneumatic.py": ["tests/fluid/test_pneumatic.py", *_PLANT],
+    "fluid/hydraulic.py": ["tests/fluid/test_hydraulic.py", *_PLANT],
+    "plant.py": [*_PLANT, "tests/fluid/test_pneumatic.py"],
     "integrate.py": ["tests/test_integrate.py"],
-    "control/base.py": ["tests/control/test_law_algebra.py", "tests/control/test_laws_fast.py"],
-    "control/smc.py": ["tests/control/test_law_algebra.py", "tests/control/test_laws_fast.py"],
-    "control/pid.py": ["tests/control/test_law_algebra.py", "tests/control/test_laws_fast.py"],
-    "control/impedance.py": ["tests/control/test_law_algebra.py", "tests/control/test_laws_fast.py"],
-    "control/controller.py": ["tests/control/test_law_algebra.py", "tests/control/test_laws_fast.py"],
+    "control/base.py": _LAWS,
+    "control/smc.py": _LAWS,
+    "control/pid.py": _LAWS,
+    "control/impedance.py": _LAWS,
+    "control/controller.py": _LAWS,
     "control/joint.py": ["tests/control/test_joint.py"],
 }
 
@@ -119,6 +132,8 @@ def _replacements(node: ast.AST) -> list[tuple[str, ast.AST]]:
             out.append(("operator swap", ast.BinOp(node.left, OPERATOR_SWAPS[op](), node.right)))
         if op in (ast.Sub, ast.Div):
             out.append(("operands swapped", ast.BinOp(node.right, node.op, node.left)))
+    elif isinstance(node, ast.AugAssign) and type(node.op) in OPERATOR_SWAPS:
+        out.append(("operator swap", ast.AugAssign(node.target, OPERATOR_SWAPS[type(node.op)](), node.value)))
     elif isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
         out.append(("sign flip", node.operand))
     elif isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id in ("min", "max"):
@@ -185,7 +200,9 @@ def mutants_of(module: str) -> list[Mutant]:
             begin, end = _segment(lines, node)
             before = source[begin:end]
             after = ast.unparse(replacement)
-            if isinstance(replacement, (ast.BinOp, ast.Compare)):
+            if isinstance(replacement, ast.AugAssign):  # a statement: its own text, no parentheses
+                pass
+            elif isinstance(replacement, (ast.BinOp, ast.Compare)):
                 after = f"({after})"
             key = (begin, end, kind, after)
             if key in seen:
@@ -227,7 +244,7 @@ def run_mutant(copy: Path, mutant: Mutant, timeout: float) -> None:
     target = copy / mutant.module
     original = target.read_text()
     target.write_text(mutated_source(mutant))
-    tests = [str(ROOT / t) for t in TESTS[mutant.module] if (ROOT / t).exists()]
+    tests = [t for t in TESTS[mutant.module] if (ROOT / t.split("::")[0]).exists()]
     log = copy.parent / "child.log"
     started = time.monotonic()
     pid = os.fork()
@@ -271,6 +288,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--only", help="comma-separated mutant numbers (with one --module)")
     parser.add_argument("--timeout", type=float, default=60.0, help="seconds a mutant's tests may take")
     parser.add_argument("--list", action="store_true", help="count the mutants and stop")
+    parser.add_argument(
+        "--replace",
+        action="append",
+        metavar="OLD=>NEW",
+        help="a hand-written mutant of the one --module: its first OLD replaced by NEW (repeatable)",
+    )
+    parser.add_argument(
+        "--baseline",
+        action="store_true",
+        help="run each module's tests on the unchanged copy (all must pass)",
+    )
     parser.add_argument("--out", default=str(ROOT / "out" / "mutation" / "results.jsonl"))
     args = parser.parse_args(argv)
     modules = args.module or list(TESTS)
@@ -279,7 +307,20 @@ def main(argv: list[str] | None = None) -> int:
         if module not in TESTS:
             parser.error(f"unknown module {module!r}; choose from {', '.join(TESTS)}")
         found = mutants_of(module)
-        if args.only:
+        if args.baseline:
+            found = [Mutant(module, -1, 0, "baseline", "", "")]
+            found[0]._span = (0, 0)  # type: ignore[attr-defined]
+        elif args.replace:
+            source = (PACKAGE / module).read_text()
+            found = []
+            for number, pair in enumerate(args.replace):
+                old, new = pair.split("=>")
+                begin = source.index(old)
+                found.append(
+                    Mutant(module, -2 - number, source.count("\n", 0, begin) + 1, "by hand", old, new)
+                )
+                found[-1]._span = (begin, begin + len(old))  # type: ignore[attr-defined]
+        elif args.only:
             wanted = {int(i) for i in args.only.split(",")}
             found = [m for m in found if m.index in wanted]
         elif args.sample and len(found) > args.sample:

@@ -37,9 +37,16 @@ def test_tuning_improves_on_its_start_and_on_the_seed_gains(outcome):
     tuning = outcome.tunings["qsmc"]
     start = tuning.history[0].evaluation.rms_error_m
     assert tuning.objective <= start
-    tuned = outcome.run("qsmc", "move", TUNED).metrics["rms_error_m"]
-    seeded = outcome.run("qsmc", "move", SEED).metrics["rms_error_m"]
-    assert tuned == pytest.approx(tuning.objective, rel=1e-12)  # same run, same number
+    tuned_run, seeded_run = outcome.run("qsmc", "move", TUNED), outcome.run("qsmc", "move", SEED)
+
+    def rms(run):  # the time-averaged RMS of the run's own error series (trapezoidal rule), by hand
+        time, error = run.result.time, run.result.contraction - run.result.desired
+        return math.sqrt(np.sum(np.diff(time) * (error[1:] ** 2 + error[:-1] ** 2) / 2) / (time[-1] - time[0]))
+
+    tuned, seeded = rms(tuned_run), rms(seeded_run)
+    assert tuned_run.metrics["rms_error_m"] == pytest.approx(tuned, rel=1e-9)
+    assert seeded_run.metrics["rms_error_m"] == pytest.approx(seeded, rel=1e-9)
+    assert tuning.objective == pytest.approx(tuned, rel=1e-9)  # the tuned run is the one the search scored
     assert tuned < seeded
 
 
@@ -120,13 +127,16 @@ def test_a_run_that_cannot_start_appears_with_its_status_and_message(tmp_path):
     with pytest.raises(ConfigError, match=r"\(beyond\): the reference reaches 46 mm, beyond the"):
         parse_experiment(document, "small.toml", SMALL.parent)  # refused before any run now
     # a stand that cannot start (a sweep's drawn plant, say) is still recorded, not raised
-    beyond = document["trajectories"].pop()
+    document["trajectories"].pop()
     spec = parse_experiment(document, "small.toml", SMALL.parent)
     from famsim.experiments.spec import TrajectorySpec
     from famsim.trajectory import step
 
+    from famsim.quasistatic import max_stroke
+
     extra = TrajectorySpec("beyond", "beyond", step(45e-3, 46e-3, 0.1, 0.2), "step", None, None)
-    assert beyond["name"] == extra.name
+    plant = spec.plant
+    assert max_stroke(plant.compiled(), plant.fluid.supply_pressure) < 45e-3  # so the start is out of reach
     spec = dataclasses.replace(spec, trajectories=spec.trajectories + (extra,))
     run_and_write([spec], tmp_path, nested=False, figures=False)
     results = json.loads((tmp_path / "results.json").read_text())

@@ -43,8 +43,37 @@ def test_effective_bulk_modulus_is_the_compliance_of_the_mixture():
     assert hydraulic.effective_bulk_modulus(7e6, liquid, fraction, atmosphere) > 0.3 * liquid
 
 
-def test_chamber_coefficients_are_the_liquid_compliance():
-    """Pd = beta/V (Q - Vd): split into drift and the part per unit volume flow."""
-    drift, per_flow = hydraulic.chamber_pressure_coefficients(2e-5, 1e-3, 0.0, 0.02, 1e9)
-    assert drift == pytest.approx(-1e9 / 2e-5 * 1e-3 * 0.02)
-    assert per_flow == pytest.approx(1e9 / 2e-5)
+def _solve(residual, guess: float) -> float:
+    """A root of ``residual`` near ``guess`` by Newton's method with a numerical slope."""
+    value = guess
+    for _ in range(60):
+        step = 1e-7 * abs(value)
+        slope = (residual(value + step) - residual(value - step)) / (2 * step)
+        change = residual(value) / slope
+        value -= change
+        if abs(change) < 1e-15 * abs(value):
+            break
+    return value
+
+
+def test_chamber_coefficients_are_the_rate_of_a_liquid_of_constant_bulk_modulus():
+    """A liquid with beta = rho dP/drho (rho = rho0 exp((P - P0)/beta)) flowing in at Q into
+    a chamber V(t) = V0 + V_x xd t + V_P (P - P0): its mass rho V grows by rho Q. P(t) is
+    solved from the mass here at t = +-h and differenced; drift + per_flow Q must be that rate."""
+    pressure, volume, v_x, velocity, modulus, flow = 3e6, 2e-5, 1e-3, 0.02, 1e9, 4e-6
+    for compliance in (0.0, 5e-15):
+
+        def pressure_at(t, compliance=compliance):
+            def residual(P):
+                density = math.exp((P - pressure) / modulus)  # relative to rho0
+                return density * (volume + v_x * velocity * t + compliance * (P - pressure)) - (
+                    volume + flow * t
+                )  # rho0 V0 + rho0 Q t: the mass that came in, first order in t
+
+            return _solve(residual, pressure)
+
+        h = 1e-6
+        rate = (pressure_at(h) - pressure_at(-h)) / (2 * h)
+        drift, per_flow = hydraulic.chamber_pressure_coefficients(volume, v_x, compliance, velocity, modulus)
+        assert drift + per_flow * flow == pytest.approx(rate, rel=1e-6), compliance
+        assert drift < 0.0 < per_flow

@@ -52,11 +52,72 @@ def test_linear_valve_is_the_seeds_inside_its_range_and_stops_at_its_limits():
     assert pneumatic.linear_valve_gain(0.0, -1.0, psi, supply, band) == 0.0
 
 
-def test_chamber_coefficients_are_the_gas_law():
-    """Pd = gamma/V (R T mdot - P_abs Vd): split into drift and the part per unit mass flow."""
-    drift, per_flow = pneumatic.chamber_pressure_coefficients(5e5, 1e-4, 2e-3, 0.0, 0.05, 1.4, 287.0, 300.0)
-    assert drift == pytest.approx(-1.4 / 1e-4 * 5e5 * 2e-3 * 0.05)
-    assert per_flow == pytest.approx(1.4 / 1e-4 * 287.0 * 300.0)
+def _solve(residual, guess: float) -> float:
+    """A root of ``residual`` near ``guess`` by Newton's method with a numerical slope."""
+    value = guess
+    for _ in range(60):
+        step = 1e-6 * abs(value)
+        slope = (residual(value + step) - residual(value - step)) / (2 * step)
+        change = residual(value) / slope
+        value -= change
+        if abs(change) < 1e-15 * abs(value):
+            break
+    return value
+
+
+def test_chamber_coefficients_are_the_rate_of_a_closed_polytropic_chamber():
+    """Closed (no flow), moving and stretching: P_abs V^gamma stays at its value while the
+    volume V(t) = V0 + V_x xd t + V_P (P(t) - P0) changes. P(t) is solved from that here at
+    t = +-h and differenced; the drift must be that rate."""
+    absolute, volume, v_x, v_p, velocity = 4e5, 1e-4, 2e-3, 3e-12, 0.05
+    for gamma, compliance in ((1.0, 0.0), (1.4, 0.0), (1.3, v_p)):
+        kept = absolute * volume**gamma
+
+        def pressure_at(t, gamma=gamma, compliance=compliance, kept=kept):
+            return _solve(
+                lambda P: P * (volume + v_x * velocity * t + compliance * (P - absolute)) ** gamma - kept,
+                absolute,
+            )
+
+        h = 1e-5
+        rate = (pressure_at(h) - pressure_at(-h)) / (2 * h)
+        drift, _ = pneumatic.chamber_pressure_coefficients(
+            absolute, volume, v_x, compliance, velocity, gamma, 287.0, 300.0
+        )
+        assert drift == pytest.approx(rate, rel=1e-7), gamma
+        assert drift < 0.0  # a growing volume lowers the pressure
+
+
+def test_chamber_coefficients_are_the_rate_of_an_isothermal_filling():
+    """Isothermal gas filling a rigid, then a stretching, chamber: P_abs V = m R T with
+    m(t) = m0 + mdot t; the rate per unit mass flow must be that of P(t) solved here."""
+    absolute, volume, mdot, gas, temperature = 3e5, 8e-5, 2e-4, 287.0, 293.0
+    mass = absolute * volume / (gas * temperature)
+    for compliance in (0.0, 4e-12):
+
+        def pressure_at(t, compliance=compliance):
+            return _solve(
+                lambda P: P * (volume + compliance * (P - absolute)) - (mass + mdot * t) * gas * temperature,
+                absolute,
+            )
+
+        h = 1e-4
+        rate = (pressure_at(h) - pressure_at(-h)) / (2 * h)
+        drift, per_flow = pneumatic.chamber_pressure_coefficients(
+            absolute, volume, 0.0, compliance, 0.0, 1.0, gas, temperature
+        )
+        assert drift == 0.0
+        assert per_flow * mdot == pytest.approx(rate, rel=1e-7)
+
+
+def test_an_adiabatic_filling_raises_the_pressure_gamma_times_faster():
+    """Energy balance of a rigid chamber filled with gas at T: d(P V)/dt / (gamma - 1)
+    = gamma R T mdot / (gamma - 1), so Pd = gamma R T mdot / V (gamma times the isothermal)."""
+    args = (3e5, 8e-5, 0.0, 0.0, 0.0)
+    _, isothermal = pneumatic.chamber_pressure_coefficients(*args, 1.0, 287.0, 293.0)
+    _, adiabatic = pneumatic.chamber_pressure_coefficients(*args, 1.4, 287.0, 293.0)
+    assert isothermal == pytest.approx(287.0 * 293.0 / 8e-5, rel=1e-14)
+    assert adiabatic == pytest.approx(1.4 * isothermal, rel=1e-14)
 
 
 def test_orifice_valve_fills_from_supply_and_vents_to_atmosphere():

@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 from relaxed_braid import D0, L0, WALL, B, N
 
-from famsim.geometry import diameter
 from famsim.muscle.stiffness import c3_constraint_force, mooney_rivlin_energy, mooney_rivlin_force
 
 
@@ -34,6 +33,13 @@ def test_mooney_rivlin_is_unstressed_at_rest_and_resists_contraction():
 
 
 def test_c3_force_is_hoop_section_times_pressure():
+    """F_C3 = C3 P pi D t with the braid's diameter D = sqrt(b^2 - L^2) / (n pi) worked out
+    here from the fibre length and turns (not famsim.geometry): C3 P t sqrt(b^2 - L^2) / n."""
     length, pressure, c3 = 0.13, 4e5, 2.5
-    expected = c3 * pressure * math.pi * diameter(length, B, N) * WALL
-    assert c3_constraint_force(pressure, length, B, N, WALL, c3) == pytest.approx(expected, rel=1e-14)
+    expected = c3 * pressure * WALL * math.sqrt(B**2 - length**2) / N
+    assert c3_constraint_force(pressure, length, B, N, WALL, c3) == pytest.approx(expected, rel=1e-13)
+    # at the relaxed length D = D0, so the force is C3 P pi D0 t
+    assert c3_constraint_force(pressure, L0, B, N, WALL, c3) == pytest.approx(
+        c3 * pressure * math.pi * D0 * WALL, rel=1e-12
+    )
+    assert c3_constraint_force(-pressure, length, B, N, WALL, c3) == pytest.approx(-expected, rel=1e-13)
