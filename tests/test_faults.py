@@ -118,7 +118,9 @@ def test_a_run_without_faults_is_its_sensors_controller_and_plant_composed():
     result = run(sensors=sensors, valve_bandwidth=100.0)
     record = result.record
     readings = sensor_readings(result, sensors)
-    np.testing.assert_array_equal(record[:, [MEASURED_POSITION, MEASURED_PRESSURE, MEASURED_TENSION]], readings)
+    np.testing.assert_array_equal(
+        record[:, [MEASURED_POSITION, MEASURED_PRESSURE, MEASURED_TENSION]], readings
+    )
     reference = RISE.evaluate(result.time)
     state = QSMC.init(Measurement(*readings[0]))
     commands = []

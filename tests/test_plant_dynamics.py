@@ -86,9 +86,46 @@ def test_the_load_damping_does_not_act_on_the_extension_branch():
 def test_a_linear_tube_rests_on_its_hard_stop_and_leaves_it_when_filled():
     """Vented, the muscle is held at x = 0 against a pull; a filling command lifts it off."""
     plant = with_changes(
-        load_plant("pam-23mm-linear"), load={"disturbance_times": (0.0, 1.0), "disturbance_tensions": (20.0, 20.0)}
+        load_plant("pam-23mm-linear"),
+        load={"disturbance_times": (0.0, 1.0), "disturbance_tensions": (20.0, 20.0)},
     )
     held = simulate_open_loop(plant, slider.initial_state(0.0, 0.0, 0.0), np.zeros(50), 1e-3, 1e-4)
     assert held.ok and np.all(held.contraction == 0.0) and np.all(held.velocity == 0.0)
     lifted = simulate_open_loop(plant, slider.initial_state(0.0, 0.0, 0.0), np.full(100, 5.0), 1e-3, 1e-4)
     assert lifted.ok and lifted.contraction[-1] > 1e-4 and np.all(lifted.contraction >= 0.0)
+
+
+def test_a_vented_muscle_returns_to_its_hard_stop_and_rests_there():
+    """From 10 mm, vented under a 20 N pull, the linear PAM extends back and stops at x = 0."""
+    plant = with_changes(
+        load_plant("pam-23mm-linear"),
+        load={"disturbance_times": (0.0, 1.0), "disturbance_tensions": (20.0, 20.0)},
+    )
+    from famsim.closed_loop import resting_state
+
+    z0 = resting_state(plant.compiled(), 10e-3)
+    result = simulate_open_loop(plant, z0, np.full(1000, -10.0), 1e-3, 2e-4)
+    assert result.ok, result.message
+    assert result.contraction[50] < 10e-3 - 1e-5  # it moves back at once
+    assert result.contraction[-1] == 0.0 and result.velocity[-1] == 0.0
+    assert np.all(result.contraction >= 0.0)
+
+
+def test_the_end_stop_holds_a_muscle_pushed_against_it_and_releases_it():
+    """At the end stop, pushed further (force > 0, velocity >= 0), the acceleration is zero;
+    just inside it, or pulled back, it is the force over the mass."""
+    from famsim.plant import acceleration, net_force
+
+    plant = load_plant("festo-dmsp-20")
+    p = plant.compiled()
+    stop = p.contraction_stop
+    assert stop > 0.0
+    pressure = plant.fluid.supply_pressure
+    assert net_force(0.0, stop, 0.0, pressure, p) > 0.0
+    assert acceleration(0.0, stop, 0.0, pressure, p) == 0.0
+    assert acceleration(0.0, stop, 0.01, pressure, p) == 0.0
+    inside = stop * (1 - 1e-9)
+    assert acceleration(0.0, inside, 0.0, pressure, p) == pytest.approx(
+        net_force(0.0, inside, 0.0, pressure, p) / plant.load.moving_mass, rel=1e-12
+    )
+    assert acceleration(0.0, stop, -0.01, pressure, p) > 0.0  # moving away from it: free

@@ -55,22 +55,22 @@ _LAWS = [
 ]
 _PLANT = ["tests/test_affine_accuracy.py", "tests/test_plant.py", "tests/test_plant_dynamics.py"]
 TESTS: dict[str, list[str]] = {
-    "muscle/braid.py": ["tests/muscle/test_braid.py", *_PLANT],
+    "muscle/braid.py": ["tests/muscle/test_braid.py", "tests/muscle/test_limits.py", *_PLANT],
     "muscle/end_effects.py": ["tests/muscle/test_end_effects.py"],
     "muscle/force.py": ["tests/test_geometry.py"],
-    "muscle/friction.py": ["tests/muscle/test_friction.py", *_PLANT],
+    "muscle/friction.py": ["tests/muscle/test_friction.py", "tests/muscle/test_limits.py", *_PLANT],
     "muscle/mullins.py": ["tests/muscle/test_mullins.py"],
     "muscle/stiffness.py": ["tests/muscle/test_stiffness.py", "tests/test_plant_dynamics.py"],
     "fluid/pneumatic.py": ["tests/fluid/test_pneumatic.py", *_PLANT],
     "fluid/hydraulic.py": ["tests/fluid/test_hydraulic.py", *_PLANT],
     "plant.py": [*_PLANT, "tests/fluid/test_pneumatic.py"],
-    "integrate.py": ["tests/test_integrate.py"],
+    "integrate.py": ["tests/test_integrate.py", "tests/test_integrate_time.py"],
     "control/base.py": _LAWS,
     "control/smc.py": _LAWS,
     "control/pid.py": _LAWS,
     "control/impedance.py": _LAWS,
     "control/controller.py": _LAWS,
-    "control/joint.py": ["tests/control/test_joint.py"],
+    "control/joint.py": ["tests/control/test_joint_algebra.py", "tests/control/test_joint.py"],
 }
 
 COMPARISON_FLIPS = {

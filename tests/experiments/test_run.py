@@ -41,7 +41,9 @@ def test_tuning_improves_on_its_start_and_on_the_seed_gains(outcome):
 
     def rms(run):  # the time-averaged RMS of the run's own error series (trapezoidal rule), by hand
         time, error = run.result.time, run.result.contraction - run.result.desired
-        return math.sqrt(np.sum(np.diff(time) * (error[1:] ** 2 + error[:-1] ** 2) / 2) / (time[-1] - time[0]))
+        return math.sqrt(
+            np.sum(np.diff(time) * (error[1:] ** 2 + error[:-1] ** 2) / 2) / (time[-1] - time[0])
+        )
 
     tuned, seeded = rms(tuned_run), rms(seeded_run)
     assert tuned_run.metrics["rms_error_m"] == pytest.approx(tuned, rel=1e-9)
@@ -130,9 +132,8 @@ def test_a_run_that_cannot_start_appears_with_its_status_and_message(tmp_path):
     document["trajectories"].pop()
     spec = parse_experiment(document, "small.toml", SMALL.parent)
     from famsim.experiments.spec import TrajectorySpec
-    from famsim.trajectory import step
-
     from famsim.quasistatic import max_stroke
+    from famsim.trajectory import step
 
     extra = TrajectorySpec("beyond", "beyond", step(45e-3, 46e-3, 0.1, 0.2), "step", None, None)
     plant = spec.plant
