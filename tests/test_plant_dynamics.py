@@ -129,3 +129,28 @@ def test_the_end_stop_holds_a_muscle_pushed_against_it_and_releases_it():
         net_force(0.0, inside, 0.0, pressure, p) / plant.load.moving_mass, rel=1e-12
     )
     assert acceleration(0.0, stop, -0.01, pressure, p) > 0.0  # moving away from it: free
+
+
+def test_the_hard_stop_holds_only_a_mass_at_rest_on_it_and_pushed_against_it():
+    """At x = 0 the acceleration is zero only while the mass does not move off (xd <= 0) and
+    the net force pushes it in (F < 0); otherwise it is F / M, however small F or xd."""
+    from scipy.optimize import brentq
+
+    from famsim.plant import acceleration, net_force
+
+    plant = with_changes(
+        load_plant("pam-23mm-linear"),
+        load={"disturbance_times": (0.0, 1.0), "disturbance_tensions": (20.0, 20.0)},
+    )
+    p = plant.compiled()
+    mass = plant.load.moving_mass
+    assert net_force(0.0, 0.0, 0.0, 0.0, p) < 0.0
+    assert acceleration(0.0, 0.0, 0.0, 0.0, p) == 0.0  # vented, pulled onto the stop
+    assert acceleration(0.0, 0.0, -0.01, 0.0, p) == 0.0
+    # thrown off the stop (xd > 0) against the pull: decelerates at F / M
+    assert acceleration(0.0, 0.0, 0.01, 0.0, p) == pytest.approx(
+        net_force(0.0, 0.0, 0.01, 0.0, p) / mass, rel=1e-12
+    )
+    # a pressure whose force just exceeds the pull (by 0.3 N) lifts it at once
+    lifting = brentq(lambda pressure: net_force(0.0, 0.0, 0.0, pressure, p) - 0.3, 0.0, 1e6, xtol=1e-9)
+    assert acceleration(0.0, 0.0, 0.0, lifting, p) == pytest.approx(0.3 / mass, rel=1e-6)

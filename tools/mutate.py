@@ -56,7 +56,7 @@ _LAWS = [
 _PLANT = ["tests/test_affine_accuracy.py", "tests/test_plant.py", "tests/test_plant_dynamics.py"]
 TESTS: dict[str, list[str]] = {
     "muscle/braid.py": ["tests/muscle/test_braid.py", "tests/muscle/test_limits.py", *_PLANT],
-    "muscle/end_effects.py": ["tests/muscle/test_end_effects.py"],
+    "muscle/end_effects.py": ["tests/muscle/test_end_effects.py", "tests/muscle/test_end_volume.py"],
     "muscle/force.py": ["tests/test_geometry.py"],
     "muscle/friction.py": ["tests/muscle/test_friction.py", "tests/muscle/test_limits.py", *_PLANT],
     "muscle/mullins.py": ["tests/muscle/test_mullins.py"],
@@ -90,6 +90,7 @@ class Mutant:
     module: str  # path under src/famsim
     index: int  # its number among the module's mutants (stable for a given source)
     line: int
+    column: int  # character offset of the changed text in the file (tells apart twins on one line)
     kind: str
     before: str
     after: str
@@ -213,7 +214,7 @@ def mutants_of(module: str) -> list[Mutant]:
                 ast.parse(mutated)
             except SyntaxError:
                 continue
-            found.append(Mutant(module, len(found), node.lineno, kind, before, after))
+            found.append(Mutant(module, len(found), node.lineno, begin, kind, before, after))
             found[-1]._span = (begin, end)  # type: ignore[attr-defined]
     return found
 
@@ -308,7 +309,7 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"unknown module {module!r}; choose from {', '.join(TESTS)}")
         found = mutants_of(module)
         if args.baseline:
-            found = [Mutant(module, -1, 0, "baseline", "", "")]
+            found = [Mutant(module, -1, 0, 0, "baseline", "", "")]
             found[0]._span = (0, 0)  # type: ignore[attr-defined]
         elif args.replace:
             source = (PACKAGE / module).read_text()
@@ -317,7 +318,7 @@ def main(argv: list[str] | None = None) -> int:
                 old, new = pair.split("=>")
                 begin = source.index(old)
                 found.append(
-                    Mutant(module, -2 - number, source.count("\n", 0, begin) + 1, "by hand", old, new)
+                    Mutant(module, -2 - number, source.count("\n", 0, begin) + 1, begin, "by hand", old, new)
                 )
                 found[-1]._span = (begin, begin + len(old))  # type: ignore[attr-defined]
         elif args.only:
