@@ -281,6 +281,53 @@ def run_mutant(copy: Path, mutant: Mutant, timeout: float) -> None:
         mutant.detail = (failed[0] if failed else (text[-1] if text else mutant.detail))[:200]
 
 
+def summarize(journals: list[Path]) -> int:
+    """A table by module of the mutants run (each counted once: its latest result) and the survivors."""
+    latest: dict[tuple, dict] = {}
+    for journal in journals:
+        for line in journal.read_text().splitlines():
+            record = json.loads(line)
+            if record["kind"] == "baseline":
+                continue
+            if record.get("column") is None and record["index"] >= 0:  # a journal from before the column
+                record["column"] = mutants_of(record["module"])[record["index"]].column
+            key = (
+                record["module"],
+                record["line"],
+                record.get("column"),
+                record["kind"],
+                record["before"],
+                record["after"],
+            )
+            latest[key] = record
+    modules: dict[str, dict[str, int]] = {}
+    for record in latest.values():
+        counts = modules.setdefault(record["module"], {})
+        counts[record["status"]] = counts.get(record["status"], 0) + 1
+    print("| module | mutants in the file | run | killed | survived |")
+    print("| --- | --- | --- | --- | --- |")
+    total = {"run": 0, "killed": 0, "survived": 0, "all": 0}
+    for module in TESTS:
+        if module not in modules:
+            continue
+        counts = modules[module]
+        run = sum(counts.values())
+        killed = counts.get("killed", 0) + counts.get("timeout", 0)
+        everything = len(mutants_of(module))
+        print(f"| {module} | {everything} | {run} | {killed} | {counts.get('survived', 0)} |")
+        for name, value in (("run", run), ("killed", killed), ("survived", counts.get("survived", 0))):
+            total[name] += value
+        total["all"] += everything
+    print(f"| all | {total['all']} | {total['run']} | {total['killed']} | {total['survived']} |")
+    print(f"score {total['killed']}/{total['run']} = {total['killed'] / max(total['run'], 1):.1%}")
+    for record in sorted(latest.values(), key=lambda r: (r["module"], r["line"])):
+        if record["status"] == "survived":
+            print(
+                f"survived {record['module']}:{record['line']} {record['kind']}: {record['before']!r} -> {record['after']!r}"
+            )
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--module", action="append", help="a module under src/famsim (repeatable)")
@@ -301,7 +348,15 @@ def main(argv: list[str] | None = None) -> int:
         help="run each module's tests on the unchanged copy (all must pass)",
     )
     parser.add_argument("--out", default=str(ROOT / "out" / "mutation" / "results.jsonl"))
+    parser.add_argument(
+        "--summary",
+        nargs="+",
+        metavar="JSONL",
+        help="merge journals (the latest result of a mutant wins) and report",
+    )
     args = parser.parse_args(argv)
+    if args.summary:
+        return summarize([Path(name) for name in args.summary])
     modules = args.module or list(TESTS)
     plan: list[Mutant] = []
     for module in modules:
