@@ -63,7 +63,7 @@ TESTS: dict[str, list[str]] = {
     "muscle/stiffness.py": ["tests/muscle/test_stiffness.py", "tests/test_plant_dynamics.py"],
     "fluid/pneumatic.py": ["tests/fluid/test_pneumatic.py", *_PLANT],
     "fluid/hydraulic.py": ["tests/fluid/test_hydraulic.py", *_PLANT],
-    "plant.py": [*_PLANT, "tests/fluid/test_pneumatic.py"],
+    "plant.py": [*_PLANT, "tests/fluid/test_pneumatic.py", "tests/muscle/test_end_effects.py"],
     "integrate.py": ["tests/test_integrate.py", "tests/test_integrate_time.py"],
     "control/base.py": _LAWS,
     "control/smc.py": _LAWS,

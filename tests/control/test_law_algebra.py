@@ -99,12 +99,12 @@ def test_qsmc_surface_and_command_by_hand():
         assert u == pytest.approx(command, rel=1e-10)
 
 
-def test_pismc_subtracts_ki_times_the_integral_of_its_surface():
+@pytest.mark.parametrize("ki", [50.0, 1.0])
+def test_pismc_subtracts_ki_times_the_integral_of_its_surface(ki):
     """u_PISMC = u_qSMC - Kp Ki int(s): with the same inputs both laws see the same surfaces,
     so the difference is the running sum of s T; a positive surface (too contracted, or
     contracting too fast) makes PISMC vent harder than qSMC, never less."""
     gains = Gains(lam=20.0, q=2.0, eta=10.0, phi=0.05, kp=1e-5, max_command=NO_LIMIT)
-    ki = 50.0
     qsmc = Controller("qsmc", gains, PERIOD, EXACT)
     pismc = Controller("pismc", gains.replace(ki=ki), PERIOD, EXACT)
     x, v, a = 0.011, 2e-3, 0.1

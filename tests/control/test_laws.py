@@ -73,19 +73,25 @@ def _unlimited_valve(plant):
 
 
 @pytest.mark.parametrize(
-    "preset, law, reaching",
+    "preset, law, reaching, valve_scale",
     [
-        ("pam-23mm-linear", "smc", "proportional"),
-        ("pam-23mm-full", "smc", "classical"),
-        ("ham-a12-full", "ham-smc", "proportional"),
+        ("pam-23mm-linear", "smc", "proportional", 1.0),
+        ("pam-23mm-linear", "smc", "proportional", 1e-3),  # a weak valve: g below 1 m/(s^3 V)
+        ("pam-23mm-full", "smc", "classical", 1.0),
+        ("ham-a12-full", "ham-smc", "proportional", 1.0),
     ],
 )
-def test_model_based_smc_gives_sd_equal_to_minus_r_of_s(preset, law, reaching):
+def test_model_based_smc_gives_sd_equal_to_minus_r_of_s(preset, law, reaching, valve_scale):
     """With exact states the plant's own jerk under the law's command makes
     sd = eddd + 3 lam edd + 3 lam^2 ed + lam^3 e equal to -r(s), so s sd <= 0 everywhere;
     the jerk is a finite difference of the plant's acceleration, r(s) written out here."""
-    plant = _unlimited_valve(load_plant(preset))
+    plant = load_plant(preset)
+    if valve_scale != 1.0:
+        plant = with_changes(plant, valve={"flow_gain": plant.valve.flow_gain * valve_scale})
+    plant = _unlimited_valve(plant)
     p = plant.compiled()
+    if valve_scale != 1.0:  # the case is what it says (a precondition, not the check)
+        assert 0.0 < plant_model.affine_form(0.0, 0.01, 0.0, 0.0, 2e5, 1.0, p)[1] < 1.0
     eta = 30.0 if reaching == "proportional" else 0.5
     gains = Gains(lam=40.0, eta=eta, phi=0.05, kp=1.0, reaching=reaching, max_command=NO_LIMIT)
     controller = Controller(law, gains, 1e-3, EXACT, model=plant)
@@ -131,6 +137,7 @@ def test_smic_gives_sd_equal_to_minus_r_of_s_with_a_spring_environment():
         virtual_mass=0.45,
         virtual_damping=1.75,
         virtual_stiffness=876.0,
+        desired_force=5.0,
         reaching="classical",
         max_command=NO_LIMIT,
     )
@@ -153,7 +160,9 @@ def test_smic_gives_sd_equal_to_minus_r_of_s_with_a_spring_environment():
         error, error_rate, error_accel = z[0] - reference[0], z[1] - reference[1], accel - reference[2]
         error_jerk = _plant_jerk(p, z, command) - reference[3]
         mass, damping, stiffness = gains.virtual_mass, gains.virtual_damping, gains.virtual_stiffness
-        expected_surface = -tension / mass - error_accel - (damping * error_rate + stiffness * error) / mass
+        expected_surface = (
+            (-tension - 5.0) / mass - error_accel - (damping * error_rate + stiffness * error) / mass
+        )
         assert surface == pytest.approx(expected_surface, rel=1e-9)
         rate = -tension_rate / mass - error_jerk - (damping * error_accel + stiffness * error_rate) / mass
         scale = (
