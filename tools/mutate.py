@@ -45,6 +45,7 @@ PACKAGE = ROOT / "src" / "famsim"
 # the fast unit tests that exercise each module (pure-Python mode: seconds, not minutes)
 _LAWS = [
     "tests/control/test_law_algebra.py",
+    "tests/control/test_joint_algebra.py",
     "tests/control/test_laws.py::test_model_based_smc_gives_sd_equal_to_minus_r_of_s",
     "tests/control/test_laws.py::test_smic_gives_sd_equal_to_minus_r_of_s_with_a_spring_environment",
     "tests/control/test_laws.py::test_pi_control_of_a_first_order_plant_matches_the_analytic_closed_loop",

@@ -60,10 +60,7 @@ _NO_FRICTION = 0
 # against round-off for a smooth function
 _RELATIVE_STEP = 1e-6
 _TIME_STEP = 1e-7  # s
-# the velocity partial is analytic for the built-in friction models (see _velocity_partial);
-# a friction model without a known slope falls back on a central difference with this step,
-# relative to the friction's smoothing velocity
-_VELOCITY_STEP = 1e-4
+# the velocity partial is analytic (see _velocity_partial)
 
 
 def plant_kind(parameters) -> str:  # noqa: ANN001 - PlantParameters (import cycle)
@@ -425,7 +422,7 @@ def _outlined_net_force(time: float, contraction: float, velocity: float, pressu
 
 
 @njit(inline="never")
-def _velocity_partial(time: float, contraction: float, velocity: float, pressure: float, p) -> float:
+def _velocity_partial(contraction: float, velocity: float, pressure: float, p) -> float:
     """``dF/dxd`` [N s/m] of :func:`net_force`, analytic: the force depends on the velocity
     only through the damping ``c xd`` and the friction ``F_f(v_rel)``, with
     ``v_rel = xd (1 + L / sqrt(b^2 - L^2))`` linear in ``xd`` (``L`` and ``b`` do not depend on
@@ -433,9 +430,9 @@ def _velocity_partial(time: float, contraction: float, velocity: float, pressure
     ``v_rel`` (slope ``mu_k N A_b P``); the Coulomb form's slope is
     ``mu_k N A_b P (1 - tanh^2(v_rel / v_s)) / v_s``.
 
-    The central difference with an absolute step of 1e-7 m/s used before limited ``f`` to
-    about 3e-8 relative (round-off ``eps |F| / h``). A friction model without a known slope
-    gets a central difference of the whole force, step :data:`_VELOCITY_STEP` ``v_s``.
+    The central difference with an absolute step of 1e-7 m/s (``_VELOCITY_STEP``) used
+    before limited ``f`` to about 1e-8 of its largest term (round-off ``eps |F| / h``); a new
+    friction form needs its slope here.
     """
     damping = damping_coefficient(contraction, p)
     model = p.friction.model
@@ -453,19 +450,17 @@ def _velocity_partial(time: float, contraction: float, velocity: float, pressure
             p.friction.contact_area,
             p.friction.smoothing_velocity,
         )
-    elif model == FRICTION_COULOMB:
+    else:  # Coulomb's form (friction_force reads every code but none and the seed's as it)
         smoothing = p.friction.smoothing_velocity
         ratio = math.tanh(velocity * per_velocity / smoothing)
         limit = friction_force_limit(
-            model, pressure, p.friction.coefficient, p.friction.contact_points, p.friction.contact_area
+            FRICTION_COULOMB,
+            pressure,
+            p.friction.coefficient,
+            p.friction.contact_points,
+            p.friction.contact_area,
         )
         slope = limit * (1.0 - ratio * ratio) / smoothing
-    else:  # a model without a known slope: a central difference of the whole force
-        step = _VELOCITY_STEP * p.friction.smoothing_velocity
-        return (
-            _outlined_net_force(time, contraction, velocity + step, pressure, p)
-            - _outlined_net_force(time, contraction, velocity - step, pressure, p)
-        ) / (2.0 * step)
     return -damping - slope * per_velocity
 
 
@@ -498,7 +493,7 @@ def affine_form_sides(time: float, contraction: float, velocity: float, accel: f
         _outlined_net_force(time, contraction + scale_x, velocity, pressure, p)
         - _outlined_net_force(time, contraction - scale_x, velocity, pressure, p)
     ) / (2.0 * scale_x)
-    d_velocity = _velocity_partial(time, contraction, velocity, pressure, p)
+    d_velocity = _velocity_partial(contraction, velocity, pressure, p)
     d_pressure = (
         _outlined_net_force(time, contraction, velocity, pressure + scale_p, p)
         - _outlined_net_force(time, contraction, velocity, pressure - scale_p, p)

@@ -52,3 +52,43 @@ def test_the_joint_command_limit():
         and joint._limited(1.5, 2.0) == 1.5
     )
     assert joint._limited(math.inf, 2.0) == 0.0 and joint._limited(math.nan, 2.0) == 0.0
+
+
+def test_the_joint_pid_by_hand_over_two_samples():
+    """dP_D = -(Kp e + Ki int(e) + D) with the backward-Euler filtered derivative
+    D_k = (D_(k-1) + Kd N (e_k - e_(k-1))) / (1 + N T); u_f, u_e = u_c +- u_d with
+    u_d = k_d (dP_D - (P_f - P_e)) and u_c = k_c (Sigma_D - P_f - P_e)."""
+    kp, ki, kd, pole, k_sum, k_diff, total, period = 2e5, 2e6, 1e4, 100.0, 1e-4, 2e-4, 600e3, 1e-3
+    gains = joint.JointGains(
+        kp=kp, ki=ki, kd=kd, derivative_pole=pole, sum_gain=k_sum, difference_gain=k_diff, pressure_sum=total
+    ).to_vector()
+    state = np.zeros(joint.CONTROLLER_STATE)
+    derivative, integral, previous = 0.0, 0.0, 0.0
+    for error, flexor, extensor in ((0.01, 320e3, 280e3), (0.013, 310e3, 260e3)):
+        u_f, u_e, e = joint.joint_pid_command(state, error, flexor, extensor, period, gains)
+        integral += error * period
+        derivative = (derivative + kd * pole * (error - previous)) / (1 + pole * period)
+        previous = error
+        demand = -(kp * error + ki * integral + derivative)
+        differential = k_diff * (demand - (flexor - extensor))
+        common = k_sum * (total - flexor - extensor)
+        assert e == error
+        assert u_f == pytest.approx(common + differential, rel=1e-12)
+        assert u_e == pytest.approx(common - differential, rel=1e-12)
+
+
+def test_joint_gains_that_may_be_zero_are_accepted_and_negative_ones_refused():
+    pid = joint.JointGains(
+        kp=2e5, ki=0.0, kd=0.0, derivative_pole=100.0, sum_gain=1e-4, difference_gain=2e-4, pressure_sum=600e3
+    )
+    joint.check_joint_gains("joint-pid", pid)  # no integral, no derivative: a P controller
+    with pytest.raises(ValueError, match="'ki' of law 'joint-pid' must be positive"):
+        joint.check_joint_gains("joint-pid", pid.replace(ki=-1.0))
+
+
+def test_a_slider_controller_refuses_a_command_limit_of_zero():
+    from famsim.control import Controller, Gains
+
+    with pytest.raises(ValueError, match="max_command must be positive"):
+        Controller("pid", Gains(kp=1.0, ki=0.0, kd=0.0, derivative_pole=100.0, max_command=0.0), 1e-3)
+    Controller("pid", Gains(kp=1.0, ki=0.0, kd=0.0, derivative_pole=100.0, max_command=1e-6), 1e-3)
