@@ -92,3 +92,24 @@ def test_a_slider_controller_refuses_a_command_limit_of_zero():
     with pytest.raises(ValueError, match="max_command must be positive"):
         Controller("pid", Gains(kp=1.0, ki=0.0, kd=0.0, derivative_pole=100.0, max_command=0.0), 1e-3)
     Controller("pid", Gains(kp=1.0, ki=0.0, kd=0.0, derivative_pole=100.0, max_command=1e-6), 1e-3)
+
+
+def test_the_joint_smc_surface_by_hand():
+    """s = edd + 3 lam ed + 3 lam^2 e + lam^3 int(e), int(e) = e T after the first sample."""
+    from famsim.rigs import antagonist
+    from famsim.rigs.antagonist_file import load_rig
+
+    p = load_rig("joint-pam-23mm").parameters()._replace(valve_bandwidth=0.0)
+    lam, period = 30.0, 1e-3
+    gains = joint.JointGains(
+        lam=lam, eta=20.0, phi=2.0, kp=1.0, sum_rate=10.0, pressure_sum=600e3
+    ).to_vector()
+    z = np.array([0.1, 0.3, 330e3, 280e3, 0.0, 0.0])
+    accel = antagonist.rhs(0.0, z, (0.0, 0.0), p)[1]
+    for error, error_rate, error_accel in ((0.002, -0.01, 0.05), (-0.004, 0.03, -0.2)):
+        state = np.zeros(joint.CONTROLLER_STATE)
+        _, _, surface = joint.joint_smc_command(
+            state, error, error_rate, error_accel, 1.5, z[0], z[1], accel, z[2], z[3], period, gains, p
+        )
+        expected = error_accel + 3 * lam * error_rate + 3 * lam**2 * error + lam**3 * error * period
+        assert surface == pytest.approx(expected, rel=1e-12)
