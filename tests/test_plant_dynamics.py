@@ -154,3 +154,30 @@ def test_the_hard_stop_holds_only_a_mass_at_rest_on_it_and_pushed_against_it():
     # a pressure whose force just exceeds the pull (by 0.3 N) lifts it at once
     lifting = brentq(lambda pressure: net_force(0.0, 0.0, 0.0, pressure, p) - 0.3, 0.0, 1e6, xtol=1e-9)
     assert acceleration(0.0, 0.0, 0.0, lifting, p) == pytest.approx(0.3 / mass, rel=1e-6)
+
+
+@pytest.mark.parametrize("model, factor", [("TONDU_LOPEZ", 1.3), ("CHOU_HANNAFORD", 1.0)])
+def test_with_an_end_model_the_chamber_the_dynamics_see_is_the_one_the_force_comes_from(model, factor):
+    """chamber_volume's dV/dx is the derivative of its own V (a central difference here), and
+    the force's pressure part is P dV/dx less the C3 term: F = -P dV/dL, the same chamber."""
+    from famsim.muscle.end_effects import EndModel
+    from famsim.muscle.stiffness import c3_constraint_force
+    from famsim.plant import braid_state, chamber_volume, muscle_force
+
+    # a rigid braid: with a stretching one the end models keep Gaylord's braid-stretch term
+    # in dV/dx (plant.chamber_volume_at, a second-order approximation)
+    plant = with_changes(
+        load_plant("pam-23mm-full"),
+        ends={"model": EndModel[model], "factor": factor},
+        braid={"deformation": False},
+    )
+    p = plant.compiled()
+    assert p.ends.model == int(EndModel[model])
+    for x in (0.005, 0.015):
+        step = 1e-7
+        slope = (chamber_volume(x + step, 3e5, p)[0] - chamber_volume(x - step, 3e5, p)[0]) / (2 * step)
+        assert chamber_volume(x, 3e5, p)[1] == pytest.approx(slope, rel=1e-6)
+        area = (muscle_force(x, 0.0, 3e5, p) - muscle_force(x, 0.0, 0.0, p)) / 3e5
+        length, braid = braid_state(x, 3e5, p)
+        c3 = c3_constraint_force(1.0, length, braid, p.geometry.turns, p.tube.wall_thickness, p.tube.c3)
+        assert area == pytest.approx(slope - c3, rel=1e-5)
