@@ -24,7 +24,10 @@ def _package_copy(tmp_path):
 
 def test_the_cache_folder_changes_with_any_byte_or_name_of_the_source_and_only_then(tmp_path, monkeypatch):
     monkeypatch.setenv("FAMSIM_CACHE_DIR", str(tmp_path / "cache"))
+    # the copy must not point numba's cache (process-wide) at its folder when it loads
+    monkeypatch.setenv("FAMSIM_NOJIT", "1")
     package, module = _package_copy(tmp_path)
+    assert not module.JIT_ENABLED
     first = module.cache_folder()
     assert os.path.dirname(first) == str(tmp_path / "cache")
     assert module.cache_folder() == first  # stable while nothing changes
