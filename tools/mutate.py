@@ -397,6 +397,8 @@ def main(argv: list[str] | None = None) -> int:
 
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
+    # a terminated run still removes its copy (the finally below)
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     workspace = Path(tempfile.mkdtemp(prefix="famsim-mutants-"))
     copy = workspace / "famsim"
     shutil.copytree(PACKAGE, copy, ignore=shutil.ignore_patterns("__pycache__"))
