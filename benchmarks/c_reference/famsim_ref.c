@@ -451,10 +451,30 @@ static int advance(double time, double command, double lag_rate, const Plant *p,
 }
 
 /* ---- the model's affine form (famsim.plant.affine_form_sides) ----------------------------- */
+/* dF/dxd, analytic as famsim.plant._velocity_partial: -c - F_f'(v_rel) dv_rel/dxd */
+static double velocity_partial(double x, double v, double P, const Plant *p)
+{
+    double damping = p->damping;
+    if (FRICTION_MODEL(p) == FRICTION_NONE) return -damping;
+    double length, braid;
+    braid_state(x, P, p, &length, &braid);
+    double per_velocity = 1.0 * (1.0 + length / sqrt(braid * braid - length * length));
+    double normal = p->friction_coefficient * p->contact_points * p->contact_area * fmax2(P, 0.0);
+    double slope;
+    if (FRICTION_MODEL(p) == FRICTION_SEED) {
+        slope = normal * 1.0;
+    } else {
+        double smoothing = p->smoothing_velocity;
+        double ratio = tanh(v * per_velocity / smoothing);
+        slope = normal * (1.0 - ratio * ratio) / smoothing;
+    }
+    return -damping - slope * per_velocity;
+}
+
 static void affine_form_sides(double time, double x, double v, double accel, double P, const Plant *p,
                               double *f, double *g_fill, double *g_vent)
 {
-    const double relative = 1e-6, velocity_step = 1e-7, time_step = 1e-7;
+    const double relative = 1e-6, time_step = 1e-7;
     double scale_x = relative * p->relaxed_length;
     double scale_p = relative * fmax2(fabs(p->supply_pressure), p->atmospheric_pressure);
     double d_time = 0.0, length, braid, drift, gain_fill, gain_vent, unused;
@@ -463,8 +483,7 @@ static void affine_form_sides(double time, double x, double v, double accel, dou
                  / (2.0 * time_step);
     double d_contraction = (net_force(time, x + scale_x, v, P, p) - net_force(time, x - scale_x, v, P, p))
                            / (2.0 * scale_x);
-    double d_velocity = (net_force(time, x, v + velocity_step, P, p) - net_force(time, x, v - velocity_step, P, p))
-                        / (2.0 * velocity_step);
+    double d_velocity = velocity_partial(x, v, P, p);
     double d_pressure = (net_force(time, x, v, P + scale_p, p) - net_force(time, x, v, P - scale_p, p))
                         / (2.0 * scale_p);
     braid_state(x, P, p, &length, &braid);
