@@ -8,7 +8,6 @@ state and cause, its files are still written, and the command exits with status 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from collections.abc import Sequence
@@ -17,6 +16,7 @@ from typing import TYPE_CHECKING
 
 from famsim import __version__
 from famsim.config import ConfigError, load_plant, preset_names, to_si
+from famsim.files import OutputPathError, json_text
 from famsim.params import PlantParameters
 from famsim.quasistatic import EquilibriumError
 
@@ -81,7 +81,7 @@ def cmd_show(args: argparse.Namespace) -> int:
     data = plant.to_dict()
     data["derived"] = derived_quantities(plant)
     if args.json:
-        print(json.dumps(data, indent=2))
+        print(json_text(data))
         return EXIT_OK
     d = data["derived"]
     print(f"{plant.name} ({d['plant_kind']}): {plant.description}")
@@ -144,6 +144,12 @@ def _validation_settings(args: argparse.Namespace, plant: PlantParameters) -> Va
         )
     except PreflightError as error:
         raise UsageError(str(error)) from None
+    from famsim.budget import check_memory
+    from famsim.validation import SQUARE_WAVE_FREQUENCIES
+
+    runs = len(SQUARE_WAVE_FREQUENCIES)
+    check_memory(runs * (settings.duration / settings.record_period + 1), 8, "--duration/--record-period")
+    _check_work(runs * settings.duration / settings.step, "--duration/--step")
     if settings.amplitude > plant.valve.max_command:
         raise UsageError(
             f"--amplitude ({settings.amplitude:g} V) exceeds the valve's max_command "
@@ -162,11 +168,19 @@ def _validation_settings(args: argparse.Namespace, plant: PlantParameters) -> Va
 
 
 def _output_folder(text: str) -> Path:
-    """The folder to write into; refused before any work when it cannot be one."""
-    folder = Path(text)
-    if folder.exists() and not folder.is_dir():
-        raise UsageError(f"--out ({text}) is a file, not a folder; choose another path")
-    return folder
+    """The folder to write into; refused before any work when it cannot be one
+    (:func:`famsim.files.check_output_folder`: a file, a folder that cannot be made, '')."""
+    from famsim.files import check_output_folder
+
+    return check_output_folder(text, "--out")
+
+
+def _check_work(steps: float, what: str) -> None:
+    """Refuse a command over the work limit before it starts; warn when it is long
+    (:mod:`famsim.budget`)."""
+    from famsim.budget import check_work
+
+    warn(check_work(steps, what))
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
@@ -206,8 +220,28 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                     f"--experiments: {name!r} is not a built-in experiment; choose from "
                     f"{', '.join(builtin_experiments() + joint_experiments())} (comma-separated)"
                 )
+    _check_work(_reproduce_steps(chosen), "famsim reproduce")
     announce_compilation()
     return reproduce(out, chosen)
+
+
+def _reproduce_steps(chosen: list[str] | None) -> float:
+    """Integrator steps of ``famsim reproduce``: the validation of every preset, each chosen
+    experiment, its robustness sweep and the joint experiments (:mod:`famsim.budget`)."""
+    from famsim.budget import experiment_steps, joint_steps, sweep_steps
+    from famsim.experiments.joint import joint_experiments, load_joint_experiment
+    from famsim.experiments.spec import builtin_experiments, load_experiment
+    from famsim.reproduce import SETTINGS
+    from famsim.sweep.robustness import studies_for
+    from famsim.validation import SQUARE_WAVE_FREQUENCIES
+
+    names = builtin_experiments() if chosen is None else [n for n in chosen if n in builtin_experiments()]
+    joints = joint_experiments() if chosen is None else [n for n in chosen if n in joint_experiments()]
+    steps = len(preset_names()) * len(SQUARE_WAVE_FREQUENCIES) * SETTINGS.duration / SETTINGS.step
+    steps += sum(experiment_steps(load_experiment(name)) for name in names)
+    steps += sum(sweep_steps(spec) for spec in studies_for(names))
+    steps += sum(joint_steps(load_joint_experiment(name)) for name in joints)
+    return steps
 
 
 def cmd_experiments(args: argparse.Namespace) -> int:
@@ -244,6 +278,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     spec = load_experiment(args.experiment)
     out = _output_folder(args.out)
     warn(spec.warnings)
+    from famsim.budget import experiment_steps
+
+    _check_work(experiment_steps(spec), f"famsim run {args.experiment}")
     announce_compilation()
     outcomes = run_and_write(
         [spec], out, nested=False, figures=not args.no_figures, label=f"running {spec.name}"
@@ -269,6 +306,9 @@ def _run_joint(args: argparse.Namespace) -> int:
 
     spec = load_joint_experiment(args.experiment)
     out = _output_folder(args.out)
+    from famsim.budget import joint_steps
+
+    _check_work(joint_steps(spec), f"famsim run {args.experiment}")
     announce_compilation()
     outcome, section = run_and_write_joint(spec, out, figures=not args.no_figures)
     markdown = "\n".join([f"# famsim: {spec.title}", ""] + section)
@@ -294,6 +334,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers ({args.workers}) must be at least 1")
     out = _output_folder(args.out)
+    from famsim.budget import check_memory, sweep_steps
+
+    check_memory(spec.run_count, 64, f"{args.spec}: the table of {spec.run_count} runs")
+    _check_work(sweep_steps(spec), f"famsim sweep {args.spec}")
     print(
         f"{spec.name}: {spec.run_count} runs ({spec.grid_points} grid points x {spec.samples} samples x "
         f"{len(spec.laws)} laws x {len(spec.scenarios)} scenarios) of {spec.experiment.name} / "
@@ -341,10 +385,20 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         for excursion in group["excursions"][:3]:
             when = "" if excursion["time_s"] is None else f" at {excursion['time_s']:.3f} s"
             print(f"    run {excursion['run_id']} left the safe range{when}: {excursion['reason']}")
-    print(f"wrote {out / 'runs.parquet'} and {out / 'summary.json'}")
+    if outcome.files:
+        print(f"wrote {', '.join(str(path) for path in outcome.files)}")
+    else:
+        missing = spec.run_count - len(outcome.rows)
+        print(
+            f"{missing} runs still to do: run the same command again to finish (nothing written but the journal)"
+        )
     errors = [row for row in outcome.rows if row["status"] == "error"]
     for row in errors[:5]:
         print(f"  run {row['run_id']} raised: {row['message']}", file=sys.stderr)
+    refused = [row for row in outcome.rows if row["status"] == "refused"]
+    if outcome.rows and len(refused) == len(outcome.rows):
+        print(f"famsim: every run was refused, e.g. run 0: {refused[0]['message']}", file=sys.stderr)
+        return EXIT_FAILED_RUN
     return EXIT_FAILED_RUN if errors else EXIT_OK
 
 
@@ -431,6 +485,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _fitted_out_path(text: str) -> Path:
+    from famsim.files import check_output_file
+
     path = Path(text)
     if path.suffix != ".toml":
         raise UsageError(
@@ -439,7 +495,7 @@ def _fitted_out_path(text: str) -> Path:
         )
     if path.is_dir():
         raise UsageError(f"--out ({text}) is a folder; give the path of the fitted preset file")
-    return path
+    return check_output_file(text, "--out")
 
 
 def _fit_start(args: argparse.Namespace) -> PlantParameters:
@@ -485,7 +541,7 @@ def _finish_fit(args: argparse.Namespace, fit: object) -> int:
     parse_plant(tomllib.loads(text), str(out))  # famsim must accept what it writes; checked before writing
     atomic_write_text(out, text)
     if args.json:
-        print(json.dumps({**fit.to_dict(), "written": str(out)}, indent=2))
+        print(json_text({**fit.to_dict(), "written": str(out)}))
     else:
         print("\n".join(lines))
         print(f"wrote {out}")
@@ -558,6 +614,13 @@ def cmd_fit_dynamic(args: argparse.Namespace) -> int:
     plant = _fit_start(args)
     which = tuple(name.strip() for name in args.parameters.split(",") if name.strip())
     runs = [read_dynamic(path) for path in args.data]
+    from famsim.budget import fit_evaluations, recorded_run_steps
+    from famsim.identify import MAX_INTEGRATOR_STEP
+
+    _check_work(
+        fit_evaluations(len(which) + len(runs)) * recorded_run_steps(runs, MAX_INTEGRATOR_STEP),
+        "famsim fit dynamic (the recorded runs, simulated once per evaluation)",
+    )
     announce_compilation()
     fit = fit_dynamic(plant, runs, which)
     return _finish_fit(args, fit)
@@ -584,7 +647,7 @@ def cmd_fit_c3(args: argparse.Namespace) -> int:
     figures = plot.c3_figures(regression, out)
     write_json(out / "c3_regression.json", summary)
     if args.json:
-        print(json.dumps(summary, indent=2))
+        print(json_text(summary))
         return EXIT_OK
     law = regression.combined
     terms = " ".join(f"{v}^{law.exponents[v]:.4g}" for v in law.variables)
@@ -609,10 +672,16 @@ def cmd_compare(args: argparse.Namespace) -> int:
     out = _output_folder(args.out)
     plant = load_plant(args.preset)
     tests, runs = read_measurements(args.data)
+    from famsim.budget import recorded_run_steps
+    from famsim.identify import MAX_INTEGRATOR_STEP
+
+    _check_work(
+        recorded_run_steps(runs, MAX_INTEGRATOR_STEP), "famsim compare (the recorded runs, simulated)"
+    )
     announce_compilation()
     metrics = compare(plant, tests, runs, out, figures=not args.no_figures)
     if args.json:
-        print(json.dumps(metrics, indent=2))
+        print(json_text(metrics))
         return EXIT_OK
     for kind in ("quasi_static", "dynamic"):
         if kind in metrics:
@@ -723,25 +792,68 @@ def announce_compilation() -> None:
         print(COMPILING_NOTICE, file=sys.stderr, flush=True)
 
 
+EXIT_INTERNAL = 70
+"""A defect of famsim's own (EX_SOFTWARE): one line naming it, no traceback unless
+``FAMSIM_TRACEBACK=1``."""
+MAX_MESSAGE = 2000
+"""Characters of an error message printed (a file's 100 kB cell is not repeated whole)."""
+
+
+def error_line(error: object) -> str:
+    """``famsim: error: ...`` on one line: a message that spans lines (pyarrow's) is joined."""
+    text = " ".join(str(error).split())
+    if len(text) > MAX_MESSAGE:
+        text = text[: MAX_MESSAGE - 3] + "..."
+    return f"famsim: error: {text}"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
         return int(args.handler(args))
-    except (UsageError, ConfigError) as error:
-        print(f"famsim: error: {error}", file=sys.stderr)
+    except (UsageError, ConfigError, OutputPathError) as error:
+        print(error_line(error), file=sys.stderr)
         return EXIT_BAD_INPUT
     except EquilibriumError as error:  # valid syntax, but parameters the muscle cannot rest with
-        print(f"famsim: error: {error}", file=sys.stderr)
+        print(error_line(error), file=sys.stderr)
         return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print("famsim: interrupted", file=sys.stderr)
-        return 130
-    except BrokenPipeError:  # the reader went away (``famsim show X | head``): stop quietly
+    except (BrokenPipeError, KeyboardInterrupt, SystemExit, MemoryError) as error:
+        return _special(error)
+    except OSError as error:  # a file that cannot be read or written (after the checks before the work)
+        where = f"{error.filename}: " if error.filename else ""
+        print(
+            error_line(f"{where}{error.strerror or error}; check the path and its permissions"),
+            file=sys.stderr,
+        )
+        return EXIT_BAD_INPUT
+    except Exception as error:  # noqa: BLE001 - a defect: named on one line, not a traceback
         import os
 
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return EXIT_OK
+        if os.environ.get("FAMSIM_TRACEBACK"):
+            raise
+        print(
+            f"famsim: internal error: {type(error).__name__}: {' '.join(str(error).split())[:500]} "
+            "(a defect of famsim; FAMSIM_TRACEBACK=1 shows where)",
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL
+
+
+def _special(error: BaseException) -> int:
+    """Interrupted, out of memory, or the reader went away (``famsim show X | head``)."""
+    if isinstance(error, SystemExit):
+        raise error
+    if isinstance(error, MemoryError):
+        print(error_line("out of memory; shorten the run or sample less often"), file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if isinstance(error, KeyboardInterrupt):
+        print("famsim: interrupted", file=sys.stderr)
+        return 130
+    import os
+
+    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # the reader went away: stop quietly
+    return EXIT_OK
 
 
 if __name__ == "__main__":

@@ -41,6 +41,14 @@ class ConfigError(ValueError):
     """A configuration problem, worded for the person who wrote the file."""
 
 
+MAX_QUANTITY_LENGTH = 200
+"""Characters a quantity string may have (``"150 mm"``); pint's parser is not meant for pages."""
+MIN_BRAID_ANGLE_DEG = 5.0
+"""[deg] the smallest relaxed braid angle read. Below it the fully contracted diameter
+``D0 / sin(theta0)`` passes 11 D0, which no tube stretches to, and the force per pressure
+grows as ``1 / sin^2(theta0)`` without a bound: no equilibrium the model finds is a muscle."""
+
+
 @dataclass(frozen=True)
 class Spec:
     """One key of a table: ``unit`` is the SI unit it converts to (``""`` dimensionless,
@@ -52,10 +60,19 @@ class Spec:
     minimum: float | None = None
     strict: bool = False
     choices: tuple[str, ...] = ()
+    maximum: float | None = None
+    integer: bool = False
 
 
 def _spec_of(declaration: Declaration) -> Spec:
-    return Spec(declaration.unit, declaration.example, declaration.minimum, declaration.strict)
+    return Spec(
+        declaration.unit,
+        declaration.example,
+        declaration.minimum,
+        declaration.strict,
+        maximum=declaration.maximum,
+        integer=declaration.integer,
+    )
 
 
 def _schema() -> tuple[
@@ -175,12 +192,21 @@ def to_si(value: Any, unit: str, where: str, example: str) -> float:
     if not isinstance(value, str):
         raise ConfigError(f"`{where}`: {value!r} is not a quantity; write e.g. {example}")
     registry = _units()
+    if len(value) > MAX_QUANTITY_LENGTH:
+        raise ConfigError(
+            f"`{where}`: a quantity of {len(value)} characters is not one; write e.g. {example}"
+        )
     try:
         quantity = registry.Quantity(value.strip())
+        if not isinstance(quantity, registry.Quantity):  # "" parses as a plain number
+            raise ValueError(value)
     except Exception:
         raise ConfigError(
             f"`{where}`: cannot read {value!r} as a quantity with a unit; write e.g. {example}"
         ) from None
+    if unit == "rad" and "radian" not in str(registry.get_root_units(quantity.units)[1]):
+        # pint counts an angle as dimensionless: "25 %" would be 0.25 rad and "0.4" 0.4 rad
+        raise ConfigError(f"`{where}`: {value!r} is not an angle; give it in deg or rad, e.g. {example}")
     try:
         converted = quantity.to(unit if unit else "dimensionless")
     except Exception:
@@ -220,6 +246,10 @@ class _Table:
                 raise ConfigError(
                     f"`{where}` ({self.data[key]!r}) must be {bound} {spec.minimum:g}; correct it"
                 )
+        if spec.maximum is not None and value > spec.maximum:
+            raise ConfigError(f"`{where}` ({self.data[key]!r}) must be at most {spec.maximum:g}; correct it")
+        if spec.integer and value != int(value):
+            raise ConfigError(f"`{where}` ({self.data[key]!r}) must be a whole number; correct it")
         return value
 
     def optional(self, key: str, default: float, unit: str | None = None) -> float:
@@ -320,6 +350,24 @@ def _geometry(table: _Table) -> BraidGeometry:
         if angle >= math.pi / 2:
             raise ConfigError(f"`geometry.braid_angle` ({table.data['braid_angle']}) must be below 90 deg")
         geometry = BraidGeometry.from_angle(length, diameter, angle)
+    if diameter >= length:
+        raise ConfigError(
+            f"`geometry.relaxed_diameter` ({table.data['relaxed_diameter']}) must be less than "
+            f"`geometry.relaxed_length` ({table.data['relaxed_length']}): the model is of a slender "
+            f"braided tube (the presets have L0 of 5 to 19 D0); check the units"
+        )
+    if math.degrees(geometry.relaxed_braid_angle) < MIN_BRAID_ANGLE_DEG:
+        given = (
+            f"`geometry.braid_angle` ({table.data['braid_angle']})"
+            if table.has("braid_angle")
+            else f"the braid angle from `geometry.braid_length` ({table.data['braid_length']}), "
+            f"{math.degrees(geometry.relaxed_braid_angle):.3g} deg,"
+        )
+        raise ConfigError(
+            f"{given} must be at least {MIN_BRAID_ANGLE_DEG:g} deg: a flatter braid would have to widen "
+            f"past {1 / math.sin(math.radians(MIN_BRAID_ANGLE_DEG)):.0f} D0 to contract; muscles are "
+            f"braided at 15 to 35 deg"
+        )
     if geometry.relaxed_braid_angle >= NEUTRAL_BRAID_ANGLE:
         raise ConfigError(
             f"the relaxed braid angle ({math.degrees(geometry.relaxed_braid_angle):.2f} deg) must be below "
@@ -536,12 +584,19 @@ def load_plant(preset_or_path: str | Path) -> PlantParameters:
 
 def read_document(preset_or_path: str | Path, _seen: tuple[str, ...] = ()) -> tuple[dict[str, Any], str]:
     """The parsed, not yet validated TOML of a preset or file, and where it came from."""
+    from famsim.files import exists, path_problem
+
     text_name = str(preset_or_path)
     path = Path(text_name)
+    problem = path_problem(text_name) if text_name not in preset_names() else None
+    if problem:
+        raise ConfigError(
+            f"{text_name[:60]!r}...: the path {problem}; give a preset name or the path of a TOML file"
+        )
     if text_name in preset_names():
         source = f"preset {text_name}"
         text = (resources.files("famsim") / "presets" / f"{text_name}.toml").read_text(encoding="utf-8")
-    elif path.suffix == ".toml" or path.exists():
+    elif path.suffix == ".toml" or exists(path):
         if not path.is_file():
             raise ConfigError(
                 f"{text_name}: no such file; give a preset name ({', '.join(preset_names())}) "
@@ -631,3 +686,46 @@ def document_to_toml(document: dict[str, Any], header: str = "") -> str:
     for table, content in document.items():
         lines += [f"[{table}]"] + [f"{key} = {value(item)}" for key, item in content.items()] + [""]
     return "\n".join(lines)
+
+
+def check_plant(plant: PlantParameters, where: str = "the plant") -> None:
+    """The checks across fields that :func:`parse_plant` makes on a file, made on SI values
+    (a sweep's drawn or gridded stand, before any run): a ConfigError naming the field.
+    The per-field bounds of the declarations are checked where a value is read."""
+    from famsim.params import FluidKind, StiffnessModel
+
+    tube, geometry, fluid = plant.tube, plant.geometry, plant.fluid
+    if tube.model != StiffnessModel.LINEAR:
+        if tube.c1 + tube.c2 <= 0.0:
+            raise ConfigError(
+                f"{where}: `tube.c1` + `tube.c2` must be positive: the tube needs some stiffness"
+            )
+        if tube.wall_thickness >= geometry.relaxed_diameter / 2:
+            raise ConfigError(
+                f"{where}: `tube.wall_thickness` ({tube.wall_thickness * 1e3:g} mm) must be less than half of "
+                f"`geometry.relaxed_diameter` ({geometry.relaxed_diameter * 1e3:g} mm)"
+            )
+    if fluid.air_fraction >= 1.0:
+        raise ConfigError(
+            f"{where}: `fluid.air_fraction` ({fluid.air_fraction:g}) is a volume fraction below 1"
+        )
+    if fluid.rated_pressure > fluid.supply_pressure:
+        raise ConfigError(
+            f"{where}: `fluid.rated_pressure` ({fluid.rated_pressure / 1e3:g} kPa) must not exceed "
+            f"`fluid.supply_pressure` ({fluid.supply_pressure / 1e3:g} kPa)"
+        )
+    if fluid.kind == FluidKind.HYDRAULIC and fluid.tank_pressure >= fluid.supply_pressure:
+        raise ConfigError(
+            f"{where}: `fluid.tank_pressure` ({fluid.tank_pressure / 1e3:g} kPa) must be below "
+            f"`fluid.supply_pressure` ({fluid.supply_pressure / 1e3:g} kPa)"
+        )
+    if plant.contraction_stop >= geometry.contraction_limit:
+        raise ConfigError(
+            f"{where}: `geometry.contraction_stop` ({plant.contraction_stop * 1e3:g} mm) must be below the "
+            f"braid's contraction limit ({geometry.contraction_limit * 1e3:.4g} mm)"
+        )
+    if plant.mullins.enabled and plant.mullins.prior_contraction >= geometry.contraction_limit:
+        raise ConfigError(
+            f"{where}: `mullins.prior_contraction` ({plant.mullins.prior_contraction * 1e3:g} mm) must be "
+            f"below the braid's contraction limit ({geometry.contraction_limit * 1e3:.4g} mm)"
+        )

@@ -129,25 +129,72 @@ class DynamicData:
     sample_period: float
 
 
+MAX_MAGNITUDE = 1e9
+"""Largest magnitude of a value in SI (1 GPa, 1e9 m, N, V, s): beyond any muscle test, and
+far enough below overflow that sums and squares of a column stay finite."""
+VACUUM_GAUGE = -101_325.0
+"""[Pa] gauge pressure of a perfect vacuum at standard atmosphere: no measured gauge
+pressure is lower (the absolute pressure would be negative)."""
+CSV_BYTES_PER_VALUE = 40.0
+"""Bytes of memory one CSV cell costs while read (its text, the cell, the parsed float), per byte of file."""
+PARQUET_BYTES_PER_VALUE = 8.0
+"""Memory per byte of a Parquet file read (its values decompressed and as Python floats, about)."""
+
+
+def _one_line(error: object) -> str:
+    """An error's text on one line (pyarrow's messages span several)."""
+    return " ".join(str(error).split())
+
+
 def _raw_columns(path: Path) -> tuple[list[str], list[list[object]]]:
     """Header names and the columns' cell values as read (strings for CSV)."""
-    if not path.is_file():
+    from famsim.budget import check_file_size
+    from famsim.files import is_file, path_problem
+
+    problem = path_problem(path)
+    if problem:
+        raise DataError(f"{str(path)[:60]}...: the path {problem}; give the path of a measurement file")
+    if not is_file(path):
         raise DataError(f"{path}: no such file; give the path of a .csv or .parquet measurement file")
-    if path.suffix.lower() == ".parquet":
+    parquet_file = path.suffix.lower() == ".parquet"
+    try:
+        size = path.stat().st_size
+    except OSError as error:
+        raise DataError(f"{path}: cannot be read ({error.strerror}); check the file") from None
+    check_file_size(
+        str(path),
+        size,
+        (PARQUET_BYTES_PER_VALUE * 8 if parquet_file else CSV_BYTES_PER_VALUE),
+        "a measurement file",
+    )
+    if parquet_file:
         try:
             import pyarrow.parquet as parquet
 
             table = parquet.read_table(path)
+            return list(table.column_names), [table.column(i).to_pylist() for i in range(table.num_columns)]
         except Exception as error:  # pyarrow raises several types for a corrupt file
-            raise DataError(f"{path}: not a readable Parquet file ({error}); write it again") from None
-        return list(table.column_names), [table.column(i).to_pylist() for i in range(table.num_columns)]
+            raise DataError(
+                f"{path}: not a readable Parquet file ({_one_line(error)[:300]}); write it again"
+            ) from None
     try:
         with path.open(newline="", encoding="utf-8-sig") as stream:
-            rows = list(csv.reader(stream))
+            reader = csv.reader(stream)
+            rows = []
+            try:
+                for row in reader:
+                    rows.append(row)
+            except csv.Error as error:
+                raise DataError(
+                    f"{path}, line {reader.line_num}: not readable as CSV ({_one_line(error)}); a cell holds "
+                    "one number (or a branch name): correct the line"
+                ) from None
     except UnicodeDecodeError as error:
         raise DataError(
             f"{path}: not a UTF-8 text file ({error.reason} at byte {error.start}); save it as UTF-8 CSV"
         ) from None
+    except OSError as error:
+        raise DataError(f"{path}: cannot be read ({error.strerror}); check the file") from None
     rows = [row for row in rows if any(cell.strip() for cell in row)]
     if not rows:
         raise DataError(
@@ -226,15 +273,31 @@ def _numbers(path: Path, header: str, cells: list[object], unit: str, si_unit: s
             value = float(cell) if not isinstance(cell, str) else float(cell.strip())
         except (TypeError, ValueError):
             raise DataError(
-                f"{path}, row {row}, column {header!r}: {cell!r} is not a number; give a number in {unit}"
+                f"{path}, row {row}, column {header!r}: {_short(cell)} is not a number; give a number in {unit}"
             ) from None
         if not math.isfinite(value):
             raise DataError(
-                f"{path}, row {row}, column {header!r}: {cell!r} is not finite; remove the row "
+                f"{path}, row {row}, column {header!r}: {_short(cell)} is not finite; remove the row "
                 f"or fill in the value"
             )
-        values[row - 1] = value * factor
+        value *= factor
+        if not abs(value) <= MAX_MAGNITUDE:
+            raise DataError(
+                f"{path}, row {row}, column {header!r}: {_short(cell)} {unit} is beyond any muscle test "
+                f"(at most {MAX_MAGNITUDE:g} {si_unit or 'in SI'} in magnitude); correct the value or its unit"
+            )
+        if si_unit == "Pa" and value < VACUUM_GAUGE:
+            raise DataError(
+                f"{path}, row {row}, column {header!r}: {_short(cell)} {unit} is below vacuum "
+                f"({VACUUM_GAUGE / 1e3:g} kPa gauge); pressures are gauge: correct the value or its unit"
+            )
+        values[row - 1] = value
     return values
+
+
+def _short(cell: object) -> str:
+    text = repr(cell)
+    return text if len(text) <= 40 else text[:37] + "..."
 
 
 def read_columns(path: str | Path, kind: DataKind) -> dict[str, np.ndarray]:
@@ -281,7 +344,7 @@ def read_columns(path: str | Path, kind: DataKind) -> dict[str, np.ndarray]:
             for row, cell in enumerate(cells, start=1):
                 if cell not in BRANCH_NAMES:
                     raise DataError(
-                        f"{path}, row {row}, column {header[index]!r}: {cell!r} is not "
+                        f"{path}, row {row}, column {header[index]!r}: {_short(cell)} is not "
                         f"{' or '.join(BRANCH_NAMES)}; correct it or remove the column"
                     )
             columns[quantity] = np.array(cells)
@@ -298,8 +361,8 @@ def read_columns(path: str | Path, kind: DataKind) -> dict[str, np.ndarray]:
             name = header[found["time"][0]]
             cells = raw[found["time"][0]]
             raise DataError(
-                f"{path}, row {row}, column {name!r}: time {cells[row - 1]!r} is not after the previous "
-                f"row's {cells[row - 2]!r}; time must increase: sort the rows or remove the repeated sample"
+                f"{path}, row {row}, column {name!r}: time {_short(cells[row - 1])} is not after the previous "
+                f"row's {_short(cells[row - 2])}; time must increase: sort the rows or remove the repeated sample"
             )
     return columns
 

@@ -168,6 +168,7 @@ class FrictionParameters:
         description="N, braid crossings touching the tube",
         minimum=0.0,
         strict=True,
+        integer=True,
         needed_by=FRICTION_MODELS,
         allowed_by=FRICTION_MODELS,
     )
@@ -201,7 +202,7 @@ class BraidParameters:
         False, unit=None, example="true", description="the braid stretches under load"
     )
     fiber_count: float = declared(
-        0.0, unit="", example="48", description="N_b, number of yarns", minimum=0.0, strict=True
+        0.0, unit="", example="48", description="N_b, number of yarns", minimum=0.0, strict=True, integer=True
     )
     fiber_area: float = declared(
         0.0,
@@ -382,6 +383,7 @@ class ValveParameters:
         example="0.61",
         description="C_D (servo) or Cf (orifice)",
         minimum=0.0,
+        maximum=1.0,
         strict=True,
         needed_by=ORIFICE_VALVES,
         allowed_by=ORIFICE_VALVES,

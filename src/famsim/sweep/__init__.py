@@ -16,6 +16,7 @@ The runs go to threads here by default, or to a Dask cluster (``scheduler="tcp:/
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -27,8 +28,10 @@ from famsim.control.controller import Gains
 from famsim.files import write_json
 from famsim.progress import Progress
 from famsim.sweep.execute import (
+    RESULT_COLUMNS,
     RunCase,
     SweepError,
+    connect,
     expand,
     in_run_order,
     make_context,
@@ -93,8 +96,63 @@ def resolve_gains(spec: SweepSpec, on_progress: Callable[[str], None] | None = N
     return resolved
 
 
-def _gains_from_json(document: dict[str, dict[str, Any]]) -> dict[str, Gains]:
-    return {name: Gains(**values) for name, values in document.items()}
+def _gains_from_json(document: Any, spec: SweepSpec, out: Path) -> dict[str, Gains]:
+    """The gains a journal's header recorded; a header famsim did not write is refused."""
+    laws = {law.name for law in spec.laws}
+    try:
+        if not isinstance(document, dict) or set(document) != laws:
+            raise TypeError(f"gains of {sorted(document) if isinstance(document, dict) else document!r}")
+        gains = {name: Gains(**values) for name, values in document.items()}
+        for name, value in gains.items():
+            for item in dataclasses.fields(value):
+                number = getattr(value, item.name)
+                if item.name != "reaching" and (
+                    isinstance(number, bool) or not isinstance(number, int | float)
+                ):
+                    raise TypeError(f"{name}.{item.name} = {number!r}")
+    except (TypeError, ValueError) as error:
+        raise JournalError(
+            f"{out}: the journal's header records gains famsim cannot read ({' '.join(str(error).split())[:200]}); "
+            "move the folder away, or --restart to discard its runs"
+        ) from None
+    return gains
+
+
+_TEXT_COLUMNS = ("law", "scenario", "status")
+
+
+def _row_check(spec: SweepSpec, cases: list[RunCase]) -> Callable[[dict[str, Any]], str | None]:
+    """Why a journal row is not a run of ``spec`` (``None`` when it is one): its run id,
+    law and scenario must be a case's, its status text, its metrics numbers or null."""
+    from famsim.experiments.spec import METRIC_UNITS
+
+    numeric = [name for name in METRIC_UNITS] + [name for name, unit in RESULT_COLUMNS.items() if unit]
+    flags = ("safe", "in_tolerance", "command_finite", "command_within_limit")
+
+    def check(row: dict[str, Any]) -> str | None:
+        run_id = row["run_id"]
+        if run_id >= len(cases):
+            return f"run {run_id} is not one of this sweep's {len(cases)} runs"
+        case = cases[run_id]
+        for key in _TEXT_COLUMNS:
+            if not isinstance(row.get(key), str):
+                return f"run {run_id} has no {key} (got {row.get(key)!r})"
+        if (row["law"], row["scenario"]) != (case.law, case.scenario):
+            return f"run {run_id} is {case.law} / {case.scenario} here, not {row['law']} / {row['scenario']}"
+        for key in numeric:
+            value = row.get(key)
+            if value is not None and (isinstance(value, bool) or not isinstance(value, int | float)):
+                return f"run {run_id}'s {key} is {value!r}, not a number"
+        for key in flags:
+            if row.get(key) is not None and not isinstance(row.get(key), bool):
+                return f"run {run_id}'s {key} is {row.get(key)!r}, not true or false"
+        for variation in spec.variations:
+            value = row.get(variation.field)
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                return f"run {run_id}'s {variation.field} is {value!r}, not a number"
+        return None
+
+    return check
 
 
 def run_sweep(
@@ -133,6 +191,32 @@ def run_sweep(
                 "here; give low and high in the sweep file instead"
             )
     out = Path(out)
+    address = scheduler or spec.scheduler
+    cases = expand(spec)
+    client = connect(address) if address else None  # before anything is written
+    try:
+        return _run_sweep(
+            spec, out, address, client, cases, workers, restart, figures, gains, progress, stop_after, started
+        )
+    finally:
+        if client is not None:
+            client.close()
+
+
+def _run_sweep(
+    spec: SweepSpec,
+    out: Path,
+    address: str | None,
+    client: Any,
+    cases: list[RunCase],
+    workers: int | None,
+    restart: bool,
+    figures: bool,
+    gains: dict[str, Gains] | None,
+    progress: bool,
+    stop_after: int | None,
+    started: float,
+) -> SweepOutcome:
     out.mkdir(parents=True, exist_ok=True)
     digest = spec.digest()
     if gains is not None:  # gains from outside the spec decide the runs too
@@ -146,7 +230,7 @@ def run_sweep(
         for name in OUTPUT_FILES:
             (out / name).unlink(missing_ok=True)
     if existing is not None and "gains" in existing:
-        resolved = _gains_from_json(existing["gains"])
+        resolved = _gains_from_json(existing["gains"], spec, out)
     else:
         resolved = (
             resolve_gains(spec, _say if progress else None)
@@ -159,8 +243,7 @@ def run_sweep(
         "gains": {k: v.to_dict() for k, v in resolved.items()},
     }
     context = make_context(spec, resolved)
-    cases = expand(spec)
-    with Journal.open(out, digest, header, restart=restart) as journal:
+    with Journal.open(out, digest, header, restart=restart, check_row=_row_check(spec, cases)) as journal:
         done = set(journal.rows)
         todo: list[RunCase] = [case for case in cases if case.run_id not in done]
         resumed = len(cases) - len(todo)
@@ -179,10 +262,9 @@ def run_sweep(
             for row in rows:
                 record(row)
 
-        address = scheduler or spec.scheduler
         try:
             if todo and address:
-                run_dask(context, todo, address, spec.chunk_size, record_all)
+                run_dask(context, todo, address, spec.chunk_size, record_all, client=client)
             elif todo:
                 run_local(context, todo, workers or spec.workers, record)
         finally:

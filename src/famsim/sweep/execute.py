@@ -254,28 +254,37 @@ def run_local(
             raise
 
 
+def connect(address: str) -> Any:
+    """A ``distributed.Client`` of the scheduler at ``address``; a :class:`SweepError` when it
+    cannot be reached (called before anything is written, so a refused sweep leaves nothing)."""
+    try:
+        from distributed import Client
+    except ImportError as error:  # pragma: no cover - distributed is a dependency
+        raise SweepError(
+            f"--scheduler needs Dask's distributed package ({error}); pip install distributed"
+        ) from None
+    try:
+        return Client(address, timeout=CONNECT_TIMEOUT)
+    except (OSError, TimeoutError, ValueError) as error:
+        raise SweepError(
+            f"cannot reach the Dask scheduler at {address} ({' '.join(str(error).split())}); start one "
+            "(`dask scheduler`, then `dask worker ADDRESS` on each machine) or leave out --scheduler to run here"
+        ) from None
+
+
 def run_dask(
     context: SweepContext,
     cases: Sequence[RunCase],
     address: str,
     chunk_size: int,
     on_rows: Callable[[list[dict[str, Any]]], None],
+    client: Any = None,
 ) -> None:
-    """Send ``cases`` in chunks to the Dask scheduler at ``address``; ``on_rows`` gets each
-    chunk's rows as it comes back."""
-    try:
-        from distributed import Client, as_completed
-    except ImportError as error:  # pragma: no cover - distributed is a dependency
-        raise SweepError(
-            f"--scheduler needs Dask's distributed package ({error}); pip install distributed"
-        ) from None
-    try:
-        client = Client(address, timeout=CONNECT_TIMEOUT)
-    except (OSError, TimeoutError) as error:
-        raise SweepError(
-            f"cannot reach the Dask scheduler at {address} ({error}); start one (`dask scheduler`, "
-            "then `dask worker ADDRESS` on each machine) or leave out --scheduler to run here"
-        ) from None
+    """Send ``cases`` in chunks to the Dask scheduler at ``address`` (through ``client`` when
+    given, from :func:`connect`); ``on_rows`` gets each chunk's rows as it comes back."""
+    from distributed import as_completed
+
+    client = connect(address) if client is None else client
     with client:
         futures = []
         try:

@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import os
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -45,30 +46,47 @@ class Journal:
         self._last_sync = time.monotonic()
 
     @classmethod
-    def open(cls, folder: Path, digest: str, header: dict[str, Any], restart: bool = False) -> Journal:
+    def open(
+        cls,
+        folder: Path,
+        digest: str,
+        header: dict[str, Any],
+        restart: bool = False,
+        check_row: RowCheck | None = None,
+    ) -> Journal:
         """Open (or create) the journal in ``folder``.
 
         An existing journal of the same sweep (same ``digest``) is continued, and its header
         kept (it holds the gains the first start resolved); one of another sweep is refused
-        unless ``restart``, which discards it.
+        unless ``restart``, which discards it. ``check_row(row)`` returns why a recorded row
+        is not a run of this sweep (or None); such a row is refused with its line.
         """
         path = Path(folder) / JOURNAL_NAME
+        _check_not_folder(path)
         lock = _lock(Path(folder))
         try:
-            return cls._open(path, digest, header, restart, lock)
+            return cls._open(path, digest, header, restart, lock, check_row)
         except BaseException:
             os.close(lock)
             raise
 
     @classmethod
-    def _open(cls, path: Path, digest: str, header: dict[str, Any], restart: bool, lock: int) -> Journal:
+    def _open(
+        cls,
+        path: Path,
+        digest: str,
+        header: dict[str, Any],
+        restart: bool,
+        lock: int,
+        check_row: RowCheck | None = None,
+    ) -> Journal:
         folder = path.parent
         rows: dict[int, dict[str, Any]] = {}
         kept_header: dict[str, Any] | None = None
         if path.exists() and restart:
             path.unlink()
         if path.exists():
-            kept_header, rows, good_length = _read(path)
+            kept_header, rows, good_length = _read(path, check_row, digest)
             if kept_header is None:
                 path.unlink()  # not even a whole header: nothing was run
             elif kept_header.get("digest") != digest:
@@ -91,6 +109,7 @@ class Journal:
         """The header of the journal in ``folder`` if it is this sweep's (``None`` if there is
         none, or ``restart``); a journal of another sweep is refused, as by :meth:`open`."""
         path = Path(folder) / JOURNAL_NAME
+        _check_not_folder(path)
         if restart or not path.exists():
             return None
         header, _, _ = _read(path)
@@ -132,13 +151,27 @@ class Journal:
         self.close()
 
 
+def _check_not_folder(path: Path) -> None:
+    for item in (path, path.parent / LOCK_NAME):
+        if item.is_dir():
+            raise JournalError(
+                f"{item} is a folder, where famsim keeps its sweep's {item.name}; move it away or use "
+                "another --out folder"
+            )
+
+
 def _lock(folder: Path) -> int:
     """An exclusive lock on the folder's sweep (``journal.lock``), held while it runs: a
     second sweep started on the same folder is refused rather than running everything twice.
     A killed process's lock goes with it."""
     import fcntl
 
-    handle = os.open(folder / LOCK_NAME, os.O_WRONLY | os.O_CREAT, 0o666)
+    try:
+        handle = os.open(folder / LOCK_NAME, os.O_WRONLY | os.O_CREAT, 0o666)
+    except OSError as error:
+        raise JournalError(
+            f"{folder / LOCK_NAME}: cannot be opened ({error.strerror}); use another --out folder"
+        ) from None
     try:
         fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
@@ -150,25 +183,72 @@ def _lock(folder: Path) -> int:
     return handle
 
 
-def _read(path: Path) -> tuple[dict[str, Any] | None, dict[int, dict[str, Any]], int]:
-    """``(header, rows by run id, length of the whole lines)``; reading stops at the first
-    line that is not whole JSON (only the last can be, after a power cut)."""
+RowCheck = Callable[[dict[str, Any]], "str | None"]
+
+
+def _refuse(path: Path, number: int, why: str) -> JournalError:
+    return JournalError(
+        f"{path}, line {number}: {why}; this is not a journal famsim wrote for this sweep: move the "
+        "folder away, or --restart to discard its runs"
+    )
+
+
+def _read(
+    path: Path, check_row: RowCheck | None = None, digest: str | None = None
+) -> tuple[dict[str, Any] | None, dict[int, dict[str, Any]], int]:
+    """``(header, rows by run id, length of the whole lines)``.
+
+    Only the last line may be torn (a power cut while it was written): it is dropped. Any
+    other line that is not a run's JSON object, a header that is not famsim's, a run id met
+    twice or a row ``check_row`` refuses makes the journal one famsim did not write: refused
+    (never deleted), naming the line. An empty file, or one whose only line is a torn header
+    (a sweep killed before it ran anything), counts as no journal. When the header's digest
+    is not ``digest`` the rows are not read (the journal is another sweep's)."""
     header: dict[str, Any] | None = None
     rows: dict[int, dict[str, Any]] = {}
     good = 0
-    with open(path, "rb") as stream:
-        for raw in stream:
-            if not raw.endswith(b"\n"):
-                break
-            try:
-                item = json.loads(raw)
-            except (json.JSONDecodeError, UnicodeDecodeError):
+    try:
+        data = path.read_bytes()
+    except OSError as error:
+        raise JournalError(f"{path}: cannot be read ({error.strerror}); use another --out folder") from None
+    lines = data.splitlines(keepends=True)
+    for number, raw in enumerate(lines, start=1):
+        last = number == len(lines)
+        try:
+            item = json.loads(raw) if raw.endswith(b"\n") else None
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            item = None
+        if item is None:
+            if last:  # torn by a power cut: dropped
+                if header is None and not raw.lstrip().startswith(b'{"format"'):
+                    raise JournalError(f"{path} is not a famsim sweep journal; use another --out folder")
                 break
             if header is None:
-                if not isinstance(item, dict) or item.get("format") != FORMAT:
-                    raise JournalError(f"{path} is not a famsim sweep journal; use another --out folder")
-                header = item
-            else:
-                rows[int(item["run_id"])] = item
-            good += len(raw)
+                raise JournalError(f"{path} is not a famsim sweep journal; use another --out folder")
+            raise _refuse(path, number, "not a whole JSON line")
+        if header is None:
+            if not isinstance(item, dict) or item.get("format") != FORMAT:
+                raise JournalError(f"{path} is not a famsim sweep journal; use another --out folder")
+            header = item
+            if digest is not None and header.get("digest") != digest:
+                return header, rows, good + len(raw)
+        else:
+            if not isinstance(item, dict):
+                raise _refuse(path, number, f"not a run's record (a JSON {_json_kind(item)})")
+            run_id = item.get("run_id")
+            if isinstance(run_id, bool) or not isinstance(run_id, int) or run_id < 0:
+                raise _refuse(path, number, f"run_id {run_id!r} is not a run number")
+            if run_id in rows:
+                raise _refuse(path, number, f"run {run_id} is recorded twice")
+            why = check_row(item) if check_row is not None else None
+            if why:
+                raise _refuse(path, number, why)
+            rows[run_id] = item
+        good += len(raw)
     return header, rows, good
+
+
+def _json_kind(item: Any) -> str:
+    return {list: "array", int: "number", float: "number", str: "string", bool: "boolean"}.get(
+        type(item), type(item).__name__
+    )

@@ -365,6 +365,15 @@ def _check_value(
             raise ConfigError(
                 f"`{where}` ({value:g} in SI) must be {word} {minimum:g} for {path}; correct it"
             )
+    declared_path = _LEGACY_FIELDS.get(path, (path,))[0]
+    if declared_path in _PLANT_FIELDS:
+        declaration = _PLANT_FIELDS[declared_path][1]
+        if declaration.maximum is not None and value > declaration.maximum:
+            raise ConfigError(
+                f"`{where}` ({value:g} in SI) must be at most {declaration.maximum:g} for {path}; correct it"
+            )
+        if declaration.integer and value != int(value):
+            raise ConfigError(f"`{where}` ({value:g}) must be a whole number for {path}; correct it")
     if path.startswith("gains."):
         name = path.split(".")[1]
         for law in laws:
@@ -701,6 +710,8 @@ def _parse(document: dict[str, Any], source: str, folder: Path | None) -> SweepS
                     f"after the {duration:g} s run ends; start it earlier"
                 )
 
+    _check_stands(experiment, trajectory_name, variations, scenarios)
+
     spec = SweepSpec(
         name=name,
         description=_text(sweep, "description", "sweep", name),
@@ -728,6 +739,62 @@ def _parse(document: dict[str, Any], source: str, folder: Path | None) -> SweepS
             f"the sweep has {spec.run_count} runs; famsim takes at most 10 million per sweep; split it"
         )
     return spec
+
+
+def _extremes(variation: Variation) -> tuple[float, ...]:
+    if variation.kind == "grid":
+        return variation.values
+    if variation.kind == "uniform":
+        return (variation.low, variation.high)
+    return (variation.mean - NORMAL_REACH * variation.std, variation.mean + NORMAL_REACH * variation.std)
+
+
+def _check_stands(
+    experiment: ExperimentSpec,
+    trajectory_name: str,
+    variations: tuple[Variation, ...],
+    scenarios: tuple[Scenario, ...],
+) -> None:
+    """Before any run: the nominal stand and the stand at each end of every varied field
+    (the others nominal) must be a stand famsim can build (:func:`famsim.config.check_plant`),
+    and every scenario's faults must fit each (a slow-valve fault slower than the valve,
+    say). Otherwise every run would be refused one by one and the sweep end having run none."""
+    from famsim.config import check_plant
+    from famsim.faults import encode_faults
+    from famsim.simulate import steps_per_sample
+
+    trajectory = experiment.trajectory(trajectory_name)
+    nominal = experiment.plant_for(trajectory)
+    gains = Gains()
+    corners: list[tuple[str, PlantParameters]] = [("the nominal stand", nominal)]
+    for index, variation in enumerate(variations):
+        if not variation.field.startswith("plant.") and variation.field not in _LEGACY_FIELDS:
+            continue
+        for value in _extremes(variation):
+            plant, _, _ = apply_values(nominal, experiment.sensors, gains, {variation.field: value})
+            corners.append((f"`vary[{index}]` ({variation.field} = {value:g} in SI)", plant))
+    try:
+        samples = steps_per_sample(trajectory.trajectory.duration, experiment.sample_period, "run duration")
+    except ValueError as error:
+        raise ConfigError(f"`sweep.trajectory` ({trajectory_name}): {error}") from None
+    for where, plant in corners:
+        check_plant(plant, where)
+        for scenario in scenarios:
+            if not scenario.faults:
+                continue
+            try:
+                encode_faults(
+                    scenario.faults,
+                    plant,
+                    sample_period=experiment.sample_period,
+                    samples=samples,
+                    dt=experiment.integrator_step,
+                    seed=0,
+                )
+            except ValueError as error:
+                raise ConfigError(
+                    f"scenario {scenario.name!r} on {where}: {' '.join(str(error).split())}"
+                ) from None
 
 
 def check_scheduler(address: Any, where: str) -> str:
