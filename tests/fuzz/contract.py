@@ -43,7 +43,16 @@ def run_cli(argv: list[str], cwd: Path | None = None) -> Outcome:
                 exception = error
     finally:
         os.chdir(before)
-    text = "".join(line for line in err.getvalue().splitlines(keepends=True) if line.rstrip() != COMPILING_NOTICE)
+    text = "".join(
+        line for line in err.getvalue().splitlines(keepends=True) if line.rstrip() != COMPILING_NOTICE
+    )
+    log = os.environ.get("FAMSIM_FUZZ_LOG")
+    if log:  # the big local fuzz keeps a line per input: its status and first error line
+        first = next((line for line in text.splitlines() if "error" in line), "")
+        with open(log, "a", encoding="utf-8") as stream:
+            stream.write(
+                f"{code}\t{type(exception).__name__ if exception else ''}\t{' '.join(argv)[:100]!r}\t{first[:300]!r}\n"
+            )
     return Outcome(code, out.getvalue(), text, exception)
 
 
