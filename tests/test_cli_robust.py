@@ -11,11 +11,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tests.fuzz.contract import assert_contract, files_under, run_cli
 
 from famsim.cli import error_line
 from famsim.config import ConfigError, parse_plant
 from famsim.files import json_text, write_json
-from tests.fuzz.contract import assert_contract, files_under, run_cli
 
 HERE = Path(__file__).parent
 STAND = HERE / "sweep" / "stand.toml"

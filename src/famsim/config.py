@@ -43,6 +43,9 @@ class ConfigError(ValueError):
 
 MAX_QUANTITY_LENGTH = 200
 """Characters a quantity string may have (``"150 mm"``); pint's parser is not meant for pages."""
+MAX_DIAMETER_RATIO = 2.0
+"""The largest ``D0 / L0`` read [plausibility bound, not a law]: the model's cylinder between
+two end caps stops describing a braid much shorter than it is wide."""
 MIN_BRAID_ANGLE_DEG = 5.0
 """[deg] the smallest relaxed braid angle read. Below it the fully contracted diameter
 ``D0 / sin(theta0)`` passes 11 D0, which no tube stretches to, and the force per pressure
@@ -350,11 +353,12 @@ def _geometry(table: _Table) -> BraidGeometry:
         if angle >= math.pi / 2:
             raise ConfigError(f"`geometry.braid_angle` ({table.data['braid_angle']}) must be below 90 deg")
         geometry = BraidGeometry.from_angle(length, diameter, angle)
-    if diameter >= length:
+    if diameter > MAX_DIAMETER_RATIO * length:
         raise ConfigError(
-            f"`geometry.relaxed_diameter` ({table.data['relaxed_diameter']}) must be less than "
-            f"`geometry.relaxed_length` ({table.data['relaxed_length']}): the model is of a slender "
-            f"braided tube (the presets have L0 of 5 to 19 D0); check the units"
+            f"`geometry.relaxed_diameter` ({table.data['relaxed_diameter']}) must be at most "
+            f"{MAX_DIAMETER_RATIO:g} x `geometry.relaxed_length` ({table.data['relaxed_length']}): the model "
+            f"is of a braided tube longer than about half its width (the presets have L0 of 5 to 19 D0); "
+            f"check the units"
         )
     if math.degrees(geometry.relaxed_braid_angle) < MIN_BRAID_ANGLE_DEG:
         given = (

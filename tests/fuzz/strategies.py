@@ -79,16 +79,15 @@ def mutate_document(document: dict, draw: Any) -> dict:
             target = document
         keys = list(target)
         if action in ("replace", "array") and keys:
-            target[draw(st.sampled_from(keys))] = draw(values)
+            target[draw(st.sampled_from(keys))] = copy.deepcopy(draw(values))
         elif action == "remove" and keys:
             del target[draw(st.sampled_from(keys))]
         elif action == "add":
-            target[draw(st.sampled_from(["bogus", "name", "cycles", "duration", "seed", "samples"]))] = draw(
-                values
-            )
+            key = draw(st.sampled_from(["bogus", "name", "cycles", "duration", "seed", "samples"]))
+            target[key] = copy.deepcopy(draw(values))
         elif action == "table":
             name = draw(st.sampled_from(list(document) + ["bogus"]))
-            document[name] = draw(values)
+            document[name] = copy.deepcopy(draw(values))
     return document
 
 

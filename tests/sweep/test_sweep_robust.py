@@ -9,13 +9,14 @@ import shutil
 from pathlib import Path
 
 import pytest
+from tests.fuzz.contract import assert_contract, files_under, run_cli
 
 from famsim.sweep import load_sweep, resolve_gains
 from famsim.sweep.execute import expand
 from famsim.sweep.journal import FORMAT, JOURNAL_NAME, LOCK_NAME
-from tests.fuzz.contract import assert_contract, files_under, run_cli
 
 HERE = Path(__file__).parent
+_DROP = object()
 SWEEP = '[sweep]\nname = "tiny"\nexperiment = "stand.toml"\ntrajectory = "move"\nlaws = ["smc"]\n'
 
 
@@ -40,19 +41,24 @@ def _header(folder: Path) -> dict:
 
 
 def _row(folder: Path, **changes: object) -> dict:
+    """A whole row as famsim writes it (every column), with ``changes``."""
+    from famsim.experiments.spec import METRIC_UNITS
+    from famsim.sweep.execute import RESULT_COLUMNS
+
     case = expand(load_sweep(folder / "sweep.toml"))[0]
     row = {"run_id": 0, "point": 0, "sample": 0, "law": case.law, "scenario": case.scenario, "seed": 1}
+    row.update(dict.fromkeys(RESULT_COLUMNS))
+    row.update(dict.fromkeys(METRIC_UNITS))
     row.update(status="success", message="completed", safe=True, in_tolerance=True, rms_error_m=1e-4)
     row.update(changes)
     return {key: value for key, value in row.items() if value is not _DROP}
 
 
-_DROP = object()
-
-
 def _resume(folder: Path, *words: str) -> None:
     before = files_under(folder)
-    journal = (folder / "out" / JOURNAL_NAME).read_bytes() if (folder / "out" / JOURNAL_NAME).is_file() else None
+    journal = (
+        (folder / "out" / JOURNAL_NAME).read_bytes() if (folder / "out" / JOURNAL_NAME).is_file() else None
+    )
     outcome = run_cli(["sweep", "sweep.toml", "--out", "out", "--no-figures"], folder)
     assert outcome.code == 2, (outcome.out, outcome.err)
     assert_contract(outcome, files_under(folder) - before - {Path("out") / LOCK_NAME})
@@ -88,10 +94,14 @@ def test_a_line_famsim_did_not_write_is_refused(folder: Path, line: str, words: 
         ({"law": "qsmc"}, ("not qsmc",)),
         ({"rms_error_m": "big"}, ("rms_error_m is 'big'",)),
         ({"safe": "yes"}, ("safe is 'yes'",)),
+        ({"command_within_limit": _DROP}, ("missing columns (command_within_limit)",)),
+        ({"bogus": 1.0}, ("other columns (bogus)",)),
     ],
-    ids=["unknown-id", "no-law", "other-law", "text-metric", "text-flag"],
+    ids=["unknown-id", "no-law", "other-law", "text-metric", "text-flag", "missing-column", "extra-column"],
 )
-def test_a_row_that_is_not_a_run_of_this_sweep_is_refused(folder: Path, changes: dict, words: tuple[str, ...]) -> None:
+def test_a_row_that_is_not_a_run_of_this_sweep_is_refused(
+    folder: Path, changes: dict, words: tuple[str, ...]
+) -> None:
     row = _row(folder, **changes)
     (folder / "out" / JOURNAL_NAME).write_text(json.dumps(_header(folder)) + "\n" + json.dumps(row) + "\n")
     _resume(folder, *words)
@@ -164,7 +174,11 @@ def test_a_slow_valve_fault_faster_than_a_drawn_valve_is_refused(folder: Path) -
 def test_a_wall_no_tube_can_have_is_refused_before_any_run(folder: Path) -> None:
     text = (folder / "stand.toml").read_text().replace('plant = "pam-23mm-linear"', 'plant = "pam-23mm-full"')
     (folder / "stand.toml").write_text(text)
-    _refused_spec(folder, '[[vary]]\nfield = "plant.tube.wall_thickness"\nvalues = ["1 mm", "20 mm"]\n', "wall_thickness")
+    _refused_spec(
+        folder,
+        '[[vary]]\nfield = "plant.tube.wall_thickness"\nvalues = ["1 mm", "20 mm"]\n',
+        "wall_thickness",
+    )
 
 
 def test_a_value_over_a_fields_maximum_is_refused(folder: Path) -> None:

@@ -129,6 +129,9 @@ def _row_check(spec: SweepSpec, cases: list[RunCase]) -> Callable[[dict[str, Any
     numeric = [name for name in METRIC_UNITS] + [name for name, unit in RESULT_COLUMNS.items() if unit]
     flags = ("safe", "in_tolerance", "command_finite", "command_within_limit")
 
+    columns = {"run_id", "point", "sample", "law", "scenario", "seed"}
+    columns |= {v.field for v in spec.variations} | set(RESULT_COLUMNS) | set(METRIC_UNITS)
+
     def check(row: dict[str, Any]) -> str | None:
         run_id = row["run_id"]
         if run_id >= len(cases):
@@ -139,6 +142,9 @@ def _row_check(spec: SweepSpec, cases: list[RunCase]) -> Callable[[dict[str, Any
                 return f"run {run_id} has no {key} (got {row.get(key)!r})"
         if (row["law"], row["scenario"]) != (case.law, case.scenario):
             return f"run {run_id} is {case.law} / {case.scenario} here, not {row['law']} / {row['scenario']}"
+        if set(row) != columns:
+            odd = sorted(set(row) ^ columns)
+            return f"run {run_id} has {'other' if set(row) - columns else 'missing'} columns ({', '.join(odd[:3])})"
         for key in numeric:
             value = row.get(key)
             if value is not None and (isinstance(value, bool) or not isinstance(value, int | float)):
