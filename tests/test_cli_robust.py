@@ -62,7 +62,9 @@ COMMANDS_WITH_OUT = {
 
 @pytest.mark.parametrize("command", sorted(COMMANDS_WITH_OUT))
 @pytest.mark.parametrize("out", ["file/sub", "/proc/famsim-test/x", ""])
-def test_an_out_that_cannot_be_a_folder_is_refused_before_any_work(work: Path, command: str, out: str) -> None:
+def test_an_out_that_cannot_be_a_folder_is_refused_before_any_work(
+    work: Path, command: str, out: str
+) -> None:
     if out.startswith("/proc") and not Path("/proc/self").exists():
         pytest.skip("no /proc here")
     refused(COMMANDS_WITH_OUT[command] + ["--out", out], work, "--out")
@@ -93,7 +95,13 @@ def test_an_experiment_of_many_cycles_is_refused_before_its_tuning(work: Path, m
     (work / "long.toml").write_text(STAND.read_text().replace("cycles = 1", "cycles = 2000"))
     # 2000 cycles of 2 s at 0.2 ms: 2e7 steps a run; 2 laws x (6 tuning evaluations + 1 run)
     monkeypatch.setenv("FAMSIM_MAX_STEPS", "1e8")
-    refused(["run", "long.toml", "--out", "o"], work, "2.8e+08 integrator steps", "limit of 1e+08", "FAMSIM_MAX_STEPS=2.8e+08")
+    refused(
+        ["run", "long.toml", "--out", "o"],
+        work,
+        "2.8e+08 integrator steps",
+        "limit of 1e+08",
+        "FAMSIM_MAX_STEPS=2.8e+08",
+    )
 
 
 def test_a_bad_limit_variable_is_refused(work: Path, monkeypatch) -> None:  # noqa: ANN001
@@ -160,7 +168,9 @@ def test_a_cell_over_the_csv_field_limit_is_one_line(work: Path, command: str) -
     ],
     ids=["time-1e197", "pressure-1e300", "below-vacuum"],
 )
-def test_implausible_values_in_a_dynamic_file_are_refused(work: Path, cells: str, words: tuple[str, ...]) -> None:
+def test_implausible_values_in_a_dynamic_file_are_refused(
+    work: Path, cells: str, words: tuple[str, ...]
+) -> None:
     rows = "\n".join(cells.format(t=1e197 + k * 1e183, k=k * 0.001) for k in range(5))
     (work / "d.csv").write_text("time [s],command [V],pressure [Pa],contraction [m]\n" + rows + "\n")
     refused(["fit", "dynamic", "d.csv", "--preset", "pam-23mm-linear", "--out", "f.toml"], work, *words)
@@ -191,7 +201,12 @@ def _strict(text: str) -> object:
 
 
 def test_not_finite_numbers_are_written_as_null(tmp_path: Path) -> None:
-    data = {"a": math.nan, "b": [math.inf, np.float64("nan"), 1.5], "c": {"d": -math.inf}, "e": np.array([np.nan])}
+    data = {
+        "a": math.nan,
+        "b": [math.inf, np.float64("nan"), 1.5],
+        "c": {"d": -math.inf},
+        "e": np.array([np.nan]),
+    }
     assert _strict(json_text(data)) == {"a": None, "b": [None, None, 1.5], "c": {"d": None}, "e": [None]}
     write_json(tmp_path / "x.json", data)
     assert _strict((tmp_path / "x.json").read_text())["b"] == [None, None, 1.5]
@@ -234,7 +249,11 @@ def test_an_impossible_value_is_refused_naming_its_field(old: str, new: str, fie
 
 
 def test_angles_in_angle_units_are_still_read() -> None:
-    for angle, radians in (('"25 deg"', math.radians(25)), ('"0.4363 rad"', 0.4363), ('"1500 arcmin"', math.radians(25))):
+    for angle, radians in (
+        ('"25 deg"', math.radians(25)),
+        ('"0.4363 rad"', 0.4363),
+        ('"1500 arcmin"', math.radians(25)),
+    ):
         plant = parse_plant(_document(preset().replace('braid_angle = "25 deg"', f"braid_angle = {angle}")))
         assert plant.geometry.relaxed_braid_angle == pytest.approx(radians, rel=1e-12)
 
