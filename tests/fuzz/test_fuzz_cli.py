@@ -83,7 +83,7 @@ SWEEP = {
 }
 
 
-@examples(25)
+@examples(60)
 @given(data=st.data())
 def test_generated_presets(work: Path, data: st.DataObject) -> None:
     folder = _fresh(work, "preset")
@@ -93,7 +93,7 @@ def test_generated_presets(work: Path, data: st.DataObject) -> None:
     check(["validate", "p.toml", "--out", "v", "--duration", "0.1 s", "--no-figures"], folder)
 
 
-@examples(20)
+@examples(40)
 @given(data=st.data())
 def test_generated_experiment_files(work: Path, data: st.DataObject) -> None:
     folder = _fresh(work, "experiment")
@@ -101,7 +101,7 @@ def test_generated_experiment_files(work: Path, data: st.DataObject) -> None:
     check(["run", "e.toml", "--out", "o", "--no-figures"], folder)
 
 
-@examples(20)
+@examples(40)
 @given(data=st.data())
 def test_generated_sweep_files(work: Path, data: st.DataObject) -> None:
     folder = _fresh(work, "sweep")
@@ -119,7 +119,7 @@ def finished_sweep(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return folder
 
 
-@examples(20)
+@examples(40)
 @given(data=st.data())
 def test_corrupted_journals(work: Path, finished_sweep: Path, data: st.DataObject) -> None:
     folder = _fresh(work, "journal")
@@ -160,7 +160,7 @@ def test_corrupted_journals(work: Path, finished_sweep: Path, data: st.DataObjec
         assert (folder / "o" / "journal.jsonl").read_bytes() == text  # a refused journal is left as it was
 
 
-@examples(40)
+@examples(60)
 @given(text=measurement_files(), command=st.sampled_from(["compare", "fit quasi-static", "fit dynamic"]))
 def test_generated_measurement_files(work: Path, text: str, command: str) -> None:
     folder = _fresh(work, "data")
@@ -258,7 +258,7 @@ COMMANDS = st.sampled_from(
 )
 
 
-@examples(60)
+@examples(100)
 @given(command=COMMANDS, rest=st.lists(TOKENS, min_size=0, max_size=7))
 def test_generated_command_lines(work: Path, command: list[str], rest: list[str]) -> None:
     argv = command + rest
