@@ -263,3 +263,26 @@ def test_every_preset_is_still_read() -> None:
 
     for name in preset_names():
         load_plant(name)
+
+
+# ---- long runs say so while they run ----------------------------------------------------------------
+
+
+def test_a_long_command_without_a_progress_bar_reports_while_it_works(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    import threading
+
+    from famsim.cli import _Heartbeat
+
+    with _Heartbeat("fitting", 1.0, every=0.001):  # expected to be quick: silent
+        threading.Event().wait(0.05)
+    assert capsys.readouterr().err == ""
+    seen = ""
+    with _Heartbeat("fitting", 100.0, every=0.001):
+        for _ in range(5000):  # until the first line, however slow the machine
+            seen += capsys.readouterr().err
+            if seen:
+                break
+            threading.Event().wait(0.001)
+    assert seen.startswith("fitting: ") and "(estimate 100 s)" in seen

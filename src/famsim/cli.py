@@ -149,7 +149,7 @@ def _validation_settings(args: argparse.Namespace, plant: PlantParameters) -> Va
 
     runs = len(SQUARE_WAVE_FREQUENCIES)
     check_memory(runs * (settings.duration / settings.record_period + 1), 8, "--duration/--record-period")
-    _check_work(runs * settings.duration / settings.step, "--duration/--step")
+    args.estimate = _check_work(runs * settings.duration / settings.step, "--duration/--step")
     if settings.amplitude > plant.valve.max_command:
         raise UsageError(
             f"--amplitude ({settings.amplitude:g} V) exceeds the valve's max_command "
@@ -175,12 +175,51 @@ def _output_folder(text: str) -> Path:
     return check_output_folder(text, "--out")
 
 
-def _check_work(steps: float, what: str) -> None:
+def _check_work(steps: float, what: str) -> float:
     """Refuse a command over the work limit before it starts; warn when it is long
-    (:mod:`famsim.budget`)."""
-    from famsim.budget import check_work
+    (:mod:`famsim.budget`). Returns the estimated seconds."""
+    from famsim.budget import check_work, step_seconds
 
     warn(check_work(steps, what))
+    return steps * step_seconds()
+
+
+class _Heartbeat:
+    """For a command without a progress bar of its own (validate, fit, compare) expected to
+    take long: a line on standard error every ``every`` seconds with the time spent and the
+    estimate, from a daemon thread, until the work ends."""
+
+    def __init__(self, label: str, estimate: float, every: float = 10.0) -> None:
+        import threading
+
+        from famsim.preflight import SLOW_RUN_SECONDS
+
+        self.label, self.estimate, self.every = label, estimate, every
+        self._done = threading.Event()
+        self._thread = (
+            threading.Thread(target=self._beat, daemon=True) if estimate > SLOW_RUN_SECONDS else None
+        )
+
+    def _beat(self) -> None:
+        import time
+
+        start = time.perf_counter()
+        while not self._done.wait(self.every):
+            print(
+                f"{self.label}: {time.perf_counter() - start:.0f} s so far (estimate {self.estimate:.0f} s)",
+                file=sys.stderr,
+                flush=True,
+            )
+
+    def __enter__(self) -> _Heartbeat:
+        if self._thread is not None:
+            self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._done.set()
+        if self._thread is not None:
+            self._thread.join()
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
@@ -190,7 +229,8 @@ def cmd_validate(args: argparse.Namespace) -> int:
     plant = load_plant(args.preset)
     settings = _validation_settings(args, plant)
     announce_compilation()
-    result = run_validation(plant, out, settings, figures=not args.no_figures)
+    with _Heartbeat(f"validating {plant.name}", getattr(args, "estimate", 0.0)):
+        result = run_validation(plant, out, settings, figures=not args.no_figures)
     print(
         f"{plant.name}: max stroke {result.max_stroke * 1e3:.3f} mm at {plant.fluid.rated_pressure / 1e3:g} kPa"
     )
@@ -617,12 +657,13 @@ def cmd_fit_dynamic(args: argparse.Namespace) -> int:
     from famsim.budget import fit_evaluations, recorded_run_steps
     from famsim.identify import MAX_INTEGRATOR_STEP
 
-    _check_work(
+    estimate = _check_work(
         fit_evaluations(len(which) + len(runs)) * recorded_run_steps(runs, MAX_INTEGRATOR_STEP),
         "famsim fit dynamic (the recorded runs, simulated once per evaluation)",
     )
     announce_compilation()
-    fit = fit_dynamic(plant, runs, which)
+    with _Heartbeat("fitting", estimate):
+        fit = fit_dynamic(plant, runs, which)
     return _finish_fit(args, fit)
 
 
@@ -675,11 +716,12 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from famsim.budget import recorded_run_steps
     from famsim.identify import MAX_INTEGRATOR_STEP
 
-    _check_work(
+    estimate = _check_work(
         recorded_run_steps(runs, MAX_INTEGRATOR_STEP), "famsim compare (the recorded runs, simulated)"
     )
     announce_compilation()
-    metrics = compare(plant, tests, runs, out, figures=not args.no_figures)
+    with _Heartbeat("comparing", estimate):
+        metrics = compare(plant, tests, runs, out, figures=not args.no_figures)
     if args.json:
         print(json_text(metrics))
         return EXIT_OK
