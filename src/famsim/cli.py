@@ -402,6 +402,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="comma-separated built-in experiments to run (default: all; see famsim experiments)",
     )
     reproduce.set_defaults(handler=cmd_reproduce)
+    from famsim.calibrate import add_parser as add_calibrate  # famsim calibrate (issue 14)
+
+    add_calibrate(commands)
     sweep = commands.add_parser(
         "sweep", help="Monte Carlo and grid sweeps of an experiment, with faults; resumable"
     )

@@ -45,6 +45,7 @@ from famsim.integrate import method as integration_method
 from famsim.params import PlantParameters
 from famsim.rigs import slider
 from famsim.signal import (
+    DAC_RESOLUTION,
     DELAY_SAMPLES,
     FORCE_NOISE,
     FORCE_RESOLUTION,
@@ -52,9 +53,16 @@ from famsim.signal import (
     POSITION_RESOLUTION,
     PRESSURE_NOISE,
     PRESSURE_RESOLUTION,
+    TIMING_JITTER,
+    VALVE_DEAD_BAND,
+    VALVE_HYSTERESIS,
     SensorSettings,
+    dead_band,
+    jitter_steps,
     measure,
     noise_for,
+    play,
+    quantize,
 )
 from famsim.simulate import SimulationError, Status, _failure_message, steps_per_sample
 from famsim.trajectory import Trajectory, reference_at
@@ -137,6 +145,7 @@ def run_closed_loop(
     plant_variants,
     phase_starts: np.ndarray,
     phase_variants: np.ndarray,
+    jitter: np.ndarray,
 ):
     """The compiled loop over the slider rig (:mod:`famsim.rigs.slider`, the valve's lag a
     state). ``plant_variants`` are compiled plants, the healthy one first; ``faults`` and
@@ -144,7 +153,9 @@ def run_closed_loop(
     :class:`famsim.faults.EncodedFaults`' (no rows: no faults). The run goes in phases over
     which the simulated plant is fixed: phase ``i`` starts at sample ``phase_starts[i]`` on
     ``plant_variants[phase_variants[i]]`` (plant faults; a run without them is one phase on
-    plant). Returns ``(record (samples + 1, RECORD_COLUMNS), status, failed step, failed
+    plant). ``jitter`` holds, per sample, the integrator steps by which its command update
+    comes late (:func:`famsim.signal.jitter_steps`). Returns ``(record (samples + 1,
+    RECORD_COLUMNS), status, failed step, failed
     state)``; on a failure the record stops at the last good sample.
 
     The plant is picked once per phase, not per sample: a plant chosen per sample cost 7 %
@@ -164,6 +175,14 @@ def run_closed_loop(
     delayed = int(sensors[DELAY_SAMPLES]) == 1
     pending = 0.0
     lag_rate = p.valve.lag_rate
+    # the command path's stand effects (famsim.signal.SensorSettings), each skipped when off
+    dac = sensors[DAC_RESOLUTION]
+    valve_dead_band = sensors[VALVE_DEAD_BAND]
+    valve_hysteresis = sensors[VALVE_HYSTERESIS]
+    shaped = valve_dead_band > 0.0 or valve_hysteresis > 0.0
+    jittered = sensors[TIMING_JITTER] > 0.0
+    spool = 0.0  # the hysteresis' output: the valve rests closed
+    target = 0.0  # the valve's target over the sample before (what a late update holds)
     # Sensor faults: this sample's readings, the sample before's (a stuck sensor holds them; before
     # sample 0, what the estimator settled on) and each stuck sensor's value.
     readings = np.zeros(3)
@@ -222,6 +241,8 @@ def run_closed_loop(
                 exact,
                 exact_states,
             )
+            if dac > 0.0:
+                command = quantize(command, dac)
             applied = command
             if delayed:
                 applied = pending
@@ -245,15 +266,41 @@ def run_closed_loop(
             if k == samples:
                 break
             valve_command, lag = applied, lag_rate
+            if shaped:
+                limit = plant.valve.max_command
+                spool = play(min(max(applied, -limit), limit), spool, valve_hysteresis)
+                valve_command = dead_band(spool, valve_dead_band, limit)
             if fault_count > 0:
                 lag, stuck = valve_faults_at(faults, k, lag_rate)
                 if stuck:  # the valve's target is where it is: held exactly, at any lag
                     valve_command = z[slider.VALVE]
+            late = jitter[k] if jittered else 0
+            if late > 0:  # the update comes late: the sample's first steps hold the target before
+                status, taken = slider.advance(
+                    time, target, lag, plant, dt, a, b, c, stages, late, rates, z, no_record, 0, 0
+                )
+                if status != 0:
+                    return record[: k + 1], status, k * steps + taken, z
             status, taken = slider.advance(
-                time, valve_command, lag, plant, dt, a, b, c, stages, steps, rates, z, no_record, 0, 0
+                time + late * dt,
+                valve_command,
+                lag,
+                plant,
+                dt,
+                a,
+                b,
+                c,
+                stages,
+                steps - late,
+                rates,
+                z,
+                no_record,
+                0,
+                0,
             )
+            target = valve_command
             if status != 0:
-                return record[: k + 1], status, k * steps + taken, z
+                return record[: k + 1], status, k * steps + late + taken, z
     return record, 0, samples * steps, z
 
 
@@ -455,6 +502,7 @@ def simulate_closed_loop(
         plant_list(tuple(encoded.plant_variants)),
         encoded.phase_starts,
         encoded.phase_variants,
+        jitter_steps(sensors, samples + 1, dt, steps, seed),
     )
     status = Status(int(status_code))
     failed = status != Status.SUCCESS

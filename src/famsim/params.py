@@ -404,6 +404,24 @@ class ValveParameters:
         "[reconstructed]",
         minimum=0.0,
     )
+    flow_asymmetry: float = declared(
+        0.0,
+        unit="",
+        example="0.1",
+        description="fill/vent asymmetry a: filling flow x (1 + a), venting x (1 - a); 0: symmetric "
+        "[reconstructed stand effect]",
+        minimum=-0.9,
+        maximum=0.9,
+    )
+    supply_droop: float = declared(
+        0.0,
+        unit="",
+        example="0.05",
+        description="share of the supply pressure lost at full filling opening, in proportion to the "
+        "opening; 0: a stiff supply [reconstructed stand effect]",
+        minimum=0.0,
+        maximum=0.5,
+    )
 
     @property
     def area_gain(self) -> float:

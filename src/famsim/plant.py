@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 
 from famsim._jit import njit
-from famsim.fluid import hydraulic, pneumatic
+from famsim.fluid import hydraulic, pneumatic, supply
 from famsim.geometry import (
     gaylord_area,
     minimum_length,
@@ -284,33 +284,44 @@ def chamber_volume(contraction: float, pressure: float, p):
 
 
 @njit
-def valve_gain(pressure: float, side: float, p) -> float:
-    """Flow per volt on one side of the valve: kg/(s V) pneumatic, m^3/(s V) hydraulic."""
+def valve_gain(pressure: float, side: float, p, opening: float = 0.0) -> float:
+    """Flow per volt on one side of the valve: kg/(s V) pneumatic, m^3/(s V) hydraulic.
+
+    ``opening`` ``|u|/u_max`` (0-1) is what the supply's droop depends on
+    (:mod:`famsim.fluid.supply`; the valve's ``supply_droop``, 0 by default, and its
+    ``flow_asymmetry`` are the stand's flow-side effects, both off by default)."""
     model = p.valve.model
+    supply_pressure = p.fluid.supply_pressure
+    if side > 0.0 and p.valve.supply_droop != 0.0:
+        supply_pressure = supply.drooped_supply(supply_pressure, p.valve.supply_droop, opening)
     if model == _LINEAR_VALVE:
-        return pneumatic.linear_valve_gain(
-            pressure, side, p.valve.flow_gain, p.fluid.supply_pressure, p.valve.limit_band
+        gain = pneumatic.linear_valve_gain(
+            pressure, side, p.valve.flow_gain, supply_pressure, p.valve.limit_band
         )
-    if model == _ORIFICE_VALVE:
-        return pneumatic.orifice_valve_gain(
+    elif model == _ORIFICE_VALVE:
+        gain = pneumatic.orifice_valve_gain(
             pressure,
             side,
             p.valve.area_gain,
             p.valve.discharge_coefficient,
-            p.fluid.supply_pressure,
+            supply_pressure,
             p.fluid.atmospheric_pressure,
             p.fluid.temperature,
         )
-    return hydraulic.servo_valve_gain(
-        pressure,
-        side,
-        p.valve.area_gain,
-        p.valve.discharge_coefficient,
-        p.fluid.supply_pressure,
-        p.fluid.tank_pressure,
-        p.fluid.density,
-        p.valve.laminar_pressure_drop,
-    )
+    else:
+        gain = hydraulic.servo_valve_gain(
+            pressure,
+            side,
+            p.valve.area_gain,
+            p.valve.discharge_coefficient,
+            supply_pressure,
+            p.fluid.tank_pressure,
+            p.fluid.density,
+            p.valve.laminar_pressure_drop,
+        )
+    if p.valve.flow_asymmetry != 0.0:
+        gain *= supply.asymmetry_factor(side, p.valve.flow_asymmetry)
+    return gain
 
 
 @njit
@@ -322,8 +333,10 @@ def pressure_rate_coefficients_at(
     length: float,
     braid_length: float,
     p,
+    opening: float = 0.0,
 ):
-    """:func:`pressure_rate_coefficients` for a braid state ``(L, b)`` the caller already has."""
+    """:func:`pressure_rate_coefficients` for a braid state ``(L, b)`` the caller already has
+    (``opening`` ``|u|/u_max``: for the supply's droop, :func:`valve_gain`)."""
     total, per_contraction, per_pressure = chamber_volume_at(contraction, pressure, length, braid_length, p)
     if p.fluid.kind == _PNEUMATIC:
         drift, per_flow = pneumatic.chamber_pressure_coefficients(
@@ -350,7 +363,7 @@ def pressure_rate_coefficients_at(
             velocity,
             modulus,
         )
-    return drift, per_flow * valve_gain(pressure, side, p)
+    return drift, per_flow * valve_gain(pressure, side, p, opening)
 
 
 @njit
@@ -374,7 +387,7 @@ def derivatives(time: float, contraction: float, velocity: float, pressure: floa
     side = 1.0 if command >= 0.0 else -1.0
     length, braid_length = braid_state(contraction, pressure, p)
     drift, gain = pressure_rate_coefficients_at(
-        contraction, velocity, pressure, side, length, braid_length, p
+        contraction, velocity, pressure, side, length, braid_length, p, abs(command) / p.valve.max_command
     )
     external = p.load.gravity_force + interaction_force(time, contraction, p)
     force = muscle_force_at(contraction, velocity, pressure, length, braid_length, p) - external

@@ -97,6 +97,10 @@ def reproduce(out: Path, experiments: list[str] | None = None) -> int:
     studies = run_studies(outcomes, out) if outcomes else []
     if studies:
         write_json(out / "robustness.json", studies_document(studies))
+    from famsim.calibrate import load_calibrations, run_calibrated  # the calibrated stand (issue 14)
+    from famsim.experiments.report import render_calibration
+
+    calibrated = run_calibrated(outcomes, out) if outcomes else []
     elapsed = time.perf_counter() - started
     markdown = render_markdown(rows, validation_elapsed)
     festo = festo_study()
@@ -108,6 +112,8 @@ def reproduce(out: Path, experiments: list[str] | None = None) -> int:
         for outcome in outcomes:
             markdown += "\n" + "\n".join(_demote(render_section(outcome, folders[outcome.spec.name])))
         markdown += "\n" + "\n".join(render_robustness(studies))
+        if calibrated:
+            markdown += "\n" + "\n".join(_demote(render_calibration(calibrated, load_calibrations())))
     markdown += _joint_sections(out, joint_names)  # hook: joint experiments
     atomic_write_text(out / "report.md", markdown)
     atomic_write_text(out / "report.html", markdown_to_html(markdown, "famsim reproduction report"))
@@ -146,7 +152,9 @@ def _control_preamble(outcomes: list, elapsed: float) -> list[str]:
         "",
         f"{len(outcomes)} experiment files, {len(runs)} closed-loop runs ({len(failed)} failed), every number in "
         "`results.json`. Each law runs with the seed's gains converted to SI (the seed tuned them on its hardware, in "
-        "its signal units, so they need not suit famsim's stand: each section says whether they do) and with gains "
+        "its signal units, so they need not suit famsim's stand: each section says whether they do), with the "
+        "seed's gains read in the seed's units (seed-units: inch, lbf, the mm bracket; the section on the "
+        "calibrated stand judges them) and with gains "
         "that famsim's tuning procedure finds on one trajectory; all are judged on every trajectory. Gains are never "
         "fitted to the seed's reported errors. famsim's stands are the nominal models with sensors, filters, one "
         "sample of delay and a first-order valve; the seed's hardware had effects no model here has, so famsim's "

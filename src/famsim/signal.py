@@ -268,19 +268,35 @@ def estimator_step(
     FORCE_RESOLUTION,
     FORCE_NOISE,
     DELAY_SAMPLES,
-) = range(7)
-SENSOR_SLOTS = 7
+    DAC_RESOLUTION,
+    VALVE_DEAD_BAND,
+    VALVE_HYSTERESIS,
+    TIMING_JITTER,
+) = range(11)
+SENSOR_SLOTS = 11
 NOISE_CHANNELS = 3  # position, pressure, force
 
 
 @dataclass(frozen=True)
 class SensorSettings:
-    """The stand's sensors.
+    """The stand's sensors and its command path: what lies between the plant and the law.
 
     ``position_resolution`` [m]: encoder count (0: continuous); ``position_noise`` [m]:
     standard deviation of white noise (a string potentiometer); the same pair for the
-    pressure transducer [Pa] and the load cell [N]. ``delay_samples`` (0 or 1): the
+    pressure transducer [Pa] and the load cell [N] (a resolution is also how an ADC's
+    quantisation is given: its step in the sensor's unit). ``delay_samples`` (0 or 1): the
     command computed from sample k is applied from sample k + 1 (computational delay).
+
+    The command path [reconstructed stand effects, each off at 0]: ``dac_resolution`` [V],
+    the output card's step (the command is rounded to it); ``valve_hysteresis`` [V], the
+    width of the valve's hysteresis loop (a play operator: after a reversal the command
+    travels this far before the spool follows); ``valve_dead_band`` [V], the half-width of
+    the spool's overlap, inside which no flow passes (outside it the opening rises from 0 to
+    full at ``u_max``, :func:`dead_band`); ``timing_jitter`` [s], the largest delay of a
+    sample's command update past its sample instant (uniform, in whole integrator steps,
+    drawn up front from the run's seed: :func:`jitter_steps`). The hysteresis and dead band
+    act on the command the valve's lag follows, not after the lag: with the lag's smoothing,
+    the difference is a fraction of a sample.
     """
 
     position_resolution: float = declared(
@@ -322,6 +338,34 @@ class SensorSettings:
         maximum=1.0,
         integer=True,
     )
+    dac_resolution: float = declared(
+        0.0,
+        unit="V",
+        example='"0.305 mV"',
+        description="output card's step; the command is rounded to it (0: continuous) [stand effect]",
+        minimum=0.0,
+    )
+    valve_dead_band: float = declared(
+        0.0,
+        unit="V",
+        example='"0.2 V"',
+        description="half-width of the valve's dead band (0: none) [reconstructed stand effect]",
+        minimum=0.0,
+    )
+    valve_hysteresis: float = declared(
+        0.0,
+        unit="V",
+        example='"0.1 V"',
+        description="width of the valve's hysteresis loop (0: none) [reconstructed stand effect]",
+        minimum=0.0,
+    )
+    timing_jitter: float = declared(
+        0.0,
+        unit="s",
+        example='"0.1 ms"',
+        description="largest late update of the command within a sample (0: none) [stand effect]",
+        minimum=0.0,
+    )
 
     def __post_init__(self) -> None:
         for name in (
@@ -331,6 +375,10 @@ class SensorSettings:
             "pressure_noise",
             "force_resolution",
             "force_noise",
+            "dac_resolution",
+            "valve_dead_band",
+            "valve_hysteresis",
+            "timing_jitter",
         ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
@@ -348,8 +396,17 @@ class SensorSettings:
                 self.force_resolution,
                 self.force_noise,
                 float(self.delay_samples),
+                self.dac_resolution,
+                self.valve_dead_band,
+                self.valve_hysteresis,
+                self.timing_jitter,
             ]
         )
+
+    @property
+    def shapes_command(self) -> bool:
+        """Whether the valve's dead band or hysteresis acts (the loop skips them otherwise)."""
+        return self.valve_dead_band > 0.0 or self.valve_hysteresis > 0.0
 
 
 def sensor_noise(samples: int, seed: int) -> np.ndarray:
@@ -379,3 +436,47 @@ def quantize(value: float, resolution: float) -> float:
 def measure(value: float, resolution: float, noise_scale: float, unit_noise: float) -> float:
     """A sensor reading: the true ``value`` plus scaled noise, then quantized."""
     return quantize(value + noise_scale * unit_noise, resolution)
+
+
+# ---- the command path ----------------------------------------------------------------------------
+@njit
+def dead_band(command: float, half_width: float, limit: float) -> float:
+    """The opening a valve with a dead band passes for ``command`` [V]: 0 within
+    ``+-half_width`` [V], then rising linearly to ``+-limit`` [V] at ``+-limit``
+    (``(|u| - d) u_max / (u_max - d)``, continuous, full scale kept); 0 width: ``command``."""
+    if half_width <= 0.0:
+        return command
+    magnitude = abs(command)
+    if magnitude <= half_width:
+        return 0.0
+    return math.copysign((magnitude - half_width) * limit / (limit - half_width), command)
+
+
+@njit
+def play(command: float, output: float, width: float) -> float:
+    """The valve's hysteresis as a play operator: the spool's command after ``command`` [V]
+    when it was at ``output`` [V]; it follows ``command`` at ``width / 2`` [V] behind it and
+    holds while ``command`` turns within the loop of ``width`` (0: ``command``)."""
+    if width <= 0.0:
+        return command
+    half = 0.5 * width
+    if command > output + half:
+        return command - half
+    if command < output - half:
+        return command + half
+    return output
+
+
+def jitter_steps(sensors: SensorSettings, samples: int, dt: float, steps: int, seed: int) -> np.ndarray:
+    """Integrator steps by which each sample's command update comes late: uniform over
+    ``0 .. timing_jitter / dt`` (rounded, at most ``steps - 1``), drawn from the run's seed
+    on a stream of its own (the sensor noise is the same with or without jitter); zeros
+    without jitter."""
+    count = np.zeros(samples, dtype=np.int64)
+    if sensors.timing_jitter <= 0.0:
+        return count
+    largest = min(int(round(sensors.timing_jitter / dt)), steps - 1)
+    if largest <= 0:
+        return count
+    generator = np.random.default_rng(np.random.SeedSequence([int(seed), 0x7A11]))
+    return generator.integers(0, largest + 1, samples).astype(np.int64)

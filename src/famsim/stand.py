@@ -34,7 +34,7 @@ from famsim import plant as plant_model
 from famsim.integrate import method as integration_method
 from famsim.params import PlantParameters
 from famsim.rigs import slider
-from famsim.signal import SensorSettings, measure, noise_for
+from famsim.signal import SensorSettings, dead_band, jitter_steps, measure, noise_for, play, quantize
 
 
 class Measurement(NamedTuple):
@@ -124,6 +124,9 @@ class SimulatedStand:
 
         self.seed = int(seed)
         self.noise = noise_for(self.sensors, self.samples + 1, self.seed)
+        self.jitter = jitter_steps(self.sensors, self.samples + 1, self.dt, self.steps, self.seed)
+        self.spool = 0.0  # the valve hysteresis' output
+        self.target = 0.0  # the valve's target over the sample before
         if self.faults:
             self.encoded = encode_faults(
                 self.faults,
@@ -193,6 +196,8 @@ class SimulatedStand:
         command = float(command)
         if not math.isfinite(command):
             raise ValueError(f"the command must be finite (got {command!r} V)")
+        if self.sensors.dac_resolution > 0.0:
+            command = quantize(command, self.sensors.dac_resolution)
         applied = command
         if int(self.sensors.delay_samples) == 1:
             applied, self.pending = self.pending, command
@@ -201,25 +206,28 @@ class SimulatedStand:
         lag, stuck = plant.valve.lag_rate, False
         if self.encoded.table.shape[0] > 0:
             lag, stuck = valve_faults_at(self.encoded.table, self.sample, plant.valve.lag_rate)
-        target = self.state[slider.VALVE] if stuck else applied
+        target = applied
+        if self.sensors.shapes_command:
+            limit = plant.valve.max_command
+            self.spool = play(min(max(applied, -limit), limit), self.spool, self.sensors.valve_hysteresis)
+            target = dead_band(self.spool, self.sensors.valve_dead_band, limit)
+        if stuck:
+            target = self.state[slider.VALVE]
         a, b, c, stages = self.tableau
-        status, _ = slider.advance(
-            self.sample * self.sample_period,
-            target,
-            lag,
-            plant,
-            self.dt,
-            a,
-            b,
-            c,
-            stages,
-            self.steps,
-            self._rates,
-            self.state,
-            self._no_record,
-            0,
-            0,
-        )
+        time = self.sample * self.sample_period
+        late = int(self.jitter[self.sample])
+        status = 0
+        if late > 0:  # the update comes late: the sample's first steps hold the target before
+            status, _ = slider.advance(
+                time, self.target, lag, plant, self.dt, a, b, c, stages, late,
+                self._rates, self.state, self._no_record, 0, 0,
+            )  # fmt: skip
+        if status == 0:
+            status, _ = slider.advance(
+                time + late * self.dt, target, lag, plant, self.dt, a, b, c, stages, self.steps - late,
+                self._rates, self.state, self._no_record, 0, 0,
+            )  # fmt: skip
+        self.target = target
         self.sample += 1
         if status != 0:
             raise StandStopped(f"the simulated stand stopped at sample {self.sample}: status {status}")
@@ -247,3 +255,58 @@ class StandSettings:
     def valve_bandwidth(self) -> float:
         """[Hz] the stand's valve lag (``plant.valve.bandwidth``)."""
         return self.plant.valve.bandwidth
+
+
+# ---- the realistic stand ---------------------------------------------------------------------
+REALISTIC_COMMAND_PATH: dict[str, float] = {
+    "dac_resolution": 20.0 / 2**16,  # [V] a 16-bit output card over +-10 V
+    "valve_dead_band": 0.2,  # [V] 2 % of 10 V: proportional valves' dead bands span 1-5 % of full scale
+    "valve_hysteresis": 0.1,  # [V] 1 % of 10 V: proportional valves quote < 0.3-3 % of full scale
+    "timing_jitter": 1e-4,  # [s] a PC-based real-time loop at 1 kHz: updates up to 10 % of a sample late
+}
+"""The command path of a typical stand [reconstructed: datasheet ranges, not the seed's
+hardware, which the seed does not describe]: the :class:`famsim.signal.SensorSettings` fields
+a ``realistic`` stand sets when the file leaves them at 0."""
+
+ADC_COUNTS = 2**15
+"""A 16-bit input card over +-10 V with a 0-10 V transducer: 32768 counts over the
+transducer's span."""
+
+REALISTIC_VALVE: dict[str, float] = {
+    "flow_asymmetry": 0.1,  # filling paths 10 % above nominal, venting 10 % below (P->A vs A->R)
+    "supply_droop": 0.05,  # a regulator's droop: 5 % of the set pressure at full flow
+}
+"""The flow side of a typical stand (``plant.valve`` fields, :mod:`famsim.fluid.supply`)."""
+
+
+def realistic_stand(
+    plant: PlantParameters,
+    sensors: SensorSettings,
+    *,
+    pressure_span: float | None = None,
+    force_span: float = 100.0,
+) -> tuple[PlantParameters, SensorSettings]:
+    """``(plant, sensors)`` with every stand effect the caller left off (0) at its typical
+    value: :data:`REALISTIC_COMMAND_PATH` on the sensors, :data:`REALISTIC_VALVE` on the
+    valve, and ADC steps of ``span / ADC_COUNTS`` on the analog channels that have none:
+    the pressure transducer over ``pressure_span`` [Pa] (default the supply pressure) and
+    the load cell over ``force_span`` [N] (a 100 N cell). An encoder's count is left as it
+    is (it is already quantised); a string potentiometer (noise, no count) gets the ADC's
+    step over a 100 mm span."""
+    import dataclasses
+
+    span = plant.fluid.supply_pressure if pressure_span is None else float(pressure_span)
+    changes: dict[str, float] = {
+        k: v for k, v in REALISTIC_COMMAND_PATH.items() if getattr(sensors, k) == 0.0
+    }
+    if sensors.pressure_resolution == 0.0:
+        changes["pressure_resolution"] = span / ADC_COUNTS
+    if sensors.force_resolution == 0.0:
+        changes["force_resolution"] = force_span / ADC_COUNTS
+    if sensors.position_resolution == 0.0 and sensors.position_noise > 0.0:
+        changes["position_resolution"] = 0.1 / ADC_COUNTS
+    valve = {k: v for k, v in REALISTIC_VALVE.items() if getattr(plant.valve, k) == 0.0}
+    return (
+        plant.replace(valve=dataclasses.replace(plant.valve, **valve)) if valve else plant,
+        dataclasses.replace(sensors, **changes),
+    )

@@ -507,3 +507,154 @@ def render_report(outcomes: list[ExperimentOutcome], heading: str, folder_of: di
     for outcome in outcomes:
         lines += render_section(outcome, folder_of[outcome.spec.name])
     return "\n".join(lines) + "\n"
+
+
+# ---- the calibrated stand (issue 14) -----------------------------------------------------------------
+MUST_TRACK = {
+    ("pam-case-study-1", "smc"),
+    ("ham-position", "smc"),
+    ("ham-impedance", "lic"),
+    ("ham-position", "pid"),
+}
+"""The laws whose seed gains, in the seed's units, must come within a factor 2 of the seed's
+tables on the calibrated stand (issue 14); for the others the best factor and the reason."""
+WITHIN_SEED_UNITS, WITHIN_TUNED = 2.0, 3.0
+
+
+def _factor_row(spec: ExperimentSpec, run: RunOutcome | None, law: str, trajectory: str) -> dict[str, float]:
+    from famsim.calibrate import factors
+
+    if run is None or run.status != "success":
+        return {}
+    return factors(spec, law, trajectory, run.metrics)
+
+
+def worst_factor(ratios: dict[str, float]) -> float:
+    """The factor farthest from 1 of a set of ``ours / seed`` ratios, as ``>= 1`` (inf: none)."""
+    if not ratios:
+        return math.inf
+    return max(max(r, 1.0 / r) for r in ratios.values())
+
+
+def law_factors(outcome: ExperimentOutcome, law: str, gains_kind: str) -> dict[str, dict[str, float]]:
+    """``{trajectory: {metric: ours / seed}}`` for every trajectory the seed reports ``law`` on;
+    a failed run gives an empty dict (no factor)."""
+    found = {}
+    for reported in outcome.spec.reported:
+        if reported.law != law or reported.trajectory in found:
+            continue
+        run = outcome.run(law, reported.trajectory, gains_kind)
+        found[reported.trajectory] = _factor_row(outcome.spec, run, law, reported.trajectory)
+    return found
+
+
+def _factor_text(ratios: dict[str, float]) -> str:
+    if not ratios:
+        return "fails"
+    return ", ".join(f"{_metric_label(k).split(' [')[0]} x{v:.2g}" for k, v in ratios.items())
+
+
+def render_calibration(
+    pairs: list[tuple[ExperimentOutcome, ExperimentOutcome]], calibrations: dict
+) -> list[str]:
+    """The report's section on the calibrated stand: ``pairs`` of (ideal, calibrated)
+    outcomes of the same file; ``calibrations`` the stands (:mod:`famsim.calibrate`)."""
+    from famsim.calibrate import ACTUATORS, GRID, UNITS
+    from famsim.experiments.run import SEED_UNITS
+
+    lines = [
+        "## The calibrated stand (issue 14)",
+        "",
+        "The seed's gains read in the seed's units (inch, lbf, and the mm bracket of the model-based SMCs: "
+        "each file's `seed_units_notes`), on the ideal stand and on a stand calibrated openly to the seed's "
+        "hardware: the realistic stand (16-bit DAC and ADCs, valve hysteresis 0.1 V, 0.1 ms timing jitter, "
+        "10 % fill/vent asymmetry, 5 % supply droop: typical datasheet values, `famsim.stand`) with the "
+        "valve's capacity, lag and dead band fitted on one table per actuator "
+        f"({', '.join(f'{a}: {n}' for a, n in ACTUATORS.items())}) with the seed's gains. The other tables are "
+        "held out. Gains are never fitted to the seed's numbers: the tuned gains are tuned on the calibrated "
+        "stand by famsim's procedure (a short search from the ideal stand's tuned gains). A factor is "
+        "famsim's metric over the seed's (x1 is the seed's number).",
+        "",
+        "| actuator | fitted on | "
+        + " | ".join(f"{k} [{UNITS[k]}]" if UNITS[k] else k for k in GRID)
+        + " | cost | runs | regenerate |",
+        "|---|---|" + "---|" * len(GRID) + "---|---|---|",
+    ]
+    for actuator, calibration in calibrations.items():
+        lines.append(
+            f"| {actuator} | {calibration.fitted_on} | "
+            + " | ".join(f"{calibration.values[k]:.3g}" for k in GRID)
+            + f" | {calibration.cost:.3g} | {calibration.runs} | `{calibration.command}` |"
+        )
+    lines.append("")
+    fitted_on = {c.fitted_on for c in calibrations.values()}
+    summary: list[str] = []
+    for ideal, calibrated in pairs:
+        spec = ideal.spec
+        role = "calibration table" if spec.name in fitted_on else "held out"
+        lines += [
+            f"### {spec.name} ({', '.join(spec.seed_tables)}: {role})",
+            "",
+            "| law | trajectory | seed units, ideal | seed units, calibrated | tuned, ideal | tuned, calibrated |",
+            "|---|---|---|---|---|---|",
+        ]
+        for law in spec.laws:
+            rows = {
+                (stand, kind): law_factors(outcome, law.name, kind)
+                for stand, outcome in (("ideal", ideal), ("calibrated", calibrated))
+                for kind in (SEED_UNITS, TUNED)
+            }
+            if not rows[("ideal", TUNED)]:
+                continue
+            for trajectory in rows[("ideal", TUNED)]:
+                cells = [
+                    _factor_text(rows[(stand, kind)].get(trajectory, {}))
+                    if law.seed_units_gains is not None or kind == TUNED
+                    else "–"
+                    for kind in (SEED_UNITS, TUNED)
+                    for stand in ("ideal", "calibrated")
+                ]
+                lines.append(f"| {law.name} | {trajectory} | " + " | ".join(cells) + " |")
+            worst_seed = max(
+                (worst_factor(r) for r in rows[("calibrated", SEED_UNITS)].values()), default=math.inf
+            )
+            worst_tuned = max(
+                (worst_factor(r) for r in rows[("calibrated", TUNED)].values()), default=math.inf
+            )
+            if law.seed_units_gains is not None:
+                if (spec.name, law.name) in MUST_TRACK:
+                    verdict = "within" if worst_seed <= WITHIN_SEED_UNITS else "**misses**"
+                    summary.append(
+                        f"- {spec.name}/{law.name}, seed gains on the calibrated stand: worst factor "
+                        f"{worst_seed:.3g}, {verdict} the factor {WITHIN_SEED_UNITS:g} on every trajectory."
+                    )
+                else:
+                    best_ideal = max(
+                        (worst_factor(r) for r in rows[("ideal", SEED_UNITS)].values()), default=math.inf
+                    )
+                    summary.append(
+                        f"- {spec.name}/{law.name}, seed gains: best worst-factor {min(worst_seed, best_ideal):.3g} "
+                        f"(calibrated {worst_seed:.3g}, ideal {best_ideal:.3g}); the reason: {law.seed_units_notes}"
+                    )
+            if spec.name not in fitted_on:
+                verdict = "within" if worst_tuned <= WITHIN_TUNED else "**misses**"
+                summary.append(
+                    f"- {spec.name}/{law.name} (held out), tuned on the calibrated stand: worst factor "
+                    f"{worst_tuned:.3g}, {verdict} the factor {WITHIN_TUNED:g}."
+                )
+        lines.append("")
+        claims = [c for c in spec.claims if c.kind == "lower"]
+        if claims:
+            lines += [
+                "| the seed's ordering | seed units, ideal | seed units, calibrated | tuned, ideal | tuned, calibrated |",
+                "|---|---|---|---|---|",
+            ]
+            for claim in claims:
+                cells = [
+                    claim_verdict(outcome, claim, kind)[0]
+                    for kind in (SEED_UNITS, TUNED)
+                    for outcome in (ideal, calibrated)
+                ]
+                lines.append(f"| {claim.text} | " + " | ".join(cells) + " |")
+            lines.append("")
+    return lines + ["### What the calibrated stand shows", "", *summary, ""]

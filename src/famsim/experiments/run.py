@@ -9,6 +9,7 @@ that fails is kept, with its status and message, and its metrics over the part i
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -24,6 +25,9 @@ from famsim.experiments.tuning import LIMITS, Evaluation, TuningResult, tune
 from famsim.metrics import apparent_stiffness, command_activity, rms_error, tracking_metrics
 
 SEED, TUNED = "seed", "tuned"
+SEED_UNITS = "seed-units"
+"""The seed's printed gains read in the seed's units (inch, lbf, the mm bracket: issue 14);
+``SEED`` keeps the reading the files have always had (each printed number in SI)."""
 
 
 @dataclass
@@ -215,16 +219,36 @@ def tune_law(
     )
 
 
+def _gain_sets(law: LawRun) -> int:
+    return 1 + (law.seed_gains is not None) + (law.seed_units_gains is not None)
+
+
 def work_units(spec: ExperimentSpec) -> int:
     """Units of progress of :func:`run_experiment`: tuning evaluations and runs."""
-    runs = sum((2 if law.seed_gains is not None else 1) * len(spec.trajectories) for law in spec.laws)
+    runs = sum(_gain_sets(law) * len(spec.trajectories) for law in spec.laws)
     return sum(law.tuning_evaluations for law in spec.laws) + runs
+
+
+def warm_started(spec: ExperimentSpec, tunings: dict[str, TuningResult], evaluations: int) -> ExperimentSpec:
+    """``spec`` with each law's tuning starting where ``tunings`` (another stand's) ended,
+    with a budget of ``evaluations`` runs and a small global stage: the short re-tuning of
+    a law on a changed stand (the calibrated one, :mod:`famsim.calibrate`)."""
+    laws = tuple(
+        dataclasses.replace(
+            law,
+            tuning_start=tunings[law.name].gains if law.name in tunings else law.tuning_start,
+            tuning_evaluations=min(law.tuning_evaluations, evaluations),
+            tuning_starts=min(law.tuning_starts, 4),
+        )
+        for law in spec.laws
+    )
+    return dataclasses.replace(spec, laws=laws)
 
 
 def run_experiment(
     spec: ExperimentSpec, *, workers: int = 2, on_progress: Callable[[int, str], None] | None = None
 ) -> ExperimentOutcome:
-    """Tune every law, then run every (law, trajectory) with seed and tuned gains.
+    """Tune every law, then run every (law, trajectory) with seed, seed-units and tuned gains.
 
     ``on_progress(units, what)`` is called as work completes (units sum to
     :func:`work_units` at most).
@@ -250,6 +274,8 @@ def run_experiment(
         for trajectory in spec.trajectories:
             if law.seed_gains is not None:
                 jobs.append((law, trajectory, law.seed_gains, SEED))
+            if law.seed_units_gains is not None:
+                jobs.append((law, trajectory, law.seed_units_gains, SEED_UNITS))
             jobs.append((law, trajectory, tunings[law.name].gains, TUNED))
 
     def run(job: tuple) -> RunOutcome:

@@ -9,14 +9,17 @@ and changes its trajectory, law, gains, sensors or plant. Tables:
                   trajectory the tuning runs on)
 ``[stand]``       ``plant`` and ``model`` (preset names or TOML paths, relative to the file),
                   ``sample_period``, ``integrator_step``, ``method``, ``valve_bandwidth``,
-                  ``noise_seed``
+                  ``noise_seed``, ``realistic`` (every stand effect left off at its typical
+                  value, :func:`famsim.stand.realistic_stand`), ``calibration`` (the actuator
+                  whose calibrated stand, :mod:`famsim.calibrate`, the file's runs also use)
 ``[sensors]``     :class:`famsim.signal.SensorSettings` fields with units
 ``[estimator]``   :class:`famsim.signal.EstimatorSettings` fields with units
 ``[[trajectories]]``  ``name``, ``label``, ``kind`` and the kind's fields; optional ``pushes``
 ``[[laws]]``      ``name`` (the run's label), ``law`` (:data:`famsim.control.LAWS`), ``label``,
                   ``reaching`` (of the tuned law; default the seed's 6.29, "proportional"),
                   ``seed_reaching`` (the form the seed's gain units imply), optional ``model``; ``[laws.seed_gains]`` (as the seed prints
-                  them, converted here), ``seed_gain_notes``; ``[laws.tuning]`` ``start``, ``free`` and ``max_evaluations`` (default 60)
+                  them, converted here), ``seed_gain_notes``; ``[laws.seed_units_gains]`` (the printed numbers read in
+                  the seed's units: inch, lbf, the mm bracket) and ``seed_units_notes``; ``[laws.tuning]`` ``start``, ``free`` and ``max_evaluations`` (default 60)
 ``[[reported]]``  the seed's numbers: ``trajectory``, ``law`` and metrics with units
 ``[[claims]]``    the seed's claims as checks (see :class:`Claim`)
 """
@@ -122,6 +125,8 @@ class LawRun:
     model_name: str | None
     tuning_evaluations: int = 80
     tuning_starts: int = 12  # gain sets of the tuning's global stage
+    seed_units_gains: Gains | None = None  # the seed's printed gains read in the seed's units (issue 14)
+    seed_units_notes: str = ""  # the reading and its evidence
 
 
 @dataclass(frozen=True)
@@ -174,6 +179,7 @@ class ExperimentSpec:
     claims: tuple[Claim, ...] = ()
     document: dict = field(default_factory=dict, repr=False)
     warnings: tuple[str, ...] = ()  # from the checks before any run (famsim.preflight), each naming its fix
+    calibration: str = ""  # the stand calibration this file's stand takes (famsim.calibrate), "" for none
 
     # the stand's settings under the names experiment code has always used
     sample_period = property(lambda self: self.stand.sample_period, doc="[s] the controller's sample period")
@@ -206,6 +212,8 @@ _TABLE_KEYS: dict[str, tuple[str, ...]] = {
         "method",
         "valve_bandwidth",
         "noise_seed",
+        "realistic",
+        "calibration",
     ),
     "sensors": tuple(entry.key for entry in declared_fields(SensorSettings)),
     "estimator": tuple(
@@ -481,6 +489,8 @@ def _law(
             "model",
             "seed_gains",
             "seed_gain_notes",
+            "seed_units_gains",
+            "seed_units_notes",
             "tuning",
         },
         where,
@@ -509,6 +519,11 @@ def _law(
     seed_gains = (
         gains_from_table(table["seed_gains"], law, seed_reaching, f"{where}.seed_gains")
         if "seed_gains" in table
+        else None
+    )
+    seed_units_gains = (
+        gains_from_table(table["seed_units_gains"], law, seed_reaching, f"{where}.seed_units_gains")
+        if "seed_units_gains" in table
         else None
     )
     tuning = _require(table, "tuning", where, '{ start = { ... }, free = ["lam", "eta"] }')
@@ -552,6 +567,8 @@ def _law(
         model_name,
         evaluations,
         starts,
+        seed_units_gains,
+        _text(table, "seed_units_notes", where, ""),
     )
 
 
@@ -686,6 +703,14 @@ def _parse(document: dict[str, Any], source: str, folder: Path | None) -> Experi
         sensors = SensorSettings(**sensor_values)
     except ValueError as error:  # "sensor position_noise must be zero or positive ..."
         raise ConfigError(f"`sensors`: {error}; correct it") from None
+    realistic = stand.get("realistic", False)
+    if not isinstance(realistic, bool):
+        raise ConfigError(f"`stand.realistic` ({realistic!r}) must be true or false")
+    if realistic:  # every stand effect the file leaves off at its typical value (famsim.stand)
+        from famsim.stand import realistic_stand
+
+        plant, sensors = realistic_stand(plant, sensors)
+    calibration = _text(stand, "calibration", "stand", "")
 
     estimator_table = document.get("estimator", {})
     estimator_values: dict[str, Any] = {}
@@ -784,6 +809,7 @@ def _parse(document: dict[str, Any], source: str, folder: Path | None) -> Experi
         claims=claims,
         document=document,
         warnings=tuple(warnings),
+        calibration=calibration,
     )
 
 

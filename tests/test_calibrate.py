@@ -1,0 +1,110 @@
+"""The calibrated stand (issue 14): the seed's gains in the seed's units, the shipped
+calibration, and the calibrated stand built from it. No closed-loop run here: the fit itself
+is `famsim calibrate`'s, and reproduce's report judges it."""
+
+import math
+import tomllib
+
+import pytest
+
+from famsim.calibrate import (
+    ACTUATORS,
+    GRID,
+    actuator_of,
+    calibrated_spec,
+    calibrated_stand,
+    calibration_path,
+    factors,
+    load_calibrations,
+)
+from famsim.cli import main
+from famsim.config import ConfigError
+from famsim.experiments.report import worst_factor
+from famsim.experiments.spec import builtin_path, load_experiment, parse_experiment
+
+INCH, LBF = 0.0254, 4.4482216152605
+
+
+def _law(spec, name):
+    return next(law for law in spec.laws if law.name == name)
+
+
+def test_the_seed_units_readings():
+    lic = _law(load_experiment("ham-impedance"), "lic").seed_units_gains
+    assert lic.kp == pytest.approx(20.0 / LBF)  # 20 V/lbf = 4.5 V/N
+    assert lic.virtual_stiffness == pytest.approx(5 * LBF / INCH)  # 5 lbf/in = 875.6 N/m (seed: 0.876 N/mm)
+    assert lic.virtual_damping == pytest.approx(0.01 * LBF / INCH)
+    pid = _law(load_experiment("ham-position"), "pid").seed_units_gains
+    assert pid.kp == pytest.approx(100.0 / INCH) and pid.ki == pytest.approx(2.0 / INCH)
+    seed = _law(load_experiment("ham-position"), "pid").seed_gains
+    assert pid.kp == pytest.approx(seed.kp, rel=1e-3)  # the printed 3.94 V/mm is 100 V/in, rounded
+    smc = _law(load_experiment("pam-case-study-1"), "smc")
+    assert smc.seed_units_gains.kp == pytest.approx(1000 * smc.seed_gains.kp)  # the mm bracket
+    assert smc.seed_units_gains.eta == pytest.approx(smc.seed_gains.eta)  # 1 in/s^3 = 25.4 mm/s^3
+    ham = _law(load_experiment("ham-position"), "smc")
+    assert ham.seed_units_gains.kp == pytest.approx(1000 * ham.seed_gains.kp)
+
+
+def test_the_shipped_calibration_is_complete_and_on_the_grid():
+    calibrations = load_calibrations()
+    assert set(calibrations) == set(ACTUATORS)
+    for actuator, calibration in calibrations.items():
+        assert calibration.fitted_on == ACTUATORS[actuator]
+        assert calibration.command.startswith(f"famsim calibrate {ACTUATORS[actuator]}")
+        for key, value in calibration.values.items():
+            assert value in GRID[key]
+    # its TOML round-trips
+    text = "\n".join(c.to_toml() for c in calibrations.values())
+    assert set(tomllib.loads(text)) == set(ACTUATORS)
+    assert calibration_path().is_file()
+
+
+def test_the_calibrated_stand_is_the_realistic_one_with_the_fit():
+    spec = load_experiment("ham-position")
+    values = {"valve_capacity": 2.0, "valve_bandwidth": 40.0, "valve_dead_band": 0.5}
+    stand = calibrated_stand(spec, values)
+    assert stand.plant.valve.max_area == pytest.approx(2.0 * spec.plant.valve.max_area)
+    assert stand.plant.valve.bandwidth == 40.0 and stand.valve_bandwidth == 40.0
+    assert stand.sensors.valve_dead_band == 0.5
+    assert stand.sensors.valve_hysteresis > 0.0 and stand.sensors.timing_jitter > 0.0
+    assert stand.plant.valve.flow_asymmetry == 0.1
+    assert stand.stand.plant is stand.plant  # one plant for the runner and the stand's record
+    # the ideal file is untouched
+    assert spec.plant.valve.flow_asymmetry == 0.0 and spec.sensors.valve_hysteresis == 0.0
+    assert calibrated_spec(spec) is not None
+
+
+def test_factors_and_the_worst_one():
+    spec = load_experiment("ham-position")
+    ratios = factors(spec, "pid", "sine-0.25", {"rms_error_m": 0.514e-3, "max_abs_error_m": 0.2885e-3})
+    assert ratios == pytest.approx({"rms_error_m": 2.0, "max_abs_error_m": 0.5})  # seed: 0.257, 0.577 mm
+    assert "mean_error_m" not in factors(
+        spec, "pid", "sine-0.25", {"mean_error_m": -1e-4}
+    )  # signed: no factor
+    assert worst_factor({"a": 0.25, "b": 3.0}) == 4.0
+    assert math.isinf(worst_factor({}))
+
+
+def test_held_out_files_name_their_calibration_table():
+    with pytest.raises(ConfigError, match="ham-impedance"):
+        actuator_of("ham-position")
+    assert actuator_of("pam-case-study-1") == "pam"
+
+
+def test_calibrate_refuses_a_file_without_a_table(capsys):
+    assert main(["calibrate", "pam-case-study-2", "--out", "unused"]) == 2
+    assert "pam-case-study-1" in capsys.readouterr().err
+
+
+def test_realistic_stand_setting_in_a_file():
+    document = tomllib.loads(builtin_path("pam-case-study-1").read_text(encoding="utf-8"))
+    document["stand"]["realistic"] = True
+    spec = parse_experiment(document, "test", builtin_path("pam-case-study-1").parent)
+    assert spec.sensors.valve_dead_band == 0.2 and spec.plant.valve.supply_droop == 0.05
+    document["stand"]["realistic"] = "yes"
+    with pytest.raises(ConfigError, match="stand.realistic"):
+        parse_experiment(document, "test", builtin_path("pam-case-study-1").parent)
+    document["stand"]["realistic"] = False
+    document["stand"]["calibration"] = "nope"
+    with pytest.raises(ConfigError, match="stand.calibration"):
+        calibrated_spec(parse_experiment(document, "test", builtin_path("pam-case-study-1").parent))
