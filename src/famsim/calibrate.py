@@ -195,13 +195,23 @@ def score(spec: ExperimentSpec, values: dict[str, float], laws: tuple[str, ...] 
             return math.inf, {}
         ratio = factors(candidate, law.name, trajectory.name, outcome.metrics)
         found[(law.name, trajectory.name)] = ratio
-        logs += [math.log(f) ** 2 for f in ratio.values()]
+        skipped = NOT_FITTED.get(spec.name, set())
+        logs += [math.log(f) ** 2 for key, f in ratio.items() if (trajectory.name, key) not in skipped]
     return (sum(logs) / len(logs) if logs else math.inf), found
 
 
-CALIBRATION_LAWS = {"pam": ("smc", "qsmc"), "ham": ("lic",)}
-"""The laws whose seed-units gains the fit runs: those with a reading the evidence supports
-(the HAM's SMIC has none, :mod:`famsim.experiments.data` ham-impedance's notes)."""
+NOT_FITTED = {"ham-impedance": {("setpoint", "lag_s"), ("setpoint", "settling_time_s")}}
+"""Metrics of a calibration table the fit leaves out, with the reason: the seed measures the
+HAM's set-point lag and settling time "when the system powers on after 10 seconds" (7.2.1),
+from the hydraulic supply's start, which no stand model here has (famsim's supply is at
+pressure from the start). Fitting the valve to them would make the valve stand in for the
+power unit's start-up; the report still shows their factors."""
+
+CALIBRATION_LAWS = {"pam": ("smc",), "ham": ("lic",)}
+"""The laws whose seed-units gains the fit runs: those with a reading the evidence supports.
+The qSMC of table 7.1 and the SMIC of table 7.5 have none (their seed gains do not track under
+any reading tried, on any candidate stand: the report gives their best factors), so fitting the
+stand to them would fit the stand to a misreading of their gains."""
 
 
 def calibrate(
