@@ -108,3 +108,40 @@ def test_realistic_stand_setting_in_a_file():
     document["stand"]["calibration"] = "nope"
     with pytest.raises(ConfigError, match="stand.calibration"):
         calibrated_spec(parse_experiment(document, "test", builtin_path("pam-case-study-1").parent))
+
+
+def _outcome(spec, scale):
+    """An outcome whose every run reports the seed's numbers times ``scale`` (no run made)."""
+    from famsim.experiments.run import SEED_UNITS, TUNED, ExperimentOutcome, RunOutcome
+
+    runs = []
+    for reported in spec.reported:
+        law = _law(spec, reported.law)
+        for kind, gains in ((SEED_UNITS, law.seed_units_gains), (TUNED, law.tuning_start)):
+            metrics = {k: v * scale[kind] for k, v in reported.metrics.items()}
+            runs.append(
+                RunOutcome(spec.name, law.name, reported.trajectory, kind, gains, "success", "", metrics)
+            )
+    return ExperimentOutcome(spec, runs, {}, 0.0)
+
+
+def test_the_report_judges_the_factors_it_is_given():
+    from famsim.experiments.report import render_calibration
+    from famsim.experiments.run import SEED_UNITS, TUNED
+
+    spec = load_experiment("ham-position")  # held out, PID and SMC both must track
+    ideal = _outcome(spec, {SEED_UNITS: 1.5, TUNED: 0.1})
+    calibrated = _outcome(spec, {SEED_UNITS: 2.5, TUNED: 0.5})
+    text = "\n".join(render_calibration([(ideal, calibrated)], load_calibrations()))
+    assert (
+        "ham-position/pid, seed gains on the calibrated stand: worst factor 2.5, **misses** the factor 2 on sine-0.25 (x2.5)"
+        in text
+    )
+    assert (
+        "ham-position/smc (held out), tuned on the calibrated stand: worst factor 2, within the factor 3"
+        in text
+    )
+    assert "| pid | sine-0.25 | rms error x1.5, max abs error x1.5 | rms error x2.5" in text
+    # each law at the same multiple of its own seed numbers: the seed's ordering carries over
+    row = "| SMC lowers RMS error against PID on every HAM position trajectory. | holds | holds | holds | holds |"
+    assert row in text

@@ -548,6 +548,33 @@ def law_factors(outcome: ExperimentOutcome, law: str, gains_kind: str) -> dict[s
     return found
 
 
+def _within_text(rows: dict[str, dict[str, float]], limit: float, experiment: str) -> str:
+    """Which trajectories are within ``limit`` (every metric) and which miss, and by what;
+    metrics the calibration left out (:data:`famsim.calibrate.NOT_FITTED`) are named."""
+    from famsim.calibrate import NOT_FITTED
+
+    skipped = NOT_FITTED.get(experiment, set())
+    misses = [
+        f"{trajectory} (x{worst_factor(ratios):.3g})"
+        for trajectory, ratios in rows.items()
+        if worst_factor(ratios) > limit
+    ]
+    if not misses:
+        return f"within the factor {limit:g} on every trajectory"
+    text = f"**misses** the factor {limit:g} on {', '.join(misses)}; within it on {len(rows) - len(misses)} of {len(rows)}"
+    unfitted = {
+        trajectory: {k: v for k, v in ratios.items() if (trajectory, k) not in skipped}
+        for trajectory, ratios in rows.items()
+    }
+    if skipped and unfitted != rows:
+        rest = max((worst_factor(r) for r in unfitted.values()), default=math.inf)
+        text += (
+            f" (without the power-on metrics the fit leaves out, {', '.join(sorted(k for _, k in skipped))}: "
+            f"worst x{rest:.3g})"
+        )
+    return text
+
+
 def _factor_text(ratios: dict[str, float]) -> str:
     if not ratios:
         return "fails"
@@ -573,7 +600,8 @@ def render_calibration(
         f"({', '.join(f'{a}: {n}' for a, n in ACTUATORS.items())}) with the seed's gains. The other tables are "
         "held out. Gains are never fitted to the seed's numbers: the tuned gains are tuned on the calibrated "
         "stand by famsim's procedure (a short search from the ideal stand's tuned gains). A factor is "
-        "famsim's metric over the seed's (x1 is the seed's number).",
+        "famsim's metric over the seed's (x1 is the seed's number). The calibrated stand's tunings and runs "
+        f"took {sum(c.elapsed for _, c in pairs):.1f} s of this reproduction.",
         "",
         "| actuator | fitted on | "
         + " | ".join(f"{k} [{UNITS[k]}]" if UNITS[k] else k for k in GRID)
@@ -615,18 +643,15 @@ def render_calibration(
                     for stand in ("ideal", "calibrated")
                 ]
                 lines.append(f"| {law.name} | {trajectory} | " + " | ".join(cells) + " |")
-            worst_seed = max(
-                (worst_factor(r) for r in rows[("calibrated", SEED_UNITS)].values()), default=math.inf
-            )
-            worst_tuned = max(
-                (worst_factor(r) for r in rows[("calibrated", TUNED)].values()), default=math.inf
-            )
+            seed_rows = rows[("calibrated", SEED_UNITS)]
+            tuned_rows = rows[("calibrated", TUNED)]
+            worst_seed = max((worst_factor(r) for r in seed_rows.values()), default=math.inf)
+            worst_tuned = max((worst_factor(r) for r in tuned_rows.values()), default=math.inf)
             if law.seed_units_gains is not None:
                 if (spec.name, law.name) in MUST_TRACK:
-                    verdict = "within" if worst_seed <= WITHIN_SEED_UNITS else "**misses**"
                     summary.append(
                         f"- {spec.name}/{law.name}, seed gains on the calibrated stand: worst factor "
-                        f"{worst_seed:.3g}, {verdict} the factor {WITHIN_SEED_UNITS:g} on every trajectory."
+                        f"{worst_seed:.3g}, {_within_text(seed_rows, WITHIN_SEED_UNITS, spec.name)}."
                     )
                 else:
                     best_ideal = max(
@@ -637,10 +662,9 @@ def render_calibration(
                         f"(calibrated {worst_seed:.3g}, ideal {best_ideal:.3g}); the reason: {law.seed_units_notes}"
                     )
             if spec.name not in fitted_on:
-                verdict = "within" if worst_tuned <= WITHIN_TUNED else "**misses**"
                 summary.append(
                     f"- {spec.name}/{law.name} (held out), tuned on the calibrated stand: worst factor "
-                    f"{worst_tuned:.3g}, {verdict} the factor {WITHIN_TUNED:g}."
+                    f"{worst_tuned:.3g}, {_within_text(tuned_rows, WITHIN_TUNED, spec.name)}."
                 )
         lines.append("")
         claims = [c for c in spec.claims if c.kind == "lower"]
