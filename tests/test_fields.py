@@ -51,7 +51,11 @@ def test_each_model_choice_needs_the_keys_the_physics_uses():
     assert {key: set(value) for key, value in config.REQUIRED_BY_CHOICE.items()} == expected
     assert set(config.OPTIONAL_BY_CHOICE[("fluid", "pneumatic")]) == {"gas_constant"}
     assert set(config.OPTIONAL_BY_CHOICE[("fluid", "hydraulic")]) == {"air_fraction"}
-    assert set(config.OPTIONAL_BY_CHOICE[("valve", "orifice")]) == {"bandwidth"}
+    assert set(config.OPTIONAL_BY_CHOICE[("valve", "orifice")]) == {
+        "bandwidth",
+        "flow_asymmetry",
+        "supply_droop",
+    }
 
 
 def test_every_declared_key_is_read_with_its_unit():
