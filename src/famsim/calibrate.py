@@ -322,19 +322,23 @@ def run_calibrated(outcomes: list, out: Path | None = None, *, workers: int = 2)
     are skipped), its laws tuned there from the ideal stand's tuned gains: ``(ideal,
     calibrated)`` pairs; with ``out``, every calibrated run into ``out/calibrated.json``."""
     from famsim.experiments.report import results_document
-    from famsim.experiments.run import run_experiment, warm_started
+    from famsim.experiments.run import run_experiment, warm_started, work_units
     from famsim.files import write_json
+    from famsim.progress import Progress
 
     calibrations = load_calibrations()
-    pairs = []
+    jobs = []
     for outcome in outcomes:
         spec = calibrated_spec(outcome.spec, calibrations)
-        if spec is None:
-            continue
-        calibrated = run_experiment(
-            warm_started(spec, outcome.tunings, CALIBRATED_EVALUATIONS), workers=workers
-        )
-        pairs.append((outcome, calibrated))
+        if spec is not None:
+            jobs.append((outcome, warm_started(spec, outcome.tunings, CALIBRATED_EVALUATIONS)))
+    pairs = []
+    with Progress(sum(work_units(spec) for _, spec in jobs), "calibrated stand") as progress:
+        for outcome, spec in jobs:
+            calibrated = run_experiment(
+                spec, workers=workers, on_progress=lambda count, what: progress.advance(what, count)
+            )
+            pairs.append((outcome, calibrated))
     if out is not None:
         write_json(Path(out) / "calibrated.json", results_document([c for _, c in pairs]))
     return pairs
