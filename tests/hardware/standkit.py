@@ -10,6 +10,8 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+import pytest
+
 from famsim.experiments.spec import builtin_path
 
 SHORT_TRAJECTORY = """[[trajectories]]
@@ -94,3 +96,11 @@ def stop_servers(servers: dict[str, Server]) -> None:
         if server.process.poll() is None:
             server.process.kill()
             server.process.communicate()
+
+
+@pytest.fixture(scope="module")
+def experiment(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The short experiment file the stand tests run (a module's own copy). Defined here and
+    imported by the test modules, not in a conftest.py: a second conftest module would shadow
+    tests/conftest.py, which other test modules import helpers from by name."""
+    return short_experiment(tmp_path_factory.mktemp("stand"))

@@ -18,12 +18,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import standkit
 from standkit import famsim_command, short_experiment, start_servers, stop_servers
 
 from famsim.cli import main
 from famsim.data import read_dynamic
 from famsim.experiments.run import outcome_of
 from famsim.experiments.spec import load_experiment
+
+experiment = (
+    standkit.experiment
+)  # the short experiment file, a fixture (standkit.py says why not conftest.py)
 
 TIMING_KEYS = (
     "samples",

@@ -8,9 +8,14 @@ import threading
 from pathlib import Path
 
 import pytest
+import standkit
 
 from famsim.cli import main
 from famsim.hardware import protocol as wire
+
+experiment = (
+    standkit.experiment
+)  # the short experiment file, a fixture (standkit.py says why not conftest.py)
 
 
 def stand_run(capsys, experiment: Path, device: str, out: Path, *options: str) -> tuple[int, str]:
