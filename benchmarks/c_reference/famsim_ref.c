@@ -76,6 +76,7 @@ typedef struct {
     double contraction_stop;
     /* refused when set */
     double mullins_r;
+    double flow_asymmetry, supply_droop; /* the realistic stand's valve effects: refused unless 0 */
     int ends_model;
     /* parameter-only subexpressions, computed once by derive() (used by the specialised build) */
     double per_area, braid_stiffness, braid_volume_denominator, hoop_denominator_squared, rubber_volume;
@@ -765,6 +766,7 @@ static const Field PLANT_FIELDS[] = {
     D("load.environment_rest_contraction", environment_rest_contraction), D("load.gravity_force", gravity_force),
     I("load.disturbance_times_count", disturbance_count), D("contraction_stop", contraction_stop),
     D("mullins.r", mullins_r), I("ends.model", ends_model),
+    D("valve.flow_asymmetry", flow_asymmetry), D("valve.supply_droop", supply_droop),
 };
 #define PLANT_FIELD_COUNT (sizeof(PLANT_FIELDS) / sizeof(PLANT_FIELDS[0]))
 
@@ -867,6 +869,8 @@ static void check_supported(const Plant *p, const char *which)
     if (p->tube_model == PIECEWISE) fail("the piecewise tube is not in this reference: ", which);
     if (p->mullins_r > 0.0) fail("Mullins softening is not in this reference: ", which);
     if (p->ends_model != 0) fail("end effects are not in this reference: ", which);
+    if (p->flow_asymmetry != 0.0 || p->supply_droop != 0.0)
+        fail("the valve's fill/vent asymmetry and supply droop are not in this reference: ", which);
 }
 
 static void read_case(const char *path, Case *cs)
@@ -895,10 +899,12 @@ static void read_case(const char *path, Case *cs)
         else if (strcmp(key, "z0") == 0)
             read_numbers(file, key, cs->z0, 4);
         else if (strcmp(key, "sensors") == 0) {
-            double sensors[7];
-            read_numbers(file, key, sensors, 7);
+            double sensors[11];
+            read_numbers(file, key, sensors, 11);
             if (sensors[1] != 0.0 || sensors[3] != 0.0 || sensors[5] != 0.0)
                 fail("sensor noise is not in this reference", NULL);
+            if (sensors[7] != 0.0 || sensors[8] != 0.0 || sensors[9] != 0.0 || sensors[10] != 0.0)
+                fail("the DAC step, valve dead band, hysteresis and timing jitter are not in this reference", NULL);
             cs->position_resolution = sensors[0];
             cs->pressure_resolution = sensors[2];
             cs->force_resolution = sensors[4];

@@ -30,6 +30,10 @@ experiment = (
     standkit.experiment
 )  # the short experiment file, a fixture (standkit.py says why not conftest.py)
 
+LATE_SHARE_COMPARED = 0.005
+"""[-] the largest share of late samples (missed deadlines plus missing measurements) at which the
+stand's RMS error is compared with famsim run's; beyond it the test skips and names the numbers."""
+
 TIMING_KEYS = (
     "samples",
     "period_p50_s",
@@ -88,7 +92,10 @@ def test_hil_qsmc_tracks_as_famsim_run_does(tracked, servers, experiment):
     comparison = json.loads((out / "comparison.json").read_text())
     timing = json.loads((out / "timing.json").read_text())
     late = timing["missed_deadlines"] + timing["measurements_missing"]
-    if late > 0.05 * timing["samples"]:  # the claim is about a loop that keeps its deadlines
+    # the claim is about a loop that keeps its deadlines: the tuned law's few-um error is so
+    # sensitive to late commands that 2% of them (34 missed, 20 missing of 2755, with another
+    # process busy on the second core) raised its RMS by 38%
+    if late > LATE_SHARE_COMPARED * timing["samples"]:
         pytest.skip(
             f"this machine kept too few deadlines for the comparison ({late} of {timing['samples']} samples "
             f"late, real-time priority {timing['realtime_priority']}); RMS {comparison}"
