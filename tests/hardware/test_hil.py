@@ -30,7 +30,7 @@ experiment = (
     standkit.experiment
 )  # the short experiment file, a fixture (standkit.py says why not conftest.py)
 
-LATE_SHARE_COMPARED = 0.005
+LATE_SHARE_COMPARED = 0.01
 """[-] the largest share of late samples (missed deadlines plus missing measurements) at which the
 stand's RMS error is compared with famsim run's; beyond it the test skips and names the numbers."""
 
@@ -94,7 +94,8 @@ def test_hil_qsmc_tracks_as_famsim_run_does(tracked, servers, experiment):
     late = timing["missed_deadlines"] + timing["measurements_missing"]
     # the claim is about a loop that keeps its deadlines: the tuned law's few-um error is so
     # sensitive to late commands that 2% of them (34 missed, 20 missing of 2755, with another
-    # process busy on the second core) raised its RMS by 38%
+    # process busy on the second core) raised its RMS by 38%, where 0.5% (15, quiet machine)
+    # raised it by 2%
     if late > LATE_SHARE_COMPARED * timing["samples"]:
         pytest.skip(
             f"this machine kept too few deadlines for the comparison ({late} of {timing['samples']} samples "
