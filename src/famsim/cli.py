@@ -718,8 +718,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     out = _output_folder(args.out)
     plant = load_plant(args.preset)
-    maps: list = []
-    tests, runs = read_measurements(args.data, maps)
+    tests, runs, maps = read_measurements(args.data)
     from famsim.budget import recorded_run_steps
     from famsim.identify import MAX_INTEGRATOR_STEP
 

@@ -976,12 +976,11 @@ def fit_report_lines(fit: FitResult) -> list[str]:
 # ---- famsim compare --------------------------------------------------------------------------
 
 
-def read_measurements(
-    paths: Sequence[str], maps: list | None = None
-) -> tuple[list[QuasiStaticData], list[DynamicData]]:
-    """Every file read and checked before any work (a bad one stops all, nothing written).
-    Force maps (quasi-static files with a force column) are refused unless a list ``maps`` is
-    given to collect them into (:class:`famsim.data.ForceMapData`)."""
+def read_measurements(paths: Sequence[str]) -> tuple[list[QuasiStaticData], list[DynamicData], list]:
+    """``(tests, runs, maps)``: the load-at-equilibrium tests, the dynamic runs and the force
+    maps (:class:`famsim.data.ForceMapData`, quasi-static files with a force column) among
+    ``paths``, every file read and checked before any work (a bad one stops all, nothing
+    written)."""
     from famsim.data import (
         DataKind,
         detect_kind,
@@ -993,14 +992,15 @@ def read_measurements(
 
     tests: list[QuasiStaticData] = []
     runs: list[DynamicData] = []
+    maps: list = []
     for path in paths:
         if detect_kind(path) == DataKind.DYNAMIC:
             runs.append(read_dynamic(path))
-        elif maps is not None and is_force_map(path):
+        elif is_force_map(path):
             maps.append(read_force_map(path))
         else:
             tests.append(read_quasi_static(path))
-    return tests, runs
+    return tests, runs, maps
 
 
 def compare(
