@@ -2,12 +2,15 @@
 
 Each simulator is a subprocess started with the others (module fixture); each run is a few
 seconds of real time. Nothing here asserts timing: a loaded machine makes a run late, and
-what is asserted holds for a late run too (the watchdog's 20 samples, the 10% band).
+what is asserted holds for a late run too (the watchdog's 20 samples). The comparisons with
+``famsim run`` (tracking, fitting the log back) run against a ``--lockstep`` stand, whose
+samples wait for the host's answers, so that a late loop cannot move them.
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import io
 import json
 import re
@@ -30,10 +33,6 @@ experiment = (
     standkit.experiment
 )  # the short experiment file, a fixture (standkit.py says why not conftest.py)
 
-LATE_SHARE_COMPARED = 0.01
-"""[-] the largest share of late samples (missed deadlines plus missing measurements) at which the
-stand's RMS error is compared with famsim run's; beyond it the test skips and names the numbers."""
-
 TIMING_KEYS = (
     "samples",
     "period_p50_s",
@@ -51,7 +50,7 @@ def servers(experiment: Path):
     started = start_servers(
         experiment,
         {
-            "track": [],
+            "track": ["--lockstep"],
             "watchdog": ["--loss", "0.05", "--silence", "1 s,50 ms", "--wire-seed", "3"],
             "limit": [],
             # two sessions at once, so off the cores the others are pinned to, with timeouts
@@ -84,34 +83,40 @@ def tracked(servers, experiment, tmp_path_factory):
 
 
 def test_hil_qsmc_tracks_as_famsim_run_does(tracked, servers, experiment):
-    """Its RMS error within 10% of famsim run's simulation of the same file and seed."""
+    """Through the wire to a lockstep stand, the tuned qSMC acts exactly as in famsim run's
+    simulation of the same file and seed: the same command at every sample, the stand's
+    encoder reading the simulation's contraction to the count, and so an RMS error within 1%
+    (what remains is the encoder's rounding: famsim run scores the true contraction, a stand
+    can score only what it measures). On a stand that keeps its own clock the answer depends
+    on how many deadlines the machine keeps: benchmarks/bench_realtime.py measures that."""
     out, code, err = tracked
     assert code == 0, err
     summary = servers["track"].summary()
-    assert summary["ended_by"] == "the host stopped the run"
+    assert summary["ended_by"] == "the host stopped the run" and summary["lockstep"]
     comparison = json.loads((out / "comparison.json").read_text())
-    timing = json.loads((out / "timing.json").read_text())
-    late = timing["missed_deadlines"] + timing["measurements_missing"]
-    # the claim is about a loop that keeps its deadlines: the tuned law's few-um error is so
-    # sensitive to late commands that 2% of them (34 missed, 20 missing of 2755, with another
-    # process busy on the second core) raised its RMS by 38%, where 0.5% (15, quiet machine)
-    # raised it by 2%
-    if late > LATE_SHARE_COMPARED * timing["samples"]:
-        pytest.skip(
-            f"this machine kept too few deadlines for the comparison ({late} of {timing['samples']} samples "
-            f"late, real-time priority {timing['realtime_priority']}); RMS {comparison}"
-        )
-    assert abs(comparison["relative_difference"]) <= 0.10, comparison
-    # the run's entry has famsim run's keys and metrics
-    (entry,) = json.loads((out / "results.json").read_text())
     spec = load_experiment(experiment)
     law = spec.laws[0]
-    reference = outcome_of(spec, law, spec.trajectories[0], law.tuning_start, "tuned").to_dict()
+    (entry,) = json.loads((out / "results.json").read_text())
+    gains = dataclasses.replace(law.tuning_start, **entry["gain_values"])  # the run's tuned gains
+    simulated = outcome_of(spec, law, spec.trajectories[0], gains, "tuned")
+    log = read_dynamic(out / "log.parquet")
+    assert log.time.shape == simulated.result.time.shape
+    # each sample's held command answers the sample before, as the simulation's one-sample delay
+    np.testing.assert_allclose(log.command, simulated.result.command, rtol=0, atol=1e-12)
+    count = spec.sensors.position_resolution
+    assert count > 0
+    encoder = np.round(simulated.result.contraction / count) * count
+    np.testing.assert_allclose(log.contraction, encoder, rtol=0, atol=1e-15)
+    assert comparison["simulated_rms_error_m"] == pytest.approx(simulated.metrics["rms_error_m"], rel=1e-12)
+    assert abs(comparison["relative_difference"]) <= 0.01, comparison
+    # the run's entry has famsim run's keys and metrics
+    reference = simulated.to_dict()
     assert entry.keys() == reference.keys()
     assert entry["metrics"].keys() == reference["metrics"].keys()
     assert entry["status"] == "success"
     # it tracked: the comparison is not of two runs that sat still
     assert entry["metrics"]["rms_error_m"] < 0.1 * 5.4e-3 * 2
+    timing = json.loads((out / "timing.json").read_text())
     assert all(key in timing for key in TIMING_KEYS)
     assert timing["samples"] > 2700 and timing["stand_samples_received"] == 2751
     # the log is what famsim fit dynamic reads, the same in both formats
@@ -143,15 +148,6 @@ def test_the_hil_log_fits_back_to_the_simulators_parameters(tracked, experiment,
     simulated stand's damping, friction, valve area and dead volume within its intervals."""
     out, code, _ = tracked
     assert code == 0
-    timing = json.loads((out / "timing.json").read_text())
-    late = timing["missed_deadlines"] + timing["measurements_missing"]
-    if late > LATE_SHARE_COMPARED * timing["samples"]:
-        # seen once in a full suite: max_area 1.1e-4 relative off, outside its 9e-5 interval, on a run
-        # with more than 1% of its samples late (not yet explained: the log holds the commands the
-        # stand held)
-        pytest.skip(
-            f"the run kept too few deadlines ({late} of {timing['samples']} samples late) for the fit's claim"
-        )
     start = tmp_path / "start.toml"
     start.write_text(START_PRESET)
     fitted = tmp_path / "fitted.toml"

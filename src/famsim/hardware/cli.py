@@ -91,6 +91,12 @@ def add_stand_commands(commands: argparse._SubParsersAction, parser_class: type)
         "--wire-seed", type=int, default=0, help="seeds the wire's loss, jitter and reordering"
     )
     serve.add_argument("--no-realtime", action="store_true", help="do not pin or ask for SCHED_FIFO")
+    serve.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="take each sample only once the host has answered the one before (deterministic, "
+        "for checking a loop against famsim run; says nothing about timing)",
+    )
     serve.add_argument("--summary", default=None, help="also write the session's summary to this JSON file")
     serve.set_defaults(handler=cmd_stand_serve)
 
@@ -228,6 +234,7 @@ def cmd_stand_serve(args: argparse.Namespace) -> int:
         command_timeout=seconds(args.command_timeout, "--command-timeout"),
         idle_timeout=seconds(args.idle_timeout, "--idle-timeout"),
         realtime=not args.no_realtime,
+        lockstep=args.lockstep,
     )
     from famsim.simulate import steps_per_sample
 

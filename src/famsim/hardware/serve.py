@@ -10,6 +10,12 @@ is not simulated: it is the real one, the command answering sample ``k`` reachin
 before sample ``k + 1`` (one sample, as an experiment file's ``delay_samples = 1``), or
 later if the host or the wire is late.
 
+``lockstep`` trades the clock for determinism, for tests and for checking a host's loop
+against ``famsim run``: the stand then takes sample ``k + 1`` only once the command answering
+sample ``k`` is in (or its host has been silent for ``command_timeout``), so that every
+command acts exactly one sample after the measurement it answers, however late the host or
+the machine is. A real stand never waits; a lockstep run says nothing about timing.
+
 Impairments are injected on the wire (:class:`Impairments`): latency and jitter in both
 directions, packet loss, reordering (a datagram held one extra period) and silences (the
 stand sends nothing). When no command arrives for ``command_timeout`` the stand vents (every
@@ -66,8 +72,9 @@ class ServeSettings:
     """A simulated stand: the plant, its sensors, the sample period [s], integrator step
     ``dt`` [s] and ``method``, the noise ``seed``, the longest run ``duration`` [s], where it
     rests at the start ``initial_position`` [m], ``faults``, the wire's ``impairments``, the
-    ``command_timeout`` [s] after which it vents, and ``idle_timeout`` [s], how long it waits
-    for a host's hello before it gives up."""
+    ``command_timeout`` [s] after which it vents, ``idle_timeout`` [s], how long it waits
+    for a host's hello before it gives up, and ``lockstep``: wait for each sample's answer
+    instead of keeping the clock (the module's docstring says when that is wanted)."""
 
     plant: PlantParameters
     sensors: SensorSettings
@@ -82,6 +89,7 @@ class ServeSettings:
     command_timeout: float = 0.05
     idle_timeout: float = 30.0
     realtime: bool = True
+    lockstep: bool = False
 
 
 _STATUS = re.compile(r"status (\d+)")
@@ -114,6 +122,7 @@ class StandSimulator:
             "vent_time_s": None,
             "ended_by": None,
             "clock_slips": 0,
+            "lockstep": settings.lockstep,
         }
         self.host: tuple | None = None
 
@@ -191,6 +200,36 @@ class StandSimulator:
             else:
                 self._receive()
 
+    def _answer_in(self, sample: int) -> bool:
+        """Whether a command due now answers ``sample`` (or later), or vents or stops."""
+        now = time.monotonic_ns()
+        return any(
+            due <= now
+            and command.sequence > 0
+            and (command.answered >= sample or command.flags & (wire.FLAG_VENT | wire.FLAG_STOP))
+            for due, _, command in self.inbox
+        )
+
+    def _await_answer(self, sample: int, timeout_ns: int) -> bool:
+        """Lockstep: until a command answering ``sample`` is due, reading commands and sending
+        measurements meanwhile; False when none comes within ``timeout_ns``."""
+        give_up = time.monotonic_ns() + timeout_ns
+        while True:
+            self._receive()
+            self._flush()
+            if self._answer_in(sample):
+                return True
+            now = time.monotonic_ns()
+            if now >= give_up:
+                return False
+            wake = give_up
+            for due, _, _ in self.inbox:
+                wake = min(wake, due)
+            if self.outbox:
+                wake = min(wake, self.outbox[0][0])
+            if wake > now:
+                select.select([self.socket], [], [], (wake - now) * 1e-9)
+
     # ---- the run ------------------------------------------------------------------------------
     def serve(self) -> dict:
         """Wait for a host, run one session, return the summary (also what ``serve`` prints)."""
@@ -233,14 +272,20 @@ class StandSimulator:
         fault_windows = [(f.start, f.start + f.duration) for f in s.faults]
         start_ns = time.monotonic_ns()
         k = 0
+        lockstep_timeout_ns = int(s.command_timeout * 1e9)
         while True:
-            deadline = start_ns + k * period_ns
-            late = time.monotonic_ns() - deadline
-            if late > period_ns:  # a stall of this process: slip the clock, as no timer-driven stand
-                start_ns += late  # would send a burst of samples to catch up
-                deadline += late
-                self.summary["clock_slips"] += 1
-            self._wait(deadline)
+            waited_out = False
+            if s.lockstep and k > 0 and not vented:
+                waited_out = not self._await_answer(k - 1, lockstep_timeout_ns)
+                start_ns = time.monotonic_ns() - k * period_ns  # its clock: the samples taken
+            else:
+                deadline = start_ns + k * period_ns
+                late = time.monotonic_ns() - deadline
+                if late > period_ns:  # a stall of this process: slip the clock, as no timer-driven
+                    start_ns += late  # stand would send a burst of samples to catch up
+                    deadline += late
+                    self.summary["clock_slips"] += 1
+                self._wait(deadline)
             self._receive()
             now = time.monotonic_ns()
             while self.inbox and self.inbox[0][0] <= now:
@@ -262,6 +307,13 @@ class StandSimulator:
                 elif not vented:
                     enabled = True
                     held = min(max(float(command.voltage[0]), -limit), limit)
+            if not vented and waited_out:
+                vented, timed_out = True, True
+                self._vented(
+                    k,
+                    f"no command answering sample {k - 1} for {s.command_timeout:g} s",
+                    measurement.pressure,
+                )
             if not vented and k - last_command_sample >= timeout_samples:
                 vented, timed_out = True, True
                 self._vented(
