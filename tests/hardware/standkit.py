@@ -62,7 +62,7 @@ class Server:
 
 
 def start_servers(experiment: Path, options: dict[str, list[str]]) -> dict[str, Server]:
-    """One simulator per entry, started at once, each waiting up to two minutes for a host."""
+    """One simulator per entry, started at once, each waiting up to 15 minutes for a host (the first runs compile and tune, and a loaded machine on a cold cache took over two)."""
     processes = {
         name: subprocess.Popen(
             famsim_command(
@@ -72,7 +72,7 @@ def start_servers(experiment: Path, options: dict[str, list[str]]) -> dict[str, 
                 "--port",
                 "0",
                 "--idle-timeout",
-                "120 s",
+                "900 s",
                 "--duration",
                 "10 s",
                 *extra,

@@ -6,10 +6,22 @@ overrun) and waits for each by sleeping to shortly before it, then spinning on t
 When the system allows it the loop's thread is pinned to one core and scheduled SCHED_FIFO;
 when it does not (an unprivileged process in a container, say) it runs on the normal
 scheduler and says so (:class:`Scheduling`).
+
+Two more things a sleeping loop loses time to, both held off for the run when allowed:
+
+- the processor's idle states: between samples a core sleeps, and on a quiet machine (or a
+  virtual one, where a halted core is a trip to the hypervisor) waking it again costs tens to
+  hundreds of microseconds. Writing 0 to ``/dev/cpu_dma_latency`` and keeping the file open
+  asks the kernel's PM QoS to keep every core in its shallowest state, as ``cyclictest`` and
+  real-time control stacks do; it is released when the file is closed;
+- Python's cyclic garbage collector, whose full collections stop the interpreter for
+  milliseconds: it is frozen (:func:`gc.freeze`) and disabled for the run. The loop allocates
+  little, and only reference-counted objects.
 """
 
 from __future__ import annotations
 
+import gc
 import os
 import sys
 import time
@@ -21,6 +33,8 @@ SPIN_NS = 300_000
 """[ns] how long before a deadline :func:`wait_until` stops sleeping and spins."""
 FIFO_PRIORITY = 50
 """SCHED_FIFO priority asked for (1-99; below the kernel's own threads at 99)."""
+CPU_DMA_LATENCY = "/dev/cpu_dma_latency"
+"""The PM QoS file through which a process bounds the cores' wake-up latency (Linux)."""
 
 
 def wait_until(deadline_ns: int, spin_ns: int = SPIN_NS) -> int:
@@ -37,15 +51,45 @@ def wait_until(deadline_ns: int, spin_ns: int = SPIN_NS) -> int:
 @dataclass
 class Scheduling:
     """What the loop got from the system: ``cpu`` it is pinned to (None: not pinned),
-    ``realtime_priority`` (SCHED_FIFO granted) and ``notes`` saying why not."""
+    ``realtime_priority`` (SCHED_FIFO granted), ``shallow_idle`` (the cores held out of their
+    deep idle states), ``collector_paused`` (the garbage collector off) and ``notes`` saying
+    why not."""
 
     cpu: int | None
     realtime_priority: bool
     notes: list[str]
     previous_cpus: frozenset[int] | None = None
+    shallow_idle: bool = False
+    collector_paused: bool = False
+    latency_file: int | None = None
 
     def to_dict(self) -> dict:
-        return {"cpu": self.cpu, "realtime_priority": self.realtime_priority, "notes": self.notes}
+        return {
+            "cpu": self.cpu,
+            "realtime_priority": self.realtime_priority,
+            "shallow_idle": self.shallow_idle,
+            "collector_paused": self.collector_paused,
+            "notes": self.notes,
+        }
+
+
+def _hold_shallow_idle(notes: list[str]) -> int | None:
+    """The open ``/dev/cpu_dma_latency`` holding a 0 us wake-up bound, or None (and a note)."""
+    try:
+        descriptor = os.open(CPU_DMA_LATENCY, os.O_WRONLY)
+    except OSError as error:
+        notes.append(
+            f"could not hold the cores out of deep idle states ({CPU_DMA_LATENCY}: {error.strerror}); "
+            f"a quiet machine may wake late"
+        )
+        return None
+    try:
+        os.write(descriptor, (0).to_bytes(4, sys.byteorder))
+    except OSError as error:
+        os.close(descriptor)
+        notes.append(f"could not write {CPU_DMA_LATENCY} ({error.strerror}); a quiet machine may wake late")
+        return None
+    return descriptor
 
 
 def request_realtime(enabled: bool = True, cpu: int | None = None) -> Scheduling:
@@ -79,12 +123,25 @@ def request_realtime(enabled: bool = True, cpu: int | None = None) -> Scheduling
             )
     else:
         notes.append("this system has no SCHED_FIFO")
-    return Scheduling(pinned, fifo, notes, previous)
+    latency_file = _hold_shallow_idle(notes)
+    gc.collect()
+    gc.freeze()  # what exists now is never scanned again
+    gc.disable()
+    return Scheduling(pinned, fifo, notes, previous, latency_file is not None, True, latency_file)
 
 
 def release_realtime(scheduling: Scheduling) -> None:
     """Back to the normal scheduler and every core the thread had (the files are written
-    at normal priority)."""
+    at normal priority), the idle states and the garbage collector as they were."""
+    if scheduling.collector_paused and not gc.isenabled():
+        gc.enable()
+        gc.unfreeze()
+    if scheduling.latency_file is not None:
+        try:
+            os.close(scheduling.latency_file)
+        except OSError:
+            pass
+        scheduling.latency_file = None
     if scheduling.realtime_priority:
         try:
             os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
@@ -161,5 +218,7 @@ def timing_summary(
     )
     result["realtime_priority"] = scheduling.realtime_priority
     result["pinned_cpu"] = scheduling.cpu
+    result["shallow_idle"] = scheduling.shallow_idle
+    result["collector_paused"] = scheduling.collector_paused
     result["scheduling_notes"] = scheduling.notes
     return result

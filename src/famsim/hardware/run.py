@@ -617,6 +617,7 @@ def _report(spec: ExperimentSpec, run: StandRun, device: str, comparison: dict, 
         f"| compute p99 | {_us(t.get('compute_p99_s'))} |",
         f"| missed deadlines | {t.get('missed_deadlines')} ({t.get('missed_deadline_rule')}) |",
         f"| real-time priority | {t['realtime_priority']} |",
+        f"| cores held out of deep idle states | {t.get('shallow_idle')} |",
         "",
     ]
     for note in t.get("scheduling_notes", []):

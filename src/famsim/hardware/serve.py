@@ -246,6 +246,7 @@ class StandSimulator:
         finally:
             release_realtime(scheduling)
             self.summary["realtime_priority"] = scheduling.realtime_priority
+            self.summary["shallow_idle"] = scheduling.shallow_idle
             self.summary["scheduling_notes"] = scheduling.notes
         return self.summary
 
