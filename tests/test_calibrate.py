@@ -9,13 +9,16 @@ import pytest
 
 from famsim.calibrate import (
     ACTUATORS,
-    GRID,
+    FITTED,
+    PARAMETERS,
     actuator_of,
     calibrated_spec,
     calibrated_stand,
     calibration_path,
     factors,
     load_calibrations,
+    pattern_search,
+    starting_values,
 )
 from famsim.cli import main
 from famsim.config import ConfigError
@@ -45,14 +48,15 @@ def test_the_seed_units_readings():
     assert ham.seed_units_gains.kp == pytest.approx(1000 * ham.seed_gains.kp)
 
 
-def test_the_shipped_calibration_is_complete_and_on_the_grid():
+def test_the_shipped_calibration_is_complete_and_within_bounds():
     calibrations = load_calibrations()
     assert set(calibrations) == set(ACTUATORS)
     for actuator, calibration in calibrations.items():
         assert calibration.fitted_on == ACTUATORS[actuator]
         assert calibration.command.startswith(f"famsim calibrate {ACTUATORS[actuator]}")
+        assert tuple(calibration.values) == FITTED[actuator]
         for key, value in calibration.values.items():
-            assert value in GRID[key]
+            assert PARAMETERS[key].low <= value <= PARAMETERS[key].high
     # its TOML round-trips
     text = "\n".join(c.to_toml() for c in calibrations.values())
     assert set(tomllib.loads(text)) == set(ACTUATORS)
@@ -68,10 +72,51 @@ def test_the_calibrated_stand_is_the_realistic_one_with_the_fit():
     assert stand.sensors.valve_dead_band == 0.5
     assert stand.sensors.valve_hysteresis > 0.0 and stand.sensors.timing_jitter > 0.0
     assert stand.plant.valve.flow_asymmetry == 0.1
+    assert stand.plant.valve.critical_pressure_ratio == 0.0  # a servo valve: no ISO 6358 b
     assert stand.stand.plant is stand.plant  # one plant for the runner and the stand's record
     # the ideal file is untouched
     assert spec.plant.valve.flow_asymmetry == 0.0 and spec.sensors.valve_hysteresis == 0.0
     assert calibrated_spec(spec) is not None
+
+
+def test_the_fitted_parameters_reach_the_stand():
+    spec = load_experiment("ham-position")
+    values = {"flow_asymmetry": -0.2, "valve_laminar_drop": 2e5}
+    stand = calibrated_stand(spec, values)
+    assert stand.plant.valve.flow_asymmetry == -0.2 and stand.plant.valve.laminar_pressure_drop == 2e5
+    assert starting_values(spec, FITTED["ham"]) == {
+        "valve_capacity": 1.0,
+        "valve_bandwidth": 100.0,  # the file's
+        "valve_dead_band": 0.2,  # the realistic stand's
+        "flow_asymmetry": 0.1,
+        "valve_laminar_drop": 1e6,  # the preset's
+    }
+    pam = calibrated_stand(load_experiment("pam-case-study-1"), {})
+    assert pam.plant.valve.critical_pressure_ratio == 0.3  # the realistic orifice valve's own b
+
+
+def test_the_compass_search_finds_a_known_minimum_within_its_bounds():
+    target = {"valve_capacity": 2.25, "valve_dead_band": 0.35}
+    seen = []
+
+    def cost(values):
+        seen.append(values)
+        return (
+            math.log(values["valve_capacity"] / target["valve_capacity"]) ** 2
+            + (values["valve_dead_band"] - target["valve_dead_band"]) ** 2
+            + (values["flow_asymmetry"] - 0.5) ** 2  # outside the bounds: the search stops at 0.4
+        )
+
+    start = {"valve_capacity": 1.0, "valve_dead_band": 0.2, "flow_asymmetry": 0.1}
+    best, best_cost, evaluations = pattern_search(cost, start, max_evaluations=60)
+    assert evaluations == len(seen) <= 60
+    assert best["valve_capacity"] == pytest.approx(2.25)  # 1.5^2, on the search's lattice
+    assert best["valve_dead_band"] == pytest.approx(0.35)  # 0.2 + 0.1 + 0.05 after one halving
+    assert best["flow_asymmetry"] == 0.4  # clipped at the bound
+    assert best_cost == pytest.approx(0.01)
+    assert all(PARAMETERS[k].low <= v <= PARAMETERS[k].high for values in seen for k, v in values.items())
+    few = pattern_search(cost, start, max_evaluations=5)
+    assert few[2] == 5
 
 
 def test_factors_and_the_worst_one():

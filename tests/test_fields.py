@@ -55,6 +55,7 @@ def test_each_model_choice_needs_the_keys_the_physics_uses():
         "bandwidth",
         "flow_asymmetry",
         "supply_droop",
+        "critical_pressure_ratio",
     }
 
 

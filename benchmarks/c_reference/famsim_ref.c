@@ -76,7 +76,7 @@ typedef struct {
     double contraction_stop;
     /* refused when set */
     double mullins_r;
-    double flow_asymmetry, supply_droop; /* the realistic stand's valve effects: refused unless 0 */
+    double flow_asymmetry, supply_droop, critical_pressure_ratio; /* the realistic stand's valve effects: refused unless 0 */
     int ends_model;
     /* parameter-only subexpressions, computed once by derive() (used by the specialised build) */
     double per_area, braid_stiffness, braid_volume_denominator, hoop_denominator_squared, rubber_volume;
@@ -767,6 +767,7 @@ static const Field PLANT_FIELDS[] = {
     I("load.disturbance_times_count", disturbance_count), D("contraction_stop", contraction_stop),
     D("mullins.r", mullins_r), I("ends.model", ends_model),
     D("valve.flow_asymmetry", flow_asymmetry), D("valve.supply_droop", supply_droop),
+    D("valve.critical_pressure_ratio", critical_pressure_ratio),
 };
 #define PLANT_FIELD_COUNT (sizeof(PLANT_FIELDS) / sizeof(PLANT_FIELDS[0]))
 
@@ -869,8 +870,9 @@ static void check_supported(const Plant *p, const char *which)
     if (p->tube_model == PIECEWISE) fail("the piecewise tube is not in this reference: ", which);
     if (p->mullins_r > 0.0) fail("Mullins softening is not in this reference: ", which);
     if (p->ends_model != 0) fail("end effects are not in this reference: ", which);
-    if (p->flow_asymmetry != 0.0 || p->supply_droop != 0.0)
-        fail("the valve's fill/vent asymmetry and supply droop are not in this reference: ", which);
+    if (p->flow_asymmetry != 0.0 || p->supply_droop != 0.0 || p->critical_pressure_ratio != 0.0)
+        fail("the valve's fill/vent asymmetry, supply droop and own critical pressure ratio are not in this "
+             "reference: ", which);
 }
 
 static void read_case(const char *path, Case *cs)

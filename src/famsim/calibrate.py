@@ -8,17 +8,15 @@ and the seed's other tables are then held-out checks, with the seed's gains and 
 on the calibrated stand. Gains are never fitted to the seed's numbers.
 
 The calibrated stand is the ``realistic`` stand (:func:`famsim.stand.realistic_stand`: a 16-bit
-DAC and ADCs, valve hysteresis, timing jitter, fill/vent asymmetry, supply droop at typical
-datasheet values) with three reconstructed parameters fitted:
+DAC and ADCs, valve hysteresis, timing jitter, fill/vent asymmetry, supply droop, an orifice
+valve's own critical pressure ratio, at typical datasheet values) with the reconstructed
+parameters of :data:`FITTED` fitted (:data:`PARAMETERS`: the valve's capacity, lag and dead
+band, its fill/vent asymmetry and, for the hydraulic servo valve, its laminar transition).
 
-- ``valve_capacity`` [-]: a factor on the preset valve's flow area (or linear flow gain): the
-  seed names no valve, so its size is the least known of the stand's numbers;
-- ``valve_bandwidth`` [Hz]: the valve's first-order lag;
-- ``valve_dead_band`` [V]: the half-width of its dead band.
-
-The fit is a bounded grid (:data:`GRID`, every candidate a fixed number of closed-loop runs)
-scored by the mean squared log-ratio of famsim's metrics to the seed's (a factor of 2 too high
-costs as much as one of 2 too low). Its result is shipped in
+The fit is a compass search (:func:`pattern_search`, at most :data:`MAX_EVALUATIONS`
+candidate stands, every candidate a fixed number of closed-loop runs) from the realistic
+stand, scored by the mean squared log-ratio of famsim's metrics to the seed's (a factor of 2
+too high costs as much as one of 2 too low). Its result is shipped in
 ``famsim/experiments/data/calibration/stands.toml`` with the command that regenerates it, so
 that ``famsim reproduce`` runs the calibrated stand without refitting it.
 """
@@ -27,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import itertools
 import math
 import time
 import tomllib
@@ -43,17 +40,61 @@ from famsim.config import ConfigError
 if TYPE_CHECKING:  # the experiment machinery loads when a calibration runs, not with the CLI
     from famsim.experiments.spec import ExperimentSpec, LawRun
 
-GRID: dict[str, tuple[float, ...]] = {
-    "valve_capacity": (0.5, 1.0, 2.0, 4.0, 7.0),
-    "valve_bandwidth": (100.0, 40.0),
-    "valve_dead_band": (0.0, 0.2, 0.5),
-}
-"""The candidates of each fitted parameter: 30 stands, each run on every (law with seed-units
-gains, trajectory with a reported row) of the calibration table. The capacity spans half
-the preset's valve to 7 times it (the issue's estimate for the PAM); the bandwidth a
-servo valve's 100 Hz and a proportional valve's 40 Hz; the dead band none to 5 % of 10 V."""
 
-UNITS = {"valve_capacity": "", "valve_bandwidth": "Hz", "valve_dead_band": "V"}
+@dataclass(frozen=True)
+class FittedParameter:
+    """One reconstructed stand parameter the fit moves: its unit (the stands file's), its
+    bounds and the pattern search's first step (a factor when ``logarithmic``, else an
+    increment). ``start`` ``None``: the experiment file's own value."""
+
+    unit: str
+    start: float | None
+    low: float
+    high: float
+    step: float
+    logarithmic: bool
+    meaning: str
+
+
+PARAMETERS: dict[str, FittedParameter] = {
+    "valve_capacity": FittedParameter(
+        "", 1.0, 0.4, 4.0, 1.5, True, "a factor on the preset valve's flow area (or linear flow gain)"
+    ),
+    "valve_bandwidth": FittedParameter("Hz", None, 20.0, 200.0, 1.6, True, "the valve's first-order lag"),
+    "valve_dead_band": FittedParameter("V", 0.2, 0.0, 0.6, 0.1, False, "the half-width of its dead band"),
+    "flow_asymmetry": FittedParameter(
+        "", 0.1, -0.4, 0.4, 0.1, False, "filling x (1 + a), venting x (1 - a) (datasheets: within 10-20 %)"
+    ),
+    "valve_laminar_drop": FittedParameter(
+        "Pa",
+        None,
+        5e4,
+        1e6,
+        2.0,
+        True,
+        "the servo valve's laminar transition: below it the flow is linear in the pressure drop",
+    ),
+}
+"""Every parameter a calibration can fit [reconstructed: the seed describes none of them].
+The starts are the realistic stand's (:func:`famsim.stand.realistic_stand`), the bounds a
+valve's datasheet ranges: capacity half the preset's valve to 4 times it, a corner frequency
+of 20-200 Hz (proportional to servo valves), a dead band up to 6 % of 10 V, an asymmetry of
+either sign up to 40 %, a laminar transition of 0.05-1 MPa (the HAM preset's 1 MPa is a
+numerical choice, 14 % of its 7 MPa supply, that keeps the right-hand side Lipschitz)."""
+
+FITTED: dict[str, tuple[str, ...]] = {
+    "pam": ("valve_capacity", "valve_bandwidth", "valve_dead_band", "flow_asymmetry"),
+    "ham": ("valve_capacity", "valve_bandwidth", "valve_dead_band", "flow_asymmetry", "valve_laminar_drop"),
+}
+"""The parameters each actuator's fit moves (the laminar transition belongs to the hydraulic
+servo valve only)."""
+
+MAX_EVALUATIONS = 40
+"""Candidate stands a fit may judge (each a closed-loop run per (law, trajectory) of its
+table): a compass search with few evaluations, where the former grid judged 30 fixed
+candidates of three parameters."""
+
+UNITS = {key: parameter.unit for key, parameter in PARAMETERS.items()}
 COMPARED = (
     "max_abs_error_m",
     "rms_error_m",
@@ -98,17 +139,25 @@ class StandCalibration:
 
 
 def load_calibrations(path: Path | None = None) -> dict[str, StandCalibration]:
-    """The calibrations of a stands file (default the shipped one), by actuator."""
+    """The calibrations of a stands file (default the shipped one), by actuator: the fitted
+    values it gives (keys of :data:`PARAMETERS`; another key is refused)."""
     from famsim.config import to_si
 
     path = calibration_path() if path is None else path
     document = tomllib.loads(path.read_text(encoding="utf-8"))
     found = {}
     for actuator, table in document.items():
-        values = {
-            key: to_si(table[key], unit, f"{actuator}.{key}", '"1.0"') if unit else float(table[key])
-            for key, unit in UNITS.items()
-        }
+        values = {}
+        for key, raw in table.items():
+            if key in ("fitted_on", "cost", "runs", "command"):
+                continue
+            if key not in UNITS:
+                raise ConfigError(
+                    f"{path}: `{actuator}.{key}` is no calibrated stand parameter; "
+                    f"choose from {', '.join(UNITS)}"
+                )
+            unit = UNITS[key]
+            values[key] = to_si(raw, unit, f"{actuator}.{key}", f'"1 {unit}"') if unit else float(raw)
         found[actuator] = StandCalibration(
             actuator,
             values,
@@ -121,7 +170,8 @@ def load_calibrations(path: Path | None = None) -> dict[str, StandCalibration]:
 
 
 def calibrated_stand(spec: ExperimentSpec, values: dict[str, float]) -> ExperimentSpec:
-    """``spec`` on the realistic stand with the fitted ``values`` (keys of :data:`UNITS`)."""
+    """``spec`` on the realistic stand with the fitted ``values`` (keys of
+    :data:`PARAMETERS`; a key it lacks keeps the realistic stand's value)."""
     from famsim.stand import StandSettings, realistic_stand
 
     plant, sensors = realistic_stand(spec.plant, spec.sensors)  # first: a fitted 0 stays 0
@@ -131,6 +181,8 @@ def calibrated_stand(spec: ExperimentSpec, values: dict[str, float]) -> Experime
         max_area=plant.valve.max_area * capacity,
         flow_gain=plant.valve.flow_gain * capacity,
         bandwidth=values.get("valve_bandwidth", plant.valve.bandwidth),
+        flow_asymmetry=values.get("flow_asymmetry", plant.valve.flow_asymmetry),
+        laminar_pressure_drop=values.get("valve_laminar_drop", plant.valve.laminar_pressure_drop),
     )
     plant = plant.replace(valve=valve)
     sensors = dataclasses.replace(
@@ -140,6 +192,70 @@ def calibrated_stand(spec: ExperimentSpec, values: dict[str, float]) -> Experime
         plant, sensors, spec.sample_period, spec.integrator_step, spec.method, spec.noise_seed
     )
     return dataclasses.replace(spec, plant=plant, stand=stand)
+
+
+def starting_values(spec: ExperimentSpec, keys: tuple[str, ...]) -> dict[str, float]:
+    """The realistic stand's values of the fitted ``keys`` for ``spec`` (the search's start)."""
+    plant = spec.plant
+    own = {
+        "valve_bandwidth": plant.valve.bandwidth,
+        "valve_laminar_drop": plant.valve.laminar_pressure_drop,
+    }
+    values = {}
+    for key in keys:
+        parameter = PARAMETERS[key]
+        start = parameter.start if parameter.start is not None else own[key]
+        values[key] = min(max(start, parameter.low), parameter.high)
+    return values
+
+
+def pattern_search(
+    cost: Callable[[dict[str, float]], float],
+    start: dict[str, float],
+    *,
+    max_evaluations: int = MAX_EVALUATIONS,
+    shrink_limit: int = 2,
+) -> tuple[dict[str, float], float, int]:
+    """A compass search within :data:`PARAMETERS`' bounds: ``(best values, its cost,
+    evaluations)``.
+
+    From ``start``, each parameter in turn is moved one step up, then down (a factor for a
+    logarithmic one, an increment otherwise, clipped to its bounds); the first move that
+    lowers the cost is kept. After a sweep with no improvement every step shrinks (a factor's
+    square root, half an increment), at most ``shrink_limit`` times. Deterministic; stops
+    after ``max_evaluations`` (the start included)."""
+    current = dict(start)
+    best = cost(current)
+    evaluations = 1
+    steps = {key: PARAMETERS[key].step for key in current}
+    shrinks = 0
+    while evaluations < max_evaluations:
+        improved = False
+        for key in current:
+            parameter = PARAMETERS[key]
+            for direction in (1.0, -1.0):
+                if parameter.logarithmic:
+                    moved = current[key] * steps[key] ** direction
+                else:
+                    moved = current[key] + direction * steps[key]
+                moved = min(max(moved, parameter.low), parameter.high)
+                if moved == current[key] or evaluations >= max_evaluations:
+                    continue
+                trial = {**current, key: moved}
+                trial_cost = cost(trial)
+                evaluations += 1
+                if trial_cost < best:
+                    current, best, improved = trial, trial_cost, True
+                    break
+        if not improved:
+            if shrinks >= shrink_limit:
+                break
+            shrinks += 1
+            steps = {
+                key: math.sqrt(step) if PARAMETERS[key].logarithmic else step / 2.0
+                for key, step in steps.items()
+            }
+    return current, best, evaluations
 
 
 def calibrated_spec(spec: ExperimentSpec, calibrations: dict[str, StandCalibration] | None = None):
@@ -180,22 +296,37 @@ def _calibration_runs(spec: ExperimentSpec) -> list[tuple[LawRun, object]]:
     ]
 
 
-def score(spec: ExperimentSpec, values: dict[str, float], laws: tuple[str, ...] | None = None) -> tuple:
+def score(
+    spec: ExperimentSpec,
+    values: dict[str, float],
+    laws: tuple[str, ...] | None = None,
+    *,
+    workers: int = 1,
+) -> tuple:
     """``(cost, factors by (law, trajectory))`` of a candidate stand: the mean squared
     natural log of the factors; a failed run, or one with no metric, costs ``inf``."""
     from famsim.experiments.run import SEED_UNITS, outcome_of
 
     candidate = calibrated_stand(spec, values)
+    jobs = [
+        (law, trajectory)
+        for law, trajectory in _calibration_runs(candidate)
+        if laws is None or law.name in laws
+    ]
+
+    def run(job: tuple) -> object:
+        law, trajectory = job
+        return outcome_of(candidate, law, trajectory, law.seed_units_gains, SEED_UNITS)
+
+    with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
+        outcomes = list(pool.map(run, jobs))
     logs, found = [], {}
-    for law, trajectory in _calibration_runs(candidate):
-        if laws is not None and law.name not in laws:
-            continue
-        outcome = outcome_of(candidate, law, trajectory, law.seed_units_gains, SEED_UNITS)
+    skipped = NOT_FITTED.get(spec.name, set())
+    for (law, trajectory), outcome in zip(jobs, outcomes, strict=True):
         if outcome.status != "success":
             return math.inf, {}
         ratio = factors(candidate, law.name, trajectory.name, outcome.metrics)
         found[(law.name, trajectory.name)] = ratio
-        skipped = NOT_FITTED.get(spec.name, set())
         logs += [math.log(f) ** 2 for key, f in ratio.items() if (trajectory.name, key) not in skipped]
     return (sum(logs) / len(logs) if logs else math.inf), found
 
@@ -217,25 +348,23 @@ stand to them would fit the stand to a misreading of their gains."""
 def calibrate(
     actuator: str, *, workers: int = 2, on_candidate: Callable[[dict, float], None] | None = None
 ) -> StandCalibration:
-    """Fit ``actuator``'s stand over :data:`GRID` on its table (:data:`ACTUATORS`)."""
+    """Fit ``actuator``'s stand (:data:`FITTED`) on its table (:data:`ACTUATORS`) by
+    :func:`pattern_search`; ``workers`` threads run each candidate's closed-loop runs."""
     from famsim.experiments.spec import load_experiment
 
     if actuator not in ACTUATORS:
         raise ConfigError(f"no calibration table for {actuator!r}; choose one of {', '.join(ACTUATORS)}")
     spec = load_experiment(ACTUATORS[actuator])
     laws = CALIBRATION_LAWS[actuator]
-    candidates = [dict(zip(GRID, combo, strict=True)) for combo in itertools.product(*GRID.values())]
 
-    def judged(values: dict) -> tuple[float, dict]:
-        cost, _ = score(spec, values, laws)
+    def judged(values: dict) -> float:
+        cost, _ = score(spec, values, laws, workers=workers)
         if on_candidate is not None:
             on_candidate(values, cost)
-        return cost, values
+        return cost
 
-    with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
-        results = list(pool.map(judged, candidates))
-    cost, best = min(results, key=lambda item: item[0])
-    runs = len(candidates) * sum(1 for law, _ in _calibration_runs(spec) if law.name in laws)
+    best, cost, evaluations = pattern_search(judged, starting_values(spec, FITTED[actuator]))
+    runs = evaluations * sum(1 for law, _ in _calibration_runs(spec) if law.name in laws)
     return StandCalibration(
         actuator, best, spec.name, cost, runs, f"famsim calibrate {spec.name} --out calibration"
     )
@@ -268,27 +397,27 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rows: list[str] = []
+    keys = FITTED[actuator]
     started = time.perf_counter()
 
     def seen(values: dict, cost: float) -> None:
-        rows.append("| " + " | ".join(f"{values[k]:g}" for k in GRID) + f" | {cost:.4g} |")
-        print(
-            f"  {len(rows)}/{math.prod(len(v) for v in GRID.values())}: {values} cost {cost:.4g}", flush=True
-        )
+        rows.append("| " + " | ".join(f"{values[k]:.4g}" for k in keys) + f" | {cost:.4g} |")
+        print(f"  {len(rows)}/{MAX_EVALUATIONS}: {values} cost {cost:.4g}", flush=True)
 
     result = calibrate(actuator, on_candidate=seen)
     elapsed = time.perf_counter() - started
     atomic_write_text(out / "stands.toml", result.to_toml())
-    header = "| " + " | ".join(f"{k} [{UNITS[k]}]" if UNITS[k] else k for k in GRID) + " | cost |"
+    header = "| " + " | ".join(f"{k} [{UNITS[k]}]" if UNITS[k] else k for k in keys) + " | cost |"
     text = "\n".join(
         [
             f"# Calibration of the {actuator} stand on {result.fitted_on}",
             "",
             f"Best: {result.values}, cost {result.cost:.4g} (mean squared log factor), "
-            f"{result.runs} closed-loop runs in {elapsed:.0f} s.",
+            f"{result.runs} closed-loop runs in {elapsed:.0f} s (a compass search: the candidates in "
+            "the order judged).",
             "",
             header,
-            "|" + "---|" * (len(GRID) + 1),
+            "|" + "---|" * (len(keys) + 1),
             *rows,
             "",
         ]
@@ -304,7 +433,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 def add_parser(commands) -> None:  # noqa: ANN001 - argparse's subparsers
     """The ``calibrate`` subcommand (registered by :mod:`famsim.cli`)."""
     parser = commands.add_parser(
-        "calibrate", help="fit the simulated stand (valve capacity, lag, dead band) to the seed's table"
+        "calibrate",
+        help="fit the simulated stand (valve capacity, lag, dead band, asymmetry) to the seed's table",
     )
     parser.add_argument("experiment", help=f"the table's experiment: {', '.join(ACTUATORS.values())}")
     parser.add_argument("--out", default="calibration", help="output folder (default: calibration)")

@@ -424,6 +424,16 @@ class ValveParameters:
         minimum=0.0,
         maximum=0.5,
     )
+    critical_pressure_ratio: float = declared(
+        0.0,
+        unit="",
+        example="0.3",
+        description="the orifice valve's critical pressure ratio b (ISO 6358); 0: the ideal nozzle's "
+        "0.528 with the Saint-Venant law [reconstructed stand effect]",
+        minimum=0.0,
+        maximum=0.528,
+        allowed_by=("orifice",),
+    )
 
     @property
     def area_gain(self) -> float:

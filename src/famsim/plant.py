@@ -302,7 +302,8 @@ def valve_gain(pressure: float, side: float, p, opening: float = 0.0) -> float:
 
     ``opening`` ``|u|/u_max`` (0-1) is what the supply's droop depends on
     (:mod:`famsim.fluid.supply`; the valve's ``supply_droop``, 0 by default, and its
-    ``flow_asymmetry`` are the stand's flow-side effects, both off by default)."""
+    ``flow_asymmetry`` are the stand's flow-side effects, both off by default; so is an
+    orifice valve's own ``critical_pressure_ratio``, :func:`famsim.fluid.pneumatic.valve_flow_function`)."""
     model = p.valve.model
     supply_pressure = p.fluid.supply_pressure
     if side > 0.0 and p.valve.supply_droop != 0.0:
@@ -320,6 +321,7 @@ def valve_gain(pressure: float, side: float, p, opening: float = 0.0) -> float:
             supply_pressure,
             p.fluid.atmospheric_pressure,
             p.fluid.temperature,
+            p.valve.critical_pressure_ratio,
         )
     else:
         gain = hydraulic.servo_valve_gain(

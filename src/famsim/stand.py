@@ -278,6 +278,11 @@ REALISTIC_VALVE: dict[str, float] = {
 }
 """The flow side of a typical stand (``plant.valve`` fields, :mod:`famsim.fluid.supply`)."""
 
+REALISTIC_CRITICAL_PRESSURE_RATIO = 0.3
+"""An orifice (pneumatic) valve's critical pressure ratio ``b`` on a typical stand: ISO 6358
+datasheets give 0.2-0.45 for spool valves (:func:`famsim.fluid.pneumatic.valve_flow_function`);
+the ideal nozzle's 0.528 is the ideal stand's."""
+
 
 def realistic_stand(
     plant: PlantParameters,
@@ -288,12 +293,14 @@ def realistic_stand(
 ) -> tuple[PlantParameters, SensorSettings]:
     """``(plant, sensors)`` with every stand effect the caller left off (0) at its typical
     value: :data:`REALISTIC_COMMAND_PATH` on the sensors, :data:`REALISTIC_VALVE` on the
-    valve, and ADC steps of ``span / ADC_COUNTS`` on the analog channels that have none:
+    valve (and :data:`REALISTIC_CRITICAL_PRESSURE_RATIO` on an orifice valve), and ADC steps of ``span / ADC_COUNTS`` on the analog channels that have none:
     the pressure transducer over ``pressure_span`` [Pa] (default the supply pressure) and
     the load cell over ``force_span`` [N] (a 100 N cell). An encoder's count is left as it
     is (it is already quantised); a string potentiometer (noise, no count) gets the ADC's
     step over a 100 mm span."""
     import dataclasses
+
+    from famsim.params import ValveModel
 
     span = plant.fluid.supply_pressure if pressure_span is None else float(pressure_span)
     changes: dict[str, float] = {
@@ -306,6 +313,8 @@ def realistic_stand(
     if sensors.position_resolution == 0.0 and sensors.position_noise > 0.0:
         changes["position_resolution"] = 0.1 / ADC_COUNTS
     valve = {k: v for k, v in REALISTIC_VALVE.items() if getattr(plant.valve, k) == 0.0}
+    if plant.valve.model == ValveModel.ORIFICE and plant.valve.critical_pressure_ratio == 0.0:
+        valve["critical_pressure_ratio"] = REALISTIC_CRITICAL_PRESSURE_RATIO
     return (
         plant.replace(valve=dataclasses.replace(plant.valve, **valve)) if valve else plant,
         dataclasses.replace(sensors, **changes),

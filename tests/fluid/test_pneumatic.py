@@ -148,3 +148,36 @@ def test_chamber_with_a_stretching_braid_keeps_p_v_gamma():
     assert drift == pytest.approx(
         -gamma * pressure * v_x * velocity / (volume + gamma * pressure * v_p), rel=1e-12
     )
+
+
+@pytest.mark.parametrize("b", [0.2, 0.3, 0.45])
+def test_valve_with_its_own_critical_ratio_is_iso_6358(b):
+    upstream = 7e5
+    choked = pneumatic.CHOKED_FLOW_CONSTANT * upstream / math.sqrt(T)
+    # choked below b, the same choked flux as the ideal nozzle's
+    assert pneumatic.valve_flow_function(upstream, 0.9 * b * upstream, T, b) == pytest.approx(choked)
+    # ISO 6358's ellipse by hand at r = (1 + b) / 2: sqrt(1 - 0.5^2) of the choked flux
+    middle = pneumatic.valve_flow_function(upstream, (1 + b) / 2 * upstream, T, b)
+    assert middle == pytest.approx(choked * math.sqrt(0.75), rel=1e-12)
+    ratios = np.linspace(0.05, 1.0, 4001)
+    flux = np.array([pneumatic.valve_flow_function(upstream, r * upstream, T, b) for r in ratios])
+    assert flux[-1] == pytest.approx(0.0, abs=1e-12) and np.all(np.diff(flux) <= 1e-9)
+    for join in (b, pneumatic.SUBSONIC_LINEAR_RATIO):  # continuous at the choke and the linear piece
+        below = pneumatic.valve_flow_function(upstream, (join - 1e-10) * upstream, T, b)
+        above = pneumatic.valve_flow_function(upstream, (join + 1e-10) * upstream, T, b)
+        assert above == pytest.approx(below, rel=1e-5)
+    assert pneumatic.valve_flow_function(3e5, 7e5, T, b) == pytest.approx(
+        -pneumatic.valve_flow_function(7e5, 3e5, T, b)
+    )
+
+
+def test_a_lower_critical_ratio_passes_less_near_equalisation_and_zero_is_the_ideal_law():
+    upstream = 7e5
+    ideal = pneumatic.orifice_flow_function(upstream, 0.8 * upstream, T)
+    real = pneumatic.valve_flow_function(upstream, 0.8 * upstream, T, 0.3)
+    assert real < 0.9 * ideal  # 0.70 of the choked flux against the nozzle's 0.82
+    args = (2e5, -1.0, 1e-7, 0.8, 6e5, 101325.0, T)
+    assert pneumatic.orifice_valve_gain(*args) == pneumatic.orifice_valve_gain(*args, 0.0)
+    assert pneumatic.orifice_valve_gain(*args, 0.3) == pytest.approx(
+        0.8 * 1e-7 * pneumatic.valve_flow_function(2e5 + 101325.0, 101325.0, T, 0.3)
+    )

@@ -586,7 +586,9 @@ def render_calibration(
 ) -> list[str]:
     """The report's section on the calibrated stand: ``pairs`` of (ideal, calibrated)
     outcomes of the same file; ``calibrations`` the stands (:mod:`famsim.calibrate`)."""
-    from famsim.calibrate import ACTUATORS, GRID, UNITS
+    from famsim.calibrate import ACTUATORS, PARAMETERS, UNITS
+
+    keys = [k for k in PARAMETERS if any(k in c.values for c in calibrations.values())]
     from famsim.experiments.run import SEED_UNITS
 
     lines = [
@@ -595,8 +597,9 @@ def render_calibration(
         "The seed's gains read in the seed's units (inch, lbf, and the mm bracket of the model-based SMCs: "
         "each file's `seed_units_notes`), on the ideal stand and on a stand calibrated openly to the seed's "
         "hardware: the realistic stand (16-bit DAC and ADCs, valve hysteresis 0.1 V, 0.1 ms timing jitter, "
-        "10 % fill/vent asymmetry, 5 % supply droop: typical datasheet values, `famsim.stand`) with the "
-        "valve's capacity, lag and dead band fitted on one table per actuator "
+        "5 % supply droop, a pneumatic valve's critical pressure ratio 0.3: typical datasheet values, "
+        "`famsim.stand`) with the valve's capacity, lag, dead band and fill/vent asymmetry (and the hydraulic "
+        "servo valve's laminar transition) fitted by a compass search on one table per actuator "
         f"({', '.join(f'{a}: {n}' for a, n in ACTUATORS.items())}) with the seed's gains. The other tables are "
         "held out. Gains are never fitted to the seed's numbers: the tuned gains are tuned on the calibrated "
         "stand by famsim's procedure (a short search from the ideal stand's tuned gains). A factor is "
@@ -604,14 +607,14 @@ def render_calibration(
         f"took {sum(c.elapsed for _, c in pairs):.1f} s of this reproduction.",
         "",
         "| actuator | fitted on | "
-        + " | ".join(f"{k} [{UNITS[k]}]" if UNITS[k] else k for k in GRID)
+        + " | ".join(f"{k} [{UNITS[k]}]" if UNITS[k] else k for k in keys)
         + " | cost | runs | regenerate |",
-        "|---|---|" + "---|" * len(GRID) + "---|---|---|",
+        "|---|---|" + "---|" * len(keys) + "---|---|---|",
     ]
     for actuator, calibration in calibrations.items():
         lines.append(
             f"| {actuator} | {calibration.fitted_on} | "
-            + " | ".join(f"{calibration.values[k]:.3g}" for k in GRID)
+            + " | ".join(f"{calibration.values[k]:.3g}" if k in calibration.values else "-" for k in keys)
             + f" | {calibration.cost:.3g} | {calibration.runs} | `{calibration.command}` |"
         )
     lines.append("")

@@ -120,6 +120,54 @@ def _subsonic_shape(ratio: float) -> float:
 
 
 @njit
+def valve_flow_function(
+    upstream_abs: float, downstream_abs: float, temperature: float, critical_ratio: float
+) -> float:
+    """Mass flux per effective area [kg/(s m^2)] through a valve with its own critical
+    pressure ratio ``b`` (ISO 6358-1:2013, the sonic conductance form) [standard; ``b`` of a
+    real valve reconstructed, below].
+
+    Choked (``r = P_down / P_up <= b``): ``C1 P_up / sqrt(T)``, the same choked flux as
+    :func:`orifice_flow_function`, so that ``max_area`` keeps its meaning (the valve's sonic
+    conductance expressed as an area); subsonic (``b < r < 1``):
+
+        C1 (P_up / sqrt(T)) sqrt(1 - ((r - b) / (1 - b))^2)
+
+    an ellipse that meets the choked flux at ``r = b`` and falls to zero at ``r = 1``. Above
+    :data:`SUBSONIC_LINEAR_RATIO` it is continued linearly to zero, as the ideal nozzle's law
+    is (the exact ellipse has an infinite slope at ``r = 1``). Flow reverses (negative) when
+    downstream is higher.
+
+    An ideal convergent nozzle has ``b = 0.528`` (:func:`orifice_flow_function`, the
+    Saint-Venant law); a valve's internal passages choke later: ISO 6358 datasheets give
+    ``b`` of 0.2-0.45 for spool and poppet valves (0.3 is typical of a 5/3 proportional spool
+    valve). The seed names no valve, so the stand's ``b`` is a datasheet-typical value,
+    not the seed's. A lower ``b`` lowers the flow near pressure equalisation (the end of a
+    filling stroke, the venting of a chamber near atmospheric pressure) at the same choked
+    capacity.
+    """
+    direction = 1.0
+    if downstream_abs > upstream_abs:
+        direction = -1.0
+        upstream_abs, downstream_abs = downstream_abs, upstream_abs
+    choked = direction * CHOKED_FLOW_CONSTANT * upstream_abs / math.sqrt(temperature)
+    ratio = downstream_abs / upstream_abs
+    if ratio <= critical_ratio:
+        return choked
+    if ratio <= SUBSONIC_LINEAR_RATIO:
+        return choked * _elliptic_shape(ratio, critical_ratio)
+    edge = _elliptic_shape(SUBSONIC_LINEAR_RATIO, critical_ratio)
+    return choked * edge * (1.0 - ratio) / (1.0 - SUBSONIC_LINEAR_RATIO)
+
+
+@njit
+def _elliptic_shape(ratio: float, critical_ratio: float) -> float:
+    """``sqrt(1 - ((r - b) / (1 - b))^2)``: ISO 6358's subsonic share of the choked flow."""
+    reduced = (ratio - critical_ratio) / (1.0 - critical_ratio)
+    return math.sqrt(max(1.0 - reduced * reduced, 0.0))
+
+
+@njit
 def orifice_valve_gain(
     pressure: float,
     side: float,
@@ -128,11 +176,24 @@ def orifice_valve_gain(
     supply_pressure: float,
     atmospheric_pressure: float,
     temperature: float,
+    critical_ratio: float = 0.0,
 ) -> float:
     """Mass flow per volt [kg/(s V)] of a proportional valve whose effective area is
     ``area_gain |u|`` [m^2]: filling from ``supply_pressure`` (gauge) for ``side = +1``,
-    venting to the atmosphere for ``side = -1``. ``mdot = gain * u`` on either side."""
+    venting to the atmosphere for ``side = -1``. ``mdot = gain * u`` on either side.
+
+    ``critical_ratio`` ``b``: 0 (the default) is the ideal nozzle's law
+    (:func:`orifice_flow_function`); a positive ``b`` the valve's own, ISO 6358's form
+    (:func:`valve_flow_function`, a realistic stand's effect)."""
     chamber = pressure + atmospheric_pressure
+    if critical_ratio > 0.0:
+        if side > 0.0:
+            flux = valve_flow_function(
+                supply_pressure + atmospheric_pressure, chamber, temperature, critical_ratio
+            )
+        else:
+            flux = valve_flow_function(chamber, atmospheric_pressure, temperature, critical_ratio)
+        return discharge_coefficient * area_gain * flux
     if side > 0.0:
         flux = orifice_flow_function(supply_pressure + atmospheric_pressure, chamber, temperature)
     else:
