@@ -108,3 +108,22 @@ def test_the_c_reference_refuses_a_parameter_it_does_not_model(program, tmp_path
     done = subprocess.run([str(program), str(case_file), "1"], capture_output=True, text=True)
     assert done.returncode == 2
     assert "plant.tube.new_term" in done.stderr
+
+
+def test_the_c_reference_reads_the_valves_own_critical_ratio_and_refuses_it_on(program, tmp_path):
+    """The orifice valve's ISO 6358 ``b`` (a realistic stand's effect) is read at its default 0
+    and refused when set: the reference has the ideal nozzle's law only."""
+    prepared = reference.prepare(reference.cases(duration=0.2)["pam-linear-qsmc-ideal"])
+    case_file = tmp_path / "case.txt"
+    reference.write_case(case_file, prepared)
+    text = case_file.read_text(encoding="utf-8")
+    assert "plant.valve.critical_pressure_ratio 0.0\n" in text
+    case_file.write_text(
+        text.replace(
+            "plant.valve.critical_pressure_ratio 0.0\n", "plant.valve.critical_pressure_ratio 0.3\n"
+        ),
+        encoding="utf-8",
+    )
+    done = subprocess.run([str(program), str(case_file), "1"], capture_output=True, text=True)
+    assert done.returncode == 2
+    assert "critical pressure ratio" in done.stderr
