@@ -190,3 +190,19 @@ def test_the_report_judges_the_factors_it_is_given():
     # each law at the same multiple of its own seed numbers: the seed's ordering carries over
     row = "| SMC lowers RMS error against PID on every HAM position trajectory. | holds | holds | holds | holds |"
     assert row in text
+
+
+def test_a_stands_file_with_an_unknown_parameter_is_refused(tmp_path):
+    path = tmp_path / "stands.toml"
+    path.write_text(
+        '[ham]\nfitted_on = "ham-impedance"\nvalve_capacity = 1\nvalve_spring = 3\n'
+        'cost = 0.1\nruns = 3\ncommand = "x"\n',
+        encoding="utf-8",
+    )
+    with pytest.raises(ConfigError, match="valve_spring"):
+        load_calibrations(path)
+    path.write_text(
+        '[ham]\nfitted_on = "ham-impedance"\nvalve_laminar_drop = "0.2 MPa"\ncost = 0.1\nruns = 3\ncommand = "x"\n',
+        encoding="utf-8",
+    )
+    assert load_calibrations(path)["ham"].values == {"valve_laminar_drop": pytest.approx(2e5)}

@@ -74,6 +74,28 @@ def test_supply_droop_at_a_given_opening():
     assert plant_model.valve_gain(200e3, -1.0, drooped, 0.5) == plant_model.valve_gain(200e3, -1.0, p, 0.5)
 
 
+def test_the_valves_own_critical_ratio_reaches_the_plant():
+    plant = load_plant("pam-23mm-full")
+    own = plant.replace(valve=dataclasses.replace(plant.valve, critical_pressure_ratio=0.3)).compiled()
+    ideal = plant.compiled()
+    valve, fluid = plant.valve, plant.fluid
+    for side, pressure in ((1.0, 400e3), (-1.0, 60e3)):
+        expected = pneumatic.orifice_valve_gain(
+            pressure,
+            side,
+            valve.area_gain,
+            valve.discharge_coefficient,
+            fluid.supply_pressure,
+            fluid.atmospheric_pressure,
+            fluid.temperature,
+            0.3,
+        )
+        assert plant_model.valve_gain(pressure, side, own) == pytest.approx(expected, rel=1e-12)
+        # near equalisation (r = 0.83 filling at 400 kPa, 0.62 venting at 60 kPa) b = 0.3 passes less
+        assert plant_model.valve_gain(pressure, side, own) < plant_model.valve_gain(pressure, side, ideal)
+    assert plant.valve.critical_pressure_ratio == 0.0  # the default: the ideal nozzle
+
+
 def test_flow_asymmetry_scales_fill_up_and_vent_down():
     plant = load_plant("ham-a12-full")
     p = plant.compiled()
