@@ -6,11 +6,21 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from famsim.catalog import catalog, fit_catalog, held_out_prediction, preset_fit
+from famsim.catalog import (
+    PRESET_MODELS,
+    catalog,
+    fit_catalog,
+    fitting_data,
+    held_out_prediction,
+    preset_fit,
+    pressure_linearity_residuals,
+    start_document,
+    suspect,
+)
 from famsim.cli import main
-from famsim.config import ConfigError, load_plant
-from famsim.data import read_quasi_static, series_labels
-from famsim.forcemap import model_forces
+from famsim.config import ConfigError, load_plant, parse_plant
+from famsim.data import read_force_map, read_quasi_static, series_labels
+from famsim.forcemap import model_curve, model_forces
 
 
 def test_force_map_is_read_as_series_of_pressures():
@@ -39,23 +49,70 @@ def test_preset_force_matches_the_catalog_at_rated_pressure():
     assert forces[at_rated][0] == pytest.approx(1515.0, rel=0.03)
 
 
-@pytest.mark.parametrize(
-    "muscle, stroke_reached, force_reached", [("festo-dmsp-20", 9.5, 6.7), ("festo-dmsp-40", 3.4, 2.9)]
-)
-def test_catalog_fit_with_intervals(muscle, stroke_reached, force_reached):
-    # fits the shared catalog data on lengths and forces together; every constant gets an interval
-    fit = preset_fit(muscle)
+SHARED = Path("/work/shared/data/festo")
+
+
+@pytest.mark.parametrize("muscle", ["festo-dmsp-20", "festo-dmsp-40"])
+def test_catalog_fit_with_intervals(muscle):
+    # fits the catalog data (the shared development data where present, else the package's copy)
+    # on lengths and forces together, without the misread point; every constant gets an interval
+    name = {"festo-dmsp-20": "dmsp20_catalog.csv", "festo-dmsp-40": "dmsp40_catalog.csv"}[muscle]
+    data = read_force_map(SHARED / name) if (SHARED / name).exists() else catalog(muscle)
+    assert np.array_equal(data.force, catalog(muscle).force)  # the package's copy is the shared data
+    fit = preset_fit(muscle, fitting_data(muscle, data))
     assert fit.extra["metric"] == "both"
+    assert set(fit.estimates) == set(PRESET_MODELS[muscle][2])
     for estimate in fit.estimates.values():
         assert (
             not estimate.at_bound
             and math.isfinite(estimate.low)
             and estimate.low < estimate.value < estimate.high
         )
-    # the issue's 3% of stroke and of max force: missed on both (DMSP-40 by 0.3 in stroke, the DMSP-20
-    # by far: its stretched area, reported); assert what is reached
-    assert fit.accuracy.max_stroke_percent <= stroke_reached
-    assert fit.accuracy.max_force_percent <= force_reached
+    # the issue's target: at most 3% of stroke and 3% of max force
+    assert fit.accuracy.max_stroke_percent <= 3.0
+    assert fit.accuracy.max_force_percent <= 3.0
+    assert fit.accuracy.within_target
+
+
+def test_the_misread_point_is_the_one_off_the_pressure_line():
+    # at a held length the catalog's force is linear in the pressure to a few N; the one point left out
+    # is the DMSP-20's largest residual by far, and no DMSP-40 point is off by even half as much
+    data = catalog("festo-dmsp-20")
+    residuals = np.abs(pressure_linearity_residuals(data))
+    worst = int(np.nanargmax(residuals))
+    assert suspect("festo-dmsp-20", data)[worst] and suspect("festo-dmsp-20", data).sum() == 1
+    assert data.pressure[worst] == 200e3 and data.contraction[worst] == pytest.approx(0.12)
+    assert residuals[worst] > 1.5 / 100 * np.abs(data.force).max()
+    assert residuals[worst] > 10 * np.nanmedian(residuals)
+    assert residuals[worst] > 1.5 * np.sort(residuals[np.isfinite(residuals)])[-2]
+    forty = catalog("festo-dmsp-40")
+    assert np.nanmax(np.abs(pressure_linearity_residuals(forty))) < 1.5 / 100 * np.abs(forty.force).max()
+    assert not suspect("festo-dmsp-40", forty).any()
+
+
+@pytest.mark.parametrize("muscle", ["festo-dmsp-20", "festo-dmsp-40"])
+def test_preset_force_falls_with_contraction_at_every_pressure(muscle):
+    # one length holds each force on the pressurised curves (the holding length and the equilibrium need
+    # it), with C20 of either sign
+    plant = load_plant(muscle)
+    x = np.linspace(-0.05, 0.25, 301) * plant.geometry.relaxed_length
+    for pressure in np.linspace(50e3, 600e3, 12):
+        assert np.all(np.diff(model_curve(plant, pressure, x)) < 0.0)
+    # unpressurised, the DMSP-40's compressed tube (C20 < 0) turns back past 12% of contraction, as the
+    # catalog's own zero-pressure line does (-443 N at 17%, -405 N at 25%): by less than 1% of max force
+    unpressurised = model_curve(plant, 0.0, x)
+    rising = np.diff(unpressurised) >= 0.0
+    assert not rising[x[1:] < 0.1 * plant.geometry.relaxed_length].any()
+    assert unpressurised[-1] - unpressurised.min() < 0.01 * np.abs(catalog(muscle).force).max()
+
+
+def test_end_region_keys_need_the_end_region_model():
+    document = start_document("festo-dmsp-20")
+    document["geometry"]["end_deficit"] = 0.3
+    with pytest.raises(ConfigError, match="end_deficit"):
+        parse_plant(document, "x")
+    document["geometry"]["end_model"] = "end-region"
+    assert parse_plant(document, "x").ends.deficit == 0.3
 
 
 def test_stroke_metric_leaves_out_the_flat_unpressurised_curve():
@@ -72,11 +129,12 @@ def test_fitting_lengths_lowers_the_length_error_of_a_force_fit():
     assert both.max_stroke_percent < force_fit.max_stroke_percent
 
 
-@pytest.mark.parametrize("muscle, stroke_reached", [("festo-dmsp-20", 10.0), ("festo-dmsp-40", 4.0)])
-def test_held_out_curves_are_predicted(muscle, stroke_reached):
-    # target 4% of stroke: met on the DMSP-40 (0.9%), missed on the DMSP-20 (9.7%, in the report)
+@pytest.mark.parametrize("muscle", ["festo-dmsp-20", "festo-dmsp-40"])
+def test_held_out_curves_are_predicted(muscle):
+    # fitted on five pressure curves, the other two (200 and 500 kPa) within the issue's 4% of stroke
     held = held_out_prediction(muscle)
-    assert held["held_out_max_percent_of_stroke"] <= stroke_reached
+    assert held["held_out_kpa"] == [200.0, 500.0]
+    assert held["held_out_max_percent_of_stroke"] <= 4.0
 
 
 def test_a_parameter_at_its_bound_leaves_the_others_their_intervals():

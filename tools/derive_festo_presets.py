@@ -1,8 +1,9 @@
 """Write the Festo presets festo-dmsp-10, -20, -40 from the catalog force maps (issue 12).
 
-DMSP-20 and DMSP-40: fitted to their catalog curves (famsim.catalog.preset_fit: Mooney-Rivlin
-tube with C3, Gaylord's cylinder, braid angle fitted, on lengths and forces together), the
-fit's accuracy in the comments. DMSP-10 (no curve): the DMSP-20's constants at a 10 mm bore,
+DMSP-20 and DMSP-40: fitted to their catalog curves (famsim.catalog.preset_fit, the models of
+famsim.catalog.PRESET_MODELS: the DMSP-20 with the end region and the tube's C20, the DMSP-40
+Gaylord's cylinder with C20; braid angle fitted, on lengths and forces together, the DMSP-20's
+misread 200 kPa point left out: famsim.catalog.SUSPECT_POINTS), the fit's accuracy in the comments. DMSP-10 (no curve): the DMSP-20's constants at a 10 mm bore,
 and the braid angle solved for Festo's 630 N at 600 kPa (famsim.catalog.scaled_dmsp10).
 Run: python tools/derive_festo_presets.py
 """
@@ -16,8 +17,17 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
-from famsim.catalog import PRESET_END_MODEL, held_out_prediction, preset_fit, scaled_dmsp10, start_document  # noqa: E402
+from famsim.catalog import (  # noqa: E402
+    PRESET_MODELS,
+    SUSPECT_POINTS,
+    catalog,
+    held_out_prediction,
+    preset_fit,
+    scaled_dmsp10,
+    start_document,
+)
 from famsim.config import document_to_toml  # noqa: E402
+from famsim.forcemap import force_map_accuracy  # noqa: E402
 from famsim.identify import fitted_document  # noqa: E402
 
 PRESETS = ROOT / "src" / "famsim" / "presets"
@@ -45,10 +55,24 @@ def main() -> None:
         fits[muscle] = fit
         a = fit.accuracy
         held = held_out_prediction(muscle)
+        end_model, second_order, _ = PRESET_MODELS[muscle]
+        suspects = SUSPECT_POINTS.get(muscle, ())
+        everything = force_map_accuracy(fit.plant, [catalog(muscle)])
+        left_out = (
+            [
+                "  left out as misread (famsim.catalog.SUSPECT_POINTS): "
+                + ", ".join(f"{kpa:g} kPa at {relative:.0%}" for kpa, relative in suspects)
+                + f"; with it: max {everything.max_force_percent:.2f}% of max force, "
+                f"{everything.max_stroke_percent:.2f}% of stroke",
+            ]
+            if suspects
+            else []
+        )
         header = [
             f"famsim preset {muscle}: written by tools/derive_festo_presets.py, fitted by famsim.catalog.preset_fit",
             f"to the Festo catalog force map famsim/data/festo/{muscle[6:].replace('-', '')}_catalog.csv",
-            f"(end model {PRESET_END_MODEL}, fitted: {', '.join(fit.estimates)}; on lengths and forces). Accuracy:",
+            f"(end model {end_model}, tube Mooney-Rivlin with C3{' and C20' if second_order else ''}; fitted: "
+            f"{', '.join(fit.estimates)}; on lengths and forces). Accuracy:",
             f"  max {a.max_force_percent:.2f}% of max force {a.max_force:.0f} N (RMS {a.rms_force_percent:.2f}%);",
             f"  max {a.max_stroke_percent:.2f}% of stroke (0.25 L0) on the P > 0 curves (P = 0: flat, force only);",
             "  per pressure [kPa]: "
@@ -58,6 +82,7 @@ def main() -> None:
                 + f"{s.max_force_percent:.1f}% force"
                 for s in a.series
             ),
+            *left_out,
             "  the muscle would contract past Festo's rated 25% at high pressure (the catalog's own 600 kPa force at",
             "  25% is still positive): geometry.contraction_stop holds it at 0.25 L0, as Festo's rating asks.",
             f"  fitted on 5 curves, the {held['held_out_kpa']} kPa curves predicted within "
@@ -67,7 +92,7 @@ def main() -> None:
             "Fitted constants (95% intervals):",
             *_interval_lines(fit),
         ]
-        document = fitted_document(start_document(muscle, PRESET_END_MODEL), fit, muscle)
+        document = fitted_document(start_document(muscle, end_model, second_order=second_order), fit, muscle)
         document["preset"]["description"] = start_document(muscle)["preset"]["description"]
         document["geometry"]["contraction_stop"] = RATED_STOP
         (PRESETS / f"{muscle}.toml").write_text(
@@ -75,8 +100,11 @@ def main() -> None:
         )
         print(f"wrote {muscle}: {a.summary()}")
     dmsp10, angle = scaled_dmsp10(fits["festo-dmsp-20"].plant)
+    end_model, second_order, _ = PRESET_MODELS["festo-dmsp-20"]
     document = fitted_document(
-        start_document("festo-dmsp-20", PRESET_END_MODEL), fits["festo-dmsp-20"], "festo-dmsp-10"
+        start_document("festo-dmsp-20", end_model, second_order=second_order),
+        fits["festo-dmsp-20"],
+        "festo-dmsp-10",
     )
     document["geometry"]["relaxed_diameter"] = "10 mm"
     document["geometry"]["braid_angle"] = f"{math.degrees(angle):.6g} deg"
@@ -89,7 +117,8 @@ def main() -> None:
     )
     header = [
         "famsim preset festo-dmsp-10: written by tools/derive_festo_presets.py. No catalog curve: the DMSP-20 fit's",
-        "tube constants (C1, C2, C3: intensive) at a 10 mm bore with half the DMSP-20's wall, and the braid angle",
+        "tube constants (C1, C2, C3, C20: intensive) and end region (a fraction of the bore's area, of L0) at a",
+        "10 mm bore with half the DMSP-20's wall, and the braid angle",
         f"solved ({math.degrees(angle):.3f} deg) so that the force at L0 and 600 kPa is Festo's 630 N. Accuracy unknown:",
         "no data to compare with.",
     ]

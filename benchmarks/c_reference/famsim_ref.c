@@ -76,6 +76,7 @@ typedef struct {
     double contraction_stop;
     /* refused when set */
     double mullins_r;
+    double c20; /* the tube's second-order (Yeoh) term: refused unless 0 */
     double flow_asymmetry, supply_droop; /* the realistic stand's valve effects: refused unless 0 */
     int ends_model;
     /* parameter-only subexpressions, computed once by derive() (used by the specialised build) */
@@ -765,7 +766,7 @@ static const Field PLANT_FIELDS[] = {
     D("load.environment_stiffness", environment_stiffness),
     D("load.environment_rest_contraction", environment_rest_contraction), D("load.gravity_force", gravity_force),
     I("load.disturbance_times_count", disturbance_count), D("contraction_stop", contraction_stop),
-    D("mullins.r", mullins_r), I("ends.model", ends_model),
+    D("mullins.r", mullins_r), I("ends.model", ends_model), D("tube.c20", c20),
     D("valve.flow_asymmetry", flow_asymmetry), D("valve.supply_droop", supply_droop),
 };
 #define PLANT_FIELD_COUNT (sizeof(PLANT_FIELDS) / sizeof(PLANT_FIELDS[0]))
@@ -778,7 +779,7 @@ static const char *IGNORED_FIELDS[] = {
     "geometry.relaxed_braid_angle", "tube.extension_stiffness", "tube.extension_damping",
     "fluid.rated_pressure", "valve.max_area", "valve.bandwidth", "load.mounting",
     "load.disturbance_tensions_count", "mullins.m", "mullins.beta", "mullins.prior_contraction",
-    "ends.factor",
+    "ends.factor", "ends.deficit", "ends.decay",
 };
 #define IGNORED_FIELD_COUNT (sizeof(IGNORED_FIELDS) / sizeof(IGNORED_FIELDS[0]))
 
@@ -869,6 +870,7 @@ static void check_supported(const Plant *p, const char *which)
     if (p->tube_model == PIECEWISE) fail("the piecewise tube is not in this reference: ", which);
     if (p->mullins_r > 0.0) fail("Mullins softening is not in this reference: ", which);
     if (p->ends_model != 0) fail("end effects are not in this reference: ", which);
+    if (p->c20 != 0.0) fail("the tube's second-order (Yeoh) term is not in this reference: ", which);
     if (p->flow_asymmetry != 0.0 || p->supply_droop != 0.0)
         fail("the valve's fill/vent asymmetry and supply droop are not in this reference: ", which);
 }

@@ -38,15 +38,29 @@ NOMINAL_LENGTH = "200 mm"
 """The presets' L0: the catalog curves hold for any nominal length (they are relative to L0)."""
 RATED_ANGLE_DEG = 25.0
 """The braid angle a user would estimate from the rated force (issue 12): the fixed-angle start."""
-PRESET_END_MODEL = "none"
-"""The presets' end model: on the catalog curves, fitted on lengths and forces together, no
-correction beats Gaylord's cylinder by more than a few tenths of a percent (the study's
-table), so the presets keep the simpler model."""
-PRESET_PARAMETERS = {
-    "festo-dmsp-20": ("braid_angle", "c1"),  # C2 and C3 go to their bound 0: held there
-    "festo-dmsp-40": ("braid_angle", "c1", "c2", "c3"),
+PRESET_MODELS = {
+    # preset: (end model, the tube's second-order term C20 on, the constants fitted)
+    "festo-dmsp-20": (
+        "end-region",
+        True,
+        ("braid_angle", "c1", "c2", "c3", "c20", "end_deficit", "end_decay"),
+    ),
+    "festo-dmsp-40": ("none", True, ("braid_angle", "c1", "c2", "c3", "c20")),
 }
-"""What each preset fits: every constant left free ends inside its bounds, with an interval."""
+"""Each preset's model and fitted constants (the study's table says why: the DMSP-20's flat
+force per unit pressure in stretch needs the end region's deficit, the DMSP-40's curves
+follow Gaylord's cylinder); every constant fitted ends inside its bounds, with an interval."""
+PRESET_END_MODEL = {muscle: model[0] for muscle, model in PRESET_MODELS.items()}
+SUSPECT_POINTS = {"festo-dmsp-20": ((200.0, 0.12),)}
+"""Catalog points (pressure [kPa], relative contraction [1]) left out of the fits and the
+accuracy as misread from the datasheet. The evidence (:func:`pressure_linearity_residuals`):
+at every held length the catalog's force is linear in the pressure to within a few N (median
+2.3 N on the DMSP-20), as Gaylord's ``F = P A(L) - F_s(L)`` and every correction here have
+it, except at the DMSP-20's 200 kPa point at 12%: 112 N where the other six curves at 12%
+put 70 N (+42 N, 1.9% of max force, 18 times the median); its own curve is convex
+everywhere but there (slopes -1830, -2960 and -1670 N per unit contraction either side of
+it). The next largest residual is -24 N, on the P = 0 curve's end. No DMSP-40 point is off
+by more than 1.1% of its max force (median 10.5 N of 9105 N): none is left out."""
 HELD_OUT_PRESSURES_KPA = (200.0, 500.0)
 ANGLE_STARTS_DEG = (20.0, 30.0)
 
@@ -60,9 +74,59 @@ def catalog(muscle: str) -> ForceMapData:
     return read_force_map(catalog_path(muscle))
 
 
-def start_document(muscle: str, end_model: str = "none", angle_deg: float = RATED_ANGLE_DEG) -> dict:
+def pressure_linearity_residuals(data: ForceMapData) -> np.ndarray:
+    """[N] per point: its force minus the straight line in pressure through the other curves'
+    forces at its contraction (each curve read at that contraction by a monotone cubic through
+    its own points, where it covers it); NaN where fewer than three other curves do.
+
+    The physics of every model here is linear in the pressure at a held length
+    (``F = P A(L) - F_s(L)``), and so are the catalog curves, to within a few N: a point far
+    off that line was read off the datasheet wrongly (:data:`SUSPECT_POINTS`)."""
+    from scipy.interpolate import PchipInterpolator
+
+    pressure, contraction, force = data.pressure, data.contraction, data.force
+    curves = {}
+    for p in np.unique(pressure):
+        keep = pressure == p
+        order = np.argsort(contraction[keep])
+        xs, fs = contraction[keep][order], force[keep][order]
+        if xs.size >= 2:
+            curves[float(p)] = (xs[0], xs[-1], PchipInterpolator(xs, fs))
+    out = np.full(pressure.shape, np.nan)
+    for i, (p_i, x_i, f_i) in enumerate(zip(pressure, contraction, force)):
+        others = [
+            (p, float(curve(x_i))) for p, (lo, hi, curve) in curves.items() if p != p_i and lo <= x_i <= hi
+        ]
+        if len(others) >= 3:
+            ps, fs = np.array(others).T
+            slope, intercept = np.polyfit(ps, fs, 1)
+            out[i] = f_i - (intercept + slope * p_i)
+    return out
+
+
+def suspect(muscle: str, data: ForceMapData) -> np.ndarray:
+    """Bool per point of ``data``: one of the muscle's :data:`SUSPECT_POINTS`."""
+    out = np.zeros(data.pressure.shape, dtype=bool)
+    for kpa, relative in SUSPECT_POINTS.get(muscle, ()):
+        out |= np.isclose(data.pressure, kpa * 1e3) & np.isclose(data.contraction, relative)
+    return out
+
+
+def fitting_data(muscle: str, data: ForceMapData | None = None) -> ForceMapData:
+    """The catalog (or ``data``) without the muscle's :data:`SUSPECT_POINTS`."""
+    data = catalog(muscle) if data is None else data
+    bad = suspect(muscle, data)
+    if not bad.any():
+        return data
+    return data.select(~bad, f"{data.source} (without {int(bad.sum())} misread point)")
+
+
+def start_document(
+    muscle: str, end_model: str = "none", angle_deg: float = RATED_ANGLE_DEG, second_order: bool = False
+) -> dict:
     """The preset document a fit starts from: Festo's bore, a 200 mm nominal length, a
-    Mooney-Rivlin tube with C3, shop air at 6 bar, no friction, a rigid braid."""
+    Mooney-Rivlin tube with C3 (and Yeoh's C20 with ``second_order``), shop air at 6 bar, no
+    friction, a rigid braid."""
     _, bore, rated, area = MUSCLES[muscle]
     geometry = {
         "relaxed_length": NOMINAL_LENGTH,
@@ -74,6 +138,9 @@ def start_document(muscle: str, end_model: str = "none", angle_deg: float = RATE
         geometry["end_model"] = end_model
         if end_model == "tondu-lopez":
             geometry["end_factor"] = 1.05
+        elif end_model == "end-region":
+            geometry["end_deficit"] = 0.4
+            geometry["end_decay"] = 0.03
     return {
         "preset": {
             "name": muscle,
@@ -87,6 +154,7 @@ def start_document(muscle: str, end_model: str = "none", angle_deg: float = RATE
             "c1": "0.3 MPa",
             "c2": "0 MPa",
             "c3": 0.5,
+            **({"c20": "0 MPa"} if second_order else {}),  # the fit finds its sign
             "wall_thickness": "1 mm",
         },
         "fluid": {
@@ -101,73 +169,94 @@ def start_document(muscle: str, end_model: str = "none", angle_deg: float = RATE
     }
 
 
-def start_plant(muscle: str, end_model: str = "none", angle_deg: float = RATED_ANGLE_DEG) -> PlantParameters:
-    return parse_plant(start_document(muscle, end_model, angle_deg), f"catalog start {muscle}")
+def start_plant(
+    muscle: str, end_model: str = "none", angle_deg: float = RATED_ANGLE_DEG, second_order: bool = False
+) -> PlantParameters:
+    return parse_plant(start_document(muscle, end_model, angle_deg, second_order), f"catalog start {muscle}")
 
 
-def _parameters(end_model: str, fit_angle: bool) -> tuple[str, ...]:
+def _parameters(end_model: str, fit_angle: bool, second_order: bool = False) -> tuple[str, ...]:
     names = ["c1", "c2", "c3"]
     if end_model == "chou-hannaford":
-        names = ["c1", "c3", "wall_thickness"]  # C2 sits at 0 with the wall (PRESET_PARAMETERS)
+        names = ["c1", "c3", "wall_thickness"]  # C2 sits at 0 with the wall
     elif end_model == "tondu-lopez":
         names.append("end_factor")
+    elif end_model == "end-region":
+        names += ["end_deficit", "end_decay"]
+    if second_order:
+        names.insert(3 if end_model != "chou-hannaford" else 2, "c20")
     return tuple((["braid_angle"] if fit_angle else []) + names)
 
 
 def fit_catalog(
-    muscle: str, end_model: str, fit_angle: bool, data: ForceMapData | None = None, metric: str = "both"
+    muscle: str,
+    end_model: str,
+    fit_angle: bool,
+    data: ForceMapData | None = None,
+    metric: str = "both",
+    second_order: bool = False,
 ) -> FitResult:
-    """One fit of the study (module docstring); ``metric`` as :func:`famsim.forcemap.fit_force_map`."""
-    plant = start_plant(muscle, end_model)
+    """One fit of the study (module docstring) on ``data`` (default: the catalog without its
+    :data:`SUSPECT_POINTS`); ``metric`` as :func:`famsim.forcemap.fit_force_map`,
+    ``second_order`` adds the tube's C20."""
+    plant = start_plant(muscle, end_model, second_order=second_order)
     return fit_force_map(
         plant,
-        [catalog(muscle) if data is None else data],
-        _parameters(end_model, fit_angle),
+        [fitting_data(muscle) if data is None else data],
+        _parameters(end_model, fit_angle, second_order),
         starts_deg=ANGLE_STARTS_DEG if fit_angle else (),
         metric=metric,
     )
 
 
 def preset_fit(muscle: str, data: ForceMapData | None = None) -> FitResult:
-    """The fit a preset is written from (:data:`PRESET_END_MODEL`, :data:`PRESET_PARAMETERS`),
-    on lengths and forces together."""
-    plant = start_plant(muscle, PRESET_END_MODEL)
+    """The fit a preset is written from (:data:`PRESET_MODELS`), on lengths and forces
+    together, on ``data`` (default: the catalog without its :data:`SUSPECT_POINTS`)."""
+    end_model, second_order, names = PRESET_MODELS[muscle]
+    plant = start_plant(muscle, end_model, second_order=second_order)
     return fit_force_map(
         plant,
-        [catalog(muscle) if data is None else data],
-        PRESET_PARAMETERS[muscle],
+        [fitting_data(muscle) if data is None else data],
+        names,
         starts_deg=ANGLE_STARTS_DEG,
         metric="both",
     )
 
 
+STUDY_TUBES = (("Mooney-Rivlin + C3", False), ("+ Yeoh C20", True))
+
+
 def catalog_study() -> list[dict]:
-    """Every muscle x end model x (fixed 25 deg, fitted) braid angle: the fit's errors."""
+    """Every muscle x end model x tube (Mooney-Rivlin with C3, and with Yeoh's C20) x (fixed
+    25 deg, fitted) braid angle: the fit's errors on the catalog without its
+    :data:`SUSPECT_POINTS`."""
     rows = []
     for muscle in MUSCLES:
-        data = catalog(muscle)
+        data = fitting_data(muscle)
         for end_model in END_MODEL_NAMES:
-            for fit_angle in (False, True):
-                fit = fit_catalog(muscle, end_model, fit_angle, data)
-                a = fit.accuracy
-                rows.append(
-                    {
-                        "muscle": muscle,
-                        "end_model": end_model,
-                        "braid_angle": "fitted" if fit_angle else "fixed 25 deg",
-                        "theta0_deg": math.degrees(fit.plant.geometry.relaxed_braid_angle),
-                        "max_percent_of_max_force": a.max_force_percent,
-                        "rms_percent_of_max_force": a.rms_force_percent,
-                        "max_percent_of_stroke_pressurised": a.max_stroke_percent,
-                        "parameters": {n: e.to_dict() for n, e in fit.estimates.items()},
-                    }
-                )
+            for tube, second_order in STUDY_TUBES:
+                for fit_angle in (False, True):
+                    fit = fit_catalog(muscle, end_model, fit_angle, data, second_order=second_order)
+                    a = fit.accuracy
+                    rows.append(
+                        {
+                            "muscle": muscle,
+                            "end_model": end_model,
+                            "tube": tube,
+                            "braid_angle": "fitted" if fit_angle else "fixed 25 deg",
+                            "theta0_deg": math.degrees(fit.plant.geometry.relaxed_braid_angle),
+                            "max_percent_of_max_force": a.max_force_percent,
+                            "rms_percent_of_max_force": a.rms_force_percent,
+                            "max_percent_of_stroke_pressurised": a.max_stroke_percent,
+                            "parameters": {n: e.to_dict() for n, e in fit.estimates.items()},
+                        }
+                    )
     return rows
 
 
 def held_out_prediction(muscle: str, held_out_kpa: tuple[float, ...] = HELD_OUT_PRESSURES_KPA) -> dict:
     """Fit the preset's model on the other pressure curves; errors on the held-out ones."""
-    data = catalog(muscle)
+    data = fitting_data(muscle)
     held = np.isin(np.round(data.pressure / 1e3), held_out_kpa)
     fit = preset_fit(muscle, data.select(~held, f"{data.source} (fitting curves)"))
     predicted = force_map_accuracy(fit.plant, [data.select(held, f"{data.source} (held out)")])

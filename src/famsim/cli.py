@@ -786,7 +786,8 @@ def _add_fit_commands(commands: argparse._SubParsersAction) -> None:
         "--parameters",
         default=None,
         help="force maps: which to fit, comma-separated, by their TOML keys, from braid_angle, c1, c2, "
-        "c3, wall_thickness, end_factor (default: c1,c2,c3; theta0 is accepted for braid_angle)",
+        "c3, c20, wall_thickness, end_factor, end_deficit, end_decay (default: c1,c2,c3, and c20 when "
+        "the preset has it; theta0 is accepted for braid_angle)",
     )
     quasi.add_argument(
         "--fit-geometry",

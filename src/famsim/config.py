@@ -544,6 +544,11 @@ def _ends(table: _Table, tube_model: str) -> EndParameters:
         raise ConfigError(
             "`geometry.end_factor` is missing; the tondu-lopez end model needs it, e.g. end_factor = 1.2"
         )
+    for key in ("end_deficit", "end_decay"):
+        if table.has(key) and model != EndModel.END_REGION:
+            raise ConfigError(
+                f'`geometry.{key}` belongs to the end region; set `geometry.end_model` = "end-region" or remove it'
+            )
     if model == EndModel.CHOU_HANNAFORD and tube_model == "linear":
         raise ConfigError(
             "the chou-hannaford end model uses `tube.wall_thickness`; use `tube.model` = "

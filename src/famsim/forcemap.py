@@ -29,8 +29,9 @@ force there is undetermined (a 1% force error moves it by a third of the stroke)
 compressed bladder buckles, which no model here describes. It stays in the force metric,
 where it measures the tube's stiffness. The fit runs over the tube constants and, on request, the
 geometry a user cannot measure: the braid angle ``theta0`` (``b`` and ``n`` follow at fixed
-``L0`` and ``D0``), the wall thickness (Chou & Hannaford's end model) and Tondu & Lopez's
-factor ``k`` (:mod:`famsim.muscle.end_effects`).
+``L0`` and ``D0``), the wall thickness (Chou & Hannaford's end model), Tondu & Lopez's
+factor ``k`` and the end region's deficit and decay (:mod:`famsim.muscle.end_effects`);
+the tube's second-order term ``c20`` (:mod:`famsim.muscle.stiffness`) is fitted when named.
 """
 
 from __future__ import annotations
@@ -277,20 +278,23 @@ def force_map_accuracy(plant: PlantParameters, maps: Sequence[ForceMapData]) -> 
 
 # ---- fitting ---------------------------------------------------------------------------------
 
-GEOMETRY_NAMES = ("braid_angle", "wall_thickness", "end_factor")
-TUBE_NAMES = ("c1", "c2", "c3")
+GEOMETRY_NAMES = ("braid_angle", "wall_thickness", "end_factor", "end_deficit", "end_decay")
+TUBE_NAMES = ("c1", "c2", "c3", "c20")
 
 
 def default_parameters(plant: PlantParameters, fit_geometry: bool) -> tuple[str, ...]:
-    """The tube constants, and with ``fit_geometry`` the braid angle and the end model's own
-    constant (the wall of Chou & Hannaford, Tondu & Lopez's factor)."""
-    names = list(TUBE_NAMES)
+    """The tube constants (C1, C2, C3, and Yeoh's C20 when the preset has one), and with
+    ``fit_geometry`` the braid angle and the end model's own constant (the wall of Chou &
+    Hannaford, Tondu & Lopez's factor)."""
+    names = ["c1", "c2", "c3"] + (["c20"] if plant.tube.c20 != 0.0 else [])
     if fit_geometry:
         names.insert(0, "braid_angle")
         if plant.ends.model == EndModel.CHOU_HANNAFORD:
             names.append("wall_thickness")
         elif plant.ends.model == EndModel.TONDU_LOPEZ:
             names.append("end_factor")
+        elif plant.ends.model == EndModel.END_REGION:
+            names += ["end_deficit", "end_decay"]
     return tuple(names)
 
 
@@ -328,6 +332,12 @@ def force_map_unknowns(plant: PlantParameters, names: Sequence[str]) -> list[Unk
             unknowns.append(
                 Unknown("c3", "", tube.c3 if tube.c3 > 0 else 1.0, 0.0, np.inf, max(tube.c3, 1.0))
             )
+        elif name == "c20":
+            unknowns.append(
+                # either sign (Yeoh's own fits have C20 < 0); its magnitude held below the
+                # rubber's first-order constants, so that the tube keeps resisting in range
+                Unknown("c20", "Pa", tube.c20, -rubber, rubber, 0.1 * rubber)
+            )
         elif name == "wall_thickness":
             if plant.ends.model != EndModel.CHOU_HANNAFORD:
                 raise FitError(
@@ -344,6 +354,13 @@ def force_map_unknowns(plant: PlantParameters, names: Sequence[str]) -> list[Unk
                     'end_factor is Tondu & Lopez\'s factor; set `geometry.end_model` = "tondu-lopez"'
                 )
             unknowns.append(Unknown("end_factor", "", plant.ends.factor, 1.0, 3.0, 1.0))
+        elif name in ("end_deficit", "end_decay"):
+            if plant.ends.model != EndModel.END_REGION:
+                raise FitError(f'{name} is the end region\'s; set `geometry.end_model` = "end-region"')
+            if name == "end_deficit":
+                unknowns.append(Unknown("end_deficit", "", plant.ends.deficit, 0.0, 5.0, 0.3))
+            else:
+                unknowns.append(Unknown("end_decay", "", plant.ends.decay, 0.003, 0.2, 0.03))
         else:
             raise FitError(
                 f"{name!r} cannot be fitted to a force map; choose from "

@@ -110,6 +110,14 @@ class TubeParameters:
         needed_by=MOONEY_RIVLIN_TUBES,
         allowed_by=MOONEY_RIVLIN_TUBES,
     )
+    c20: float = declared(
+        0.0,
+        unit="Pa",
+        example='"0.05 MPa"',
+        description="C20, the second-order term C20 (I1 - 3)^2 of the tube's strain energy [Yeoh 1993]; "
+        "0: Mooney-Rivlin alone; negative softens at moderate strain, as in Yeoh's own fits",
+        allowed_by=MOONEY_RIVLIN_TUBES,
+    )
     wall_thickness: float = declared(
         0.0,
         unit="m",
@@ -560,6 +568,27 @@ class EndParameters:
         table="geometry",
         minimum=1.0,
         description="Tondu & Lopez's correction factor k (>= 1; the tondu-lopez end model)",
+    )
+    deficit: float = declared(
+        0.0,
+        unit="",
+        example="0.5",
+        key="end_deficit",
+        table="geometry",
+        minimum=0.0,
+        description="a, the end region's force deficit at L0 as a fraction of pi D0^2/4 (the end-region end "
+        "model, reconstructed)",
+    )
+    decay: float = declared(
+        0.03,
+        unit="",
+        example="0.03",
+        key="end_decay",
+        table="geometry",
+        minimum=0.0,
+        strict=True,
+        description="lambda, the contraction (a fraction of L0) over which the end region's deficit fades "
+        "by 1/e (the end-region end model)",
     )
 
 

@@ -38,7 +38,7 @@ from famsim.muscle.friction import (
     relative_braid_velocity,
 )
 from famsim.muscle.mullins import softening_factor
-from famsim.muscle.stiffness import c3_constraint_force, linear_tube_force, mooney_rivlin_force
+from famsim.muscle.stiffness import c3_constraint_force, linear_tube_force, mooney_rivlin_force, yeoh_force
 
 PLANT_KINDS: dict[str, str] = {
     "pam-linear": "seed 6.19-6.23: linear tube stiffness, no friction, pneumatic chamber",
@@ -112,6 +112,16 @@ def tube_force(contraction: float, pressure: float, length: float, braid_length:
         p.tube.c1,
         p.tube.c2,
     )
+    if p.tube.c20 != 0.0:  # Yeoh's second-order term (famsim.muscle.stiffness)
+        elastic += yeoh_force(
+            length,
+            braid_length,
+            p.geometry.turns,
+            p.geometry.relaxed_length,
+            p.geometry.relaxed_diameter,
+            p.tube.wall_thickness,
+            p.tube.c20,
+        )
     if p.mullins.r > 0.0:  # Ogden-Roxburgh softening after a prior loading (famsim.muscle.mullins)
         elastic *= softening_factor(
             contraction,
@@ -160,6 +170,9 @@ def muscle_force_at(
             p.geometry.relaxed_length,
             p.ends.factor,
             p.tube.wall_thickness,
+            p.geometry.relaxed_diameter,
+            p.ends.deficit,
+            p.ends.decay,
         )
     damping = damping_coefficient(contraction, p)
     friction = 0.0
@@ -265,6 +278,9 @@ def chamber_volume_at(contraction: float, pressure: float, length: float, braid_
                 p.geometry.relaxed_length,
                 p.ends.factor,
                 p.tube.wall_thickness,
+                p.geometry.relaxed_diameter,
+                p.ends.deficit,
+                p.ends.decay,
             )
             + p.dead_volume
         )
@@ -276,6 +292,9 @@ def chamber_volume_at(contraction: float, pressure: float, length: float, braid_
             p.geometry.relaxed_length,
             p.ends.factor,
             p.tube.wall_thickness,
+            p.geometry.relaxed_diameter,
+            p.ends.deficit,
+            p.ends.decay,
         )
     if p.braid.deformation:
         stiffness = braid_axial_stiffness(

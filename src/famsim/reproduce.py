@@ -244,18 +244,53 @@ def render_markdown(rows: list[dict], elapsed: float) -> str:
 def festo_study() -> dict:
     """The Festo catalog study (famsim.catalog): every end model, fixed and fitted braid
     angle, both muscles; the presets' fits with their intervals; the held-out prediction."""
-    from famsim.catalog import MUSCLES, catalog_study, held_out_prediction, preset_fit
+    import numpy as np
 
-    presets = {}
+    from famsim.catalog import (
+        MUSCLES,
+        PRESET_MODELS,
+        catalog,
+        catalog_study,
+        held_out_prediction,
+        preset_fit,
+        pressure_linearity_residuals,
+        suspect,
+    )
+    from famsim.forcemap import force_map_accuracy
+
+    presets, evidence = {}, {}
     for muscle in MUSCLES:
         fit = preset_fit(muscle)
+        data = catalog(muscle)
+        end_model, second_order, _ = PRESET_MODELS[muscle]
         presets[muscle] = {
+            "end_model": end_model,
+            "tube": "Mooney-Rivlin + C3" + (" + Yeoh C20" if second_order else ""),
             "accuracy": fit.accuracy.to_dict(),
+            "accuracy_with_every_catalog_point": force_map_accuracy(fit.plant, [data]).to_dict(),
             "estimates": {n: e.to_dict() for n, e in fit.estimates.items()},
+        }
+        residuals = pressure_linearity_residuals(data)
+        bad = suspect(muscle, data)
+        order = np.argsort(-np.abs(np.nan_to_num(residuals)))
+        evidence[muscle] = {
+            "median_abs_residual_n": float(np.nanmedian(np.abs(residuals))),
+            "max_force_n": float(np.abs(data.force).max()),
+            "largest": [
+                {
+                    "pressure_kpa": float(data.pressure[i] / 1e3),
+                    "relative_contraction": float(data.contraction[i]),
+                    "force_n": float(data.force[i]),
+                    "residual_n": float(residuals[i]),
+                    "left_out": bool(bad[i]),
+                }
+                for i in order[:3]
+            ],
         }
     return {
         "study": catalog_study(),
         "presets": presets,
+        "misread_points": evidence,
         "held_out": [held_out_prediction(muscle) for muscle in MUSCLES],
     }
 
@@ -277,22 +312,43 @@ def render_festo(festo: dict) -> list[str]:
         "by their own noise level; famsim.forcemap.fit_force_map). Target of issue 12: 3% in both. "
         "`inf`: at some point the model holds that force at no length.",
         "",
-        "| muscle | end model | braid angle | theta0 [deg] | max % of max force | RMS % of max force | "
-        "max % of stroke (P > 0) |",
-        "|---|---|---|---|---|---|---|",
+        "One catalog point is left out as misread (famsim.catalog.SUSPECT_POINTS). At a held length every "
+        "model here is linear in the pressure (F = P A(L) - F_s(L)), and so is the catalog: the force of each "
+        "point against the straight line through the other curves' forces at its contraction "
+        "(famsim.catalog.pressure_linearity_residuals), the three largest:",
+        "",
     ]
-    for row in festo["study"]:
+    for muscle, e in festo["misread_points"].items():
+        worst = "; ".join(
+            f"{p['pressure_kpa']:g} kPa at {p['relative_contraction']:.1%}: {p['residual_n']:+.1f} N"
+            + (" (left out)" if p["left_out"] else "")
+            for p in e["largest"]
+        )
         lines.append(
-            f"| {row['muscle']} | {row['end_model']} | {row['braid_angle']} | {row['theta0_deg']:.2f} | "
-            f"{row['max_percent_of_max_force']:.2f} | {row['rms_percent_of_max_force']:.2f} | "
-            f"{row['max_percent_of_stroke_pressurised']:.2f} |"
+            f"- {muscle}: median |residual| {e['median_abs_residual_n']:.1f} N of {e['max_force_n']:.0f} N; {worst}."
         )
     lines += [
         "",
-        "The presets (Gaylord's cylinder, braid angle fitted; DMSP-20: C2 and C3 held at their bound 0) "
-        "and their 95% intervals:",
+        "The DMSP-20's 200 kPa point at 12% (112 N) is 18 times the median off that line, 1.9% of the max "
+        "force, and its own curve is convex everywhere but there (slopes -1830, -2960, -1670 N per unit "
+        "contraction either side): a reading error. Nothing else is left out; the table below is on the "
+        "catalogs without that point.",
         "",
+        "Gaylord's cylinder against each correction (end model), the tube with and without Yeoh's C20, with "
+        "the braid angle fixed at 25 deg (the rated-force estimate) and fitted:",
+        "",
+        "| muscle | end model | tube | braid angle | theta0 [deg] | max % of max force | RMS % of max force | "
+        "max % of stroke (P > 0) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
+    for row in festo["study"]:
+        lines.append(
+            f"| {row['muscle']} | {row['end_model']} | {row.get('tube', 'Mooney-Rivlin + C3')} | "
+            f"{row['braid_angle']} | {row['theta0_deg']:.2f} | "
+            f"{row['max_percent_of_max_force']:.2f} | {row['rms_percent_of_max_force']:.2f} | "
+            f"{row['max_percent_of_stroke_pressurised']:.2f} |"
+        )
+    lines += ["", "The presets (braid angle fitted) and their 95% intervals:", ""]
     for muscle, preset in festo["presets"].items():
         parts = []
         for name, e in preset["estimates"].items():
@@ -304,10 +360,18 @@ def render_festo(festo: dict) -> list[str]:
             else:
                 parts.append(f"{name} {e['value']:.4g} [{low:.4g}, {high:.4g}] {e['unit']}".rstrip())
         a = preset["accuracy"]
+        every = preset["accuracy_with_every_catalog_point"]
         lines.append(
-            f"- {muscle}: {'; '.join(parts)}. Max {a['max_abs_percent_of_max_force']:.2f}% of max force, "
+            f"- {muscle} (end model {preset['end_model']}, tube {preset['tube']}): {'; '.join(parts)}. "
+            f"Max {a['max_abs_percent_of_max_force']:.2f}% of max force, "
             f"{a['max_abs_percent_of_stroke']:.2f}% of stroke: "
-            f"{'within' if a['within_target'] else 'outside'} the 3% target."
+            f"{'within' if a['within_target'] else 'outside'} the 3% target"
+            + (
+                f" (with the misread point: {every['max_abs_percent_of_max_force']:.2f}% and "
+                f"{every['max_abs_percent_of_stroke']:.2f}%)."
+                if every["max_abs_percent_of_stroke"] != a["max_abs_percent_of_stroke"]
+                else "."
+            )
         )
     lines += ["", "Fitted on five pressure curves, predicting the other two (target: 4% of stroke):", ""]
     for held in festo["held_out"]:
@@ -320,14 +384,13 @@ def render_festo(festo: dict) -> list[str]:
         )
     lines += [
         "",
-        "Why the DMSP-20 misses: at -4% (stretched) its catalog force grows by 2.56 N/kPa, hardly more "
-        "than at L0 (2.53 N/kPa), where Gaylord's cylinder at any braid angle that fits the rest grows by "
-        "about 3.0 N/kPa; none of the corrections (Tondu & Lopez, Chou & Hannaford) flattens the area in "
-        "stretch. The 200 kPa point at 12% (112 N) lies above the chord of its neighbours on a curve that is "
-        "convex elsewhere: a reading error of about 50 N (2% of max force), 9% of stroke on that flat curve. "
-        "A free quartic in contraction for the area and for the tube force (10 constants, no physics) fitted "
-        "the same way still leaves 3.6% of stroke (DMSP-20) and 3.3% (DMSP-40): the digitised curves "
-        "themselves limit the stroke measure to about 3%.",
+        "What the corrections do: the DMSP-20's catalog force per unit pressure is flat in stretch (2.56 N/kPa "
+        "from -4% to -1%, 2.53 at L0) where Gaylord's cylinder at any braid angle that fits the contracted "
+        "side rises by 13%; Tondu & Lopez's factor (it goes to 1) and Chou & Hannaford's wall do not flatten "
+        "it, the end region's deficit (reconstructed: docs/model-notes.md) does. The tube alone (P = 0) rises "
+        "from 0 to 684 N over 4% of stretch and flattens to -287 N in compression: Yeoh's C20 follows that "
+        "together with Mooney-Rivlin's C1 and C2 (positive on the DMSP-20, negative on the DMSP-40, as in "
+        "Yeoh's own fits).",
         "",
         "The DMSP-10 preset has no curve: it is the DMSP-20's fit at a 10 mm bore, its "
         "braid angle solved for Festo's 630 N at 600 kPa (tools/derive_festo_presets.py).",

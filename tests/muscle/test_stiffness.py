@@ -43,3 +43,37 @@ def test_c3_force_is_hoop_section_times_pressure():
         c3 * pressure * math.pi * D0 * WALL, rel=1e-12
     )
     assert c3_constraint_force(-pressure, length, B, N, WALL, c3) == pytest.approx(-expected, rel=1e-13)
+
+
+@pytest.mark.parametrize("length", [0.115, 0.135, 0.149, 0.152, 0.156])
+def test_yeoh_force_is_its_energy_derivative(length):
+    """F_Y = -V_r dW_Y/dL with W_Y = C20 (I1 - 3)^2, on both sides of L0."""
+    from famsim.muscle.stiffness import yeoh_energy_density, yeoh_force
+
+    c20, h = 4e4, 1e-7
+    rubber = math.pi * D0 * WALL * L0
+    numeric = (
+        -rubber
+        * (
+            yeoh_energy_density(length + h, B, N, L0, D0, c20)
+            - yeoh_energy_density(length - h, B, N, L0, D0, c20)
+        )
+        / (2 * h)
+    )
+    assert yeoh_force(length, B, N, L0, D0, WALL, c20) == pytest.approx(numeric, rel=1e-6, abs=1e-9)
+
+
+def test_yeoh_term_is_zero_at_rest_and_of_second_order_near_it():
+    # I1 - 3 is quadratic in the strain (incompressible: its first order cancels) and dI1/dL linear,
+    # so F_Y ~ strain^3: doubling a small strain multiplies it by 8, the closer the smaller the strain
+    from famsim.muscle.stiffness import yeoh_force
+
+    assert yeoh_force(L0, B, N, L0, D0, WALL, 4e4) == pytest.approx(0.0, abs=1e-12)
+
+    def doubling(strain):
+        return yeoh_force(L0 * (1 - 2 * strain), B, N, L0, D0, WALL, 4e4) / yeoh_force(
+            L0 * (1 - strain), B, N, L0, D0, WALL, 4e4
+        )
+
+    assert abs(doubling(1e-4) - 8.0) < 0.2 * abs(doubling(1e-3) - 8.0)  # the rest is of first order
+    assert doubling(1e-4) == pytest.approx(8.0, rel=5e-3)

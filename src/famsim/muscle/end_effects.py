@@ -36,6 +36,24 @@ grows in magnitude as the muscle is stretched, which flattens the force per unit
 pressure near and beyond ``L0``: the shape of the Festo catalog curves. famsim uses the
 tube's ``wall_thickness`` for ``t``.
 
+``end_model = "end-region"`` [reconstructed; no published form]: a force deficit of the
+ends, largest at and beyond ``L0`` and fading over a few % of contraction,
+
+    F = P [A_G(L) - a A0 exp(-eps / lambda)],   A0 = pi D0^2 / 4,  eps = x / L0
+
+with ``a`` (``end_deficit``) and ``lambda`` (``end_decay``, a fraction of ``L0``) fitted. Its
+volume is ``V(x) = V_G + integral_0^x dA dx' = V_G(L) - a A0 lambda L0 (1 - exp(-eps / lambda))``,
+so ``dV/dx`` is that area exactly. The reasoning: the end fittings hold the braid's ends at
+their own diameter, and the transition sections there (where the fibres bend from the
+fitting onto the cylinder) keep the ideal cylinder from following Gaylord's kinematics near
+the relaxed length, where the braid angle is smallest and the ends' share of the volume
+change largest; as the middle bulges the cylinder dominates and the deficit fades. The
+form is chosen to match the one systematic deviation of the Festo DMSP-20 catalog from
+Gaylord's cylinder, its force per unit pressure flat from 4% of stretch to ``L0`` (2.56 to
+2.53 N/kPa, where Gaylord's rises by 13%), and is no published model: it is labelled
+reconstructed. The exponential form grows without bound in stretch; the braid straightens
+first (``L = b``), and Festo rates the muscles for at most 5% of pretension.
+
 All functions take floats in SI units and are numba-compiled, like :mod:`famsim.geometry`.
 """
 
@@ -54,15 +72,17 @@ class EndModel(IntEnum):
     NONE = 0  #: Gaylord's ideal cylinder (MODEL.md section 2)
     TONDU_LOPEZ = 1  #: contraction times a correction factor k [Tondu & Lopez 2000]
     CHOU_HANNAFORD = 2  #: bladder wall thickness [Chou & Hannaford 1996]
+    END_REGION = 3  #: a force deficit of the ends near L0 [reconstructed]
 
 
 END_MODEL_NAMES = {
     "none": EndModel.NONE,
     "tondu-lopez": EndModel.TONDU_LOPEZ,
     "chou-hannaford": EndModel.CHOU_HANNAFORD,
+    "end-region": EndModel.END_REGION,
 }
 
-_TONDU, _CHOU = int(EndModel.TONDU_LOPEZ), int(EndModel.CHOU_HANNAFORD)
+_TONDU, _CHOU, _REGION = int(EndModel.TONDU_LOPEZ), int(EndModel.CHOU_HANNAFORD), int(EndModel.END_REGION)
 
 
 @njit
@@ -90,6 +110,25 @@ def wall_volume(length: float, braid_length: float, turns: float, wall_thickness
 
 
 @njit
+def end_region_area(
+    length: float, relaxed_length: float, relaxed_diameter: float, deficit: float, decay: float
+) -> float:
+    """The end region's deficit ``-a A0 exp(-eps / lambda)`` [m^2], added to the Gaylord area."""
+    strain = (relaxed_length - length) / relaxed_length
+    return -deficit * 0.25 * math.pi * relaxed_diameter * relaxed_diameter * math.exp(-strain / decay)
+
+
+@njit
+def end_region_volume(
+    length: float, relaxed_length: float, relaxed_diameter: float, deficit: float, decay: float
+) -> float:
+    """Its volume ``-a A0 lambda L0 (1 - exp(-eps / lambda))`` [m^3] (zero at ``L0``)."""
+    strain = (relaxed_length - length) / relaxed_length
+    area = 0.25 * math.pi * relaxed_diameter * relaxed_diameter
+    return -deficit * area * decay * relaxed_length * (1.0 - math.exp(-strain / decay))
+
+
+@njit
 def corrected_area(
     model: int,
     length: float,
@@ -98,13 +137,20 @@ def corrected_area(
     relaxed_length: float,
     factor: float,
     wall_thickness: float,
+    relaxed_diameter: float,
+    deficit: float,
+    decay: float,
 ) -> float:
-    """Effective area ``-dV/dL`` [m^2] of the chosen end model (the Gaylord area for none)."""
+    """Effective area ``-dV/dL`` [m^2] of the chosen end model (the Gaylord area for none);
+    ``factor`` is Tondu & Lopez's, ``wall_thickness`` Chou & Hannaford's, ``deficit`` and
+    ``decay`` the end region's (module docstring)."""
     if model == _TONDU:
         return gaylord_area(effective_length(length, relaxed_length, factor), braid_length, turns)
     area = gaylord_area(length, braid_length, turns)
     if model == _CHOU:
         area += wall_area(length, braid_length, turns, wall_thickness)
+    elif model == _REGION:
+        area += end_region_area(length, relaxed_length, relaxed_diameter, deficit, decay)
     return area
 
 
@@ -117,6 +163,9 @@ def corrected_volume(
     relaxed_length: float,
     factor: float,
     wall_thickness: float,
+    relaxed_diameter: float,
+    deficit: float,
+    decay: float,
 ) -> float:
     """Chamber volume [m^3] of the chosen end model, without dead volume; its ``-d/dL`` is
     :func:`corrected_area` (the tests hold the two against each other)."""
@@ -127,4 +176,6 @@ def corrected_volume(
     total = volume(length, braid_length, turns)
     if model == _CHOU:
         total += wall_volume(length, braid_length, turns, wall_thickness)
+    elif model == _REGION:
+        total += end_region_volume(length, relaxed_length, relaxed_diameter, deficit, decay)
     return total

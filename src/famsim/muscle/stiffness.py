@@ -15,6 +15,18 @@ Three models, chosen by :class:`famsim.params.StiffnessModel`:
    to the tube's wall section. ``F_s = F_MR + F_C3``. With a stretching braid the stretches
    use the loaded fibre length ``b(P, L)`` but ``F_MR`` is ``-dU/dL`` at fixed ``b``: an
    approximation of second order in the fibre strain (under 1% for the presets).
+   **Second-order term** (``tube.c20``, default 0) [Yeoh, "Some forms of the strain energy
+   function for rubber", Rubber Chemistry and Technology 66(5), 1993]: the energy density gains
+   ``C20 (I1 - 3)^2``, the second term of the Rivlin series that Yeoh's form keeps, so that
+   ``F_Y = -V_r dW_Y/dL = -V_r 2 C20 (I1 - 3) dI1/dL``. It stiffens the tube at large stretch,
+   where ``I1`` grows, on both sides of ``L0``: the Festo DMSP catalog curves at zero pressure
+   (the tube alone) rise from 0 to 684 N over 4% of stretch on the DMSP-20, a steepening the
+   two Mooney-Rivlin terms on braid-coupled stretches cannot follow together with the
+   compressed side (docs/model-notes.md). ``C20`` may be negative (Yeoh's own fits of
+   filled rubbers have ``C20 < 0``: a softening at moderate strain); the DMSP-40's catalog
+   asks for that. The Mullins factor scales it as it scales ``F_MR``
+   (its energy ratio uses C1 and C2 only: an approximation, Mullins and C20 are not fitted
+   together anywhere).
 3. **Piecewise** [seed 9.1]: ``F_MR + F_C3`` for ``x > 0`` and ``k_linear x + F_C3`` for
    ``x <= 0``, so heavy loads can stretch the muscle past ``L0`` instead of meeting a hard
    stop. The C3 term is kept on both sides so that the force is continuous at ``x = 0``
@@ -145,3 +157,44 @@ def c3_constraint_force(
 ) -> float:
     """``F_C3 = C3 P pi D(L) t`` [N] [reconstructed, see the module docstring]."""
     return c3 * pressure * math.pi * diameter(length, braid_length, turns) * wall_thickness
+
+
+@njit
+def yeoh_energy_density(
+    length: float,
+    braid_length: float,
+    turns: float,
+    relaxed_length: float,
+    relaxed_diameter: float,
+    c20: float,
+) -> float:
+    """Yeoh's second-order term ``C20 (I1 - 3)^2`` [Pa = J/m^3] at ``length`` [m]."""
+    a, h, r, _, _, _ = _stretches(length, braid_length, turns, relaxed_length, relaxed_diameter)
+    first = a * a + h * h + r * r - 3.0
+    return c20 * first * first
+
+
+@njit
+def yeoh_force(
+    length: float,
+    braid_length: float,
+    turns: float,
+    relaxed_length: float,
+    relaxed_diameter: float,
+    wall_thickness: float,
+    c20: float,
+) -> float:
+    """``F_Y = -V_r d(C20 (I1 - 3)^2)/dL`` [N], the second-order term's force resisting
+    contraction (module docstring), with ``dI1/dL`` as in :func:`mooney_rivlin_force`; the
+    tests hold it against finite differences of :func:`yeoh_energy_density`."""
+    free = braid_length * braid_length - length * length
+    inverse_length = 1.0 / length
+    q = length / free
+    axial_squared = length * length / (relaxed_length * relaxed_length)
+    hoop_squared = free / (turns * math.pi * relaxed_diameter) ** 2
+    radial_squared = 1.0 / (axial_squared * hoop_squared)
+    first = axial_squared + hoop_squared + radial_squared - 3.0
+    first_rate = 2.0 * (
+        axial_squared * inverse_length - q * hoop_squared + (q - inverse_length) * radial_squared
+    )
+    return -_rubber_volume(relaxed_length, relaxed_diameter, wall_thickness) * 2.0 * c20 * first * first_rate
