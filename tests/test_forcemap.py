@@ -106,6 +106,16 @@ def test_preset_force_falls_with_contraction_at_every_pressure(muscle):
     assert unpressurised[-1] - unpressurised.min() < 0.01 * np.abs(catalog(muscle).force).max()
 
 
+def test_the_summary_names_the_worst_point():
+    # on the whole catalog (misread point kept), the DMSP-20 preset's worst stroke error is that point
+    from famsim.forcemap import force_map_accuracy
+
+    accuracy = force_map_accuracy(load_plant("festo-dmsp-20"), [catalog("festo-dmsp-20")])
+    assert accuracy.worst_stroke_point() == "200 kPa at 12.0% of L0"
+    assert "worst at 200 kPa at 12.0% of L0" in accuracy.summary()
+    assert accuracy.max_stroke_percent > 3.0  # that one point, reported, not hidden
+
+
 def test_end_region_keys_need_the_end_region_model():
     document = start_document("festo-dmsp-20")
     document["geometry"]["end_deficit"] = 0.3

@@ -188,6 +188,8 @@ class ForceMapAccuracy:
     force_errors: np.ndarray  # [N] per point
     displacement_errors: np.ndarray  # [m] per point (NaN at P = 0 and where the model never holds the force)
     pressurised: np.ndarray  # bool per point: P > 0, the points the % of stroke is measured on
+    pressures: np.ndarray | None = None  # [Pa] per point, to name the worst one
+    relative_contractions: np.ndarray | None = None  # [-] per point, x / L0
 
     def _max(self, values: np.ndarray) -> float:
         values = np.abs(values)
@@ -235,16 +237,27 @@ class ForceMapAccuracy:
             "rms_percent_of_max_force": self.rms_force_percent,
             "threshold_percent": FORCE_MAP_THRESHOLD,
             "within_target": self.within_target,
+            "worst_stroke_point": self.worst_stroke_point() or None,
             "series": [s.to_dict() for s in self.series],
         }
 
+    def worst_stroke_point(self) -> str:
+        """Where the largest % of stroke is, e.g. ``"200 kPa at 12.0% of L0"`` (empty if unknown)."""
+        if self.pressures is None or self.relative_contractions is None or not self.pressurised.any():
+            return ""
+        errors = np.where(self.pressurised, np.abs(self.displacement_errors), -1.0)
+        index = int(np.argmax(np.where(np.isfinite(errors), errors, np.inf)))
+        return f"{self.pressures[index] / 1e3:g} kPa at {self.relative_contractions[index] * 100:.1f}% of L0"
+
     def summary(self) -> str:
         verdict = "within" if self.within_target else "OUTSIDE"
+        worst = self.worst_stroke_point()
         return (
             f"force-map error: max {self.max_force_percent:.2f}% of max force {self.max_force:.0f} N "
             f"(RMS {self.rms_force_percent:.2f}%), max {self.max_stroke_percent:.2f}% of stroke "
-            f"{self.stroke * 1e3:.2f} mm (the largest contraction in the data; P > 0 curves); {verdict} "
-            f"{FORCE_MAP_THRESHOLD:g}% in both"
+            f"{self.stroke * 1e3:.2f} mm (the largest contraction in the data; P > 0 curves"
+            + (f"; worst at {worst}" if worst else "")
+            + f"); {verdict} {FORCE_MAP_THRESHOLD:g}% in both"
         )
 
 
@@ -273,7 +286,16 @@ def force_map_accuracy(plant: PlantParameters, maps: Sequence[ForceMapData]) -> 
             else math.nan
         )
         series.append(SeriesAccuracy(pressure, int(keep.sum()), worst, float(fe.max()) / max_force * 100.0))
-    return ForceMapAccuracy(stroke, max_force, tuple(series), force_errors, displacement, pressurised)
+    return ForceMapAccuracy(
+        stroke,
+        max_force,
+        tuple(series),
+        force_errors,
+        displacement,
+        pressurised,
+        pressures,
+        measured_x / length,
+    )
 
 
 # ---- fitting ---------------------------------------------------------------------------------
