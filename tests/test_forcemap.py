@@ -317,3 +317,11 @@ def test_mullins_refused_when_the_data_never_reloads(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2 and "no loading history" in err and err.count("\n") == 1
     assert not (tmp_path / "x.toml").exists()
+
+
+def test_show_prints_the_end_model(capsys):
+    assert main(["show", "festo-dmsp-20"]) == 0
+    out = capsys.readouterr().out
+    assert "end_model = end-region" in out and "c20 = " in out
+    assert main(["show", "pam-23mm-full"]) == 0
+    assert "end_model" not in capsys.readouterr().out  # Gaylord's cylinder: nothing to show

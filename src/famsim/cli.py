@@ -95,10 +95,12 @@ def cmd_show(args: argparse.Namespace) -> int:
     print(f"  dead volume         {plant.dead_volume * 1e6:9.3f} cm^3")
     from famsim.fields import declared_fields
 
-    for section in ("tube", "friction", "braid", "fluid", "valve", "load") + (
-        ("mullins",) if plant.mullins.enabled else ()
+    for section in (
+        ("tube", "friction", "braid", "fluid", "valve", "load")
+        + (("mullins",) if plant.mullins.enabled else ())
+        + (("ends",) if plant.ends.model != 0 else ())  # the end model's keys, in [geometry]
     ):
-        print(f"  [{section}]  (SI units)")
+        print(f"  [{'geometry' if section == 'ends' else section}]  (SI units)")
         values = getattr(plant, section)
         for entry in declared_fields(type(values)):  # each key with its unit, as declared in famsim.params
             unit = entry.declaration.unit or ""
