@@ -141,10 +141,13 @@ def test_fitting_lengths_lowers_the_length_error_of_a_force_fit():
 
 @pytest.mark.parametrize("muscle", ["festo-dmsp-20", "festo-dmsp-40"])
 def test_held_out_curves_are_predicted(muscle):
-    # fitted on five pressure curves, the other two (200 and 500 kPa) within the 4% of stroke
+    # fitted on five pressure curves, the other two (200 and 500 kPa) within the 4% of stroke;
+    # also the lowest and highest curves, predicted by extrapolation in pressure
     held = held_out_prediction(muscle)
     assert held["held_out_kpa"] == [200.0, 500.0]
     assert held["held_out_max_percent_of_stroke"] <= 4.0
+    extrapolated = held_out_prediction(muscle, (100.0, 600.0))
+    assert extrapolated["held_out_max_percent_of_stroke"] <= 4.0
 
 
 def test_a_parameter_at_its_bound_leaves_the_others_their_intervals():
@@ -325,3 +328,62 @@ def test_show_prints_the_end_model(capsys):
     assert "end_model = end-region" in out and "c20 = " in out
     assert main(["show", "pam-23mm-full"]) == 0
     assert "end_model" not in capsys.readouterr().out  # Gaylord's cylinder: nothing to show
+
+
+def test_the_report_section_renders_the_study_table_and_the_evidence():
+    from famsim.reproduce import render_festo
+
+    estimate = {"value": 0.43, "unit": "rad", "interval_95": [0.42, 0.44], "at_bound": False}
+    accuracy = {"max_abs_percent_of_max_force": 1.2, "max_abs_percent_of_stroke": 2.4, "within_target": True}
+    festo = {
+        "study": [
+            {
+                "muscle": "festo-dmsp-20",
+                "end_model": "end-region",
+                "tube": "+ Yeoh C20",
+                "braid_angle": "fitted",
+                "theta0_deg": 24.47,
+                "max_percent_of_max_force": 1.15,
+                "rms_percent_of_max_force": 0.41,
+                "max_percent_of_stroke_pressurised": 2.36,
+            }
+        ],
+        "presets": {
+            "festo-dmsp-20": {
+                "end_model": "end-region",
+                "tube": "Mooney-Rivlin + C3 + Yeoh C20",
+                "accuracy": accuracy,
+                "accuracy_with_every_catalog_point": dict(accuracy, max_abs_percent_of_stroke=7.6),
+                "estimates": {"braid_angle": estimate},
+            }
+        },
+        "misread_points": {
+            "festo-dmsp-20": {
+                "median_abs_residual_n": 2.3,
+                "max_force_n": 2219.0,
+                "largest": [
+                    {
+                        "pressure_kpa": 200.0,
+                        "relative_contraction": 0.12,
+                        "residual_n": 41.7,
+                        "left_out": True,
+                    }
+                ],
+            }
+        },
+        "held_out": [
+            {
+                "muscle": "festo-dmsp-20",
+                "held_out_kpa": [200.0, 500.0],
+                "held_out_max_percent_of_stroke": 1.1,
+                "held_out_max_percent_of_max_force": 0.98,
+                "held_out_stroke_m": 0.05,
+                "held_out_max_force_n": 1963.0,
+            }
+        ],
+    }
+    text = "\n".join(render_festo(festo))
+    assert "| festo-dmsp-20 | end-region | + Yeoh C20 | fitted | 24.47 | 1.15 | 0.41 | 2.36 |" in text
+    assert "200 kPa at 12.0%: +41.7 N (left out)" in text
+    assert "theta0 24.637 deg" in text and "(with the misread point: 1.20% and 7.60%)" in text
+    assert "held out 200, 500 kPa: max 1.1% of stroke" in text and ": met." in text

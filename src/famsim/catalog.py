@@ -62,6 +62,8 @@ everywhere but there (slopes -1830, -2960 and -1670 N per unit contraction eithe
 it). The next largest residual is -24 N, on the P = 0 curve's end. No DMSP-40 point is off
 by more than 1.1% of its max force (median 10.5 N of 9105 N): none is left out."""
 HELD_OUT_PRESSURES_KPA = (200.0, 500.0)
+HELD_OUT_CHECKS_KPA = ((100.0, 400.0), (300.0, 600.0), (100.0, 600.0))
+"""Further pairs held out in the report: the lowest and the highest curve predicted, not fitted."""
 ANGLE_STARTS_DEG = (20.0, 30.0)
 
 

@@ -247,6 +247,8 @@ def festo_study() -> dict:
     import numpy as np
 
     from famsim.catalog import (
+        HELD_OUT_CHECKS_KPA,
+        HELD_OUT_PRESSURES_KPA,
         MUSCLES,
         PRESET_MODELS,
         catalog,
@@ -291,7 +293,11 @@ def festo_study() -> dict:
         "study": catalog_study(),
         "presets": presets,
         "misread_points": evidence,
-        "held_out": [held_out_prediction(muscle) for muscle in MUSCLES],
+        "held_out": [
+            held_out_prediction(muscle, pair)
+            for muscle in MUSCLES
+            for pair in (HELD_OUT_PRESSURES_KPA, *HELD_OUT_CHECKS_KPA)
+        ],
     }
 
 
@@ -373,7 +379,12 @@ def render_festo(festo: dict) -> list[str]:
                 else "."
             )
         )
-    lines += ["", "Fitted on five pressure curves, predicting the other two (target: 4% of stroke):", ""]
+    lines += [
+        "",
+        "Fitted on five pressure curves, predicting the other two (target: 4% of stroke; 200 and 500 kPa "
+        "first, then the lowest and the highest curves held out, predicted by extrapolation in pressure):",
+        "",
+    ]
     for held in festo["held_out"]:
         lines.append(
             f"- {held['muscle']}: held out {', '.join(f'{p:g}' for p in held['held_out_kpa'])} kPa: "
