@@ -7,9 +7,11 @@ digitised in the public repository Agile-and-Adaptive-Robotics/Bipedal_Robot
 (Code/Matlab/Functions/FestoLookup.m): force at held relative contraction, 0 to 600 kPa.
 
 :func:`catalog_study` fits each muscle with Gaylord's cylinder and with each end model
-(:mod:`famsim.muscle.end_effects`), at the braid angle estimated from the rated force
-(25 deg, fixed) and with the braid angle fitted; :func:`held_out_prediction` fits the
-preset's model on five pressure curves and predicts the other two. ``tools/derive_festo_presets.py``
+(:mod:`famsim.muscle.end_effects`), the tube with and without Yeoh's C20
+(:mod:`famsim.muscle.stiffness`), at the braid angle estimated from the rated force (25 deg,
+fixed) and with the braid angle fitted; :func:`held_out_prediction` fits the preset's model
+on five pressure curves and predicts the other two. Every fit is on the catalog without its
+misread points (:data:`SUSPECT_POINTS`, found by :func:`pressure_linearity_residuals`). ``tools/derive_festo_presets.py``
 writes the presets from :func:`preset_fit`; ``famsim reproduce`` reports the study.
 """
 
