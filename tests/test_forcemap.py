@@ -387,3 +387,45 @@ def test_the_report_section_renders_the_study_table_and_the_evidence():
     assert "200 kPa at 12.0%: +41.7 N (left out)" in text
     assert "theta0 24.637 deg" in text and "(with the misread point: 1.20% and 7.60%)" in text
     assert "held out 200, 500 kPa: max 1.1% of stroke" in text and ": met." in text
+
+
+def test_a_user_fit_of_a_300_mm_dmsp_20_reaches_the_target(tmp_path, capsys):
+    # as a user would: their own length (inheritance), the catalog as their CSV (without the misread
+    # point), `fit quasi-static --fit-geometry` from the preset; the curves are relative to L0, so the
+    # accuracy is the preset's own
+    import json
+
+    from famsim.files import write_csv
+
+    data = fitting_data("festo-dmsp-20")
+    write_csv(
+        tmp_path / "map.csv",
+        {
+            "pressure [kPa]": data.pressure / 1e3,
+            "relative contraction [1]": data.contraction,
+            "force [N]": data.force,
+        },
+    )
+    (tmp_path / "mine.toml").write_text(
+        '[preset]\nbase = "festo-dmsp-20"\n[geometry]\nrelaxed_length = "300 mm"\n'
+    )
+    out = tmp_path / "fitted.toml"
+    code = main(
+        [
+            "fit",
+            "quasi-static",
+            str(tmp_path / "map.csv"),
+            "--preset",
+            str(tmp_path / "mine.toml"),
+            "--fit-geometry",
+            "--out",
+            str(out),
+            "--json",
+        ]
+    )
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert set(summary["estimates"]) == {"braid_angle", "c1", "c2", "c3", "c20", "end_deficit", "end_decay"}
+    assert summary["accuracy"]["within_target"]
+    fitted = load_plant(out)
+    assert fitted.geometry.relaxed_length == pytest.approx(0.3) and fitted.ends.deficit > 0.0
