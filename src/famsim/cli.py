@@ -614,7 +614,8 @@ def cmd_fit_quasi_static(args: argparse.Namespace) -> int:
         if args.parameters
         else None
     )
-    from famsim.data import is_force_map, read_force_map
+    from famsim.data import is_force_map
+    from famsim.forcemap import read_force_map  # a test machine's record read as its mid-line
 
     maps = [path for path in args.data if is_force_map(path)]
     if maps:
@@ -750,7 +751,15 @@ def cmd_compare(args: argparse.Namespace) -> int:
             f"{m['max_force_n']:.0f} N, max {m['max_abs_percent_of_stroke']:.2f}% of stroke "
             f"{m['stroke_m'] * 1e3:.2f} mm (the largest contraction in the data; P > 0 curves); "
             f"{verdict} {m['threshold_percent']:g}% in both"
+            + (
+                f"; against the branches' mid-line, hysteresis half-band up to "
+                f"{m['max_hysteresis_half_band_n']:.1f} N left by the model"
+                if "max_hysteresis_half_band_n" in m
+                else ""
+            )
         )
+        for note in m.get("reading", ()):
+            print(f"  reading {note}")
     print(f"wrote {len(metrics['written'])} files to {args.out}")
     return EXIT_OK
 

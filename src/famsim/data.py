@@ -14,13 +14,20 @@ quantity        dimension  meaning
 ``force``       force      load-cell tension (dynamic, optional; carried, not fitted), or
                            the force at a held length (a quasi-static force map)
 ``relative contraction`` 1 ``(L0 - L) / L0``, instead of ``contraction`` (force maps)
+``length``      length     ``L`` between the fittings, instead of ``contraction`` (force
+                           maps; ``x = L0 - L`` with the preset's ``L0``)
 =============== ========== ======================================================
 
 A quasi-static file with a ``force`` column is a **force map**: the tension the muscle
 pulls with at ``pressure`` while held at ``contraction`` (or ``relative contraction``,
 converted with the preset's ``L0`` when fitted), as a datasheet's force/contraction diagram
 gives it. Negative forces (the muscle pushed to hold a length) and negative contractions
-(stretched past ``L0``) are allowed. Rows of one pressure in a row form one series.
+(stretched past ``L0``) are allowed. A force map may carry ``time`` (a test machine's
+record, rows in recorded order). Consecutive rows whose pressure stays within
+:data:`HELD_PRESSURE_TOLERANCE` of their series' mean form one series (one held set value:
+a regulator's ripple and drift stay in it; a datasheet's curves, one exact pressure each,
+are one series each). A record that cycles the length (loading and unloading branches) is
+reduced to its mid-line by :func:`famsim.forcemap.read_force_map`.
 
 A quasi-static file holds ``pressure`` and ``contraction`` (and optionally ``load``, and a
 text column ``branch`` of ``pressurizing``/``depressurizing``, as famsim's own
@@ -64,6 +71,7 @@ QUANTITY_UNITS: dict[str, str] = {
     "command": "V",
     "force": "N",
     "relative contraction": "",
+    "length": "m",
 }
 """Each known quantity and the SI unit it is converted to."""
 TEXT_COLUMNS = ("branch",)
@@ -80,7 +88,7 @@ REQUIRED = {
     DataKind.DYNAMIC: ("time", "command", "pressure", "contraction"),
 }
 OPTIONAL = {
-    DataKind.QUASI_STATIC: ("load", "branch", "force", "relative contraction"),
+    DataKind.QUASI_STATIC: ("load", "branch", "force", "relative contraction", "length", "time"),
     DataKind.DYNAMIC: ("force",),
 }
 
@@ -261,6 +269,7 @@ def _example_unit(quantity: str) -> str:
         "command": "V",
         "force": "N",
         "relative contraction": "1",
+        "length": "mm",
     }[quantity]
 
 
@@ -312,9 +321,21 @@ def read_columns(path: str | Path, kind: DataKind) -> dict[str, np.ndarray]:
                 f"{path}, column {index + 1} ({header[index]!r}): a {kind.value} file does not take "
                 f"{quantity}; remove the column (a {kind.value} file takes: {', '.join(allowed)})"
             )
+    if kind == DataKind.QUASI_STATIC:
+        for quantity in ("time", "length"):
+            if quantity in found and "force" not in found:
+                index = found[quantity][0]
+                raise DataError(
+                    f"{path}, column {index + 1} ({header[index]!r}): {quantity} is read in force maps "
+                    f"only (a force column, 'force [N]'); remove the column"
+                )
+        given = [q for q in ("contraction", "relative contraction", "length") if q in found]
+        if len(given) > 1:
+            raise DataError(f"{path}: both a {given[0]} and a {given[1]} column; keep one")
+        if "length" in found:
+            found["contraction"] = found.pop("length")
+            found["absolute length"] = (found["contraction"][0], "")
     if kind == DataKind.QUASI_STATIC and "relative contraction" in found:
-        if "contraction" in found:
-            raise DataError(f"{path}: both a contraction and a relative contraction column; keep one")
         if "force" not in found:
             raise DataError(
                 f"{path}: a relative contraction is read in force maps only; add the force column "
@@ -331,13 +352,18 @@ def read_columns(path: str | Path, kind: DataKind) -> dict[str, np.ndarray]:
             raise DataError(
                 f"{path}: no {quantity} column; a {kind.value} file needs "
                 f"{', '.join(REQUIRED[kind])}, e.g. '{quantity} [{_example_unit(quantity)}]'"
+                + (
+                    " (a force map may give 'relative contraction [1]' or 'length [mm]' instead)"
+                    if quantity == "contraction" and "force" in found
+                    else ""
+                )
             )
     rows = len(raw[0]) if raw else 0
     if rows == 0:
         raise DataError(f"{path}: the file has a header but no data rows; add one row per sample")
     columns: dict[str, np.ndarray] = {}
     for quantity, (index, unit) in found.items():
-        if quantity == "relative":
+        if quantity in ("relative", "absolute length"):
             continue
         if quantity in TEXT_COLUMNS:
             cells = [str(c).strip() for c in raw[index]]
@@ -350,9 +376,13 @@ def read_columns(path: str | Path, kind: DataKind) -> dict[str, np.ndarray]:
             columns[quantity] = np.array(cells)
         else:
             si_unit = "" if (quantity == "contraction" and "relative" in found) else QUANTITY_UNITS[quantity]
+            if quantity == "contraction" and "absolute length" in found:
+                si_unit = "m"
             columns[quantity] = _numbers(path, header[index], raw[index], unit, si_unit)
     if "relative" in found:
         columns["relative"] = np.ones(rows, dtype=bool)
+    if "absolute length" in found:
+        columns["absolute length"] = np.ones(rows, dtype=bool)
     if "time" in columns:
         steps = np.diff(columns["time"])
         bad = np.flatnonzero(steps <= 0.0)
@@ -373,6 +403,29 @@ def series_labels(held: np.ndarray) -> np.ndarray:
     labels = np.zeros(held.shape[0], dtype=int)
     if held.shape[0]:
         labels[1:] = np.cumsum(held[1:] != held[:-1])
+    return labels
+
+
+HELD_PRESSURE_TOLERANCE = 20e3
+"""[Pa] a force map's row belongs to the running series while its pressure is within this of
+the series' mean so far (a regulator's ripple and drift, a few kPa, stay in one series; set
+values 100 kPa apart, as test programmes and datasheets step them, are apart)."""
+
+
+def held_series(pressure: np.ndarray, tolerance: float = HELD_PRESSURE_TOLERANCE) -> np.ndarray:
+    """Series number of each row of a force map [0, 1, ...]: consecutive rows whose pressure
+    is within ``tolerance`` [Pa] of the mean of their series so far (exact repeats, as a
+    datasheet gives, are the special case)."""
+    labels = np.zeros(pressure.shape[0], dtype=int)
+    total, count = 0.0, 0
+    for index, value in enumerate(pressure):
+        if count and abs(value - total / count) > tolerance:
+            labels[index] = labels[index - 1] + 1
+            total, count = 0.0, 0
+        elif index:
+            labels[index] = labels[index - 1]
+        total += float(value)
+        count += 1
     return labels
 
 
@@ -401,7 +454,12 @@ class ForceMapData:
     contraction : (N,) [m], or relative [-] when ``relative`` (see :meth:`contraction_at`)
     force : (N,) [N] tension the muscle pulls with (negative: it has to be pushed)
     relative : True when the file gave ``relative contraction [1]``
-    series : (N,) int, one series per run of equal pressure
+    series : (N,) int, one series per held pressure (:func:`held_series`)
+    absolute_length : True when the file gave ``length``: ``contraction`` holds ``L`` [m]
+    time : (N,) [s] or None, a test machine's sample times
+    band : (N,) [N] or None, the hysteresis half-band at each point of a mid-line
+        (:func:`famsim.forcemap.mid_line`)
+    note : what was done to the file's rows on reading (empty: nothing)
     """
 
     source: str
@@ -410,9 +468,15 @@ class ForceMapData:
     force: np.ndarray
     relative: bool
     series: np.ndarray
+    absolute_length: bool = False
+    time: np.ndarray | None = None
+    band: np.ndarray | None = None
+    note: str = ""
 
     def contraction_at(self, relaxed_length: float) -> np.ndarray:
         """Contraction [m] for a muscle of ``relaxed_length`` [m]."""
+        if self.absolute_length:
+            return relaxed_length - self.contraction
         return self.contraction * relaxed_length if self.relative else self.contraction
 
     def select(self, keep: np.ndarray, source: str | None = None) -> ForceMapData:
@@ -424,14 +488,20 @@ class ForceMapData:
             self.contraction[keep],
             self.force[keep],
             self.relative,
-            series_labels(self.pressure[keep]),
+            series_labels(self.series[keep]),
+            self.absolute_length,
+            None if self.time is None else self.time[keep],
+            None if self.band is None else self.band[keep],
+            self.note,
         )
 
 
 def is_force_map(path: str | Path) -> bool:
-    """True when a quasi-static file has a ``force`` column (force at a held length)."""
+    """True when a file has a ``force`` column and no ``command`` (force at a held length; a
+    dynamic run's force is a load cell's, beside its valve command)."""
     header, _ = _raw_columns(Path(path))
-    return "force" in _parse_header(Path(path), header)
+    found = _parse_header(Path(path), header)
+    return "force" in found and "command" not in found
 
 
 def read_force_map(path: str | Path) -> ForceMapData:
@@ -448,7 +518,9 @@ def read_force_map(path: str | Path) -> ForceMapData:
         columns["contraction"],
         columns["force"],
         "relative" in columns,
-        series_labels(pressure),
+        held_series(pressure),
+        absolute_length="absolute length" in columns,
+        time=columns.get("time"),
     )
 
 
@@ -505,6 +577,10 @@ def read_dynamic(path: str | Path) -> DynamicData:
 
 
 def detect_kind(path: str | Path) -> DataKind:
-    """Dynamic when the file has a ``time`` column, quasi-static otherwise."""
+    """Dynamic when the file has a ``time`` column and is no force map (:func:`is_force_map`:
+    a test machine's force map has sample times too), quasi-static otherwise."""
     header, _ = _raw_columns(Path(path))
-    return DataKind.DYNAMIC if "time" in _parse_header(Path(path), header) else DataKind.QUASI_STATIC
+    found = _parse_header(Path(path), header)
+    if "time" in found and not ("force" in found and "command" not in found):
+        return DataKind.DYNAMIC
+    return DataKind.QUASI_STATIC

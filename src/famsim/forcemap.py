@@ -32,6 +32,15 @@ geometry a user cannot measure: the braid angle ``theta0`` (``b`` and ``n`` foll
 ``L0`` and ``D0``), the wall thickness (Chou & Hannaford's end model), Tondu & Lopez's
 factor ``k`` and the end region's deficit and decay (:mod:`famsim.muscle.end_effects`);
 the tube's second-order term ``c20`` (:mod:`famsim.muscle.stiffness`) is fitted when named.
+
+**Measured records** (a test machine's file: the length cycled in and out at each held
+pressure, several cycles, :func:`read_force_map`) are fitted on their **mid-line**
+(:func:`mid_line`): the model here has no hysteresis at a held length (its Coulomb friction
+is a holding force of the pressurizing branch), so the curve fitted is the mean of the
+shortening and the lengthening branch, and the half-band between them is reported beside
+the errors (``hysteresis half-band``), not fitted. The first cycle of each pressure is left
+out (Mullins softening: virgin rubber is stiffer on its first stretch) when there are two
+or more; a branch never joins across series (each held pressure is reduced alone).
 """
 
 from __future__ import annotations
@@ -43,7 +52,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from famsim._jit import njit
-from famsim.data import ForceMapData
+from famsim.data import HELD_PRESSURE_TOLERANCE, DataError, ForceMapData
+from famsim.data import read_force_map as read_force_map_file
 from famsim.identify import (
     FitError,
     FitResult,
@@ -151,7 +161,7 @@ def holding_contractions(
         high,
         step_fraction * length,
     )
-    return np.where(data.pressure > 0.0, out, np.nan)
+    return np.where(pressurised_points(data), out, np.nan)
 
 
 @dataclass(frozen=True)
@@ -188,8 +198,10 @@ class ForceMapAccuracy:
     force_errors: np.ndarray  # [N] per point
     displacement_errors: np.ndarray  # [m] per point (NaN at P = 0 and where the model never holds the force)
     pressurised: np.ndarray  # bool per point: P > 0, the points the % of stroke is measured on
-    pressures: np.ndarray | None = None  # [Pa] per point, to name the worst one
+    pressures: np.ndarray | None = None  # [Pa] per point (its series' held value), to name the worst one
     relative_contractions: np.ndarray | None = None  # [-] per point, x / L0
+    max_half_band: float | None = None  # [N] a measured record's largest hysteresis half-band (mid_line)
+    notes: tuple[str, ...] = ()  # what reading did to the files' rows (mid_line)
 
     def _max(self, values: np.ndarray) -> float:
         values = np.abs(values)
@@ -239,6 +251,18 @@ class ForceMapAccuracy:
             "within_target": self.within_target,
             "worst_stroke_point": self.worst_stroke_point() or None,
             "series": [s.to_dict() for s in self.series],
+            **(
+                {
+                    "max_hysteresis_half_band_n": self.max_half_band,
+                    "max_hysteresis_half_band_percent_of_max_force": self.max_half_band
+                    / self.max_force
+                    * 100.0,
+                    "errors_are_against": "the mid-line between the loading and unloading branches",
+                }
+                if self.max_half_band is not None
+                else {}
+            ),
+            **({"reading": list(self.notes)} if self.notes else {}),
         }
 
     def worst_stroke_point(self) -> str:
@@ -258,19 +282,69 @@ class ForceMapAccuracy:
             f"{self.stroke * 1e3:.2f} mm (the largest contraction in the data; P > 0 curves"
             + (f"; worst at {worst}" if worst else "")
             + f"); {verdict} {FORCE_MAP_THRESHOLD:g}% in both"
+            + (
+                f"; against the branches' mid-line, hysteresis half-band up to {self.max_half_band:.1f} N "
+                f"({self.max_half_band / self.max_force * 100.0:.2f}% of max force) left by the model"
+                if self.max_half_band is not None
+                else ""
+            )
+        )
+
+
+def series_pressures(data: ForceMapData) -> np.ndarray:
+    """[Pa] per point: the median pressure of its series (its held set value)."""
+    out = np.empty(data.pressure.shape[0])
+    for label in np.unique(data.series):
+        keep = data.series == label
+        out[keep] = float(np.median(data.pressure[keep]))
+    return out
+
+
+def pressurised_points(data: ForceMapData) -> np.ndarray:
+    """Bool per point: its series is held above :data:`famsim.data.HELD_PRESSURE_TOLERANCE`
+    (the % of stroke is measured there; an unpressurised series, set to 0 with a few kPa of
+    ripple, is flat: module docstring)."""
+    return series_pressures(data) > HELD_PRESSURE_TOLERANCE
+
+
+def check_contractions(plant: PlantParameters, maps: Sequence[ForceMapData]) -> None:
+    """Refuse a force map whose contractions the preset's geometry cannot reach (the muscle
+    longer than its straight braid, or shorter than its braid allows): most often a file of
+    lengths read with the wrong ``relaxed_length``."""
+    length = plant.geometry.relaxed_length
+    longest = plant.geometry.braid_length - length  # stretch [m] at which the braid is straight
+    shortest = plant.geometry.contraction_limit
+    for m in maps:
+        x = m.contraction_at(length)
+        if x.min() > -longest and x.max() < shortest:
+            continue
+        if m.absolute_length:
+            given = f"lengths {m.contraction.min() * 1e3:.4g} to {m.contraction.max() * 1e3:.4g} mm"
+            reach = f"lengths {(length - shortest) * 1e3:.4g} to {(length + longest) * 1e3:.4g} mm"
+        else:
+            given = f"contractions {x.min() * 1e3:.4g} to {x.max() * 1e3:.4g} mm"
+            reach = f"contractions {-longest * 1e3:.4g} to {shortest * 1e3:.4g} mm"
+        raise FitError(
+            f"{m.source}: {given} are outside what preset {plant.name} reaches (relaxed length "
+            f"{length * 1e3:.4g} mm: {reach}, from its shortest braid to its straight braid); set "
+            f"`geometry.relaxed_length` to your muscle's length, e.g. a file with [preset] "
+            f'base = "{plant.name}" and [geometry] relaxed_length = "300 mm"'
         )
 
 
 def force_map_accuracy(plant: PlantParameters, maps: Sequence[ForceMapData]) -> ForceMapAccuracy:
     """Errors of ``plant`` on force maps, per series and over all (module docstring)."""
+    check_contractions(plant, maps)
     length = plant.geometry.relaxed_length
     measured_x = np.concatenate([m.contraction_at(length) for m in maps])
     measured_f = np.concatenate([m.force for m in maps])
-    pressures = np.concatenate([m.pressure for m in maps])
     series_ids = np.concatenate([m.series + 1000 * i for i, m in enumerate(maps)])
     force_errors = np.concatenate([model_forces(plant, m, length) for m in maps]) - measured_f
     displacement = np.concatenate([holding_contractions(plant, m) for m in maps]) - measured_x
-    pressurised = pressures > 0.0
+    pressurised = np.concatenate([pressurised_points(m) for m in maps])
+    held = np.concatenate([series_pressures(m) for m in maps])
+    bands = [m.band for m in maps if m.band is not None]
+    half_band = float(np.max(bands[0] if len(bands) == 1 else np.concatenate(bands))) if bands else None
     stroke = float(np.max(np.abs(measured_x)))
     max_force = float(np.max(np.abs(measured_f)))
     if stroke <= 0.0 or max_force <= 0.0:
@@ -279,10 +353,10 @@ def force_map_accuracy(plant: PlantParameters, maps: Sequence[ForceMapData]) -> 
     for label in dict.fromkeys(series_ids.tolist()):
         keep = series_ids == label
         fe, de = np.abs(force_errors[keep]), np.abs(displacement[keep])
-        pressure = float(pressures[keep][0])
+        pressure = float(held[keep][0])
         worst = (
             float(np.max(np.where(np.isfinite(de), de, np.inf))) / stroke * 100.0
-            if pressure > 0.0
+            if pressurised[keep][0]
             else math.nan
         )
         series.append(SeriesAccuracy(pressure, int(keep.sum()), worst, float(fe.max()) / max_force * 100.0))
@@ -293,8 +367,10 @@ def force_map_accuracy(plant: PlantParameters, maps: Sequence[ForceMapData]) -> 
         force_errors,
         displacement,
         pressurised,
-        pressures,
+        held,
         measured_x / length,
+        half_band,
+        tuple(m.note for m in maps if m.note),
     )
 
 
@@ -419,6 +495,7 @@ def fit_force_map(
     """
     if not maps:
         raise FitError("no force-map data to fit")
+    check_contractions(plant, maps)
     names = tuple(parameters) if parameters else default_parameters(plant, fit_geometry)
     unknowns = force_map_unknowns(plant, names)
     length = plant.geometry.relaxed_length
@@ -429,7 +506,7 @@ def fit_force_map(
     vector = _channels_vector(plant, list(names))
     if metric not in METRICS:
         raise FitError(f"force-map metric {metric!r} is not one of {', '.join(METRICS)}")
-    pressurised = pressures > 0.0
+    pressurised = np.concatenate([pressurised_points(m) for m in maps])
     if metric != "force" and not pressurised.any():
         raise FitError('a stroke metric needs force-map points at P > 0; use metric "force"')
     p_held, f_held, x_held = pressures[pressurised], measured[pressurised], contractions[pressurised]
@@ -476,7 +553,11 @@ def fit_force_map(
         best,
         accuracy,
         tuple(m.source for m in maps),
-        {"parameters": list(names), "metric": metric},
+        {
+            "parameters": list(names),
+            "metric": metric,
+            **({"reading": list(accuracy.notes)} if accuracy.notes else {}),
+        },
     )
 
 
@@ -530,6 +611,7 @@ def compare_force_maps(plant: PlantParameters, maps: Sequence[ForceMapData], out
                 column_name("model holding contraction", "m"): holding,
                 column_name("displacement error", "% of stroke"): stroke_error,
                 column_name("series", "1"): data.series,
+                **({column_name("hysteresis half-band", "N"): data.band} if data.band is not None else {}),
             },
         )
         if figures:
@@ -538,7 +620,7 @@ def compare_force_maps(plant: PlantParameters, maps: Sequence[ForceMapData], out
             curves = []
             for label in dict.fromkeys(data.series.tolist()):
                 keep = data.series == label
-                pressure = float(data.pressure[keep][0])
+                pressure = float(np.median(data.pressure[keep]))
                 grid = np.linspace(contraction[keep].min(), contraction[keep].max(), CURVE_POINTS)
                 curves.append(
                     plot.ForceMapCurve(
@@ -564,3 +646,176 @@ def compare_force_maps(plant: PlantParameters, maps: Sequence[ForceMapData], out
             )
     overall = force_map_accuracy(plant, maps).to_dict()
     return files, overall, written
+
+
+# ---- a test machine's record: loading and unloading branches -> the mid-line ----------------
+
+MID_LINE_BINS = 25
+"""Bins of the held length per series in which the branches are averaged (a datasheet's
+curve has 5 to 10 points; 25 resolve the DMSP's bend near L0 at a 20% range)."""
+TURN_FRACTION = 0.02
+"""A reversal of the length counts where it moves back by this fraction of the series'
+range (above the length transducer's noise, below any real pass)."""
+APPROACH_FRACTION = 0.5
+"""A first or last pass shorter than this fraction of the range is an approach to the
+cycle's start or a return (left out: it is not a branch of the cycle)."""
+TURN_ZONE_FRACTION = 0.08
+"""The bins within this fraction of the range from either end are where the branch leaving a
+reversal is still crossing the band (friction's elements slipping one after another): there
+the mid-line is the branch arriving at that end plus the half-band of the nearest bin inside."""
+
+
+def _passes(contraction: np.ndarray) -> list[np.ndarray]:
+    """Row indices of each monotone pass of a series (reversals beyond :data:`TURN_FRACTION`)."""
+    span = float(np.ptp(contraction))
+    if contraction.shape[0] < 3 or span == 0.0:
+        return [np.arange(contraction.shape[0])]
+    threshold = TURN_FRACTION * span
+    turns: list[int] = []
+    direction, extreme_index = 0, 0
+    for index in range(1, contraction.shape[0]):
+        value = contraction[index]
+        if direction == 0:
+            if abs(value - contraction[0]) > threshold:
+                direction, extreme_index = (1 if value > contraction[0] else -1), index
+            continue
+        extreme = contraction[extreme_index]
+        if direction * (value - extreme) >= 0.0:
+            extreme_index = index
+        elif abs(value - extreme) > threshold:
+            turns.append(extreme_index)
+            direction, extreme_index = -direction, index
+    bounds = [0] + [t + 1 for t in turns] + [contraction.shape[0]]
+    return [np.arange(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+
+
+def mid_line(data: ForceMapData) -> ForceMapData:
+    """A test machine's record reduced to the mid-line between its branches (module
+    docstring); ``data`` itself when no series reverses (a datasheet's curves).
+
+    Per series (one held pressure, never across series): the monotone passes of the length;
+    an approach (a first or last pass shorter than :data:`APPROACH_FRACTION` of the range)
+    left out; with two or more cycles, the first cycle (its first two passes) left out
+    (Mullins); each pass a branch, shortening (contraction rising) or lengthening. In each of
+    :data:`MID_LINE_BINS` bins of the length, the least-squares plane
+    ``F = a_branch + s (x - x_c) + k (P - P_c)`` through both branches' rows (one slope in
+    length and in pressure, an offset per branch) gives the branches' forces at the bin's
+    centre ``x_c`` and mean pressure ``P_c``; the mid-line point is their mean, the half-band
+    half their difference. Near the ends (:data:`TURN_ZONE_FRACTION`) the branch arriving
+    there plus the nearest inner half-band. Raises :class:`famsim.data.DataError` when a
+    series has one direction only (no mid-line)."""
+    x_all = data.contraction if not data.absolute_length else -data.contraction  # rising = shortening
+    series_passes = {}
+    for label in np.unique(data.series):
+        rows = np.flatnonzero(data.series == label)
+        series_passes[int(label)] = (rows, _passes(x_all[rows]))
+    if all(len(passes) < 2 for _, passes in series_passes.values()):
+        return data
+    pressure_out, x_out, force_out, band_out, series_out = [], [], [], [], []
+    cycles_seen, approaches, dropped_first = set(), 0, 0
+    for label, (rows, passes) in series_passes.items():
+        x = x_all[rows]
+        span = float(np.ptp(x))
+        kept = list(passes)
+        while kept and np.ptp(x[kept[0]]) < APPROACH_FRACTION * span:
+            kept.pop(0)
+            approaches += 1
+        while kept and np.ptp(x[kept[-1]]) < APPROACH_FRACTION * span:
+            kept.pop()
+            approaches += 1
+        held_kpa = float(np.median(data.pressure[rows])) / 1e3
+        first_row = int(rows[0]) + 1
+        if len(kept) < 2:
+            raise DataError(
+                f"{data.source}, rows {first_row}-{int(rows[-1]) + 1} (the series at {held_kpa:.4g} kPa): "
+                f"the length moves one way only; a record needs both branches (in and out) at each held "
+                f"pressure for the mid-line, or give the series as a datasheet curve (no time column, one pass)"
+            )
+        cycles_seen.add(len(kept) // 2)
+        if len(kept) >= 4:
+            kept = kept[2:]
+            dropped_first += 1
+        directions = [1 if x[p[-1]] > x[p[0]] else -1 for p in kept]
+        low, high = min(x[p].min() for p in kept), max(x[p].max() for p in kept)
+        edges = np.linspace(low, high, MID_LINE_BINS + 1)
+        centres = 0.5 * (edges[1:] + edges[:-1])
+        branch_of = np.concatenate([np.full(p.shape[0], d) for p, d in zip(kept, directions)])
+        local = np.concatenate(kept)
+        xs, ps, fs = x[local], data.pressure[rows][local], data.force[rows][local]
+        which = np.clip(np.searchsorted(edges, xs, side="right") - 1, 0, MID_LINE_BINS - 1)
+        offsets = np.full((MID_LINE_BINS, 2), np.nan)  # [bin, (shortening, lengthening)]
+        bin_pressure = np.full(MID_LINE_BINS, np.nan)
+        for b in range(MID_LINE_BINS):
+            inside = which == b
+            shortening = inside & (branch_of > 0)
+            lengthening = inside & (branch_of < 0)
+            if not inside.any():
+                continue
+            bin_pressure[b] = float(np.mean(ps[inside]))
+            columns = [shortening.astype(float)[inside], lengthening.astype(float)[inside]]
+            used = [c for c in columns if c.any()]
+            design = np.column_stack(
+                used + [(xs[inside] - centres[b]) / span, (ps[inside] - bin_pressure[b]) / 1e5]
+            )
+            solution = np.linalg.lstsq(design, fs[inside], rcond=1e-9)[0]
+            slot = 0
+            for column_index, c in enumerate(columns):
+                if c.any():
+                    offsets[b, column_index] = solution[slot]
+                    slot += 1
+        half = 0.5 * (offsets[:, 1] - offsets[:, 0])
+        middle = 0.5 * (offsets[:, 0] + offsets[:, 1])
+        zone = TURN_ZONE_FRACTION * span
+        inner = np.flatnonzero(np.isfinite(half) & (centres > low + zone) & (centres < high - zone))
+        if inner.size == 0:
+            raise DataError(
+                f"{data.source}, rows {first_row}-{int(rows[-1]) + 1} (the series at {held_kpa:.4g} kPa): "
+                f"the branches never cover the same lengths; record both directions over the same range"
+            )
+        for b in range(MID_LINE_BINS):
+            if low + zone <= centres[b] <= high - zone:
+                if not math.isfinite(middle[b]):
+                    continue
+                band, force = half[b], middle[b]
+            else:
+                nearest = inner[np.argmin(np.abs(centres[inner] - centres[b]))]
+                band = half[nearest]
+                # at the shortest end the shortening branch arrives, at the longest the lengthening one
+                arriving = 0 if centres[b] > 0.5 * (low + high) else 1
+                if not math.isfinite(offsets[b, arriving]):
+                    continue
+                force = offsets[b, arriving] + (band if arriving == 0 else -band)
+            pressure_out.append(bin_pressure[b])
+            x_out.append(centres[b])
+            force_out.append(force)
+            band_out.append(abs(band))
+            series_out.append(label)
+    x_out = np.array(x_out)
+    bands = np.array(band_out)
+    note = (
+        f"{data.source}: a record of {len(series_passes)} held pressures (rows within "
+        f"{HELD_PRESSURE_TOLERANCE / 1e3:g} kPa of their series' mean form one series), "
+        f"{max(cycles_seen)} cycles at most; left out: "
+        + (f"the first cycle of {dropped_first} series (Mullins softening)" if dropped_first else "no cycle")
+        + (f", {approaches} approach passes" if approaches else "")
+        + f"; fitted on the mid-line of the two branches ({x_out.shape[0]} points, {MID_LINE_BINS} bins "
+        f"a series); hysteresis half-band {bands.min():.1f} to {bands.max():.1f} N, not in the model"
+    )
+    return ForceMapData(
+        data.source,
+        np.array(pressure_out),
+        -x_out if data.absolute_length else x_out,
+        np.array(force_out),
+        data.relative,
+        np.array(series_out),
+        data.absolute_length,
+        None,
+        bands,
+        note,
+    )
+
+
+def read_force_map(path) -> ForceMapData:  # noqa: ANN001
+    """A force-map file (:func:`famsim.data.read_force_map`), a test machine's record reduced
+    to its mid-line (:func:`mid_line`); what fits and comparisons read."""
+    return mid_line(read_force_map_file(path))

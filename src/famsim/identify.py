@@ -970,6 +970,8 @@ def fit_report_lines(fit: FitResult) -> list[str]:
             interval = f"95% interval [{estimate.low:.6g}, {estimate.high:.6g}]{unit}"
         lines.append(f"  {estimate.name} = {estimate.value:.6g}{unit}, {interval}")
     lines.append(f"  {fit.accuracy.summary()}")
+    for note in (fit.extra or {}).get("reading", ()):
+        lines.append(f"  reading {note}")
     return lines
 
 
@@ -986,18 +988,18 @@ def read_measurements(paths: Sequence[str]) -> tuple[list[QuasiStaticData], list
         detect_kind,
         is_force_map,
         read_dynamic,
-        read_force_map,
         read_quasi_static,
     )
+    from famsim.forcemap import read_force_map  # a test machine's record read as its mid-line
 
     tests: list[QuasiStaticData] = []
     runs: list[DynamicData] = []
     maps: list = []
     for path in paths:
-        if detect_kind(path) == DataKind.DYNAMIC:
-            runs.append(read_dynamic(path))
-        elif is_force_map(path):
+        if is_force_map(path):
             maps.append(read_force_map(path))
+        elif detect_kind(path) == DataKind.DYNAMIC:
+            runs.append(read_dynamic(path))
         else:
             tests.append(read_quasi_static(path))
     return tests, runs, maps
