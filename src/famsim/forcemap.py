@@ -680,7 +680,7 @@ def _passes(contraction: np.ndarray) -> list[np.ndarray]:
                 direction, extreme_index = (1 if value > contraction[0] else -1), index
             continue
         extreme = contraction[extreme_index]
-        if direction * (value - extreme) >= 0.0:
+        if direction * (value - extreme) > 0.0:  # a dwell at the extreme starts the next pass
             extreme_index = index
         elif abs(value - extreme) > threshold:
             turns.append(extreme_index)
