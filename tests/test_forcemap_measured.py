@@ -177,7 +177,7 @@ def test_refusals_name_the_column_and_the_fix(tmp_path, capsys):
         capsys,
         ["fit", "quasi-static", str(tmp_path / "t.csv"), "--preset", "pam-23mm-full", "--out", out],
         "'time [s]'",
-        "force maps only",
+        "unless it is a force map",
     )
     # two length columns
     (tmp_path / "two.csv").write_text("pressure [bar],length [mm],contraction [mm],force [N]\n1,300,0,10\n")

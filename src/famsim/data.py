@@ -326,8 +326,8 @@ def read_columns(path: str | Path, kind: DataKind) -> dict[str, np.ndarray]:
             if quantity in found and "force" not in found:
                 index = found[quantity][0]
                 raise DataError(
-                    f"{path}, column {index + 1} ({header[index]!r}): {quantity} is read in force maps "
-                    f"only (a force column, 'force [N]'); remove the column"
+                    f"{path}, column {index + 1} ({header[index]!r}): a quasi-static file does not take "
+                    f"{quantity} unless it is a force map (a force column, 'force [N]'); remove the column"
                 )
         given = [q for q in ("contraction", "relative contraction", "length") if q in found]
         if len(given) > 1:
