@@ -18,7 +18,9 @@ data shaped like a lab's, with a known truth:
   The mid-line of the two saturated branches is the truth exactly;
 - Mullins softening: on the first cycle of each pressure the tube is stiffer (its force
   ``F(0 bar, x)`` times ``1 + MULLINS_FIRST_CYCLE``), as virgin rubber is;
-- noise: the load cell's (Gaussian), the length transducer's.
+- noise: the load cell's (Gaussian), the length transducer's;
+- between set pressures the machine holds the longest length while the regulator ramps the
+  pressure over ``RAMP_S`` (recorded, as a test programme's export has it).
 
 The truth's mid-line, the band and the noise levels are written beside each file in a
 ``.truth.json`` (for tests). Reproducible: a fixed seed.
@@ -57,6 +59,7 @@ DRIFT_KPA = 3.0  # amplitude of the slow drift
 PRESSURE_NOISE_KPA = 0.5
 FORCE_NOISE_N = 2.0
 LENGTH_NOISE_MM = 0.01
+RAMP_S = 10.0
 
 
 def truth_plant():  # noqa: ANN201
@@ -119,7 +122,26 @@ def synthesize(rate_hz: float = 1.0, speed_mm_s: float = 2.0, seed: int = 12) ->
         "cycles": CYCLES,
     }
     clock = 0.0
+    previous_bar = 0.0
     for bar in SET_BAR:
+        ramp = np.arange(int(RAMP_S * rate_hz))
+        ramp_t = clock + ramp / rate_hz
+        ramp_kpa = 100.0 * (previous_bar + (bar - previous_bar) * (ramp + 1) / ramp.shape[0])
+        held_x = np.full(ramp.shape, (LENGTH_MM - program[0]) / 1e3)
+        ramp_force = np.array(
+            [model_curve(plant, p * 1e3, np.array([xi]))[0] for p, xi in zip(ramp_kpa, held_x)]
+        )
+        ramp_force += (HALF_BAND_N + HALF_BAND_PER_KPA * ramp_kpa) + rng.normal(
+            0.0, FORCE_NOISE_N, ramp.shape[0]
+        )
+        columns["time [s]"].append(ramp_t)
+        columns["pressure [bar]"].append(
+            (ramp_kpa + rng.normal(0.0, PRESSURE_NOISE_KPA, ramp.shape[0])) / 100.0
+        )
+        columns["length [mm]"].append(program[0] + rng.normal(0.0, LENGTH_NOISE_MM, ramp.shape[0]))
+        columns["force [N]"].append(ramp_force)
+        clock = ramp_t[-1] + 1.0 / rate_hz
+        previous_bar = bar
         n = program.shape[0]
         t = clock + np.arange(n) / rate_hz
         phase = rng.uniform(0, 2 * np.pi)

@@ -659,6 +659,9 @@ range (above the length transducer's noise, below any real pass)."""
 APPROACH_FRACTION = 0.5
 """A first or last pass shorter than this fraction of the range is an approach to the
 cycle's start or a return (left out: it is not a branch of the cycle)."""
+TRANSITION_FRACTION = 0.1
+"""A series whose length spans less than this fraction of the widest series' is the pressure
+changing at a held length between two set values (a test programme's ramp), not a curve."""
 TURN_ZONE_FRACTION = 0.08
 """The bins within this fraction of the range from either end are where the branch leaving a
 reversal is still crossing the band (friction's elements slipping one after another): there
@@ -711,11 +714,16 @@ def mid_line(data: ForceMapData) -> ForceMapData:
         series_passes[int(label)] = (rows, _passes(x_all[rows]))
     if all(len(passes) < 2 for _, passes in series_passes.values()):
         return data
+    widest = max(float(np.ptp(x_all[rows])) for rows, _ in series_passes.values())
     pressure_out, x_out, force_out, band_out, series_out = [], [], [], [], []
-    cycles_seen, approaches, dropped_first = set(), 0, 0
+    cycles_seen, approaches, dropped_first, transitions = set(), 0, 0, 0
+    series_band: list[tuple[float, float]] = []  # (held pressure [Pa], median half-band [N])
     for label, (rows, passes) in series_passes.items():
         x = x_all[rows]
         span = float(np.ptp(x))
+        if span < TRANSITION_FRACTION * widest:
+            transitions += 1  # the pressure changing at a held length between two set values
+            continue
         kept = list(passes)
         while kept and np.ptp(x[kept[0]]) < APPROACH_FRACTION * span:
             kept.pop(0)
@@ -790,16 +798,27 @@ def mid_line(data: ForceMapData) -> ForceMapData:
             force_out.append(force)
             band_out.append(abs(band))
             series_out.append(label)
+        series_band.append((float(np.median(data.pressure[rows])), float(np.nanmedian(np.abs(half[inner])))))
     x_out = np.array(x_out)
     bands = np.array(band_out)
+    held, medians = np.array(series_band).T
+    line = ""
+    if held.shape[0] >= 2 and np.ptp(held) > 0.0:
+        slope, intercept = np.polyfit(held / 1e3, medians, 1)
+        line = f", about {intercept:.3g} N + {slope:.3g} N/kPa x P"
     note = (
-        f"{data.source}: a record of {len(series_passes)} held pressures (rows within "
+        f"{data.source}: a record of {len(series_passes) - transitions} held pressures (rows within "
         f"{HELD_PRESSURE_TOLERANCE / 1e3:g} kPa of their series' mean form one series), "
         f"{max(cycles_seen)} cycles at most; left out: "
         + (f"the first cycle of {dropped_first} series (Mullins softening)" if dropped_first else "no cycle")
         + (f", {approaches} approach passes" if approaches else "")
+        + (
+            f", {transitions} transitions between set values (pressure changing at a held length)"
+            if transitions
+            else ""
+        )
         + f"; fitted on the mid-line of the two branches ({x_out.shape[0]} points, {MID_LINE_BINS} bins "
-        f"a series); hysteresis half-band {bands.min():.1f} to {bands.max():.1f} N, not in the model"
+        f"a series); hysteresis half-band {bands.min():.1f} to {bands.max():.1f} N{line}, not in the model"
     )
     return ForceMapData(
         data.source,
