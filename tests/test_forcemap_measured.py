@@ -42,10 +42,15 @@ def _truth_mid_line() -> ForceMapData:
 def test_the_record_is_read_as_six_held_pressures_with_ripple():
     raw = read_force_map(RECORD)
     assert raw.absolute_length and raw.time is not None
-    assert len(set(raw.series.tolist())) == 6  # 1 to 6 bar, ripple and drift within each
-    for label, kpa in enumerate(TRUTH["set_pressures_kpa"]):
+    # 1 to 6 bar, ripple and drift within each; the ramps between them (at a held length) apart
+    spans = {label: np.ptp(raw.contraction[raw.series == label]) for label in set(raw.series.tolist())}
+    curves = sorted(label for label, span in spans.items() if span > 0.05)
+    assert len(curves) == 6 and all(spans[label] < 1e-3 for label in spans if label not in curves)
+    for label, kpa in zip(curves, TRUTH["set_pressures_kpa"]):
         p = raw.pressure[raw.series == label]
         assert abs(np.median(p) - kpa * 1e3) < 5e3 and np.ptp(p) > 5e3  # it does ripple
+    reduced = mid_line(raw)
+    assert len(set(reduced.series.tolist())) == 6 and "11 transitions" in reduced.note
     # the exact repeats of a datasheet are the special case: one series per pressure
     assert held_series(np.array([0.0, 0.0, 1e5, 1e5, 2e5])).tolist() == [0, 0, 1, 1, 2]
     assert held_series(np.array([1e5, 1.15e5, 0.9e5, 1.25e5, 3e5])).tolist() == [0, 0, 0, 1, 2]
