@@ -105,7 +105,9 @@ def test_compare_reports_the_mid_line_and_the_band(tmp_path, capsys):
     assert metrics["max_abs_percent_of_max_force"] < 1.0
 
 
-def _record(tmp_path, cycles=3, band=20.0, first_extra=30.0, reverse_one=True, name="rec.csv"):
+def _record(
+    tmp_path, cycles=3, band=20.0, first_extra=30.0, reverse_one=True, name="rec.csv", approach=False
+):
     """A record of a made-up linear muscle: F = 100 N + 2 N/kPa P - 4 N/mm x, with a Coulomb band
     (+band lengthening, -band shortening) and ``first_extra`` [N] more on the first cycle."""
     x_pass = np.linspace(-5.0, 50.0, 56)  # [mm]
@@ -115,9 +117,12 @@ def _record(tmp_path, cycles=3, band=20.0, first_extra=30.0, reverse_one=True, n
         passes = 2 * cycles if (reverse_one or kpa != 300.0) else 1
         x = np.concatenate([x_pass if k % 2 == 0 else x_pass[::-1] for k in range(passes)])
         shortening = np.concatenate([np.full(x_pass.shape, k % 2 == 0) for k in range(passes)])
+        if approach:  # from L0 out to the cycle's start, 5 of the 55 mm: not a branch
+            x = np.concatenate([np.linspace(0.0, -4.5, 10), x])
+            shortening = np.concatenate([np.zeros(10, dtype=bool), shortening])
         p = kpa + 3.0 * np.sin(np.arange(x.shape[0]))
         force = 100.0 + 2.0 * p - 4.0 * x + np.where(shortening, -band, band)
-        force[: 2 * x_pass.shape[0]] += first_extra
+        force[(10 if approach else 0) : 2 * x_pass.shape[0] + (10 if approach else 0)] += first_extra
         rows["time [s]"].append(clock + np.arange(x.shape[0]))
         rows["pressure [kPa]"].append(p)
         rows["contraction [mm]"].append(x)
@@ -140,6 +145,15 @@ def test_the_mid_line_of_a_coulomb_band_is_the_muscle_and_the_band_its_half_widt
     once = mid_line(read_force_map(_record(tmp_path, cycles=1, name="once.csv")))
     assert "no cycle" in once.note
     assert np.allclose(once.force - (100.0 + 2.0 * once.pressure / 1e3 - 4.0 * once.contraction * 1e3), 30.0)
+
+
+def test_an_approach_to_the_cycle_is_left_out(tmp_path):
+    data = mid_line(read_force_map(_record(tmp_path, approach=True, first_extra=500.0)))
+    assert "2 approach passes" in data.note and "first cycle of 2 series" in data.note
+    # the first cycle after the approach is the one left out: its extra 500 N is nowhere
+    assert np.allclose(
+        data.force, 100.0 + 2.0 * data.pressure / 1e3 - 4.0 * data.contraction * 1e3, atol=1e-6
+    )
 
 
 def test_a_datasheet_curve_is_not_reduced():
