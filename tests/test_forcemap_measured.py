@@ -205,6 +205,15 @@ def test_refusals_name_the_column_and_the_fix(tmp_path, capsys):
         ["compare", "--preset", "festo-dmsp-20", str(tmp_path / "two.csv"), "--out", str(tmp_path / "c")],
         "keep one",
     )
+    # a test machine's name for the length: the hint says which of famsim's two it is
+    (tmp_path / "pos.csv").write_text("time [s],pressure [bar],position [mm],force [N]\n0,1,300,10\n")
+    _fails_in_one_line(
+        capsys,
+        ["compare", "--preset", "festo-dmsp-20", str(tmp_path / "pos.csv"), "--out", str(tmp_path / "c")],
+        "'position [mm]'",
+        "'length [mm]'",
+        "'contraction [mm]'",
+    )
     assert not Path(out).exists()
 
 

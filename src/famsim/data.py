@@ -74,6 +74,16 @@ QUANTITY_UNITS: dict[str, str] = {
     "length": "m",
 }
 """Each known quantity and the SI unit it is converted to."""
+MACHINE_LENGTH_NAMES = (
+    "position",
+    "travel",
+    "extension",
+    "displacement",
+    "stroke",
+    "elongation",
+    "crosshead",
+)
+"""What test machines call a length column (a hint in the error: famsim cannot know their zero)."""
 TEXT_COLUMNS = ("branch",)
 BRANCH_NAMES = ("pressurizing", "depressurizing")
 
@@ -241,6 +251,11 @@ def _parse_header(path: Path, header: list[str]) -> dict[str, tuple[int, str]]:
             if quantity not in QUANTITY_UNITS:
                 close = difflib.get_close_matches(quantity, known, n=1)
                 hint = f"did you mean `{close[0]}`? " if close else ""
+                if quantity.lower() in MACHINE_LENGTH_NAMES:
+                    hint = (
+                        "if it is the muscle's length between the fittings, name it 'length [mm]'; if it is "
+                        "the travel from the relaxed length, positive when shortening, 'contraction [mm]'; "
+                    )
                 raise DataError(f"{where}: unknown quantity {quantity!r}; {hint}known: {', '.join(known)}")
             try:
                 to_si(
