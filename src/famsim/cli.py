@@ -796,15 +796,15 @@ def _add_fit_commands(commands: argparse._SubParsersAction) -> None:
     quasi.add_argument(
         "--parameters",
         default=None,
-        help="force maps: which to fit, comma-separated, by their TOML keys, from braid_angle, c1, c2, "
-        "c3, c20, wall_thickness, end_factor, end_deficit, end_decay (default: c1,c2,c3, and c20 when "
+        help="force maps: which to fit, comma-separated, by their TOML keys, from braid_angle, relaxed_length "
+        "(files of lengths), c1, c2, c3, c20, wall_thickness, end_factor, end_deficit, end_decay (default: c1,c2,c3, and c20 when "
         "the preset has it; theta0 is accepted for braid_angle)",
     )
     quasi.add_argument(
         "--fit-geometry",
         action="store_true",
-        help="force maps: also fit the braid angle (b and n follow at fixed L0, D0) and the end "
-        "model's constant (wall_thickness or end_factor)",
+        help="force maps: also fit the braid angle (b and n follow at fixed L0, D0), the end "
+        "model's constants (wall_thickness, end_factor, or end_deficit and end_decay)",
     )
     quasi.set_defaults(handler=cmd_fit_quasi_static)
     dynamic = modes.add_parser(

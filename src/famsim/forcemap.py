@@ -376,14 +376,20 @@ def force_map_accuracy(plant: PlantParameters, maps: Sequence[ForceMapData]) -> 
 
 # ---- fitting ---------------------------------------------------------------------------------
 
-GEOMETRY_NAMES = ("braid_angle", "wall_thickness", "end_factor", "end_deficit", "end_decay")
+GEOMETRY_NAMES = ("braid_angle", "relaxed_length", "wall_thickness", "end_factor", "end_deficit", "end_decay")
 TUBE_NAMES = ("c1", "c2", "c3", "c20")
 
 
 def default_parameters(plant: PlantParameters, fit_geometry: bool) -> tuple[str, ...]:
     """The tube constants (C1, C2, C3, and Yeoh's C20 when the preset has one), and with
     ``fit_geometry`` the braid angle and the end model's own constant (the wall of Chou &
-    Hannaford, Tondu & Lopez's factor)."""
+    Hannaford, Tondu & Lopez's factor).
+
+    The relaxed length ``relaxed_length`` is fitted only when named, on files of lengths: a
+    millimetre of error in ``L0`` is a millimetre of every contraction (3 mm on a 300 mm
+    DMSP-20 puts its fit at 7% of max force), but fitted it takes up the mid-line's own small
+    biases too (on the synthetic record, 0.04 mm off the truth with a 0.03 mm interval, and
+    c1's interval then misses its truth by 1%): measure ``L0`` when you can."""
     names = ["c1", "c2", "c3"] + (["c20"] if plant.tube.c20 != 0.0 else [])
     if fit_geometry:
         names.insert(0, "braid_angle")
@@ -394,6 +400,10 @@ def default_parameters(plant: PlantParameters, fit_geometry: bool) -> tuple[str,
         elif plant.ends.model == EndModel.END_REGION:
             names += ["end_deficit", "end_decay"]
     return tuple(names)
+
+
+RELAXED_LENGTH_RANGE = 0.1
+"""A fitted relaxed length stays within this fraction of the preset's (the user's measure)."""
 
 
 def force_map_unknowns(plant: PlantParameters, names: Sequence[str]) -> list[Unknown]:
@@ -416,6 +426,18 @@ def force_map_unknowns(plant: PlantParameters, names: Sequence[str]) -> list[Unk
                     math.radians(5.0),
                     math.radians(50.0),
                     0.1,
+                )
+            )
+        elif name == "relaxed_length":
+            length = plant.geometry.relaxed_length
+            unknowns.append(
+                Unknown(
+                    "relaxed_length",
+                    "m",
+                    length,
+                    length * (1.0 - RELAXED_LENGTH_RANGE),
+                    length * (1.0 + RELAXED_LENGTH_RANGE),
+                    1e-3 * length,
                 )
             )
         elif name == "c1":
@@ -496,7 +518,13 @@ def fit_force_map(
     if not maps:
         raise FitError("no force-map data to fit")
     check_contractions(plant, maps)
+    lengths = all(m.absolute_length for m in maps)
     names = tuple(parameters) if parameters else default_parameters(plant, fit_geometry)
+    if "relaxed_length" in names and not lengths:
+        raise FitError(
+            "relaxed_length is fitted on force maps of lengths only ('length [mm]': then L0 moves every "
+            "contraction); with contractions the file's zero is the relaxed length: leave it out"
+        )
     unknowns = force_map_unknowns(plant, names)
     length = plant.geometry.relaxed_length
     measured = np.concatenate([m.force for m in maps])
@@ -516,12 +544,18 @@ def fit_force_map(
         trial = vector(values)
         p = trial.compiled()
         out = []
+        if "relaxed_length" in names:  # the data are lengths: every contraction moves with L0
+            trial_length = trial.geometry.relaxed_length
+            x_all = np.concatenate([m.contraction_at(trial_length) for m in maps])
+            x_hold = x_all[pressurised]
+        else:
+            trial_length, x_all, x_hold = length, contractions, x_held
         if metric != "force":
-            low = -(trial.geometry.braid_length - length) * (1.0 - 1e-6)
+            low = -(trial.geometry.braid_length - trial_length) * (1.0 - 1e-6)
             high = trial.geometry.contraction_limit * (1.0 - 1e-6)
-            out.append(_holding_all(p, p_held, f_held, x_held, low, high, 2e-3 * length) - x_held)
+            out.append(_holding_all(p, p_held, f_held, x_hold, low, high, 2e-3 * trial_length) - x_hold)
         if metric != "stroke":
-            out.append(_forces(p, pressures, contractions, signs) - measured)
+            out.append(_forces(p, pressures, x_all, signs) - measured)
         return out
 
     best: LeastSquaresResult | None = None

@@ -532,9 +532,13 @@ def with_values(plant: PlantParameters, values: dict[str, float]) -> PlantParame
     """A copy of ``plant`` with the named parameters (SI) replaced."""
     changes: dict[str, object] = {}
     for name, value in values.items():
-        if name == "braid_angle":  # b and n follow at fixed L0 and D0
+        if name in ("braid_angle", "relaxed_length"):  # b and n follow at fixed D0 (and L0 or angle)
             g = plant.geometry
-            changes["geometry"] = BraidGeometry.from_angle(g.relaxed_length, g.relaxed_diameter, value)
+            changes["geometry"] = BraidGeometry.from_angle(
+                values.get("relaxed_length", g.relaxed_length),
+                g.relaxed_diameter,
+                values.get("braid_angle", g.relaxed_braid_angle),
+            )
             continue
         slot = SLOTS[name]
         if slot.section == "":
@@ -936,10 +940,12 @@ def fitted_document(document: dict, fit: FitResult, name: str) -> dict:
         if slot is None or slot.table == "mullins":  # nuisance parameters and [mullins] (below)
             continue
         table = out.setdefault(slot.table, {})
-        if estimate.name == "braid_angle":  # the angle replaces a given braid length
+        if estimate.name in ("braid_angle", "relaxed_length"):  # the angle replaces a given braid length
             table.pop("braid_length", None)
-            table["braid_angle"] = _in_unit_of(estimate.value, "rad", table.get("braid_angle"), "deg")
-            continue
+            angle = plant.geometry.relaxed_braid_angle
+            table["braid_angle"] = _in_unit_of(angle, "rad", table.get("braid_angle"), "deg")
+            if estimate.name == "braid_angle":
+                continue
         table[slot.key] = _in_unit_of(estimate.value, slot.unit, table.get(slot.key), slot.file_unit)
     if plant.mullins.enabled:
         original = document.get("mullins", {})
