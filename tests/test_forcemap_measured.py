@@ -91,6 +91,33 @@ def test_a_user_fit_of_the_measured_record_reaches_the_target_against_the_truth(
     assert band == pytest.approx(TRUTH["half_band_n"]["600"], rel=0.1)
 
 
+def test_a_relaxed_length_3_mm_off_is_fitted_back_from_a_record_of_lengths(tmp_path, capsys):
+    # 3 mm (1%) off L0 the fit misses by 7% of max force; with relaxed_length fitted, it finds 300 mm
+    (tmp_path / "off.toml").write_text(MINE.replace("300 mm", "297 mm"))
+    names = "braid_angle,relaxed_length,c1,c2,c3,c20,end_deficit,end_decay"
+    out = tmp_path / "fitted.toml"
+    code = main(
+        ["fit", "quasi-static", str(RECORD), "--preset", str(tmp_path / "off.toml"), "--parameters", names]
+        + ["--out", str(out), "--json"]
+    )
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["estimates"]["relaxed_length"]["value"] == pytest.approx(0.300, abs=1e-4)
+    fitted = load_plant(out)
+    assert fitted.geometry.relaxed_length == pytest.approx(0.300, abs=1e-4)
+    accuracy = force_map_accuracy(fitted, [_truth_mid_line()])
+    assert accuracy.max_stroke_percent <= 3.0 and accuracy.max_force_percent <= 3.0
+    # on contractions the file's zero is L0 itself: refused, in one line
+    from famsim.catalog import catalog
+
+    _fails_in_one_line(
+        capsys,
+        ["fit", "quasi-static", catalog("festo-dmsp-20").source, "--preset", "festo-dmsp-20"]
+        + ["--parameters", "relaxed_length,c1", "--out", str(tmp_path / "y.toml")],
+        "relaxed_length is fitted on force maps of lengths only",
+    )
+
+
 def test_compare_reports_the_mid_line_and_the_band(tmp_path, capsys):
     (tmp_path / "mine.toml").write_text(MINE)
     code = main(
