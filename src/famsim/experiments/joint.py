@@ -73,6 +73,19 @@ class JointExperimentSpec:
     estimator: EstimatorSettings
     trajectories: tuple[JointTrajectory, ...]
     laws: tuple[JointLaw, ...]
+    safety: dict = field(default_factory=dict)  # [safety] as written: famsim stand run's limits
+
+
+SAFETY_KEYS = (
+    "angle_min",
+    "angle_max",
+    "pressure_max",
+    "command_rate_max",
+    "watchdog_samples",
+    "stale_samples",
+)
+"""The keys of a joint file's optional ``[safety]`` table (``famsim stand run``; their units
+and defaults: :func:`famsim.hardware.joint_run.joint_safety_limits`)."""
 
 
 def joint_experiment_folder() -> Path:
@@ -208,7 +221,8 @@ def parse_joint_experiment(
 
 
 def _parse(document: dict[str, Any], source: str, folder: Path | None) -> JointExperimentSpec:
-    _keys(document, ("experiment", "stand", "sensors", "estimator", "trajectories", "laws"), "")
+    _keys(document, ("experiment", "stand", "sensors", "estimator", "trajectories", "laws", "safety"), "")
+    safety = _keys(document.get("safety", {}), SAFETY_KEYS, "safety")
     head = _keys(document.get("experiment", {}), ("name", "kind", "title", "description"), "experiment")
     stand = _keys(
         document.get("stand", {}),
@@ -291,6 +305,7 @@ def _parse(document: dict[str, Any], source: str, folder: Path | None) -> JointE
         ),
         trajectories=tuple(_trajectory(t, i) for i, t in enumerate(trajectories)),
         laws=tuple(_law(t, i) for i, t in enumerate(laws)),
+        safety=dict(safety),
     )
 
 

@@ -9,6 +9,7 @@ exits 1; an interrupted one exits 130.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import tomllib
@@ -37,11 +38,13 @@ def add_stand_commands(commands: argparse._SubParsersAction, parser_class: type)
     modes = stand.add_subparsers(dest="stand_mode", required=True, parser_class=parser_class)
 
     serve = modes.add_parser(
-        "serve", help="a hardware-in-the-loop simulator of a slider stand on udp://127.0.0.1:PORT"
+        "serve",
+        help="a hardware-in-the-loop simulator of a slider or joint stand on udp://127.0.0.1:PORT",
     )
     serve.add_argument(
         "target",
-        help="a slider preset (name or TOML), or an experiment (name or TOML) whose [stand] and [sensors] to simulate",
+        help="a slider preset (name or TOML), or an experiment (name or TOML; slider or joint) whose "
+        "[stand] and [sensors] to simulate",
     )
     serve.add_argument(
         "--port", type=int, required=True, help="UDP port on 127.0.0.1 (0: any free one, printed)"
@@ -49,7 +52,13 @@ def add_stand_commands(commands: argparse._SubParsersAction, parser_class: type)
     serve.add_argument(
         "--trajectory",
         default=None,
-        help="experiment: rest where this trajectory starts (default: the first)",
+        help="experiment: rest where this trajectory starts (default: the first); a joint's also sets its load",
+    )
+    serve.add_argument(
+        "--pressure-sum",
+        default=None,
+        help="joint experiment: the co-contraction P_f + P_e it rests with at the start (default: the "
+        'file\'s first stand.pressure_sums), e.g. "400 kPa"',
     )
     serve.add_argument("--duration", default="600 s", help="the longest run served (default: 600 s)")
     serve.add_argument(
@@ -108,9 +117,15 @@ def add_stand_commands(commands: argparse._SubParsersAction, parser_class: type)
     run.add_argument("--trajectory", default=None, help="the [[trajectories]] name (default: the first)")
     run.add_argument(
         "--gains",
-        default="tuned",
+        default=None,
         help="seed, tuned (famsim run's tuning, done first) or a JSON file: famsim run's results.json or "
-        "a table of SI gains (default: tuned)",
+        "a table of SI gains (default: tuned; a joint law's gains are the file's, or a JSON file)",
+    )
+    run.add_argument(
+        "--pressure-sum",
+        default=None,
+        help="joint experiment: the co-contraction P_f + P_e the law holds (default: the file's first "
+        'stand.pressure_sums), e.g. "400 kPa"',
     )
     run.add_argument(
         "--answer-timeout", default="2 s", help="how long to wait for the stand's first measurement"
@@ -166,7 +181,15 @@ def cmd_stand_serve(args: argparse.Namespace) -> int:
             raise _usage(f"--{name} ({value}) must be a probability from 0 to below 1, e.g. 0.05")
     target = args.target
     values: dict = {}
-    if _is_experiment(target):
+    from famsim.experiments.joint import is_joint_experiment
+
+    if is_joint_experiment(target):
+        values, label = _joint_serve_values(args)
+    elif args.pressure_sum is not None:
+        raise _usage(
+            "--pressure-sum is a joint experiment's co-contraction; the target is not a joint experiment"
+        )
+    elif _is_experiment(target):
         from famsim.experiments.spec import load_experiment
 
         spec = load_experiment(target)
@@ -189,8 +212,8 @@ def cmd_stand_serve(args: argparse.Namespace) -> int:
         label = f"{spec.name} ({name})"
     elif is_rig(target):
         raise _usage(
-            f"{target} is a joint rig; famsim stand serve simulates slider stands so far: serve a slider "
-            f"preset or a slider experiment (e.g. pam-case-study-1)"
+            f"{target} is a joint rig; serve a joint experiment that names it (e.g. joint-pam), which "
+            f"sets its sensors, co-contraction and start"
         )
     else:
         if args.trajectory is not None:
@@ -206,7 +229,16 @@ def cmd_stand_serve(args: argparse.Namespace) -> int:
     if args.step is not None:
         values["dt"] = _quantity(args.step, "s", "--step", '"0.1 ms"')
     if args.initial_position is not None:
+        if "joint" in values:
+            raise _usage(
+                "--initial-position sets a slider's contraction; a joint rests where its --trajectory starts"
+            )
         values["initial_position"] = _quantity(args.initial_position, "m", "--initial-position", '"6.4 mm"')
+    if args.fault and "joint" in values:
+        raise _usage(
+            "--fault: the faults of famsim.faults act on a slider's stand; a joint is served with the wire's "
+            "impairments only (--latency, --jitter, --loss, --reorder, --silence)"
+        )
 
     def seconds(text: str, option: str) -> float:
         return _quantity(text, "s", option, '"50 ms"')
@@ -272,19 +304,53 @@ def _warm_up(settings) -> None:  # noqa: ANN001 - ServeSettings
     """Compile (or load) the rig's kernels before any host waits on them."""
     from dataclasses import replace
 
-    from famsim.stand import SimulatedStand
+    rig = replace(settings, faults=()).rig(duration=2 * settings.sample_period)
+    rig.reset(0)
+    rig.step((0.0, 0.0))
 
-    stand = SimulatedStand(
-        settings.plant,
-        replace(settings.sensors, delay_samples=0),
-        sample_period=settings.sample_period,
-        dt=settings.dt,
-        duration=2 * settings.sample_period,
-        method=settings.method,
-        initial_position=settings.initial_position,
+
+def _joint_pressure_sum(spec, text: str | None) -> float:  # noqa: ANN001 - JointExperimentSpec
+    if text is None:
+        return spec.pressure_sums[0]
+    total = _quantity(text, "Pa", "--pressure-sum", '"400 kPa"')
+    supplies = spec.rig.flexor.fluid.supply_pressure + spec.rig.extensor.fluid.supply_pressure
+    if not 0.0 < total < supplies:
+        raise _usage(
+            f"--pressure-sum ({text}) must lie between 0 and the two supplies' sum ({supplies / 1e3:.4g} kPa)"
+        )
+    return total
+
+
+def _joint_serve_values(args: argparse.Namespace) -> tuple[dict, str]:
+    """The ServeSettings of a joint experiment: its rig with the trajectory's load, its
+    sensors, timing and seed, at rest where the trajectory starts with the co-contraction."""
+    from famsim.experiments.joint import load_joint_experiment
+    from famsim.hardware.serve import JointSetup
+    from famsim.rigs.antagonist import resting_state
+
+    spec = load_joint_experiment(args.target)
+    names = [t.name for t in spec.trajectories]
+    name = args.trajectory or names[0]
+    if name not in names:
+        raise _usage(
+            f"--trajectory ({name}) is not a trajectory of {spec.name}; choose one of {', '.join(names)}"
+        )
+    trajectory = spec.trajectories[names.index(name)]
+    total = _joint_pressure_sum(spec, args.pressure_sum)
+    p = spec.rig.parameters(load_torque=trajectory.load_torque, load_time=trajectory.load_time)
+    try:
+        rest = resting_state(p, trajectory.trajectory.initial_position, total)
+    except ValueError as error:
+        raise _usage(f"--pressure-sum: {error}") from None
+    setup = JointSetup(p, spec.sensors, tuple(float(v) for v in rest))
+    values = dict(
+        joint=setup,
+        sample_period=spec.sample_period,
+        dt=spec.integrator_step,
+        method=spec.method,
+        seed=spec.noise_seed,
     )
-    stand.reset(0)
-    stand.step(0.0)
+    return values, f"{spec.name} ({name}, pressure sum {total / 1e3:g} kPa; flexor channel 0, extensor 1)"
 
 
 # ---- run ---------------------------------------------------------------------------------------------
@@ -342,10 +408,11 @@ def cmd_stand_run(args: argparse.Namespace) -> int:
     except DeviceError as error:
         raise _usage(str(error)) from None
     if is_joint_experiment(args.experiment):
-        raise _usage(
-            f"{args.experiment} is a joint experiment; famsim stand run drives slider stands so far "
-            f"(e.g. pam-case-study-1)"
-        )
+        return cmd_joint_stand_run(args)
+    if args.pressure_sum is not None:
+        raise _usage("--pressure-sum is a joint experiment's co-contraction; this experiment is a slider's")
+    if args.gains is None:
+        args.gains = TUNED
     out = _output_folder(args.out)
     spec = load_experiment(args.experiment)
     warn(spec.warnings)
@@ -405,3 +472,105 @@ def cmd_stand_run(args: argparse.Namespace) -> int:
     if o.status == "interrupted":
         return EXIT_INTERRUPTED
     return EXIT_OK if o.status == "success" else EXIT_STOPPED
+
+
+def _joint_gains_from_file(path: Path, law, trajectory: str, pressure_sum: float):  # noqa: ANN001, ANN202
+    """A joint law's gains from famsim run's joint results.json (the entry of this law,
+    trajectory and co-contraction, else of this law) or a table of SI gains."""
+    from famsim.control.joint import JointGains, check_joint_gains
+
+    try:
+        document = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise _usage(
+            f"--gains ({path}): not a readable JSON file ({error}); give famsim run's results.json"
+        ) from None
+    if isinstance(document, dict) and isinstance(document.get("runs"), list):
+        entries = [e for e in document["runs"] if isinstance(e, dict) and e.get("law") == law.name]
+        same = [
+            e
+            for e in entries
+            if e.get("trajectory") == trajectory and e.get("pressure_sum_pa") == pressure_sum
+        ]
+        chosen = (same or entries or [None])[0]
+        if chosen is None:
+            raise _usage(
+                f"--gains ({path}) holds no run of law {law.name!r}; give its famsim run's results.json"
+            )
+        document = chosen.get("gain_values")
+    if not isinstance(document, dict):
+        raise _usage(f"--gains ({path}) must hold famsim run's joint results.json or one table of SI gains")
+    try:
+        gains = JointGains(**document)
+        check_joint_gains(law.law, gains)
+    except (TypeError, ValueError) as error:
+        raise _usage(f"--gains ({path}): {error}; use the gain names of results.json's gain_values") from None
+    return gains
+
+
+def cmd_joint_stand_run(args: argparse.Namespace) -> int:
+    """``famsim stand run JOINT_EXPERIMENT``: one joint law on one trajectory at one
+    co-contraction, on a stand serving the joint (flexor on channel 0, extensor on 1)."""
+    from famsim.cli import _output_folder, announce_compilation
+    from famsim.experiments.joint import load_joint_experiment, run_one
+    from famsim.hardware import protocol as wire
+    from famsim.hardware.joint_run import joint_safety_limits, run_joint_on_stand, write_joint_outputs
+    from famsim.hardware.stand import DeviceError
+
+    spec = load_joint_experiment(args.experiment)
+    law = _pick(spec.laws, args.law, "--law", "law")
+    trajectory = _pick(spec.trajectories, args.trajectory, "--trajectory", "trajectory")
+    total = _joint_pressure_sum(spec, args.pressure_sum)
+    joint_safety_limits(spec)  # a bad [safety] table is refused before the stand is touched
+    if spec.estimator.exact:
+        raise _usage("the estimator is exact (the plant's true states): a stand has only its sensors")
+    if args.gains in (None, "tuned", "seed"):
+        if args.gains is not None:
+            raise _usage(
+                f"--gains {args.gains}: a joint law's gains are fixed in the file (no seed or tuning); "
+                "leave --gains out or give a JSON file of gains"
+            )
+        gains, kind = law.gains.replace(pressure_sum=total), "file"
+    else:
+        path = Path(args.gains)
+        if not path.is_file():
+            raise _usage(f"--gains ({args.gains}): not an existing JSON file of gains")
+        gains, kind = _joint_gains_from_file(path, law, trajectory.name, total), str(path)
+        gains = gains.replace(pressure_sum=total)
+    out = _output_folder(args.out)
+    answer_timeout = _quantity(args.answer_timeout, "s", "--answer-timeout", '"2 s"')
+    announce_compilation()
+    simulated = run_one(spec, dataclasses.replace(law, gains=gains), trajectory, total)  # famsim run's run
+    try:
+        run = run_joint_on_stand(
+            spec,
+            law,
+            trajectory,
+            gains,
+            kind,
+            args.device,
+            out,
+            realtime=not args.no_realtime,
+            answer_timeout=answer_timeout,
+        )
+    except (DeviceError, wire.ProtocolError) as error:
+        raise _usage(str(error)) from None
+    if not run.timing["realtime_priority"] and not args.no_realtime:
+        for note in run.timing["scheduling_notes"]:
+            print(f"famsim: warning: {note}", file=sys.stderr)
+    comparison = write_joint_outputs(spec, run, out, args.device, simulated, figures=not args.no_figures)
+    entry = run.entry
+    rms = entry["metrics"].get("rms_error_rad")
+    relative = comparison["relative_difference"]
+    print(
+        f"{entry['law']} on {entry['trajectory']} at {total / 1e3:g} kPa ({kind} gains): {entry['status']}; "
+        f"{entry['message']}; RMS error {'-' if rms is None else f'{rms * 180 / 3.141592653589793:.4g} deg'}"
+        + (f" ({relative:+.1%} against famsim run)" if relative is not None else "")
+    )
+    print(f"wrote {out / 'log.csv'}, results.json, timing.json and report.html in {out}")
+    if run.protocol_error:
+        print(f"famsim: error: {run.protocol_error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if entry["status"] == "interrupted":
+        return EXIT_INTERRUPTED
+    return EXIT_OK if entry["status"] == "success" else EXIT_STOPPED

@@ -161,6 +161,11 @@ LOG_HEADER = "time [s],command [V],pressure [kPa],contraction [mm],force [N]\n"
 """log.csv's columns: what ``famsim fit dynamic`` and ``famsim compare`` read."""
 
 
+def slider_log_line(r: np.ndarray) -> str:
+    """One line of a slider's log.csv from a row of :attr:`HardwareStand.table` (SI)."""
+    return f"{r[0]:.12g},{r[1]:.12g},{r[2] * 1e-3:.12g},{r[3] * 1e3:.12g},{r[4]:.12g}\n"
+
+
 class RingLog:
     """The loop's rows, written into a preallocated ring and drained by a thread into the
     run's full trace; the same thread appends the stand's samples received so far
@@ -172,12 +177,23 @@ class RingLog:
     sample never received is left out."""
 
     def __init__(
-        self, rows: int, stream: Path, stand: HardwareStand, capacity: int = 8192, drain_period: float = 0.02
+        self,
+        rows: int,
+        stream: Path,
+        stand: HardwareStand,
+        capacity: int = 8192,
+        drain_period: float = 0.02,
+        *,
+        columns: int = len(TRACE_COLUMNS),
+        header: str = LOG_HEADER,
+        line=slider_log_line,  # noqa: ANN001 - a table row -> one line of log.csv
     ) -> None:
-        self.ring = np.zeros((capacity, len(TRACE_COLUMNS)))
+        self.header = header
+        self.line = line
+        self.ring = np.zeros((capacity, columns))
         self._views = [self.ring[i] for i in range(capacity)]  # made once: no allocation per sample
         self.capacity = capacity
-        self.record = np.full((rows, len(TRACE_COLUMNS)), np.nan)
+        self.record = np.full((rows, columns), np.nan)
         self.written = 0
         self.drained = 0
         self.streamed = 0  # stand samples up to here are in log.csv
@@ -192,7 +208,7 @@ class RingLog:
     def start(self) -> None:
         """Open log.csv (its header) and start draining."""
         self.stream = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
-        os.write(self.stream, LOG_HEADER.encode())
+        os.write(self.stream, self.header.encode())
         self._thread.start()
 
     def row(self) -> np.ndarray:
@@ -220,10 +236,8 @@ class RingLog:
         end = self.stand.newest + 1 if final else self.stand.newest - 1
         if end > self.streamed:
             table, got = self.stand.table, self.stand.got
-            lines = "".join(
-                f"{r[0]:.12g},{r[1]:.12g},{r[2] * 1e-3:.12g},{r[3] * 1e3:.12g},{r[4]:.12g}\n"
-                for r in table[self.streamed : end][got[self.streamed : end]]
-            )
+            line = self.line
+            lines = "".join(line(r) for r in table[self.streamed : end][got[self.streamed : end]])
             os.write(self.stream, lines.encode())
             self.streamed = end
 
@@ -536,8 +550,6 @@ def _figures(spec: ExperimentSpec, run: StandRun, simulated: RunOutcome | None, 
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     from famsim.plot import tracking_figure
 
     runs = [("on the stand", run.result, run.reason)]
@@ -550,22 +562,29 @@ def _figures(spec: ExperimentSpec, run: StandRun, simulated: RunOutcome | None, 
         command_limit=command_limit(spec, run.outcome.gains),
         valve_bandwidth=spec.valve_bandwidth,
     )
+    timing_figure(run.trace[:, T_WAKE], run.trace[:, T_COMPUTE], spec.sample_period, out / "timing.png")
+    return ["overlay.png", "timing.png"]
+
+
+def timing_figure(wake: np.ndarray, compute: np.ndarray, period: float, path: Path) -> None:
+    """The loop's timing histograms: wake-up latency and compute [s] of each turn."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
     figure, axes = plt.subplots(1, 2, figsize=(10, 3.6))
-    trace = run.trace
-    wake = trace[:, T_WAKE] * 1e6
-    compute = trace[:, T_COMPUTE] * 1e6
-    axes[0].hist(wake, bins=60, color="C0")
+    axes[0].hist(wake * 1e6, bins=60, color="C0")
     axes[0].set_xlabel("wake-up latency [us]")
     axes[0].set_ylabel("samples")
     axes[0].set_yscale("log")
-    axes[1].hist(compute, bins=60, color="C1")
+    axes[1].hist(compute * 1e6, bins=60, color="C1")
     axes[1].set_xlabel("compute, measurement in hand to command sent [us]")
     axes[1].set_yscale("log")
-    figure.suptitle(f"loop timing, {trace.shape[0]} samples at {spec.sample_period * 1e3:g} ms")
+    figure.suptitle(f"loop timing, {wake.shape[0]} samples at {period * 1e3:g} ms")
     figure.tight_layout()
-    figure.savefig(out / "timing.png", dpi=110)
+    figure.savefig(path, dpi=110)
     plt.close(figure)
-    return ["overlay.png", "timing.png"]
 
 
 def _ms(value: float | None) -> str:
@@ -574,6 +593,30 @@ def _ms(value: float | None) -> str:
 
 def _us(value: float | None) -> str:
     return "-" if value is None else f"{value * 1e6:.1f} us"
+
+
+def timing_lines(t: dict) -> list[str]:
+    """The report's timing section from timing.json's entries."""
+    lines = [
+        "## Timing",
+        "",
+        "| | |",
+        "|---|---|",
+        f"| samples | {t['samples']} |",
+        f"| period p50 / p99 / max | {_ms(t.get('period_p50_s'))} / {_ms(t.get('period_p99_s'))} / "
+        f"{_ms(t.get('period_max_s'))} |",
+        f"| wake-up latency p99 | {_us(t.get('wakeup_latency_p99_s'))} |",
+        f"| compute p99 | {_us(t.get('compute_p99_s'))} |",
+        f"| missed deadlines | {t.get('missed_deadlines')} ({t.get('missed_deadline_rule')}) |",
+        f"| real-time priority | {t['realtime_priority']} |",
+        f"| cores held out of deep idle states | {t.get('shallow_idle')} |",
+        "",
+    ]
+    for note in t.get("scheduling_notes", []):
+        lines.append(f"- {note}")
+    if t.get("scheduling_notes"):
+        lines.append("")
+    return lines
 
 
 def _report(spec: ExperimentSpec, run: StandRun, device: str, comparison: dict, figures: list[str]) -> str:
@@ -605,25 +648,7 @@ def _report(spec: ExperimentSpec, run: StandRun, device: str, comparison: dict, 
             f"{t.get('measurements_missing')}) acts a sample later than in the simulation."
         )
         lines.append("")
-    lines += [
-        "## Timing",
-        "",
-        "| | |",
-        "|---|---|",
-        f"| samples | {t['samples']} |",
-        f"| period p50 / p99 / max | {_ms(t.get('period_p50_s'))} / {_ms(t.get('period_p99_s'))} / "
-        f"{_ms(t.get('period_max_s'))} |",
-        f"| wake-up latency p99 | {_us(t.get('wakeup_latency_p99_s'))} |",
-        f"| compute p99 | {_us(t.get('compute_p99_s'))} |",
-        f"| missed deadlines | {t.get('missed_deadlines')} ({t.get('missed_deadline_rule')}) |",
-        f"| real-time priority | {t['realtime_priority']} |",
-        f"| cores held out of deep idle states | {t.get('shallow_idle')} |",
-        "",
-    ]
-    for note in t.get("scheduling_notes", []):
-        lines.append(f"- {note}")
-    if t.get("scheduling_notes"):
-        lines.append("")
+    lines += timing_lines(t)
     lines.append("## Safety limits")
     lines.append("")
     for key, value in run.limits.to_dict().items():

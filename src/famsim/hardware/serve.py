@@ -1,11 +1,16 @@
-"""``famsim stand serve``: a hardware-in-the-loop simulator of a slider stand on UDP.
+"""``famsim stand serve``: a hardware-in-the-loop simulator of a stand on UDP.
 
 It behaves as a stand's microcontroller would (:mod:`famsim.hardware.protocol`): on a
 host's hello it starts a run at rest, then every sample period, on its own clock, it
 applies the newest command received (older ones arriving late are dropped), sends the
 measurement of that sample and integrates the rig over the period with the command held.
-The rig, its sensors (resolution, noise) and faults are famsim's
-:class:`famsim.stand.SimulatedStand`, integrated with fixed steps. The computational delay
+The rig is the varying part (:class:`ServedRig`): a slider is famsim's
+:class:`famsim.stand.SimulatedStand` (its sensors' resolution and noise, its faults) on
+channel 0 (:class:`SliderRig`); an antagonistic joint is the rig of
+:mod:`famsim.rigs.antagonist` stepped sample by sample with the commands held, its sensors
+those of :mod:`famsim.rigs.joint_loop` (angle, both pressures; the tensions as they are), the
+flexor on channel 0 and the extensor on channel 1 (:class:`JointRig`). Both are integrated
+with fixed steps; the wire, the clock, the lockstep and the venting are the same for both. The computational delay
 is not simulated: it is the real one, the command answering sample ``k`` reaching the stand
 before sample ``k + 1`` (one sample, as an experiment file's ``delay_samples = 1``), or
 later if the host or the wire is late.
@@ -35,6 +40,7 @@ import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
@@ -45,6 +51,181 @@ from famsim.signal import SensorSettings
 from famsim.stand import SimulatedStand, StandStopped
 
 LOOPBACK = "127.0.0.1"
+
+
+class Reading(NamedTuple):
+    """What a served rig's sensors read at one sample: ``position`` (contraction [m] or
+    angle [rad]), each channel's ``pressure`` [Pa] gauge and ``tension`` [N]."""
+
+    position: float
+    pressure: tuple[float, float]
+    tension: tuple[float, float]
+
+
+class RigStopped(Exception):
+    """The rig left its range; ``status`` is its code (the wire's ``rig_status``)."""
+
+    def __init__(self, status: int, message: str) -> None:
+        super().__init__(message)
+        self.status = status
+
+
+class ServedRig(Protocol):
+    """What the simulator steps: ``muscles`` channels, each with its ``max_commands`` [V];
+    ``samples`` is the longest run it is set up for."""
+
+    muscles: int
+    samples: int
+    max_commands: tuple[float, float]
+
+    def reset(self, seed: int) -> Reading: ...
+
+    def step(self, commands: tuple[float, float]) -> Reading:
+        """Hold ``commands`` [V] for one sample; the next reading (:class:`RigStopped`)."""
+        ...
+
+    def final(self) -> dict:
+        """The summary's entries on where the rig ended."""
+        ...
+
+
+_STATUS = re.compile(r"status (\d+)")
+
+
+class SliderRig:
+    """A slider on channel 0: :class:`famsim.stand.SimulatedStand`, the delay left to the wire."""
+
+    muscles = 1
+
+    def __init__(self, settings: ServeSettings, duration: float | None = None) -> None:
+        s = settings
+        self.stand = SimulatedStand(
+            s.plant,
+            replace(s.sensors, delay_samples=0),  # the wire makes the delay
+            sample_period=s.sample_period,
+            dt=s.dt,
+            duration=s.duration if duration is None else duration,
+            method=s.method,
+            faults=s.faults,
+            initial_position=s.initial_position,
+        )
+        self.samples = self.stand.samples
+        self.max_commands = (s.plant.valve.max_command, 0.0)
+
+    @staticmethod
+    def _reading(measurement) -> Reading:  # noqa: ANN001 - a famsim.stand.Measurement
+        return Reading(
+            float(measurement.position), (float(measurement.pressure), 0.0), (float(measurement.tension), 0.0)
+        )
+
+    def reset(self, seed: int) -> Reading:
+        return self._reading(self.stand.reset(seed))
+
+    def step(self, commands: tuple[float, float]) -> Reading:
+        try:
+            return self._reading(self.stand.step(commands[0]))
+        except StandStopped as error:
+            found = _STATUS.search(str(error))
+            raise RigStopped(int(found.group(1)) if found else 255, str(error)) from None
+
+    def final(self) -> dict:
+        return {
+            "final_pressure_pa": float(self.stand.state[2]),
+            "final_contraction_m": float(self.stand.state[0]),
+        }
+
+
+@dataclass(frozen=True)
+class JointSetup:
+    """An antagonistic joint to serve: its compiled ``parameters``
+    (:data:`famsim.rigs.antagonist.JointParameters`, the load torque included: the stand
+    has the load the law does not know), ``sensors`` (:class:`famsim.rigs.joint_loop.JointSensors`;
+    their ``delay_samples`` is the wire's, not simulated) and the ``initial_state`` it rests
+    in (:func:`famsim.rigs.antagonist.resting_state`)."""
+
+    parameters: object
+    sensors: object
+    initial_state: tuple[float, ...]
+
+
+class JointRig:
+    """The antagonistic joint stepped sample by sample, as :func:`famsim.rigs.joint_loop.run_joint_loop`
+    steps it: the same sensors (angle and both pressures with the same noise draws from the
+    seed, the tensions as they are), the same integrator steps with both commands held, the
+    same hard stops and range check. The flexor is channel 0, the extensor channel 1."""
+
+    muscles = 2
+
+    def __init__(self, settings: ServeSettings, duration: float | None = None) -> None:
+        from famsim.integrate import method as integration_method
+        from famsim.rigs import antagonist
+        from famsim.simulate import steps_per_sample
+
+        s = settings
+        self.setup = s.joint
+        self.p = self.setup.parameters
+        self.steps = steps_per_sample(s.sample_period, s.dt, "--sample-period")
+        self.samples = steps_per_sample(
+            s.duration if duration is None else duration, s.sample_period, "--duration"
+        )
+        self.dt = float(s.dt)
+        self.period = self.steps * self.dt  # as the joint loop's clock
+        self.tableau = integration_method(s.method).padded()
+        self.work = antagonist.work_array()
+        self.sensors = self.setup.sensors.to_vector()
+        self.max_commands = (float(self.p.flexor.valve.max_command), float(self.p.extensor.valve.max_command))
+        self.state = np.array(self.setup.initial_state, dtype=float)
+        self.sample = 0
+
+    def reset(self, seed: int) -> Reading:
+        from famsim.rigs import antagonist
+
+        sensors = self.setup.sensors
+        noisy = sensors.angle_noise > 0.0 or sensors.pressure_noise > 0.0
+        rows = self.samples + 1
+        # the joint loop's draws: a longer run's first rows are a shorter one's
+        self.noise = np.random.default_rng(seed).standard_normal((rows, 3)) if noisy else np.zeros((rows, 3))
+        self.state = np.array(self.setup.initial_state, dtype=float)
+        antagonist.enforce_limits(self.state, self.p)
+        status = int(antagonist.check_state(self.state, self.p))
+        if status != 0:
+            raise ValueError(
+                f"the joint cannot start in its resting state: {antagonist.failure_message(status, 0.0, self.state)}"
+            )
+        self.sample = 0
+        return self._read()
+
+    def _read(self) -> Reading:
+        from famsim.rigs import antagonist
+        from famsim.signal import measure
+
+        z, s, noise = self.state, self.sensors, self.noise[min(self.sample, self.noise.shape[0] - 1)]
+        angle = measure(z[0], s[0], s[1], noise[0])
+        flexor = measure(z[2], s[2], s[3], noise[1])
+        extensor = measure(z[3], s[2], s[3], noise[2])
+        tension_f, tension_e = antagonist.tensions(z[0], z[1], z[2], z[3], self.p)
+        return Reading(float(angle), (float(flexor), float(extensor)), (float(tension_f), float(tension_e)))
+
+    def step(self, commands: tuple[float, float]) -> Reading:
+        from famsim.rigs import antagonist
+
+        a, b, c, stages = self.tableau
+        time_ = self.sample * self.period
+        status, taken = antagonist.advance(
+            time_, float(commands[0]), float(commands[1]), self.p, self.dt, a, b, c, stages, self.steps,
+            self.state, self.work,
+        )  # fmt: skip
+        self.sample += 1
+        if status != 0:
+            message = antagonist.failure_message(int(status), time_ + int(taken) * self.dt, self.state)
+            raise RigStopped(int(status), f"the simulated joint stopped at sample {self.sample}: {message}")
+        return self._read()
+
+    def final(self) -> dict:
+        return {
+            "final_angle_rad": float(self.state[0]),
+            "final_pressure_pa": [float(self.state[2]), float(self.state[3])],
+        }
 
 
 @dataclass(frozen=True)
@@ -69,15 +250,16 @@ class Impairments:
 
 @dataclass(frozen=True)
 class ServeSettings:
-    """A simulated stand: the plant, its sensors, the sample period [s], integrator step
+    """A simulated stand: the plant (a slider's) and its sensors, or ``joint`` (a
+    :class:`JointSetup`), the sample period [s], integrator step
     ``dt`` [s] and ``method``, the noise ``seed``, the longest run ``duration`` [s], where it
     rests at the start ``initial_position`` [m], ``faults``, the wire's ``impairments``, the
     ``command_timeout`` [s] after which it vents, ``idle_timeout`` [s], how long it waits
     for a host's hello before it gives up, and ``lockstep``: wait for each sample's answer
     instead of keeping the clock (the module's docstring says when that is wanted)."""
 
-    plant: PlantParameters
-    sensors: SensorSettings
+    plant: PlantParameters | None = None
+    sensors: SensorSettings | None = None
     sample_period: float = 1e-3
     dt: float = 1e-4
     method: str = "rk4"
@@ -90,9 +272,11 @@ class ServeSettings:
     idle_timeout: float = 30.0
     realtime: bool = True
     lockstep: bool = False
+    joint: JointSetup | None = None  # an antagonistic joint instead of a slider's plant
 
-
-_STATUS = re.compile(r"status (\d+)")
+    def rig(self, duration: float | None = None) -> ServedRig:
+        """The rig this stand simulates (set up for ``duration`` [s], default the stand's)."""
+        return JointRig(self, duration) if self.joint is not None else SliderRig(self, duration)
 
 
 class StandSimulator:
@@ -252,22 +436,14 @@ class StandSimulator:
 
     def _run(self) -> None:
         s = self.settings
-        stand = SimulatedStand(
-            s.plant,
-            replace(s.sensors, delay_samples=0),  # the wire makes the delay
-            sample_period=s.sample_period,
-            dt=s.dt,
-            duration=s.duration,
-            method=s.method,
-            faults=s.faults,
-            initial_position=s.initial_position,
-        )
-        measurement = stand.reset(s.seed)
-        vent = -s.plant.valve.max_command  # every valve to exhaust
-        limit = s.plant.valve.max_command
+        rig = s.rig()
+        reading = rig.reset(s.seed)
+        muscles = rig.muscles
+        limits = rig.max_commands
+        vent = (-limits[0], -limits[1] if muscles > 1 else 0.0)  # every valve to exhaust
         period_ns = int(round(s.sample_period * 1e9))
         timeout_samples = max(1, int(math.ceil(s.command_timeout / s.sample_period - 1e-9)))
-        held, held_sequence, last_command_sample = 0.0, 0, 0
+        held, held_sequence, last_command_sample = (0.0, 0.0), 0, 0
         vented, enabled, timed_out, stop = False, False, False, False
         rig_status = 0
         fault_windows = [(f.start, f.start + f.duration) for f in s.faults]
@@ -304,23 +480,26 @@ class StandSimulator:
                     stop = True
                 if (command.flags & wire.FLAG_VENT or not command.flags & wire.FLAG_ENABLE) and not vented:
                     vented = True
-                    self._vented(k, "the host sent the vent command", measurement.pressure)
+                    self._vented(k, "the host sent the vent command", reading.pressure[:muscles])
                 elif not vented:
                     enabled = True
-                    held = min(max(float(command.voltage[0]), -limit), limit)
+                    held = (
+                        min(max(float(command.voltage[0]), -limits[0]), limits[0]),
+                        min(max(float(command.voltage[1]), -limits[1]), limits[1]) if muscles > 1 else 0.0,
+                    )
             if not vented and waited_out:
                 vented, timed_out = True, True
                 self._vented(
                     k,
                     f"no command answering sample {k - 1} for {s.command_timeout:g} s",
-                    measurement.pressure,
+                    reading.pressure[:muscles],
                 )
             if not vented and k - last_command_sample >= timeout_samples:
                 vented, timed_out = True, True
                 self._vented(
                     k,
                     f"no command for {timeout_samples} samples ({s.command_timeout:g} s)",
-                    measurement.pressure,
+                    reading.pressure[:muscles],
                 )
             applied = vent if vented else held
             time_ = k * s.sample_period
@@ -335,23 +514,22 @@ class StandSimulator:
                 sequence=k,
                 stand_time_ns=now - start_ns,
                 status=status,
-                muscles=1,
+                muscles=muscles,
                 rig_status=rig_status,
                 command_sequence=held_sequence,
-                position=float(measurement.position),
-                pressure=(float(measurement.pressure), 0.0),
-                tension=(float(measurement.tension), 0.0),
-                held=(applied, 0.0),
+                position=reading.position,
+                pressure=reading.pressure,
+                tension=reading.tension,
+                held=applied,
             )
             if not s.impairments.silent(time_):
                 self._send(packet.pack())
             self.summary["samples"] = k + 1
-            self.summary["final_pressure_pa"] = float(stand.state[2])
-            self.summary["final_contraction_m"] = float(stand.state[0])
+            self.summary.update(rig.final())
             if stop:
                 self.summary["ended_by"] = "the host stopped the run"
                 break
-            if k + 1 >= stand.samples:
+            if k + 1 >= rig.samples:
                 self.summary["ended_by"] = f"the stand's duration ({s.duration:g} s) is over"
                 break
             if vented and k - last_command_sample > max(timeout_samples, int(1.0 / s.sample_period)):
@@ -359,23 +537,23 @@ class StandSimulator:
                 break
             if not rig_status:
                 try:
-                    measurement = stand.step(applied)
-                except StandStopped as error:
-                    found = _STATUS.search(str(error))
-                    rig_status = int(found.group(1)) if found else 255
+                    reading = rig.step(applied)
+                except RigStopped as error:
+                    rig_status = min(max(error.status, 1), 255)
                     self.summary["rig_stopped"] = str(error)
                     if not vented:
                         vented = True
-                        self._vented(k, f"the rig stopped: {error}", measurement.pressure)
+                        self._vented(k, f"the rig stopped: {error}", reading.pressure[:muscles])
             k += 1
         self._flush_all()
 
-    def _vented(self, sample: int, reason: str, pressure: float) -> None:
+    def _vented(self, sample: int, reason: str, pressures: tuple[float, ...]) -> None:
+        """Record the vent; ``pressures`` [Pa] the channels' at it (a slider's one as a number)."""
         self.summary.update(
             vented=True,
             vent_reason=reason,
             vent_time_s=sample * self.settings.sample_period,
-            pressure_at_vent_pa=float(pressure),
+            pressure_at_vent_pa=float(pressures[0]) if len(pressures) == 1 else [float(v) for v in pressures],
         )
         print(
             f"famsim stand: vented at {sample * self.settings.sample_period:.3f} s: {reason}", file=sys.stderr

@@ -27,8 +27,9 @@ from famsim.hardware import protocol as wire
 from famsim.hardware.realtime import wait_until
 from famsim.stand import Measurement
 
-TABLE_COLUMNS = ("time", "held", "pressure", "position", "tension")
-"""Columns of :attr:`HardwareStand.table` (SI: s, V, Pa, m, N)."""
+TABLE_COLUMNS = ("time", "held", "pressure", "position", "tension", "held_1", "pressure_1", "tension_1")
+"""Columns of :attr:`HardwareStand.table` (SI: s, V, Pa, m or rad, N; the ``_1`` ones
+channel 1's, a joint's extensor)."""
 
 
 class DeviceError(ValueError):
@@ -72,6 +73,9 @@ class HardwareStand:
     sample_period : [s] the loop's
     answer_timeout : [s] how long :meth:`reset` waits for the stand's first measurement
     phase : fraction of a period after a measurement's expected arrival that the loop wakes
+    samples : rows of :attr:`table` kept (the run's samples)
+    muscles : the channels the host drives: 1 (a slider) or 2 (a joint: flexor, extensor);
+        a stand that reports another number is refused at :meth:`reset`
     """
 
     def __init__(
@@ -82,7 +86,11 @@ class HardwareStand:
         answer_timeout: float = 2.0,
         phase: float = 0.25,
         samples: int = 0,
+        muscles: int = 1,
     ) -> None:
+        if muscles not in (1, 2):
+            raise ValueError(f"muscles ({muscles}) must be 1 (a slider) or 2 (a joint)")
+        self.muscles = int(muscles)
         self.device = device
         self.address = parse_device(device)
         self.sample_period = float(sample_period)
@@ -115,10 +123,12 @@ class HardwareStand:
         sock.setblocking(False)
         return sock
 
-    def _command(self, voltage: float, flags: int) -> None:
+    def _command(self, voltage: float, flags: int, second: float = 0.0) -> None:
         self.sequence += 1
         answered = self.latest.sequence if self.latest is not None else 0
-        packet = wire.CommandPacket(self.sequence, answered, flags, 1, time.monotonic_ns(), (voltage, 0.0))
+        packet = wire.CommandPacket(
+            self.sequence, answered, flags, self.muscles, time.monotonic_ns(), (voltage, second)
+        )
         try:
             self.socket.send(packet.pack())
         except ConnectionRefusedError:  # an ICMP port-unreachable of an earlier datagram
@@ -128,7 +138,7 @@ class HardwareStand:
         """Hello until the first measurement; :class:`DeviceError` if none comes in time.
         (``seed`` is the simulator's, set when it is started; a real stand has none.)"""
         self.socket = self._open()
-        hello = wire.CommandPacket(0, 0, 0, 1, 0, (0.0, 0.0)).pack()
+        hello = wire.CommandPacket(0, 0, 0, self.muscles, 0, (0.0, 0.0)).pack()
         host, port = self.address
         give_up = time.monotonic() + self.answer_timeout
         refused = False
@@ -146,6 +156,14 @@ class HardwareStand:
                     continue
                 packet = wire.unpack_measurement(data)  # a ProtocolError says what is wrong
                 arrived = time.monotonic_ns()
+                if packet.muscles != self.muscles:
+                    self.vent(stop=True)
+                    self.close()
+                    what = {1: "a slider (one muscle)", 2: "a joint (two muscles)"}
+                    raise DeviceError(
+                        f"the stand at {self.device} is {what[packet.muscles]}; this experiment drives "
+                        f"{what[self.muscles]}: serve the same experiment (famsim stand serve EXPERIMENT)"
+                    )
                 self.latest, self.fresh, self.received = packet, True, 1
                 self._keep(packet)
                 self.sample = 0
@@ -168,6 +186,9 @@ class HardwareStand:
             row[2] = packet.pressure[0]
             row[3] = packet.position
             row[4] = packet.tension[0]
+            row[5] = packet.held[1]
+            row[6] = packet.pressure[1]
+            row[7] = packet.tension[1]
             self.got[sequence] = True
             if sequence > self.newest:
                 self.newest = sequence
@@ -198,9 +219,10 @@ class HardwareStand:
             newest, fresh = packet, True
         self.latest, self.fresh = newest, fresh
 
-    def send(self, command: float, flags: int = wire.FLAG_ENABLE) -> None:
-        """Send ``command`` [V] answering the current measurement (what :meth:`step` does first)."""
-        self._command(float(command), flags)
+    def send(self, command: float, flags: int = wire.FLAG_ENABLE, second: float = 0.0) -> None:
+        """Send ``command`` [V] (a joint's flexor; ``second`` its extensor) answering the current
+        measurement (what :meth:`step` does first)."""
+        self._command(float(command), flags, float(second))
         self.sent_ns = time.monotonic_ns()
 
     def wait(self) -> Measurement:
