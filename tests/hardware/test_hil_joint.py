@@ -131,7 +131,7 @@ def test_a_joint_angle_limit_breach_stops_the_run_with_its_reason(servers, tmp_p
     (entry,) = json.loads((out / "results.json").read_text())["runs"]
     assert entry["status"] == "stopped"
     assert re.fullmatch(
-        r"limit: angle -(19|1\d)\.\d+ deg \(-0\.3\d+ rad\) outside \[-4\d\.?\d*, -20\] deg "
+        r"limit: angle -19\.\d+ deg \(-0\.34\d+ rad\) outside \[-44, -20\] deg "
         r"\(safety\.angle_min/angle_max\)",
         entry["message"],
     ), entry["message"]
@@ -208,3 +208,36 @@ def test_the_vent_reaches_both_muscles_of_a_joint_stand(experiment):
     assert vented[-1].pressure[0] < filled[0] - 20e3 and vented[-1].pressure[1] < filled[1] - 20e3
     assert summary["vent_reason"] == "the host sent the vent command"
     assert len(summary["pressure_at_vent_pa"]) == 2 and summary["ended_by"] == "the host stopped the run"
+
+
+def test_a_joint_host_refuses_a_slider_stand_in_one_line(tmp_path):
+    """A joint experiment's host meeting a slider's stand (one muscle on the wire) stops at
+    the first measurement with a DeviceError naming both, before any command is sent."""
+    from standkit import short_experiment
+
+    from famsim.experiments.spec import load_experiment
+    from famsim.hardware.stand import DeviceError, HardwareStand
+
+    spec = load_experiment(short_experiment(tmp_path))
+    settings = ServeSettings(
+        spec.plant,
+        spec.sensors,
+        sample_period=spec.sample_period,
+        dt=spec.integrator_step,
+        duration=1.0,
+        command_timeout=0.2,
+        idle_timeout=10.0,
+        realtime=False,
+    )
+    simulator = StandSimulator(settings)
+    summary: dict = {}
+    thread = threading.Thread(target=lambda: summary.update(simulator.serve()), daemon=True)
+    thread.start()
+    stand = HardwareStand(f"udp://127.0.0.1:{simulator.port}", 1e-3, answer_timeout=5.0, muscles=2)
+    try:
+        with pytest.raises(DeviceError, match=r"is a slider \(one muscle\); this experiment drives a joint"):
+            stand.reset()
+        thread.join(timeout=10.0)
+    finally:
+        simulator.close()
+    assert summary["ended_by"] == "the host stopped the run" and summary["commands_received"] >= 1

@@ -388,7 +388,7 @@ def run_joint_on_stand(
             flexor_pressure, extensor_pressure = latest.pressure
             if not limits.angle_min <= angle <= limits.angle_max:
                 raise _Stop(
-                    f"limit: angle {math.degrees(angle):.4g} deg ({angle:.4g} rad) outside "
+                    f"limit: angle {math.degrees(angle):.6g} deg ({angle:.6g} rad) outside "
                     f"[{math.degrees(limits.angle_min):.4g}, {math.degrees(limits.angle_max):.4g}] deg "
                     f"(safety.angle_min/angle_max)"
                 )
