@@ -556,3 +556,16 @@ def test_duration_that_is_not_a_whole_number_of_command_periods_is_refused(capsy
         "whole multiple",
     )
     assert not (tmp_path / "o").exists()
+
+
+def test_python_m_famsim_cli_reports_a_usage_error_of_a_submodule_as_one_line(tmp_path: Path) -> None:
+    """``python -m famsim.cli`` runs cli.py as ``__main__``; a usage error raised by a module
+    that imports ``famsim.cli`` by name (the stand commands) must still be a one-line exit 2,
+    not an internal error (it was exit 70, its UsageError a second copy's class)."""
+    done = famsim_subprocess(
+        "stand", "run", "pam-case-study-1", "--device", "tcp://127.0.0.1:9870", "--out", "x", cwd=tmp_path
+    )
+    assert done.returncode == 2, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("famsim: error:") and "UDP" in lines[0], done.stderr
+    assert not (tmp_path / "x").exists()

@@ -926,4 +926,10 @@ def _special(error: BaseException) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # ``python -m famsim.cli`` runs this file as ``__main__``; the modules it imports import
+    # ``famsim.cli`` again under its own name, with its own UsageError class, which this copy's
+    # handler would not recognise (usage errors came out as internal errors, exit 70). So the
+    # command runs the module under its own name, as the installed ``famsim`` does.
+    from famsim.cli import main as installed_main
+
+    sys.exit(installed_main())

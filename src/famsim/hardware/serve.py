@@ -524,6 +524,9 @@ class StandSimulator:
             )
             if not s.impairments.silent(time_):
                 self._send(packet.pack())
+                # sent now, before the rig is integrated over the sample (which takes a good part of
+                # the host's 0.25-period phase): not at the next wait's first flush
+                self._flush()
             self.summary["samples"] = k + 1
             self.summary.update(rig.final())
             if stop:
