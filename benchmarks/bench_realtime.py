@@ -175,7 +175,8 @@ def report(runs: list[dict], info: dict, duration: float) -> str:
         lines.append(
             f"| {label} | {us(t['period_p50_s'])} | {us(t['period_p99_s'])} | {us(t['period_max_s'])} | "
             f"{us(t['period_error_p99_s'])} | {us(t['wakeup_latency_p99_s'])} | {us(t['compute_p99_s'])} | "
-            f"{t['missed_deadlines']} of {t['samples']} | {t['measurements_missing']} | "
+            f"{t['missed_deadlines']} of {t['samples']} ({t['missed_deadlines_by_the_loop']} by the loop, "
+            f"{t['missed_deadlines_waiting_for_the_stand']} waiting for the stand) | {t['measurements_missing']} | "
             f"{'yes' if t['realtime_priority'] else 'no'} (pinned cpu {t['pinned_cpu']}) | "
             f"{run['load'][0][0]:.2f} / {run['load'][1][0]:.2f} |"
         )

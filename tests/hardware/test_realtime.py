@@ -6,7 +6,9 @@ import gc
 import os
 import sys
 
-from famsim.hardware.realtime import CPU_DMA_LATENCY, release_realtime, request_realtime
+import numpy as np
+
+from famsim.hardware.realtime import CPU_DMA_LATENCY, release_realtime, request_realtime, timing_summary
 
 
 def _latency_bound_us() -> int | None:
@@ -46,3 +48,24 @@ def test_without_real_time_nothing_is_asked():
     assert gc.isenabled()
     release_realtime(scheduling)
     assert gc.isenabled()
+
+
+def test_timing_tells_the_loops_own_late_commands_from_those_that_waited_for_the_stand():
+    """Four samples of 1 ms, times in us after each deadline (wake, measurement in hand, sent):
+    on time; woke 0.6 ms late (the loop's fault); waited 0.7 ms for the measurement (the
+    stand's); woke 0.2 ms late and computed 0.2 ms (late, but under half a period)."""
+    period_ns = 1_000_000
+    deadline = np.arange(4, dtype=np.int64) * period_ns
+    after = np.array([(10, 10, 40), (600, 600, 630), (10, 710, 740), (200, 200, 400)], dtype=np.int64) * 1000
+    timing = timing_summary(
+        deadline + after[:, 0],
+        deadline,
+        deadline + after[:, 1],
+        deadline + after[:, 2],
+        1e-3,
+        request_realtime(False),
+    )
+    assert timing["missed_deadlines"] == 2
+    assert timing["missed_deadlines_by_the_loop"] == 1
+    assert timing["missed_deadlines_waiting_for_the_stand"] == 1
+    assert timing["wakeup_latency_p50_s"] == np.percentile([10e-6, 600e-6, 10e-6, 200e-6], 50)

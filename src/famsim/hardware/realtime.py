@@ -175,7 +175,9 @@ def timing_summary(
     """timing.json: period percentiles from successive wake-ups, the wake-up latency (wake
     minus deadline), the compute time (measurement in hand to command sent) and the deadlines missed: the
     samples whose command left later than ``miss_fraction`` of a period after the deadline
-    (the stand could not apply it at its next sample)."""
+    (the stand could not apply it at its next sample), split into those the loop made late
+    itself (its wake-up latency plus its compute over that share) and those it sent late
+    because it waited for the stand's measurement."""
     samples = int(wake_ns.shape[0])
     result: dict = {"samples": samples, "sample_period_s": sample_period}
     if samples >= 2:
@@ -183,6 +185,9 @@ def timing_summary(
         latency = (wake_ns - deadline_ns) * 1e-9
         compute = (sent_ns - ready_ns) * 1e-9
         late = (sent_ns - deadline_ns) * 1e-9 > miss_fraction * sample_period
+        # whose fault: the loop's own delay is its wake-up latency plus its compute; the rest of a
+        # late command's delay is the wait for a measurement the stand had not sent yet
+        own = (wake_ns - deadline_ns + sent_ns - ready_ns) * 1e-9 > miss_fraction * sample_period
         result.update(
             {
                 "period_p50_s": float(np.percentile(periods, 50)),
@@ -197,6 +202,8 @@ def timing_summary(
                 "compute_p99_s": float(np.percentile(compute, 99)),
                 "compute_max_s": float(compute.max()),
                 "missed_deadlines": int(np.count_nonzero(late)),
+                "missed_deadlines_by_the_loop": int(np.count_nonzero(late & own)),
+                "missed_deadlines_waiting_for_the_stand": int(np.count_nonzero(late & ~own)),
             }
         )
     else:
@@ -213,6 +220,8 @@ def timing_summary(
             }
         )
         result["missed_deadlines"] = 0
+        result["missed_deadlines_by_the_loop"] = 0
+        result["missed_deadlines_waiting_for_the_stand"] = 0
     result["missed_deadline_rule"] = (
         f"the command left more than {miss_fraction:g} of a sample period after its deadline"
     )
