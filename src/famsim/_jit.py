@@ -64,11 +64,103 @@ def _prune_old_caches(current: str) -> None:
         shutil.rmtree(stale, ignore_errors=True)
 
 
+_STOCK_INLINER: dict[str, Any] = {}
+_CALLEE_IR: dict[tuple, Any] = {}
+
+_PER_BLOCK_COPY = """        kernel_copy.blocks = {}
+        for block_label, block in the_ir.blocks.items():
+            new_block = copy.deepcopy(the_ir.blocks[block_label])
+            kernel_copy.blocks[block_label] = new_block
+        return kernel_copy"""
+_ONE_COPY = """        kernel_copy.blocks = copy.deepcopy(the_ir.blocks)
+        return kernel_copy"""
+
+
+def install_fast_inliner() -> bool:
+    """Make numba's ``inline="always"`` cheaper to compile, without changing what it compiles.
+
+    famsim's model is many small functions inlined into a few loops, and most of a cold
+    compilation went to numba's inliner (``InlineWorker``), for two reasons, both fixed here:
+
+    - every call site ran numba's whole front end (bytecode to IR, and the inlining of
+      everything the callee calls, recursively) on the callee again: here each function's
+      front-end IR is kept and reused (``inline_ir`` copies it before it changes anything);
+    - the callee's IR was copied block by block, each ``copy.deepcopy`` copying the scope
+      again with all its variables (blocks x variables: quadratic in the size of an
+      inlined function): here the blocks are copied in one ``deepcopy``, sharing one scope as
+      the original's blocks do.
+
+    The IR each call site receives is the same as before, so the compiled code is the same
+    (tests/test_jit_inline.py compares the LLVM IR of both). The second fix rewrites numba's own
+    ``InlineWorker.inline_ir`` source in one place; when that source is not exactly as
+    expected (another numba version) it is left alone. Returns whether both are installed.
+    """
+    if _STOCK_INLINER:
+        return True
+    import copy
+    import inspect
+    import textwrap
+
+    from numba.core import bytecode, inline_closurecall
+
+    worker = inline_closurecall.InlineWorker
+    try:
+        source = textwrap.dedent(inspect.getsource(worker.inline_ir))
+    except (OSError, TypeError):
+        return False
+    if source.count(_PER_BLOCK_COPY) != 1:
+        return False
+    namespace: dict[str, Any] = {}
+    exec(  # noqa: S102 - numba's own function, one copy loop replaced (see above)
+        compile(
+            source.replace(_PER_BLOCK_COPY, _ONE_COPY), "<numba InlineWorker.inline_ir, famsim._jit>", "exec"
+        ),
+        {**inline_closurecall.__dict__, "copy": copy},
+        namespace,
+    )
+    stock_inline_function = worker.inline_function
+
+    def inline_function(self, caller_ir, block, i, function, arg_typs=None):  # noqa: ANN001, ANN202
+        if self.locals:  # a caller's `locals=` types reach the callee's front end: not shared
+            return stock_inline_function(self, caller_ir, block, i, function, arg_typs)
+        key = (function, self.pipeline, bool(self.flags.auto_parallel))
+        kept = _CALLEE_IR.get(key)
+        if kept is None:
+            callee_ir = _CALLEE_IR[key] = self.run_untyped_passes(function)
+        else:
+            self.flags.enable_ssa = False  # what run_untyped_passes leaves the caller's flags at
+            # a fresh identity, so that this call site's inlined variables get their own
+            # prefix, as a fresh front end gives them
+            callee_ir = copy.copy(kept)
+            callee_ir.func_id = bytecode.FunctionIdentity.from_function(function)
+        return self.inline_ir(
+            caller_ir, block, i, callee_ir, function.__code__.co_freevars, arg_typs=arg_typs
+        )
+
+    _STOCK_INLINER.update(inline_ir=worker.inline_ir, inline_function=stock_inline_function)
+    worker.inline_ir = namespace["inline_ir"]
+    worker.inline_function = inline_function
+    return True
+
+
+def uninstall_fast_inliner() -> None:
+    """numba's own inliner again (for the test that compares the two)."""
+    if not _STOCK_INLINER:
+        return
+    from numba.core import inline_closurecall
+
+    inline_closurecall.InlineWorker.inline_ir = _STOCK_INLINER.pop("inline_ir")
+    inline_closurecall.InlineWorker.inline_function = _STOCK_INLINER.pop("inline_function")
+    _CALLEE_IR.clear()
+
+
 if JIT_ENABLED:
     import numba.core.config
 
     _prune_old_caches(cache_folder())
     numba.core.config.CACHE_DIR = cache_folder()
+    if os.environ.get("FAMSIM_STOCK_INLINER", "") not in ("1", "true", "yes"):
+        install_fast_inliner()
 
 
 def njit(function: Callable[..., Any] | None = None, **options: Any) -> Any:

@@ -275,32 +275,20 @@ def run_closed_loop(
                 if stuck:  # the valve's target is where it is: held exactly, at any lag
                     valve_command = z[slider.VALVE]
             late = jitter[k] if jittered else 0
-            if late > 0:  # the update comes late: the sample's first steps hold the target before
+            # The sample in (at most) two parts: when the update comes late, its first `late`
+            # steps hold the target before; then the new target. One call site of the
+            # integrator, not two: each is a whole inlined copy of the plant (compile time).
+            for part in range(0 if late > 0 else 1, 2):
+                if part == 0:
+                    start, held_command, count, done = time, target, late, 0
+                else:
+                    start, held_command, count, done = time + late * dt, valve_command, steps - late, late
                 status, taken = slider.advance(
-                    time, target, lag, plant, dt, a, b, c, stages, late, rates, z, no_record, 0, 0
+                    start, held_command, lag, plant, dt, a, b, c, stages, count, rates, z, no_record, 0, 0
                 )
                 if status != 0:
-                    return record[: k + 1], status, k * steps + taken, z
-            status, taken = slider.advance(
-                time + late * dt,
-                valve_command,
-                lag,
-                plant,
-                dt,
-                a,
-                b,
-                c,
-                stages,
-                steps - late,
-                rates,
-                z,
-                no_record,
-                0,
-                0,
-            )
+                    return record[: k + 1], status, k * steps + done + taken, z
             target = valve_command
-            if status != 0:
-                return record[: k + 1], status, k * steps + late + taken, z
     return record, 0, samples * steps, z
 
 

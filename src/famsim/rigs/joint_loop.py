@@ -75,6 +75,47 @@ def _model_acceleration(time: float, z, p) -> float:
     return rig._stopped_acceleration(z[0], z[1], torque, p)
 
 
+@njit(inline="never")
+def _controller_step(
+    law: int,
+    gains,
+    coefficients,
+    state,
+    time: float,
+    angle: float,
+    flexor_pressure: float,
+    extensor_pressure: float,
+    reference,
+    sample_period: float,
+    p_model,
+    exact: bool,
+    exact_states,
+):
+    """The joint law's sample, compiled once and called once per sample (not inlined): its
+    model (the affine form, the observer's torque) is most of the loop's compile time."""
+    return joint_controller_step(
+        law,
+        gains,
+        coefficients,
+        state,
+        time,
+        angle,
+        flexor_pressure,
+        extensor_pressure,
+        reference,
+        sample_period,
+        p_model,
+        exact,
+        exact_states,
+    )
+
+
+@njit(inline="never")
+def _tensions(angle: float, rate: float, flexor_pressure: float, extensor_pressure: float, p):
+    """The recorded tendon tensions, compiled once and called once per sample (compile time)."""
+    return rig.tensions(angle, rate, flexor_pressure, extensor_pressure, p)
+
+
 @njit(inline="never", nogil=True)
 def run_joint_loop(
     p,
@@ -120,7 +161,7 @@ def run_joint_loop(
         if exact:
             exact_states = (z[0], z[1], _model_acceleration(time, z, p))
             angle, flexor_pressure, extensor_pressure = z[0], z[2], z[3]
-        flexor, extensor, surface = joint_controller_step(
+        flexor, extensor, surface = _controller_step(
             law,
             gains,
             coefficients,
@@ -139,7 +180,7 @@ def run_joint_loop(
         if delayed:
             applied_f, applied_e = pending_f, pending_e
             pending_f, pending_e = flexor, extensor
-        tension_f, tension_e = rig.tensions(z[0], z[1], z[2], z[3], p)
+        tension_f, tension_e = _tensions(z[0], z[1], z[2], z[3], p)
         out = record[k]
         out[TIME] = time
         out[ANGLE] = z[0]
