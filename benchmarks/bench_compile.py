@@ -102,9 +102,14 @@ def child_main(args: argparse.Namespace) -> None:
     started_cpu = time.process_time()
     run_workload(args.workload)
     elapsed = time.perf_counter() - started
+    import resource
+
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
     result = {
         "elapsed_s": elapsed,
         "cpu_s": time.process_time() - started_cpu,
+        # processes the workload started and waited for (reproduce's second compiling process)
+        "children_cpu_s": children.ru_utime + children.ru_stime,
         "compile_wall_s": sum(r["wall"] for r in records if r["depth"] == 0),
         "compile_cpu_s": sum(r["cpu"] for r in records if r["depth"] == 0),
         "records": records,
@@ -134,7 +139,8 @@ def summarise(result: dict, top: int) -> list[str]:
         entry["own_wall"] += r["own_wall"]
         entry["own_cpu"] += r["own_cpu"]
     lines = [
-        f"workload wall {result['elapsed_s']:.1f} s (process CPU {result['cpu_s']:.1f} s); compiling "
+        f"workload wall {result['elapsed_s']:.1f} s (process CPU {result['cpu_s']:.1f} s, its child "
+        f"processes' {result.get('children_cpu_s', 0.0):.1f} s); compiling in this process "
         f"{result['compile_wall_s']:.1f} s wall, {result['compile_cpu_s']:.1f} s thread CPU, "
         f"{len(result['records'])} compilations of {len(by_name)} functions",
         "",
@@ -163,6 +169,9 @@ def main() -> None:
     parser.add_argument("--top", type=int, default=25, help="rows of the per-function table")
     parser.add_argument("--json", help="write every record here")
     parser.add_argument("--signatures", action="store_true", help="list each function's signatures")
+    parser.add_argument(
+        "--cache", help="compile into this (new, empty) folder and keep it, instead of a temporary one"
+    )
     parser.add_argument("--child-json", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child_json:
@@ -170,7 +179,9 @@ def main() -> None:
         return
     print(f"load average at the start {load_average()}")
     with tempfile.TemporaryDirectory() as folder:
-        cache = str(Path(folder) / "cache")
+        cache = args.cache or str(Path(folder) / "cache")
+        if Path(cache).exists() and any(Path(cache).iterdir()):
+            parser.error(f"--cache {cache} is not empty: the first run must compile everything")
         cold = run_child(args.workload, cache, str(Path(folder) / "cold.json"))
         print(f"cold cache ({args.workload}), load average now {load_average()}:")
         print("\n".join(summarise(cold, args.top)))
@@ -188,7 +199,8 @@ def main() -> None:
             print(
                 f"\nwarm cache: workload wall {warm['elapsed_s']:.1f} s (process CPU {warm['cpu_s']:.1f} s), "
                 f"{len(warm['records'])} compilations; cold - warm: {cold['elapsed_s'] - warm['elapsed_s']:.1f} s "
-                f"wall, {cold['cpu_s'] - warm['cpu_s']:.1f} s CPU"
+                f"wall, {cold['cpu_s'] - warm['cpu_s']:.1f} s CPU in the process, "
+                f"{cold.get('children_cpu_s', 0.0) - warm.get('children_cpu_s', 0.0):.1f} s in its children"
             )
         print(f"load average at the end {load_average()}")
         if args.json:

@@ -45,6 +45,9 @@ from bench_open_loop import load_average, machine, source_digest, update_readme 
 BEGIN_MARK = "<!-- sweep results:begin (written by bench_sweep.py --update-readme) -->"
 END_MARK = "<!-- sweep results:end -->"
 TARGET_RUNS, TARGET_SECONDS = 1000, 30.0
+STAND_TARGETS = {"linear": 8.0, "full": 15.0}
+"""Issue 17's targets for 1,000 runs on 2 cores [s], tighter than issue 5's 30 s for either."""
+ROWS = {"loop": "Python loop of single runs", "1": "famsim sweep, 1 thread", "2": "famsim sweep, 2 threads"}
 
 
 STANDS = {
@@ -79,8 +82,9 @@ def document(runs: int, stand: str) -> dict:
     }
 
 
-def python_loop(spec) -> float:  # noqa: ANN001 - SweepSpec
-    """Seconds for the plain loop of single runs (simulate, then metrics)."""
+def python_loop(spec) -> tuple[float, float]:  # noqa: ANN001 - SweepSpec
+    """Wall-clock and process CPU seconds for the plain loop of single runs (simulate, then
+    metrics)."""
     from famsim.closed_loop import simulate_closed_loop
     from famsim.control.controller import Controller
     from famsim.experiments.run import run_metrics
@@ -90,7 +94,7 @@ def python_loop(spec) -> float:  # noqa: ANN001 - SweepSpec
     experiment = spec.experiment
     law = spec.laws[0]
     base = experiment.plant_for(spec.trajectory)
-    started = time.perf_counter()
+    started, started_cpu = time.perf_counter(), time.process_time()
     for case in expand(spec):
         # the valve's bandwidth is the plant's own (plant.valve.bandwidth, from the stand's file)
         plant, sensors, gains = apply_values(base, experiment.sensors, law.tuning_start, dict(case.values))
@@ -107,20 +111,24 @@ def python_loop(spec) -> float:  # noqa: ANN001 - SweepSpec
             method=experiment.method,
         )
         run_metrics(spec.trajectory, result)
-    return time.perf_counter() - started
+    return time.perf_counter() - started, time.process_time() - started_cpu
 
 
-def sweep_seconds(spec, workers: int | None = None, scheduler: str | None = None) -> tuple[float, int]:  # noqa: ANN001
+def sweep_seconds(spec, workers: int | None = None, scheduler: str | None = None) -> tuple[float, int, float]:  # noqa: ANN001
+    """``(wall-clock seconds, completed runs, this process's CPU seconds)`` of one sweep."""
     from famsim.sweep import run_sweep
 
     with tempfile.TemporaryDirectory() as folder:
+        started_cpu = time.process_time()
         outcome = run_sweep(spec, folder, workers=workers, scheduler=scheduler, figures=False, progress=False)
         completed = sum(row["status"] == "success" for row in outcome.rows)
-        return outcome.elapsed, completed
+        return outcome.elapsed, completed, time.process_time() - started_cpu
 
 
-def bench_stand(stand: str, runs: int, distributed) -> tuple[dict, float, float]:  # noqa: ANN001
-    """``(rows: how -> (seconds, completed runs), first sweep's seconds, cluster start-up seconds)``."""
+def bench_stand(stand: str, runs: int, distributed, chosen: list[str]) -> tuple[dict, float, float]:  # noqa: ANN001
+    """``(rows: how -> (seconds, completed runs, CPU seconds of this process), first sweep's
+    seconds, cluster start-up seconds)`` for the ``chosen`` rows (keys of :data:`ROWS`, or
+    ``dask``)."""
     from famsim.sweep import parse_sweep
 
     spec = parse_sweep(document(runs, stand), f"benchmark sweep ({stand} stand)")
@@ -128,11 +136,15 @@ def bench_stand(stand: str, runs: int, distributed) -> tuple[dict, float, float]
     started = time.perf_counter()
     sweep_seconds(warm, workers=1)
     first = time.perf_counter() - started
-    rows = {"Python loop of single runs": (python_loop(spec), runs)}
+    rows = {}
+    if "loop" in chosen:
+        seconds, cpu = python_loop(spec)
+        rows[ROWS["loop"]] = (seconds, runs, cpu)
     for workers in (1, 2):
-        rows[f"famsim sweep, {workers} thread{'s' if workers > 1 else ''}"] = sweep_seconds(
-            spec, workers=workers
-        )
+        if str(workers) in chosen:
+            rows[ROWS[str(workers)]] = sweep_seconds(spec, workers=workers)
+    if "dask" not in chosen:
+        return rows, first, float("nan")
     started = time.perf_counter()
     with distributed.LocalCluster(
         n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
@@ -154,15 +166,24 @@ def main(argv: list[str] | None = None) -> None:
         "--stands", default="linear,full", help="which stands, comma-separated (default linear,full)"
     )
     parser.add_argument(
+        "--rows",
+        default="loop,1,2,dask",
+        help="which rows, comma-separated: loop (the Python loop, the peer), 1 and 2 (threads), dask "
+        "(default all)",
+    )
+    parser.add_argument(
         "--update-readme", action="store_true", help="rewrite the sweep section of benchmarks/README.md"
     )
     args = parser.parse_args(argv)
+    chosen = args.rows.split(",")
 
-    import distributed
+    distributed = None
+    if "dask" in chosen:
+        import distributed
 
     info = machine()
     info["digest"] = source_digest()
-    results = {stand: bench_stand(stand, args.runs, distributed) for stand in args.stands.split(",")}
+    results = {stand: bench_stand(stand, args.runs, distributed, chosen) for stand in args.stands.split(",")}
     info["load_end"] = load_average()
     if source_digest() != info["digest"]:
         raise SystemExit("famsim's source changed during the benchmark; run it again")
@@ -171,7 +192,9 @@ def main(argv: list[str] | None = None) -> None:
     print(
         json.dumps(
             {
-                stand: {name: {"seconds": s, "completed": c} for name, (s, c) in rows.items()}
+                stand: {
+                    name: {"seconds": s, "completed": c, "cpu_seconds": u} for name, (s, c, u) in rows.items()
+                }
                 for stand, (rows, _, _) in results.items()
             }
         )
@@ -198,29 +221,31 @@ def report(info: dict, runs: int, results: dict) -> str:
         "encoder, pressure noise, one sample of delay, 100 Hz valve), on two stands.",
     ]
     for stand, (rows, first, cluster_start) in results.items():
-        loop = rows["Python loop of single runs"][0]
-        best = min(seconds for seconds, _ in rows.values())
+        loop = rows.get(ROWS["loop"], (float("nan"),))[0]
+        best = min(row[0] for row in rows.values())
+        cluster = "" if cluster_start != cluster_start else f"; LocalCluster start-up {cluster_start:.1f} s"
         lines += [
             "",
             f"**{stand.capitalize()} stand**: {STAND_TEXT[stand]}. First 4-run sweep, including compilation "
-            f"or the cache load: {first:.1f} s; LocalCluster start-up {cluster_start:.1f} s (neither counted).",
+            f"or the cache load: {first:.1f} s{cluster} (not counted).",
             "",
-            "| how | seconds | runs/s | vs. the Python loop | completed runs |",
-            "|---|---|---|---|---|",
+            "| how | seconds | runs/s | vs. the Python loop | completed runs | CPU seconds (main process) |",
+            "|---|---|---|---|---|---|",
         ]
-        for name, (seconds, completed) in rows.items():
+        for name, (seconds, completed, cpu) in rows.items():
             lines.append(
                 f"| {name} | {seconds:.1f} | {runs / seconds:.1f} | {loop / seconds:.2f}x | "
-                f"{completed}/{runs} |"
+                f"{completed}/{runs} | {cpu:.1f} |"
             )
         scaled = best * TARGET_RUNS / runs
-        verdict = "met" if scaled <= TARGET_SECONDS else "not met"
         measured = "" if runs == TARGET_RUNS else f" (scaled from {runs} runs)"
-        lines += [
-            "",
-            f"Target: {TARGET_RUNS} runs in at most {TARGET_SECONDS:g} s. Fastest here: {scaled:.1f} s per "
-            f"{TARGET_RUNS}{measured}: **{verdict}**.",
-        ]
+        lines.append("")
+        for target, issue in ((TARGET_SECONDS, "issue 5"), (STAND_TARGETS[stand], "issue 17")):
+            verdict = "met" if scaled <= target else "not met"
+            lines.append(
+                f"Target ({issue}): {TARGET_RUNS} runs in at most {target:g} s. Fastest here: {scaled:.1f} s "
+                f"per {TARGET_RUNS}{measured}: **{verdict}**."
+            )
     return "\n".join(lines)
 
 

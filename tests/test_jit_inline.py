@@ -66,4 +66,6 @@ def test_the_inliner_edit_applies_to_exactly_one_place_of_numbas_source():
     assert _jit.install_fast_inliner()
     stock = _jit._STOCK_INLINER["inline_ir"]
     assert inline_closurecall.InlineWorker.inline_ir is not stock
-    assert textwrap.dedent(inspect.getsource(stock)).count(_jit._PER_BLOCK_COPY) == 1
+    source = textwrap.dedent(inspect.getsource(stock))
+    for edited in (_jit._PER_BLOCK_COPY, *_jit._SECOND_COPY):
+        assert source.count(edited) == 1

@@ -74,6 +74,11 @@ _PER_BLOCK_COPY = """        kernel_copy.blocks = {}
         return kernel_copy"""
 _ONE_COPY = """        kernel_copy.blocks = copy.deepcopy(the_ir.blocks)
         return kernel_copy"""
+_SECOND_COPY = ("    callee_ir = copy_ir(callee_ir)\n", "    callee_ir_original = copy_ir(callee_ir)\n")
+_NO_SECOND_COPY = (
+    "    callee_ir_given = callee_ir\n    callee_ir = copy_ir(callee_ir)\n",
+    "    callee_ir_original = callee_ir_given\n",
+)
 
 
 def install_fast_inliner() -> bool:
@@ -88,11 +93,13 @@ def install_fast_inliner() -> bool:
     - the callee's IR was copied block by block, each ``copy.deepcopy`` copying the scope
       again with all its variables (blocks x variables: quadratic in the size of an
       inlined function): here the blocks are copied in one ``deepcopy``, sharing one scope as
-      the original's blocks do.
+      the original's blocks do; and the second copy ``inline_ir`` makes, "an unmutated copy"
+      it returns and every caller in numba discards, is the IR it was given (which it
+      never changes) instead.
 
     The IR each call site receives is the same as before, so the compiled code is the same
     (tests/test_jit_inline.py compares the LLVM IR of both). The second fix rewrites numba's own
-    ``InlineWorker.inline_ir`` source in one place; when that source is not exactly as
+    ``InlineWorker.inline_ir`` source in two places; when that source is not exactly as
     expected (another numba version) it is left alone. Returns whether both are installed.
     """
     if _STOCK_INLINER:
@@ -108,13 +115,14 @@ def install_fast_inliner() -> bool:
         source = textwrap.dedent(inspect.getsource(worker.inline_ir))
     except (OSError, TypeError):
         return False
-    if source.count(_PER_BLOCK_COPY) != 1:
+    edits = ((_PER_BLOCK_COPY, _ONE_COPY), *zip(_SECOND_COPY, _NO_SECOND_COPY))
+    if any(source.count(old) != 1 for old, _ in edits):
         return False
+    for old, new in edits:
+        source = source.replace(old, new)
     namespace: dict[str, Any] = {}
-    exec(  # noqa: S102 - numba's own function, one copy loop replaced (see above)
-        compile(
-            source.replace(_PER_BLOCK_COPY, _ONE_COPY), "<numba InlineWorker.inline_ir, famsim._jit>", "exec"
-        ),
+    exec(  # noqa: S102 - numba's own function, its two copies changed (see above)
+        compile(source, "<numba InlineWorker.inline_ir, famsim._jit>", "exec"),
         {**inline_closurecall.__dict__, "copy": copy},
         namespace,
     )

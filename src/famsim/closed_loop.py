@@ -310,7 +310,8 @@ def resting_state(plant: PlantParameters, contraction: float) -> np.ndarray:
     params = plant.compiled() if isinstance(plant, PlantParameters) else plant
 
     def net(pressure: float) -> float:
-        return plant_model.net_force(0.0, contraction, 0.0, pressure, params)
+        # the outlined copy, which the affine form compiles anyway: one compilation fewer
+        return plant_model._outlined_net_force(0.0, contraction, 0.0, pressure, params)
 
     low, high = 0.0, params.fluid.supply_pressure
     if net(low) >= 0.0:

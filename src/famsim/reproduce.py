@@ -14,6 +14,9 @@ under +-20 % on the tube, friction and load, into ``DIR/robustness/`` and
 from __future__ import annotations
 
 import dataclasses
+import os
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -41,16 +44,88 @@ def braid_elongation(plant) -> float:  # noqa: ANN001 - PlantParameters
     return max_stroke(rigid, pressure) - max_stroke(plant, pressure)
 
 
+def _joint_loop_is_compiled() -> bool:
+    """True when the joint's closed loop is in the compile cache (or nothing compiles)."""
+    from famsim._jit import JIT_ENABLED
+
+    if not JIT_ENABLED:
+        return True
+    from famsim.rigs.joint_loop import run_joint_loop
+
+    try:
+        index = run_joint_loop._cache._cache_file._index_path  # numba's cache index of the loop
+    except AttributeError:
+        return True  # another numba: no compiling ahead, the loop compiles when first run
+    return os.path.exists(index)
+
+
+def compile_joint_loop() -> None:
+    """Compile the joint's closed loop and what the joint experiments call besides (or load
+    them from the cache): a one-sample run of the joint SMC, a rest state and a stiffness."""
+    from famsim import trajectory as tr
+    from famsim.control.joint import JointController, JointGains
+    from famsim.rigs.antagonist import joint_stiffness, resting_pressures
+    from famsim.rigs.antagonist_file import load_rig
+    from famsim.rigs.joint_loop import simulate_joint_closed_loop
+    from famsim.signal import EstimatorSettings
+
+    p = load_rig("joint-pam-23mm").parameters()
+    gains = JointGains(lam=30.0, eta=20.0, phi=2.0, kp=1.0, sum_rate=10.0, pressure_sum=600e3)
+    controller = JointController("joint-smc", gains, 1e-3, EstimatorSettings())
+    simulate_joint_closed_loop(p, controller, tr.sine(0.0, 0.1, 0.5, 1e-3), model=p, dt=1e-4)
+    joint_stiffness(0.0, *resting_pressures(p, 0.0, 600e3), p)
+
+
+class _CompileAhead:
+    """A second process compiling the joint's loop while this one compiles and runs the rest.
+
+    On a new machine the first reproduction compiles two groups of loops: the slider's (the
+    validation and the experiments, needed at once) and the joint's (needed last). Compiled
+    in two processes they take the machine's two cores instead of one; each writes the
+    compile cache, from which the other then loads. Started only when the joint experiments
+    are to run and their loop is not in the cache; its failure costs nothing but the time
+    (the loop then compiles here, when first run).
+    """
+
+    def __init__(self, wanted: bool) -> None:
+        self.process = None
+        if wanted and not _joint_loop_is_compiled():
+            code = "from famsim.reproduce import compile_joint_loop; compile_joint_loop()"
+            self.process = subprocess.Popen(
+                [sys.executable, "-c", code], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+            )
+
+    def wait(self) -> None:
+        """Wait for the other process (before running what it compiles)."""
+        if self.process is not None:
+            self.process.wait()
+            self.process = None
+
+    def stop(self) -> None:
+        if self.process is not None:
+            self.process.kill()
+            self.process.wait()
+            self.process = None
+
+
 def reproduce(out: Path, experiments: list[str] | None = None) -> int:
     """Run it all into ``out``; ``experiments`` limits the control part to those built-in
     experiment names (default: all). Returns the exit status."""
-    from famsim.experiments import figure_folders, run_and_write
     from famsim.experiments.joint import joint_experiments  # hook: joint experiments
+
+    joint_names = [n for n in joint_experiments() if experiments is None or n in experiments]
+    ahead = _CompileAhead(bool(joint_names))
+    try:
+        return _reproduce(Path(out), experiments, joint_names, ahead)
+    finally:
+        ahead.stop()
+
+
+def _reproduce(out: Path, experiments: list[str] | None, joint_names: list[str], ahead: _CompileAhead) -> int:
+    from famsim.experiments import figure_folders, run_and_write
     from famsim.experiments.report import render_section
     from famsim.experiments.spec import builtin_experiments, load_experiment
 
-    out = Path(out)
-    joint_names = [n for n in joint_experiments() if experiments is None or n in experiments]
     experiments = None if experiments is None else [n for n in experiments if n not in joint_names]
     specs = [
         load_experiment(name) for name in (builtin_experiments() if experiments is None else experiments)
@@ -114,6 +189,7 @@ def reproduce(out: Path, experiments: list[str] | None = None) -> int:
         markdown += "\n" + "\n".join(render_robustness(studies))
         if calibrated:
             markdown += "\n" + "\n".join(_demote(render_calibration(calibrated, load_calibrations())))
+    ahead.wait()
     markdown += _joint_sections(out, joint_names)  # hook: joint experiments
     atomic_write_text(out / "report.md", markdown)
     atomic_write_text(out / "report.html", markdown_to_html(markdown, "famsim reproduction report"))

@@ -253,11 +253,13 @@ def external_torque(time: float, angle: float, rate: float, p) -> float:
     return -p.damping * rate - gravity + load_torque(time, p)
 
 
-@njit
+@njit(inline="never")
 def net_torque(
     time: float, angle: float, rate: float, flexor_pressure: float, extensor_pressure: float, p
 ) -> float:
-    """Net torque on the link [N m], ignoring the hard stops."""
+    """Net torque on the link [N m], ignoring the hard stops. Compiled once and called (the
+    observer, the exact-state acceleration and the rest states use it, once a sample at
+    most): each inlined copy is both muscles' force model (compile time)."""
     flexor, extensor = tensions(angle, rate, flexor_pressure, extensor_pressure, p)
     return p.pulley_radius * (flexor - extensor) + external_torque(time, angle, rate, p)
 
