@@ -106,6 +106,12 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=15)
     parser.add_argument("--rounds", type=int, default=2, help="alternations of the two trees")
     parser.add_argument("--update-readme", action="store_true")
+    parser.add_argument(
+        "--cache-old", help="the revision's compile cache folder (default: a new, temporary one)"
+    )
+    parser.add_argument(
+        "--cache-new", help="the working tree's compile cache folder (default: a new, temporary one)"
+    )
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(prefix="famsim-bench-core-") as folder:
         old = Path(folder) / "old"
@@ -118,7 +124,10 @@ def main() -> None:
             results: dict[str, list[dict]] = {"new": [], "old": []}
             for round_index in range(args.rounds):
                 for label, tree in (("old", old), ("new", ROOT)):
-                    results[label].append(time_tree(tree, args.repeat, Path(folder) / f"cache-{label}"))
+                    cache = {"old": args.cache_old, "new": args.cache_new}[label] or Path(
+                        folder
+                    ) / f"cache-{label}"
+                    results[label].append(time_tree(tree, args.repeat, Path(cache)))
                     print(f"round {round_index + 1}: {label} done", file=sys.stderr)
         finally:
             subprocess.run(
@@ -129,7 +138,8 @@ def main() -> None:
         ", ".join(f"{key} {value}" for key, value in box.items()) if isinstance(box, dict) else str(box)
     )
     lines = [
-        f"Machine: {described}. Revision compared: `{args.revision}` (before the redesign) against the "
+        f"Machine: {described}. Revision compared: `{args.revision}`"
+        f"{' (before the redesign)' if args.revision == '7cd4426' else ''} against the "
         f"working tree; {args.rounds} alternating rounds of {args.repeat} runs each, fresh processes, "
         "best and median over all rounds.",
         "",

@@ -59,16 +59,25 @@ def _joint_loop_is_compiled() -> bool:
     return os.path.exists(index)
 
 
-def compile_joint_loop() -> None:
-    """Compile the joint's closed loop and what the joint experiments call besides (or load
-    them from the cache): a one-sample run of the joint SMC, a rest state and a stiffness."""
+def compile_late_parts() -> None:
+    """Compile what the reproduction needs last (or load it from the cache): the force-map
+    fits' residuals of the Festo study, then the joint's closed loop with what the joint
+    experiments call besides (a one-sample run of the joint SMC, a rest state, a stiffness)."""
+    import numpy as np
+
+    from famsim import forcemap
     from famsim import trajectory as tr
+    from famsim.config import load_plant
     from famsim.control.joint import JointController, JointGains
     from famsim.rigs.antagonist import joint_stiffness, resting_pressures
     from famsim.rigs.antagonist_file import load_rig
     from famsim.rigs.joint_loop import simulate_joint_closed_loop
     from famsim.signal import EstimatorSettings
 
+    festo = forcemap.compiled(load_plant("festo-dmsp-20"))
+    points = np.array([2e5, 4e5])
+    forcemap._forces(festo, points, np.array([0.01, 0.02]), np.ones(2))
+    forcemap._holding_all(festo, points, np.array([100.0, 200.0]), np.array([0.01, 0.02]), 0.0, 0.05, 1e-3)
     p = load_rig("joint-pam-23mm").parameters()
     gains = JointGains(lam=30.0, eta=20.0, phi=2.0, kp=1.0, sum_rate=10.0, pressure_sum=600e3)
     controller = JointController("joint-smc", gains, 1e-3, EstimatorSettings())
@@ -76,23 +85,40 @@ def compile_joint_loop() -> None:
     joint_stiffness(0.0, *resting_pressures(p, 0.0, 600e3), p)
 
 
+def _end_with_parent() -> None:
+    """In the child, before it starts: end it (SIGTERM) when the process that started it
+    ends, however that ends (Linux's PR_SET_PDEATHSIG); nothing where that is not there."""
+    try:
+        import ctypes
+        import signal
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM), 0, 0, 0)  # 1: PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
 class _CompileAhead:
-    """A second process compiling the joint's loop while this one compiles and runs the rest.
+    """A second process compiling what the reproduction needs last while this one compiles
+    and runs the rest.
 
     On a new machine the first reproduction compiles two groups of loops: the slider's (the
-    validation and the experiments, needed at once) and the joint's (needed last). Compiled
-    in two processes they take the machine's two cores instead of one; each writes the
-    compile cache, from which the other then loads. Started only when the joint experiments
-    are to run and their loop is not in the cache; its failure costs nothing but the time
-    (the loop then compiles here, when first run).
+    validation and the experiments, needed at once) and the Festo study's and the joint's
+    (needed last: :func:`compile_late_parts`). Compiled in two processes they take the
+    machine's two cores instead of one; each writes the compile cache, from which the other
+    then loads. Started only when the joint experiments are to run and their loop is not in
+    the cache; its failure costs nothing but the time (those parts then compile here, when
+    first run).
     """
 
     def __init__(self, wanted: bool) -> None:
         self.process = None
         if wanted and not _joint_loop_is_compiled():
-            code = "from famsim.reproduce import compile_joint_loop; compile_joint_loop()"
+            code = "from famsim.reproduce import compile_late_parts; compile_late_parts()"
             self.process = subprocess.Popen(
-                [sys.executable, "-c", code], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+                [sys.executable, "-c", code],
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+                preexec_fn=_end_with_parent if sys.platform.startswith("linux") else None,  # noqa: PLW1509
             )
 
     def wait(self) -> None:
@@ -178,6 +204,7 @@ def _reproduce(out: Path, experiments: list[str] | None, joint_names: list[str],
     calibrated = run_calibrated(outcomes, out) if outcomes else []
     elapsed = time.perf_counter() - started
     markdown = render_markdown(rows, validation_elapsed)
+    ahead.wait()
     festo = festo_study()
     write_json(out / "festo.json", festo)
     markdown += "\n" + "\n".join(render_festo(festo))
@@ -189,7 +216,6 @@ def _reproduce(out: Path, experiments: list[str] | None, joint_names: list[str],
         markdown += "\n" + "\n".join(render_robustness(studies))
         if calibrated:
             markdown += "\n" + "\n".join(_demote(render_calibration(calibrated, load_calibrations())))
-    ahead.wait()
     markdown += _joint_sections(out, joint_names)  # hook: joint experiments
     atomic_write_text(out / "report.md", markdown)
     atomic_write_text(out / "report.html", markdown_to_html(markdown, "famsim reproduction report"))
