@@ -40,18 +40,18 @@ def test_the_fast_inliner_gives_the_llvm_ir_of_numbas_own_on_a_nested_model_func
     from famsim.config import load_plant
 
     p = load_plant("pam-23mm-full").compiled()
-    args = (0.012, -0.03, 2.5e5, 1.0, p)
+    args = (2.5e5, 1.0, p, 0.3)
     # numba's stock inliner first, then the fast one (which famsim installs on import)
     assert _jit.install_fast_inliner(), "the numba source the fast inliner edits has changed"
     _jit.uninstall_fast_inliner()
     try:
-        stock, stock_value = _llvm_ir(plant.pressure_rate_coefficients, *args)
+        stock, stock_value = _llvm_ir(plant.valve_gain, *args)
     finally:
         assert _jit.install_fast_inliner()
     # twice: the second compilation reuses the callees' front-end IR kept by the first
-    fast, fast_value = _llvm_ir(plant.pressure_rate_coefficients, *args)
-    again, _ = _llvm_ir(plant.pressure_rate_coefficients, *args)
-    assert len(stock) > 100_000  # a real, nested function: geometry, chamber, valve, supply
+    fast, fast_value = _llvm_ir(plant.valve_gain, *args)
+    again, _ = _llvm_ir(plant.valve_gain, *args)
+    assert len(stock) > 20_000  # a real, nested function: the valve models of both fluids, the supply
     assert fast == stock
     assert again == stock
     assert fast_value == stock_value
