@@ -8,6 +8,9 @@ Compiled code is cached on disk, in a folder named after a hash of famsim's own 
 Numba's cache checks only the file a function is defined in; since famsim's small model
 functions are inlined into the loops of other files, an edit to ``plant.py`` would
 otherwise leave a stale loop in ``simulate.py``'s cache. ``FAMSIM_CACHE_DIR`` moves it.
+
+On import, :func:`install_fast_inliner` makes numba's inlining of the model functions
+cheaper to compile (the same compiled code); ``FAMSIM_STOCK_INLINER=1`` keeps numba's own.
 """
 
 from __future__ import annotations
@@ -131,7 +134,7 @@ def install_fast_inliner() -> bool:
     def inline_function(self, caller_ir, block, i, function, arg_typs=None):  # noqa: ANN001, ANN202
         if self.locals:  # a caller's `locals=` types reach the callee's front end: not shared
             return stock_inline_function(self, caller_ir, block, i, function, arg_typs)
-        key = (function, self.pipeline, bool(self.flags.auto_parallel))
+        key = (function, self.pipeline, bool(getattr(self.flags.auto_parallel, "enabled", False)))
         kept = _CALLEE_IR.get(key)
         if kept is None:
             callee_ir = _CALLEE_IR[key] = self.run_untyped_passes(function)
