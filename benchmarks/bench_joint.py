@@ -20,6 +20,7 @@ slider qSMC) and the model-based ones (joint-smc / slider SMC). Run:
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import statistics
 import time
@@ -66,7 +67,8 @@ def slider_cases():
 
 
 def joint_cases():
-    from famsim.control.joint import JointController, JointGains
+    from famsim.control.joint import JointController
+    from famsim.experiments.joint import load_joint_experiment
     from famsim.rigs.antagonist_file import load_rig
     from famsim.rigs.joint_loop import JointSensors, simulate_joint_closed_loop
     from famsim.signal import EstimatorSettings
@@ -77,19 +79,12 @@ def joint_cases():
     estimator = EstimatorSettings(position_cutoff=300.0, derivative_cutoff=100.0, derivative_order=1)
     sensors = JointSensors(angle_resolution=2 * math.pi / 2**16)
     trajectory = sine(0.0, math.radians(20.0), 0.5, 20.0)
+    # the experiment file's gains (the laws' gains have changed units and terms since this
+    # benchmark was written; taking them from the file keeps it in step)
+    laws = {law.law: law.gains for law in load_joint_experiment("joint-pam").laws}
     cases = {
-        "joint pid": JointController(
-            "joint-pid",
-            JointGains(kp=40.0, ki=80.0, kd=0.2, derivative_pole=100.0, sum_gain=1e-4, pressure_sum=600e3),
-            1e-3,
-            estimator,
-        ),
-        "joint smc": JointController(
-            "joint-smc",
-            JointGains(lam=30.0, eta=20.0, phi=2.0, kp=1.0, sum_rate=10.0, pressure_sum=600e3),
-            1e-3,
-            estimator,
-        ),
+        name: JointController(law, dataclasses.replace(laws[law], pressure_sum=600e3), 1e-3, estimator)
+        for name, law in (("joint pid", "joint-pid"), ("joint smc", "joint-smc"))
     }
     for name, controller in cases.items():
         yield (

@@ -168,7 +168,7 @@ def prepare(case: dict) -> Prepared:
     from famsim.control.base import MAX_COMMAND
     from famsim.faults import no_faults
     from famsim.integrate import method
-    from famsim.signal import noise_for
+    from famsim.signal import jitter_steps, noise_for
     from famsim.simulate import steps_per_sample
 
     def named(plant):  # noqa: ANN001, ANN202 - a preset name or PlantParameters
@@ -210,6 +210,7 @@ def prepare(case: dict) -> Prepared:
         plant_list(tuple(encoded.plant_variants)),
         encoded.phase_starts,
         encoded.phase_variants,
+        jitter_steps(case["sensors"], samples + 1, dt, steps, 1),
     )
     return Prepared(plant, controller, trajectory, case["sensors"], duration, arguments)
 
