@@ -162,8 +162,8 @@ def report(runs: list[dict], info: dict, duration: float) -> str:
     lines = [
         f"A {duration:g} s run at 1 kHz (PAM case study 1's stand and qSMC, a 0.25 Hz sine), simulator and loop "
         f"on this machine, {info['date']}, revision {info['revision']}. Machine: {info['cpus']} CPUs, {info['cpu']}, "
-        f"{info['platform']}, Python {info['python']}. **The machine was shared with other agents' work while "
-        "this ran** (load averages below): the numbers are those of a loaded machine.",
+        f"{info['platform']}, Python {info['python']}. Other work may share the machine: the load averages "
+        "below say how busy it was (the simulator and the loop themselves make about 1).",
         "",
         "| | period p50 [us] | p99 [us] | max [us] | p99 error [us] | wake-up p99 [us] | compute p99 [us] "
         "| missed deadlines | measurements late or lost | SCHED_FIFO | load (1 min) start/end |",
