@@ -301,12 +301,17 @@ def cmd_stand_serve(args: argparse.Namespace) -> int:
 
 
 def _warm_up(settings) -> None:  # noqa: ANN001 - ServeSettings
-    """Compile (or load) the rig's kernels before any host waits on them."""
+    """Compile (or load) the rig's kernels before any host waits on them: the healthy rig's,
+    and those its faults act through, each fault moved to the first sample (a fault's code
+    compiled when it first strikes, mid-run, stalled a cold simulator past the watchdog)."""
     from dataclasses import replace
 
-    rig = replace(settings, faults=()).rig(duration=2 * settings.sample_period)
-    rig.reset(0)
-    rig.step((0.0, 0.0))
+    period = settings.sample_period
+    struck = tuple(replace(fault, start=0.0, duration=period) for fault in settings.faults)
+    for faults in ((), struck) if struck else ((),):
+        rig = replace(settings, faults=faults).rig(duration=2 * period)
+        rig.reset(0)
+        rig.step((0.0, 0.0))
 
 
 def _joint_pressure_sum(spec, text: str | None) -> float:  # noqa: ANN001 - JointExperimentSpec
