@@ -4,15 +4,22 @@ in-process runs of ``famsim stand run``."""
 
 from __future__ import annotations
 
+import contextlib
 import json
+import select
+import socket
 import subprocess
 import sys
+import threading
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 
 from famsim.experiments.spec import builtin_path
+from famsim.hardware import protocol as wire
+from famsim.hardware.serve import ServeSettings, StandSimulator
 
 SHORT_TRAJECTORY = """[[trajectories]]
 name = "short"
@@ -104,3 +111,28 @@ def experiment(tmp_path_factory: pytest.TempPathFactory) -> Path:
     imported by the test modules, not in a conftest.py: a second conftest module would shadow
     tests/conftest.py, which other test modules import helpers from by name."""
     return short_experiment(tmp_path_factory.mktemp("stand"))
+
+
+@contextlib.contextmanager
+def served_in_a_thread(settings: ServeSettings) -> Iterator[tuple[socket.socket, threading.Thread, dict]]:
+    """A simulator serving one session in a thread of the test, and a bare UDP socket on
+    127.0.0.1 connected to it, for tests that speak the wire by hand: (host socket, the
+    simulator's thread, its summary, filled when the session ends)."""
+    simulator = StandSimulator(settings)
+    summary: dict = {}
+    thread = threading.Thread(target=lambda: summary.update(simulator.serve()), daemon=True)
+    thread.start()
+    host = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        host.bind(("127.0.0.1", 0))
+        host.connect(("127.0.0.1", simulator.port))
+        yield host, thread, summary
+    finally:
+        host.close()
+        simulator.close()
+
+
+def next_measurement(host: socket.socket, timeout: float = 5.0) -> wire.MeasurementPacket | None:
+    """The next measurement datagram on ``host``, or None when none comes within ``timeout`` [s]."""
+    readable, _, _ = select.select([host], [], [], timeout)
+    return wire.unpack_measurement(host.recv(2048)) if readable else None

@@ -13,7 +13,6 @@ import contextlib
 import io
 import json
 import re
-import select
 import socket
 import threading
 from pathlib import Path
@@ -21,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from standkit import start_servers, stop_servers
+from standkit import next_measurement, served_in_a_thread, start_servers, stop_servers
 
 from famsim.cli import main
 from famsim.experiments.joint import joint_experiment_folder, load_joint_experiment, run_one
@@ -144,10 +143,10 @@ def test_a_joint_angle_limit_breach_stops_the_run_with_its_reason(servers, tmp_p
     assert summary["vented"] and summary["vent_reason"] == "the host sent the vent command"
 
 
-def _next(host: socket.socket, timeout: float = 5.0) -> wire.MeasurementPacket:
-    readable, _, _ = select.select([host], [], [], timeout)
-    assert readable, "no measurement"
-    return wire.unpack_measurement(host.recv(2048))
+def _next(host: socket.socket) -> wire.MeasurementPacket:
+    packet = next_measurement(host)
+    assert packet is not None, "no measurement"
+    return packet
 
 
 def test_the_vent_reaches_both_muscles_of_a_joint_stand(experiment):
@@ -166,14 +165,7 @@ def test_the_vent_reaches_both_muscles_of_a_joint_stand(experiment):
         realtime=False,
         lockstep=True,
     )
-    simulator = StandSimulator(settings)
-    summary: dict = {}
-    thread = threading.Thread(target=lambda: summary.update(simulator.serve()), daemon=True)
-    thread.start()
-    host = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    try:
-        host.bind(("127.0.0.1", 0))
-        host.connect(("127.0.0.1", simulator.port))
+    with served_in_a_thread(settings) as (host, thread, summary):
         host.send(wire.CommandPacket(0, 0, 0, 2, 0, (0.0, 0.0)).pack())
         packet = _next(host)
         assert packet.muscles == 2 and packet.sequence == 0
@@ -198,9 +190,6 @@ def test_the_vent_reaches_both_muscles_of_a_joint_stand(experiment):
         )
         thread.join(timeout=10.0)
         assert not thread.is_alive()
-    finally:
-        host.close()
-        simulator.close()
     limits = (p.flexor.valve.max_command, p.extensor.valve.max_command)
     assert all(m.held == (-limits[0], -limits[1]) for m in vented)
     assert all(m.status & wire.STATUS_VENTED and not m.status & wire.STATUS_ENABLED for m in vented)
