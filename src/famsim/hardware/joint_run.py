@@ -48,8 +48,8 @@ from famsim.experiments.joint import (
 )
 from famsim.files import atomic_write_bytes, atomic_write_text, column_name, write_csv, write_json
 from famsim.hardware import protocol as wire
-from famsim.hardware.realtime import quieter_interpreter, release_realtime, request_realtime, timing_summary
-from famsim.hardware.run import RingLog, timing_figure, timing_lines
+from famsim.hardware.realtime import quieter_interpreter, release_realtime, request_realtime
+from famsim.hardware.run import RingLog, run_status, run_timing, timing_figure, timing_lines
 from famsim.hardware.stand import HardwareStand
 from famsim.rigs import joint_loop
 from famsim.simulate import steps_per_sample
@@ -453,20 +453,9 @@ def run_joint_on_stand(
             signal.signal(sig, handler)
         trace = log.close()
     rows = trace.shape[0]
-    timing = timing_summary(wake[:rows], deadline[:rows], ready[:rows], sent[:rows], period, scheduling)
-    timing["deadlines_moved_to_the_stand_clock"] = stand.resynchronized
-    timing["log_rows_lost"] = log.overrun
-    timing["measurements_missing"] = int(np.count_nonzero(trace[:, J_FRESH] == 0.0)) if rows else 0
-    timing["measurements_out_of_order"] = stand.stale_dropped
+    timing = run_timing(trace, J_FRESH, (wake, deadline, ready, sent), period, scheduling, stand, log)
     result = _result_from_trace(trace, period, reason)
-    if reason.startswith("interrupted"):
-        status = "interrupted"
-    elif protocol_error:
-        status = "refused"
-    elif reason:
-        status = "stopped"
-    else:
-        status = "success"
+    status = run_status(reason, protocol_error)
     limit = min(controller.limit, spec.rig.flexor.valve.max_command, spec.rig.extensor.valve.max_command)
     metrics = _metrics(trajectory, result) if rows >= 2 else {}
     activity = _activity(result, limit, spec.rig.valve_bandwidth) if rows >= 2 else {}

@@ -417,20 +417,9 @@ def run_on_stand(
             signal.signal(sig, handler)
         trace = log.close()
     rows = trace.shape[0]
-    timing = timing_summary(wake[:rows], deadline[:rows], ready[:rows], sent[:rows], period, scheduling)
-    timing["deadlines_moved_to_the_stand_clock"] = stand.resynchronized
-    timing["log_rows_lost"] = log.overrun
-    timing["measurements_missing"] = int(np.count_nonzero(trace[:, T_FRESH] == 0.0)) if rows else 0
-    timing["measurements_out_of_order"] = stand.stale_dropped
+    timing = run_timing(trace, T_FRESH, (wake, deadline, ready, sent), period, scheduling, stand, log)
     result = _result_from_trace(trace, period, reason)
-    if reason.startswith("interrupted"):
-        status = "interrupted"
-    elif protocol_error:
-        status = "refused"
-    elif reason:
-        status = "stopped"
-    else:
-        status = "success"
+    status = run_status(reason, protocol_error)
     metrics = (
         run_metrics(
             trajectory, result, command_limit=command_limit(spec, gains), valve_bandwidth=spec.valve_bandwidth
@@ -446,6 +435,37 @@ def run_on_stand(
         spec.name, law.name, trajectory.name, gains_kind, gains, status, message, metrics, result
     )
     return StandRun(outcome, reason, trace, timing, limits, result, protocol_error, samples_received)
+
+
+def run_timing(
+    trace: np.ndarray,
+    fresh_column: int,
+    times_ns: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    period: float,
+    scheduling,  # noqa: ANN001 - realtime.Scheduling
+    stand: HardwareStand,
+    log: RingLog,
+) -> dict:
+    """timing.json of a run whose ``trace`` has its rows and whether each measurement was
+    fresh in ``fresh_column``: the loop's ``(wake, deadline, ready, sent)`` times [ns] per
+    sample, and what the stand and the log counted."""
+    rows = trace.shape[0]
+    wake, deadline, ready, sent = (times[:rows] for times in times_ns)
+    timing = timing_summary(wake, deadline, ready, sent, period, scheduling)
+    timing["deadlines_moved_to_the_stand_clock"] = stand.resynchronized
+    timing["log_rows_lost"] = log.overrun
+    timing["measurements_missing"] = int(np.count_nonzero(trace[:, fresh_column] == 0.0)) if rows else 0
+    timing["measurements_out_of_order"] = stand.stale_dropped
+    return timing
+
+
+def run_status(reason: str, protocol_error: str) -> str:
+    """A stand run's status for results.json, from why it stopped (empty: it ran to its end)."""
+    if reason.startswith("interrupted"):
+        return "interrupted"
+    if protocol_error:
+        return "refused"
+    return "stopped" if reason else "success"
 
 
 def _result_from_trace(trace: np.ndarray, period: float, reason: str) -> ClosedLoopResult:
