@@ -123,12 +123,22 @@ def test_model_based_smc_gives_sd_equal_to_minus_r_of_s(preset, law, reaching, v
         assert rate == pytest.approx(-_reaching(surface, gains), abs=1e-6 * scale + 1e-9)
 
 
-def test_smic_gives_sd_equal_to_minus_r_of_s_with_a_spring_environment():
+@pytest.mark.parametrize(
+    "preset, pressures, model_knows_the_spring",
+    [
+        ("ham-a12-full", (1e6, 5e6), True),
+        ("ham-a12-full", (1e6, 5e6), False),  # a bare model: the load cell's rate carries the spring
+        ("pam-23mm-full", (1e5, 5e5), False),
+    ],
+)
+def test_smic_gives_sd_equal_to_minus_r_of_s_with_a_spring_environment(
+    preset, pressures, model_knows_the_spring
+):
     """s = (F_int - F_d)/Me - edd - (Be ed + Ke e)/Me with F_int = -k_env (x - x_env): its
-    rate under the plant's own jerk (finite difference) is -r(s), r(s) written out here."""
-    plant = load_plant("ham-a12-full")
-    plant = with_changes(plant, load={"environment_stiffness": 2000.0, "environment_rest_contraction": 0.002})
-    plant = _unlimited_valve(plant)
+    rate under the plant's own jerk (finite difference) is -r(s), r(s) written out here;
+    with a model that lacks the spring (a real law's) the measured force rate stands in for it."""
+    bare = _unlimited_valve(load_plant(preset))
+    plant = with_changes(bare, load={"environment_stiffness": 2000.0, "environment_rest_contraction": 0.002})
     p = plant.compiled()
     gains = Gains(
         kp=1.0,
@@ -141,11 +151,11 @@ def test_smic_gives_sd_equal_to_minus_r_of_s_with_a_spring_environment():
         reaching="classical",
         max_command=NO_LIMIT,
     )
-    controller = Controller("smic", gains, 1e-3, EXACT, model=plant)
+    controller = Controller("smic", gains, 1e-3, EXACT, model=plant if model_knows_the_spring else bare)
     rng = np.random.default_rng(9)
     k_env, rest = 2000.0, 0.002
     for _ in range(30):
-        z = np.array([rng.uniform(0.004, 0.02), rng.uniform(-0.05, 0.05), rng.uniform(1e6, 5e6)])
+        z = np.array([rng.uniform(0.004, 0.02), rng.uniform(-0.05, 0.05), rng.uniform(*pressures)])
         reference = (
             z[0] + rng.uniform(-2e-3, 2e-3),
             rng.uniform(-0.05, 0.05),
