@@ -27,8 +27,15 @@ def test_experiments_lists_the_built_in_files(capsys):
     code, out, _ = run(capsys, "experiments", "--paths")
     assert code == 0
     names = [line.split()[0] for line in out.splitlines() if not line.startswith(" ")]
-    # the seed's four, then the joint experiment (issue 10)
-    assert names == ["ham-impedance", "ham-position", "pam-case-study-1", "pam-case-study-2", "joint-pam"]
+    # the seed's four and famsim's PAM impedance file (the seed's 9.4), then the joint experiment (issue 10)
+    assert names == [
+        "ham-impedance",
+        "ham-position",
+        "pam-case-study-1",
+        "pam-case-study-2",
+        "pam-impedance",
+        "joint-pam",
+    ]
     paths = [line.strip() for line in out.splitlines() if line.startswith(" ")]
     assert all(Path(p).is_file() and tomllib.loads(Path(p).read_text()) for p in paths)
 

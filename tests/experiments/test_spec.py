@@ -18,9 +18,9 @@ def _small() -> dict:
     return tomllib.loads(SMALL.read_text())
 
 
-def test_the_four_seed_case_studies_are_built_in_and_valid():
+def test_the_four_seed_case_studies_and_the_pam_impedance_file_are_built_in_and_valid():
     names = builtin_experiments()
-    assert names == ["ham-impedance", "ham-position", "pam-case-study-1", "pam-case-study-2"]
+    assert names == ["ham-impedance", "ham-position", "pam-case-study-1", "pam-case-study-2", "pam-impedance"]
     for name in names:
         spec = load_experiment(name)
         assert spec.tune_on in [t.name for t in spec.trajectories]

@@ -82,7 +82,7 @@ def test_the_section_has_a_row_per_law():
 
 def test_every_builtin_study_is_valid_and_covers_its_experiments_laws():
     names = builtin_sweeps()
-    assert len(names) == 4
+    assert len(names) == 5
     for name in names:
         spec = load_sweep(name)
         assert {law.name for law in spec.laws} == {law.name for law in spec.experiment.laws}

@@ -216,6 +216,8 @@ def render_section(outcome: ExperimentOutcome, figure_folder: str) -> list[str]:
     lines = [f"## {spec.title}", ""]
     if spec.seed_tables:
         lines += [f"Seed tables {', '.join(spec.seed_tables)}. {spec.description}", ""]
+    else:  # famsim's own experiment (pam-impedance, the seed's future work): no table to cite
+        lines += [spec.description, ""]
     lines += [_stand_text(spec), ""]
     lines += [
         "### Gains",
