@@ -90,13 +90,33 @@ _RATE_STEP = 1e-6  # [s] central difference of the load-cell force for the exact
 
 
 _PLANT_LISTS = threading.local()
+_NUMBA_TYPES: dict[bytes, object] = {}
+
+
+def numba_type(value: object) -> object:
+    """numba's type of ``value`` (a compiled plant), remembered by the fingerprint numba's
+    own dispatcher keys its types by (the mirror's class and every field's kind): working
+    the type of a plant's tree out afresh costs 0.2-0.3 ms, its fingerprint 0.03 ms."""
+    from numba import typeof
+    from numba._dispatcher import compute_fingerprint
+
+    try:
+        key = compute_fingerprint(value)
+    except (TypeError, ValueError, NotImplementedError):  # a value numba fingerprints not
+        return typeof(value)
+    kind = _NUMBA_TYPES.get(key)
+    if kind is None:
+        kind = _NUMBA_TYPES[key] = typeof(value)
+    return kind
 
 
 def plant_list(plants: tuple) -> object:
     """Compiled plants as the loop takes its variants: a numba typed list (one compiled
     type whatever their number), or a plain list without the compiler. Remembered per
-    thread (a run of a batch or sweep meets the same plants again, and building the list
-    costs 0.2 ms; each thread keeps its own, so that no list is shared by concurrent runs)."""
+    thread (a run of a batch or sweep meets the same plants again; each thread keeps its
+    own, so that no list is shared by concurrent runs). A new list is made empty of the
+    plants' remembered type (:func:`numba_type`): letting the list work out its type from
+    its first item cost 0.4-1.4 ms a run of a sweep, whose every run has a new plant."""
     if not JIT_ENABLED:
         return list(plants)
     cache = getattr(_PLANT_LISTS, "cache", None)
@@ -106,7 +126,8 @@ def plant_list(plants: tuple) -> object:
     if typed is None:
         from numba.typed import List
 
-        typed = List()
+        kinds = {numba_type(item) for item in plants}
+        typed = List.empty_list(kinds.pop()) if len(kinds) == 1 else List()
         for item in plants:
             typed.append(item)
         if len(cache) >= 64:
@@ -303,15 +324,30 @@ def with_valve_bandwidth(plant: PlantParameters, bandwidth: float | None) -> Pla
     return plant.replace(valve=dataclasses.replace(plant.valve, bandwidth=float(bandwidth)))
 
 
+def _compiled_for(function, params):  # noqa: ANN001, ANN202 - a numba dispatcher and its compiled entry
+    """``function`` (a compiled function of ``(float, float, float, float, params)``) as
+    the compiled entry for this kind of ``params``, once it has been compiled for it: the
+    same machine code, called without the dispatcher working out the arguments' types
+    (13-33 us a call of a plant's tree, 1 us without; the root find calls it about ten
+    times). Before the first compilation, and without the compiler, ``function`` itself."""
+    if not JIT_ENABLED:
+        return function
+    from numba import types
+
+    compiled = function.overloads.get((types.float64,) * 4 + (numba_type(params),))
+    return function if compiled is None else compiled.entry_point
+
+
 def resting_state(plant: PlantParameters, contraction: float) -> np.ndarray:
     """The slider's state at rest at ``contraction`` [m]: zero velocity, the gauge pressure
     [Pa] whose force holds the load there (0 at the hard stop when nothing pulls harder)
     and a closed valve."""
     params = plant.compiled() if isinstance(plant, PlantParameters) else plant
+    # the outlined copy, which the affine form compiles anyway: one compilation fewer
+    net_force = _compiled_for(plant_model._outlined_net_force, params)
 
     def net(pressure: float) -> float:
-        # the outlined copy, which the affine form compiles anyway: one compilation fewer
-        return plant_model._outlined_net_force(0.0, contraction, 0.0, pressure, params)
+        return net_force(0.0, contraction, 0.0, pressure, params)
 
     low, high = 0.0, params.fluid.supply_pressure
     if net(low) >= 0.0:
@@ -328,6 +364,52 @@ def resting_state(plant: PlantParameters, contraction: float) -> np.ndarray:
         )
     pressure = brentq(net, low, high, xtol=1e-9 * max(high, params.fluid.atmospheric_pressure))
     return slider.initial_state(contraction, 0.0, pressure)
+
+
+class _Remembered:
+    """The last few values of a costly pure function, by key, shared by the threads of a
+    batch or sweep (whose runs of one drawn stand, under several laws, scenarios or gains,
+    need the same resting state and the same seeded noise)."""
+
+    def __init__(self, size: int) -> None:
+        self.size = size
+        self.values: dict[object, object] = {}
+        self.lock = threading.Lock()
+
+    def get(self, key: object, make):  # noqa: ANN001, ANN202 - any pure function of the key
+        with self.lock:
+            value = self.values.get(key)
+        if value is None:
+            value = make()
+            with self.lock:
+                if len(self.values) >= self.size:
+                    self.values.pop(next(iter(self.values)))  # the oldest
+                self.values[key] = value
+        return value
+
+
+_RESTING_STATES = _Remembered(32)
+_NOISE = _Remembered(8)  # 0.5 MB each for 20,000 samples
+
+
+def _remembered_resting_state(params, contraction: float) -> np.ndarray:  # noqa: ANN001 - a compiled plant
+    """:func:`resting_state` (a copy), remembered by the compiled plant's values; a plant
+    whose values cannot be hashed is worked out each time."""
+    try:
+        key = (type(params), params, float(contraction))
+        hash(key)
+    except TypeError:
+        return resting_state(params, contraction)
+    return _RESTING_STATES.get(key, lambda: resting_state(params, contraction)).copy()
+
+
+def _remembered_noise(sensors: SensorSettings, samples: int, seed: int) -> np.ndarray:
+    """:func:`famsim.signal.noise_for`, remembered by ``(samples, seed)`` when a sensor is
+    noisy (which is all it depends on). The array is shared: the compiled loop only reads it."""
+    noisy = sensors.position_noise != 0.0 or sensors.pressure_noise != 0.0 or sensors.force_noise != 0.0
+    if not noisy:
+        return noise_for(sensors, samples, seed)
+    return _NOISE.get((int(samples), int(seed)), lambda: noise_for(sensors, samples, seed))
 
 
 @dataclass
@@ -450,10 +532,10 @@ def simulate_closed_loop(
     plant = with_valve_bandwidth(plant, valve_bandwidth)
     params = plant.compiled()
     if initial_state is None:
-        initial_state = resting_state(params, trajectory.initial_position)
+        initial_state = _remembered_resting_state(params, trajectory.initial_position)
     z0 = np.ascontiguousarray(initial_state, dtype=float)
     a, b, c, stages = integration_method(method).padded()
-    noise = noise_for(sensors, samples + 1, seed)
+    noise = _remembered_noise(sensors, samples + 1, seed)
     gains = controller.gain_vector()
     # the law's saturation and anti-windup act at the tighter of its own limit and the valve's
     gains[MAX_COMMAND_GAIN] = min(gains[MAX_COMMAND_GAIN], plant.valve.max_command)

@@ -207,7 +207,13 @@ def rest_windows(
     _same_length(time=time, desired_velocity=desired_velocity)
     min_duration = _non_negative_number("min_duration", min_duration)
     tolerance = _non_negative_number("tolerance", tolerance)
+    return _rest_windows(time, desired_velocity, min_duration, tolerance)
 
+
+def _rest_windows(
+    time: np.ndarray, desired_velocity: np.ndarray, min_duration: float, tolerance: float
+) -> list[RestWindow]:
+    """:func:`rest_windows` of inputs already checked."""
     at_rest = np.abs(desired_velocity) <= tolerance
     edges = np.diff(np.concatenate(([0], at_rest.astype(np.int8), [0])))
     starts = np.flatnonzero(edges == 1)
@@ -229,6 +235,13 @@ def _settled_samples(
     settle_fraction = _finite_number("settle_fraction", settle_fraction)
     if not 0.0 <= settle_fraction < 1.0:
         raise ValueError(f"settle_fraction must lie in [0, 1); got {settle_fraction!r}")
+    return _settled_checked(time, error, windows, settle_fraction)
+
+
+def _settled_checked(
+    time: np.ndarray, error: np.ndarray, windows: Sequence[RestWindow], settle_fraction: float
+) -> np.ndarray | None:
+    """:func:`_settled_samples` of a time grid and errors already checked."""
     windows = list(windows)
     if not windows:
         return None
@@ -406,6 +419,11 @@ def stroke_split_max_error(
     desired_velocity = _series("desired_velocity", desired_velocity)
     _same_length(error=error, desired_velocity=desired_velocity)
     tolerance = _non_negative_number("tolerance", tolerance)
+    return _stroke_split(error, desired_velocity, tolerance)
+
+
+def _stroke_split(error: np.ndarray, desired_velocity: np.ndarray, tolerance: float) -> tuple[float, float]:
+    """:func:`stroke_split_max_error` of inputs already checked."""
 
     def largest(mask: np.ndarray) -> float:
         return float(np.max(np.abs(error[mask]))) if mask.any() else math.nan
@@ -546,15 +564,22 @@ def tracking_metrics(
     if not kept.any():
         raise ValueError(f"skip_until ({skip_until:.9g} s) is after the last sample ({time[-1]:.9g} s)")
     kept_time = time[kept]
-    error = actual[kept] - desired[kept]
+    error = _series("error", actual[kept] - desired[kept])  # a difference of finite numbers may overflow
     kept_velocity = desired_velocity[kept]
+    # Every input is checked once above; the metrics below are the public functions' own
+    # arithmetic on the same arrays (the same numbers to the last bit), without checking
+    # them again: the checks were a third of the metrics' cost in a sweep.
 
     steady_error: float | None = None
     steady_band: float | None = None
     if rest_min_duration is not None:
-        windows = rest_windows(kept_time, kept_velocity, min_duration=rest_min_duration)
-        steady_error = steady_state_error(kept_time, error, windows)
-        steady_band = steady_state_band(kept_time, error, windows)
+        windows = _rest_windows(
+            kept_time, kept_velocity, _non_negative_number("rest_min_duration", rest_min_duration), 1e-9
+        )
+        settled = _settled_checked(kept_time, error, windows, 0.5)
+        if settled is not None:
+            steady_error = float(np.mean(settled))
+            steady_band = float(np.max(np.abs(settled)))
 
     settling: float | None = None
     lag: float | None = None
@@ -566,11 +591,11 @@ def tracking_metrics(
         settling = settling_time(time, actual, start_time=start_time, initial=initial, final=final)
         lag = lag_time(time, actual, start_time=start_time, initial=initial, final=final)
 
-    powered, unpowered = stroke_split_max_error(error, kept_velocity)
+    powered, unpowered = _stroke_split(error, kept_velocity, 0.0)
     return TrackingMetrics(
-        max_abs_error_m=max_abs_error(error),
-        rms_error_m=rms_error(error, time=kept_time),
-        mean_error_m=mean_error(error, time=kept_time),
+        max_abs_error_m=float(np.max(np.abs(error))),
+        rms_error_m=math.sqrt(_time_average(kept_time, error**2)),
+        mean_error_m=_time_average(kept_time, error),
         steady_state_error_m=steady_error,
         steady_state_band_m=steady_band,
         settling_time_s=settling,
@@ -641,6 +666,11 @@ def valve_following(command: np.ndarray, sample_period: float, bandwidth: float)
     command = _series("command", command)
     sample_period = _positive_number("sample_period", sample_period)
     bandwidth = _non_negative_number("bandwidth", bandwidth)
+    return _valve_following(command, sample_period, bandwidth)
+
+
+def _valve_following(command: np.ndarray, sample_period: float, bandwidth: float) -> np.ndarray:
+    """:func:`valve_following` of inputs already checked."""
     if bandwidth == 0.0 or command.size < 2:
         return command.copy()
     from scipy.signal import lfilter
@@ -655,6 +685,10 @@ def saturated_fraction(command: np.ndarray, limit: float) -> float:
     """Share of the samples of ``command`` [V] at ``limit`` [V] in magnitude (0 to 1)."""
     command = _series("command", command)
     limit = _positive_number("limit", limit)
+    return _saturated_fraction(command, limit)
+
+
+def _saturated_fraction(command: np.ndarray, limit: float) -> float:
     return float(np.count_nonzero(np.abs(command) >= (1.0 - SATURATION_TOLERANCE) * limit) / command.size)
 
 
@@ -663,6 +697,10 @@ def sign_changes(command: np.ndarray, deadband: float) -> int:
     or back (a Schmitt trigger: samples inside the band keep the last side)."""
     command = _series("command", command)
     deadband = _non_negative_number("deadband", deadband)
+    return _sign_changes(command, deadband)
+
+
+def _sign_changes(command: np.ndarray, deadband: float) -> int:
     side = np.where(command > deadband, 1, np.where(command < -deadband, -1, 0))
     sides = side[side != 0]
     return int(np.count_nonzero(np.diff(sides))) if sides.size > 1 else 0
@@ -679,6 +717,11 @@ def high_frequency_fraction(command: np.ndarray, sample_period: float, cutoff: f
     command = _series("command", command)
     sample_period = _positive_number("sample_period", sample_period)
     cutoff = _non_negative_number("cutoff", cutoff)
+    return _high_frequency_fraction(command, sample_period, cutoff)
+
+
+def _high_frequency_fraction(command: np.ndarray, sample_period: float, cutoff: float) -> float | None:
+    """:func:`high_frequency_fraction` of inputs already checked."""
     if cutoff == 0.0 or cutoff >= 0.5 / sample_period or command.size < 2:
         return None
     spectrum = np.abs(np.fft.rfft(command - command.mean())) ** 2
@@ -714,13 +757,18 @@ def command_activity(
     if command.size < 2:
         raise ValueError("command activity needs at least 2 samples")
     duration = float(time[-1] - time[0])
-    sample_period = duration / (time.size - 1)
-    valve = valve_following(command, sample_period, valve_bandwidth)
-    hf_share = high_frequency_fraction(command, sample_period, valve_bandwidth)
+    sample_period = _positive_number("sample_period", duration / (time.size - 1))
+    bandwidth = _non_negative_number("valve_bandwidth", valve_bandwidth)
+    # the checked inputs go to the public functions' arithmetic without being checked again
+    valve = _valve_following(command, sample_period, bandwidth)
+    hf_share = _high_frequency_fraction(command, sample_period, bandwidth)
     hf_rms = None if hf_share is None else math.sqrt(hf_share * float(np.var(command))) / limit
     return CommandActivity(
-        saturated_fraction=saturated_fraction(command, limit),
-        sign_changes_per_s=sign_changes(valve, VALVE_DEADBAND_SHARE * limit) / duration,
+        saturated_fraction=_saturated_fraction(command, limit),
+        sign_changes_per_s=_sign_changes(
+            valve, _non_negative_number("deadband", VALVE_DEADBAND_SHARE * limit)
+        )
+        / duration,
         command_variation_V_per_s=float(np.sum(np.abs(np.diff(command)))) / duration,
         command_hf_fraction=hf_share,
         command_hf_rms_fraction=hf_rms,

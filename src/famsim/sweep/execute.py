@@ -18,7 +18,7 @@ import math
 import os
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -65,6 +65,8 @@ class SweepContext:
     scenarios: dict[str, tuple[Fault, ...]]
     safe_overrides: dict[str, float]  # the file's [safe] limits; the rest follow each drawn stand
     tolerance: dict[str, float]
+    # each law's controller by its gains, made once (its filters are designed when it is made)
+    controllers: dict[tuple[str, Gains], Controller] = field(default_factory=dict, compare=False, repr=False)
 
 
 def make_context(spec: SweepSpec, gains: dict[str, Gains]) -> SweepContext:
@@ -118,14 +120,39 @@ def stand_of(context: SweepContext, case: RunCase) -> tuple[PlantParameters, Sen
     return apply_values(context.plant, context.experiment.sensors, context.gains[case.law], dict(case.values))
 
 
-def simulate_case(context: SweepContext, case: RunCase) -> ClosedLoopResult:
+def controller_of(context: SweepContext, law_name: str, gains: Gains) -> Controller:
+    """The law's controller with ``gains``: made on first use and kept, so that the runs of a
+    sweep that share their gains share one controller (its filters designed once). The
+    controller keeps the law's nominal model: the varied stand is what it does not know."""
+    key = (law_name, gains)
+    controller = context.controllers.get(key)
+    if controller is None:
+        law, experiment = context.laws[law_name], context.experiment
+        controller = Controller(
+            law.law, gains, experiment.sample_period, experiment.estimator, model=law.model
+        )
+        (
+            controller.filter_coefficients(),
+            controller.gain_vector(),
+            controller.model_tree(),
+        )  # made now, read after
+        if len(context.controllers) >= 256:  # gains drawn per run: keep the memory bounded
+            context.controllers.clear()
+        controller = context.controllers.setdefault(key, controller)
+    return controller
+
+
+def simulate_case(
+    context: SweepContext,
+    case: RunCase,
+    stand: tuple[PlantParameters, SensorSettings, Gains] | None = None,
+) -> ClosedLoopResult:
     """The closed-loop run of one case (raises ValueError for a stand the run refuses, e.g. a
-    drawn plant that cannot rest where the trajectory starts)."""
+    drawn plant that cannot rest where the trajectory starts); ``stand``: the case's
+    :func:`stand_of`, when the caller has it already."""
     experiment = context.experiment
-    law = context.laws[case.law]
-    plant, sensors, gains = stand_of(context, case)
-    # the controller keeps the law's nominal model: the varied stand is what it does not know
-    controller = Controller(law.law, gains, experiment.sample_period, experiment.estimator, model=law.model)
+    plant, sensors, gains = stand_of(context, case) if stand is None else stand
+    controller = controller_of(context, case.law, gains)
     return simulate_closed_loop(
         plant,
         controller,
@@ -175,7 +202,8 @@ def execute(context: SweepContext, case: RunCase) -> dict[str, Any]:
     outcome = dict.fromkeys(RESULT_COLUMNS)
     metrics: dict[str, float | None] = {}
     try:
-        result = simulate_case(context, case)
+        stand = stand_of(context, case)
+        result = simulate_case(context, case, stand)
     except ValueError as error:
         outcome.update(
             status="refused", message=str(error), in_tolerance=False
@@ -183,7 +211,7 @@ def execute(context: SweepContext, case: RunCase) -> dict[str, Any]:
     except Exception as error:  # noqa: BLE001 - a bug in one run is recorded, not allowed to lose the sweep
         outcome.update(status="error", message=f"{type(error).__name__}: {error}", in_tolerance=False)
     else:
-        plant, _, gains = stand_of(context, case)
+        plant, _, gains = stand
         metrics = run_metrics(
             context.trajectory,
             result,
