@@ -23,20 +23,36 @@ on its own):
 3. **famsim sweep on a Dask LocalCluster** (2 worker processes, 1 thread each, on loopback;
    the cluster's start-up is timed apart).
 
-Run: ``.venv/bin/python benchmarks/bench_sweep.py [--runs 1000] [--update-readme]``. Not a
-test: pytest never collects it.
+Every row also gives its CPU time per run split in two: the compiled loop's (the thread CPU
+time of every ``run_closed_loop`` call, counted by a wrapper around it; numba runs it without
+the GIL, so each call's thread time is that run's loop alone) and the rest, the sweep's own
+Python work (drawing, set-up, metrics, checks, journal, table, summary): the process's CPU
+time less the loops'.
+
+``--revision REV`` measures the rows for famsim as it is at the git revision ``REV`` too
+(checked out into a temporary worktree, its own compile cache), before the working tree's,
+each in a fresh process (``PYTHONPATH`` on that tree's ``src``), so that before and after
+meet the same machine in the same run.
+
+Run: ``.venv/bin/python benchmarks/bench_sweep.py [--runs 1000] [--rows loop,1,2,dask]
+[--stands linear,full] [--revision main] [--update-readme]``. Not a test: pytest never
+collects it.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
 if str(HERE) not in sys.path:
     sys.path.insert(0, str(HERE))
 
@@ -80,6 +96,36 @@ def document(runs: int, stand: str) -> dict:
         },
         "vary": vary,
     }
+
+
+class LoopClock:
+    """Sums the thread CPU time of every call of the compiled closed loop
+    (``famsim.closed_loop.run_closed_loop``), in whatever thread it runs."""
+
+    def __init__(self) -> None:
+        import famsim.closed_loop as closed_loop
+
+        self.seconds = 0.0
+        self.lock = threading.Lock()
+        self.module = closed_loop
+        self.loop = closed_loop.run_closed_loop
+
+        def timed(*args):  # noqa: ANN002, ANN202
+            started = time.thread_time()
+            try:
+                return self.loop(*args)
+            finally:
+                spent = time.thread_time() - started
+                with self.lock:
+                    self.seconds += spent
+
+        closed_loop.run_closed_loop = timed
+
+    def take(self) -> float:
+        """The seconds counted since the last take."""
+        with self.lock:
+            seconds, self.seconds = self.seconds, 0.0
+        return seconds
 
 
 def python_loop(spec) -> tuple[float, float]:  # noqa: ANN001 - SweepSpec
@@ -126,9 +172,9 @@ def sweep_seconds(spec, workers: int | None = None, scheduler: str | None = None
 
 
 def bench_stand(stand: str, runs: int, distributed, chosen: list[str]) -> tuple[dict, float, float]:  # noqa: ANN001
-    """``(rows: how -> (seconds, completed runs, CPU seconds of this process), first sweep's
-    seconds, cluster start-up seconds)`` for the ``chosen`` rows (keys of :data:`ROWS`, or
-    ``dask``)."""
+    """``(rows: how -> (seconds, completed runs, CPU seconds of this process, of which the
+    compiled loops' CPU seconds), first sweep's seconds, cluster start-up seconds)`` for the
+    ``chosen`` rows (keys of :data:`ROWS`, or ``dask``)."""
     from famsim.sweep import parse_sweep
 
     spec = parse_sweep(document(runs, stand), f"benchmark sweep ({stand} stand)")
@@ -136,13 +182,15 @@ def bench_stand(stand: str, runs: int, distributed, chosen: list[str]) -> tuple[
     started = time.perf_counter()
     sweep_seconds(warm, workers=1)
     first = time.perf_counter() - started
+    clock = LoopClock()
     rows = {}
+    clock.take()
     if "loop" in chosen:
         seconds, cpu = python_loop(spec)
-        rows[ROWS["loop"]] = (seconds, runs, cpu)
+        rows[ROWS["loop"]] = (seconds, runs, cpu, clock.take())
     for workers in (1, 2):
         if str(workers) in chosen:
-            rows[ROWS[str(workers)]] = sweep_seconds(spec, workers=workers)
+            rows[ROWS[str(workers)]] = (*sweep_seconds(spec, workers=workers), clock.take())
     if "dask" not in chosen:
         return rows, first, float("nan")
     started = time.perf_counter()
@@ -151,8 +199,9 @@ def bench_stand(stand: str, runs: int, distributed, chosen: list[str]) -> tuple[
     ) as cluster:
         cluster_start = time.perf_counter() - started
         sweep_seconds(warm, scheduler=cluster.scheduler_address)  # each worker loads the compile cache
-        rows["famsim sweep, Dask LocalCluster (2 processes)"] = sweep_seconds(
-            spec, scheduler=cluster.scheduler_address
+        rows["famsim sweep, Dask LocalCluster (2 processes)"] = (
+            *sweep_seconds(spec, scheduler=cluster.scheduler_address),
+            float("nan"),  # the loops ran in the workers' processes
         )
     return rows, first, cluster_start
 
@@ -172,35 +221,139 @@ def main(argv: list[str] | None = None) -> None:
         "(default all)",
     )
     parser.add_argument(
+        "--revision",
+        help="also measure famsim at this git revision (before the working tree, fresh processes)",
+    )
+    parser.add_argument(
         "--update-readme", action="store_true", help="rewrite the sweep section of benchmarks/README.md"
     )
+    parser.add_argument(
+        "--json", action="store_true", help=argparse.SUPPRESS
+    )  # one tree's rows, for --revision
     args = parser.parse_args(argv)
     chosen = args.rows.split(",")
+    stands = args.stands.split(",")
 
     distributed = None
     if "dask" in chosen:
         import distributed
 
+    if args.json:
+        results = {stand: bench_stand(stand, args.runs, distributed, chosen) for stand in stands}
+        print(json.dumps({"digest": source_digest(), "results": results}))
+        return
     info = machine()
-    info["digest"] = source_digest()
-    results = {stand: bench_stand(stand, args.runs, distributed, chosen) for stand in args.stands.split(",")}
-    info["load_end"] = load_average()
-    if source_digest() != info["digest"]:
-        raise SystemExit("famsim's source changed during the benchmark; run it again")
-    text = report(info, args.runs, results)
-    print(text)
-    print(
-        json.dumps(
-            {
-                stand: {
-                    name: {"seconds": s, "completed": c, "cpu_seconds": u} for name, (s, c, u) in rows.items()
+    if args.revision:
+        trees = compare_trees(args.revision, args.runs, args.rows, stands)
+        info["digest"] = trees["working tree"]["digest"]
+        info["load_end"] = load_average()
+        text = report_trees(info, args.runs, args.revision, trees)
+        print(text)
+        print(json.dumps(trees))
+    else:
+        info["digest"] = source_digest()
+        results = {stand: bench_stand(stand, args.runs, distributed, chosen) for stand in stands}
+        info["load_end"] = load_average()
+        if source_digest() != info["digest"]:
+            raise SystemExit("famsim's source changed during the benchmark; run it again")
+        text = report(info, args.runs, results)
+        print(text)
+        print(
+            json.dumps(
+                {
+                    stand: {
+                        name: {"seconds": s, "completed": c, "cpu_seconds": u, "loop_cpu_seconds": loop}
+                        for name, (s, c, u, loop) in rows.items()
+                    }
+                    for stand, (rows, _, _) in results.items()
                 }
-                for stand, (rows, _, _) in results.items()
-            }
+            )
         )
-    )
     if args.update_readme:
         update_readme(text, BEGIN_MARK, END_MARK)
+
+
+def run_tree(source: Path, cache: Path | None, runs: int, rows: str, stand: str) -> dict:
+    """One stand's rows measured by this script in a fresh process on famsim from ``source``
+    (compile cache ``cache``, default the usual one)."""
+    environment = dict(os.environ, PYTHONPATH=str(source / "src"))
+    if cache is not None:
+        environment["FAMSIM_CACHE_DIR"] = str(cache)
+    command = [sys.executable, str(Path(__file__).resolve()), "--json", "--runs", str(runs)]
+    done = subprocess.run(
+        [*command, "--rows", rows, "--stands", stand], env=environment, capture_output=True, text=True
+    )
+    if done.returncode != 0:
+        raise SystemExit(f"the benchmark failed on {source}:\n{done.stderr[-2000:]}")
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def compare_trees(revision: str, runs: int, rows: str, stands: list[str]) -> dict:
+    """``{"revision" | "working tree": {"digest", "results": {stand: bench_stand's}}}``, the
+    revision's rows of each stand measured just before the working tree's."""
+    trees: dict[str, dict] = {"revision": {"results": {}}, "working tree": {"results": {}}}
+    with tempfile.TemporaryDirectory(prefix="famsim-bench-sweep-") as folder:
+        old = Path(folder) / "old"
+        subprocess.run(
+            ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(old), revision],
+            check=True,
+            capture_output=True,
+        )
+        try:
+            for stand in stands:
+                for label, tree, cache in (
+                    ("revision", old, Path(folder) / "cache-old"),
+                    ("working tree", ROOT, None),  # its usual compile cache
+                ):
+                    measured = run_tree(tree, cache, runs, rows, stand)
+                    trees[label]["digest"] = measured["digest"]
+                    trees[label]["results"][stand] = measured["results"][stand]
+                    print(f"{stand}: {label} done", file=sys.stderr, flush=True)
+        finally:
+            subprocess.run(
+                ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)], capture_output=True
+            )
+    return trees
+
+
+def report_trees(info: dict, runs: int, revision: str, trees: dict) -> str:
+    """The before (``revision``) and after (working tree) table of every stand and row."""
+    lines = [
+        f"{info['date']}. Machine: {info['cpu']}, {info['nproc']} cores, {info['platform']}; Python {info['python']}, "
+        f"numba {info['numba']}; famsim {info['revision']} (source digest {info['digest']}) against `{revision}` "
+        f"(digest {trees['revision']['digest']}), each stand's rows in a fresh process for the revision, then "
+        f"one for the working tree; load average at the start {info['load_start']}, at the end {info['load_end']}.",
+        "",
+        f"{runs} Monte Carlo runs of qSMC on the square trajectory (20 s each at 1 kHz control and 10 kHz RK4, "
+        "encoder, pressure noise, one sample of delay, 100 Hz valve). CPU per run: the process's CPU time over "
+        "the runs; the compiled loop's: the thread CPU time of its `run_closed_loop` calls; the rest is the "
+        "sweep's own Python work.",
+        "",
+        "| stand | how | famsim | seconds | per 1,000 runs [s] | completed | CPU per run [ms] | compiled loop "
+        "[ms] | the rest [ms] |",
+        "|---|---|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for stand in trees["working tree"]["results"]:
+        for name in trees["working tree"]["results"][stand][0]:
+            for label in ("revision", "working tree"):
+                seconds, completed, cpu, loop = trees[label]["results"][stand][0][name]
+                which = f"`{revision}`" if label == "revision" else "this tree"
+                lines.append(
+                    f"| {stand} | {name} | {which} | {seconds:.1f} | {seconds * TARGET_RUNS / runs:.1f} | "
+                    f"{completed}/{runs} | {cpu / runs * 1e3:.1f} | {loop / runs * 1e3:.1f} | "
+                    f"{(cpu - loop) / runs * 1e3:.1f} |"
+                )
+    lines.append("")
+    for stand, target in STAND_TARGETS.items():
+        if stand not in trees["working tree"]["results"]:
+            continue
+        best = min(row[0] for row in trees["working tree"]["results"][stand][0].values())
+        verdict = "met" if best * TARGET_RUNS / runs <= target else "not met"
+        lines.append(
+            f"Target (issue 17), {stand} stand: {TARGET_RUNS} runs in at most {target:g} s on 2 cores; fastest "
+            f"here (this tree): {best * TARGET_RUNS / runs:.1f} s: **{verdict}**."
+        )
+    return "\n".join(lines)
 
 
 STAND_TEXT = {
@@ -229,13 +382,14 @@ def report(info: dict, runs: int, results: dict) -> str:
             f"**{stand.capitalize()} stand**: {STAND_TEXT[stand]}. First 4-run sweep, including compilation "
             f"or the cache load: {first:.1f} s{cluster} (not counted).",
             "",
-            "| how | seconds | runs/s | vs. the Python loop | completed runs | CPU seconds (main process) |",
-            "|---|---|---|---|---|---|",
+            "| how | seconds | runs/s | vs. the Python loop | completed runs | CPU seconds (main process) | "
+            "CPU per run: compiled loop + the rest [ms] |",
+            "|---|---|---|---|---|---|---|",
         ]
-        for name, (seconds, completed, cpu) in rows.items():
+        for name, (seconds, completed, cpu, loop_cpu) in rows.items():
             lines.append(
                 f"| {name} | {seconds:.1f} | {runs / seconds:.1f} | {loop / seconds:.2f}x | "
-                f"{completed}/{runs} | {cpu:.1f} |"
+                f"{completed}/{runs} | {cpu:.1f} | {loop_cpu / runs * 1e3:.1f} + {(cpu - loop_cpu) / runs * 1e3:.1f} |"
             )
         scaled = best * TARGET_RUNS / runs
         measured = "" if runs == TARGET_RUNS else f" (scaled from {runs} runs)"

@@ -144,3 +144,55 @@ def test_metrics_of_a_run_that_failed_before_its_step():
     assert not run.ok and 0.0 < run.time[-1] < 0.3
     metrics = run_metrics(TrajectorySpec("jump", "jump", jump, "step", (0.3, 8e-3, 10e-3), 0.1), run)
     assert metrics["max_abs_error_m"] > 0.0 and "overshoot_m" not in metrics
+
+
+def test_a_plants_typed_list_has_the_type_the_list_would_find_itself():
+    """plant_list makes its lists empty of a remembered type: the same numba type as a list
+    that works it out from its first plant (else the loop would be compiled again)."""
+    import dataclasses
+
+    from numba.typed import List
+
+    from famsim.closed_loop import numba_type, plant_list
+
+    heavier = PLANT.replace(load=dataclasses.replace(PLANT.load, moving_mass=PLANT.load.moving_mass * 1.1))
+    first, second = PLANT.compiled(), heavier.compiled()
+    typed = plant_list((first, second))
+    found = List()
+    found.append(first)
+    assert typed._numba_type_ == found._numba_type_
+    assert list(typed) == [first, second] and numba_type(second) == numba_type(first)
+    assert plant_list((first, second)) is typed  # remembered for this thread
+
+
+def test_the_remembered_resting_state_and_noise_are_the_computed_ones():
+    from famsim.closed_loop import _remembered_noise, _remembered_resting_state
+    from famsim.signal import noise_for
+
+    params = PLANT.compiled()
+    first = _remembered_resting_state(params, 9e-3)
+    np.testing.assert_array_equal(first, resting_state(params, 9e-3))
+    first[2] = -1.0  # a copy: the next run's start is not changed
+    np.testing.assert_array_equal(_remembered_resting_state(params, 9e-3), resting_state(params, 9e-3))
+    assert _remembered_resting_state(params, 10e-3)[2] != resting_state(params, 9e-3)[2]
+    np.testing.assert_array_equal(_remembered_noise(NOISY, 50, 7), noise_for(NOISY, 50, 7))
+    assert _remembered_noise(NOISY, 50, 7) is _remembered_noise(NOISY, 50, 7)
+    assert not np.array_equal(_remembered_noise(NOISY, 50, 8), noise_for(NOISY, 50, 7))
+    np.testing.assert_array_equal(_remembered_noise(SensorSettings(), 50, 7), np.zeros((50, 3)))
+
+
+def test_the_root_find_calls_the_same_compiled_net_force():
+    """The resting state's root find calls the net force's compiled entry directly: the
+    same numbers as through numba's dispatcher."""
+    from famsim._jit import JIT_ENABLED
+    from famsim.closed_loop import _compiled_for
+
+    params = PLANT.compiled()
+    resting_state(params, 9e-3)  # compiled (or loaded) for this plant by now
+    direct = _compiled_for(plant_model._outlined_net_force, params)
+    if JIT_ENABLED:
+        assert direct is not plant_model._outlined_net_force  # the entry, not the dispatcher
+    for pressure in (0.0, 1.234e5, 4.5e5):
+        assert direct(0.0, 9e-3, 0.0, pressure, params) == plant_model._outlined_net_force(
+            0.0, 9e-3, 0.0, pressure, params
+        )

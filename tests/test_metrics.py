@@ -274,3 +274,43 @@ def test_inputs_are_checked_and_the_culprit_named():
         tracking_metrics(time, time, time, time, skip_until=5.0)
     with pytest.raises(ValueError, match="candidate must be a finite number"):
         percent_improvement(1.0, math.nan)
+
+
+def test_finite_values_whose_sum_overflows_pass_and_a_non_finite_one_is_named():
+    """The finite check looks at the sum first: a sum that overflows is no proof of a bad
+    value (the values are then looked at one by one), and an infinity anywhere is found."""
+    huge = np.array([1.7e308, 1.7e308, -1.0])
+    assert max_abs_error(huge) == 1.7e308
+    for bad, text in ((math.inf, "inf"), (-math.inf, "-inf"), (math.nan, "nan")):
+        values = np.array([0.0, 1e308, 1e308, 0.0])
+        values[3] = bad
+        with pytest.raises(ValueError, match=rf"error has a non-finite value \({text}\) at index 3"):
+            max_abs_error(values)
+    with pytest.raises(ValueError, match=r"time must strictly increase; time\[2\]"):
+        rms_error(np.zeros(3), time=np.array([0.0, 1.0, 1.0]))
+
+
+def test_tracking_metrics_are_the_public_functions_to_the_last_bit():
+    """tracking_metrics checks its inputs once and then runs the metrics' own arithmetic:
+    every field must equal what the public function gives on the same kept samples."""
+    rng = np.random.default_rng(4)
+    time = np.linspace(0.0, 6.0, 6001)
+    desired = np.where(time < 2.0, 0.01, np.where(time < 3.0, 0.01 + 0.004 * (time - 2.0), 0.014))
+    desired_velocity = np.where((time >= 2.0) & (time < 3.0), 0.004, 0.0)
+    actual = desired + 1e-5 * rng.standard_normal(time.size) + 2e-4 * np.exp(-time)
+    skip = 0.5
+    metrics = tracking_metrics(
+        time, actual, desired, desired_velocity, rest_min_duration=0.5, skip_until=skip
+    )
+    kept = time >= skip
+    error = actual[kept] - desired[kept]
+    windows = rest_windows(time[kept], desired_velocity[kept], min_duration=0.5)
+    assert len(windows) == 2
+    powered, unpowered = stroke_split_max_error(error, desired_velocity[kept])
+    assert metrics.max_abs_error_m == max_abs_error(error)
+    assert metrics.rms_error_m == rms_error(error, time=time[kept])
+    assert metrics.mean_error_m == mean_error(error, time=time[kept])
+    assert metrics.steady_state_error_m == steady_state_error(time[kept], error, windows)
+    assert metrics.steady_state_band_m == steady_state_band(time[kept], error, windows)
+    assert metrics.powered_max_error_m == powered
+    assert math.isnan(metrics.unpowered_max_error_m) and math.isnan(unpowered)

@@ -134,3 +134,22 @@ def test_content_the_valve_cannot_follow_is_measured_by_its_rms_share_of_the_lim
     assert activity.sign_changes_per_s == 0.0
     assert activity.command_hf_fraction == pytest.approx(1.0, rel=1e-9)
     assert activity.command_hf_rms_fraction == pytest.approx(1.0 / math.sqrt(2.0) / LIMIT, rel=1e-9)
+
+
+def test_command_activity_is_the_public_functions_to_the_last_bit():
+    """command_activity checks its inputs once and then runs the metrics' own arithmetic:
+    every field must equal what the public functions give on the same command."""
+    time = _time(3.0)
+    rng = np.random.default_rng(8)
+    command = np.clip(
+        6.0 * np.sin(2.0 * np.pi * 1.5 * time) + 2.0 * rng.standard_normal(time.size), -LIMIT, LIMIT
+    )
+    activity = command_activity(time, command, limit=LIMIT, valve_bandwidth=100.0)
+    period = (time[-1] - time[0]) / (time.size - 1)
+    valve = valve_following(command, period, 100.0)
+    assert activity.saturated_fraction == saturated_fraction(command, LIMIT) > 0.0
+    assert activity.sign_changes_per_s == sign_changes(valve, VALVE_DEADBAND_SHARE * LIMIT) / 3.0
+    assert activity.command_variation_V_per_s == float(np.sum(np.abs(np.diff(command)))) / 3.0
+    share = high_frequency_fraction(command, period, 100.0)
+    assert activity.command_hf_fraction == share > 0.0
+    assert activity.command_hf_rms_fraction == math.sqrt(share * float(np.var(command))) / LIMIT

@@ -38,6 +38,13 @@ def _series(name: str, values: Any) -> np.ndarray:
         raise ValueError(f"{name} must be a 1-D array; got one of shape {array.shape}")
     if array.size == 0:
         raise ValueError(f"{name} is empty; it needs at least one sample")
+    # A finite sum proves every value finite (an infinity or a NaN makes the sum one) in one
+    # pass without a temporary; only a sum that is not finite (a NaN, say, or an overflow)
+    # needs the values looked at one by one.
+    with np.errstate(over="ignore", invalid="ignore"):
+        total = np.add.reduce(array)
+    if math.isfinite(total):
+        return array
     finite = np.isfinite(array)
     if not finite.all():
         index = int(np.flatnonzero(~finite)[0])
@@ -48,9 +55,10 @@ def _series(name: str, values: Any) -> np.ndarray:
 def _time_grid(name: str, values: Any) -> np.ndarray:
     """A :func:`_series` of sample times [s] that strictly increases."""
     time = _series(name, values)
-    steps = np.diff(time)
-    if (steps <= 0.0).any():
-        index = int(np.flatnonzero(steps <= 0.0)[0])
+    # t[k+1] - t[k] <= 0 exactly when t[k+1] <= t[k] (finite times): compared without the difference
+    not_after = time[1:] <= time[:-1]
+    if not_after.any():
+        index = int(np.flatnonzero(not_after)[0])
         raise ValueError(
             f"{name} must strictly increase; {name}[{index + 1}] = {time[index + 1]:.9g} s "
             f"does not come after {name}[{index}] = {time[index]:.9g} s"

@@ -21,6 +21,7 @@ from famsim.sweep.journal import JOURNAL_NAME
 
 HERE = Path(__file__).parent
 SMALL = HERE / "small_sweep.toml"
+MAIN = HERE / "data" / "small_sweep_main.json"
 
 
 @pytest.fixture(scope="module")
@@ -54,6 +55,21 @@ def test_a_sweep_writes_its_table_summary_and_figures(finished):  # noqa: ANN001
         assert group["rms_error_m"]["max"] == rms[-1]
     assert summary["units"]["plant.tube.stiffness"] == "N/m"
     assert summary["units"]["rms_error_m"] == "m"
+
+
+def test_the_journal_table_and_summary_are_mains_to_the_last_bit(finished):  # noqa: ANN001
+    """The small sweep's journal rows, table and summary are exactly what famsim wrote before
+    the sweep's own cost per run was cut (controllers made once, resting states and noise
+    remembered, plants' typed lists of a remembered type, the metrics' inputs checked once):
+    ``data/small_sweep_main.json``, written by main at 1378643 (its ``made_by`` says how). A
+    change that moves a run's numbers on purpose writes it again the same way."""
+    spec, out, outcome = finished
+    reference = json.loads(MAIN.read_text())
+    journal = [json.loads(line) for line in (out / JOURNAL_NAME).read_text().splitlines()[1:]]
+    assert len(reference["rows"]) == spec.run_count
+    assert sorted(journal, key=lambda row: row["run_id"]) == reference["rows"]
+    assert read_table(out / "runs.parquet") == reference["rows"]
+    assert (out / "summary.json").read_text() == reference["summary_text"]
 
 
 def test_each_row_is_the_single_run_of_its_case(finished):  # noqa: ANN001
