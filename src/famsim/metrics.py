@@ -571,9 +571,12 @@ def tracking_metrics(
     kept = time >= skip_until
     if not kept.any():
         raise ValueError(f"skip_until ({skip_until:.9g} s) is after the last sample ({time[-1]:.9g} s)")
-    kept_time = time[kept]
-    error = _series("error", actual[kept] - desired[kept])  # a difference of finite numbers may overflow
-    kept_velocity = desired_velocity[kept]
+    if kept.all():  # the same numbers as the copies below: every use reads values, not the layout
+        kept_time, kept_actual, kept_desired, kept_velocity = time, actual, desired, desired_velocity
+    else:
+        kept_time, kept_actual, kept_desired = time[kept], actual[kept], desired[kept]
+        kept_velocity = desired_velocity[kept]
+    error = _series("error", kept_actual - kept_desired)  # a difference of finite numbers may overflow
     # Every input is checked once above; the metrics below are the public functions' own
     # arithmetic on the same arrays (the same numbers to the last bit), without checking
     # them again: the checks were a third of the metrics' cost in a sweep.
