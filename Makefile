@@ -17,6 +17,7 @@ $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
 
 $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e .
+	$(BIN)/famsim warmup
 	touch $@
 
 # the linter and the formatter first (seconds), then the suite

@@ -15,6 +15,14 @@ and exclusive of the compilations nested in it, and reports
 Then (``--warm``, default on) it runs the same workload again in a new process on the cache
 the first one wrote: the difference is what compilation cost, the cache load included.
 
+With ``--warmup`` it first runs ``famsim warmup`` (:mod:`famsim.warmup`, what ``make
+reproduce`` runs after the install) in the empty cache, and reports its wall and CPU time
+(its worker processes included) before the workload: the workload's compilation is then what
+the warm-up left for the first run. ``famsim reproduce``'s side process (the validation, the
+Festo study, the joint experiments and the figures: :mod:`famsim.reproduce`) compiles in a
+process of its own, whose compilations the recorder does not see: its CPU time is in the
+children's CPU, cold against warm.
+
 Workloads: ``reproduce`` (the whole ``famsim reproduce``), ``reproduce-short`` (``famsim
 reproduce --experiments pam-case-study-1``), or ``pytest:ARGS`` (a pytest run, e.g.
 ``pytest:tests/test_closed_loop.py``).
@@ -117,6 +125,19 @@ def child_main(args: argparse.Namespace) -> None:
     Path(args.child_json).write_text(json.dumps(result))
 
 
+def run_warmup(cache: str) -> dict:
+    """``famsim warmup`` into ``cache``: wall, and CPU of it and its worker processes [s]."""
+    import resource
+
+    env = dict(os.environ, FAMSIM_CACHE_DIR=cache, MPLBACKEND="Agg")
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    started = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "famsim.cli", "warmup"], env=env, check=True, cwd=ROOT)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
+    return {"elapsed_s": time.perf_counter() - started, "cpu_s": cpu}
+
+
 def run_child(workload: str, cache: str, json_path: str) -> dict:
     env = dict(os.environ, FAMSIM_CACHE_DIR=cache, MPLBACKEND="Agg")
     command = [sys.executable, __file__, "--child-json", json_path, "--workload", workload]
@@ -166,6 +187,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--workload", default="reproduce", help="reproduce, reproduce-short or pytest:ARGS")
     parser.add_argument("--no-warm", action="store_true", help="skip the second run on the warm cache")
+    parser.add_argument(
+        "--warmup", action="store_true", help="run `famsim warmup` in the empty cache before the cold run"
+    )
     parser.add_argument("--top", type=int, default=25, help="rows of the per-function table")
     parser.add_argument("--json", help="write every record here")
     parser.add_argument("--signatures", action="store_true", help="list each function's signatures")
@@ -182,6 +206,13 @@ def main() -> None:
         cache = args.cache or str(Path(folder) / "cache")
         if Path(cache).exists() and any(Path(cache).iterdir()):
             parser.error(f"--cache {cache} is not empty: the first run must compile everything")
+        warmup = None
+        if args.warmup:
+            warmup = run_warmup(cache)
+            print(
+                f"famsim warmup: {warmup['elapsed_s']:.1f} s wall, {warmup['cpu_s']:.1f} s CPU (its processes), "
+                f"load average now {load_average()}"
+            )
         cold = run_child(args.workload, cache, str(Path(folder) / "cold.json"))
         print(f"cold cache ({args.workload}), load average now {load_average()}:")
         print("\n".join(summarise(cold, args.top)))
@@ -204,7 +235,7 @@ def main() -> None:
             )
         print(f"load average at the end {load_average()}")
         if args.json:
-            Path(args.json).write_text(json.dumps({"cold": cold, "warm": warm}))
+            Path(args.json).write_text(json.dumps({"warmup": warmup, "cold": cold, "warm": warm}))
 
 
 if __name__ == "__main__":

@@ -250,7 +250,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from famsim.experiments.joint import joint_experiments  # hook: joint experiments
     from famsim.experiments.spec import builtin_experiments
-    from famsim.reproduce import reproduce
+    from famsim.reproduce import reproduce, reproduce_steps
 
     out = _output_folder(args.out)
     chosen = None
@@ -262,28 +262,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                     f"--experiments: {name!r} is not a built-in experiment; choose from "
                     f"{', '.join(builtin_experiments() + joint_experiments())} (comma-separated)"
                 )
-    _check_work(_reproduce_steps(chosen), "famsim reproduce")
+    _check_work(reproduce_steps(chosen), "famsim reproduce")
     announce_compilation()
     return reproduce(out, chosen)
-
-
-def _reproduce_steps(chosen: list[str] | None) -> float:
-    """Integrator steps of ``famsim reproduce``: the validation of every preset, each chosen
-    experiment, its robustness sweep and the joint experiments (:mod:`famsim.budget`)."""
-    from famsim.budget import experiment_steps, joint_steps, sweep_steps
-    from famsim.experiments.joint import joint_experiments, load_joint_experiment
-    from famsim.experiments.spec import builtin_experiments, load_experiment
-    from famsim.reproduce import SETTINGS
-    from famsim.sweep.robustness import studies_for
-    from famsim.validation import SQUARE_WAVE_FREQUENCIES
-
-    names = builtin_experiments() if chosen is None else [n for n in chosen if n in builtin_experiments()]
-    joints = joint_experiments() if chosen is None else [n for n in chosen if n in joint_experiments()]
-    steps = len(preset_names()) * len(SQUARE_WAVE_FREQUENCIES) * SETTINGS.duration / SETTINGS.step
-    steps += sum(experiment_steps(load_experiment(name)) for name in names)
-    steps += sum(sweep_steps(spec) for spec in studies_for(names))
-    steps += sum(joint_steps(load_joint_experiment(name)) for name in joints)
-    return steps
 
 
 def cmd_experiments(args: argparse.Namespace) -> int:
@@ -501,6 +482,9 @@ def build_parser() -> argparse.ArgumentParser:
     from famsim.calibrate import add_parser as add_calibrate  # famsim calibrate (issue 14)
 
     add_calibrate(commands)
+    from famsim.warmup import add_parser as add_warmup  # famsim warmup (issue 17)
+
+    add_warmup(commands)
     sweep = commands.add_parser(
         "sweep", help="Monte Carlo and grid sweeps of an experiment, with faults; resumable"
     )

@@ -9,16 +9,24 @@ folder per preset under ``DIR/validation/`` and one per experiment under ``DIR/e
 Last, the robustness study (:mod:`famsim.sweep.robustness`): each experiment's tuned laws
 under +-20 % on the tube, friction and load, into ``DIR/robustness/`` and
 ``DIR/robustness.json``.
+
+Speed (issue 17): the parts that need nothing from the control experiments (the validation,
+the Festo study, the joint experiments) and each experiment's files and figures run in two
+side processes while this one runs the experiments, their sweeps and the calibrated stand
+(:class:`_SideWork`); the work estimate checked before the start is kept beside the compile
+cache (:func:`reproduce_steps`). ``famsim warmup`` (:mod:`famsim.warmup`) compiles the
+kernels ahead, once after an install.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import os
-import subprocess
+import re
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from famsim.config import load_plant, preset_names
 from famsim.files import atomic_write_text, write_json
@@ -44,50 +52,9 @@ def braid_elongation(plant) -> float:  # noqa: ANN001 - PlantParameters
     return max_stroke(rigid, pressure) - max_stroke(plant, pressure)
 
 
-def _joint_loop_is_compiled() -> bool:
-    """True when the joint's closed loop is in the compile cache (or nothing compiles)."""
-    from famsim._jit import JIT_ENABLED
-
-    if not JIT_ENABLED:
-        return True
-    from famsim.rigs.joint_loop import run_joint_loop
-
-    try:
-        index = run_joint_loop._cache._cache_file._index_path  # numba's cache index of the loop
-    except AttributeError:
-        return True  # another numba: no compiling ahead, the loop compiles when first run
-    return os.path.exists(index)
-
-
-def compile_late_parts() -> None:
-    """Compile what the reproduction needs last (or load it from the cache): the force-map
-    fits' residuals of the Festo study, then the joint's closed loop with what the joint
-    experiments call besides (a one-sample run of the joint SMC, a rest state, a stiffness)."""
-    import numpy as np
-
-    from famsim import forcemap
-    from famsim import trajectory as tr
-    from famsim.config import load_plant
-    from famsim.control.joint import JointController, JointGains
-    from famsim.rigs.antagonist import joint_stiffness, resting_pressures
-    from famsim.rigs.antagonist_file import load_rig
-    from famsim.rigs.joint_loop import simulate_joint_closed_loop
-    from famsim.signal import EstimatorSettings
-
-    festo = forcemap.compiled(load_plant("festo-dmsp-20"))
-    points = np.array([2e5, 4e5])
-    forcemap._forces(festo, points, np.array([0.01, 0.02]), np.ones(2))
-    forcemap._holding_all(festo, points, np.array([100.0, 200.0]), np.array([0.01, 0.02]), 0.0, 0.05, 1e-3)
-    p = load_rig("joint-pam-23mm").parameters()
-    gains = JointGains(lam=30.0, eta=20.0, phi=2.0, kp=1.0, sum_rate=10.0, pressure_sum=600e3)
-    controller = JointController("joint-smc", gains, 1e-3, EstimatorSettings())
-    simulate_joint_closed_loop(p, controller, tr.sine(0.0, 0.1, 0.5, 1e-3), model=p, dt=1e-4)
-    joint_stiffness(0.0, *resting_pressures(p, 0.0, 600e3), p)
-
-
 def _end_with_parent() -> None:
-    """In the child, before it starts: end it (SIGTERM) when the process that started it
-    ends, however that ends (Linux's PR_SET_PDEATHSIG); nothing where that is not there."""
+    """In a child process, before it starts work: end it (SIGTERM) when the process that
+    started it ends, however that ends (Linux's PR_SET_PDEATHSIG); nothing where that is not there."""
     try:
         import ctypes
         import signal
@@ -97,41 +64,195 @@ def _end_with_parent() -> None:
         pass
 
 
-class _CompileAhead:
-    """A second process compiling what the reproduction needs last while this one compiles
-    and runs the rest.
+def _captured_call(function: Callable[..., Any], *args: Any) -> tuple[Any, str]:
+    """In a side process: ``function(*args)`` and what it wrote to standard error (its
+    progress lines, which would garble this process's, and its warnings, which are passed on)."""
+    import contextlib
+    import io
 
-    On a new machine the first reproduction compiles two groups of loops: the slider's (the
-    validation and the experiments, needed at once) and the Festo study's and the joint's
-    (needed last: :func:`compile_late_parts`). Compiled in two processes they take the
-    machine's two cores instead of one; each writes the compile cache, from which the other
-    then loads. Started only when the joint experiments are to run and their loop is not in
-    the cache; its failure costs nothing but the time (those parts then compile here, when
-    first run).
+    stream = io.StringIO()
+    with contextlib.redirect_stderr(stream):
+        result = function(*args)
+    return result, stream.getvalue()
+
+
+SIDE_PROCESSES = 2
+"""Side processes of a reproduction (:class:`_SideWork`)."""
+
+
+class _SideWork:
+    """Side processes for the parts of the reproduction that need nothing from the control
+    experiments: the validation of every preset, the Festo study, the joint experiments, and
+    the files and figures of each control experiment once it has run (matplotlib is most of
+    that, and it holds the GIL: beside the experiments' compiled runs it would take turns
+    with their Python parts in one process).
+
+    The control experiments, their robustness sweeps and the calibrated stand run in this
+    process meanwhile, two runs at a time in two threads (the compiled loops release the
+    GIL). Two side processes beside those two threads: on two cores each side then gets
+    about one core, which is about its share of the work, so that both end together. Each
+    job's result is the same as run here (the same functions on the same inputs, the
+    experiment outcomes passed by pickling, which keeps every float). On a cold cache each
+    process compiles what it runs (the side processes the joint loop, the open loop and the
+    force maps, this one the slider's closed loop), each loading the others' work from the
+    cache. When a side process cannot start or breaks, the jobs not done run here, in order.
     """
 
-    def __init__(self, wanted: bool) -> None:
-        self.process = None
-        if wanted and not _joint_loop_is_compiled():
-            code = "from famsim.reproduce import compile_late_parts; compile_late_parts()"
-            self.process = subprocess.Popen(
-                [sys.executable, "-c", code],
-                stdout=subprocess.DEVNULL,
-                stderr=subprocess.DEVNULL,
-                preexec_fn=_end_with_parent if sys.platform.startswith("linux") else None,  # noqa: PLW1509
+    def __init__(self, processes: int = SIDE_PROCESSES) -> None:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        self.pool = None
+        try:  # spawn: a fresh interpreter, safe beside this process's threads on every platform
+            self.pool = ProcessPoolExecutor(
+                max_workers=processes,
+                mp_context=multiprocessing.get_context("spawn"),
+                initializer=_end_with_parent if sys.platform.startswith("linux") else None,
             )
+        except (OSError, ValueError, NotImplementedError):
+            self.pool = None
 
-    def wait(self) -> None:
-        """Wait for the other process (before running what it compiles)."""
-        if self.process is not None:
-            self.process.wait()
-            self.process = None
+    def submit(self, function: Callable[..., Any], *args: Any) -> _SideJob:
+        future = None
+        if self.pool is not None:
+            try:
+                future = self.pool.submit(_captured_call, function, *args)
+            except RuntimeError:  # the pool broke before this job: run it here when asked
+                future = None
+        return _SideJob(function, args, future)
 
-    def stop(self) -> None:
-        if self.process is not None:
-            self.process.kill()
-            self.process.wait()
-            self.process = None
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(wait=True, cancel_futures=True)
+            self.pool = None
+
+
+_PROGRESS_LINE = re.compile(r" \[[#-]+\] \d+/\d+ ")
+"""A line of :class:`famsim.progress.Progress` (a side job's progress is not shown)."""
+
+
+class _SideJob:
+    """One job of :class:`_SideWork`: ``result()`` waits for it, passes on its warnings, and
+    runs it here when the side process could not."""
+
+    def __init__(self, function: Callable[..., Any], args: tuple, future: Any) -> None:
+        self.function, self.args, self.future = function, args, future
+
+    def result(self) -> Any:
+        from concurrent.futures.process import BrokenProcessPool
+
+        if self.future is not None:
+            try:
+                value, errors = self.future.result()
+            except BrokenProcessPool:
+                pass
+            else:
+                for line in errors.splitlines():
+                    if not _PROGRESS_LINE.search(line):  # warnings and the like, passed on
+                        print(line, file=sys.stderr, flush=True)
+                return value
+        return self.function(*self.args)
+
+
+def validate_presets(out: Path) -> tuple[list[dict], float]:
+    """The open-loop validation of every preset into ``out/validation/<preset>/``: the
+    report's rows and how long it took [s]."""
+    names = preset_names()
+    rows = []
+    started = time.perf_counter()
+    with Progress(len(names), "validating") as progress:
+        for name in names:
+            plant = load_plant(name)
+            result = run_validation(plant, Path(out) / "validation" / name, SETTINGS)
+            target = STROKE_TARGETS_M.get(name.split("-")[0])  # the Festo presets have their catalog instead
+            rows.append(
+                {
+                    "preset": name,
+                    "max_stroke_m": result.max_stroke,
+                    "target_stroke_m": target,
+                    "stroke_error_pct": None
+                    if target is None
+                    else 100.0 * (result.max_stroke - target) / target,
+                    "braid_elongation_m": braid_elongation(plant) if plant.braid.deformation else None,
+                    "square_waves": {
+                        frequency_label(f): {
+                            "status": r.status.name.lower(),
+                            "message": r.message,
+                            "max_contraction_m": float(r.contraction.max()),
+                            "max_pressure_pa": float(r.pressure.max()),
+                        }
+                        for f, r in result.square_waves.items()
+                    },
+                }
+            )
+            progress.advance(name)
+    return rows, time.perf_counter() - started
+
+
+def _work_steps(chosen: list[str] | None) -> float:
+    """Integrator steps of ``famsim reproduce`` (:mod:`famsim.budget`): the validation of
+    every preset, each chosen experiment, its robustness sweep and the joint experiments."""
+    from famsim.budget import experiment_steps, joint_steps, sweep_steps
+    from famsim.experiments.joint import joint_experiments, load_joint_experiment
+    from famsim.experiments.spec import builtin_experiments, load_experiment
+    from famsim.sweep.robustness import studies_for
+    from famsim.validation import SQUARE_WAVE_FREQUENCIES
+
+    names = builtin_experiments() if chosen is None else [n for n in chosen if n in builtin_experiments()]
+    joints = joint_experiments() if chosen is None else [n for n in chosen if n in joint_experiments()]
+    steps = len(preset_names()) * len(SQUARE_WAVE_FREQUENCIES) * SETTINGS.duration / SETTINGS.step
+    steps += sum(experiment_steps(load_experiment(name)) for name in names)
+    steps += sum(sweep_steps(spec) for spec in studies_for(names))
+    steps += sum(joint_steps(load_joint_experiment(name)) for name in joints)
+    return steps
+
+
+def _data_digest() -> str:
+    """A hash of the package's TOML files (the presets, experiments, sweeps, joints, stands),
+    which the source hash of the compile cache does not cover."""
+    import hashlib
+
+    digest = hashlib.sha256()
+    package = Path(__file__).resolve().parent
+    for path in sorted(package.rglob("*.toml")):
+        digest.update(path.relative_to(package).as_posix().encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def reproduce_steps(chosen: list[str] | None) -> float:
+    """Integrator steps of ``famsim reproduce`` with these ``--experiments`` (None: all),
+    for the check before it starts (:func:`famsim.budget.check_work`).
+
+    The estimate is arithmetic on the built-in files, but reading them costs seconds (each
+    experiment file is checked as it is read: rest states, the valve's flow against each
+    trajectory), and the reproduction then reads them again. The built-in files change only
+    with famsim, so the estimate is kept beside the compiled code (a folder named after the
+    source's hash, :func:`famsim._jit.cache_folder`), keyed by a hash of the TOML files and the
+    choice of experiments; a cache that cannot be read or written is recomputed.
+    """
+    import json
+
+    from famsim._jit import cache_folder
+
+    key = f"{_data_digest()}:{'*' if chosen is None else ','.join(chosen)}"
+    path = Path(cache_folder()) / "reproduce-steps.json"
+    try:
+        kept = json.loads(path.read_text())
+    except (OSError, ValueError):
+        kept = {}
+    if not isinstance(kept, dict):
+        kept = {}
+    steps = kept.get(key)
+    if isinstance(steps, (int, float)) and steps >= 0:
+        return float(steps)
+    steps = _work_steps(chosen)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(path, json.dumps({**kept, key: steps}))
+    except OSError:
+        pass
+    return steps
 
 
 def reproduce(out: Path, experiments: list[str] | None = None) -> int:
@@ -140,18 +261,39 @@ def reproduce(out: Path, experiments: list[str] | None = None) -> int:
     from famsim.experiments.joint import joint_experiments  # hook: joint experiments
 
     joint_names = [n for n in joint_experiments() if experiments is None or n in experiments]
-    ahead = _CompileAhead(bool(joint_names))
+    side = _SideWork()
     try:
-        return _reproduce(Path(out), experiments, joint_names, ahead)
+        return _reproduce(Path(out), experiments, joint_names, side)
     finally:
-        ahead.stop()
+        side.close()
 
 
-def _reproduce(out: Path, experiments: list[str] | None, joint_names: list[str], ahead: _CompileAhead) -> int:
-    from famsim.experiments import figure_folders, run_and_write
+def _run_experiments(specs: list, out: Path, side: _SideWork) -> tuple[list, list[_SideJob]]:
+    """Each experiment run here, its files and figures written by the side process while the
+    next one runs; ``out/results.json`` (as :func:`famsim.experiments.run_and_write` writes)."""
+    from famsim.experiments import run_experiment, work_units
+    from famsim.experiments.report import results_document, write_experiment_files
+
+    outcomes, writes = [], []
+    with Progress(sum(work_units(s) for s in specs), "experiments") as progress:
+        for spec in specs:
+            outcome = run_experiment(spec, on_progress=lambda count, what: progress.advance(what, count))
+            writes.append(side.submit(write_experiment_files, outcome, out / "experiments" / spec.name))
+            outcomes.append(outcome)
+    write_json(out / "results.json", results_document(outcomes))
+    return outcomes, writes
+
+
+def _reproduce(out: Path, experiments: list[str] | None, joint_names: list[str], side: _SideWork) -> int:
+    from famsim.experiments import figure_folders
     from famsim.experiments.report import render_section
     from famsim.experiments.spec import builtin_experiments, load_experiment
 
+    started = time.perf_counter()
+    # the joint experiments first: on a cold cache their loop is the longest compilation
+    joints = side.submit(_joint_sections, out, joint_names)
+    validation = side.submit(validate_presets, out)
+    festo_job = side.submit(festo_study)
     experiments = None if experiments is None else [n for n in experiments if n not in joint_names]
     specs = [
         load_experiment(name) for name in (builtin_experiments() if experiments is None else experiments)
@@ -160,38 +302,7 @@ def _reproduce(out: Path, experiments: list[str] | None, joint_names: list[str],
 
     for spec in specs:
         warn([f"{spec.name}: {w}" for w in spec.warnings])
-    names = preset_names()
-    rows = []
-    started = time.perf_counter()
-    with Progress(len(names), "validating") as progress:
-        for name in names:
-            plant = load_plant(name)
-            result = run_validation(plant, out / "validation" / name, SETTINGS)
-            target = STROKE_TARGETS_M.get(name.split("-")[0])  # the Festo presets have their catalog instead
-            row = {
-                "preset": name,
-                "max_stroke_m": result.max_stroke,
-                "target_stroke_m": target,
-                "stroke_error_pct": None if target is None else 100.0 * (result.max_stroke - target) / target,
-                "braid_elongation_m": braid_elongation(plant) if plant.braid.deformation else None,
-                "square_waves": {
-                    frequency_label(f): {
-                        "status": r.status.name.lower(),
-                        "message": r.message,
-                        "max_contraction_m": float(r.contraction.max()),
-                        "max_pressure_pa": float(r.pressure.max()),
-                    }
-                    for f, r in result.square_waves.items()
-                },
-            }
-            rows.append(row)
-            progress.advance(name)
-    validation_elapsed = time.perf_counter() - started
-    write_json(
-        out / "validation.json",
-        {"settings": dataclasses.asdict(SETTINGS), "presets": rows, "elapsed_s": validation_elapsed},
-    )
-    outcomes = run_and_write(specs, out, nested=True, label="experiments") if specs else []
+    outcomes, writes = _run_experiments(specs, out, side) if specs else ([], [])
     from famsim.sweep.robustness import render_section as render_robustness
     from famsim.sweep.robustness import run_studies, studies_document
 
@@ -203,11 +314,17 @@ def _reproduce(out: Path, experiments: list[str] | None, joint_names: list[str],
 
     calibrated = run_calibrated(outcomes, out) if outcomes else []
     elapsed = time.perf_counter() - started
+    rows, validation_elapsed = validation.result()
+    write_json(
+        out / "validation.json",
+        {"settings": dataclasses.asdict(SETTINGS), "presets": rows, "elapsed_s": validation_elapsed},
+    )
     markdown = render_markdown(rows, validation_elapsed)
-    ahead.wait()
-    festo = festo_study()
+    festo = festo_job.result()
     write_json(out / "festo.json", festo)
     markdown += "\n" + "\n".join(render_festo(festo))
+    for write in writes:
+        write.result()
     if outcomes:
         folders = figure_folders(outcomes, nested=True)
         markdown += "\n" + "\n".join(_control_preamble(outcomes, elapsed))
@@ -216,7 +333,7 @@ def _reproduce(out: Path, experiments: list[str] | None, joint_names: list[str],
         markdown += "\n" + "\n".join(render_robustness(studies))
         if calibrated:
             markdown += "\n" + "\n".join(_demote(render_calibration(calibrated, load_calibrations())))
-    markdown += _joint_sections(out, joint_names)  # hook: joint experiments
+    markdown += joints.result()  # hook: joint experiments
     atomic_write_text(out / "report.md", markdown)
     atomic_write_text(out / "report.html", markdown_to_html(markdown, "famsim reproduction report"))
     failed = [r["preset"] for r in rows for w in r["square_waves"].values() if w["status"] != "success"]
