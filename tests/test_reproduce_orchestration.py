@@ -15,31 +15,23 @@ import pytest
 from famsim import reproduce
 
 
-def test_a_side_job_runs_in_another_process_and_its_warnings_reach_this_one(capfd):
+def test_side_jobs_run_in_another_process_pass_on_warnings_and_run_here_when_it_dies(capfd):
     from famsim.cli import warn
 
-    side = reproduce._SideWork(processes=1)
+    side = reproduce._SideWork(processes=1)  # one process started for both halves (seconds)
     try:
         pid = side.submit(os.getpid).result()
         warned = side.submit(warn, ["a side job's warning"])
         value = side.submit(reproduce._mm, 0.0123).result()
         assert warned.result() is None
-    finally:
-        side.close()
-    assert pid != os.getpid()
-    assert value == "12.300"
-    assert "famsim: warning: a side job's warning" in capfd.readouterr().err
-
-
-def test_the_jobs_of_a_side_process_that_died_run_here():
-    side = reproduce._SideWork(processes=1)
-    try:
-        pid = side.submit(os.getpid).result()
+        assert pid != os.getpid()
+        assert value == "12.300"
+        assert "famsim: warning: a side job's warning" in capfd.readouterr().err
         os.kill(pid, signal.SIGKILL)
         # whether the pool has noticed yet (the job's future breaks) or not (the submission
         # fails), the job runs in this process
-        job = side.submit(os.getpid)
-        assert job.result() == os.getpid()
+        assert side.submit(os.getpid).result() == os.getpid()
+        assert side.submit(reproduce._mm, 0.001).result() == "1.000"
     finally:
         side.close()
 
@@ -86,3 +78,12 @@ def test_the_kept_estimate_is_keyed_on_the_data_files(counted_estimate, monkeypa
     monkeypatch.setattr(reproduce, "_data_digest", lambda: "an edited experiment file")
     assert reproduce.reproduce_steps(None) == 2000.0
     assert len(counted_estimate) == 2
+
+
+def test_warmup_refuses_a_number_of_processes_below_one(capsys):
+    from famsim.cli import main
+
+    assert main(["warmup", "--processes", "0"]) == 2
+    error = capsys.readouterr().err
+    assert "--processes" in error and "0" in error and "1 or more" in error
+    assert "Traceback" not in error
