@@ -80,6 +80,17 @@ SIDE_PROCESSES = 2
 """Side processes of a reproduction (:class:`_SideWork`)."""
 
 
+def _start_method() -> str:
+    """How side processes start: forked on Linux while this process has one thread (they
+    start at once, with what this one has loaded, and do not run the caller's main module
+    again, which a script calling :func:`reproduce` without a ``__main__`` guard would need),
+    otherwise spawned (a fresh interpreter: fork beside other threads can deadlock, and is
+    unsafe on macOS)."""
+    import threading
+
+    return "fork" if sys.platform.startswith("linux") and threading.active_count() == 1 else "spawn"
+
+
 class _SideWork:
     """Side processes for the parts of the reproduction that need nothing from the control
     experiments: the validation of every preset, the Festo study, the joint experiments, and
@@ -103,10 +114,10 @@ class _SideWork:
         from concurrent.futures import ProcessPoolExecutor
 
         self.pool = None
-        try:  # spawn: a fresh interpreter, safe beside this process's threads on every platform
+        try:
             self.pool = ProcessPoolExecutor(
                 max_workers=processes,
-                mp_context=multiprocessing.get_context("spawn"),
+                mp_context=multiprocessing.get_context(_start_method()),
                 initializer=_end_with_parent if sys.platform.startswith("linux") else None,
             )
         except (OSError, ValueError, NotImplementedError):

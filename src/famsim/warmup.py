@@ -127,14 +127,14 @@ def warmup(
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    from famsim.reproduce import _end_with_parent
+    from famsim.reproduce import _end_with_parent, _start_method
 
     processes = max(1, processes or default_processes())
     times: dict[str, tuple[float, float]] = {}
     with Progress(len(names), "compiling") as progress:
         with ProcessPoolExecutor(
             max_workers=min(processes, len(names)),
-            mp_context=multiprocessing.get_context("spawn"),
+            mp_context=multiprocessing.get_context(_start_method()),
             initializer=_end_with_parent if sys.platform.startswith("linux") else None,
         ) as pool:
             for future in as_completed([pool.submit(_compile_group, name) for name in names]):
