@@ -324,18 +324,19 @@ def _reproduce(out: Path, experiments: list[str] | None, joint_names: list[str],
     from famsim.experiments.report import render_calibration
 
     calibrated = run_calibrated(outcomes, out) if outcomes else []
-    elapsed = time.perf_counter() - started
     rows, validation_elapsed = validation.result()
+    festo = festo_job.result()
+    joint_text = joints.result()  # hook: joint experiments
+    for write in writes:
+        write.result()
+    elapsed = time.perf_counter() - started  # all of the work, the side processes' included
     write_json(
         out / "validation.json",
         {"settings": dataclasses.asdict(SETTINGS), "presets": rows, "elapsed_s": validation_elapsed},
     )
     markdown = render_markdown(rows, validation_elapsed)
-    festo = festo_job.result()
     write_json(out / "festo.json", festo)
     markdown += "\n" + "\n".join(render_festo(festo))
-    for write in writes:
-        write.result()
     if outcomes:
         folders = figure_folders(outcomes, nested=True)
         markdown += "\n" + "\n".join(_control_preamble(outcomes, elapsed))
@@ -344,7 +345,7 @@ def _reproduce(out: Path, experiments: list[str] | None, joint_names: list[str],
         markdown += "\n" + "\n".join(render_robustness(studies))
         if calibrated:
             markdown += "\n" + "\n".join(_demote(render_calibration(calibrated, load_calibrations())))
-    markdown += joints.result()  # hook: joint experiments
+    markdown += joint_text
     atomic_write_text(out / "report.md", markdown)
     atomic_write_text(out / "report.html", markdown_to_html(markdown, "famsim reproduction report"))
     failed = [r["preset"] for r in rows for w in r["square_waves"].values() if w["status"] != "success"]
