@@ -116,7 +116,7 @@ def child_main(args: argparse.Namespace) -> None:
     result = {
         "elapsed_s": elapsed,
         "cpu_s": time.process_time() - started_cpu,
-        # processes the workload started and waited for (reproduce's second compiling process)
+        # processes the workload started and waited for (reproduce's side processes)
         "children_cpu_s": children.ru_utime + children.ru_stime,
         "compile_wall_s": sum(r["wall"] for r in records if r["depth"] == 0),
         "compile_cpu_s": sum(r["cpu"] for r in records if r["depth"] == 0),
