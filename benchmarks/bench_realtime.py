@@ -28,6 +28,11 @@ import tempfile
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+if str(HERE / "c_reference") not in sys.path:
+    sys.path.insert(0, str(HERE / "c_reference"))
+
+import rt_peer as peer  # noqa: E402
+
 README = HERE / "README.md"
 BEGIN_MARK = "<!-- realtime results:begin (written by bench_realtime.py --update-readme) -->"
 END_MARK = "<!-- realtime results:end -->"
@@ -72,7 +77,40 @@ def famsim(*argv: str) -> list[str]:
     return [sys.executable, "-m", "famsim.cli", *argv]
 
 
-def one_run(experiment: Path, gains: Path, out: Path, duration: float, realtime: bool) -> dict:
+# ---- the machine's state around a run ---------------------------------------------------------------
+def steal_seconds() -> list[float]:
+    """Each CPU's steal time so far [s] (/proc/stat: time the hypervisor ran something else
+    while this guest's vCPU wanted to run); empty where it cannot be read."""
+    tick = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+    try:
+        lines = Path("/proc/stat").read_text().splitlines()
+    except OSError:
+        return []
+    values = []
+    for line in lines:
+        fields = line.split()
+        if fields and fields[0].startswith("cpu") and fields[0] != "cpu" and len(fields) > 8:
+            values.append(int(fields[8]) / tick)
+    return values
+
+
+class Watch:
+    """The load average and the steal time at the start and the end of a run."""
+
+    def __enter__(self) -> Watch:
+        self.load_start, self.steal_start = os.getloadavg()[0], steal_seconds()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.load_end, steal_end = os.getloadavg()[0], steal_seconds()
+        self.steal = [b - a for a, b in zip(self.steal_start, steal_end, strict=False)]
+
+    def to_dict(self) -> dict:
+        return {"load": (self.load_start, self.load_end), "steal_s": self.steal}
+
+
+# ---- the two ends: famsim's and the C peer's ----------------------------------------------------------
+def famsim_stand(experiment: Path, duration: float, realtime: bool) -> tuple[subprocess.Popen, int]:
     extra = [] if realtime else ["--no-realtime"]
     server = subprocess.Popen(
         famsim(
@@ -96,8 +134,33 @@ def one_run(experiment: Path, gains: Path, out: Path, duration: float, realtime:
     line = server.stdout.readline()
     if "serving" not in line:
         raise SystemExit(f"the simulator did not start: {server.stderr.read()}")
-    port = int(line.strip().rsplit(":", 1)[1])
-    load_start = os.getloadavg()
+    return server, peer.serving_port(line)
+
+
+def peer_realtime(realtime: bool, cpu: int) -> list[str]:
+    """The peer's pinning and priority: famsim's (the stand on cpu 0, the loop on the last
+    one, SCHED_FIFO at famsim's priority), or none."""
+    from famsim.hardware.realtime import FIFO_PRIORITY
+
+    return ["--cpu", str(cpu), "--fifo", str(FIFO_PRIORITY)] if realtime else []
+
+
+def peer_stand(program: Path, duration: float, realtime: bool) -> tuple[subprocess.Popen, int]:
+    server = subprocess.Popen(
+        [str(program), "stand", "--port", "0", "--duration", f"{duration + 5}", "--command-timeout", "1"]
+        + peer_realtime(realtime, 0),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    line = server.stdout.readline()
+    if "serving" not in line:
+        raise SystemExit(f"the C stand did not start: {server.stderr.read()}")
+    return server, peer.serving_port(line)
+
+
+def famsim_host(experiment: Path, gains: Path, out: Path, port: int, realtime: bool) -> dict:
+    extra = [] if realtime else ["--no-realtime"]
     host = subprocess.run(
         famsim(
             "stand",
@@ -114,19 +177,89 @@ def one_run(experiment: Path, gains: Path, out: Path, duration: float, realtime:
         capture_output=True,
         text=True,
     )
-    load_end = os.getloadavg()
-    stand_out, _ = server.communicate(timeout=60)
     if host.returncode != 0:
         raise SystemExit(f"the run failed ({host.returncode}): {host.stderr}{host.stdout}")
-    timing = json.loads((out / "timing.json").read_text())
-    comparison = json.loads((out / "comparison.json").read_text())
     return {
-        "realtime_asked": realtime,
-        "timing": timing,
-        "comparison": comparison,
-        "stand": json.loads(stand_out.strip().splitlines()[-1]),
-        "load": (load_start, load_end),
+        "timing": json.loads((out / "timing.json").read_text()),
+        "comparison": json.loads((out / "comparison.json").read_text()),
     }
+
+
+def peer_host(program: Path, out: Path, port: int, samples: int, realtime: bool) -> dict:
+    out.mkdir(parents=True, exist_ok=True)
+    done = subprocess.run(
+        [
+            str(program),
+            "host",
+            "--port",
+            str(port),
+            "--samples",
+            str(samples),
+            "--out",
+            str(out / "turns.bin"),
+        ]
+        + peer_realtime(realtime, (os.cpu_count() or 1) - 1),
+        capture_output=True,
+        text=True,
+    )
+    if done.returncode != 0:
+        raise SystemExit(f"the C host failed ({done.returncode}): {done.stderr}")
+    summary = peer.last_json_line(done.stdout)
+    return {"timing": peer.host_timing(out / "turns.bin", 1e-3, summary), "comparison": None}
+
+
+ROWS = {
+    # key: (host, stand, real-time)
+    "famsim": ("famsim", "famsim", True),
+    "famsim-normal": ("famsim", "famsim", False),
+    "c": ("C", "C", True),
+    "c-host": ("C", "famsim", True),
+    "c-stand": ("famsim", "C", True),
+    "c-normal": ("C", "C", False),
+}
+"""The runs: which loop (host) against which stand, with or without real-time priority."""
+
+
+def one_run(
+    key: str, experiment: Path, gains: Path, folder: Path, duration: float, program: Path | None
+) -> dict:
+    host_kind, stand_kind, realtime = ROWS[key]
+    samples = int(round(duration / 1e-3))
+    if stand_kind == "famsim":
+        server, port = famsim_stand(experiment, duration, realtime)
+    else:
+        server, port = peer_stand(program, duration, realtime)
+    with Watch() as watch:
+        if host_kind == "famsim":
+            run = famsim_host(experiment, gains, folder / f"run-{key}", port, realtime)
+        else:
+            run = peer_host(program, folder / f"run-{key}", port, samples, realtime)
+    stand_out, stand_err = server.communicate(timeout=60)
+    run.update(watch.to_dict())
+    run.update(key=key, host=host_kind, stand_kind=stand_kind, realtime_asked=realtime)
+    run["stand"] = (
+        peer.last_json_line(stand_out)
+        if stand_kind == "C"
+        else json.loads(stand_out.strip().splitlines()[-1])
+    )
+    return run
+
+
+def idle_run(program: Path, duration: float) -> dict:
+    """The machine's own stalls: the peer's idle loop on every core at once, at the loop's
+    priority (a 1 kHz absolute sleep doing nothing: its wake-ups late by more than 100 us)."""
+    with Watch() as watch:
+        loops = [
+            subprocess.Popen(
+                [str(program), "idle", "--duration", f"{duration}", *peer_realtime(True, cpu)],
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
+            for cpu in range(os.cpu_count() or 1)
+        ]
+        cores = [peer.last_json_line(loop.communicate(timeout=duration + 30)[0]) for loop in loops]
+    return {"cores": cores, **watch.to_dict()}
 
 
 def machine() -> dict:
@@ -158,39 +291,72 @@ def us(value: float | None) -> str:
     return "-" if value is None else f"{value * 1e6:.0f}"
 
 
-def report(runs: list[dict], info: dict, duration: float) -> str:
+def steal_text(steal: list[float]) -> str:
+    return " / ".join(f"{value * 1e3:.0f}" for value in steal) or "-"
+
+
+LABELS = {"famsim": "famsim", "C": "C peer"}
+
+
+def report(runs: list[dict], idle: dict | None, info: dict, duration: float, notes: list[str]) -> str:
     lines = [
-        f"A {duration:g} s run at 1 kHz (PAM case study 1's stand and qSMC, a 0.25 Hz sine), simulator and loop "
-        f"on this machine, {info['date']}, revision {info['revision']}. Machine: {info['cpus']} CPUs, {info['cpu']}, "
-        f"{info['platform']}, Python {info['python']}. Other work may share the machine: the load averages "
-        "below say how busy it was (the simulator and the loop themselves make about 1).",
+        f"{duration:g} s runs at 1 kHz, loop and stand on this machine, {info['date']}, revision "
+        f"{info['revision']}. Machine: {info['cpus']} CPUs, {info['cpu']}, {info['platform']}, Python "
+        f"{info['python']}. famsim's stand is PAM case study 1's (its qSMC on a 0.25 Hz sine); the C peer "
+        "(`c_reference/rt_peer.c`) does the same timing work with no physics, at the same pinning "
+        "(stand cpu 0, loop the last cpu) and SCHED_FIFO priority, its turns judged by famsim's own "
+        "`timing_summary`. Other work shares the machine: the load averages (the loop and the stand "
+        "make about 1) and the steal time say how busy it was.",
         "",
-        "| | period p50 [us] | p99 [us] | max [us] | p99 error [us] | wake-up p99 [us] | compute p99 [us] "
-        "| missed deadlines | measurements late or lost | SCHED_FIFO | load (1 min) start/end |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| loop | stand | SCHED_FIFO | period p50 / p99 / max [us] | p99 error [us] | wake-up p99 [us] "
+        "| compute p99 [us] | missed deadlines (by the loop + waiting for the stand) | measurements late or lost "
+        "| stand's sends later than T/2 (clock slips) | steal cpu0 / cpu1 [ms] | load start / end |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for run in runs:
-        t = run["timing"]
-        label = "real-time asked" if run["realtime_asked"] else "`--no-realtime`"
+        t, st = run["timing"], run["stand"]
         lines.append(
-            f"| {label} | {us(t['period_p50_s'])} | {us(t['period_p99_s'])} | {us(t['period_max_s'])} | "
+            f"| {LABELS[run['host']]} | {LABELS[run['stand_kind']]} | "
+            f"{'yes' if t['realtime_priority'] else 'no'} | "
+            f"{us(t['period_p50_s'])} / {us(t['period_p99_s'])} / {us(t['period_max_s'])} | "
             f"{us(t['period_error_p99_s'])} | {us(t['wakeup_latency_p99_s'])} | {us(t['compute_p99_s'])} | "
-            f"{t['missed_deadlines']} of {t['samples']} ({t['missed_deadlines_by_the_loop']} by the loop, "
-            f"{t['missed_deadlines_waiting_for_the_stand']} waiting for the stand) | {t['measurements_missing']} | "
-            f"{'yes' if t['realtime_priority'] else 'no'} (pinned cpu {t['pinned_cpu']}) | "
-            f"{run['load'][0][0]:.2f} / {run['load'][1][0]:.2f} |"
+            f"**{t['missed_deadlines']}** of {t['samples']} ({t['missed_deadlines_by_the_loop']} + "
+            f"{t['missed_deadlines_waiting_for_the_stand']}) | {t['measurements_missing']} | "
+            f"{st.get('sends_late_over_half_period', '-')} ({st.get('clock_slips', '-')}) | "
+            f"{steal_text(run['steal_s'])} | {run['load'][0]:.2f} / {run['load'][1]:.2f} |"
         )
     lines.append("")
+    if idle is not None:
+        lines += [
+            "The machine's own stalls: the C peer's idle loop (a 1 kHz absolute `clock_nanosleep` doing "
+            f"nothing, SCHED_FIFO, pinned) on every core at once for {duration:g} s:",
+            "",
+            "| cpu | wake-ups later than 100 us | later than 1 ms | latency p50 / p99 / max [us] | steal [ms] |",
+            "|---|---|---|---|---|",
+        ]
+        for core in idle["cores"]:
+            cpu = core["cpu"]
+            steal = idle["steal_s"][cpu] * 1e3 if cpu < len(idle["steal_s"]) else float("nan")
+            lines.append(
+                f"| {cpu} | {core['wakeups_over_threshold']} of {core['turns']} | {core['wakeups_over_1ms']} | "
+                f"{us(core['latency_p50_s'])} / {us(core['latency_p99_s'])} / {us(core['latency_max_s'])} | "
+                f"{steal:.0f} |"
+            )
+        lines.append(f"\nLoad average start / end: {idle['load'][0]:.2f} / {idle['load'][1]:.2f}.")
+        lines.append("")
     for run in runs:
         c = run["comparison"]
-        label = "real-time asked" if run["realtime_asked"] else "--no-realtime"
-        notes = "; ".join(run["timing"]["scheduling_notes"]) or "none"
+        if run["stand_kind"] != "famsim" or c is None or c.get("relative_difference") is None:
+            continue
         lines.append(
-            f"- {label}: RMS error {c['stand_rms_error_m'] * 1e6:.2f} um on the stand against "
-            f"{c['simulated_rms_error_m'] * 1e6:.2f} um in famsim run ({c['relative_difference']:+.2%}); "
-            f"the simulator's clock slipped {run['stand']['clock_slips']} times; the loop moved its deadlines to "
-            f"the stand's clock {run['timing']['deadlines_moved_to_the_stand_clock']} times; scheduling notes: {notes}."
+            f"- famsim against famsim's stand, SCHED_FIFO {'asked' if run['realtime_asked'] else 'not asked'}: "
+            f"RMS error {c['stand_rms_error_m'] * 1e6:.2f} um on the stand against "
+            f"{c['simulated_rms_error_m'] * 1e6:.2f} um in famsim run ({c['relative_difference']:+.2%}); the "
+            f"loop moved its deadlines to the stand's clock {run['timing']['deadlines_moved_to_the_stand_clock']} "
+            f"times; the stand's sends were late by up to {run['stand'].get('send_lateness_max_s', 0) * 1e3:.1f} ms."
         )
+    for note in notes:
+        lines.append(f"- {note}")
     return "\n".join(lines)
 
 
@@ -207,27 +373,53 @@ def update_readme(text: str) -> None:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--duration", type=float, default=60.0, help="seconds of each run (default 60)")
-    parser.add_argument("--only", choices=("realtime", "normal"), default=None, help="one of the two runs")
+    parser.add_argument(
+        "--only",
+        default=",".join([*ROWS, "idle"]),
+        help=f"comma-separated runs, of {', '.join([*ROWS, 'idle'])} (default all)",
+    )
     parser.add_argument(
         "--update-readme", action="store_true", help="rewrite this section of benchmarks/README.md"
     )
+    parser.add_argument("--json", type=Path, default=None, help="also write every run's numbers here")
     args = parser.parse_args(argv)
+    wanted = [key.strip() for key in args.only.split(",") if key.strip()]
+    unknown = [key for key in wanted if key not in ROWS and key != "idle"]
+    if unknown:
+        parser.error(f"--only: unknown runs {unknown}; choose among {', '.join([*ROWS, 'idle'])}")
     info = machine()
-    runs = []
+    runs, idle, notes = [], None, []
     with tempfile.TemporaryDirectory() as temporary:
         folder = Path(temporary)
         experiment = experiment_file(folder, args.duration)
         gains = gains_file(folder, experiment)
-        for realtime in (True, False):
-            if args.only is not None and (args.only == "realtime") != realtime:
+        program = None
+        try:
+            program = peer.build(folder)
+        except RuntimeError as error:
+            notes.append(f"the C peer was skipped: {error}")
+        for key in wanted:
+            if key == "idle" or "C" in ROWS[key][:2]:
+                if program is None:
+                    continue
+            if key == "idle":
+                print(
+                    f"the machine's own stalls: {args.duration:g} s of the idle loop on every core",
+                    flush=True,
+                )
+                idle = idle_run(program, args.duration)
                 continue
+            host, stand, realtime = ROWS[key]
             print(
-                f"running {args.duration:g} s {'with' if realtime else 'without'} real-time priority",
+                f"running {args.duration:g} s: {host} loop, {stand} stand, "
+                f"{'with' if realtime else 'without'} real-time priority",
                 flush=True,
             )
-            runs.append(one_run(experiment, gains, folder / f"run-{realtime}", args.duration, realtime))
-    text = report(runs, info, args.duration)
+            runs.append(one_run(key, experiment, gains, folder, args.duration, program))
+    text = report(runs, idle, info, args.duration, notes)
     print(text)
+    if args.json is not None:
+        args.json.write_text(json.dumps({"machine": info, "runs": runs, "idle": idle}, indent=1, default=str))
     if args.update_readme:
         update_readme(text)
         print(f"\nwrote the real-time section of {README}")

@@ -7,8 +7,17 @@ import os
 import sys
 
 import numpy as np
+import pytest
 
-from famsim.hardware.realtime import CPU_DMA_LATENCY, release_realtime, request_realtime, timing_summary
+from famsim.hardware.realtime import (
+    CPU_DMA_LATENCY,
+    lower_this_thread,
+    missed_episodes,
+    release_realtime,
+    request_realtime,
+    thread_usage,
+    timing_summary,
+)
 
 
 def _latency_bound_us() -> int | None:
@@ -69,3 +78,51 @@ def test_timing_tells_the_loops_own_late_commands_from_those_that_waited_for_the
     assert timing["missed_deadlines_by_the_loop"] == 1
     assert timing["missed_deadlines_waiting_for_the_stand"] == 1
     assert timing["wakeup_latency_p50_s"] == np.percentile([10e-6, 600e-6, 10e-6, 200e-6], 50)
+    assert timing["missed_deadline_episodes"] == 1 and timing["longest_missed_run"] == 2  # samples 1 and 2
+
+
+def test_missed_deadlines_are_counted_as_runs_of_consecutive_late_samples():
+    late = np.array([0, 1, 1, 1, 0, 0, 1, 0, 1, 1], dtype=bool)
+    assert missed_episodes(late) == {"missed_deadline_episodes": 3, "longest_missed_run": 3}
+    assert missed_episodes(np.ones(5, dtype=bool)) == {"missed_deadline_episodes": 1, "longest_missed_run": 5}
+    assert missed_episodes(np.zeros(5, dtype=bool))["missed_deadline_episodes"] == 0
+
+
+def test_a_helper_thread_of_a_fifo_loop_runs_one_notch_below_it():
+    """The log's thread inherits the loop's SCHED_FIFO priority and lowers itself below it;
+    a thread of a normal process is left alone. Skipped where SCHED_FIFO is refused."""
+    import threading
+
+    seen: dict = {}
+
+    def helper() -> None:
+        seen["lowered"] = lower_this_thread()
+        seen["policy"] = os.sched_getscheduler(0)
+        seen["priority"] = os.sched_getparam(0).sched_priority
+
+    thread = threading.Thread(target=helper)
+    thread.start()
+    thread.join()
+    assert seen == {"lowered": False, "policy": os.SCHED_OTHER, "priority": 0}
+    scheduling = request_realtime(True)
+    try:
+        if not scheduling.realtime_priority:
+            pytest.skip("SCHED_FIFO refused here")
+        thread = threading.Thread(target=helper)
+        thread.start()
+        thread.join()
+        assert seen["lowered"] and seen["policy"] == os.SCHED_FIFO
+        assert 0 < seen["priority"] < os.sched_getparam(0).sched_priority
+    finally:
+        release_realtime(scheduling)
+
+
+def test_the_loops_thread_usage_counts_its_page_faults():
+    import mmap
+
+    with mmap.mmap(-1, 4 << 20) as fresh:  # anonymous memory never touched: a fault per page
+        before = thread_usage()
+        for offset in range(0, 4 << 20, mmap.PAGESIZE):
+            fresh[offset] = 1
+        after = thread_usage()
+    assert after[0] - before[0] >= 2  # even as 2 MiB huge pages

@@ -48,7 +48,13 @@ from famsim.experiments.joint import (
 )
 from famsim.files import atomic_write_bytes, atomic_write_text, column_name, write_csv, write_json
 from famsim.hardware import protocol as wire
-from famsim.hardware.realtime import quieter_interpreter, release_realtime, request_realtime
+from famsim.hardware.realtime import (
+    quieter_interpreter,
+    release_realtime,
+    request_realtime,
+    thread_usage,
+    usage_entries,
+)
 from famsim.hardware.run import RingLog, run_status, run_timing, timing_figure, timing_lines
 from famsim.hardware.stand import HardwareStand
 from famsim.rigs import joint_loop
@@ -362,6 +368,7 @@ def run_joint_on_stand(
     missing = 0
     previous = (0.0, 0.0)
     rate_step = limits.command_rate_max * period
+    usage_before = thread_usage()
     try:
         for k in range(turns):
             if k > 0:
@@ -445,6 +452,7 @@ def run_joint_on_stand(
     except wire.ProtocolError as error:
         reason = protocol_error = str(error)
     finally:
+        usage_after = thread_usage()
         stand.vent(stop=True)
         stand.close()
         sys.setswitchinterval(switch)
@@ -454,6 +462,7 @@ def run_joint_on_stand(
         trace = log.close()
     rows = trace.shape[0]
     timing = run_timing(trace, J_FRESH, (wake, deadline, ready, sent), period, scheduling, stand, log)
+    timing.update(usage_entries(usage_before, usage_after))
     result = _result_from_trace(trace, period, reason)
     status = run_status(reason, protocol_error)
     limit = min(controller.limit, spec.rig.flexor.valve.max_command, spec.rig.extensor.valve.max_command)

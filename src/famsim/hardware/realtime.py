@@ -33,6 +33,10 @@ SPIN_NS = 300_000
 """[ns] how long before a deadline :func:`wait_until` stops sleeping and spins."""
 FIFO_PRIORITY = 50
 """SCHED_FIFO priority asked for (1-99; below the kernel's own threads at 99)."""
+HELPER_PRIORITY = 1
+"""SCHED_FIFO priority of a real-time loop's helper thread (its log): below the loop's, so
+that the loop preempts it the moment it wakes, above every normal process, so that none
+preempts it while it holds the interpreter's lock the loop is about to need."""
 CPU_DMA_LATENCY = "/dev/cpu_dma_latency"
 """The PM QoS file through which a process bounds the cores' wake-up latency (Linux)."""
 
@@ -154,6 +158,47 @@ def release_realtime(scheduling: Scheduling) -> None:
             pass
 
 
+def lower_this_thread() -> bool:
+    """Run the calling thread (a loop's helper) at :data:`HELPER_PRIORITY` when it inherited
+    the loop's SCHED_FIFO; True when it did.
+
+    A thread made by a SCHED_FIFO loop inherits its priority, and two threads of equal FIFO
+    priority on one core never preempt each other: the loop, waking at its deadline, waited
+    for the helper to finish (or block) whatever it was doing, and the helper, waking while
+    the loop computed, forced the interpreter's lock from it after the switch interval. One
+    priority lower, the helper runs only while the loop sleeps, and the loop takes the lock
+    back within the switch interval (:func:`quieter_interpreter`)."""
+    if not hasattr(os, "sched_getscheduler") or os.sched_getscheduler(0) != os.SCHED_FIFO:
+        return False
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(HELPER_PRIORITY))
+    except OSError:
+        return False
+    return True
+
+
+def thread_usage() -> tuple[int, int, int]:
+    """The calling thread's page faults (minor and major) and its voluntary and involuntary
+    context switches so far; zeros where the system cannot say (for timing.json)."""
+    try:
+        import resource
+
+        usage = resource.getrusage(resource.RUSAGE_THREAD)
+    except (ImportError, AttributeError, OSError):
+        return (0, 0, 0)
+    return (usage.ru_minflt + usage.ru_majflt, usage.ru_nvcsw, usage.ru_nivcsw)
+
+
+def usage_entries(before: tuple[int, int, int], after: tuple[int, int, int]) -> dict:
+    """timing.json's entries of what the loop's thread went through between ``before`` and
+    ``after`` (:func:`thread_usage`)."""
+    return {
+        "loop_page_faults": after[0] - before[0],
+        "loop_voluntary_switches": after[1] - before[1],
+        "loop_involuntary_switches": after[2] - before[2],
+    }
+
+
 def quieter_interpreter() -> float:
     """Make the interpreter hand the GIL back to a waking loop within 0.1 ms (not its 5 ms
     default): the log's drain thread must not hold the loop past its deadline. Returns the
@@ -161,6 +206,19 @@ def quieter_interpreter() -> float:
     previous = sys.getswitchinterval()
     sys.setswitchinterval(1e-4)
     return previous
+
+
+def missed_episodes(late: np.ndarray) -> dict:
+    """How the missed deadlines came: ``missed_deadline_episodes``, the runs of consecutive
+    late samples, and ``longest_missed_run`` [samples]. One stall of the loop (or of the
+    machine under it) of ``n`` periods makes about ``n`` missed deadlines in a row: the count
+    of episodes says how often the loop was held up, the count of misses for how long."""
+    late = np.asarray(late, dtype=bool)
+    if late.size == 0 or not late.any():
+        return {"missed_deadline_episodes": 0, "longest_missed_run": 0}
+    edges = np.diff(np.concatenate(([0], late.astype(np.int8), [0])))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    return {"missed_deadline_episodes": int(starts.size), "longest_missed_run": int((ends - starts).max())}
 
 
 def timing_summary(
@@ -204,6 +262,7 @@ def timing_summary(
                 "missed_deadlines": int(np.count_nonzero(late)),
                 "missed_deadlines_by_the_loop": int(np.count_nonzero(late & own)),
                 "missed_deadlines_waiting_for_the_stand": int(np.count_nonzero(late & ~own)),
+                **missed_episodes(late),
             }
         )
     else:
@@ -222,6 +281,7 @@ def timing_summary(
         result["missed_deadlines"] = 0
         result["missed_deadlines_by_the_loop"] = 0
         result["missed_deadlines_waiting_for_the_stand"] = 0
+        result.update(missed_episodes(np.zeros(0, dtype=bool)))
     result["missed_deadline_rule"] = (
         f"the command left more than {miss_fraction:g} of a sample period after its deadline"
     )

@@ -48,10 +48,13 @@ from famsim.experiments.spec import ExperimentSpec, LawRun, TrajectorySpec
 from famsim.files import atomic_write_bytes, column_name, write_csv, write_json
 from famsim.hardware import protocol as wire
 from famsim.hardware.realtime import (
+    lower_this_thread,
     quieter_interpreter,
     release_realtime,
     request_realtime,
+    thread_usage,
     timing_summary,
+    usage_entries,
 )
 from famsim.hardware.stand import HardwareStand
 from famsim.simulate import Status
@@ -198,6 +201,7 @@ class RingLog:
         self.drained = 0
         self.streamed = 0  # stand samples up to here are in log.csv
         self.overrun = 0
+        self.lowered = False  # the thread runs below the loop's SCHED_FIFO priority
         self.stand = stand
         self.drain_period = drain_period
         self.path = stream
@@ -219,6 +223,7 @@ class RingLog:
         self.written += 1
 
     def _drain_loop(self) -> None:
+        self.lowered = lower_this_thread()  # one notch below the loop it inherited its priority from
         while not self._stop.wait(self.drain_period):
             self._drain(final=False)
         self._drain(final=True)
@@ -333,6 +338,7 @@ def run_on_stand(
     previous_command = 0.0
     rate_step = limits.command_rate_max * period
     k = 0
+    usage_before = thread_usage()
     try:
         for k in range(turns):
             if k > 0:
@@ -409,6 +415,7 @@ def run_on_stand(
     except wire.ProtocolError as error:
         reason = protocol_error = str(error)
     finally:
+        usage_after = thread_usage()
         stand.vent(stop=True)
         stand.close()
         sys.setswitchinterval(switch)
@@ -418,6 +425,7 @@ def run_on_stand(
         trace = log.close()
     rows = trace.shape[0]
     timing = run_timing(trace, T_FRESH, (wake, deadline, ready, sent), period, scheduling, stand, log)
+    timing.update(usage_entries(usage_before, usage_after))
     result = _result_from_trace(trace, period, reason)
     status = run_status(reason, protocol_error)
     metrics = (
@@ -454,6 +462,7 @@ def run_timing(
     timing = timing_summary(wake, deadline, ready, sent, period, scheduling)
     timing["deadlines_moved_to_the_stand_clock"] = stand.resynchronized
     timing["log_rows_lost"] = log.overrun
+    timing["log_thread_below_the_loop"] = log.lowered
     timing["measurements_missing"] = int(np.count_nonzero(trace[:, fresh_column] == 0.0)) if rows else 0
     timing["measurements_out_of_order"] = stand.stale_dropped
     return timing

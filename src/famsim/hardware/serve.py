@@ -45,7 +45,7 @@ from typing import NamedTuple, Protocol
 import numpy as np
 
 from famsim.hardware import protocol as wire
-from famsim.hardware.realtime import release_realtime, request_realtime
+from famsim.hardware.realtime import release_realtime, request_realtime, thread_usage, usage_entries
 from famsim.params import PlantParameters
 from famsim.signal import SensorSettings
 from famsim.stand import SimulatedStand, StandStopped
@@ -306,6 +306,13 @@ class StandSimulator:
             "vent_time_s": None,
             "ended_by": None,
             "clock_slips": 0,
+            # how late the stand itself sent its samples (its clock, not lockstep): the share of
+            # a host's late measurements that is the simulator's own
+            "sends_late_over_100us": 0,
+            "sends_late_over_half_period": 0,
+            "send_lateness_max_s": 0.0,
+            "rig_step_max_s": 0.0,  # the longest integration of one sample (Python and compiled)
+            "rig_steps_over_half_period": 0,
             "lockstep": settings.lockstep,
         }
         self.host: tuple | None = None
@@ -425,9 +432,11 @@ class StandSimulator:
             self.summary["ended_by"] = f"no host said hello within {s.idle_timeout:g} s"
             return self.summary
         scheduling = request_realtime(s.realtime, cpu=0)
+        usage_before = thread_usage()
         try:
             self._run()
         finally:
+            self.summary.update(usage_entries(usage_before, thread_usage()))
             release_realtime(scheduling)
             self.summary["realtime_priority"] = scheduling.realtime_priority
             self.summary["shallow_idle"] = scheduling.shallow_idle
@@ -450,6 +459,8 @@ class StandSimulator:
         start_ns = time.monotonic_ns()
         k = 0
         lockstep_timeout_ns = int(s.command_timeout * 1e9)
+        deadline = start_ns
+        half_period_ns = period_ns // 2
         while True:
             waited_out = False
             if s.lockstep and k > 0 and not vented:
@@ -527,6 +538,8 @@ class StandSimulator:
                 # sent now, before the rig is integrated over the sample (which takes a good part of
                 # the host's 0.25-period phase): not at the next wait's first flush
                 self._flush()
+                if not s.lockstep:
+                    self._count_lateness(time.monotonic_ns() - deadline, half_period_ns)
             self.summary["samples"] = k + 1
             self.summary.update(rig.final())
             if stop:
@@ -539,6 +552,7 @@ class StandSimulator:
                 self.summary["ended_by"] = "no command for 1 s after venting: the host is gone"
                 break
             if not rig_status:
+                step_start = time.monotonic_ns()
                 try:
                     reading = rig.step(applied)
                 except RigStopped as error:
@@ -547,8 +561,22 @@ class StandSimulator:
                     if not vented:
                         vented = True
                         self._vented(k, f"the rig stopped: {error}", reading.pressure[:muscles])
+                step_ns = time.monotonic_ns() - step_start
+                if step_ns > half_period_ns:
+                    self.summary["rig_steps_over_half_period"] += 1
+                if step_ns * 1e-9 > self.summary["rig_step_max_s"]:
+                    self.summary["rig_step_max_s"] = step_ns * 1e-9
             k += 1
         self._flush_all()
+
+    def _count_lateness(self, late_ns: int, half_period_ns: int) -> None:
+        summary = self.summary
+        if late_ns > 100_000:
+            summary["sends_late_over_100us"] += 1
+            if late_ns > half_period_ns:
+                summary["sends_late_over_half_period"] += 1
+            if late_ns * 1e-9 > summary["send_lateness_max_s"]:
+                summary["send_lateness_max_s"] = late_ns * 1e-9
 
     def _vented(self, sample: int, reason: str, pressures: tuple[float, ...]) -> None:
         """Record the vent; ``pressures`` [Pa] the channels' at it (a slider's one as a number)."""
