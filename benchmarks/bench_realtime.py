@@ -291,6 +291,26 @@ def us(value: float | None) -> str:
     return "-" if value is None else f"{value * 1e6:.0f}"
 
 
+def simultaneous_stalls(cores: list[dict]) -> tuple[int, int]:
+    """How many of the first core's stalls over 1 ms overlapped one of the second's, of how many."""
+    if len(cores) < 2:
+        return (0, len(cores[0]["stalls_over_1ms_ns"]) if cores else 0)
+    first, second = (sorted(core["stalls_over_1ms_ns"]) for core in cores[:2])
+    overlapping = sum(
+        any(start < other + other_length and other < start + length for other, other_length in second)
+        for start, length in first
+    )
+    return (overlapping, len(first))
+
+
+def episodes(timing: dict) -> str:
+    """Runs of consecutive missed deadlines (timing.json of a famsim older than the entry: recounted
+    as '-')."""
+    if "missed_deadline_episodes" not in timing:
+        return "-"
+    return f"{timing['missed_deadline_episodes']} ({timing['longest_missed_run']})"
+
+
 def steal_text(steal: list[float]) -> str:
     return " / ".join(f"{value * 1e3:.0f}" for value in steal) or "-"
 
@@ -308,20 +328,21 @@ def report(runs: list[dict], idle: dict | None, info: dict, duration: float, not
         "`timing_summary`. Other work shares the machine: the load averages (the loop and the stand "
         "make about 1) and the steal time say how busy it was.",
         "",
-        "| loop | stand | SCHED_FIFO | period p50 / p99 / max [us] | p99 error [us] | wake-up p99 [us] "
-        "| compute p99 [us] | missed deadlines (by the loop + waiting for the stand) | measurements late or lost "
-        "| stand's sends later than T/2 (clock slips) | steal cpu0 / cpu1 [ms] | load start / end |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| round | loop | stand | SCHED_FIFO | period p50 / p99 / max [us] | p99 error [us] | wake-up p99 [us] "
+        "| compute p99 [us] | missed deadlines (by the loop + waiting for the stand) | episodes (longest) "
+        "| measurements late or lost | stand's sends later than T/2 (clock slips) | steal cpu0 / cpu1 [ms] "
+        "| load start / end |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for run in runs:
         t, st = run["timing"], run["stand"]
         lines.append(
-            f"| {LABELS[run['host']]} | {LABELS[run['stand_kind']]} | "
+            f"| {run.get('round', 1)} | {LABELS[run['host']]} | {LABELS[run['stand_kind']]} | "
             f"{'yes' if t['realtime_priority'] else 'no'} | "
             f"{us(t['period_p50_s'])} / {us(t['period_p99_s'])} / {us(t['period_max_s'])} | "
             f"{us(t['period_error_p99_s'])} | {us(t['wakeup_latency_p99_s'])} | {us(t['compute_p99_s'])} | "
             f"**{t['missed_deadlines']}** of {t['samples']} ({t['missed_deadlines_by_the_loop']} + "
-            f"{t['missed_deadlines_waiting_for_the_stand']}) | {t['measurements_missing']} | "
+            f"{t['missed_deadlines_waiting_for_the_stand']}) | {episodes(t)} | {t['measurements_missing']} | "
             f"{st.get('sends_late_over_half_period', '-')} ({st.get('clock_slips', '-')}) | "
             f"{steal_text(run['steal_s'])} | {run['load'][0]:.2f} / {run['load'][1]:.2f} |"
         )
@@ -342,7 +363,12 @@ def report(runs: list[dict], idle: dict | None, info: dict, duration: float, not
                 f"{us(core['latency_p50_s'])} / {us(core['latency_p99_s'])} / {us(core['latency_max_s'])} | "
                 f"{steal:.0f} |"
             )
-        lines.append(f"\nLoad average start / end: {idle['load'][0]:.2f} / {idle['load'][1]:.2f}.")
+        together = simultaneous_stalls(idle["cores"])
+        lines.append(
+            f"\nLoad average start / end: {idle['load'][0]:.2f} / {idle['load'][1]:.2f}. Of the stalls over 1 ms, "
+            f"{together[0]} of cpu 0's overlapped one of cpu 1's ({together[1]} of cpu 0's in all): "
+            "the whole machine held at once, as when the hypervisor does not run it."
+        )
         lines.append("")
     for run in runs:
         c = run["comparison"]
@@ -382,6 +408,9 @@ def main(argv: list[str] | None = None) -> int:
         "--update-readme", action="store_true", help="rewrite this section of benchmarks/README.md"
     )
     parser.add_argument("--json", type=Path, default=None, help="also write every run's numbers here")
+    parser.add_argument(
+        "--rounds", type=int, default=1, help="times the runs are repeated, interleaved (default 1)"
+    )
     args = parser.parse_args(argv)
     wanted = [key.strip() for key in args.only.split(",") if key.strip()]
     unknown = [key for key in wanted if key not in ROWS and key != "idle"]
@@ -398,24 +427,25 @@ def main(argv: list[str] | None = None) -> int:
             program = peer.build(folder)
         except RuntimeError as error:
             notes.append(f"the C peer was skipped: {error}")
-        for key in wanted:
-            if key == "idle" or "C" in ROWS[key][:2]:
-                if program is None:
+        for round_ in range(1, args.rounds + 1):
+            for key in wanted:
+                if key == "idle" or "C" in ROWS[key][:2]:
+                    if program is None:
+                        continue
+                if key == "idle":
+                    if idle is None:  # once: the machine, not a round's comparison
+                        print(f"the machine's own stalls: {args.duration:g} s of the idle loop", flush=True)
+                        idle = idle_run(program, args.duration)
                     continue
-            if key == "idle":
+                host, stand, realtime = ROWS[key]
                 print(
-                    f"the machine's own stalls: {args.duration:g} s of the idle loop on every core",
+                    f"round {round_}, {args.duration:g} s: {host} loop, {stand} stand, "
+                    f"{'with' if realtime else 'without'} real-time priority",
                     flush=True,
                 )
-                idle = idle_run(program, args.duration)
-                continue
-            host, stand, realtime = ROWS[key]
-            print(
-                f"running {args.duration:g} s: {host} loop, {stand} stand, "
-                f"{'with' if realtime else 'without'} real-time priority",
-                flush=True,
-            )
-            runs.append(one_run(key, experiment, gains, folder, args.duration, program))
+                run = one_run(key, experiment, gains, folder / f"round-{round_}", args.duration, program)
+                run["round"] = round_
+                runs.append(run)
     text = report(runs, idle, info, args.duration, notes)
     print(text)
     if args.json is not None:

@@ -23,7 +23,11 @@
  *       timing.json from them with famsim's own timing_summary, the same definitions.
  *   rt_peer idle [--cpu C] [--fifo PRIO] [--duration S] [--threshold-us U]
  *       cyclictest-like: a 1 kHz absolute clock_nanosleep loop doing nothing; the wake-up
- *       latency of each turn, the turns later than U us (default 100); one JSON line.
+ *       latency of each turn, the turns later than U us (default 100), and each stall over 1 ms
+ *       (when it began [ns of CLOCK_MONOTONIC], how long [ns]); one JSON line.
+ *
+ * With --fifo, every mode also locks its memory and, as famsim does, holds /dev/cpu_dma_latency
+ * at 0 (the cores kept out of deep idle states) unless given --shallow-idle 0.
  *
  * Loopback only (127.0.0.1). Build: cc -O2 -o rt_peer rt_peer.c (Linux; -lm not needed).
  */
@@ -76,6 +80,8 @@ static int64_t wait_until(int64_t deadline, int64_t spin_ns) {
     return now;
 }
 
+static int shallow_idle = 1; /* --shallow-idle 0: leave the cores' idle states alone */
+
 /* pin to cpu, SCHED_FIFO at prio (0: normal scheduler), lock memory; notes to stderr */
 static int realtime(int cpu, int prio) {
     int granted = 0;
@@ -94,9 +100,11 @@ static int realtime(int cpu, int prio) {
         if (mlockall(MCL_CURRENT | MCL_FUTURE) != 0) perror("rt_peer: mlockall");
         /* as famsim's request_realtime: the cores held out of deep idle states (PM QoS), the
          * file kept open for the process's life */
-        int fd = open("/dev/cpu_dma_latency", O_WRONLY);
-        int32_t zero = 0;
-        if (fd < 0 || write(fd, &zero, sizeof zero) != sizeof zero) perror("rt_peer: /dev/cpu_dma_latency");
+        if (shallow_idle) {
+            int fd = open("/dev/cpu_dma_latency", O_WRONLY);
+            int32_t zero = 0;
+            if (fd < 0 || write(fd, &zero, sizeof zero) != sizeof zero) perror("rt_peer: /dev/cpu_dma_latency");
+        }
     }
     return granted;
 }
@@ -314,6 +322,8 @@ static int idle(int cpu, int prio, double duration, double threshold_us) {
     int64_t *latency = calloc((size_t)turns, sizeof(int64_t));
     if (!latency) return 2;
     memset(latency, 0, (size_t)turns * sizeof(int64_t));
+    enum { KEPT = 2000 };
+    static int64_t stall_at[KEPT], stall_ns[KEPT]; /* the stalls over 1 ms: when, how long */
     int64_t threshold = (int64_t)(threshold_us * 1e3), start = now_ns() + PERIOD_NS;
     for (int64_t k = 0; k < turns; k++) {
         int64_t deadline = start + k * PERIOD_NS;
@@ -321,7 +331,10 @@ static int idle(int cpu, int prio, double duration, double threshold_us) {
         int64_t l = now_ns() - deadline;
         latency[k] = l;
         if (l > threshold) over++;
-        if (l > PERIOD_NS) over_1ms++;
+        if (l > PERIOD_NS) {
+            if (over_1ms < KEPT) { stall_at[over_1ms] = deadline; stall_ns[over_1ms] = l; }
+            over_1ms++;
+        }
         if (l > max_latency) max_latency = l;
     }
     /* p99 by counting: latencies into 1 us bins up to 100 ms */
@@ -338,9 +351,13 @@ static int idle(int cpu, int prio, double duration, double threshold_us) {
     }
     printf("{\"program\": \"rt_peer idle\", \"cpu\": %d, \"turns\": %lld, \"threshold_s\": %.9f, "
            "\"wakeups_over_threshold\": %lld, \"wakeups_over_1ms\": %lld, \"latency_p50_s\": %.9f, "
-           "\"latency_p99_s\": %.9f, \"latency_max_s\": %.9f, \"realtime_priority\": %s}\n",
+           "\"latency_p99_s\": %.9f, \"latency_max_s\": %.9f, \"realtime_priority\": %s, "
+           "\"stalls_over_1ms_ns\": [",
            cpu, (long long)turns, threshold * 1e-9, (long long)over, (long long)over_1ms, p50 * 1e-6, p99 * 1e-6,
            max_latency * 1e-9, granted ? "true" : "false");
+    for (int64_t i = 0; i < over_1ms && i < KEPT; i++)
+        printf("%s[%lld, %lld]", i ? ", " : "", (long long)stall_at[i], (long long)stall_ns[i]);
+    printf("]}\n");
     return 0;
 }
 
@@ -357,6 +374,7 @@ int main(int argc, char **argv) {
     }
     int cpu = atoi(option(argc, argv, "--cpu", "-1"));
     int prio = atoi(option(argc, argv, "--fifo", "0"));
+    shallow_idle = atoi(option(argc, argv, "--shallow-idle", "1"));
     if (strcmp(argv[1], "stand") == 0)
         return stand(atoi(option(argc, argv, "--port", "0")), cpu, prio, atof(option(argc, argv, "--duration", "65")),
                      atof(option(argc, argv, "--command-timeout", "1")));
