@@ -330,7 +330,7 @@ def report(runs: list[dict], idle: dict | None, info: dict, duration: float, not
         "",
         "| round | loop | stand | SCHED_FIFO | period p50 / p99 / max [us] | p99 error [us] | wake-up p99 [us] "
         "| compute p99 [us] | missed deadlines (by the loop + waiting for the stand) | episodes (longest) "
-        "| measurements late or lost | stand's sends later than T/2 (clock slips) | steal cpu0 / cpu1 [ms] "
+        "| measurements late or lost | stand's send lateness p50 / p99 [us], sends later than T/2 (clock slips) | steal cpu0 / cpu1 [ms] "
         "| load start / end |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
@@ -343,6 +343,7 @@ def report(runs: list[dict], idle: dict | None, info: dict, duration: float, not
             f"{us(t['period_error_p99_s'])} | {us(t['wakeup_latency_p99_s'])} | {us(t['compute_p99_s'])} | "
             f"**{t['missed_deadlines']}** of {t['samples']} ({t['missed_deadlines_by_the_loop']} + "
             f"{t['missed_deadlines_waiting_for_the_stand']}) | {episodes(t)} | {t['measurements_missing']} | "
+            f"{us(st.get('send_lateness_p50_s'))} / {us(st.get('send_lateness_p99_s'))}, "
             f"{st.get('sends_late_over_half_period', '-')} ({st.get('clock_slips', '-')}) | "
             f"{steal_text(run['steal_s'])} | {run['load'][0]:.2f} / {run['load'][1]:.2f} |"
         )

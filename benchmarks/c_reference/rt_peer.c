@@ -131,6 +131,11 @@ static int loopback_socket(int port, int bind_port) {
     return s;
 }
 
+static int by_value(const void *a, const void *b) {
+    int64_t x = *(const int64_t *)a, y = *(const int64_t *)b;
+    return (x > y) - (x < y);
+}
+
 /* ---- the stand --------------------------------------------------------------------------- */
 static int stand(int port, int cpu, int prio, double duration, double command_timeout) {
     int s = loopback_socket(0, port);
@@ -147,6 +152,9 @@ static int stand(int port, int cpu, int prio, double duration, double command_ti
     if (recvfrom(s, in, sizeof in, 0, (struct sockaddr *)&host, &host_len) < 0) return 2;
     int granted = realtime(cpu, prio);
     int64_t samples = (int64_t)(duration * 1e9 / PERIOD_NS);
+    int64_t *lateness_of = calloc((size_t)samples + 1, sizeof(int64_t));
+    if (!lateness_of) return 2;
+    memset(lateness_of, 0, ((size_t)samples + 1) * sizeof(int64_t)); /* touched now, not in the loop */
     int64_t timeout_samples = (int64_t)(command_timeout * 1e9 / PERIOD_NS);
     int64_t start = now_ns(), slips = 0, late_100us = 0, late_half = 0, max_late = 0;
     int64_t last_command = 0, k = 0;
@@ -191,6 +199,7 @@ static int stand(int port, int cpu, int prio, double duration, double command_ti
         put_f64(out + 64, applied);
         sendto(s, out, sizeof out, 0, (struct sockaddr *)&host, host_len);
         int64_t lateness = sent - deadline;
+        lateness_of[k] = lateness;
         if (lateness > max_late) max_late = lateness;
         if (lateness > 100000) late_100us++;
         if (lateness > PERIOD_NS / 2) late_half++;
@@ -199,10 +208,15 @@ static int stand(int port, int cpu, int prio, double duration, double command_ti
         pressure += 1e-3 * (3e5 + 1e4 * applied - pressure);
         if (vented && k - last_command > 1000) break;
     }
-    printf("{\"program\": \"rt_peer stand\", \"samples\": %lld, \"clock_slips\": %lld, "
+    qsort(lateness_of, (size_t)k, sizeof(int64_t), by_value);
+    printf("{\"program\": \"rt_peer stand\", \"send_lateness_p50_s\": %.9f, \"send_lateness_p99_s\": %.9f, "
+           "\"samples\": %lld, \"clock_slips\": %lld, ",
+           k ? lateness_of[k / 2] * 1e-9 : 0.0, k ? lateness_of[(k * 99) / 100] * 1e-9 : 0.0, (long long)k,
+           (long long)slips);
+    printf(
            "\"sends_late_over_100us\": %lld, \"sends_late_over_half_period\": %lld, "
            "\"send_lateness_max_s\": %.9f, \"realtime_priority\": %s, \"vented\": %s}\n",
-           (long long)k, (long long)slips, (long long)late_100us, (long long)late_half, max_late * 1e-9,
+           (long long)late_100us, (long long)late_half, max_late * 1e-9,
            granted ? "true" : "false", vented ? "true" : "false");
     return 0;
 }

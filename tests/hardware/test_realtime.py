@@ -32,6 +32,17 @@ def _latency_bound_us() -> int | None:
         os.close(descriptor)
 
 
+def _locked_kib() -> int | None:
+    """The process's locked memory [KiB] (VmLck), or None where /proc cannot say."""
+    try:
+        for line in open("/proc/self/status", encoding="ascii"):
+            if line.startswith("VmLck:"):
+                return int(line.split()[1])
+    except OSError:
+        pass
+    return None
+
+
 def test_a_run_holds_the_idle_states_and_the_collector_and_gives_them_back():
     before = _latency_bound_us()
     affinity = os.sched_getaffinity(0)
@@ -43,9 +54,15 @@ def test_a_run_holds_the_idle_states_and_the_collector_and_gives_them_back():
             assert _latency_bound_us() == 0
         else:  # refused: the notes say so, naming the file
             assert any(CPU_DMA_LATENCY in note for note in scheduling.notes), scheduling.notes
+        locked = _locked_kib()
+        if scheduling.memory_locked:
+            assert locked is None or locked > 0
+        else:
+            assert any("mlockall" in note for note in scheduling.notes), scheduling.notes
     finally:
         release_realtime(scheduling)
     assert gc.isenabled() and gc.get_freeze_count() == 0
+    assert _locked_kib() in (None, 0)
     assert _latency_bound_us() == before
     assert os.sched_getaffinity(0) == affinity
     assert os.sched_getscheduler(0) == os.SCHED_OTHER

@@ -339,10 +339,8 @@ def run_joint_on_stand(
         header=",".join(JOINT_LOG_COLUMNS) + "\n",
         line=_log_line(spec),
     )
-    wake = np.zeros(turns, dtype=np.int64)
-    deadline = np.zeros(turns, dtype=np.int64)
-    ready = np.zeros(turns, dtype=np.int64)
-    sent = np.zeros(turns, dtype=np.int64)
+    # the loop's times, written now (np.full, not np.zeros): no page of them first touched in the loop
+    wake, deadline, ready, sent = (np.full(turns, 0, dtype=np.int64) for _ in range(4))
     signalled: list[str] = []
 
     def on_signal(number: int, frame: object) -> None:  # noqa: ARG001

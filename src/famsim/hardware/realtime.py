@@ -16,11 +16,20 @@ Two more things a sleeping loop loses time to, both held off for the run when al
   real-time control stacks do; it is released when the file is closed;
 - Python's cyclic garbage collector, whose full collections stop the interpreter for
   milliseconds: it is frozen (:func:`gc.freeze`) and disabled for the run. The loop allocates
-  little, and only reference-counted objects.
+  little, and only reference-counted objects;
+- page faults: memory the process has mapped but never touched (``np.zeros`` of the loop's
+  arrays, a ring buffer's later rows) is only given pages when first written, inside the
+  loop; on a virtual machine whose free memory is handed back to the hypervisor each such
+  fault is a trip to it. ``mlockall(MCL_CURRENT | MCL_FUTURE)`` makes every page resident
+  now and every later allocation resident when made (as ``cyclictest`` and real-time stacks
+  do; it needs CAP_IPC_LOCK or a large enough ``ulimit -l``, and costs the process's whole
+  mapped size in resident memory, some 0.4 GB for famsim with numba); it is undone after the
+  run.
 """
 
 from __future__ import annotations
 
+import ctypes
 import gc
 import os
 import sys
@@ -37,6 +46,7 @@ HELPER_PRIORITY = 1
 """SCHED_FIFO priority of a real-time loop's helper thread (its log): below the loop's, so
 that the loop preempts it the moment it wakes, above every normal process, so that none
 preempts it while it holds the interpreter's lock the loop is about to need."""
+MCL_CURRENT, MCL_FUTURE = 1, 2  # Linux's mlockall flags
 CPU_DMA_LATENCY = "/dev/cpu_dma_latency"
 """The PM QoS file through which a process bounds the cores' wake-up latency (Linux)."""
 
@@ -66,11 +76,13 @@ class Scheduling:
     shallow_idle: bool = False
     collector_paused: bool = False
     latency_file: int | None = None
+    memory_locked: bool = False
 
     def to_dict(self) -> dict:
         return {
             "cpu": self.cpu,
             "realtime_priority": self.realtime_priority,
+            "memory_locked": self.memory_locked,
             "shallow_idle": self.shallow_idle,
             "collector_paused": self.collector_paused,
             "notes": self.notes,
@@ -94,6 +106,36 @@ def _hold_shallow_idle(notes: list[str]) -> int | None:
         notes.append(f"could not write {CPU_DMA_LATENCY} ({error.strerror}); a quiet machine may wake late")
         return None
     return descriptor
+
+
+def _libc() -> ctypes.CDLL | None:
+    try:
+        return ctypes.CDLL(None, use_errno=True)
+    except OSError:
+        return None
+
+
+def _lock_memory(notes: list[str]) -> bool:
+    """Every page of the process resident and locked, now and for what it maps later (True), or
+    a note why not."""
+    libc = _libc()
+    if libc is None or not hasattr(libc, "mlockall") or not sys.platform.startswith("linux"):
+        notes.append("this system cannot lock the process's memory (no mlockall)")
+        return False
+    if libc.mlockall(MCL_CURRENT | MCL_FUTURE) != 0:
+        error = ctypes.get_errno()
+        notes.append(
+            f"could not lock the process's memory (mlockall: {os.strerror(error)}); pages first touched "
+            f"in the loop fault there: grant CAP_IPC_LOCK or raise `ulimit -l`"
+        )
+        return False
+    return True
+
+
+def _unlock_memory() -> None:
+    libc = _libc()
+    if libc is not None and hasattr(libc, "munlockall"):
+        libc.munlockall()
 
 
 def request_realtime(enabled: bool = True, cpu: int | None = None) -> Scheduling:
@@ -131,7 +173,8 @@ def request_realtime(enabled: bool = True, cpu: int | None = None) -> Scheduling
     gc.collect()
     gc.freeze()  # what exists now is never scanned again
     gc.disable()
-    return Scheduling(pinned, fifo, notes, previous, latency_file is not None, True, latency_file)
+    locked = _lock_memory(notes)
+    return Scheduling(pinned, fifo, notes, previous, latency_file is not None, True, latency_file, locked)
 
 
 def release_realtime(scheduling: Scheduling) -> None:
@@ -140,6 +183,8 @@ def release_realtime(scheduling: Scheduling) -> None:
     if scheduling.collector_paused and not gc.isenabled():
         gc.enable()
         gc.unfreeze()
+    if scheduling.memory_locked:
+        _unlock_memory()
     if scheduling.latency_file is not None:
         try:
             os.close(scheduling.latency_file)
@@ -289,5 +334,6 @@ def timing_summary(
     result["pinned_cpu"] = scheduling.cpu
     result["shallow_idle"] = scheduling.shallow_idle
     result["collector_paused"] = scheduling.collector_paused
+    result["memory_locked"] = scheduling.memory_locked
     result["scheduling_notes"] = scheduling.notes
     return result

@@ -193,7 +193,7 @@ class RingLog:
     ) -> None:
         self.header = header
         self.line = line
-        self.ring = np.zeros((capacity, columns))
+        self.ring = np.full((capacity, columns), 0.0)  # written now: no page first touched in the loop
         self._views = [self.ring[i] for i in range(capacity)]  # made once: no allocation per sample
         self.capacity = capacity
         self.record = np.full((rows, columns), np.nan)
@@ -305,10 +305,8 @@ def run_on_stand(
     stand = HardwareStand(device, period, answer_timeout=answer_timeout, samples=samples + 1)
     turns = 2 * (samples + 1)  # loop turns allowed: one per sample, and as many again without news
     log = RingLog(turns, out / "log.csv", stand)
-    wake = np.zeros(turns, dtype=np.int64)
-    deadline = np.zeros(turns, dtype=np.int64)
-    ready = np.zeros(turns, dtype=np.int64)
-    sent = np.zeros(turns, dtype=np.int64)
+    # the loop's times, written now (np.full, not np.zeros): no page of them first touched in the loop
+    wake, deadline, ready, sent = (np.full(turns, 0, dtype=np.int64) for _ in range(4))
     signalled: list[str] = []
 
     def on_signal(number: int, frame: object) -> None:  # noqa: ARG001
@@ -639,6 +637,7 @@ def timing_lines(t: dict) -> list[str]:
         f"| missed deadlines | {t.get('missed_deadlines')} ({t.get('missed_deadline_rule')}) |",
         f"| real-time priority | {t['realtime_priority']} |",
         f"| cores held out of deep idle states | {t.get('shallow_idle')} |",
+        f"| memory locked (no page fault in the loop) | {t.get('memory_locked')} |",
         "",
     ]
     for note in t.get("scheduling_notes", []):

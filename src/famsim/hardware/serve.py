@@ -440,12 +440,15 @@ class StandSimulator:
             release_realtime(scheduling)
             self.summary["realtime_priority"] = scheduling.realtime_priority
             self.summary["shallow_idle"] = scheduling.shallow_idle
+            self.summary["memory_locked"] = scheduling.memory_locked
             self.summary["scheduling_notes"] = scheduling.notes
         return self.summary
 
     def _run(self) -> None:
         s = self.settings
         rig = s.rig()
+        # [ns] each sample's send after its time; written now (not first touched in the loop)
+        self._lateness = np.full(rig.samples + 1, 0, dtype=np.int64)
         reading = rig.reset(s.seed)
         muscles = rig.muscles
         limits = rig.max_commands
@@ -539,7 +542,7 @@ class StandSimulator:
                 # the host's 0.25-period phase): not at the next wait's first flush
                 self._flush()
                 if not s.lockstep:
-                    self._count_lateness(time.monotonic_ns() - deadline, half_period_ns)
+                    self._count_lateness(k, time.monotonic_ns() - deadline, half_period_ns)
             self.summary["samples"] = k + 1
             self.summary.update(rig.final())
             if stop:
@@ -568,8 +571,14 @@ class StandSimulator:
                     self.summary["rig_step_max_s"] = step_ns * 1e-9
             k += 1
         self._flush_all()
+        if not s.lockstep and k > 0:
+            sent = self._lateness[: k + 1] * 1e-9
+            self.summary["send_lateness_p50_s"] = float(np.percentile(sent, 50))
+            self.summary["send_lateness_p99_s"] = float(np.percentile(sent, 99))
 
-    def _count_lateness(self, late_ns: int, half_period_ns: int) -> None:
+    def _count_lateness(self, sample: int, late_ns: int, half_period_ns: int) -> None:
+        if sample < self._lateness.shape[0]:
+            self._lateness[sample] = late_ns
         summary = self.summary
         if late_ns > 100_000:
             summary["sends_late_over_100us"] += 1

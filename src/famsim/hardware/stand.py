@@ -113,7 +113,7 @@ class HardwareStand:
         # every measurement received, by the stand's sequence (``samples`` rows; later ones are
         # not kept): what the stand measured at each of its samples, late ones included
         self.table = np.full((max(int(samples), 0), len(TABLE_COLUMNS)), np.nan)
-        self.got = np.zeros(self.table.shape[0], dtype=bool)
+        self.got = np.full(self.table.shape[0], False)  # written now, not first touched in the loop
         self.newest = -1  # the highest sequence in the table
 
     def _open(self) -> socket.socket:
