@@ -1,18 +1,28 @@
-"""The real-time loop's timing: a 60 s run at 1 kHz against the stand simulator on this machine.
+"""The real-time loop's timing: 60 s runs at 1 kHz against a stand on this machine, beside a C peer.
 
 ``famsim stand serve`` (the PAM case study 1 stand) and ``famsim stand run`` (its qSMC on a
-60 s, 0.25 Hz sine, gains the file's tuning start) run as two processes on loopback, twice:
-with real-time priority (each pinned to its own core at SCHED_FIFO, when the system grants
-it) and without (``--no-realtime`` for both). The loop's own ``timing.json`` gives the
-numbers: period p50/p99/max (successive wake-ups), the p99 period error ``|period - 1 ms|``,
-wake-up latency p99 (wake-up minus deadline), compute p99 (measurement in hand to command
-sent), missed deadlines (a command leaving more than half a period after its deadline), and
-the measurements that did not arrive in time. The goal of the issue: p99 period error at most
-100 us and no missed deadline with real-time priority.
+60 s, 0.25 Hz sine, gains the file's tuning start) run as two processes on loopback, with
+real-time priority (each pinned to its own core at SCHED_FIFO, memory locked, when the system
+grants it) and without (``--no-realtime`` for both). Beside them, in the same run, the plain C
+peer ``c_reference/rt_peer.c`` (built here with the system's ``cc``; skipped with a note
+without one) does the same timing work at the same pinning and priority: its loop (absolute
+deadlines a quarter period after the stand's samples, sleep then spin, the same wait for a
+late measurement) against its stand (a measurement every period on its own clock), and each
+end paired with famsim's other end. Its loop's turns are judged by famsim's own
+:func:`famsim.hardware.realtime.timing_summary`, the definitions of ``timing.json``: period
+p50/p99/max (successive wake-ups), the p99 period error ``|period - 1 ms|``, wake-up latency
+p99 (wake-up minus deadline), compute p99 (measurement in hand to command sent), missed
+deadlines (a command leaving more than half a period after its deadline: the loop's own when
+its wake-up latency plus compute exceed that, else waiting for the stand's measurement) and
+their episodes (runs of consecutive misses: one stall of n periods misses about n). Last, the
+machine's own stalls: the peer's idle loop (a 1 kHz absolute sleep doing nothing, SCHED_FIFO)
+on every core at once, with the steal time of /proc/stat around each run. The goal of the
+issue: p99 period error at most 100 us and no missed deadline with real-time priority.
 
-The machine is shared with other work while this runs (the load average is reported):
-numbers of a quiet machine would be better, never worse. ``--update-readme`` rewrites this
-benchmark's section of ``benchmarks/README.md``. Not a test. Network: 127.0.0.1 only.
+The machine is shared with other work while this runs (the load average is reported): the
+peer in the same run is what makes the comparison fair. ``--rounds`` repeats the runs
+interleaved; ``--update-readme`` rewrites this benchmark's section of
+``benchmarks/README.md``; ``--json`` keeps every number. Not a test. Network: 127.0.0.1 only.
 """
 
 from __future__ import annotations
