@@ -290,10 +290,10 @@ static int host(int port, int64_t samples, const char *path, int cpu, int prio) 
             drain(&h);
             if (!h.fresh) { /* up to half a period for a late one; follow the stand's clock */
                 int64_t limit = deadline_k + PERIOD_NS / 2, now = now_ns();
-                while (now < limit) {
+                while (now < limit) { /* ppoll: to the nanosecond, as famsim's select to the microsecond */
                     struct pollfd pfd = {.fd = h.s, .events = POLLIN};
-                    int ms = (int)((limit - now + 999999) / 1000000);
-                    int ready_fd = poll(&pfd, 1, ms);
+                    struct timespec left = {(limit - now) / 1000000000LL, (limit - now) % 1000000000LL};
+                    int ready_fd = ppoll(&pfd, 1, &left, NULL);
                     now = now_ns();
                     if (ready_fd > 0) {
                         drain(&h);
