@@ -386,7 +386,8 @@ def report(runs: list[dict], idle: dict | None, info: dict, duration: float, not
         if run["stand_kind"] != "famsim" or c is None or c.get("relative_difference") is None:
             continue
         lines.append(
-            f"- famsim against famsim's stand, SCHED_FIFO {'asked' if run['realtime_asked'] else 'not asked'}: "
+            f"- round {run.get('round', 1)}, famsim against famsim's stand, SCHED_FIFO "
+            f"{'asked' if run['realtime_asked'] else 'not asked'}: "
             f"RMS error {c['stand_rms_error_m'] * 1e6:.2f} um on the stand against "
             f"{c['simulated_rms_error_m'] * 1e6:.2f} um in famsim run ({c['relative_difference']:+.2%}); the "
             f"loop moved its deadlines to the stand's clock {run['timing']['deadlines_moved_to_the_stand_clock']} "
@@ -422,11 +423,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--rounds", type=int, default=1, help="times the runs are repeated, interleaved (default 1)"
     )
+    parser.add_argument(
+        "--from-json", type=Path, default=None, help="report the runs of an earlier --json instead of running"
+    )
     args = parser.parse_args(argv)
     wanted = [key.strip() for key in args.only.split(",") if key.strip()]
     unknown = [key for key in wanted if key not in ROWS and key != "idle"]
     if unknown:
         parser.error(f"--only: unknown runs {unknown}; choose among {', '.join([*ROWS, 'idle'])}")
+    if args.from_json is not None:
+        saved = json.loads(args.from_json.read_text())
+        return finish(saved["runs"], saved["idle"], saved["machine"], saved["duration"], saved["notes"], args)
     info = machine()
     runs, idle, notes = [], None, []
     with tempfile.TemporaryDirectory() as temporary:
@@ -457,10 +464,16 @@ def main(argv: list[str] | None = None) -> int:
                 run = one_run(key, experiment, gains, folder / f"round-{round_}", args.duration, program)
                 run["round"] = round_
                 runs.append(run)
-    text = report(runs, idle, info, args.duration, notes)
-    print(text)
     if args.json is not None:
-        args.json.write_text(json.dumps({"machine": info, "runs": runs, "idle": idle}, indent=1, default=str))
+        saved = {"machine": info, "runs": runs, "idle": idle, "duration": args.duration, "notes": notes}
+        args.json.write_text(json.dumps(saved, indent=1, default=str))
+    return finish(runs, idle, info, args.duration, notes, args)
+
+
+def finish(runs: list[dict], idle: dict | None, info: dict, duration: float, notes: list[str], args) -> int:  # noqa: ANN001
+    """Print the report (and write it into the README when asked)."""
+    text = report(runs, idle, info, duration, notes)
+    print(text)
     if args.update_readme:
         update_readme(text)
         print(f"\nwrote the real-time section of {README}")

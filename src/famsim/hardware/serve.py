@@ -432,11 +432,9 @@ class StandSimulator:
             self.summary["ended_by"] = f"no host said hello within {s.idle_timeout:g} s"
             return self.summary
         scheduling = request_realtime(s.realtime, cpu=0)
-        usage_before = thread_usage()
         try:
             self._run()
         finally:
-            self.summary.update(usage_entries(usage_before, thread_usage()))
             release_realtime(scheduling)
             self.summary["realtime_priority"] = scheduling.realtime_priority
             self.summary["shallow_idle"] = scheduling.shallow_idle
@@ -450,6 +448,7 @@ class StandSimulator:
         # [ns] each sample's send after its time; written now (not first touched in the loop)
         self._lateness = np.full(rig.samples + 1, 0, dtype=np.int64)
         reading = rig.reset(s.seed)
+        usage_before = thread_usage()  # from the first sample on: the rig's set-up is not the loop's
         muscles = rig.muscles
         limits = rig.max_commands
         vent = (-limits[0], -limits[1] if muscles > 1 else 0.0)  # every valve to exhaust
@@ -570,6 +569,7 @@ class StandSimulator:
                 if step_ns * 1e-9 > self.summary["rig_step_max_s"]:
                     self.summary["rig_step_max_s"] = step_ns * 1e-9
             k += 1
+        self.summary.update(usage_entries(usage_before, thread_usage()))
         self._flush_all()
         if not s.lockstep and k > 0:
             sent = self._lateness[: k + 1] * 1e-9
