@@ -115,7 +115,7 @@ def _libc() -> ctypes.CDLL | None:
         return None
 
 
-def _lock_memory(notes: list[str]) -> bool:
+def lock_memory(notes: list[str]) -> bool:
     """Every page of the process resident and locked, now and for what it maps later (True), or
     a note why not."""
     libc = _libc()
@@ -132,15 +132,18 @@ def _lock_memory(notes: list[str]) -> bool:
     return True
 
 
-def _unlock_memory() -> None:
+def unlock_memory() -> None:
     libc = _libc()
     if libc is not None and hasattr(libc, "munlockall"):
         libc.munlockall()
 
 
-def request_realtime(enabled: bool = True, cpu: int | None = None) -> Scheduling:
-    """Pin the calling thread to ``cpu`` (default the last one it may run on) and ask for
-    SCHED_FIFO; whatever is refused is recorded in the notes (and the caller says so)."""
+def request_realtime(enabled: bool = True, cpu: int | None = None, lock: bool = True) -> Scheduling:
+    """Pin the calling thread to ``cpu`` (default the last one it may run on), ask for
+    SCHED_FIFO and (``lock``) lock the process's memory; whatever is refused is recorded in the
+    notes (and the caller says so). A caller that locked the memory earlier itself
+    (:func:`lock_memory`: making a process resident takes a good part of a second) passes
+    ``lock=False`` and sets :attr:`Scheduling.memory_locked`, so that the release undoes it."""
     if not enabled:
         return Scheduling(None, False, ["real-time scheduling not asked for (--no-realtime)"])
     notes: list[str] = []
@@ -173,7 +176,7 @@ def request_realtime(enabled: bool = True, cpu: int | None = None) -> Scheduling
     gc.collect()
     gc.freeze()  # what exists now is never scanned again
     gc.disable()
-    locked = _lock_memory(notes)
+    locked = lock_memory(notes) if lock else False
     return Scheduling(pinned, fifo, notes, previous, latency_file is not None, True, latency_file, locked)
 
 
@@ -184,7 +187,7 @@ def release_realtime(scheduling: Scheduling) -> None:
         gc.enable()
         gc.unfreeze()
     if scheduling.memory_locked:
-        _unlock_memory()
+        unlock_memory()
     if scheduling.latency_file is not None:
         try:
             os.close(scheduling.latency_file)

@@ -45,7 +45,14 @@ from typing import NamedTuple, Protocol
 import numpy as np
 
 from famsim.hardware import protocol as wire
-from famsim.hardware.realtime import release_realtime, request_realtime, thread_usage, usage_entries
+from famsim.hardware.realtime import (
+    lock_memory,
+    release_realtime,
+    request_realtime,
+    thread_usage,
+    unlock_memory,
+    usage_entries,
+)
 from famsim.params import PlantParameters
 from famsim.signal import SensorSettings
 from famsim.stand import SimulatedStand, StandStopped
@@ -425,13 +432,20 @@ class StandSimulator:
     def serve(self) -> dict:
         """Wait for a host, run one session, return the summary (also what ``serve`` prints)."""
         s = self.settings
+        # resident before the hello, not after: a host waits for the first measurement a short while
+        lock_notes: list[str] = []
+        locked = lock_memory(lock_notes) if s.realtime else False
         readable, _, _ = select.select([self.socket], [], [], s.idle_timeout)
         if readable:
             self._receive()
         if self.host is None or not self.inbox:
+            if locked:
+                unlock_memory()
             self.summary["ended_by"] = f"no host said hello within {s.idle_timeout:g} s"
             return self.summary
-        scheduling = request_realtime(s.realtime, cpu=0)
+        scheduling = request_realtime(s.realtime, cpu=0, lock=False)
+        scheduling.memory_locked = locked
+        scheduling.notes.extend(lock_notes)
         try:
             self._run()
         finally:
