@@ -45,7 +45,14 @@ from typing import NamedTuple, Protocol
 import numpy as np
 
 from famsim.hardware import protocol as wire
-from famsim.hardware.realtime import release_realtime, request_realtime
+from famsim.hardware.realtime import (
+    lock_memory,
+    release_realtime,
+    request_realtime,
+    thread_usage,
+    unlock_memory,
+    usage_entries,
+)
 from famsim.params import PlantParameters
 from famsim.signal import SensorSettings
 from famsim.stand import SimulatedStand, StandStopped
@@ -306,6 +313,13 @@ class StandSimulator:
             "vent_time_s": None,
             "ended_by": None,
             "clock_slips": 0,
+            # how late the stand itself sent its samples (its clock, not lockstep): the share of
+            # a host's late measurements that is the simulator's own
+            "sends_late_over_100us": 0,
+            "sends_late_over_half_period": 0,
+            "send_lateness_max_s": 0.0,
+            "rig_step_max_s": 0.0,  # the longest integration of one sample (Python and compiled)
+            "rig_steps_over_half_period": 0,
             "lockstep": settings.lockstep,
         }
         self.host: tuple | None = None
@@ -418,26 +432,37 @@ class StandSimulator:
     def serve(self) -> dict:
         """Wait for a host, run one session, return the summary (also what ``serve`` prints)."""
         s = self.settings
+        # resident before the hello, not after: a host waits for the first measurement a short while
+        lock_notes: list[str] = []
+        locked = lock_memory(lock_notes) if s.realtime else False
         readable, _, _ = select.select([self.socket], [], [], s.idle_timeout)
         if readable:
             self._receive()
         if self.host is None or not self.inbox:
+            if locked:
+                unlock_memory()
             self.summary["ended_by"] = f"no host said hello within {s.idle_timeout:g} s"
             return self.summary
-        scheduling = request_realtime(s.realtime, cpu=0)
+        scheduling = request_realtime(s.realtime, cpu=0, lock=False)
+        scheduling.memory_locked = locked
+        scheduling.notes.extend(lock_notes)
         try:
             self._run()
         finally:
             release_realtime(scheduling)
             self.summary["realtime_priority"] = scheduling.realtime_priority
             self.summary["shallow_idle"] = scheduling.shallow_idle
+            self.summary["memory_locked"] = scheduling.memory_locked
             self.summary["scheduling_notes"] = scheduling.notes
         return self.summary
 
     def _run(self) -> None:
         s = self.settings
         rig = s.rig()
+        # [ns] each sample's send after its time; written now (not first touched in the loop)
+        self._lateness = np.full(rig.samples + 1, 0, dtype=np.int64)
         reading = rig.reset(s.seed)
+        usage_before = thread_usage()  # from the first sample on: the rig's set-up is not the loop's
         muscles = rig.muscles
         limits = rig.max_commands
         vent = (-limits[0], -limits[1] if muscles > 1 else 0.0)  # every valve to exhaust
@@ -450,6 +475,8 @@ class StandSimulator:
         start_ns = time.monotonic_ns()
         k = 0
         lockstep_timeout_ns = int(s.command_timeout * 1e9)
+        deadline = start_ns
+        half_period_ns = period_ns // 2
         while True:
             waited_out = False
             if s.lockstep and k > 0 and not vented:
@@ -527,6 +554,8 @@ class StandSimulator:
                 # sent now, before the rig is integrated over the sample (which takes a good part of
                 # the host's 0.25-period phase): not at the next wait's first flush
                 self._flush()
+                if not s.lockstep:
+                    self._count_lateness(k, time.monotonic_ns() - deadline, half_period_ns)
             self.summary["samples"] = k + 1
             self.summary.update(rig.final())
             if stop:
@@ -539,6 +568,7 @@ class StandSimulator:
                 self.summary["ended_by"] = "no command for 1 s after venting: the host is gone"
                 break
             if not rig_status:
+                step_start = time.monotonic_ns()
                 try:
                     reading = rig.step(applied)
                 except RigStopped as error:
@@ -547,8 +577,29 @@ class StandSimulator:
                     if not vented:
                         vented = True
                         self._vented(k, f"the rig stopped: {error}", reading.pressure[:muscles])
+                step_ns = time.monotonic_ns() - step_start
+                if step_ns > half_period_ns:
+                    self.summary["rig_steps_over_half_period"] += 1
+                if step_ns * 1e-9 > self.summary["rig_step_max_s"]:
+                    self.summary["rig_step_max_s"] = step_ns * 1e-9
             k += 1
+        self.summary.update(usage_entries(usage_before, thread_usage()))
         self._flush_all()
+        if not s.lockstep and k > 0:
+            sent = self._lateness[: k + 1] * 1e-9
+            self.summary["send_lateness_p50_s"] = float(np.percentile(sent, 50))
+            self.summary["send_lateness_p99_s"] = float(np.percentile(sent, 99))
+
+    def _count_lateness(self, sample: int, late_ns: int, half_period_ns: int) -> None:
+        if sample < self._lateness.shape[0]:
+            self._lateness[sample] = late_ns
+        summary = self.summary
+        if late_ns > 100_000:
+            summary["sends_late_over_100us"] += 1
+            if late_ns > half_period_ns:
+                summary["sends_late_over_half_period"] += 1
+            if late_ns * 1e-9 > summary["send_lateness_max_s"]:
+                summary["send_lateness_max_s"] = late_ns * 1e-9
 
     def _vented(self, sample: int, reason: str, pressures: tuple[float, ...]) -> None:
         """Record the vent; ``pressures`` [Pa] the channels' at it (a slider's one as a number)."""
