@@ -226,9 +226,14 @@ def write_csv(path: Path, columns: Mapping[str, Sequence[Any]]) -> None:
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(headers)
-    rows = zip(*(columns[h] for h in headers))
-    for row in rows:
-        writer.writerow([_format(value) for value in row])
+    arrays = [columns[h] for h in headers]
+    if headers and all(isinstance(a, np.ndarray) and a.ndim == 1 and a.dtype.kind == "f" for a in arrays):
+        # all floats: the same text as row by row below ("%.12g" is _format's f"{:.12g}"), in one call
+        row = ",".join(["%.12g"] * len(arrays)) + "\n"
+        buffer.write((row * lengths.pop()) % tuple(np.column_stack(arrays).ravel().tolist()))
+    else:
+        for row in zip(*arrays):
+            writer.writerow([_format(value) for value in row])
     atomic_write_text(path, buffer.getvalue())
 
 

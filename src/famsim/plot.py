@@ -16,10 +16,43 @@ from famsim.files import atomic_write_bytes  # noqa: E402
 from famsim.quasistatic import Branch, FreeContraction  # noqa: E402
 from famsim.simulate import SimulationResult  # noqa: E402
 
+FIGURE_DPI = 110
+"""Resolution of the figures' PNG files [dots per inch]."""
 
-def _save(figure: plt.Figure, path: Path) -> Path:
+_PAD_INCHES = 0.1
+"""Margin around the drawn content [in] (matplotlib's ``savefig.pad_inches``)."""
+
+
+def _save(figure: plt.Figure, path: Path, dpi: float = FIGURE_DPI) -> Path:
+    """Write ``figure`` as a PNG cropped to what is drawn (as ``bbox_inches="tight"``), and close it.
+
+    Drawn once: ``savefig(bbox_inches="tight")`` lays the figure out three times over (a draw
+    to find its extent, the extent itself, which lays out every axis's ticks again, then the
+    draw), and the layout (ticks, text) is most of a figure's cost. Here the figure is drawn
+    once at ``dpi`` and the image cropped to the pixels that differ from the background, plus
+    matplotlib's margin (``savefig.pad_inches``). The margins can differ from savefig's by a
+    pixel or two (savefig crops to the artists' boxes, which hold a text's blank leading);
+    the picture is the same. When something is drawn to the edge of the figure (it may reach
+    past it, which a crop cannot show), the figure is saved by savefig as before.
+    """
+    from PIL import Image
+
+    figure.set_dpi(dpi)
+    canvas = figure.canvas
+    canvas.draw()
+    pixels = np.asarray(canvas.buffer_rgba())
+    drawn = (pixels != pixels[0, 0]).any(axis=2)  # the corner is background
+    rows, columns = np.flatnonzero(drawn.any(axis=1)), np.flatnonzero(drawn.any(axis=0))
     buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=110, bbox_inches="tight")
+    height, width = drawn.shape
+    if rows.size and 0 < rows[0] and rows[-1] < height - 1 and 0 < columns[0] and columns[-1] < width - 1:
+        pad = int(round(_PAD_INCHES * dpi))
+        top, bottom = max(rows[0] - pad, 0), min(rows[-1] + 1 + pad, height)
+        left, right = max(columns[0] - pad, 0), min(columns[-1] + 1 + pad, width)
+        image = Image.fromarray(np.ascontiguousarray(pixels[top:bottom, left:right]))
+        image.save(buffer, format="png", compress_level=3, dpi=(dpi, dpi))
+    else:
+        figure.savefig(buffer, format="png", dpi=dpi, bbox_inches="tight")
     plt.close(figure)
     atomic_write_bytes(path, buffer.getvalue())
     return Path(path)

@@ -14,7 +14,6 @@ Layout under the output folder::
 from __future__ import annotations
 
 import dataclasses
-import io
 import math
 from pathlib import Path
 
@@ -73,10 +72,10 @@ def write_time_series(path: Path, outcome: RunOutcome) -> None:
         column_name("tension", "N"): result.tension,
         column_name("surface", "law unit"): result.surface,
     }
-    buffer = io.StringIO()
-    buffer.write(",".join(columns) + "\n")
-    np.savetxt(buffer, np.column_stack(list(columns.values())), delimiter=",", fmt="%.10g")
-    atomic_write_text(path, buffer.getvalue())
+    table = np.column_stack(list(columns.values()))
+    # the text np.savetxt(fmt="%.10g", delimiter=",") writes, formatted in one call, not row by row
+    row = ",".join(["%.10g"] * table.shape[1]) + "\n"
+    atomic_write_text(path, ",".join(columns) + "\n" + (row * table.shape[0]) % tuple(table.ravel().tolist()))
 
 
 def write_experiment_files(outcome: ExperimentOutcome, folder: Path, *, figures: bool = True) -> None:
