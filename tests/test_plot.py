@@ -1,0 +1,72 @@
+"""famsim.plot's PNG writer and the CSV writers' one-call formatting."""
+
+from __future__ import annotations
+
+import csv
+import io
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from famsim import files, plot
+from famsim.plot import plt
+
+
+def _line_figure():
+    figure, axis = plt.subplots(figsize=(4, 3))
+    axis.plot(np.linspace(0.0, 1.0, 50), np.linspace(0.0, 1.0, 50) ** 2)
+    axis.set_title("a title")
+    return figure
+
+
+def test_save_crops_to_the_drawn_pixels_plus_the_margin(tmp_path):
+    path = plot._save(_line_figure(), tmp_path / "f.png")
+    pixels = np.asarray(Image.open(path).convert("RGBA"))
+    drawn = (pixels != pixels[0, 0]).any(axis=2)
+    rows, columns = np.flatnonzero(drawn.any(axis=1)), np.flatnonzero(drawn.any(axis=0))
+    margin = round(plot._PAD_INCHES * plot.FIGURE_DPI)
+    assert rows[0] == margin and pixels.shape[0] - 1 - rows[-1] == margin
+    assert columns[0] == margin and pixels.shape[1] - 1 - columns[-1] == margin
+    # the same picture as savefig's tight crop: its size within a few pixels
+    buffer = io.BytesIO()
+    _line_figure().savefig(buffer, format="png", dpi=plot.FIGURE_DPI, bbox_inches="tight")
+    reference = Image.open(io.BytesIO(buffer.getvalue()))
+    assert abs(reference.width - pixels.shape[1]) <= 4 and abs(reference.height - pixels.shape[0]) <= 4
+
+
+def test_save_falls_back_to_savefig_when_the_drawing_reaches_the_edge(tmp_path):
+    figure = _line_figure()
+    figure.text(0.5, 0.99, "a note across the top edge", ha="center")  # a crop would cut it
+    path = plot._save(figure, tmp_path / "f.png")
+    pixels = np.asarray(Image.open(path).convert("RGBA"))
+    drawn = (pixels != pixels[0, 0]).any(axis=2)
+    assert not drawn.any(axis=1)[0]  # savefig's tight box grew to hold the whole note
+    assert Image.open(path).height > 3 * plot.FIGURE_DPI
+
+
+@pytest.mark.parametrize("scale", [1e-12, 1.0, 1e9])
+def test_write_csv_float_columns_write_the_rows_text(tmp_path, scale):
+    rng = np.random.default_rng(3)
+    columns = {f"c{i} [m]": rng.normal(size=200) * scale for i in range(3)}
+    columns["c0 [m]"][:5] = [np.nan, np.inf, -np.inf, -0.0, 0.0]
+    files.write_csv(tmp_path / "fast.csv", columns)
+    files.write_csv(tmp_path / "rows.csv", {k: list(v) for k, v in columns.items()})  # row by row
+    assert (tmp_path / "fast.csv").read_bytes() == (tmp_path / "rows.csv").read_bytes()
+    rows = list(csv.reader((tmp_path / "fast.csv").read_text().splitlines()))
+    assert len(rows) == 201 and float(rows[7][1]) == pytest.approx(columns["c1 [m]"][6], rel=1e-11)
+
+
+def test_time_series_is_savetxt_text(tmp_path):
+    from types import SimpleNamespace
+
+    from famsim.experiments.report import write_time_series
+
+    rng = np.random.default_rng(4)
+    fields = ("time", "desired", "contraction", "error", "command", "pressure", "tension", "surface")
+    result = SimpleNamespace(**{name: rng.normal(size=300) * 10.0 ** rng.integers(-9, 9) for name in fields})
+    write_time_series(tmp_path / "run.csv", SimpleNamespace(result=result))
+    text = (tmp_path / "run.csv").read_text()
+    expected = io.StringIO()
+    np.savetxt(expected, np.column_stack([getattr(result, n) for n in fields]), delimiter=",", fmt="%.10g")
+    assert text.split("\n", 1)[1] == expected.getvalue()
