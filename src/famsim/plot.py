@@ -33,7 +33,9 @@ def _save(figure: plt.Figure, path: Path, dpi: float = FIGURE_DPI) -> Path:
     matplotlib's margin (``savefig.pad_inches``). The margins can differ from savefig's by a
     pixel or two (savefig crops to the artists' boxes, which hold a text's blank leading);
     the picture is the same. When something is drawn to the edge of the figure (it may reach
-    past it, which a crop cannot show), the figure is saved by savefig as before.
+    past it, which a crop cannot show), the figure is saved by savefig as before. An artist
+    placed wholly outside the figure's area (which savefig's tight box would take in) leaves
+    no pixel to see and is not shown: famsim's figures draw inside theirs.
     """
     from PIL import Image
 
