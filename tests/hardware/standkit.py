@@ -33,6 +33,11 @@ cycles = 1
 """
 
 
+# A host whose watchdog waits 1 s: for runs against a --lockstep stand, whose comparisons are of
+# commands, not of timing (the watchdog's own tests keep the file's 20 samples).
+PATIENT = "[safety]\nwatchdog_samples = 1000\nstale_samples = 1000\n"
+
+
 def short_experiment(folder: Path, safety: str = "", name: str = "short.toml") -> Path:
     """PAM case study 1 (its stand, sensors, estimator, qSMC with its seed gains and tuning)
     on one 2.75 s trajectory, with an optional ``[safety]`` table."""

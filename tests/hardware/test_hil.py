@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import standkit
-from standkit import famsim_command, short_experiment, start_servers, stop_servers
+from standkit import PATIENT, famsim_command, short_experiment, start_servers, stop_servers
 
 from famsim.cli import main
 from famsim.data import read_dynamic
@@ -50,7 +50,9 @@ def servers(experiment: Path):
     started = start_servers(
         experiment,
         {
-            "track": ["--lockstep"],
+            # lockstep: its samples wait for the host, so no stall of the machine (this VM's
+            # reach 90 ms) may vent it or trip the host's watchdog: the test is of commands
+            "track": ["--lockstep", "--command-timeout", "2 s"],
             "watchdog": ["--loss", "0.05", "--silence", "1 s,50 ms", "--wire-seed", "3"],
             "limit": [],
             # two sessions at once, so off the cores the others are pinned to, with timeouts
@@ -75,10 +77,12 @@ def stand_run(experiment: Path, device: str, out: Path, *options: str) -> int:
 def tracked(servers, experiment, tmp_path_factory):
     """PAM case study 1's qSMC, tuned as famsim run tunes it, run through the wire:
     (output folder, exit status, standard error)."""
-    out = tmp_path_factory.mktemp("tracked") / "run"
+    folder = tmp_path_factory.mktemp("tracked")
+    patient = short_experiment(folder, PATIENT, name="patient.toml")  # the same run, stall-proof
+    out = folder / "run"
     err = io.StringIO()
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-        code = stand_run(experiment, servers["track"].device, out, "--gains", "tuned")
+        code = stand_run(patient, servers["track"].device, out, "--gains", "tuned")
     return out, code, err.getvalue()
 
 
@@ -252,7 +256,7 @@ def test_killed_and_terminated_runs_leave_their_log_and_the_stand_vents(servers,
     """SIGKILL: no chance to vent or write, yet log.csv reads up to the kill and the stand
     vents on its command timeout. SIGTERM: the run vents, stops and writes every file."""
     killed, terminated = tmp_path / "killed", tmp_path / "terminated"
-    patient = short_experiment(tmp_path, "[safety]\nwatchdog_samples = 1000\nstale_samples = 1000\n")
+    patient = short_experiment(tmp_path, PATIENT)
     hosts = (
         _host(patient, servers["killed"].device, killed),
         _host(patient, servers["terminated"].device, terminated),

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from standkit import next_measurement, served_in_a_thread, start_servers, stop_servers
+from standkit import PATIENT, next_measurement, served_in_a_thread, start_servers, stop_servers
 
 from famsim.cli import main
 from famsim.experiments.joint import joint_experiment_folder, load_joint_experiment, run_one
@@ -47,7 +47,9 @@ def experiment(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="module")
 def servers(experiment: Path):
-    started = start_servers(experiment, {"track": ["--lockstep"], "limit": []})
+    # lockstep, patient on both sides (standkit.PATIENT): the comparison is of commands, and a
+    # stall of this VM (up to 90 ms measured) must not vent the stand or trip the watchdog
+    started = start_servers(experiment, {"track": ["--lockstep", "--command-timeout", "2 s"], "limit": []})
     yield started
     stop_servers(started)
 
@@ -69,9 +71,10 @@ def test_a_joint_law_through_the_wire_commands_as_famsim_run_does(servers, exper
     simulation of the same file and seed holds, and the stand's encoder reads the angle
     the simulation's sensors read."""
     out = tmp_path / "run"
+    patient = joint_experiment(tmp_path, PATIENT, name="patient.toml")
     err = io.StringIO()
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-        code = stand_run(experiment, servers["track"].device, out)
+        code = stand_run(patient, servers["track"].device, out)
     assert code == 0, err.getvalue()
     summary = servers["track"].summary()
     assert summary["ended_by"] == "the host stopped the run" and summary["lockstep"]
