@@ -33,8 +33,10 @@ cycles = 1
 """
 
 
-# A host whose watchdog waits 1 s: for runs against a --lockstep stand, whose comparisons are of
-# commands, not of timing (the watchdog's own tests keep the file's 20 samples).
+# A host whose watchdog waits 1 s, for runs whose test is not the watchdog (the comparisons
+# against a --lockstep stand, the limit breaches, the injected fault): this VM stalls for up to
+# 90 ms even when quiet, which would stop them for the wrong reason (the watchdog's own test
+# keeps the file's 20 samples). Their stands get a --command-timeout of 2 s for the same reason.
 PATIENT = "[safety]\nwatchdog_samples = 1000\nstale_samples = 1000\n"
 
 

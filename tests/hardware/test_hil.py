@@ -54,12 +54,14 @@ def servers(experiment: Path):
             # reach 90 ms) may vent it or trip the host's watchdog: the test is of commands
             "track": ["--lockstep", "--command-timeout", "2 s"],
             "watchdog": ["--loss", "0.05", "--silence", "1 s,50 ms", "--wire-seed", "3"],
-            "limit": [],
+            "limit": ["--command-timeout", "2 s"],  # the limit, not a stall, must stop it
             # two sessions at once, so off the cores the others are pinned to, with timeouts
             # no stall of a loaded machine reaches (the timeouts are not what they test)
             "killed": ["--no-realtime", "--command-timeout", "0.5 s"],
             "terminated": ["--no-realtime", "--command-timeout", "2 s"],
             "fault": [
+                "--command-timeout",
+                "2 s",
                 "--fault",
                 'kind = "encoder-glitch", start = "0.5 s", duration = "0.1 s", magnitude = "60 mm"',
             ],
@@ -190,7 +192,7 @@ def test_packet_loss_and_silence_trip_the_watchdog_and_the_stand_vents(servers, 
 
 
 def test_a_limit_breach_stops_the_run_with_its_reason(servers, tmp_path):
-    limited = short_experiment(tmp_path, '[safety]\nposition_max = "9 mm"\n', name="limited.toml")
+    limited = short_experiment(tmp_path, PATIENT + 'position_max = "9 mm"\n', name="limited.toml")
     out = tmp_path / "run"
     code = stand_run(limited, servers["limit"].device, out, "--gains", "seed")
     assert code == 1
@@ -212,7 +214,8 @@ def test_a_fault_of_the_simulated_stand_reaches_the_loop_through_the_wire(server
     """An encoder glitch of 60 mm from 0.5 s (famsim.faults, injected by the simulator):
     the loop reads a contraction past the braid's limit and stops on it at that sample."""
     out = tmp_path / "run"
-    assert stand_run(experiment, servers["fault"].device, out, "--gains", "seed") == 1
+    patient = short_experiment(tmp_path, PATIENT, name="patient.toml")
+    assert stand_run(patient, servers["fault"].device, out, "--gains", "seed") == 1
     (entry,) = json.loads((out / "results.json").read_text())
     assert entry["message"].startswith("limit: contraction 6")  # 60 mm + where it is
     log = read_dynamic(out / "log.csv")

@@ -49,7 +49,10 @@ def experiment(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def servers(experiment: Path):
     # lockstep, patient on both sides (standkit.PATIENT): the comparison is of commands, and a
     # stall of this VM (up to 90 ms measured) must not vent the stand or trip the watchdog
-    started = start_servers(experiment, {"track": ["--lockstep", "--command-timeout", "2 s"], "limit": []})
+    started = start_servers(
+        experiment,
+        {"track": ["--lockstep", "--command-timeout", "2 s"], "limit": ["--command-timeout", "2 s"]},
+    )
     yield started
     stop_servers(started)
 
@@ -126,7 +129,7 @@ def test_a_joint_law_through_the_wire_commands_as_famsim_run_does(servers, exper
 
 
 def test_a_joint_angle_limit_breach_stops_the_run_with_its_reason(servers, tmp_path):
-    limited = joint_experiment(tmp_path, '[safety]\nangle_max = "-20 deg"\n', name="limited.toml")
+    limited = joint_experiment(tmp_path, PATIENT + 'angle_max = "-20 deg"\n', name="limited.toml")
     out = tmp_path / "run"
     code = stand_run(limited, servers["limit"].device, out)
     assert code == 1
