@@ -141,10 +141,16 @@ def famsim_stand(experiment: Path, duration: float, realtime: bool) -> tuple[sub
         stderr=subprocess.PIPE,
         text=True,
     )
+    return server, serving_port(server, "the simulator")
+
+
+def serving_port(server: subprocess.Popen, what: str) -> int:
+    """The port a stand started as ``server`` says it serves on (its first line), or exit
+    with its standard error."""
     line = server.stdout.readline()
     if "serving" not in line:
-        raise SystemExit(f"the simulator did not start: {server.stderr.read()}")
-    return server, peer.serving_port(line)
+        raise SystemExit(f"{what} did not start: {server.stderr.read()}")
+    return peer.serving_port(line)
 
 
 def peer_realtime(realtime: bool, cpu: int) -> list[str]:
@@ -163,10 +169,7 @@ def peer_stand(program: Path, duration: float, realtime: bool) -> tuple[subproce
         stderr=subprocess.PIPE,
         text=True,
     )
-    line = server.stdout.readline()
-    if "serving" not in line:
-        raise SystemExit(f"the C stand did not start: {server.stderr.read()}")
-    return server, peer.serving_port(line)
+    return server, serving_port(server, "the C stand")
 
 
 def famsim_host(experiment: Path, gains: Path, out: Path, port: int, realtime: bool) -> dict:
