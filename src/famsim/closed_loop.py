@@ -406,8 +406,7 @@ def _remembered_resting_state(params, contraction: float) -> np.ndarray:  # noqa
 def _remembered_noise(sensors: SensorSettings, samples: int, seed: int) -> np.ndarray:
     """:func:`famsim.signal.noise_for`, remembered by ``(samples, seed)`` when a sensor is
     noisy (which is all it depends on). The array is shared: the compiled loop only reads it."""
-    noisy = sensors.position_noise != 0.0 or sensors.pressure_noise != 0.0 or sensors.force_noise != 0.0
-    if not noisy:
+    if not sensors.noisy:
         return noise_for(sensors, samples, seed)
     return _NOISE.get((int(samples), int(seed)), lambda: noise_for(sensors, samples, seed))
 

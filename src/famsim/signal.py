@@ -404,6 +404,11 @@ class SensorSettings:
         )
 
     @property
+    def noisy(self) -> bool:
+        """Whether any sensor adds noise (the seeded draw is skipped otherwise)."""
+        return self.position_noise != 0.0 or self.pressure_noise != 0.0 or self.force_noise != 0.0
+
+    @property
     def shapes_command(self) -> bool:
         """Whether the valve's dead band or hysteresis acts (the loop skips them otherwise)."""
         return self.valve_dead_band > 0.0 or self.valve_hysteresis > 0.0
@@ -419,7 +424,7 @@ def noise_for(sensors: SensorSettings, samples: int, seed: int) -> np.ndarray:
     """:func:`sensor_noise` for a run, or zeros when no sensor is noisy (the draw is then
     skipped: it costs about a millisecond per 20,000 samples). All three channels are drawn
     whenever one is noisy, so a channel's noise does not depend on the others' settings."""
-    if sensors.position_noise == 0.0 and sensors.pressure_noise == 0.0 and sensors.force_noise == 0.0:
+    if not sensors.noisy:
         return np.zeros((samples, NOISE_CHANNELS))
     return sensor_noise(samples, seed)
 

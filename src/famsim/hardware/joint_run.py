@@ -53,9 +53,8 @@ from famsim.hardware.realtime import (
     release_realtime,
     request_realtime,
     thread_usage,
-    usage_entries,
 )
-from famsim.hardware.run import RingLog, run_status, run_timing, timing_figure, timing_lines
+from famsim.hardware.run import RingLog, loop_times, run_status, run_timing, timing_figure, timing_lines
 from famsim.hardware.stand import HardwareStand
 from famsim.rigs import joint_loop
 from famsim.simulate import steps_per_sample
@@ -339,8 +338,7 @@ def run_joint_on_stand(
         header=",".join(JOINT_LOG_COLUMNS) + "\n",
         line=_log_line(spec),
     )
-    # the loop's times, written now (np.full, not np.zeros): no page of them first touched in the loop
-    wake, deadline, ready, sent = (np.full(turns, 0, dtype=np.int64) for _ in range(4))
+    wake, deadline, ready, sent = loop_times(turns)
     signalled: list[str] = []
 
     def on_signal(number: int, frame: object) -> None:  # noqa: ARG001
@@ -459,8 +457,16 @@ def run_joint_on_stand(
             signal.signal(sig, handler)
         trace = log.close()
     rows = trace.shape[0]
-    timing = run_timing(trace, J_FRESH, (wake, deadline, ready, sent), period, scheduling, stand, log)
-    timing.update(usage_entries(usage_before, usage_after))
+    timing = run_timing(
+        trace,
+        J_FRESH,
+        (wake, deadline, ready, sent),
+        period,
+        scheduling,
+        stand,
+        log,
+        (usage_before, usage_after),
+    )
     result = _result_from_trace(trace, period, reason)
     status = run_status(reason, protocol_error)
     limit = min(controller.limit, spec.rig.flexor.valve.max_command, spec.rig.extensor.valve.max_command)

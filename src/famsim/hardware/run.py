@@ -305,8 +305,7 @@ def run_on_stand(
     stand = HardwareStand(device, period, answer_timeout=answer_timeout, samples=samples + 1)
     turns = 2 * (samples + 1)  # loop turns allowed: one per sample, and as many again without news
     log = RingLog(turns, out / "log.csv", stand)
-    # the loop's times, written now (np.full, not np.zeros): no page of them first touched in the loop
-    wake, deadline, ready, sent = (np.full(turns, 0, dtype=np.int64) for _ in range(4))
+    wake, deadline, ready, sent = loop_times(turns)
     signalled: list[str] = []
 
     def on_signal(number: int, frame: object) -> None:  # noqa: ARG001
@@ -422,8 +421,16 @@ def run_on_stand(
             signal.signal(sig, handler)
         trace = log.close()
     rows = trace.shape[0]
-    timing = run_timing(trace, T_FRESH, (wake, deadline, ready, sent), period, scheduling, stand, log)
-    timing.update(usage_entries(usage_before, usage_after))
+    timing = run_timing(
+        trace,
+        T_FRESH,
+        (wake, deadline, ready, sent),
+        period,
+        scheduling,
+        stand,
+        log,
+        (usage_before, usage_after),
+    )
     result = _result_from_trace(trace, period, reason)
     status = run_status(reason, protocol_error)
     metrics = (
@@ -443,6 +450,12 @@ def run_on_stand(
     return StandRun(outcome, reason, trace, timing, limits, result, protocol_error, samples_received)
 
 
+def loop_times(turns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The loop's ``(wake, deadline, ready, sent)`` times [ns], one per turn, written now
+    (``np.full``, not ``np.zeros``): no page of them is first touched inside the loop."""
+    return tuple(np.full(turns, 0, dtype=np.int64) for _ in range(4))
+
+
 def run_timing(
     trace: np.ndarray,
     fresh_column: int,
@@ -451,10 +464,12 @@ def run_timing(
     scheduling,  # noqa: ANN001 - realtime.Scheduling
     stand: HardwareStand,
     log: RingLog,
+    usage: tuple,
 ) -> dict:
     """timing.json of a run whose ``trace`` has its rows and whether each measurement was
     fresh in ``fresh_column``: the loop's ``(wake, deadline, ready, sent)`` times [ns] per
-    sample, and what the stand and the log counted."""
+    sample, what the stand and the log counted, and the loop thread's ``usage`` before and
+    after its loop (:func:`famsim.hardware.realtime.thread_usage`)."""
     rows = trace.shape[0]
     wake, deadline, ready, sent = (times[:rows] for times in times_ns)
     timing = timing_summary(wake, deadline, ready, sent, period, scheduling)
@@ -463,6 +478,7 @@ def run_timing(
     timing["log_thread_below_the_loop"] = log.lowered
     timing["measurements_missing"] = int(np.count_nonzero(trace[:, fresh_column] == 0.0)) if rows else 0
     timing["measurements_out_of_order"] = stand.stale_dropped
+    timing.update(usage_entries(*usage))
     return timing
 
 
