@@ -24,9 +24,6 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-GROUP_NAMES = ("slider closed loop", "joint closed loop", "open loop and quasi-statics", "force maps")
-"""The groups of kernels, costliest first (the first process takes the first)."""
-
 
 def compile_slider_loop() -> None:
     """The slider's closed loop on each experiment file's ideal and calibrated stands (one run
@@ -99,6 +96,9 @@ GROUPS: dict[str, Callable[[], None]] = {
     "open loop and quasi-statics": compile_open_loop,
     "force maps": compile_force_maps,
 }
+"""The groups of kernels, costliest first (the first process takes the first)."""
+
+GROUP_NAMES = tuple(GROUPS)
 
 
 def _compile_group(name: str) -> tuple[str, float, float]:
