@@ -7,7 +7,12 @@ alternating so that all see the same machine load:
 - ``stand``: ``SimulatedStand.step`` in a plain loop (the peer: what the slider environment
   adds to it is the environment's own cost);
 - ``slider-env``: ``SliderEnv.step`` (pam-23mm-full, ideal sensors, the default task);
-- ``joint-env``: ``JointEnv.step`` (joint-pam-23mm, the default task).
+- ``joint-env``: ``JointEnv.step`` (joint-pam-23mm, the default task);
+- ``sync-vector-N`` and ``compiled-vector-N`` (issue 17): ``N`` slider environments
+  (pam-23mm-full, ideal sensors, the default task) as Gymnasium's synchronous vector (the
+  peer: one ``SliderEnv`` after the other) and as famsim's compiled vector
+  (:class:`famsim.envs.vector.SliderVectorEnv`), counted in environment steps a second
+  (``N`` per vector step). Both auto-reset at the task's end.
 
 Each is warmed (compiled or loaded from the cache) and then timed ``--repeat`` times over
 ``--steps`` steps; best and median steps a second are printed. Run:
@@ -34,8 +39,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=1500, help="steps a timing (the default task has 2000)")
     parser.add_argument("--repeat", type=int, default=7)
+    parser.add_argument("--envs", type=int, nargs="*", default=[16, 64], help="vector sizes")
     arguments = parser.parse_args()
 
+    import gymnasium
+
+    import famsim.envs
     from famsim.config import load_plant
     from famsim.envs.joint import JointEnv
     from famsim.envs.slider import SliderEnv, default_trajectory
@@ -63,6 +72,19 @@ def main() -> None:
         "slider-env": (lambda: slider_env.reset(seed=0), lambda: slider_env.step(slider_action)),
         "joint-env": (lambda: joint_env.reset(seed=0), lambda: joint_env.step(joint_action)),
     }
+    per_call = dict.fromkeys(cases, 1)
+    for count in arguments.envs:
+        for mode, label in (("sync", "sync-vector"), ("vector_entry_point", "compiled-vector")):
+            vector = gymnasium.make_vec(
+                famsim.envs.SLIDER_ID, num_envs=count, vectorization_mode=mode, preset=plant, trajectory=task
+            )
+            actions = np.full((count, 1), 0.05, dtype=np.float32)
+            name = f"{label}-{count}"
+            cases[name] = (
+                lambda vector=vector, count=count: vector.reset(seed=list(range(count))),
+                lambda vector=vector, actions=actions: vector.step(actions),
+            )
+            per_call[name] = count
     rates: dict[str, list[float]] = {name: [] for name in cases}
     for reset, step in cases.values():  # warm: compile or load the cache
         reset()
@@ -70,9 +92,9 @@ def main() -> None:
     for _ in range(arguments.repeat):
         for name, (reset, step) in cases.items():
             reset()
-            rates[name].append(_timed(step, arguments.steps))
+            rates[name].append(per_call[name] * _timed(step, arguments.steps))
     for name, values in rates.items():
-        print(f"{name:11s} best {max(values):8.0f} steps/s   median {statistics.median(values):8.0f} steps/s")
+        print(f"{name:19s} best {max(values):9.0f} steps/s   median {statistics.median(values):9.0f} steps/s")
 
 
 if __name__ == "__main__":

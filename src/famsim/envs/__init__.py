@@ -16,8 +16,11 @@ Importing this package registers
     observation, info = env.reset(seed=1)
     observation, reward, terminated, truncated, info = env.step(env.action_space.sample())
 
-Many seeds at once: :func:`make_vector` (Gymnasium's synchronous vector environment, one
-famsim stand per seed). The physics, sensors and sampling are famsim's own: no new model
+Many seeds at once: :func:`make_vector`. For the slider it is
+:class:`famsim.envs.vector.SliderVectorEnv`, all stands stepped in one compiled call (also
+``gymnasium.make_vec(SLIDER_ID, num_envs=N, vectorization_mode="vector_entry_point")``),
+with the same numbers as Gymnasium's synchronous vector of single environments; for the
+joint, the synchronous vector. The physics, sensors and sampling are famsim's own: no new model
 is written here.
 """
 
@@ -35,18 +38,30 @@ SLIDER_ID = "famsim/Slider-v0"
 JOINT_ID = "famsim/Joint-v0"
 
 if SLIDER_ID not in gymnasium.registry:
-    gymnasium.register(id=SLIDER_ID, entry_point="famsim.envs.slider:SliderEnv")
+    gymnasium.register(
+        id=SLIDER_ID,
+        entry_point="famsim.envs.slider:SliderEnv",
+        vector_entry_point="famsim.envs.vector:SliderVectorEnv",
+    )
 if JOINT_ID not in gymnasium.registry:
     gymnasium.register(id=JOINT_ID, entry_point="famsim.envs.joint:JointEnv")
 
 
-def make_vector(env_id: str, seeds, **kwargs):  # noqa: ANN001, ANN201 - gymnasium.vector.VectorEnv
-    """A synchronous vector of ``len(seeds)`` environments ``env_id`` made with ``kwargs``,
-    reset with one seed each: ``(vector_env, observations, infos)``."""
+def make_vector(env_id: str, seeds, *, vectorization_mode: str | None = None, **kwargs):  # noqa: ANN001, ANN201
+    """A vector of ``len(seeds)`` environments ``env_id`` made with ``kwargs``, reset with one
+    seed each: ``(vector_env, observations, infos)``.
+
+    ``vectorization_mode``: ``"vector_entry_point"`` (the default for ``famsim/Slider-v0``:
+    :class:`famsim.envs.vector.SliderVectorEnv`, every stand stepped in one compiled call,
+    the same numbers as the synchronous vector), ``"sync"`` (Gymnasium's synchronous vector,
+    one environment after the other; the default for ``famsim/Joint-v0``) or ``"async"``."""
     seeds = [int(seed) for seed in seeds]
     if not seeds:
         raise ValueError("give at least one seed")
-    vector = gymnasium.make_vec(env_id, num_envs=len(seeds), vectorization_mode="sync", **kwargs)
+    if vectorization_mode is None:
+        compiled = gymnasium.spec(env_id).vector_entry_point is not None
+        vectorization_mode = "vector_entry_point" if compiled else "sync"
+    vector = gymnasium.make_vec(env_id, num_envs=len(seeds), vectorization_mode=vectorization_mode, **kwargs)
     observations, infos = vector.reset(seed=seeds)
     return vector, observations, infos
 

@@ -20,10 +20,15 @@ FAILURE_REWARD = -100.0
 def reward(error: float, error_scale: float, changes, limits, penalty: float) -> float:  # noqa: ANN001
     """``-(error / error_scale)^2 - penalty * sum((change / limit)^2)`` over the inputs
     (module docstring); plain floats, since it runs every step."""
+    # squares as products, not ``** 2``: Python's power calls libm's pow, which misses the
+    # correctly rounded square in about 1 case in 1,000; a product is what compiled code
+    # (famsim.envs.vector) computes, so both give the same bits
     activity = 0.0
     for change, limit in zip(changes, limits):
-        activity += (float(change) / float(limit)) ** 2
-    return -((error / error_scale) ** 2) - penalty * activity
+        share = float(change) / float(limit)
+        activity += share * share
+    ratio = error / error_scale
+    return -(ratio * ratio) - penalty * activity
 
 
 class History:
