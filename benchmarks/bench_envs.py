@@ -8,11 +8,11 @@ alternating so that all see the same machine load:
   adds to it is the environment's own cost);
 - ``slider-env``: ``SliderEnv.step`` (pam-23mm-full, ideal sensors, the default task);
 - ``joint-env``: ``JointEnv.step`` (joint-pam-23mm, the default task);
-- ``sync-vector-N`` and ``compiled-vector-N`` (issue 17): ``N`` slider environments
-  (pam-23mm-full, ideal sensors, the default task) as Gymnasium's synchronous vector (the
-  peer: one ``SliderEnv`` after the other) and as famsim's compiled vector
-  (:class:`famsim.envs.vector.SliderVectorEnv`), counted in environment steps a second
-  (``N`` per vector step). Both auto-reset at the task's end.
+- ``slider-sync-N``, ``slider-compiled-N``, ``joint-sync-N``, ``joint-compiled-N`` (issue
+  17): ``N`` environments (the slider and joint cases above) as Gymnasium's synchronous
+  vector (the peer: one environment after the other) and as famsim's compiled vector
+  (:mod:`famsim.envs.vector`), counted in environment steps a second (``N`` per vector
+  step). Both auto-reset at the task's end.
 
 Each is warmed (compiled or loaded from the cache) and then timed ``--repeat`` times over
 ``--steps`` steps; best and median steps a second are printed. Run:
@@ -73,18 +73,21 @@ def main() -> None:
         "joint-env": (lambda: joint_env.reset(seed=0), lambda: joint_env.step(joint_action)),
     }
     per_call = dict.fromkeys(cases, 1)
+    vectors = (
+        ("slider", famsim.envs.SLIDER_ID, {"preset": plant, "trajectory": task}, 1),
+        ("joint", famsim.envs.JOINT_ID, {"rig": "joint-pam-23mm"}, 2),
+    )
     for count in arguments.envs:
-        for mode, label in (("sync", "sync-vector"), ("vector_entry_point", "compiled-vector")):
-            vector = gymnasium.make_vec(
-                famsim.envs.SLIDER_ID, num_envs=count, vectorization_mode=mode, preset=plant, trajectory=task
-            )
-            actions = np.full((count, 1), 0.05, dtype=np.float32)
-            name = f"{label}-{count}"
-            cases[name] = (
-                lambda vector=vector, count=count: vector.reset(seed=list(range(count))),
-                lambda vector=vector, actions=actions: vector.step(actions),
-            )
-            per_call[name] = count
+        for kind, env_id, kwargs, width in vectors:
+            for mode, label in (("sync", "sync"), ("vector_entry_point", "compiled")):
+                vector = gymnasium.make_vec(env_id, num_envs=count, vectorization_mode=mode, **kwargs)
+                actions = np.full((count, width), 0.05, dtype=np.float32)
+                name = f"{kind}-{label}-{count}"
+                cases[name] = (
+                    lambda vector=vector, count=count: vector.reset(seed=list(range(count))),
+                    lambda vector=vector, actions=actions: vector.step(actions),
+                )
+                per_call[name] = count
     rates: dict[str, list[float]] = {name: [] for name in cases}
     for reset, step in cases.values():  # warm: compile or load the cache
         reset()

@@ -10,7 +10,8 @@ import pytest
 gymnasium = pytest.importorskip("gymnasium")
 
 import famsim.envs  # noqa: E402
-from famsim.envs.vector import SliderVectorEnv  # noqa: E402
+from famsim.envs.vector import JointVectorEnv, SliderVectorEnv  # noqa: E402
+from famsim.rigs.joint_loop import JointSensors  # noqa: E402
 from famsim.signal import SensorSettings  # noqa: E402
 from famsim.trajectory import square_like  # noqa: E402
 
@@ -27,13 +28,9 @@ SHAPED = SensorSettings(
 )
 
 
-def _both(count: int, **kwargs):  # noqa: ANN202
-    compiled = gymnasium.make_vec(
-        famsim.envs.SLIDER_ID, num_envs=count, vectorization_mode="vector_entry_point", **kwargs
-    )
-    synchronous = gymnasium.make_vec(
-        famsim.envs.SLIDER_ID, num_envs=count, vectorization_mode="sync", **kwargs
-    )
+def _both(count: int, env_id: str = famsim.envs.SLIDER_ID, **kwargs):  # noqa: ANN202
+    compiled = gymnasium.make_vec(env_id, num_envs=count, vectorization_mode="vector_entry_point", **kwargs)
+    synchronous = gymnasium.make_vec(env_id, num_envs=count, vectorization_mode="sync", **kwargs)
     return compiled, synchronous
 
 
@@ -41,7 +38,10 @@ def _assert_same_rollout(compiled, synchronous, seeds, steps: int, action_seed: 
     first = compiled.reset(seed=seeds)
     second = synchronous.reset(seed=seeds)
     np.testing.assert_array_equal(first[0], second[0])
-    actions = np.random.default_rng(action_seed).uniform(-1.0, 1.0, (steps, len(seeds), 1)).astype(np.float32)
+    width = compiled.single_action_space.shape[0]
+    actions = (
+        np.random.default_rng(action_seed).uniform(-1.0, 1.0, (steps, len(seeds), width)).astype(np.float32)
+    )
     seen = {"truncations": 0, "terminations": 0}
     for k in range(steps):
         a = compiled.step(actions[k])
@@ -49,7 +49,8 @@ def _assert_same_rollout(compiled, synchronous, seeds, steps: int, action_seed: 
         for name, left, right in zip(("observation", "reward", "terminated", "truncated"), a[:4], b[:4]):
             np.testing.assert_array_equal(left, right, err_msg=f"{name} at step {k}")
         for key in ("error", "command", "status", "time"):
-            np.testing.assert_array_equal(a[4][key], b[4][key], err_msg=f"info {key} at step {k}")
+            if key in b[4]:
+                np.testing.assert_array_equal(a[4][key], b[4][key], err_msg=f"info {key} at step {k}")
         np.testing.assert_array_equal(a[4]["state"], np.stack(b[4]["state"]), err_msg=f"state at step {k}")
         seen["truncations"] += int(np.sum(a[3]))
         seen["terminations"] += int(np.sum(a[2]))
@@ -79,10 +80,29 @@ def test_a_failing_rig_terminates_as_the_single_environment_does():
     assert seen["terminations"] >= 2
 
 
-def test_make_vector_uses_the_compiled_form_for_the_slider():
-    vector, observations, _ = famsim.envs.make_vector(famsim.envs.SLIDER_ID, [4, 5], trajectory=SHORT)
-    assert isinstance(vector.unwrapped, SliderVectorEnv)
-    assert observations.shape == (2, 6) and observations.dtype == np.float32
+JOINT_SHORT = square_like(offset=0.0, amplitude=0.2, transition_time=0.1, cycles=1)
+
+
+def test_the_joint_is_bit_identical_to_the_synchronous_vector_through_auto_resets():
+    sensors = JointSensors(angle_resolution=1e-4, angle_noise=1e-4, pressure_noise=500.0, delay_samples=1)
+    compiled, synchronous = _both(2, famsim.envs.JOINT_ID, trajectory=JOINT_SHORT, sensors=sensors)
+    seen = _assert_same_rollout(compiled, synchronous, [21, 22], 420, action_seed=4)
+    assert seen["truncations"] == 4
+
+
+def test_the_joint_with_ideal_sensors_on_the_ham_rig():
+    compiled, synchronous = _both(2, famsim.envs.JOINT_ID, rig="joint-ham-a12", trajectory=JOINT_SHORT)
+    _assert_same_rollout(compiled, synchronous, [5, 6], 100, action_seed=8)
+
+
+@pytest.mark.parametrize(
+    "env_id, kind, size",
+    [(famsim.envs.SLIDER_ID, SliderVectorEnv, 6), (famsim.envs.JOINT_ID, JointVectorEnv, 7)],
+)
+def test_make_vector_uses_the_compiled_form(env_id, kind, size):
+    vector, observations, _ = famsim.envs.make_vector(env_id, [4, 5])
+    assert isinstance(vector.unwrapped, kind)
+    assert observations.shape == (2, size) and observations.dtype == np.float32
     assert vector.observation_space.contains(observations)
 
 

@@ -16,11 +16,10 @@ Importing this package registers
     observation, info = env.reset(seed=1)
     observation, reward, terminated, truncated, info = env.step(env.action_space.sample())
 
-Many seeds at once: :func:`make_vector`. For the slider it is
-:class:`famsim.envs.vector.SliderVectorEnv`, all stands stepped in one compiled call (also
-``gymnasium.make_vec(SLIDER_ID, num_envs=N, vectorization_mode="vector_entry_point")``),
-with the same numbers as Gymnasium's synchronous vector of single environments; for the
-joint, the synchronous vector. The physics, sensors and sampling are famsim's own: no new model
+Many seeds at once: :func:`make_vector`, :mod:`famsim.envs.vector`'s compiled vectors
+(all stands stepped in one compiled call; also ``gymnasium.make_vec(env_id, num_envs=N,
+vectorization_mode="vector_entry_point")``), with the same numbers as Gymnasium's
+synchronous vector of single environments. The physics, sensors and sampling are famsim's own: no new model
 is written here.
 """
 
@@ -44,17 +43,21 @@ if SLIDER_ID not in gymnasium.registry:
         vector_entry_point="famsim.envs.vector:SliderVectorEnv",
     )
 if JOINT_ID not in gymnasium.registry:
-    gymnasium.register(id=JOINT_ID, entry_point="famsim.envs.joint:JointEnv")
+    gymnasium.register(
+        id=JOINT_ID,
+        entry_point="famsim.envs.joint:JointEnv",
+        vector_entry_point="famsim.envs.vector:JointVectorEnv",
+    )
 
 
 def make_vector(env_id: str, seeds, *, vectorization_mode: str | None = None, **kwargs):  # noqa: ANN001, ANN201
     """A vector of ``len(seeds)`` environments ``env_id`` made with ``kwargs``, reset with one
     seed each: ``(vector_env, observations, infos)``.
 
-    ``vectorization_mode``: ``"vector_entry_point"`` (the default for ``famsim/Slider-v0``:
-    :class:`famsim.envs.vector.SliderVectorEnv`, every stand stepped in one compiled call,
-    the same numbers as the synchronous vector), ``"sync"`` (Gymnasium's synchronous vector,
-    one environment after the other; the default for ``famsim/Joint-v0``) or ``"async"``."""
+    ``vectorization_mode``: ``"vector_entry_point"`` (the default: :mod:`famsim.envs.vector`,
+    every stand stepped in one compiled call, the same numbers as the synchronous vector),
+    ``"sync"`` (Gymnasium's synchronous vector, one environment after the other) or
+    ``"async"``."""
     seeds = [int(seed) for seed in seeds]
     if not seeds:
         raise ValueError("give at least one seed")
