@@ -127,3 +127,19 @@ def test_the_c_reference_reads_the_valves_own_critical_ratio_and_refuses_it_on(p
     done = subprocess.run([str(program), str(case_file), "1"], capture_output=True, text=True)
     assert done.returncode == 2
     assert "critical pressure ratio" in done.stderr
+
+
+def test_the_c_reference_reads_the_stands_guide_friction_and_refuses_it_on(program, tmp_path):
+    """The stand's guide friction (``load.guide_friction``, a realistic stand's effect) is read
+    at its default 0 and refused when set: the reference has no friction on the load."""
+    prepared = reference.prepare(reference.cases(duration=0.2)["ham-full-smc"])
+    case_file = tmp_path / "case.txt"
+    reference.write_case(case_file, prepared)
+    text = case_file.read_text(encoding="utf-8")
+    assert "plant.load.guide_friction 0.0\n" in text
+    case_file.write_text(
+        text.replace("plant.load.guide_friction 0.0\n", "plant.load.guide_friction 4.0\n"), encoding="utf-8"
+    )
+    done = subprocess.run([str(program), str(case_file), "1"], capture_output=True, text=True)
+    assert done.returncode == 2
+    assert "guide friction" in done.stderr

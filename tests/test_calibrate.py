@@ -90,9 +90,23 @@ def test_the_fitted_parameters_reach_the_stand():
         "valve_dead_band": 0.2,  # the realistic stand's
         "flow_asymmetry": 0.1,
         "valve_laminar_drop": 1e6,  # the preset's
+        "guide_friction": 0.0,  # the ideal and the realistic stand have none
     }
     pam = calibrated_stand(load_experiment("pam-case-study-1"), {})
     assert pam.plant.valve.critical_pressure_ratio == 0.3  # the realistic orifice valve's own b
+    assert pam.plant.load.guide_friction == 0.0  # not fitted: none
+
+
+def test_a_fitted_guide_friction_and_hysteresis_reach_the_stand():
+    spec = load_experiment("ham-position")  # a 2 kg moving mass, a 0.1 ms integrator step
+    stand = calibrated_stand(spec, {"guide_friction": 4.0, "valve_hysteresis": 0.25})
+    load = stand.plant.load
+    assert load.guide_friction == 4.0 and load.guide_breakaway == pytest.approx(5.2)  # 1.3 F_c
+    assert load.stribeck_velocity == 2e-3
+    # v_e = F_s dt / M = 5.2 N x 1e-4 s / 2 kg: the friction's slope at rest, times the step, is 1
+    assert load.stick_velocity == pytest.approx(5.2 * 1e-4 / 2.0)
+    assert stand.sensors.valve_hysteresis == 0.25
+    assert spec.plant.load.guide_friction == 0.0  # the ideal file is untouched
 
 
 def test_the_compass_search_finds_a_known_minimum_within_its_bounds():

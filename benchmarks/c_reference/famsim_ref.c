@@ -71,6 +71,7 @@ typedef struct {
     double max_command, flow_gain, limit_band, area_gain, discharge_coefficient, laminar_pressure_drop;
     double lag_rate;
     double moving_mass, damping, environment_stiffness, environment_rest_contraction, gravity_force;
+    double guide_friction, guide_breakaway, stribeck_velocity, stick_velocity; /* the stand's guide friction: refused unless 0 */
     int disturbance_count;
     double disturbance_times[MAX_DISTURBANCE], disturbance_tensions[MAX_DISTURBANCE];
     double contraction_stop;
@@ -765,6 +766,8 @@ static const Field PLANT_FIELDS[] = {
     D("load.moving_mass", moving_mass), D("load.damping", damping),
     D("load.environment_stiffness", environment_stiffness),
     D("load.environment_rest_contraction", environment_rest_contraction), D("load.gravity_force", gravity_force),
+    D("load.guide_friction", guide_friction), D("load.guide_breakaway", guide_breakaway),
+    D("load.stribeck_velocity", stribeck_velocity), D("load.stick_velocity", stick_velocity),
     I("load.disturbance_times_count", disturbance_count), D("contraction_stop", contraction_stop),
     D("mullins.r", mullins_r), I("ends.model", ends_model), D("tube.c20", c20),
     D("valve.flow_asymmetry", flow_asymmetry), D("valve.supply_droop", supply_droop),
@@ -875,6 +878,8 @@ static void check_supported(const Plant *p, const char *which)
     if (p->flow_asymmetry != 0.0 || p->supply_droop != 0.0 || p->critical_pressure_ratio != 0.0)
         fail("the valve's fill/vent asymmetry, supply droop and own critical pressure ratio are not in this "
              "reference: ", which);
+    if (p->guide_friction != 0.0 || p->guide_breakaway != 0.0)
+        fail("the stand's guide friction is not in this reference: ", which);
 }
 
 static void read_case(const char *path, Case *cs)

@@ -11,7 +11,8 @@ The calibrated stand is the ``realistic`` stand (:func:`famsim.stand.realistic_s
 DAC and ADCs, valve hysteresis, timing jitter, fill/vent asymmetry, supply droop, an orifice
 valve's own critical pressure ratio, at typical datasheet values) with the reconstructed
 parameters of :data:`FITTED` fitted (:data:`PARAMETERS`: the valve's capacity, lag and dead
-band, its fill/vent asymmetry and, for the hydraulic servo valve, its laminar transition).
+band, its fill/vent asymmetry, the stand guide's friction and, for the hydraulic servo valve,
+its laminar transition).
 
 The fit is a compass search (:func:`pattern_search`, at most :data:`MAX_EVALUATIONS`
 candidate stands, every candidate a fixed number of closed-loop runs) from the realistic
@@ -74,22 +75,58 @@ PARAMETERS: dict[str, FittedParameter] = {
         True,
         "the servo valve's laminar transition: below it the flow is linear in the pressure drop",
     ),
+    "valve_hysteresis": FittedParameter(
+        "V", 0.1, 0.0, 0.3, 0.1, False, "the width of its hysteresis (a play on the command)"
+    ),
+    "guide_friction": FittedParameter(
+        "N",
+        0.0,
+        0.0,
+        20.0,
+        4.0,
+        False,
+        "the guide's and seals' kinetic friction F_c (breakaway 1.3 F_c, Stribeck 2 mm/s)",
+    ),
 }
 """Every parameter a calibration can fit [reconstructed: the seed describes none of them].
 The starts are the realistic stand's (:func:`famsim.stand.realistic_stand`), the bounds a
 valve's datasheet ranges: capacity half the preset's valve to 4 times it, a corner frequency
 of 20-200 Hz (proportional to servo valves), a dead band up to 6 % of 10 V, an asymmetry of
 either sign up to 40 %, a laminar transition of 0.05-1 MPa (the HAM preset's 1 MPa is a
-numerical choice, 14 % of its 7 MPa supply, that keeps the right-hand side Lipschitz)."""
+numerical choice, 14 % of its 7 MPa supply, that keeps the right-hand side Lipschitz), a
+hysteresis up to 3 % of 10 V (servo and proportional valves quote 0.3-3 %), a guide friction
+of 0-20 N (a slide with rod seals: 1-10 N typical)."""
+
+GUIDE_BREAKAWAY_RATIO = 1.3
+"""``F_s / F_c`` of a fitted guide friction [reconstructed: lubricated slides and seals show
+1.2-1.5; the seed gives none], so that the fit moves one friction number, not three."""
+
+GUIDE_STRIBECK_VELOCITY = 2e-3
+"""[m/s] the fitted guide friction's Stribeck velocity (lubricated contacts: 1-10 mm/s)."""
+
+
+def stick_velocity_for(breakaway: float, moving_mass: float, integrator_step: float) -> float:
+    """[m/s] the guide friction's smoothing ``v_e`` that the fixed-step integrator resolves:
+    the friction's slope at rest, ``F_s / v_e`` over the mass, times the step is 1
+    (RK4 is stable to about 2.8), ``v_e = F_s dt / M``."""
+    return breakaway * integrator_step / moving_mass
+
 
 FITTED: dict[str, tuple[str, ...]] = {
-    "pam": ("valve_capacity", "valve_bandwidth", "valve_dead_band", "flow_asymmetry"),
-    "ham": ("valve_capacity", "valve_bandwidth", "valve_dead_band", "flow_asymmetry", "valve_laminar_drop"),
+    "pam": ("valve_capacity", "valve_bandwidth", "valve_dead_band", "flow_asymmetry", "guide_friction"),
+    "ham": (
+        "valve_capacity",
+        "valve_bandwidth",
+        "valve_dead_band",
+        "flow_asymmetry",
+        "valve_laminar_drop",
+        "guide_friction",
+    ),
 }
 """The parameters each actuator's fit moves (the laminar transition belongs to the hydraulic
 servo valve only)."""
 
-MAX_EVALUATIONS = 40
+MAX_EVALUATIONS = 60
 """Candidate stands a fit may judge (each a closed-loop run per (law, trajectory) of its
 table): a compass search with few evaluations, where the former grid judged 30 fixed
 candidates of three parameters."""
@@ -185,8 +222,21 @@ def calibrated_stand(spec: ExperimentSpec, values: dict[str, float]) -> Experime
         laminar_pressure_drop=values.get("valve_laminar_drop", plant.valve.laminar_pressure_drop),
     )
     plant = plant.replace(valve=valve)
+    friction = values.get("guide_friction", 0.0)
+    if friction > 0.0:
+        breakaway = GUIDE_BREAKAWAY_RATIO * friction
+        load = dataclasses.replace(
+            plant.load,
+            guide_friction=friction,
+            guide_breakaway=breakaway,
+            stribeck_velocity=GUIDE_STRIBECK_VELOCITY,
+            stick_velocity=stick_velocity_for(breakaway, plant.load.moving_mass, spec.integrator_step),
+        )
+        plant = plant.replace(load=load)
     sensors = dataclasses.replace(
-        sensors, valve_dead_band=values.get("valve_dead_band", sensors.valve_dead_band)
+        sensors,
+        valve_dead_band=values.get("valve_dead_band", sensors.valve_dead_band),
+        valve_hysteresis=values.get("valve_hysteresis", sensors.valve_hysteresis),
     )
     stand = StandSettings(
         plant, sensors, spec.sample_period, spec.integrator_step, spec.method, spec.noise_seed
@@ -200,7 +250,7 @@ def starting_values(spec: ExperimentSpec, keys: tuple[str, ...]) -> dict[str, fl
     own = {
         "valve_bandwidth": plant.valve.bandwidth,
         "valve_laminar_drop": plant.valve.laminar_pressure_drop,
-    }
+    }  # the other parameters start at their PARAMETERS start
     values = {}
     for key in keys:
         parameter = PARAMETERS[key]
@@ -346,10 +396,16 @@ stand to them would fit the stand to a misreading of their gains."""
 
 
 def calibrate(
-    actuator: str, *, workers: int = 2, on_candidate: Callable[[dict, float], None] | None = None
+    actuator: str,
+    *,
+    workers: int = 2,
+    on_candidate: Callable[[dict, float], None] | None = None,
+    keys: tuple[str, ...] | None = None,
+    max_evaluations: int = MAX_EVALUATIONS,
 ) -> StandCalibration:
-    """Fit ``actuator``'s stand (:data:`FITTED`) on its table (:data:`ACTUATORS`) by
-    :func:`pattern_search`; ``workers`` threads run each candidate's closed-loop runs."""
+    """Fit ``actuator``'s stand (``keys``, default :data:`FITTED`) on its table
+    (:data:`ACTUATORS`) by :func:`pattern_search` with at most ``max_evaluations``
+    candidates; ``workers`` threads run each candidate's closed-loop runs."""
     from famsim.experiments.spec import load_experiment
 
     if actuator not in ACTUATORS:
@@ -363,7 +419,10 @@ def calibrate(
             on_candidate(values, cost)
         return cost
 
-    best, cost, evaluations = pattern_search(judged, starting_values(spec, FITTED[actuator]))
+    keys = FITTED[actuator] if keys is None else keys
+    best, cost, evaluations = pattern_search(
+        judged, starting_values(spec, keys), max_evaluations=max_evaluations
+    )
     runs = evaluations * sum(1 for law, _ in _calibration_runs(spec) if law.name in laws)
     return StandCalibration(
         actuator, best, spec.name, cost, runs, f"famsim calibrate {spec.name} --out calibration"
@@ -441,10 +500,12 @@ def add_parser(commands) -> None:  # noqa: ANN001 - argparse's subparsers
     parser.set_defaults(handler=cmd_calibrate)
 
 
-CALIBRATED_EVALUATIONS = 12
-"""Tuning runs per law on the calibrated stand, from the ideal stand's tuned gains: the
-calibrated stand is a small change of the ideal one, and reproduce's budget is tens of
-seconds (a short search, reported as such)."""
+CALIBRATED_EVALUATIONS = 40
+"""Tuning runs per law on the calibrated stand, from the ideal stand's tuned gains (a short
+search, reported as such). 12 until the guide friction: with it, a 12-run search leaves the
+PAM's PISMC where it stopped (x1-6 of the seed's maximum errors, steady-state bands x29-32, a
+limit cycle at rest), a 40-run one reaches x0.6-2.5 and bands x3.7-4.5 (docs/calibration.md
+section 4): the tuned numbers must be the tuning's, not the budget's."""
 
 
 def run_calibrated(outcomes: list, out: Path | None = None, *, workers: int = 2) -> list[tuple]:

@@ -499,6 +499,53 @@ class LoadParameters:
     disturbance_tensions: tuple[float, ...] = declared(
         (), unit="N", example='["0 N", "20 N"]', description="the scripted tension at those times"
     )
+    guide_friction: float = declared(
+        0.0,
+        unit="N",
+        example='"5 N"',
+        description="F_c, kinetic (Coulomb) friction of the stand's guide and seals on the moving mass; 0: none "
+        "[reconstructed stand effect, famsim.muscle.friction.guide_friction_force]",
+        minimum=0.0,
+    )
+    guide_breakaway: float = declared(
+        0.0,
+        unit="N",
+        example='"7 N"',
+        description="F_s, the guide's breakaway (static) friction; at most F_c: no Stribeck dip",
+        minimum=0.0,
+    )
+    stribeck_velocity: float = declared(
+        0.0,
+        unit="m/s",
+        example='"2 mm/s"',
+        description="v_S, the speed over which the guide's friction falls from F_s to F_c (needed with a "
+        "breakaway above F_c)",
+        minimum=0.0,
+    )
+    stick_velocity: float = declared(
+        0.0,
+        unit="m/s",
+        example='"0.5 mm/s"',
+        description="v_e, the tanh smoothing of the guide friction's sign: below it the mass creeps (needed "
+        "with guide_friction; RK4 needs F_s dt / (M v_e) below about 2.8)",
+        minimum=0.0,
+    )
+
+    def __post_init__(self) -> None:
+        from famsim.config import (
+            ConfigError,
+        )  # a ValueError the CLI reports in one line (no import cycle here)
+
+        if self.guide_friction > 0.0 and self.stick_velocity <= 0.0:
+            raise ConfigError(
+                f"load.stick_velocity must be positive with a guide friction (guide_friction "
+                f'{self.guide_friction} N); give it, e.g. "0.5 mm/s"'
+            )
+        if self.guide_breakaway > self.guide_friction > 0.0 and self.stribeck_velocity <= 0.0:
+            raise ConfigError(
+                f"load.stribeck_velocity must be positive with a breakaway above the guide friction "
+                f'({self.guide_breakaway} N > {self.guide_friction} N); give it, e.g. "2 mm/s"'
+            )
 
     @property
     def gravity_force(self) -> float:

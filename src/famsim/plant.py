@@ -35,6 +35,7 @@ from famsim.muscle.friction import (
     FRICTION_SEED,
     friction_force,
     friction_force_limit,
+    guide_friction_force,
     relative_braid_velocity,
 )
 from famsim.muscle.mullins import softening_factor
@@ -250,7 +251,17 @@ def acceleration(time: float, contraction: float, velocity: float, pressure: flo
 def _stopped_acceleration(contraction: float, velocity: float, force: float, p) -> float:
     """``xdd`` [m/s^2], held at zero while the mass rests on a stop it is pushed against: the
     hard stop at ``x = 0`` (unless the tube is piecewise) and the end stop at
-    ``contraction_stop`` (when there is one)."""
+    ``contraction_stop`` (when there is one). A stand's guide friction
+    (``load.guide_friction``, off on the ideal stand) acts on ``force`` first: it is the
+    stand's, not the muscle's, so it is outside the muscle force and its affine form."""
+    if p.load.guide_friction > 0.0:
+        force -= guide_friction_force(
+            velocity,
+            p.load.guide_friction,
+            p.load.guide_breakaway,
+            p.load.stribeck_velocity,
+            p.load.stick_velocity,
+        )
     if p.tube.model != _PIECEWISE and contraction <= 0.0 and velocity <= 0.0 and force < 0.0:
         return 0.0
     stop = p.contraction_stop

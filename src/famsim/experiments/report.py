@@ -587,7 +587,7 @@ def render_calibration(
 ) -> list[str]:
     """The report's section on the calibrated stand: ``pairs`` of (ideal, calibrated)
     outcomes of the same file; ``calibrations`` the stands (:mod:`famsim.calibrate`)."""
-    from famsim.calibrate import ACTUATORS, PARAMETERS, UNITS
+    from famsim.calibrate import ACTUATORS, CALIBRATED_EVALUATIONS, PARAMETERS, UNITS
 
     keys = [k for k in PARAMETERS if any(k in c.values for c in calibrations.values())]
     from famsim.experiments.run import SEED_UNITS
@@ -599,11 +599,13 @@ def render_calibration(
         "each file's `seed_units_notes`), on the ideal stand and on a stand calibrated openly to the seed's "
         "hardware: the realistic stand (16-bit DAC and ADCs, valve hysteresis 0.1 V, 0.1 ms timing jitter, "
         "5 % supply droop, a pneumatic valve's critical pressure ratio 0.3: typical datasheet values, "
-        "`famsim.stand`) with the valve's capacity, lag, dead band and fill/vent asymmetry (and the hydraulic "
-        "servo valve's laminar transition) fitted by a compass search on one table per actuator "
+        "`famsim.stand`) with the valve's capacity, lag, dead band and fill/vent asymmetry, the stand guide's "
+        "friction (and the hydraulic servo valve's laminar transition) fitted by a compass search on one "
+        "table per actuator "
         f"({', '.join(f'{a}: {n}' for a, n in ACTUATORS.items())}) with the seed's gains. The other tables are "
         "held out. Gains are never fitted to the seed's numbers: the tuned gains are tuned on the calibrated "
-        "stand by famsim's procedure (a short search from the ideal stand's tuned gains). A factor is "
+        f"stand by famsim's procedure (a search of at most {CALIBRATED_EVALUATIONS} runs a law from the ideal stand's tuned "
+        "gains). A factor is "
         "famsim's metric over the seed's (x1 is the seed's number). The calibrated stand's tunings and runs "
         f"took {sum(c.elapsed for _, c in pairs):.1f} s of this reproduction.",
         "",

@@ -63,3 +63,30 @@ def friction_force_limit(
     if model == FRICTION_COULOMB:
         return coefficient * contact_points * contact_area * max(pressure, 0.0)
     return 0.0
+
+
+@njit
+def guide_friction_force(
+    velocity: float, kinetic: float, breakaway: float, stribeck_velocity: float, stick_velocity: float
+) -> float:
+    """Friction of the stand's guide and seals on the moving mass [N], opposing
+    ``velocity`` [m/s] (positive when it is positive) [reconstructed stand effect].
+
+    Stribeck's curve with a smoothed sign: ``(F_c + (F_s - F_c) exp(-(v/v_S)^2)) tanh(v/v_e)``
+    with the kinetic (Coulomb) level ``kinetic`` = ``F_c`` [N], the breakaway level
+    ``breakaway`` = ``F_s`` [N] (at most ``F_c``: no dip), the Stribeck velocity ``v_S``
+    [m/s] over which the friction falls from ``F_s`` to ``F_c`` and the stick velocity
+    ``v_e`` [m/s]. The reasoning: a real stand's linear guide and rod seals hold the mass
+    until the net force passes ``F_s`` and then slip at the lower ``F_c`` (stick-slip, the
+    spike of a tracking error where the velocity reverses); a stateless model keeps the rig's
+    state count, and the smoothing ``tanh(v/v_e)`` makes sticking a creep below ``v_e``,
+    a steep viscous band of slope ``F_s/v_e`` that the fixed-step integrator must resolve
+    (RK4 needs ``F_s dt / (M v_e)`` below about 2.8; :mod:`famsim.calibrate` chooses
+    ``v_e`` from it). Typical values for a slide with rod seals: ``F_c`` 1-10 N, ``F_s``
+    1.2-1.5 ``F_c``, ``v_S`` 1-10 mm/s (lubricated contacts; Armstrong-Helouvry 1994).
+    """
+    level = kinetic
+    if breakaway > kinetic:
+        ratio = velocity / stribeck_velocity
+        level += (breakaway - kinetic) * math.exp(-ratio * ratio)
+    return level * math.tanh(velocity / stick_velocity)
