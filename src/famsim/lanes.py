@@ -1,0 +1,894 @@
+"""Runs in lock step: many closed loops of the slider rig advanced together, SIMD across runs
+(issue 17, part 2).
+
+A sweep's runs of one law, trajectory and integrator differ only in their numbers (the drawn
+stand, the gains, the noise seed). :func:`simulate_lanes` runs such a group as *lanes* of one
+compiled loop: the plants are a *prepared plant*, one float64 array ``[field, lane]`` whose
+rows are the parameters and the parameter-only subexpressions (``1 / (4 pi n^2)``, the
+braid's stiffness, ``sqrt(T)``, ...) computed once per run; each RK stage of the right-hand
+side is a few loops over the lanes, branch-free (the model's branches are selects), which
+LLVM compiles to packed AVX instructions. The model codes (tube, friction, braid, valve) are
+the same for every lane of a batch and are branched on once per pass over the lanes, not per
+lane: the inner loops carry no code or slot for a model the batch does not use (issue 17
+part 1's specialisation per model combination, here per pass). The per-sample work (sensors,
+the estimator's filters and the law: famsim's own :func:`controller_step`, the command path)
+stays scalar, lane by lane.
+
+Every lane's record, status, failure step and state are bit-identical to
+:func:`famsim.closed_loop.simulate_closed_loop`'s for the same run: the same expressions in
+the same order (no fastmath), the orifice valve's logarithm and exponential taken by the
+scalar libm lane by lane between two vectorised passes (vector forms of them round
+differently; see benchmarks/README.md). A plant this module does not implement is refused
+by :func:`lanes_refusal` field by field (an unknown field is refused too, so that a model
+term added to famsim later cannot be silently left out); :func:`simulate_lanes` runs refused
+or unfitting runs singly.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from famsim._jit import njit
+from famsim.closed_loop import (
+    COMMAND,
+    CONTRACTION,
+    DESIRED,
+    DESIRED_ACCELERATION,
+    DESIRED_JERK,
+    DESIRED_VELOCITY,
+    MEASURED_POSITION,
+    MEASURED_PRESSURE,
+    MEASURED_TENSION,
+    PRESSURE,
+    RECORD_COLUMNS,
+    SURFACE,
+    TENSION,
+    TIME,
+    VALVE,
+    VELOCITY,
+    ClosedLoopResult,
+    simulate_closed_loop,
+)
+from famsim.control.base import CONTROLLER_STATE
+from famsim.control.base import MAX_COMMAND as MAX_COMMAND_GAIN
+from famsim.control.controller import Controller, controller_settle, controller_step
+from famsim.fluid.pneumatic import _EDGE_FLOW
+from famsim.integrate import method as integration_method
+from famsim.params import PlantParameters
+from famsim.signal import (
+    DAC_RESOLUTION,
+    DELAY_SAMPLES,
+    FORCE_NOISE,
+    FORCE_RESOLUTION,
+    POSITION_NOISE,
+    POSITION_RESOLUTION,
+    PRESSURE_NOISE,
+    PRESSURE_RESOLUTION,
+    VALVE_DEAD_BAND,
+    VALVE_HYSTERESIS,
+    SensorSettings,
+    dead_band,
+    measure,
+    play,
+    quantize,
+)
+from famsim.simulate import Status, _failure_message, steps_per_sample
+from famsim.trajectory import Trajectory, reference_at
+
+LANES = 16
+"""Runs per lock-step call: two AVX-512 registers (or four AVX2 ones) of doubles per pass."""
+
+# ---- the prepared plant: rows of a float64 array [field, lane] -----------------------------
+(
+    RELAXED_LENGTH,
+    BRAID_LENGTH,
+    PER_AREA,
+    DEAD_VOLUME,
+    TUBE_STIFFNESS,
+    C1,
+    C2,
+    C3,
+    WALL_THICKNESS,
+    RUBBER_VOLUME,
+    RELAXED_LENGTH_SQUARED,
+    HOOP_DENOMINATOR_SQUARED,
+    DIAMETER_DENOMINATOR,
+    FRICTION_NORMAL,
+    BRAID_STIFFNESS,
+    BRAID_VOLUME_DENOMINATOR,
+    SUPPLY_PRESSURE,
+    ATMOSPHERIC_PRESSURE,
+    POLYTROPIC_INDEX,
+    GAS_CONSTANT,
+    TEMPERATURE,
+    FLOW_GAIN,
+    LIMIT_BAND,
+    VALVE_AREA,
+    SQRT_TEMPERATURE,
+    MAX_COMMAND,
+    MOVING_MASS,
+    DAMPING,
+    ENVIRONMENT_STIFFNESS,
+    ENVIRONMENT_REST,
+    GRAVITY_FORCE,
+    CONTRACTION_STOP,
+    LAG_DECAY,
+) = range(33)
+PREPARED_FIELDS = 33
+
+# model codes (famsim.plant's)
+_LINEAR_TUBE, _MOONEY_RIVLIN = 0, 1
+_NO_FRICTION, _SEED_FRICTION = 0, 1
+_LINEAR_VALVE, _ORIFICE_VALVE = 0, 1
+(TUBE_CODE, FRICTION_CODE, BRAID_CODE, VALVE_CODE) = range(4)
+
+_INVERSE_SQRT3 = 1.0 / math.sqrt(3.0)  # famsim.geometry's
+_CRITICAL_PRESSURE_RATIO = 0.528
+_CHOKED_FLOW_CONSTANT = 0.0404
+_SUBSONIC_FLOW_CONSTANT = 0.156
+_SUBSONIC_LINEAR_RATIO = 0.995
+
+# the plant fields the lanes read (directly or through a derived row), and the values they support
+_READ_FIELDS = frozenset(
+    {
+        "geometry.relaxed_length",
+        "geometry.relaxed_diameter",
+        "geometry.braid_length",
+        "geometry.turns",
+        "dead_volume",
+        "tube.model",
+        "tube.stiffness",
+        "tube.c1",
+        "tube.c2",
+        "tube.c3",
+        "tube.wall_thickness",
+        "friction.model",
+        "friction.coefficient",
+        "friction.contact_points",
+        "friction.contact_area",
+        "braid.deformation",
+        "braid.fiber_count",
+        "braid.fiber_area",
+        "braid.fiber_modulus",
+        "fluid.kind",
+        "fluid.supply_pressure",
+        "fluid.atmospheric_pressure",
+        "fluid.polytropic_index",
+        "fluid.gas_constant",
+        "fluid.temperature",
+        "valve.model",
+        "valve.max_command",
+        "valve.flow_gain",
+        "valve.limit_band",
+        "valve.area_gain",
+        "valve.discharge_coefficient",
+        "valve.lag_rate",
+        "load.moving_mass",
+        "load.damping",
+        "load.environment_stiffness",
+        "load.environment_rest_contraction",
+        "load.gravity_force",
+        "contraction_stop",
+    }
+)
+_ZERO_FIELDS = {
+    # field: what it is (refused unless 0; famsim's model adds a term for any other value)
+    "tube.c20": "the tube's second-order (Yeoh) term",
+    "mullins.r": "Mullins softening",
+    "ends.model": "end effects",
+    "valve.flow_asymmetry": "the valve's fill/vent asymmetry",
+    "valve.supply_droop": "the supply's droop",
+    "valve.critical_pressure_ratio": "the valve's own critical pressure ratio",
+    "load.disturbance_times_count": "a scripted disturbance",
+    "load.disturbance_tensions_count": "a scripted disturbance",
+}
+_UNREAD_FIELDS = frozenset(
+    {
+        # derived into read fields (braid angle, valve area and bandwidth, mounting), not in the
+        # right-hand side (rated pressure), or only read by a model refused above or by its code
+        "geometry.relaxed_braid_angle",
+        "fluid.rated_pressure",
+        "valve.max_area",
+        "valve.bandwidth",
+        "load.mounting",
+        "load.disturbance_times",
+        "load.disturbance_tensions",
+        "tube.extension_stiffness",
+        "tube.extension_damping",
+        "friction.smoothing_velocity",
+        "fluid.bulk_modulus",
+        "fluid.density",
+        "fluid.tank_pressure",
+        "fluid.air_fraction",
+        "valve.laminar_pressure_drop",
+        "mullins.m",
+        "mullins.beta",
+        "mullins.prior_contraction",
+        "ends.factor",
+        "ends.deficit",
+        "ends.decay",
+    }
+)
+_SUPPORTED_CODES = {
+    "tube.model": ((_LINEAR_TUBE, _MOONEY_RIVLIN), "the linear and Mooney-Rivlin tubes"),
+    "friction.model": ((_NO_FRICTION, _SEED_FRICTION), "no friction and the seed's friction"),
+    "fluid.kind": ((0,), "the pneumatic chamber"),
+    "valve.model": ((_LINEAR_VALVE, _ORIFICE_VALVE), "the linear and orifice valves"),
+}
+
+
+def _flatten(tree, prefix: str = "") -> dict[str, object]:  # noqa: ANN001 - a compiled mirror
+    out: dict[str, object] = {}
+    for name in tree._fields:
+        value = getattr(tree, name)
+        if hasattr(value, "_fields"):
+            out.update(_flatten(value, f"{prefix}{name}."))
+        else:
+            out[f"{prefix}{name}"] = value
+    return out
+
+
+def lanes_refusal(params) -> str | None:  # noqa: ANN001 - a compiled plant mirror
+    """Why the lanes cannot run the compiled plant ``params`` (one line), or None when they can.
+
+    Every field of the mirror must be one the lanes read, one that must be zero (a model term
+    they do not implement), or one they may ignore; a field this module does not know is
+    refused, so that a term added to famsim's plant is never silently left out."""
+    for name, value in _flatten(params).items():
+        if name in _SUPPORTED_CODES:
+            codes, what = _SUPPORTED_CODES[name]
+            if int(value) not in codes:
+                return f"plant field {name} = {value!r}: the lanes have {what} only"
+        elif name in _ZERO_FIELDS:
+            if value != 0:
+                return f"plant field {name} = {value!r}: {_ZERO_FIELDS[name]} is not in the lanes"
+        elif name not in _READ_FIELDS and name not in _UNREAD_FIELDS:
+            return f"plant field {name} is unknown to famsim.lanes (add it there before running lanes)"
+    return None
+
+
+def model_codes(params) -> tuple[int, int, int, int]:  # noqa: ANN001 - a compiled plant mirror
+    """``(tube, friction, braid deformation, valve)`` model codes: a batch shares them."""
+    return (
+        int(params.tube.model),
+        int(params.friction.model),
+        int(bool(params.braid.deformation)),
+        int(params.valve.model),
+    )
+
+
+def prepare_lane(prepared: np.ndarray, lane: int, params, dt: float) -> None:  # noqa: ANN001
+    """Write the compiled plant ``params``' rows of lane ``lane`` into ``prepared``: its
+    parameters and the subexpressions famsim's model derives from parameters alone, computed
+    with the same operations in the same order as the compiled model (so the same bits)."""
+    g, tube, friction, braid, fluid, valve, load = (
+        params.geometry,
+        params.tube,
+        params.friction,
+        params.braid,
+        params.fluid,
+        params.valve,
+        params.load,
+    )
+    turns, pi = g.turns, math.pi
+    column = prepared[:, lane]
+    column[RELAXED_LENGTH] = g.relaxed_length
+    column[BRAID_LENGTH] = g.braid_length
+    column[PER_AREA] = 1.0 / (4.0 * pi * turns * turns)
+    column[DEAD_VOLUME] = params.dead_volume
+    column[TUBE_STIFFNESS] = tube.stiffness
+    column[C1] = tube.c1
+    column[C2] = tube.c2
+    column[C3] = tube.c3
+    column[WALL_THICKNESS] = tube.wall_thickness
+    column[RUBBER_VOLUME] = pi * g.relaxed_diameter * tube.wall_thickness * g.relaxed_length
+    column[RELAXED_LENGTH_SQUARED] = g.relaxed_length * g.relaxed_length
+    hoop = turns * pi * g.relaxed_diameter
+    column[HOOP_DENOMINATOR_SQUARED] = hoop * hoop
+    column[DIAMETER_DENOMINATOR] = turns * pi
+    column[FRICTION_NORMAL] = friction.coefficient * friction.contact_points * friction.contact_area
+    column[BRAID_STIFFNESS] = (
+        2.0 * pi * turns * turns * braid.fiber_count * braid.fiber_modulus * braid.fiber_area
+    )
+    column[BRAID_VOLUME_DENOMINATOR] = 2.0 * pi * turns * turns
+    column[SUPPLY_PRESSURE] = fluid.supply_pressure
+    column[ATMOSPHERIC_PRESSURE] = fluid.atmospheric_pressure
+    column[POLYTROPIC_INDEX] = fluid.polytropic_index
+    column[GAS_CONSTANT] = fluid.gas_constant
+    column[TEMPERATURE] = fluid.temperature
+    column[FLOW_GAIN] = valve.flow_gain
+    column[LIMIT_BAND] = valve.limit_band
+    column[VALVE_AREA] = valve.discharge_coefficient * valve.area_gain
+    column[SQRT_TEMPERATURE] = math.sqrt(fluid.temperature)
+    column[MAX_COMMAND] = valve.max_command
+    column[MOVING_MASS] = load.moving_mass
+    column[DAMPING] = load.damping
+    column[ENVIRONMENT_STIFFNESS] = load.environment_stiffness
+    column[ENVIRONMENT_REST] = load.environment_rest_contraction
+    column[GRAVITY_FORCE] = load.gravity_force
+    column[CONTRACTION_STOP] = params.contraction_stop
+    lag_rate = valve.lag_rate
+    column[LAG_DECAY] = math.exp(-lag_rate * dt) if lag_rate > 0.0 else 0.0
+
+
+# ---- the right-hand side over the lanes: famsim.plant.derivatives, pass by pass -------------
+# scratch rows
+_COMMAND, _LENGTH, _BRAID, _DRIFT, _PER_FLOW, _ACTUATION, _TUBE, _FRICTION, _SCALE, _RATIO, _SEVENTH = range(
+    11
+)
+_SCRATCH_ROWS = 11
+
+
+@njit(inline="never")
+def _geometry_and_chamber(q, braid_deformation, x, v, P, valve, t):
+    """Saturated command, length, braid, the chamber's pressure drift and per-flow gain and
+    the Gaylord force, for every lane (famsim.plant.braid_state, chamber_volume_at,
+    famsim.fluid.pneumatic.chamber_pressure_coefficients, gaylord_area)."""
+    lanes = x.shape[0]
+    if braid_deformation:
+        for lane in range(lanes):
+            limit = q[MAX_COMMAND, lane]
+            pressure = P[lane]
+            length = q[RELAXED_LENGTH, lane] - x[lane]
+            braid0 = q[BRAID_LENGTH, lane]
+            stiffness = q[BRAID_STIFFNESS, lane]
+            denominator = 1.0 - braid0 * max(pressure, 0.0) * length / stiffness
+            braid = math.inf if denominator <= 0.0 else braid0 / denominator
+            per_area = q[PER_AREA, lane]
+            along_length = (braid * braid - 3.0 * length * length) * per_area
+            total = length * (braid * braid - length * length) * per_area + q[DEAD_VOLUME, lane]
+            loaded = not (pressure <= 0.0)
+            scale = braid * braid / stiffness
+            braid_per_pressure = scale * length if loaded else 0.0
+            braid_per_length = scale * pressure if loaded else 0.0
+            along_braid = braid * length / q[BRAID_VOLUME_DENOMINATOR, lane]
+            per_contraction = -(along_length + along_braid * braid_per_length)
+            per_pressure = along_braid * braid_per_pressure
+            absolute = pressure + q[ATMOSPHERIC_PRESSURE, lane]
+            gamma = q[POLYTROPIC_INDEX, lane]
+            factor = gamma / (total + gamma * absolute * per_pressure)
+            t[_DRIFT, lane] = -factor * absolute * per_contraction * v[lane]
+            t[_PER_FLOW, lane] = factor * q[GAS_CONSTANT, lane] * q[TEMPERATURE, lane]
+            t[_ACTUATION, lane] = pressure * ((3.0 * length * length - braid * braid) * per_area)
+            t[_COMMAND, lane] = min(max(valve[lane], -limit), limit)
+            t[_LENGTH, lane] = length
+            t[_BRAID, lane] = braid
+    else:
+        for lane in range(lanes):
+            limit = q[MAX_COMMAND, lane]
+            pressure = P[lane]
+            length = q[RELAXED_LENGTH, lane] - x[lane]
+            braid = q[BRAID_LENGTH, lane]
+            per_area = q[PER_AREA, lane]
+            along_length = (braid * braid - 3.0 * length * length) * per_area
+            total = length * (braid * braid - length * length) * per_area + q[DEAD_VOLUME, lane]
+            per_contraction = -along_length
+            absolute = pressure + q[ATMOSPHERIC_PRESSURE, lane]
+            gamma = q[POLYTROPIC_INDEX, lane]
+            factor = gamma / (total + gamma * absolute * 0.0)
+            t[_DRIFT, lane] = -factor * absolute * per_contraction * v[lane]
+            t[_PER_FLOW, lane] = factor * q[GAS_CONSTANT, lane] * q[TEMPERATURE, lane]
+            t[_ACTUATION, lane] = pressure * ((3.0 * length * length - braid * braid) * per_area)
+            t[_COMMAND, lane] = min(max(valve[lane], -limit), limit)
+            t[_LENGTH, lane] = length
+            t[_BRAID, lane] = braid
+
+
+@njit(inline="never")
+def _tube_and_friction(q, tube_model, friction_model, x, v, P, t):
+    """The tube's force (famsim.muscle.stiffness) and the braid's friction
+    (famsim.muscle.friction, the seed's form) for every lane."""
+    lanes = x.shape[0]
+    if tube_model == _LINEAR_TUBE:
+        for lane in range(lanes):
+            t[_TUBE, lane] = q[TUBE_STIFFNESS, lane] * x[lane]
+    else:
+        for lane in range(lanes):
+            length = t[_LENGTH, lane]
+            braid = t[_BRAID, lane]
+            free = braid * braid - length * length
+            inverse_length = 1.0 / length
+            ratio = length / free
+            relaxed_squared = q[RELAXED_LENGTH_SQUARED, lane]
+            axial_squared = length * length / relaxed_squared
+            hoop_squared = free / q[HOOP_DENOMINATOR_SQUARED, lane]
+            radial_squared = 1.0 / (axial_squared * hoop_squared)
+            inverse_axial_squared = relaxed_squared * inverse_length * inverse_length
+            inverse_hoop_squared = axial_squared * radial_squared
+            radial_rate = ratio - inverse_length
+            first_rate = 2.0 * (
+                axial_squared * inverse_length - ratio * hoop_squared + radial_rate * radial_squared
+            )
+            second_rate = -2.0 * (
+                inverse_length * inverse_axial_squared
+                - ratio * inverse_hoop_squared
+                + radial_rate * axial_squared * hoop_squared
+            )
+            elastic = -q[RUBBER_VOLUME, lane] * (q[C1, lane] * first_rate + q[C2, lane] * second_rate)
+            diameter = math.sqrt(braid * braid - length * length) / q[DIAMETER_DENOMINATOR, lane]
+            constraint = q[C3, lane] * P[lane] * math.pi * diameter * q[WALL_THICKNESS, lane]
+            t[_TUBE, lane] = elastic + constraint
+    if friction_model == _SEED_FRICTION:
+        for lane in range(lanes):
+            length = t[_LENGTH, lane]
+            braid = t[_BRAID, lane]
+            sliding = v[lane] * (1.0 + length / math.sqrt(braid * braid - length * length))
+            t[_FRICTION, lane] = q[FRICTION_NORMAL, lane] * max(P[lane], 0.0) * sliding
+    else:
+        for lane in range(lanes):
+            t[_FRICTION, lane] = 0.0
+
+
+@njit(inline="never")
+def _acceleration(q, x, v, t, rate_x, rate_v):
+    """The load's acceleration, held at zero against a stop (famsim.plant._stopped_acceleration)."""
+    for lane in range(x.shape[0]):
+        contraction, velocity = x[lane], v[lane]
+        spring = q[ENVIRONMENT_STIFFNESS, lane] * (contraction - q[ENVIRONMENT_REST, lane])
+        external = q[GRAVITY_FORCE, lane] + (spring + 0.0)
+        force = (
+            t[_ACTUATION, lane] - t[_TUBE, lane] - q[DAMPING, lane] * velocity - t[_FRICTION, lane] - external
+        )
+        stop = q[CONTRACTION_STOP, lane]
+        resting = (contraction <= 0.0) & (velocity <= 0.0) & (force < 0.0)
+        stopped = (stop > 0.0) & (contraction >= stop) & (velocity >= 0.0) & (force > 0.0)
+        rate_x[lane] = velocity
+        rate_v[lane] = 0.0 if resting | stopped else force / q[MOVING_MASS, lane]
+
+
+@njit(inline="never")
+def _pressure_rate(q, valve_model, P, t, rate_p):
+    """``Pd = drift + per_flow * valve gain * u`` for every lane (famsim.plant.valve_gain:
+    the linear valve, or the orifice valve in three passes, its logarithm and exponential in
+    the middle one by the scalar libm, lane by lane)."""
+    lanes = P.shape[0]
+    if valve_model == _LINEAR_VALVE:
+        for lane in range(lanes):
+            command = t[_COMMAND, lane]
+            pressure = P[lane]
+            margin = q[SUPPLY_PRESSURE, lane] - pressure if command >= 0.0 else pressure
+            fraction = min(max(margin / q[LIMIT_BAND, lane], 0.0), 1.0)
+            gain = t[_PER_FLOW, lane] * (q[FLOW_GAIN, lane] * fraction)
+            rate_p[lane] = t[_DRIFT, lane] + gain * command
+        return
+    for lane in range(lanes):
+        atmospheric = q[ATMOSPHERIC_PRESSURE, lane]
+        chamber = P[lane] + atmospheric
+        fill = t[_COMMAND, lane] >= 0.0
+        upstream = q[SUPPLY_PRESSURE, lane] + atmospheric if fill else chamber
+        downstream = chamber if fill else atmospheric
+        reverse = downstream > upstream
+        high = downstream if reverse else upstream
+        low = upstream if reverse else downstream
+        t[_SCALE, lane] = (-1.0 if reverse else 1.0) * high / q[SQRT_TEMPERATURE, lane]
+        t[_RATIO, lane] = low / high
+    for lane in range(lanes):
+        ratio = t[_RATIO, lane]
+        if ratio > _CRITICAL_PRESSURE_RATIO and ratio <= _SUBSONIC_LINEAR_RATIO:
+            t[_SEVENTH, lane] = math.exp(math.log(ratio) * (1.0 / 7.0))
+        else:
+            t[_SEVENTH, lane] = 0.0
+    for lane in range(lanes):
+        ratio, scale, seventh = t[_RATIO, lane], t[_SCALE, lane], t[_SEVENTH, lane]
+        two_sevenths = seventh * seventh
+        shape = two_sevenths * two_sevenths * seventh * math.sqrt(1.0 - two_sevenths)
+        choked = _CHOKED_FLOW_CONSTANT * scale
+        subsonic = _SUBSONIC_FLOW_CONSTANT * scale * shape
+        edge = scale * _EDGE_FLOW * (1.0 - ratio) / (1.0 - _SUBSONIC_LINEAR_RATIO)
+        inner = subsonic if ratio <= _SUBSONIC_LINEAR_RATIO else edge
+        flux = choked if ratio <= _CRITICAL_PRESSURE_RATIO else inner
+        gain = t[_PER_FLOW, lane] * (q[VALVE_AREA, lane] * flux)
+        rate_p[lane] = t[_DRIFT, lane] + gain * t[_COMMAND, lane]
+
+
+@njit(inline="never")
+def _rates(q, codes, x, v, P, valve, t, rate_x, rate_v, rate_p):
+    """famsim.plant.derivatives for every lane (no scripted disturbance: the stage time is
+    not needed)."""
+    _geometry_and_chamber(q, codes[BRAID_CODE], x, v, P, valve, t)
+    _tube_and_friction(q, codes[TUBE_CODE], codes[FRICTION_CODE], x, v, P, t)
+    _acceleration(q, x, v, t, rate_x, rate_v)
+    _pressure_rate(q, codes[VALVE_CODE], P, t, rate_p)
+
+
+@njit
+def _lane_status(q, braid_deformation, lane, x, v, P, valve):
+    """famsim.rigs.slider.check_state for one lane's state: 0 or the first broken limit."""
+    if not (math.isfinite(x) and math.isfinite(v) and math.isfinite(P) and math.isfinite(valve)):
+        return 1  # STATUS_NON_FINITE
+    if P + q[ATMOSPHERIC_PRESSURE, lane] < 0.0:
+        return 2  # STATUS_NEGATIVE_PRESSURE
+    length = q[RELAXED_LENGTH, lane] - x
+    braid = q[BRAID_LENGTH, lane]
+    if braid_deformation:
+        braid0 = braid
+        denominator = 1.0 - braid0 * max(P, 0.0) * length / q[BRAID_STIFFNESS, lane]
+        braid = math.inf if denominator <= 0.0 else braid0 / denominator
+    if not math.isfinite(braid):
+        return 1
+    if length <= braid * _INVERSE_SQRT3:
+        return 3  # STATUS_BRAID_LIMIT
+    return 0
+
+
+@njit(inline="never")
+def _advance_lanes(q, codes, commands, dt, a, b, stages, steps, first_step, z, status, failed_step, k, t):
+    """famsim.rigs.slider.advance for every lane still running (``status`` 0): ``steps`` RK
+    steps under each lane's held command, the valve's lag split off, the stops and the range
+    check after every step. A lane that breaks a limit keeps the state that broke it, its
+    status and ``failed_step``, and is left alone from then on."""
+    lanes = z.shape[1]
+    x, v, P, valve = z[0], z[1], z[2], z[3]
+    k_x, k_v, k_p = k[0], k[1], k[2]  # [stage, lane]
+    sx, sv, sp = t[_SCRATCH_ROWS], t[_SCRATCH_ROWS + 1], t[_SCRATCH_ROWS + 2]
+    braid_deformation = codes[BRAID_CODE]
+    for step in range(steps):
+        for lane in range(lanes):
+            command = commands[lane]
+            moved = command + q[LAG_DECAY, lane] * (valve[lane] - command)
+            valve[lane] = moved if status[lane] == 0 else valve[lane]
+        k_x[:, :] = 0.0
+        k_v[:, :] = 0.0
+        k_p[:, :] = 0.0
+        for s in range(stages):
+            a0, a1, a2 = a[s, 0], a[s, 1], a[s, 2]
+            r0x, r1x, r2x = k_x[0], k_x[1], k_x[2]
+            r0v, r1v, r2v = k_v[0], k_v[1], k_v[2]
+            r0p, r1p, r2p = k_p[0], k_p[1], k_p[2]
+            for lane in range(lanes):
+                sx[lane] = x[lane] + dt * (a0 * r0x[lane] + a1 * r1x[lane] + a2 * r2x[lane])
+                sv[lane] = v[lane] + dt * (a0 * r0v[lane] + a1 * r1v[lane] + a2 * r2v[lane])
+                sp[lane] = P[lane] + dt * (a0 * r0p[lane] + a1 * r1p[lane] + a2 * r2p[lane])
+            _rates(q, codes, sx, sv, sp, valve, t, k_x[s], k_v[s], k_p[s])
+        b0, b1, b2, b3 = b[0], b[1], b[2], b[3]
+        for lane in range(lanes):
+            new_x = x[lane] + dt * (
+                b0 * k_x[0, lane] + b1 * k_x[1, lane] + b2 * k_x[2, lane] + b3 * k_x[3, lane]
+            )
+            new_v = v[lane] + dt * (
+                b0 * k_v[0, lane] + b1 * k_v[1, lane] + b2 * k_v[2, lane] + b3 * k_v[3, lane]
+            )
+            new_p = P[lane] + dt * (
+                b0 * k_p[0, lane] + b1 * k_p[1, lane] + b2 * k_p[2, lane] + b3 * k_p[3, lane]
+            )
+            below = new_x < 0.0
+            new_v = 0.0 if below & (new_v < 0.0) else new_v
+            new_x = 0.0 if below else new_x
+            stop = q[CONTRACTION_STOP, lane]
+            beyond = (stop > 0.0) & (new_x > stop)
+            new_v = 0.0 if beyond & (new_v > 0.0) else new_v
+            new_x = stop if beyond else new_x
+            running = status[lane] == 0
+            x[lane] = new_x if running else x[lane]
+            v[lane] = new_v if running else v[lane]
+            P[lane] = new_p if running else P[lane]
+        for lane in range(lanes):
+            if status[lane] == 0:
+                broken = _lane_status(q, braid_deformation, lane, x[lane], v[lane], P[lane], valve[lane])
+                if broken != 0:
+                    status[lane] = broken
+                    failed_step[lane] = first_step + step + 1
+
+
+@njit(inline="never", nogil=True)
+def run_lanes(
+    q,
+    codes: np.ndarray,
+    p_model,
+    z0: np.ndarray,
+    segments: np.ndarray,
+    law: int,
+    gains: np.ndarray,
+    coefficients: np.ndarray,
+    sensors: np.ndarray,
+    noise: np.ndarray,
+    samples: int,
+    steps: int,
+    dt: float,
+    a: np.ndarray,
+    b: np.ndarray,
+    stages: int,
+):
+    """famsim.closed_loop.run_closed_loop for the lanes of the prepared plant ``q``
+    ([field, lane]), without faults or timing jitter: ``z0`` [lane, state], ``gains``
+    [lane, slot], ``noise`` [lane, sample, channel]; the law, filter coefficients, sensors,
+    trajectory and integrator are the batch's. Returns ``(records [lane, sample, column],
+    rows, status, failed step, state [state, lane])``: lane ``i``'s record is
+    ``records[i, :rows[i]]``."""
+    lanes = q.shape[1]
+    records = np.full((lanes, samples + 1, RECORD_COLUMNS), np.nan)
+    z = np.empty((4, lanes))
+    rows = np.zeros(lanes, dtype=np.int64)
+    status = np.zeros(lanes, dtype=np.int64)
+    failed_step = np.zeros(lanes, dtype=np.int64)
+    states = np.zeros((lanes, CONTROLLER_STATE))
+    pending = np.zeros(lanes)
+    commands = np.zeros(lanes)
+    spool = np.zeros(lanes)
+    t = np.zeros((_SCRATCH_ROWS + 3, lanes))
+    k = np.zeros((3, 4, lanes))
+    sample_period = steps * dt
+    braid_deformation = codes[BRAID_CODE]
+    delayed = int(sensors[DELAY_SAMPLES]) == 1
+    dac = sensors[DAC_RESOLUTION]
+    valve_dead_band = sensors[VALVE_DEAD_BAND]
+    valve_hysteresis = sensors[VALVE_HYSTERESIS]
+    shaped = valve_dead_band > 0.0 or valve_hysteresis > 0.0
+    running = 0
+    for lane in range(lanes):
+        x, v, P, valve = z0[lane, 0], z0[lane, 1], z0[lane, 2], z0[lane, 3]
+        # famsim.rigs.slider.enforce_stop (the tube is never piecewise here)
+        if x < 0.0:
+            x = 0.0
+            if v < 0.0:
+                v = 0.0
+        stop = q[CONTRACTION_STOP, lane]
+        if stop > 0.0 and x > stop:
+            x = stop
+            if v > 0.0:
+                v = 0.0
+        z[0, lane], z[1, lane], z[2, lane], z[3, lane] = x, v, P, valve
+        tension = q[ENVIRONMENT_STIFFNESS, lane] * (x - q[ENVIRONMENT_REST, lane]) + 0.0
+        settled_position = measure(
+            x, sensors[POSITION_RESOLUTION], sensors[POSITION_NOISE], noise[lane, 0, 0]
+        )
+        settled_tension = measure(tension, sensors[FORCE_RESOLUTION], sensors[FORCE_NOISE], noise[lane, 0, 2])
+        controller_settle(coefficients, states[lane], settled_position, settled_tension)
+        status[lane] = _lane_status(q, braid_deformation, lane, x, v, P, valve)
+        if status[lane] == 0:
+            running += 1
+    last_row = noise.shape[1] - 1
+    for k_sample in range(samples + 1):
+        if running == 0:
+            break
+        time = k_sample * sample_period
+        reference = reference_at(segments, time)
+        row = min(k_sample, last_row)
+        for lane in range(lanes):
+            if status[lane] != 0:
+                continue
+            x = z[0, lane]
+            tension = q[ENVIRONMENT_STIFFNESS, lane] * (x - q[ENVIRONMENT_REST, lane]) + 0.0
+            measured_position = measure(
+                x, sensors[POSITION_RESOLUTION], sensors[POSITION_NOISE], noise[lane, row, 0]
+            )
+            measured_pressure = measure(
+                z[2, lane], sensors[PRESSURE_RESOLUTION], sensors[PRESSURE_NOISE], noise[lane, row, 1]
+            )
+            measured_tension = measure(
+                tension, sensors[FORCE_RESOLUTION], sensors[FORCE_NOISE], noise[lane, row, 2]
+            )
+            command, surface = controller_step(
+                law,
+                gains[lane],
+                coefficients,
+                states[lane],
+                time,
+                measured_position,
+                measured_pressure,
+                measured_tension,
+                reference,
+                sample_period,
+                p_model,
+                False,
+                (0.0, 0.0, 0.0, 0.0),
+            )
+            if dac > 0.0:
+                command = quantize(command, dac)
+            applied = command
+            if delayed:
+                applied = pending[lane]
+                pending[lane] = command
+            limit = q[MAX_COMMAND, lane]
+            out = records[lane, k_sample]
+            out[TIME] = time
+            out[CONTRACTION] = x
+            out[VELOCITY] = z[1, lane]
+            out[PRESSURE] = z[2, lane]
+            out[COMMAND] = min(max(applied, -limit), limit)
+            out[DESIRED] = reference[0]
+            out[DESIRED_VELOCITY] = reference[1]
+            out[DESIRED_ACCELERATION] = reference[2]
+            out[DESIRED_JERK] = reference[3]
+            out[MEASURED_POSITION] = measured_position
+            out[MEASURED_PRESSURE] = measured_pressure
+            out[MEASURED_TENSION] = measured_tension
+            out[SURFACE] = surface
+            out[TENSION] = tension
+            out[VALVE] = z[3, lane]
+            rows[lane] = k_sample + 1
+            valve_command = applied
+            if shaped:
+                spool[lane] = play(min(max(applied, -limit), limit), spool[lane], valve_hysteresis)
+                valve_command = dead_band(spool[lane], valve_dead_band, limit)
+            commands[lane] = valve_command
+        if k_sample == samples:
+            break
+        _advance_lanes(
+            q, codes, commands, dt, a, b, stages, steps, k_sample * steps, z, status, failed_step, k, t
+        )
+        running = 0
+        for lane in range(lanes):
+            if status[lane] == 0:
+                running += 1
+    for lane in range(lanes):
+        if status[lane] == 0:
+            failed_step[lane] = samples * steps
+    return records, rows, status, failed_step, z
+
+
+# ---- the Python side ------------------------------------------------------------------------
+
+
+class LaneRun:
+    """One run made ready for the lanes: its compiled plant, controller, initial state,
+    gains, noise and seed (what :func:`famsim.closed_loop.simulate_closed_loop` prepares)."""
+
+    __slots__ = ("params", "controller", "z0", "gains", "noise", "key", "codes")
+
+    def __init__(self, params, controller, z0, gains, noise, key, codes) -> None:  # noqa: ANN001
+        self.params, self.controller, self.z0, self.gains = params, controller, z0, gains
+        self.noise, self.key, self.codes = noise, key, codes
+
+
+def lane_run(
+    plant: PlantParameters,
+    controller: Controller,
+    trajectory: Trajectory,
+    sensors: SensorSettings,
+    dt: float,
+    seed: int,
+    method: str,
+    samples: int,
+) -> LaneRun | str:
+    """The run prepared for the lanes, or why it cannot be a lane (one line: it then runs
+    singly). Its ``key`` names what a batch must share."""
+    from famsim.closed_loop import _remembered_noise, _remembered_resting_state
+
+    if controller.estimator.exact:
+        return "the exact-state estimator is not in the lanes"
+    if sensors.timing_jitter > 0.0:
+        return "timing jitter is not in the lanes"
+    params = plant.compiled()
+    refusal = lanes_refusal(params)
+    if refusal is not None:
+        return refusal
+    z0 = np.ascontiguousarray(_remembered_resting_state(params, trajectory.initial_position), dtype=float)
+    noise = _remembered_noise(sensors, samples + 1, seed)
+    gains = controller.gain_vector()
+    gains[MAX_COMMAND_GAIN] = min(gains[MAX_COMMAND_GAIN], plant.valve.max_command)
+    codes = model_codes(params)
+    key = (
+        codes,
+        controller.code,
+        id(controller.model),
+        controller.filter_coefficients().tobytes(),
+        sensors.to_vector().tobytes(),
+        method,
+        float(dt),
+        int(samples),
+    )
+    return LaneRun(params, controller, z0, gains, noise, key, codes)
+
+
+def run_batch(
+    runs: Sequence[LaneRun],
+    trajectory: Trajectory,
+    sensors: SensorSettings,
+    dt: float,
+    method: str,
+    samples: int,
+) -> list[ClosedLoopResult]:
+    """The lanes' results for ``runs`` (all of one ``key``), in order."""
+    lanes = len(runs)
+    first = runs[0]
+    q = np.empty((PREPARED_FIELDS, lanes))
+    for lane, run in enumerate(runs):
+        prepare_lane(q, lane, run.params, dt)
+    z0 = np.ascontiguousarray(np.stack([run.z0 for run in runs]))
+    gains = np.ascontiguousarray(np.stack([run.gains for run in runs]))
+    noise = np.ascontiguousarray(np.stack([run.noise for run in runs]))
+    a, b, _, stages = integration_method(method).padded()
+    controller = first.controller
+    sample_period = controller.sample_period
+    steps = steps_per_sample(sample_period, dt)
+    records, rows, status, failed_step, state = run_lanes(
+        q,
+        np.array(first.codes, dtype=np.int64),
+        controller.model_tree(first.params),
+        z0,
+        trajectory.segments,
+        controller.code,
+        gains,
+        controller.filter_coefficients(),
+        sensors.to_vector(),
+        noise,
+        samples,
+        steps,
+        dt,
+        a,
+        b,
+        stages,
+    )
+    results = []
+    for lane in range(lanes):
+        code = Status(int(status[lane]))
+        failed = code != Status.SUCCESS
+        failure_time = failed_step[lane] * dt if failed else math.nan
+        failure_state = state[:, lane].copy() if failed else np.full(4, np.nan)
+        results.append(
+            ClosedLoopResult(
+                records[lane, : rows[lane]],
+                code,
+                _failure_message(code, failure_time, failure_state),
+                sample_period,
+                failure_time,
+                failure_state,
+            )
+        )
+    return results
+
+
+def simulate_lanes(
+    plants: Sequence[PlantParameters],
+    controllers: Controller | Sequence[Controller],
+    trajectory: Trajectory,
+    *,
+    sensors: SensorSettings | Sequence[SensorSettings],
+    dt: float,
+    seeds: Sequence[int],
+    method: str = "rk4",
+    width: int = LANES,
+) -> list[ClosedLoopResult]:
+    """:func:`famsim.closed_loop.simulate_closed_loop` for every run ``i`` (``plants[i]``,
+    ``controllers[i]``, ``sensors[i]``, ``seeds[i]``; a single controller or sensor set is
+    shared), the runs that fit the lanes in lock step, ``width`` at a time, grouped by what a
+    batch must share (model codes, law, filters, sensors); the others singly. Each result
+    is the single run's, bit for bit."""
+    count = len(plants)
+    controller_list = [controllers] * count if isinstance(controllers, Controller) else list(controllers)
+    sensor_list = [sensors] * count if isinstance(sensors, SensorSettings) else list(sensors)
+    if len(controller_list) != count or len(sensor_list) != count or len(seeds) != count:
+        raise ValueError("plants, controllers, sensors and seeds must be as many")
+    results: list[ClosedLoopResult | None] = [None] * count
+    groups: dict[tuple, list[tuple[int, LaneRun]]] = {}
+    for index in range(count):
+        samples = steps_per_sample(trajectory.duration, controller_list[index].sample_period, "run duration")
+        ready = lane_run(
+            plants[index],
+            controller_list[index],
+            trajectory,
+            sensor_list[index],
+            dt,
+            int(seeds[index]),
+            method,
+            samples,
+        )
+        if isinstance(ready, str):
+            results[index] = simulate_closed_loop(
+                plants[index],
+                controller_list[index],
+                trajectory,
+                sensors=sensor_list[index],
+                dt=dt,
+                seed=int(seeds[index]),
+                method=method,
+            )
+        else:
+            groups.setdefault(ready.key, []).append((index, ready))
+    for members in groups.values():
+        for start in range(0, len(members), width):
+            part = members[start : start + width]
+            first_index = part[0][0]
+            samples = part[0][1].key[-1]
+            for (index, _), result in zip(
+                part,
+                run_batch(
+                    [run for _, run in part], trajectory, sensor_list[first_index], dt, method, samples
+                ),
+            ):
+                results[index] = result
+    return results  # type: ignore[return-value]
