@@ -316,23 +316,27 @@ def prepare_lane(prepared: np.ndarray, lane: int, params, dt: float) -> None:  #
 
 # ---- the right-hand side over the lanes: famsim.plant.derivatives, pass by pass -------------
 # scratch rows
-_COMMAND, _LENGTH, _BRAID, _DRIFT, _PER_FLOW, _ACTUATION, _TUBE, _FRICTION, _SCALE, _RATIO, _SEVENTH = range(
-    11
+(_COMMAND, _LENGTH, _BRAID, _DRIFT, _PER_FLOW, _ACTUATION, _TUBE, _FRICTION, _SCALE, _RATIO, _SEVENTH) = (
+    range(11)
 )
-_SCRATCH_ROWS = 11
+_SX, _SV, _SP = 11, 12, 13
+_SCRATCH_ROWS = 14
+"""Rows of the lanes' scratch array ``t`` [row, lane]: what one pass of the right-hand side
+hands the next, and the stage's state (``_SX``, ``_SV``, ``_SP``). The passes index these
+arrays directly: a view of an array costs numba a reference count at every pass."""
 
 
-@njit(inline="never")
-def _geometry_and_chamber(q, braid_deformation, x, v, P, valve, t):
+@njit
+def _geometry_and_chamber(q, braid_deformation, z, t):
     """Saturated command, length, braid, the chamber's pressure drift and per-flow gain and
     the Gaylord force, for every lane (famsim.plant.braid_state, chamber_volume_at,
     famsim.fluid.pneumatic.chamber_pressure_coefficients, gaylord_area)."""
-    lanes = x.shape[0]
+    lanes = t.shape[1]
     if braid_deformation:
         for lane in range(lanes):
             limit = q[MAX_COMMAND, lane]
-            pressure = P[lane]
-            length = q[RELAXED_LENGTH, lane] - x[lane]
+            pressure = t[_SP, lane]
+            length = q[RELAXED_LENGTH, lane] - t[_SX, lane]
             braid0 = q[BRAID_LENGTH, lane]
             stiffness = q[BRAID_STIFFNESS, lane]
             denominator = 1.0 - braid0 * max(pressure, 0.0) * length / stiffness
@@ -350,17 +354,17 @@ def _geometry_and_chamber(q, braid_deformation, x, v, P, valve, t):
             absolute = pressure + q[ATMOSPHERIC_PRESSURE, lane]
             gamma = q[POLYTROPIC_INDEX, lane]
             factor = gamma / (total + gamma * absolute * per_pressure)
-            t[_DRIFT, lane] = -factor * absolute * per_contraction * v[lane]
+            t[_DRIFT, lane] = -factor * absolute * per_contraction * t[_SV, lane]
             t[_PER_FLOW, lane] = factor * q[GAS_CONSTANT, lane] * q[TEMPERATURE, lane]
             t[_ACTUATION, lane] = pressure * ((3.0 * length * length - braid * braid) * per_area)
-            t[_COMMAND, lane] = min(max(valve[lane], -limit), limit)
+            t[_COMMAND, lane] = min(max(z[3, lane], -limit), limit)
             t[_LENGTH, lane] = length
             t[_BRAID, lane] = braid
     else:
         for lane in range(lanes):
             limit = q[MAX_COMMAND, lane]
-            pressure = P[lane]
-            length = q[RELAXED_LENGTH, lane] - x[lane]
+            pressure = t[_SP, lane]
+            length = q[RELAXED_LENGTH, lane] - t[_SX, lane]
             braid = q[BRAID_LENGTH, lane]
             per_area = q[PER_AREA, lane]
             along_length = (braid * braid - 3.0 * length * length) * per_area
@@ -369,22 +373,22 @@ def _geometry_and_chamber(q, braid_deformation, x, v, P, valve, t):
             absolute = pressure + q[ATMOSPHERIC_PRESSURE, lane]
             gamma = q[POLYTROPIC_INDEX, lane]
             factor = gamma / (total + gamma * absolute * 0.0)
-            t[_DRIFT, lane] = -factor * absolute * per_contraction * v[lane]
+            t[_DRIFT, lane] = -factor * absolute * per_contraction * t[_SV, lane]
             t[_PER_FLOW, lane] = factor * q[GAS_CONSTANT, lane] * q[TEMPERATURE, lane]
             t[_ACTUATION, lane] = pressure * ((3.0 * length * length - braid * braid) * per_area)
-            t[_COMMAND, lane] = min(max(valve[lane], -limit), limit)
+            t[_COMMAND, lane] = min(max(z[3, lane], -limit), limit)
             t[_LENGTH, lane] = length
             t[_BRAID, lane] = braid
 
 
-@njit(inline="never")
-def _tube_and_friction(q, tube_model, friction_model, x, v, P, t):
+@njit
+def _tube_and_friction(q, tube_model, friction_model, t):
     """The tube's force (famsim.muscle.stiffness) and the braid's friction
     (famsim.muscle.friction, the seed's form) for every lane."""
-    lanes = x.shape[0]
+    lanes = t.shape[1]
     if tube_model == _LINEAR_TUBE:
         for lane in range(lanes):
-            t[_TUBE, lane] = q[TUBE_STIFFNESS, lane] * x[lane]
+            t[_TUBE, lane] = q[TUBE_STIFFNESS, lane] * t[_SX, lane]
     else:
         for lane in range(lanes):
             length = t[_LENGTH, lane]
@@ -409,24 +413,24 @@ def _tube_and_friction(q, tube_model, friction_model, x, v, P, t):
             )
             elastic = -q[RUBBER_VOLUME, lane] * (q[C1, lane] * first_rate + q[C2, lane] * second_rate)
             diameter = math.sqrt(braid * braid - length * length) / q[DIAMETER_DENOMINATOR, lane]
-            constraint = q[C3, lane] * P[lane] * math.pi * diameter * q[WALL_THICKNESS, lane]
+            constraint = q[C3, lane] * t[_SP, lane] * math.pi * diameter * q[WALL_THICKNESS, lane]
             t[_TUBE, lane] = elastic + constraint
     if friction_model == _SEED_FRICTION:
         for lane in range(lanes):
             length = t[_LENGTH, lane]
             braid = t[_BRAID, lane]
-            sliding = v[lane] * (1.0 + length / math.sqrt(braid * braid - length * length))
-            t[_FRICTION, lane] = q[FRICTION_NORMAL, lane] * max(P[lane], 0.0) * sliding
+            sliding = t[_SV, lane] * (1.0 + length / math.sqrt(braid * braid - length * length))
+            t[_FRICTION, lane] = q[FRICTION_NORMAL, lane] * max(t[_SP, lane], 0.0) * sliding
     else:
         for lane in range(lanes):
             t[_FRICTION, lane] = 0.0
 
 
-@njit(inline="never")
-def _acceleration(q, x, v, t, rate_x, rate_v):
+@njit
+def _acceleration(q, t, k, s):
     """The load's acceleration, held at zero against a stop (famsim.plant._stopped_acceleration)."""
-    for lane in range(x.shape[0]):
-        contraction, velocity = x[lane], v[lane]
+    for lane in range(t.shape[1]):
+        contraction, velocity = t[_SX, lane], t[_SV, lane]
         spring = q[ENVIRONMENT_STIFFNESS, lane] * (contraction - q[ENVIRONMENT_REST, lane])
         external = q[GRAVITY_FORCE, lane] + (spring + 0.0)
         force = (
@@ -435,28 +439,28 @@ def _acceleration(q, x, v, t, rate_x, rate_v):
         stop = q[CONTRACTION_STOP, lane]
         resting = (contraction <= 0.0) & (velocity <= 0.0) & (force < 0.0)
         stopped = (stop > 0.0) & (contraction >= stop) & (velocity >= 0.0) & (force > 0.0)
-        rate_x[lane] = velocity
-        rate_v[lane] = 0.0 if resting | stopped else force / q[MOVING_MASS, lane]
+        k[0, s, lane] = velocity
+        k[1, s, lane] = 0.0 if resting | stopped else force / q[MOVING_MASS, lane]
 
 
-@njit(inline="never")
-def _pressure_rate(q, valve_model, P, t, rate_p):
+@njit
+def _pressure_rate(q, valve_model, t, k, s):
     """``Pd = drift + per_flow * valve gain * u`` for every lane (famsim.plant.valve_gain:
     the linear valve, or the orifice valve in three passes, its logarithm and exponential in
     the middle one by the scalar libm, lane by lane)."""
-    lanes = P.shape[0]
+    lanes = t.shape[1]
     if valve_model == _LINEAR_VALVE:
         for lane in range(lanes):
             command = t[_COMMAND, lane]
-            pressure = P[lane]
+            pressure = t[_SP, lane]
             margin = q[SUPPLY_PRESSURE, lane] - pressure if command >= 0.0 else pressure
             fraction = min(max(margin / q[LIMIT_BAND, lane], 0.0), 1.0)
             gain = t[_PER_FLOW, lane] * (q[FLOW_GAIN, lane] * fraction)
-            rate_p[lane] = t[_DRIFT, lane] + gain * command
+            k[2, s, lane] = t[_DRIFT, lane] + gain * command
         return
     for lane in range(lanes):
         atmospheric = q[ATMOSPHERIC_PRESSURE, lane]
-        chamber = P[lane] + atmospheric
+        chamber = t[_SP, lane] + atmospheric
         fill = t[_COMMAND, lane] >= 0.0
         upstream = q[SUPPLY_PRESSURE, lane] + atmospheric if fill else chamber
         downstream = chamber if fill else atmospheric
@@ -481,79 +485,83 @@ def _pressure_rate(q, valve_model, P, t, rate_p):
         inner = subsonic if ratio <= _SUBSONIC_LINEAR_RATIO else edge
         flux = choked if ratio <= _CRITICAL_PRESSURE_RATIO else inner
         gain = t[_PER_FLOW, lane] * (q[VALVE_AREA, lane] * flux)
-        rate_p[lane] = t[_DRIFT, lane] + gain * t[_COMMAND, lane]
+        k[2, s, lane] = t[_DRIFT, lane] + gain * t[_COMMAND, lane]
 
 
-@njit(inline="never")
-def _rates(q, codes, x, v, P, valve, t, rate_x, rate_v, rate_p):
+@njit
+def _rates(q, codes, z, t, k, s):
     """famsim.plant.derivatives for every lane (no scripted disturbance: the stage time is
-    not needed)."""
-    _geometry_and_chamber(q, codes[BRAID_CODE], x, v, P, valve, t)
-    _tube_and_friction(q, codes[TUBE_CODE], codes[FRICTION_CODE], x, v, P, t)
-    _acceleration(q, x, v, t, rate_x, rate_v)
-    _pressure_rate(q, codes[VALVE_CODE], P, t, rate_p)
+    not needed), the stage's state in ``t``'s rows ``_SX``, ``_SV``, ``_SP`` and the valve in
+    ``z[3]``; the rates go to ``k[:, s]``."""
+    _geometry_and_chamber(q, codes[BRAID_CODE], z, t)
+    _tube_and_friction(q, codes[TUBE_CODE], codes[FRICTION_CODE], t)
+    _acceleration(q, t, k, s)
+    _pressure_rate(q, codes[VALVE_CODE], t, k, s)
 
 
 @njit
 def _lane_status(q, braid_deformation, lane, x, v, P, valve):
-    """famsim.rigs.slider.check_state for one lane's state: 0 or the first broken limit."""
-    if not (math.isfinite(x) and math.isfinite(v) and math.isfinite(P) and math.isfinite(valve)):
-        return 1  # STATUS_NON_FINITE
-    if P + q[ATMOSPHERIC_PRESSURE, lane] < 0.0:
-        return 2  # STATUS_NEGATIVE_PRESSURE
+    """famsim.rigs.slider.check_state for one lane's state: 0 or the first broken limit
+    (a non-finite state, vacuum, a non-finite braid, the braid's neutral angle), written
+    with selects so that the check vectorises across lanes."""
     length = q[RELAXED_LENGTH, lane] - x
-    braid = q[BRAID_LENGTH, lane]
+    braid0 = q[BRAID_LENGTH, lane]
+    braid = braid0
     if braid_deformation:
-        braid0 = braid
         denominator = 1.0 - braid0 * max(P, 0.0) * length / q[BRAID_STIFFNESS, lane]
         braid = math.inf if denominator <= 0.0 else braid0 / denominator
-    if not math.isfinite(braid):
-        return 1
-    if length <= braid * _INVERSE_SQRT3:
-        return 3  # STATUS_BRAID_LIMIT
-    return 0
+    finite = (x - x == 0.0) & (v - v == 0.0) & (P - P == 0.0) & (valve - valve == 0.0)  # no inf, no nan
+    code = 3 if length <= braid * _INVERSE_SQRT3 else 0  # STATUS_BRAID_LIMIT
+    code = code if braid - braid == 0.0 else 1  # STATUS_NON_FINITE
+    code = 2 if P + q[ATMOSPHERIC_PRESSURE, lane] < 0.0 else code  # STATUS_NEGATIVE_PRESSURE
+    return code if finite else 1
 
 
-@njit(inline="never")
+@njit
 def _advance_lanes(q, codes, commands, dt, a, b, stages, steps, first_step, z, status, failed_step, k, t):
     """famsim.rigs.slider.advance for every lane still running (``status`` 0): ``steps`` RK
     steps under each lane's held command, the valve's lag split off, the stops and the range
     check after every step. A lane that breaks a limit keeps the state that broke it, its
-    status and ``failed_step``, and is left alone from then on."""
+    status and ``failed_step``, and is left alone from then on. ``z`` [state, lane], ``k``
+    [rate, stage, lane], ``t`` the scratch rows."""
     lanes = z.shape[1]
-    x, v, P, valve = z[0], z[1], z[2], z[3]
-    k_x, k_v, k_p = k[0], k[1], k[2]  # [stage, lane]
-    sx, sv, sp = t[_SCRATCH_ROWS], t[_SCRATCH_ROWS + 1], t[_SCRATCH_ROWS + 2]
     braid_deformation = codes[BRAID_CODE]
     for step in range(steps):
         for lane in range(lanes):
             command = commands[lane]
-            moved = command + q[LAG_DECAY, lane] * (valve[lane] - command)
-            valve[lane] = moved if status[lane] == 0 else valve[lane]
-        k_x[:, :] = 0.0
-        k_v[:, :] = 0.0
-        k_p[:, :] = 0.0
+            moved = command + q[LAG_DECAY, lane] * (z[3, lane] - command)
+            z[3, lane] = moved if status[lane] == 0 else z[3, lane]
+        for rate in range(3):
+            for stage in range(4):
+                for lane in range(lanes):
+                    k[rate, stage, lane] = 0.0
         for s in range(stages):
             a0, a1, a2 = a[s, 0], a[s, 1], a[s, 2]
-            r0x, r1x, r2x = k_x[0], k_x[1], k_x[2]
-            r0v, r1v, r2v = k_v[0], k_v[1], k_v[2]
-            r0p, r1p, r2p = k_p[0], k_p[1], k_p[2]
             for lane in range(lanes):
-                sx[lane] = x[lane] + dt * (a0 * r0x[lane] + a1 * r1x[lane] + a2 * r2x[lane])
-                sv[lane] = v[lane] + dt * (a0 * r0v[lane] + a1 * r1v[lane] + a2 * r2v[lane])
-                sp[lane] = P[lane] + dt * (a0 * r0p[lane] + a1 * r1p[lane] + a2 * r2p[lane])
-            _rates(q, codes, sx, sv, sp, valve, t, k_x[s], k_v[s], k_p[s])
+                t[_SX, lane] = z[0, lane] + dt * (
+                    a0 * k[0, 0, lane] + a1 * k[0, 1, lane] + a2 * k[0, 2, lane]
+                )
+                t[_SV, lane] = z[1, lane] + dt * (
+                    a0 * k[1, 0, lane] + a1 * k[1, 1, lane] + a2 * k[1, 2, lane]
+                )
+                t[_SP, lane] = z[2, lane] + dt * (
+                    a0 * k[2, 0, lane] + a1 * k[2, 1, lane] + a2 * k[2, 2, lane]
+                )
+            _rates(q, codes, z, t, k, s)
         b0, b1, b2, b3 = b[0], b[1], b[2], b[3]
+        failing_step = first_step + step + 1
         for lane in range(lanes):
-            new_x = x[lane] + dt * (
-                b0 * k_x[0, lane] + b1 * k_x[1, lane] + b2 * k_x[2, lane] + b3 * k_x[3, lane]
+            x, v, P = z[0, lane], z[1, lane], z[2, lane]
+            new_x = x + dt * (
+                b0 * k[0, 0, lane] + b1 * k[0, 1, lane] + b2 * k[0, 2, lane] + b3 * k[0, 3, lane]
             )
-            new_v = v[lane] + dt * (
-                b0 * k_v[0, lane] + b1 * k_v[1, lane] + b2 * k_v[2, lane] + b3 * k_v[3, lane]
+            new_v = v + dt * (
+                b0 * k[1, 0, lane] + b1 * k[1, 1, lane] + b2 * k[1, 2, lane] + b3 * k[1, 3, lane]
             )
-            new_p = P[lane] + dt * (
-                b0 * k_p[0, lane] + b1 * k_p[1, lane] + b2 * k_p[2, lane] + b3 * k_p[3, lane]
+            new_p = P + dt * (
+                b0 * k[2, 0, lane] + b1 * k[2, 1, lane] + b2 * k[2, 2, lane] + b3 * k[2, 3, lane]
             )
+            # famsim.rigs.slider.enforce_stop (the tube is never piecewise here)
             below = new_x < 0.0
             new_v = 0.0 if below & (new_v < 0.0) else new_v
             new_x = 0.0 if below else new_x
@@ -562,15 +570,13 @@ def _advance_lanes(q, codes, commands, dt, a, b, stages, steps, first_step, z, s
             new_v = 0.0 if beyond & (new_v > 0.0) else new_v
             new_x = stop if beyond else new_x
             running = status[lane] == 0
-            x[lane] = new_x if running else x[lane]
-            v[lane] = new_v if running else v[lane]
-            P[lane] = new_p if running else P[lane]
-        for lane in range(lanes):
-            if status[lane] == 0:
-                broken = _lane_status(q, braid_deformation, lane, x[lane], v[lane], P[lane], valve[lane])
-                if broken != 0:
-                    status[lane] = broken
-                    failed_step[lane] = first_step + step + 1
+            z[0, lane] = new_x if running else x
+            z[1, lane] = new_v if running else v
+            z[2, lane] = new_p if running else P
+            broken = _lane_status(q, braid_deformation, lane, new_x, new_v, new_p, z[3, lane])
+            failed = running & (broken != 0)
+            status[lane] = broken if running else status[lane]
+            failed_step[lane] = failing_step if failed else failed_step[lane]
 
 
 @njit(inline="never", nogil=True)
@@ -608,7 +614,7 @@ def run_lanes(
     pending = np.zeros(lanes)
     commands = np.zeros(lanes)
     spool = np.zeros(lanes)
-    t = np.zeros((_SCRATCH_ROWS + 3, lanes))
+    t = np.zeros((_SCRATCH_ROWS, lanes))
     k = np.zeros((3, 4, lanes))
     sample_period = steps * dt
     braid_deformation = codes[BRAID_CODE]
@@ -842,12 +848,14 @@ def simulate_lanes(
     seeds: Sequence[int],
     method: str = "rk4",
     width: int = LANES,
+    workers: int = 1,
 ) -> list[ClosedLoopResult]:
     """:func:`famsim.closed_loop.simulate_closed_loop` for every run ``i`` (``plants[i]``,
     ``controllers[i]``, ``sensors[i]``, ``seeds[i]``; a single controller or sensor set is
     shared), the runs that fit the lanes in lock step, ``width`` at a time, grouped by what a
-    batch must share (model codes, law, filters, sensors); the others singly. Each result
-    is the single run's, bit for bit."""
+    batch must share (model codes, law, filters, sensors); the others singly. ``workers``
+    threads run the batches (the compiled loop releases the GIL). Each result is the single
+    run's, bit for bit."""
     count = len(plants)
     controller_list = [controllers] * count if isinstance(controllers, Controller) else list(controllers)
     sensor_list = [sensors] * count if isinstance(sensors, SensorSettings) else list(sensors)
@@ -879,16 +887,27 @@ def simulate_lanes(
             )
         else:
             groups.setdefault(ready.key, []).append((index, ready))
-    for members in groups.values():
-        for start in range(0, len(members), width):
-            part = members[start : start + width]
-            first_index = part[0][0]
-            samples = part[0][1].key[-1]
-            for (index, _), result in zip(
-                part,
-                run_batch(
-                    [run for _, run in part], trajectory, sensor_list[first_index], dt, method, samples
-                ),
-            ):
-                results[index] = result
+    batches = [
+        members[start : start + width]
+        for members in groups.values()
+        for start in range(0, len(members), width)
+    ]
+
+    def run(part: list[tuple[int, LaneRun]]) -> None:
+        first_index = part[0][0]
+        samples = part[0][1].key[-1]
+        outcome = run_batch(
+            [run for _, run in part], trajectory, sensor_list[first_index], dt, method, samples
+        )
+        for (index, _), result in zip(part, outcome):
+            results[index] = result
+
+    if workers > 1 and len(batches) > 1:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            list(pool.map(run, batches))
+    else:
+        for part in batches:
+            run(part)
     return results  # type: ignore[return-value]

@@ -1,0 +1,302 @@
+"""Speed of the lanes (famsim.lanes: runs in lock step, SIMD across runs) against single runs, side
+by side in one run.
+
+Issue 17 asks for 1,000 Monte Carlo runs of the PAM qSMC square-like experiment (20 s each,
+1 kHz control, 10 kHz RK4) in at most 8 s on the linear stand and 15 s on the full one, on
+2 cores. This benchmark draws ``--runs`` runs of each stand exactly as ``bench_sweep.py``'s
+sweeps do (the same documents, seeds and drawn fields), then times, alternating the rows
+round by round so that every row sees the same machine load:
+
+- **single runs, 1 thread**: ``simulate_closed_loop`` for each run in a plain loop (the peer);
+- **simulate_batch, 2 threads**: the same single runs on a thread pool (what sweeps do today);
+- **lanes, width W, T threads**: ``famsim.lanes.simulate_lanes`` with batches of ``W`` runs
+  per compiled call spread over ``T`` threads.
+
+Each row is timed in process CPU seconds (every thread of this process: the work of the
+pool's threads included) and wall seconds; the CPU per run is the number that the machine's
+other users (2 cores shared with other agents' work) disturb least. The projection for 1,000
+runs on 2 cores is ``1000 * CPU per run / 2``: what the row would take with both cores to
+itself. Before timing, every lanes result is compared with its single run, every column
+of every row to the last bit.
+
+Run: ``.venv/bin/python benchmarks/bench_lanes.py [--runs 48] [--rounds 3]
+[--widths 8,16,32] [--stands linear,full] [--update-readme]``. Not a test: pytest never
+collects it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+if str(HERE) not in sys.path:
+    sys.path.insert(0, str(HERE))
+
+from bench_open_loop import load_average, machine, update_readme  # noqa: E402
+from bench_sweep import STAND_TARGETS, document  # noqa: E402
+
+BEGIN_MARK = "<!-- lanes results:begin (written by bench_lanes.py --update-readme) -->"
+END_MARK = "<!-- lanes results:end -->"
+PROJECTED_RUNS, CORES = 1000, 2
+
+
+def stand_runs(stand: str, runs: int) -> dict:
+    """The sweep's runs of ``stand``: per-run plants, controllers, sensors and seeds, and the
+    shared trajectory, step and method (as ``bench_sweep.py``'s plain loop builds them)."""
+    from famsim.control.controller import Controller
+    from famsim.sweep.execute import expand
+    from famsim.sweep.spec import apply_values, parse_sweep
+
+    spec = parse_sweep(document(runs, stand), f"benchmark sweep ({stand} stand)")
+    experiment, law = spec.experiment, spec.laws[0]
+    base = experiment.plant_for(spec.trajectory)
+    plants, controllers, sensors, seeds = [], [], [], []
+    for case in expand(spec):
+        plant, sensor, gains = apply_values(base, experiment.sensors, law.tuning_start, dict(case.values))
+        plants.append(plant)
+        controllers.append(
+            Controller(law.law, gains, experiment.sample_period, experiment.estimator, model=law.model)
+        )
+        sensors.append(sensor)
+        seeds.append(case.noise_seed)
+    return {
+        "plants": plants,
+        "controllers": controllers,
+        "sensors": sensors,
+        "seeds": seeds,
+        "trajectory": spec.trajectory.trajectory,
+        "dt": experiment.integrator_step,
+        "method": experiment.method,
+    }
+
+
+def single_loop(case: dict) -> list:
+    from famsim.closed_loop import simulate_closed_loop
+
+    return [
+        simulate_closed_loop(
+            plant,
+            controller,
+            case["trajectory"],
+            sensors=sensor,
+            dt=case["dt"],
+            seed=seed,
+            method=case["method"],
+        )
+        for plant, controller, sensor, seed in zip(
+            case["plants"], case["controllers"], case["sensors"], case["seeds"]
+        )
+    ]
+
+
+def many(function, case: dict, **options) -> list:  # noqa: ANN001 - simulate_batch or simulate_lanes
+    """``function`` (a batch runner) on the stand's runs, with ``options`` (workers, width)."""
+    return function(
+        case["plants"],
+        case["controllers"],
+        case["trajectory"],
+        sensors=case["sensors"],
+        dt=case["dt"],
+        seeds=case["seeds"],
+        method=case["method"],
+        **options,
+    )
+
+
+def batch(case: dict, workers: int) -> list:
+    from famsim.batch import simulate_batch
+
+    return many(simulate_batch, case, workers=workers)
+
+
+def lanes(case: dict, width: int, workers: int) -> list:
+    from famsim.lanes import simulate_lanes
+
+    return many(simulate_lanes, case, width=width, workers=workers)
+
+
+def timed(run) -> tuple[float, float, list]:  # noqa: ANN001 - a callable
+    """``(process CPU seconds, wall seconds, results)`` of ``run()``."""
+    started_cpu, started = time.process_time(), time.perf_counter()
+    results = run()
+    return time.process_time() - started_cpu, time.perf_counter() - started, results
+
+
+def identical(ours: list, singles: list) -> tuple[int, int]:
+    """``(runs equal to the last bit in every column, status and failure, runs)``."""
+    same = 0
+    for mine, single in zip(ours, singles):
+        same += int(
+            mine.status == single.status
+            and np.array_equal(mine.record, single.record, equal_nan=True)
+            and np.array_equal(mine.failure_state, single.failure_state, equal_nan=True)
+            and (
+                mine.failure_time == single.failure_time
+                or (np.isnan(mine.failure_time) and np.isnan(single.failure_time))
+            )
+        )
+    return same, len(singles)
+
+
+def bench_stand(stand: str, runs: int, rounds: int, widths: list[int]) -> dict:
+    case = stand_runs(stand, runs)
+    rows = {
+        "single runs, 1 thread": lambda: single_loop(case),
+        "simulate_batch, 2 threads": lambda: batch(case, 2),
+    }
+    for threads in (1, 2):
+        for width in widths:
+            rows[f"lanes, width {width}, {threads} thread{'s' if threads > 1 else ''}"] = (
+                lambda width=width, threads=threads: lanes(case, width, threads)
+            )
+    # compile or load the cache, and the evidence: every lanes width against the single runs
+    singles = single_loop(case)
+    evidence = {width: identical(lanes(case, width, 2), singles) for width in widths}
+    completed = sum(result.ok for result in singles)
+    times: dict[str, list[tuple[float, float]]] = {name: [] for name in rows}
+    for _ in range(rounds):
+        for name, run in rows.items():
+            cpu, wall, _ = timed(run)
+            times[name].append((cpu, wall))
+    return {"case": case, "times": times, "evidence": evidence, "completed": completed}
+
+
+def report(info: dict, runs: int, rounds: int, results: dict, load_end: str) -> str:
+    lines = [
+        f"Machine: {', '.join(f'{k} {v}' for k, v in info.items())}; load average at the end {load_end} "
+        "(2 cores shared with other agents' work: CPU seconds are the figures to read).",
+        "",
+        f"{runs} runs per stand (bench_sweep.py's draws), {rounds} rounds, rows alternating within each "
+        "round. CPU per run: process CPU (all threads) over the runs, best round / median round; "
+        f"projection: {PROJECTED_RUNS} x best CPU per run / {CORES} cores.",
+    ]
+    for stand, result in results.items():
+        times = result["times"]
+        single_best = min(cpu for cpu, _ in times["single runs, 1 thread"]) / runs
+        lines += [
+            "",
+            f"**{stand} stand** (target {STAND_TARGETS[stand]:g} s for {PROJECTED_RUNS} runs on {CORES} cores; "
+            f"{result['completed']}/{runs} runs completed). Bit-identical to the single runs (every column, "
+            "status, failure time and state): "
+            + ", ".join(f"width {w}: {same}/{total}" for w, (same, total) in result["evidence"].items())
+            + ".",
+            "",
+            "| how | CPU per run [ms]: best / median | vs. single runs | wall per run [ms]: best | "
+            f"projected {PROJECTED_RUNS} runs on {CORES} cores [s] |",
+            "|---|---:|---:|---:|---:|",
+        ]
+        for name, samples in times.items():
+            cpus = [cpu / runs for cpu, _ in samples]
+            walls = [wall / runs for _, wall in samples]
+            best = min(cpus)
+            lines.append(
+                f"| {name} | {best * 1e3:.1f} / {statistics.median(cpus) * 1e3:.1f} | {single_best / best:.2f}x | "
+                f"{min(walls) * 1e3:.1f} | {PROJECTED_RUNS * best / CORES:.1f} |"
+            )
+    return "\n".join(lines)
+
+
+def compile_child(json_path: str) -> None:
+    """In a fresh process on an empty cache: record numba's compilations while a 2-lane batch
+    of the linear stand compiles (0.1 s of trajectory), and write them to ``json_path``."""
+    from bench_compile import install_recorder
+
+    records = install_recorder()
+    from famsim.config import load_plant
+    from famsim.control import Controller, Gains
+    from famsim.lanes import run_lanes, simulate_lanes
+    from famsim.signal import EstimatorSettings, SensorSettings
+    from famsim.trajectory import transition
+
+    controller = Controller("qsmc", Gains(lam=40.0, eta=20.0, phi=0.05, kp=0.002), 1e-3, EstimatorSettings())
+    plant = load_plant("pam-23mm-linear")
+    from famsim.closed_loop import simulate_closed_loop
+
+    move = transition(8e-3, 9e-3, 0.1)
+    # the single loop first (its peer), so that what both use is compiled before the lanes
+    simulate_closed_loop(plant, controller, move, sensors=SensorSettings(), dt=1e-4, seed=1)
+    started, started_cpu = time.perf_counter(), time.thread_time()
+    simulate_lanes([plant, plant], controller, move, sensors=SensorSettings(), dt=1e-4, seeds=[1, 2])
+    result = {
+        "wall_s": time.perf_counter() - started,
+        "records": records,
+        "signatures": len(run_lanes.signatures),
+        "main_thread_cpu_s": time.thread_time() - started_cpu,
+    }
+    Path(json_path).write_text(json.dumps(result))
+
+
+def compile_cost() -> dict:
+    """The lanes' compilation on an empty cache: its own thread CPU and wall seconds
+    (the functions it compiles apart excluded), and all of the first call's compiling."""
+    with tempfile.TemporaryDirectory() as cache:
+        json_path = os.path.join(cache, "compile.json")
+        env = dict(os.environ, FAMSIM_CACHE_DIR=os.path.join(cache, "numba"))
+        command = [sys.executable, __file__, "--compile-child", json_path]
+        subprocess.run(command, env=env, check=True, cwd=HERE.parent)
+        result = json.loads(Path(json_path).read_text())
+    kernel = [r for r in result["records"] if ".lanes." in r["name"] or r["name"].startswith("famsim.lanes")]
+    single = [r for r in result["records"] if r["name"].endswith("closed_loop.run_closed_loop")]
+    return {
+        "own_cpu_s": sum(r["own_cpu"] for r in kernel),
+        "own_wall_s": sum(r["own_wall"] for r in kernel),
+        "single_own_cpu_s": sum(r["own_cpu"] for r in single),
+        "single_own_wall_s": sum(r["own_wall"] for r in single),
+        "total_cpu_s": sum(r["cpu"] for r in result["records"] if r["depth"] == 0),
+        "signatures": result["signatures"],
+        "first_call_s": result["wall_s"],
+    }
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--runs", type=int, default=48, help="runs per stand (default 48)")
+    parser.add_argument("--rounds", type=int, default=3, help="timed rounds of every row (default 3)")
+    parser.add_argument("--widths", default="8,16,32", help="lanes widths (default 8,16,32)")
+    parser.add_argument("--stands", default="linear,full", help="stands: linear, full (default both)")
+    parser.add_argument(
+        "--update-readme", action="store_true", help="rewrite the results in benchmarks/README.md"
+    )
+    parser.add_argument(
+        "--no-compile", action="store_true", help="skip the cold-cache compilation (about a minute)"
+    )
+    parser.add_argument("--compile-only", action="store_true", help="only the cold-cache compilation")
+    parser.add_argument("--compile-child", help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.compile_child:
+        compile_child(args.compile_child)
+        return
+    compiled = None if args.no_compile else compile_cost()
+    if args.compile_only:
+        print(json.dumps(compiled))
+        return
+    info = machine()
+    info["cpu_count"] = os.cpu_count()
+    widths = [int(w) for w in args.widths.split(",")]
+    results = {stand: bench_stand(stand, args.runs, args.rounds, widths) for stand in args.stands.split(",")}
+    text = report(info, args.runs, args.rounds, results, load_average())
+    if compiled is not None:
+        text += (
+            f"\n\nCompilation on an empty cache (a fresh process): the lanes (`run_lanes` and its passes) {compiled['own_cpu_s']:.1f} s of "
+            f"thread CPU ({compiled['own_wall_s']:.1f} s wall), {compiled['signatures']} signature, against "
+            f"`run_closed_loop`'s {compiled['single_own_cpu_s']:.1f} s ({compiled['single_own_wall_s']:.1f} s wall) "
+            "in the same process (each its own work, the functions compiled apart excluded; the single loop ran "
+            f"first). The first lanes call took {compiled['first_call_s']:.1f} s."
+        )
+    print(text)
+    if args.update_readme:
+        update_readme(text, BEGIN_MARK, END_MARK)
+
+
+if __name__ == "__main__":
+    main()
