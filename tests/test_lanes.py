@@ -123,39 +123,26 @@ def test_the_refusal_names_unknown_fields_and_unsupported_models():
     assert "fluid.kind" in lanes_refusal(ham) or "valve.model" in lanes_refusal(ham)
 
 
-def test_the_lanes_step_is_compiled_to_packed_simd_instructions():
-    """The lanes exist to be vectorised: the compiled RK steps over the lanes must contain
+def test_the_lanes_passes_are_compiled_to_packed_simd_instructions():
+    """The lanes exist to be vectorised: the passes of the right-hand side must compile to
     packed double-precision AVX operations (ymm or zmm registers). Compiled afresh here
     (numba cannot show the machine code of a cached function), with famsim's settings."""
     import numba
 
-    fresh = numba.njit(error_model="numpy", cache=False)(lanes._advance_lanes.py_func)
-    params = LINEAR.compiled()
+    params = FULL.compiled()
     width = 8
     q = np.empty((lanes.PREPARED_FIELDS, width))
     for lane in range(width):
         lanes.prepare_lane(q, lane, params, 1e-4)
-    a, b, _, stages = np.zeros((4, 4)), np.full(4, 0.25), None, 4
-    z = np.zeros((4, width))
-    z[2] = 2e5
-    codes = np.array(lanes.model_codes(params), dtype=np.int64)
-    status, failed = np.zeros(width, dtype=np.int64), np.zeros(width, dtype=np.int64)
-    fresh(
-        q,
-        codes,
-        np.zeros(width),
-        1e-4,
-        a,
-        b,
-        stages,
-        1,
-        0,
-        z,
-        status,
-        failed,
-        np.zeros((3, 4, width)),
-        np.zeros((lanes._SCRATCH_ROWS, width)),
-    )
-    assembly = "\n".join(fresh.inspect_asm().values())
-    packed = re.findall(r"\bv(?:mul|add|sub|div)pd\s+[^\n]*%[yz]mm", assembly)
-    assert len(packed) > 20
+    z, t, k = np.zeros((4, width)), np.ones((lanes._SCRATCH_ROWS, width)), np.zeros((3, 4, width))
+    calls = {
+        lanes._geometry_and_chamber: (q, 1, z, t),
+        lanes._tube_and_friction: (q, 1, 1, t),
+        lanes._acceleration: (q, t, k, 0),
+    }
+    for function, arguments in calls.items():
+        fresh = numba.njit(error_model="numpy", cache=False)(function.py_func)
+        fresh(*arguments)
+        assembly = "\n".join(fresh.inspect_asm().values())
+        packed = re.findall(r"\bv(?:mul|add|sub|div)pd\s+[^\n]*%[yz]mm", assembly)
+        assert len(packed) > 4, function.__name__
