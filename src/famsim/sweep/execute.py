@@ -190,6 +190,23 @@ def _finite_or_none(value: Any) -> float | None:
 
 def execute(context: SweepContext, case: RunCase) -> dict[str, Any]:
     """Run one case; its row of the sweep's table (JSON-able, SI, ``None`` for missing)."""
+    try:
+        stand = stand_of(context, case)
+        result = simulate_case(context, case, stand)
+    except Exception as error:  # noqa: BLE001 - a bug in one run is recorded, not allowed to lose the sweep
+        return row_of(context, case, error=error)
+    return row_of(context, case, stand, result)
+
+
+def row_of(
+    context: SweepContext,
+    case: RunCase,
+    stand: tuple[PlantParameters, SensorSettings, Gains] | None = None,
+    result: ClosedLoopResult | None = None,
+    error: Exception | None = None,
+) -> dict[str, Any]:
+    """The case's row from its run's ``result`` on ``stand``, or from the ``error`` that
+    stopped it (a ValueError: the run was refused; anything else: an error)."""
     row: dict[str, Any] = {
         "run_id": case.run_id,
         "point": case.point,
@@ -201,16 +218,14 @@ def execute(context: SweepContext, case: RunCase) -> dict[str, Any]:
     row.update({name: value for name, value in case.values})
     outcome = dict.fromkeys(RESULT_COLUMNS)
     metrics: dict[str, float | None] = {}
-    try:
-        stand = stand_of(context, case)
-        result = simulate_case(context, case, stand)
-    except ValueError as error:
+    if isinstance(error, ValueError):
         outcome.update(
             status="refused", message=str(error), in_tolerance=False
         )  # not run: neither safe nor not
-    except Exception as error:  # noqa: BLE001 - a bug in one run is recorded, not allowed to lose the sweep
+    elif error is not None:
         outcome.update(status="error", message=f"{type(error).__name__}: {error}", in_tolerance=False)
     else:
+        assert stand is not None and result is not None
         plant, _, gains = stand
         metrics = run_metrics(
             context.trajectory,
@@ -246,9 +261,83 @@ def execute(context: SweepContext, case: RunCase) -> dict[str, Any]:
     return row
 
 
+LANE_WIDTH = 32
+"""Runs per lock-step batch (:mod:`famsim.lanes`) when a sweep runs here or on Dask; 0 or 1:
+every run alone. The lanes' rows are the single runs' to the last bit (tests/sweep)."""
+
+
+def lane_batches(context: SweepContext, cases: Sequence[RunCase], width: int) -> list[list[RunCase]]:
+    """``cases`` in batches of at most ``width`` that share their law and scenario (what a
+    batch of lanes must share besides its stands' model codes), each in run-id order."""
+    groups: dict[tuple[str, str], list[RunCase]] = {}
+    for case in cases:
+        groups.setdefault((case.law, case.scenario), []).append(case)
+    return [
+        group[start : start + width] for group in groups.values() for start in range(0, len(group), width)
+    ]
+
+
+def execute_lanes(
+    context: SweepContext, cases: Sequence[RunCase], width: int | None = None
+) -> list[dict[str, Any]]:
+    """The rows of ``cases``, in their order: those that fit the lanes (no faults, a stand and
+    controller :func:`famsim.lanes.lane_run` accepts) run in lock step, ``width`` at a time
+    (default :data:`LANE_WIDTH`), grouped by what a batch must share; the others, and any
+    case whose preparation fails (its row is then the single run's refusal or error), run
+    alone through :func:`execute`. Every row is the single run's."""
+    from famsim import lanes
+    from famsim.simulate import steps_per_sample
+
+    width = LANE_WIDTH if width is None else width
+    if width < 2 or len(cases) < 2:
+        return [execute(context, case) for case in cases]
+    experiment = context.experiment
+    trajectory = context.trajectory.trajectory
+    dt, method = experiment.integrator_step, experiment.method
+    rows: dict[int, dict[str, Any]] = {}
+    groups: dict[tuple, list[tuple[RunCase, tuple, Any]]] = {}
+    for case in cases:
+        ready: Any = "faults"
+        if not context.scenarios[case.scenario]:
+            try:
+                stand = stand_of(context, case)
+                plant, sensors, gains = stand
+                controller = controller_of(context, case.law, gains)
+                period = controller.sample_period
+                steps_per_sample(period, dt, "controller sample period")
+                samples = steps_per_sample(trajectory.duration, period, "run duration")
+                ready = lanes.lane_run(
+                    plant, controller, trajectory, sensors, dt, case.noise_seed, method, samples
+                )
+            except Exception:  # noqa: BLE001 - the single run says why, in its own words
+                ready = "not prepared"
+        if isinstance(ready, str):
+            rows[case.run_id] = execute(context, case)
+        else:
+            groups.setdefault(ready.key, []).append((case, stand, ready))
+    for members in groups.values():
+        for start in range(0, len(members), width):
+            part = members[start : start + width]
+            first_case, first_stand, first = part[0]
+            try:
+                results = lanes.run_batch(
+                    [ready for _, _, ready in part], trajectory, first_stand[1], dt, method, first.key[-1]
+                )
+            except Exception:  # noqa: BLE001 - a failing batch: its runs alone record what went wrong
+                results = None
+            for index, (case, stand, _) in enumerate(part):
+                rows[case.run_id] = (
+                    execute(context, case)
+                    if results is None
+                    else row_of(context, case, stand, results[index])
+                )
+    return [rows[case.run_id] for case in cases]
+
+
 def run_chunk(context: SweepContext, cases: Sequence[RunCase]) -> list[dict[str, Any]]:
-    """Rows of a chunk of cases, one after another (the unit of work a Dask worker gets)."""
-    return [execute(context, case) for case in cases]
+    """Rows of a chunk of cases (the unit of work a Dask worker gets), in lanes where they fit
+    (:func:`execute_lanes`)."""
+    return execute_lanes(context, cases)
 
 
 def chunks(cases: Sequence[RunCase], size: int) -> list[list[RunCase]]:
@@ -260,26 +349,45 @@ def run_local(
     cases: Sequence[RunCase],
     workers: int | None,
     on_row: Callable[[dict[str, Any]], None],
+    width: int | None = None,
 ) -> None:
     """Run ``cases`` on ``workers`` threads here (default: the machine's cores), calling
-    ``on_row`` from this thread as each run finishes. At most two runs per thread are queued
-    ahead, so an interrupted sweep leaves little started and unrecorded."""
+    ``on_row`` from this thread as each run finishes. The cases go in batches of lanes
+    (:func:`lane_batches`, ``width`` runs, default :data:`LANE_WIDTH`; below 2, one run a
+    job), each batch's rows as it finishes. At most two jobs per thread are queued ahead, so
+    an interrupted sweep leaves little started and unrecorded (the journal keeps every
+    finished run)."""
     threads = workers or os.cpu_count() or 1
-    pending = iter(cases)
+    width = LANE_WIDTH if width is None else width
+    if width >= 2:
+        jobs = [(execute_lanes, batch) for batch in lane_batches(context, cases, width)]
+    else:
+        jobs = [(_execute_one, [case]) for case in cases]
+    pending = iter(jobs)
+
+    def submit(pool: ThreadPoolExecutor, job: tuple) -> Any:
+        function, batch = job
+        return pool.submit(function, context, batch)
+
     with ThreadPoolExecutor(max_workers=threads) as pool:
-        running = {pool.submit(execute, context, case) for case in itertools.islice(pending, 2 * threads)}
+        running = {submit(pool, job) for job in itertools.islice(pending, 2 * threads)}
         try:
             while running:
                 done, running = wait(running, return_when=FIRST_COMPLETED)
                 for future in done:
-                    on_row(future.result())
+                    for row in future.result():
+                        on_row(row)
                     following = next(pending, None)
                     if following is not None:
-                        running.add(pool.submit(execute, context, following))
+                        running.add(submit(pool, following))
         except BaseException:
             for future in running:
                 future.cancel()
             raise
+
+
+def _execute_one(context: SweepContext, cases: Sequence[RunCase]) -> list[dict[str, Any]]:
+    return [execute(context, case) for case in cases]
 
 
 def connect(address: str) -> Any:
