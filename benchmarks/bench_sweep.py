@@ -19,13 +19,17 @@ on its own):
    plain ``for`` loop: what a user would write without famsim's sweeps (the peer);
 2. **famsim sweep, 1 thread** and **2 threads**: ``famsim.sweep.run_sweep``, i.e. the whole
    thing: drawing, running, metrics, safe-range check, the journal line of every run, the
-   Parquet table and summary (figures off);
+   Parquet table and summary (figures off), every run alone (``simulate_closed_loop``);
+   **famsim sweep in lanes, 1 thread** and **2 threads**: the same sweep with its runs in
+   lock step (``famsim.lanes``, SIMD across runs, ``famsim.sweep.execute.LANE_WIDTH`` runs a
+   batch: what ``run_sweep`` does by default), the rows bit-identical to the single runs';
 3. **famsim sweep on a Dask LocalCluster** (2 worker processes, 1 thread each, on loopback;
    the cluster's start-up is timed apart).
 
 Every row also gives its CPU time per run split in two: the compiled loop's (the thread CPU
-time of every ``run_closed_loop`` call, counted by a wrapper around it; numba runs it without
-the GIL, so each call's thread time is that run's loop alone) and the rest, the sweep's own
+time of every ``run_closed_loop`` call, and of every ``famsim.lanes.run_lanes`` call of the
+lanes rows, counted by a wrapper around it; numba runs it without the GIL, so each call's
+thread time is that run's, or that batch's, loop alone) and the rest, the sweep's own
 Python work (drawing, set-up, metrics, checks, journal, table, summary): the process's CPU
 time less the loops'.
 
@@ -35,7 +39,7 @@ each in a fresh process (``PYTHONPATH`` on that tree's ``src``), so that before 
 meet the same machine in the same run.
 
 Run: ``.venv/bin/python benchmarks/bench_sweep.py [--runs 1000] [--rows loop,1,2,dask]
-[--stands linear,full] [--revision main] [--update-readme]``. Not a test: pytest never
+[--stands linear,full] [--revision main] [--update-readme]`` (rows: ``loop,1,2,lanes1,lanes2,dask``). Not a test: pytest never
 collects it.
 """
 
@@ -63,7 +67,15 @@ END_MARK = "<!-- sweep results:end -->"
 TARGET_RUNS, TARGET_SECONDS = 1000, 30.0
 STAND_TARGETS = {"linear": 8.0, "full": 15.0}
 """Issue 17's targets for 1,000 runs on 2 cores [s], tighter than issue 5's 30 s for either."""
-ROWS = {"loop": "Python loop of single runs", "1": "famsim sweep, 1 thread", "2": "famsim sweep, 2 threads"}
+ROWS = {
+    "loop": "Python loop of single runs",
+    "1": "famsim sweep, 1 thread",
+    "2": "famsim sweep, 2 threads",
+    "lanes1": "famsim sweep in lanes, 1 thread",
+    "lanes2": "famsim sweep in lanes, 2 threads",
+}
+"""Rows 1 and 2 run every run alone (``famsim.sweep.execute.LANE_WIDTH`` 0, where the tree
+has lanes); the lanes rows run them in lock step (famsim.lanes, ``LANE_WIDTH`` as shipped)."""
 
 
 STANDS = {
@@ -100,26 +112,32 @@ def document(runs: int, stand: str) -> dict:
 
 class LoopClock:
     """Sums the thread CPU time of every call of the compiled closed loop
-    (``famsim.closed_loop.run_closed_loop``), in whatever thread it runs."""
+    (``famsim.closed_loop.run_closed_loop``, and the lanes' ``famsim.lanes.run_lanes`` where
+    the tree has them), in whatever thread it runs."""
 
     def __init__(self) -> None:
-        import famsim.closed_loop as closed_loop
+        import importlib
 
         self.seconds = 0.0
         self.lock = threading.Lock()
-        self.module = closed_loop
-        self.loop = closed_loop.run_closed_loop
+        for module_name, name in (("famsim.closed_loop", "run_closed_loop"), ("famsim.lanes", "run_lanes")):
+            try:
+                module = importlib.import_module(module_name)
+            except ImportError:  # an older tree without lanes
+                continue
+            setattr(module, name, self.timed(getattr(module, name)))
 
+    def timed(self, loop):  # noqa: ANN001, ANN201 - a compiled function and its timed wrapper
         def timed(*args):  # noqa: ANN002, ANN202
             started = time.thread_time()
             try:
-                return self.loop(*args)
+                return loop(*args)
             finally:
                 spent = time.thread_time() - started
                 with self.lock:
                     self.seconds += spent
 
-        closed_loop.run_closed_loop = timed
+        return timed
 
     def take(self) -> float:
         """The seconds counted since the last take."""
@@ -160,15 +178,32 @@ def python_loop(spec) -> tuple[float, float]:  # noqa: ANN001 - SweepSpec
     return time.perf_counter() - started, time.process_time() - started_cpu
 
 
-def sweep_seconds(spec, workers: int | None = None, scheduler: str | None = None) -> tuple[float, int, float]:  # noqa: ANN001
-    """``(wall-clock seconds, completed runs, this process's CPU seconds)`` of one sweep."""
+def sweep_seconds(
+    spec,  # noqa: ANN001 - SweepSpec
+    workers: int | None = None,
+    scheduler: str | None = None,
+    lanes: bool | None = None,
+) -> tuple[float, int, float]:
+    """``(wall-clock seconds, completed runs, this process's CPU seconds)`` of one sweep;
+    ``lanes`` False runs every run alone, True in lanes (where the tree has them), None as
+    the tree does by default."""
+    import famsim.sweep.execute as execute
     from famsim.sweep import run_sweep
 
-    with tempfile.TemporaryDirectory() as folder:
-        started_cpu = time.process_time()
-        outcome = run_sweep(spec, folder, workers=workers, scheduler=scheduler, figures=False, progress=False)
-        completed = sum(row["status"] == "success" for row in outcome.rows)
-        return outcome.elapsed, completed, time.process_time() - started_cpu
+    shipped = getattr(execute, "LANE_WIDTH", None)
+    if shipped is not None and lanes is False:
+        execute.LANE_WIDTH = 0
+    try:
+        with tempfile.TemporaryDirectory() as folder:
+            started_cpu = time.process_time()
+            outcome = run_sweep(
+                spec, folder, workers=workers, scheduler=scheduler, figures=False, progress=False
+            )
+            completed = sum(row["status"] == "success" for row in outcome.rows)
+            return outcome.elapsed, completed, time.process_time() - started_cpu
+    finally:
+        if shipped is not None:
+            execute.LANE_WIDTH = shipped
 
 
 def bench_stand(stand: str, runs: int, distributed, chosen: list[str]) -> tuple[dict, float, float]:  # noqa: ANN001
@@ -180,7 +215,9 @@ def bench_stand(stand: str, runs: int, distributed, chosen: list[str]) -> tuple[
     spec = parse_sweep(document(runs, stand), f"benchmark sweep ({stand} stand)")
     warm = parse_sweep(document(4, stand), "warm-up sweep")
     started = time.perf_counter()
-    sweep_seconds(warm, workers=1)
+    sweep_seconds(warm, workers=1, lanes=False)
+    if any(row.startswith("lanes") for row in chosen):
+        sweep_seconds(warm, workers=1, lanes=True)  # the lanes' compilation or cache load
     first = time.perf_counter() - started
     clock = LoopClock()
     rows = {}
@@ -190,7 +227,16 @@ def bench_stand(stand: str, runs: int, distributed, chosen: list[str]) -> tuple[
         rows[ROWS["loop"]] = (seconds, runs, cpu, clock.take())
     for workers in (1, 2):
         if str(workers) in chosen:
-            rows[ROWS[str(workers)]] = (*sweep_seconds(spec, workers=workers), clock.take())
+            rows[ROWS[str(workers)]] = (*sweep_seconds(spec, workers=workers, lanes=False), clock.take())
+    for workers in (1, 2):
+        if f"lanes{workers}" in chosen:
+            import famsim.sweep.execute as execute
+
+            if getattr(execute, "LANE_WIDTH", 0) >= 2:
+                rows[ROWS[f"lanes{workers}"]] = (
+                    *sweep_seconds(spec, workers=workers, lanes=True),
+                    clock.take(),
+                )
     if "dask" not in chosen:
         return rows, first, float("nan")
     started = time.perf_counter()
@@ -216,9 +262,9 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument(
         "--rows",
-        default="loop,1,2,dask",
-        help="which rows, comma-separated: loop (the Python loop, the peer), 1 and 2 (threads), dask "
-        "(default all)",
+        default="loop,1,2,lanes1,lanes2,dask",
+        help="which rows, comma-separated: loop (the Python loop, the peer), 1 and 2 (threads, every run "
+        "alone), lanes1 and lanes2 (threads, runs in lanes), dask (default all)",
     )
     parser.add_argument(
         "--revision",

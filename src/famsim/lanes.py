@@ -52,23 +52,36 @@ from famsim.closed_loop import (
     ClosedLoopResult,
     simulate_closed_loop,
 )
-from famsim.control.base import CONTROLLER_STATE
+from famsim.control.base import CONTROLLER_STATE, PREVIOUS_COMMAND, limited_command
 from famsim.control.base import MAX_COMMAND as MAX_COMMAND_GAIN
-from famsim.control.controller import Controller, controller_settle, controller_step
+from famsim.control.controller import Controller, LawCode, controller_settle, controller_step
+from famsim.control.smc import qsmc_command
 from famsim.fluid.pneumatic import _EDGE_FLOW
 from famsim.integrate import method as integration_method
 from famsim.params import PlantParameters
 from famsim.signal import (
+    ACCELERATION_FILTER,
     DAC_RESOLUTION,
     DELAY_SAMPLES,
+    ESTIMATOR_STATE,
+    FILTER_COEFFICIENTS,
+    FILTER_STATES,
     FORCE_NOISE,
+    FORCE_RATE_FILTER,
     FORCE_RESOLUTION,
+    OBSERVER_ACCELERATION_FILTER,
+    OBSERVER_VELOCITY_FILTER,
+    POSITION_FILTER,
     POSITION_NOISE,
     POSITION_RESOLUTION,
     PRESSURE_NOISE,
     PRESSURE_RESOLUTION,
+    PREVIOUS_FORCE,
+    PREVIOUS_POSITION,
+    PREVIOUS_VELOCITY,
     VALVE_DEAD_BAND,
     VALVE_HYSTERESIS,
+    VELOCITY_FILTER,
     SensorSettings,
     dead_band,
     measure,
@@ -78,8 +91,8 @@ from famsim.signal import (
 from famsim.simulate import Status, _failure_message, steps_per_sample
 from famsim.trajectory import Trajectory, reference_at
 
-LANES = 16
-"""Runs per lock-step call: two AVX-512 registers (or four AVX2 ones) of doubles per pass."""
+LANES = 64
+"""Runs per lock-step call (measured best of 16, 32 and 64 on this machine: benchmarks/README.md)."""
 
 # ---- the prepared plant: rows of a float64 array [field, lane] -----------------------------
 (
@@ -579,6 +592,85 @@ def _advance_lanes(q, codes, commands, dt, a, b, stages, steps, first_step, z, s
             failed_step[lane] = failing_step if failed else failed_step[lane]
 
 
+@njit
+def _filter_lane(coefficients, block, estimator, lane, value):
+    """famsim.signal.filter_step for one lane, its states in ``estimator`` [slot, lane]: the
+    same arithmetic, the pass-through (a cutoff of 0) as a select."""
+    c, s = block * FILTER_COEFFICIENTS, block * FILTER_STATES
+    passing = coefficients[c + 1] == 0.0 and coefficients[c + 4] == 0.0
+    output = coefficients[c] * value + estimator[s, lane]
+    first = coefficients[c + 1] * value - coefficients[c + 4] * output + estimator[s + 1, lane]
+    second = coefficients[c + 2] * value - coefficients[c + 5] * output + estimator[s + 2, lane]
+    third = coefficients[c + 3] * value - coefficients[c + 6] * output
+    estimator[s, lane] = estimator[s, lane] if passing else first
+    estimator[s + 1, lane] = estimator[s + 1, lane] if passing else second
+    estimator[s + 2, lane] = estimator[s + 2, lane] if passing else third
+    return coefficients[c] * value if passing else output
+
+
+@njit
+def _quantized(value, resolution):
+    """famsim.signal.quantize as a select."""
+    rounded = resolution * math.floor(value / resolution + 0.5)
+    return value if resolution <= 0.0 else rounded
+
+
+# rows of the per-sample array ``m`` [row, lane]
+_MEASURED_POSITION, _MEASURED_PRESSURE, _MEASURED_TENSION, _TENSION, _POSITION, _VELOCITY, _ACCELERATION = (
+    range(7)
+)
+
+
+@njit
+def _sense_and_estimate(q, z, sensors, noise, row, coefficients, estimator, sample_period, m):
+    """The sensors (famsim.signal.measure) and the stand's estimator
+    (famsim.signal.estimator_step) for every lane at once, the estimator's states in
+    ``estimator`` [slot, lane]; the readings and the estimates go to ``m``."""
+    position_resolution, position_noise = sensors[POSITION_RESOLUTION], sensors[POSITION_NOISE]
+    pressure_resolution, pressure_noise = sensors[PRESSURE_RESOLUTION], sensors[PRESSURE_NOISE]
+    force_resolution, force_noise = sensors[FORCE_RESOLUTION], sensors[FORCE_NOISE]
+    for lane in range(z.shape[1]):
+        x = z[0, lane]
+        tension = q[ENVIRONMENT_STIFFNESS, lane] * (x - q[ENVIRONMENT_REST, lane]) + 0.0
+        measured_position = _quantized(x + position_noise * noise[lane, row, 0], position_resolution)
+        measured_pressure = _quantized(z[2, lane] + pressure_noise * noise[lane, row, 1], pressure_resolution)
+        measured_tension = _quantized(tension + force_noise * noise[lane, row, 2], force_resolution)
+        position = _filter_lane(coefficients, POSITION_FILTER, estimator, lane, measured_position)
+        velocity = _filter_lane(
+            coefficients,
+            VELOCITY_FILTER,
+            estimator,
+            lane,
+            (position - estimator[PREVIOUS_POSITION, lane]) / sample_period,
+        )
+        acceleration = _filter_lane(
+            coefficients,
+            ACCELERATION_FILTER,
+            estimator,
+            lane,
+            (velocity - estimator[PREVIOUS_VELOCITY, lane]) / sample_period,
+        )
+        _filter_lane(coefficients, OBSERVER_VELOCITY_FILTER, estimator, lane, velocity)
+        _filter_lane(coefficients, OBSERVER_ACCELERATION_FILTER, estimator, lane, acceleration)
+        _filter_lane(
+            coefficients,
+            FORCE_RATE_FILTER,
+            estimator,
+            lane,
+            (measured_tension - estimator[PREVIOUS_FORCE, lane]) / sample_period,
+        )
+        estimator[PREVIOUS_POSITION, lane] = position
+        estimator[PREVIOUS_VELOCITY, lane] = velocity
+        estimator[PREVIOUS_FORCE, lane] = measured_tension
+        m[_MEASURED_POSITION, lane] = measured_position
+        m[_MEASURED_PRESSURE, lane] = measured_pressure
+        m[_MEASURED_TENSION, lane] = measured_tension
+        m[_TENSION, lane] = tension
+        m[_POSITION, lane] = position
+        m[_VELOCITY, lane] = velocity
+        m[_ACCELERATION, lane] = acceleration
+
+
 @njit(inline="never", nogil=True)
 def run_lanes(
     q,
@@ -616,6 +708,10 @@ def run_lanes(
     spool = np.zeros(lanes)
     t = np.zeros((_SCRATCH_ROWS, lanes))
     k = np.zeros((3, 4, lanes))
+    # qSMC/PISMC: the sensors and the estimator run across the lanes, the law lane by lane
+    across = law == LawCode.QSMC
+    estimator = np.zeros((ESTIMATOR_STATE, lanes))
+    m = np.zeros((7, lanes))
     sample_period = steps * dt
     braid_deformation = codes[BRAID_CODE]
     delayed = int(sensors[DELAY_SAMPLES]) == 1
@@ -643,6 +739,8 @@ def run_lanes(
         )
         settled_tension = measure(tension, sensors[FORCE_RESOLUTION], sensors[FORCE_NOISE], noise[lane, 0, 2])
         controller_settle(coefficients, states[lane], settled_position, settled_tension)
+        for slot in range(ESTIMATOR_STATE):
+            estimator[slot, lane] = states[lane, slot]
         status[lane] = _lane_status(q, braid_deformation, lane, x, v, P, valve)
         if status[lane] == 0:
             running += 1
@@ -653,35 +751,55 @@ def run_lanes(
         time = k_sample * sample_period
         reference = reference_at(segments, time)
         row = min(k_sample, last_row)
+        if across:
+            _sense_and_estimate(q, z, sensors, noise, row, coefficients, estimator, sample_period, m)
         for lane in range(lanes):
             if status[lane] != 0:
                 continue
             x = z[0, lane]
-            tension = q[ENVIRONMENT_STIFFNESS, lane] * (x - q[ENVIRONMENT_REST, lane]) + 0.0
-            measured_position = measure(
-                x, sensors[POSITION_RESOLUTION], sensors[POSITION_NOISE], noise[lane, row, 0]
-            )
-            measured_pressure = measure(
-                z[2, lane], sensors[PRESSURE_RESOLUTION], sensors[PRESSURE_NOISE], noise[lane, row, 1]
-            )
-            measured_tension = measure(
-                tension, sensors[FORCE_RESOLUTION], sensors[FORCE_NOISE], noise[lane, row, 2]
-            )
-            command, surface = controller_step(
-                law,
-                gains[lane],
-                coefficients,
-                states[lane],
-                time,
-                measured_position,
-                measured_pressure,
-                measured_tension,
-                reference,
-                sample_period,
-                p_model,
-                False,
-                (0.0, 0.0, 0.0, 0.0),
-            )
+            if across:  # famsim.control.controller.controller_step's qSMC branch on the estimates
+                tension = m[_TENSION, lane]
+                measured_position = m[_MEASURED_POSITION, lane]
+                measured_pressure = m[_MEASURED_PRESSURE, lane]
+                measured_tension = m[_MEASURED_TENSION, lane]
+                lane_gains, lane_state = gains[lane], states[lane]
+                command, surface = qsmc_command(
+                    lane_state,
+                    m[_POSITION, lane] - reference[0],
+                    m[_VELOCITY, lane] - reference[1],
+                    m[_ACCELERATION, lane] - reference[2],
+                    reference[3],
+                    sample_period,
+                    lane_gains,
+                )
+                command = limited_command(command, lane_gains)
+                lane_state[PREVIOUS_COMMAND] = command
+            else:
+                tension = q[ENVIRONMENT_STIFFNESS, lane] * (x - q[ENVIRONMENT_REST, lane]) + 0.0
+                measured_position = measure(
+                    x, sensors[POSITION_RESOLUTION], sensors[POSITION_NOISE], noise[lane, row, 0]
+                )
+                measured_pressure = measure(
+                    z[2, lane], sensors[PRESSURE_RESOLUTION], sensors[PRESSURE_NOISE], noise[lane, row, 1]
+                )
+                measured_tension = measure(
+                    tension, sensors[FORCE_RESOLUTION], sensors[FORCE_NOISE], noise[lane, row, 2]
+                )
+                command, surface = controller_step(
+                    law,
+                    gains[lane],
+                    coefficients,
+                    states[lane],
+                    time,
+                    measured_position,
+                    measured_pressure,
+                    measured_tension,
+                    reference,
+                    sample_period,
+                    p_model,
+                    False,
+                    (0.0, 0.0, 0.0, 0.0),
+                )
             if dac > 0.0:
                 command = quantize(command, dac)
             applied = command

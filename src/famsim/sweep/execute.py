@@ -261,7 +261,7 @@ def row_of(
     return row
 
 
-LANE_WIDTH = 32
+LANE_WIDTH = 64
 """Runs per lock-step batch (:mod:`famsim.lanes`) when a sweep runs here or on Dask; 0 or 1:
 every run alone. The lanes' rows are the single runs' to the last bit (tests/sweep)."""
 
