@@ -1029,3 +1029,24 @@ def simulate_lanes(
         for part in batches:
             run(part)
     return results  # type: ignore[return-value]
+
+
+def warm_up() -> None:
+    """Compile the lanes into the cache (``famsim warmup``'s "sweep lanes" group): a 0.1 s
+    batch of two linear PAM runs under qSMC. One compiled signature serves every model
+    combination and law the lanes have (the model codes and the law are run-time values)."""
+    from famsim.config import load_plant
+    from famsim.control import Gains
+    from famsim.signal import EstimatorSettings
+    from famsim.trajectory import transition
+
+    plant = load_plant("pam-23mm-linear")
+    controller = Controller("qsmc", Gains(lam=40.0, eta=20.0, phi=0.05, kp=0.002), 1e-3, EstimatorSettings())
+    simulate_lanes(
+        [plant, plant],
+        controller,
+        transition(8e-3, 9e-3, 0.1),
+        sensors=SensorSettings(),
+        dt=1e-4,
+        seeds=[1, 2],
+    )

@@ -95,6 +95,7 @@ GROUPS: dict[str, Callable[[], None]] = {
     "joint closed loop": compile_joint_loop,
     "open loop and quasi-statics": compile_open_loop,
     "force maps": compile_force_maps,
+    "sweep lanes": lambda: __import__("famsim.lanes", fromlist=["warm_up"]).warm_up(),
 }
 """The groups of kernels, costliest first (the first process takes the first)."""
 
