@@ -258,6 +258,76 @@ def compile_cost() -> dict:
     }
 
 
+C_CASES = ("pam-linear-qsmc-ideal", "pam-full-qsmc")
+
+
+def c_lanes(widths: list[int], repeat: int = 5) -> str:
+    """The lanes build of the C reference (``c_reference/famsim_lanes.c``), the machine's floor
+    for runs in lock step: for each of bench_c_reference.py's two PAM qSMC cases and each lane
+    count, the CPU per run of ``LANES`` runs in lock step (best of ``repeat``) beside the
+    scalar specialised loop's in the same process, built with gcc -O3 -march=native
+    -ffp-contract=off -fno-math-errno, 256- and 512-bit vectors, and with libmvec's vector
+    log/exp (``-DVECTOR_MATH``); whether each lane's record is the scalar loop's, bit for bit."""
+    import subprocess
+    import tempfile
+
+    sys.path.insert(0, str(HERE / "c_reference"))
+    import c_reference as reference
+
+    cc = reference.compiler()
+    if cc is None:
+        return "C lanes: no C compiler found; nothing measured."
+    lines = [
+        "| case | lanes | vector width | C lanes: CPU per run [ms] | C scalar specialised [ms] | speed-up | "
+        "lanes bit-identical to the scalar loop | largest difference (x [m], xd [m/s], P [Pa], u [V]) |",
+        "|---|---:|---|---:|---:|---:|---|---|",
+    ]
+    with tempfile.TemporaryDirectory() as folder:
+        for name in C_CASES:
+            prepared = reference.prepare(reference.cases()[name])
+            case_file = Path(folder) / f"{name}.case"
+            reference.write_case(case_file, prepared)
+            flags = reference.specialisation(prepared)
+            builds = [(w, v, False) for w in widths for v in (256, 512)]
+            if "-DSPEC_VALVE=1" in flags:
+                builds.append((16, 512, True))
+            for width, vector, vector_math in builds:
+                program = Path(folder) / f"lanes-{name}-{width}-{vector}-{int(vector_math)}"
+                command = [
+                    cc,
+                    "-std=c99",
+                    "-O3",
+                    "-march=native",
+                    "-ffp-contract=off",
+                    "-fno-math-errno",
+                    f"-mprefer-vector-width={vector}",
+                    f"-DLANES={width}",
+                    *flags,
+                ]
+                if vector_math:
+                    command.append("-DVECTOR_MATH")
+                command += ["-o", str(program), str(HERE / "c_reference" / "famsim_lanes.c")]
+                command += ["-lmvec", "-lm"] if vector_math else ["-lm"]
+                subprocess.run(command, check=True, capture_output=True, text=True)
+                done = subprocess.run(
+                    [str(program), str(case_file), str(repeat), "check"],
+                    capture_output=True,
+                    text=True,
+                    check=True,
+                )
+                result = json.loads(done.stdout)
+                lanes_ms = min(result["cpu_s"]) / result["lanes"] * 1e3
+                scalar_ms = min(result["scalar_cpu_s"]) * 1e3
+                same = f"{result['identical']}/{result['lanes']}"
+                lines.append(
+                    f"| {name} | {width} | {vector} bit{' + libmvec log/exp' if vector_math else ''} | "
+                    f"{lanes_ms:.2f} | {scalar_ms:.1f} | {scalar_ms / lanes_ms:.1f}x | {same} | "
+                    + ", ".join(f"{value:.2g}" for value in result["max_abs"])
+                    + " |"
+                )
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--runs", type=int, default=48, help="runs per stand (default 48)")
@@ -272,9 +342,15 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("--compile-only", action="store_true", help="only the cold-cache compilation")
     parser.add_argument("--compile-child", help=argparse.SUPPRESS)
+    parser.add_argument(
+        "--c-only", action="store_true", help="only the C lanes reference (c_reference/famsim_lanes.c)"
+    )
     args = parser.parse_args(argv)
     if args.compile_child:
         compile_child(args.compile_child)
+        return
+    if args.c_only:
+        print(c_lanes([8, 16, 32]))
         return
     compiled = None if args.no_compile else compile_cost()
     if args.compile_only:

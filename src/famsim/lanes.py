@@ -502,10 +502,49 @@ def _pressure_rate(q, valve_model, t, k, s):
 
 
 @njit
+def _linear_pam_rates(q, z, t, k, s):
+    """:func:`_rates` for the linear tube, no friction, a rigid braid and the linear valve (the
+    seed's linear PAM) in one pass: the same expressions as the passes, without handing
+    intermediates from one pass to the next (15 % of the linear stand's steps, measured)."""
+    for lane in range(t.shape[1]):
+        x, velocity, pressure = t[_SX, lane], t[_SV, lane], t[_SP, lane]
+        limit = q[MAX_COMMAND, lane]
+        length = q[RELAXED_LENGTH, lane] - x
+        braid = q[BRAID_LENGTH, lane]
+        per_area = q[PER_AREA, lane]
+        along_length = (braid * braid - 3.0 * length * length) * per_area
+        total = length * (braid * braid - length * length) * per_area + q[DEAD_VOLUME, lane]
+        per_contraction = -along_length
+        absolute = pressure + q[ATMOSPHERIC_PRESSURE, lane]
+        gamma = q[POLYTROPIC_INDEX, lane]
+        factor = gamma / (total + gamma * absolute * 0.0)
+        drift = -factor * absolute * per_contraction * velocity
+        per_flow = factor * q[GAS_CONSTANT, lane] * q[TEMPERATURE, lane]
+        actuation = pressure * ((3.0 * length * length - braid * braid) * per_area)
+        command = min(max(z[3, lane], -limit), limit)
+        spring = q[ENVIRONMENT_STIFFNESS, lane] * (x - q[ENVIRONMENT_REST, lane])
+        external = q[GRAVITY_FORCE, lane] + (spring + 0.0)
+        force = actuation - q[TUBE_STIFFNESS, lane] * x - q[DAMPING, lane] * velocity - 0.0 - external
+        stop = q[CONTRACTION_STOP, lane]
+        resting = (x <= 0.0) & (velocity <= 0.0) & (force < 0.0)
+        stopped = (stop > 0.0) & (x >= stop) & (velocity >= 0.0) & (force > 0.0)
+        k[0, s, lane] = velocity
+        k[1, s, lane] = 0.0 if resting | stopped else force / q[MOVING_MASS, lane]
+        margin = q[SUPPLY_PRESSURE, lane] - pressure if command >= 0.0 else pressure
+        fraction = min(max(margin / q[LIMIT_BAND, lane], 0.0), 1.0)
+        gain = per_flow * (q[FLOW_GAIN, lane] * fraction)
+        k[2, s, lane] = drift + gain * command
+
+
+@njit
 def _rates(q, codes, z, t, k, s):
     """famsim.plant.derivatives for every lane (no scripted disturbance: the stage time is
     not needed), the stage's state in ``t``'s rows ``_SX``, ``_SV``, ``_SP`` and the valve in
     ``z[3]``; the rates go to ``k[:, s]``."""
+    if codes[TUBE_CODE] == _LINEAR_TUBE and codes[FRICTION_CODE] == _NO_FRICTION and not codes[BRAID_CODE]:
+        if codes[VALVE_CODE] == _LINEAR_VALVE:  # the seed's linear PAM: one pass, no intermediates
+            _linear_pam_rates(q, z, t, k, s)
+            return
     _geometry_and_chamber(q, codes[BRAID_CODE], z, t)
     _tube_and_friction(q, codes[TUBE_CODE], codes[FRICTION_CODE], t)
     _acceleration(q, t, k, s)
