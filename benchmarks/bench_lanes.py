@@ -20,7 +20,7 @@ itself. Before timing, every lanes result is compared with its single run, every
 of every row to the last bit.
 
 Run: ``.venv/bin/python benchmarks/bench_lanes.py [--runs 48] [--rounds 3]
-[--widths 8,16,32] [--stands linear,full] [--update-readme]``. Not a test: pytest never
+[--widths 8,16,32] [--stands linear,full] [--update-readme] [--compile-only] [--c-only]``. Not a test: pytest never
 collects it.
 """
 
