@@ -121,6 +121,10 @@ def test_the_refusal_names_unknown_fields_and_unsupported_models():
     assert "new_term is unknown" in lanes_refusal(extended)
     ham = load_plant("ham-a12-full").compiled()
     assert "fluid.kind" in lanes_refusal(ham) or "valve.model" in lanes_refusal(ham)
+    guided = FULL.replace(
+        load=dataclasses.replace(FULL.load, guide_friction=2.0, stick_velocity=5e-4)
+    ).compiled()
+    assert lanes_refusal(guided).startswith("plant field load.guide_friction = 2.0")
 
 
 def test_the_lanes_passes_are_compiled_to_packed_simd_instructions():

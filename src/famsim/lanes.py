@@ -197,6 +197,7 @@ _ZERO_FIELDS = {
     "valve.critical_pressure_ratio": "the valve's own critical pressure ratio",
     "load.disturbance_times_count": "a scripted disturbance",
     "load.disturbance_tensions_count": "a scripted disturbance",
+    "load.guide_friction": "the stand's guide friction",
 }
 _UNREAD_FIELDS = frozenset(
     {
@@ -223,6 +224,9 @@ _UNREAD_FIELDS = frozenset(
         "ends.factor",
         "ends.deficit",
         "ends.decay",
+        "load.guide_breakaway",
+        "load.stribeck_velocity",
+        "load.stick_velocity",
     }
 )
 _SUPPORTED_CODES = {

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -69,7 +70,12 @@ def test_the_journal_table_and_summary_are_mains_to_the_last_bit(finished):  # n
     assert len(reference["rows"]) == spec.run_count
     assert sorted(journal, key=lambda row: row["run_id"]) == reference["rows"]
     assert read_table(out / "runs.parquet") == reference["rows"]
-    assert (out / "summary.json").read_text() == reference["summary_text"]
+    # the digest fingerprints the spec and the plant's whole parameter list for resuming, so it
+    # changes when famsim's parameters gain a field (load.guide_friction, ...); the numbers may not
+    unfingerprinted = re.compile(r'"digest": "[0-9a-f]+"')
+    assert unfingerprinted.sub('"digest"', (out / "summary.json").read_text()) == unfingerprinted.sub(
+        '"digest"', reference["summary_text"]
+    )
 
 
 def test_each_row_is_the_single_run_of_its_case(finished):  # noqa: ANN001
