@@ -45,6 +45,7 @@ or more; a branch never joins across series (each held pressure is reduced alone
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -54,6 +55,7 @@ import numpy as np
 from famsim._jit import njit
 from famsim.data import HELD_PRESSURE_TOLERANCE, DataError, ForceMapData
 from famsim.data import read_force_map as read_force_map_file
+from famsim.fields import compile_tree
 from famsim.identify import (
     FitError,
     FitResult,
@@ -102,10 +104,13 @@ def _holding_contraction(
                 for _ in range(60):
                     middle = 0.5 * (a + b)
                     fm = static_residual(middle, pressure, 1.0, force, p)
+                    ended = middle == a or middle == b
                     if (fm > 0.0) == (fa > 0.0):
                         a, fa = middle, fm
                     else:
                         b = middle
+                    if ended:  # the halving is at its end: every further step leaves a and b as they are
+                        break
                 root = 0.5 * (a + b)
                 if math.isnan(best) or abs(root - measured) < abs(best - measured):
                     best = root
@@ -491,6 +496,27 @@ def force_map_unknowns(plant: PlantParameters, names: Sequence[str]) -> list[Unk
     return unknowns
 
 
+def _compiled_beside(trial: PlantParameters, base: PlantParameters, base_mirror: tuple) -> tuple:
+    """The compiled mirror of ``trial`` (:func:`famsim.fields.compile_tree`), built from
+    ``base_mirror`` (``base``'s) by compiling only the sections ``trial`` does not share with
+    ``base``: a fit's trial plant replaces one or two sections and keeps the other section
+    objects, and building the whole tree at every residual evaluation was most of a force-map
+    fit's own time. The same mirror, value for value; any other change (a top-level value)
+    compiles the whole tree."""
+    changes = {}
+    for item in dataclasses.fields(trial):
+        new, old = getattr(trial, item.name), getattr(base, item.name)
+        if new is old:
+            continue
+        if dataclasses.is_dataclass(new) and item.name in base_mirror._fields:
+            changes[item.name] = compile_tree(new)
+        else:
+            return trial.compiled()
+    for name in getattr(type(trial), "COMPILED_DERIVED", ()):
+        changes[name] = float(getattr(trial, name))
+    return base_mirror._replace(**changes)
+
+
 METRICS = ("both", "stroke", "force")
 """What a force-map fit minimises (module docstring)."""
 
@@ -540,9 +566,11 @@ def fit_force_map(
     p_held, f_held, x_held = pressures[pressurised], measured[pressurised], contractions[pressurised]
     channel_names = {"force": ["force"], "stroke": ["stroke"], "both": ["stroke", "force"]}[metric]
 
+    base_mirror = plant.compiled()
+
     def channels(values: np.ndarray) -> list[np.ndarray]:
         trial = vector(values)
-        p = trial.compiled()
+        p = _compiled_beside(trial, plant, base_mirror)
         out = []
         if "relaxed_length" in names:  # the data are lengths: every contraction moves with L0
             trial_length = trial.geometry.relaxed_length

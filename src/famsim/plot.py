@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import threading
 from pathlib import Path
 from typing import NamedTuple
 
@@ -21,6 +22,46 @@ FIGURE_DPI = 110
 
 _PAD_INCHES = 0.1
 """Margin around the drawn content [in] (matplotlib's ``savefig.pad_inches``)."""
+
+
+_KEPT = threading.local()
+"""This thread's kept figures (:func:`_kept_figure`), by kind."""
+
+
+def _kept_figure(kind: str, **subplots: object) -> tuple[plt.Figure, np.ndarray]:
+    """``plt.subplots(**subplots)`` for a figure drawn many times in one process (a tracking
+    figure per trajectory and gains, a square-wave figure per preset and frequency), made
+    once a thread and cleared for each use instead of made again.
+
+    A new figure costs its axes and, at its first draw, every tick of every axis (a tick is
+    two lines, a grid line and two texts, each set up from matplotlib's settings): about 40 %
+    of a tracking figure's time. The reused one is put back to what a new one is before each
+    use: its lines, collections, patches, texts and legends removed, the titles emptied in
+    their first colour, the colour cycle restarted, the data limits emptied and autoscaling
+    on. ``_save`` draws it and leaves it open. ``kind`` names the layout, one figure per kind
+    (tests/test_plot.py draws each famsim figure new and reused and compares the pixels).
+    """
+    kept = getattr(_KEPT, "figures", None)
+    if kept is None:
+        kept = _KEPT.figures = {}
+    if kind not in kept:
+        figure, axes = plt.subplots(**subplots)
+        colors = [tuple(t.get_color() for t in (a.title, a._left_title, a._right_title)) for a in figure.axes]
+        figure._famsim_kept = colors  # type: ignore[attr-defined]
+        kept[kind] = (figure, axes)
+        return figure, axes
+    figure, axes = kept[kind]
+    for axis, colors in zip(figure.axes, figure._famsim_kept):  # type: ignore[attr-defined]
+        for artist in [*axis.lines, *axis.collections, *axis.patches, *axis.texts, *axis.images]:
+            artist.remove()
+        if axis.legend_ is not None:
+            axis.legend_.remove()
+        for loc, color in zip(("center", "left", "right"), colors):
+            axis.set_title("", loc=loc, color=color)
+        axis.set_prop_cycle(None)
+        axis.relim()
+        axis.set_autoscale_on(True)
+    return figure, axes
 
 
 def _save(figure: plt.Figure, path: Path, dpi: float = FIGURE_DPI) -> Path:
@@ -55,7 +96,8 @@ def _save(figure: plt.Figure, path: Path, dpi: float = FIGURE_DPI) -> Path:
         image.save(buffer, format="png", compress_level=3, dpi=(dpi, dpi))
     else:
         figure.savefig(buffer, format="png", dpi=dpi, bbox_inches="tight")
-    plt.close(figure)
+    if not hasattr(figure, "_famsim_kept"):
+        plt.close(figure)
     atomic_write_bytes(path, buffer.getvalue())
     return Path(path)
 
@@ -76,7 +118,7 @@ def free_contraction_figure(curve: FreeContraction, title: str, path: Path) -> P
 
 def square_wave_figure(result: SimulationResult, title: str, path: Path) -> Path:
     """Command, pressure and contraction against time."""
-    figure, axes = plt.subplots(3, 1, figsize=(7, 6), sharex=True)
+    figure, axes = _kept_figure("square wave", nrows=3, ncols=1, figsize=(7, 6), sharex=True)
     axes[0].step(result.time, result.command, where="post")
     axes[0].set_ylabel("command [V]")
     axes[1].plot(result.time, result.pressure / 1e3)
@@ -109,8 +151,13 @@ def tracking_figure(
     the valve's dead band, the spool lagging at ``valve_bandwidth`` [Hz]; :mod:`famsim.metrics`)."""
     from famsim.metrics import command_activity
 
-    figure, (top, error_axis, command_axis, pressure_axis) = plt.subplots(
-        4, 1, figsize=(7.5, 8.5), sharex=True, gridspec_kw={"height_ratios": [3, 2, 2, 2]}
+    figure, (top, error_axis, command_axis, pressure_axis) = _kept_figure(
+        "tracking",
+        nrows=4,
+        ncols=1,
+        figsize=(7.5, 8.5),
+        sharex=True,
+        gridspec_kw={"height_ratios": [3, 2, 2, 2]},
     )
     drawn_reference = False
     notes = []

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -142,11 +143,91 @@ def command_limit(spec: ExperimentSpec, gains: Gains) -> float:
     return min(gains.max_command, spec.plant.valve.max_command)
 
 
+def gains_key(gains: Gains) -> tuple:
+    """Every field of ``gains`` by its exact bits (floats as their 8 bytes: -0.0 is not 0.0,
+    and NaN is itself), for finding a run with the same inputs."""
+    return tuple(
+        np.float64(value).tobytes() if isinstance(value, float) else value
+        for value in dataclasses.astuple(gains)
+    )
+
+
+class RememberedRuns:
+    """Closed-loop results of one experiment's tuning kept for its final runs.
+
+    A run is deterministic: the same stand, law, trajectory and gains give the same result to
+    the bit (the noise is seeded by the file). The final runs with the tuned gains repeat the
+    runs the tuning made with them (on its ``tune_on`` trajectory, and on the others its
+    checks ran them on), and the seed's gains are often the tuning's start: those results
+    are taken from here instead of run again. Kept per law: the start's run on ``tune_on``
+    and the runs of the set that is the tuning's record (replaced when the record moves);
+    candidates are held only while they may still become the record. One
+    :func:`run_experiment` call's store: never shared between experiments or reproductions.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._starts: dict[tuple[str, str, tuple], ClosedLoopResult] = {}
+        self._records: dict[str, tuple[tuple, float, dict[str, ClosedLoopResult]]] = {}
+        self._candidates: dict[tuple[str, tuple], tuple[float, dict[str, ClosedLoopResult]]] = {}
+
+    def keep_start(self, law: str, trajectory: str, gains: Gains, result: ClosedLoopResult) -> None:
+        """The tuning's run of its start (often the seed's gains)."""
+        with self._lock:
+            self._starts[(law, trajectory, gains_key(gains))] = result
+
+    def candidate(
+        self, law: str, trajectory: str, gains: Gains, rms: float, result: ClosedLoopResult
+    ) -> None:
+        """A tuning run within the limits with ``rms`` [m]: held if it beats the record so far,
+        until it is judged (it becomes the record, or its check on another trajectory rejects it)."""
+        with self._lock:
+            if rms < self._records.get(law, ((), math.inf, {}))[1]:
+                self._candidates[(law, gains_key(gains))] = (rms, {trajectory: result})
+
+    def checked(self, law: str, gains: Gains, results: dict[str, ClosedLoopResult], accepted: bool) -> None:
+        """The candidate's runs on the other trajectories, or its end when they reject it."""
+        with self._lock:
+            key = (law, gains_key(gains))
+            if not accepted:
+                self._candidates.pop(key, None)
+            elif key in self._candidates:
+                self._candidates[key][1].update(results)
+
+    def record(self, law: str, gains: Gains) -> None:
+        """``gains`` is the law's record now: its runs kept in place of the old record's, and
+        the candidates it beats dropped."""
+        with self._lock:
+            key = gains_key(gains)
+            rms, results = self._candidates.pop((law, key), (math.inf, {}))
+            self._records[law] = (key, rms, results)
+            for name in [k for k, (r, _) in self._candidates.items() if k[0] == law and r >= rms]:
+                del self._candidates[name]
+
+    def take(self, law: str, trajectory: str, gains: Gains) -> ClosedLoopResult | None:
+        """The kept result of this run if there is one (each given once), else None."""
+        key = gains_key(gains)
+        with self._lock:
+            result = self._starts.pop((law, trajectory, key), None)
+            if result is None and law in self._records and self._records[law][0] == key:
+                result = self._records[law][2].pop(trajectory, None)
+            return result
+
+
 def outcome_of(
-    spec: ExperimentSpec, law: LawRun, trajectory: TrajectorySpec, gains: Gains, gains_kind: str
+    spec: ExperimentSpec,
+    law: LawRun,
+    trajectory: TrajectorySpec,
+    gains: Gains,
+    gains_kind: str,
+    remembered: RememberedRuns | None = None,
 ) -> RunOutcome:
+    """One run's outcome; its result taken from ``remembered`` when the tuning made the same
+    run (:class:`RememberedRuns`), run here otherwise."""
+    result = None if remembered is None else remembered.take(law.name, trajectory.name, gains)
     try:
-        result = simulate(spec, law, trajectory, gains)
+        if result is None:
+            result = simulate(spec, law, trajectory, gains)
     except ValueError as error:  # a start the plant cannot rest at, say: recorded, not raised
         return RunOutcome(spec.name, law.name, trajectory.name, gains_kind, gains, "refused", str(error), {})
     status = result.status.name.lower()
@@ -183,26 +264,45 @@ def _judged(
 
 
 def tune_law(
-    spec: ExperimentSpec, law: LawRun, workers: int = 2, on_evaluation: Callable[[int], None] | None = None
+    spec: ExperimentSpec,
+    law: LawRun,
+    workers: int = 2,
+    on_evaluation: Callable[[int], None] | None = None,
+    remembered: RememberedRuns | None = None,
 ) -> TuningResult:
     """Tune ``law`` on the experiment's ``tune_on`` trajectory: RMS error within the command
     limits (:mod:`famsim.experiments.tuning`), a global stage of ``law.tuning_starts`` sets,
     and every set the search keeps checked on the file's other trajectories that do not
-    demand saturation."""
+    demand saturation. With ``remembered``, the runs the final runs will repeat are kept
+    there (:class:`RememberedRuns`); the tuning is the same."""
     trajectory = spec.trajectory(spec.tune_on)
     others = [t for t in spec.trajectories if t.name != spec.tune_on and not t.demands_saturation]
 
     def objective(gains: Gains) -> Evaluation:
-        return _judged(spec, trajectory, simulate(spec, law, trajectory, gains), gains)
+        result = simulate(spec, law, trajectory, gains)
+        judged = _judged(spec, trajectory, result, gains)
+        if remembered is not None:
+            if gains is law.tuning_start:
+                remembered.keep_start(law.name, trajectory.name, gains, result)
+            if judged.accepted:
+                remembered.candidate(law.name, trajectory.name, gains, judged.rms_error_m, result)
+        return judged
 
     def verify(gains: Gains) -> Evaluation:
         worst = Evaluation(0.0)
-        with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
-            results = list(pool.map(lambda t: (t, simulate(spec, law, t, gains)), others))
+        try:
+            with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
+                results = list(pool.map(lambda t: (t, simulate(spec, law, t, gains)), others))
+        except ValueError:  # the tuning counts the gains refused
+            if remembered is not None:
+                remembered.checked(law.name, gains, {}, False)
+            raise
         for other, result in results:
             judged = _judged(spec, other, result, gains)
             if judged.excess > worst.excess or not math.isfinite(judged.rms_error_m):
                 worst = judged
+        if remembered is not None:
+            remembered.checked(law.name, gains, {t.name: r for t, r in results}, worst.accepted)
         return worst
 
     return tune(
@@ -216,6 +316,7 @@ def tune_law(
         seed=spec.noise_seed,
         restarts=2,
         verify=verify if others else None,
+        on_record=None if remembered is None else (lambda gains: remembered.record(law.name, gains)),
     )
 
 
@@ -255,6 +356,7 @@ def run_experiment(
     """
     started = time.perf_counter()
     tunings: dict[str, TuningResult] = {}
+    remembered = RememberedRuns()
     for law in spec.laws:
         done = 0
 
@@ -266,7 +368,7 @@ def run_experiment(
                 on_progress(min(evaluations, budget) - min(done, budget), f"tuning {spec.name}/{law.name}")
             done = evaluations
 
-        tunings[law.name] = tune_law(spec, law, workers, advanced)
+        tunings[law.name] = tune_law(spec, law, workers, advanced, remembered)
         if on_progress is not None and done < budget:
             on_progress(budget - done, f"tuned {spec.name}/{law.name}")
     jobs = []
@@ -279,7 +381,7 @@ def run_experiment(
             jobs.append((law, trajectory, tunings[law.name].gains, TUNED))
 
     def run(job: tuple) -> RunOutcome:
-        outcome = outcome_of(spec, *job)
+        outcome = outcome_of(spec, *job, remembered)
         if on_progress is not None:
             on_progress(1, f"{spec.name}/{outcome.law}/{outcome.trajectory} ({outcome.gains_kind})")
         return outcome
