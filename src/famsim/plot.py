@@ -104,7 +104,7 @@ def _save(figure: plt.Figure, path: Path, dpi: float = FIGURE_DPI) -> Path:
 
 def free_contraction_figure(curve: FreeContraction, title: str, path: Path) -> Path:
     """Contraction [mm] against pressure [kPa], one line per branch."""
-    figure, axis = plt.subplots(figsize=(6, 4))
+    figure, axis = _kept_figure("free contraction", figsize=(6, 4))
     for branch, style in ((Branch.PRESSURIZING, "-"), (Branch.DEPRESSURIZING, "--")):
         chosen = [b == branch for b in curve.branch]
         axis.plot(curve.pressure[chosen] / 1e3, curve.contraction[chosen] * 1e3, style, label=branch.value)
@@ -220,7 +220,7 @@ def tracking_figure(
 def stiffness_figure(runs: list, title: str, path: Path) -> Path:
     """Load-cell tension [N] against lengthening ``-e`` [mm], with the desired stiffness
     line; ``runs`` holds ``(label, result, desired stiffness [N/m])``."""
-    figure, axis = plt.subplots(figsize=(6, 4.5))
+    figure, axis = _kept_figure("stiffness", figsize=(6, 4.5))
     for label, result, stiffness in runs:
         if result is None or result.record.shape[0] == 0:
             continue

@@ -11,9 +11,9 @@ under +-20 % on the tube, friction and load, into ``DIR/robustness/`` and
 ``DIR/robustness.json``.
 
 Speed (issue 17): the parts that need nothing from the control experiments (the validation,
-the Festo study, the joint experiments) and each experiment's files and figures run in two
-side processes while this one runs the experiments, their sweeps and the calibrated stand
-(:class:`_SideWork`); the work estimate checked before the start is kept beside the compile
+the Festo study, the joint experiments), each experiment's files and figures and, once the
+experiments are tuned, the calibrated stand run in two side processes while this one runs the
+experiments and their sweeps (:class:`_SideWork`); the work estimate checked before the start is kept beside the compile
 cache (:func:`reproduce_steps`). ``famsim warmup`` (:mod:`famsim.warmup`) compiles the
 kernels ahead, once after an install.
 """
@@ -98,8 +98,9 @@ class _SideWork:
     that, and it holds the GIL: beside the experiments' compiled runs it would take turns
     with their Python parts in one process).
 
-    The control experiments, their robustness sweeps and the calibrated stand run in this
-    process meanwhile, two runs at a time in two threads (the compiled loops release the
+    The control experiments and their robustness sweeps run in this process meanwhile (the
+    calibrated stand, which needs only the experiments' tunings, in a side process beside
+    the sweeps), two runs at a time in two threads (the compiled loops release the
     GIL). Two side processes beside those two threads: on two cores each side then gets
     about one core, which is about its share of the work, so that both end together. Each
     job's result is the same as run here (the same functions on the same inputs, the
@@ -314,16 +315,20 @@ def _reproduce(out: Path, experiments: list[str] | None, joint_names: list[str],
     for spec in specs:
         warn([f"{spec.name}: {w}" for w in spec.warnings])
     outcomes, writes = _run_experiments(specs, out, side) if specs else ([], [])
+    from famsim.calibrate import load_calibrations  # the calibrated stand (issue 14)
+    from famsim.experiments.report import render_calibration
+
+    # the calibrated stand in a side process, beside the robustness sweeps here
+    calibrated_job = (
+        side.submit(_calibrated_stand, [_without_series(o) for o in outcomes], out) if outcomes else None
+    )
     from famsim.sweep.robustness import render_section as render_robustness
     from famsim.sweep.robustness import run_studies, studies_document
 
     studies = run_studies(outcomes, out) if outcomes else []
     if studies:
         write_json(out / "robustness.json", studies_document(studies))
-    from famsim.calibrate import load_calibrations, run_calibrated  # the calibrated stand (issue 14)
-    from famsim.experiments.report import render_calibration
-
-    calibrated = run_calibrated(outcomes, out) if outcomes else []
+    calibrated = [] if calibrated_job is None else [(outcomes[i], c) for i, c in calibrated_job.result()]
     rows, validation_elapsed = validation.result()
     festo = festo_job.result()
     joint_text = joints.result()  # hook: joint experiments
@@ -355,6 +360,22 @@ def _reproduce(out: Path, experiments: list[str] | None, joint_names: list[str],
         print(f"failed runs: {', '.join(sorted(set(failed)))}")
         return 1
     return 0
+
+
+def _without_series(outcome: Any) -> Any:  # noqa: ANN401 - an ExperimentOutcome
+    """``outcome`` without its runs' time series (what a side process needs of it, or sends
+    back, is its spec, tunings and metrics: a few kB against megabytes)."""
+    return dataclasses.replace(outcome, runs=[dataclasses.replace(r, result=None) for r in outcome.runs])
+
+
+def _calibrated_stand(outcomes: list, out: Path) -> list[tuple[int, Any]]:
+    """The calibrated stand (:func:`famsim.calibrate.run_calibrated`) into ``out``: for each
+    ``(ideal, calibrated)`` pair the ideal outcome's index in ``outcomes`` and the calibrated
+    outcome without its time series (the report reads its metrics)."""
+    from famsim.calibrate import run_calibrated
+
+    pairs = run_calibrated(outcomes, out)
+    return [(next(i for i, o in enumerate(outcomes) if o is ideal), _without_series(c)) for ideal, c in pairs]
 
 
 def _joint_sections(out: Path, names: list[str]) -> str:

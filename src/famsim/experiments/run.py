@@ -278,7 +278,28 @@ def tune_law(
     trajectory = spec.trajectory(spec.tune_on)
     others = [t for t in spec.trajectories if t.name != spec.tune_on and not t.demands_saturation]
 
+    # the search comes back to sets it has run (a step down after a step up, a walk's run ahead):
+    # the same gains give the same run, so each set's score is computed once
+    scores: dict[tuple, Evaluation] = {}
+    checks: dict[tuple, Evaluation] = {}
+
     def objective(gains: Gains) -> Evaluation:
+        key = gains_key(gains)
+        if key in scores:
+            return scores[key]
+        scores[key] = _objective(gains)
+        return scores[key]
+
+    def verify(gains: Gains) -> Evaluation:
+        key = gains_key(gains)
+        if key in checks:
+            if remembered is not None:
+                remembered.checked(law.name, gains, {}, checks[key].accepted)
+            return checks[key]
+        checks[key] = _verify(gains)
+        return checks[key]
+
+    def _objective(gains: Gains) -> Evaluation:
         result = simulate(spec, law, trajectory, gains)
         judged = _judged(spec, trajectory, result, gains)
         if remembered is not None:
@@ -288,7 +309,7 @@ def tune_law(
                 remembered.candidate(law.name, trajectory.name, gains, judged.rms_error_m, result)
         return judged
 
-    def verify(gains: Gains) -> Evaluation:
+    def _verify(gains: Gains) -> Evaluation:
         worst = Evaluation(0.0)
         try:
             with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
