@@ -429,3 +429,79 @@ def test_a_user_fit_of_a_300_mm_dmsp_20_reaches_the_target(tmp_path, capsys):
     assert summary["accuracy"]["within_target"]
     fitted = load_plant(out)
     assert fitted.geometry.relaxed_length == pytest.approx(0.3) and fitted.ends.deficit > 0.0
+
+
+def test_a_fit_trial_compiles_to_the_tree_a_whole_compilation_gives():
+    from famsim.fields import compile_tree
+    from famsim.forcemap import _compiled_beside
+    from famsim.identify import with_values
+
+    plant = load_plant("festo-dmsp-20")
+    base = plant.compiled()
+    for values in (
+        {"braid_angle": 0.41, "c1": 1.1e5},
+        {"c3": 2.5e5, "end_deficit": 0.4},
+        {"relaxed_length": 0.2, "c20": 3.0e4},
+        {"contraction_stop": 0.04},  # a top-level value: the whole tree
+    ):
+        names = [n for n in values if n != "contraction_stop"]
+        trial = with_values(plant, {n: values[n] for n in names})
+        if "contraction_stop" in values:
+            trial = trial.replace(contraction_stop=values["contraction_stop"])
+        assert repr(_compiled_beside(trial, plant, base)) == repr(compile_tree(trial))
+        assert repr(_compiled_beside(trial, plant, base)) != repr(base)
+
+
+def _holding_by_sixty_halvings(p, pressure, force, measured, low, high, step):
+    """The holding contraction as forcemap computed it before its bisection stopped at its
+    fixed point: always 60 halvings."""
+    from famsim.quasistatic import static_residual
+
+    start = static_residual(measured, pressure, 1.0, force, p)
+    if start == 0.0:
+        return measured
+    best = math.nan
+    for direction in (1.0, -1.0):
+        a, fa = measured, start
+        while True:
+            b = a + direction * step
+            if b < low or b > high:
+                break
+            fb = static_residual(b, pressure, 1.0, force, p)
+            if math.isfinite(fb) and math.isfinite(fa) and (fb > 0.0) != (fa > 0.0):
+                for _ in range(60):
+                    middle = 0.5 * (a + b)
+                    fm = static_residual(middle, pressure, 1.0, force, p)
+                    if (fm > 0.0) == (fa > 0.0):
+                        a, fa = middle, fm
+                    else:
+                        b = middle
+                root = 0.5 * (a + b)
+                if math.isnan(best) or abs(root - measured) < abs(best - measured):
+                    best = root
+                break
+            a, fa = b, fb
+            if not math.isnan(best) and abs(a - measured) >= abs(best - measured):
+                break
+    return best
+
+
+def test_the_holding_contraction_is_that_of_sixty_halvings_to_the_bit():
+    from famsim.forcemap import _holding_all, pressurised_points
+
+    plant = load_plant("festo-dmsp-20")
+    data = catalog("festo-dmsp-20")
+    keep = pressurised_points(data)
+    length = plant.geometry.relaxed_length
+    pressures, forces = data.pressure[keep], data.force[keep] * 1.03  # off the model's own curve
+    measured = data.contraction_at(length)[keep]
+    low = -(plant.geometry.braid_length - length) * (1.0 - 1e-6)
+    high = plant.geometry.contraction_limit * (1.0 - 1e-6)
+    p = plant.compiled()
+    fast = _holding_all(p, pressures, forces, measured, low, high, 2e-3 * length)
+    slow = [
+        _holding_by_sixty_halvings(p, *args, low, high, 2e-3 * length)
+        for args in zip(pressures, forces, measured)
+    ]
+    assert np.isfinite(fast).sum() > 10
+    assert np.asarray(slow).tobytes() == fast.tobytes()

@@ -70,3 +70,67 @@ def test_time_series_is_savetxt_text(tmp_path):
     expected = io.StringIO()
     np.savetxt(expected, np.column_stack([getattr(result, n) for n in fields]), delimiter=",", fmt="%.10g")
     assert text.split("\n", 1)[1] == expected.getvalue()
+
+
+def _closed_loop_result(seed: int, samples: int = 400, ok: bool = True):
+    from famsim.closed_loop import RECORD_COLUMNS, TIME, ClosedLoopResult
+    from famsim.simulate import Status
+
+    rng = np.random.default_rng(seed)
+    record = np.cumsum(rng.normal(size=(samples, RECORD_COLUMNS)), axis=0) * 10.0 ** rng.integers(-3, 3)
+    record[:, TIME] = np.arange(samples) * 1e-3
+    return ClosedLoopResult(
+        record, Status.SUCCESS if ok else Status.NON_FINITE, "" if ok else "diverged at 0.3 s", 1e-3
+    )
+
+
+def _figure_cases(seed: int):
+    """Each figure ``plot`` keeps for reuse, drawn from data drawn from ``seed`` (the odd
+    seeds with what the even ones lack: a failed run, command limits, a second branch)."""
+    from famsim.quasistatic import Branch, FreeContraction
+    from famsim.simulate import SimulationResult, Status
+
+    rng = np.random.default_rng(seed)
+    odd = seed % 2 == 1
+    runs = [("smc", _closed_loop_result(seed)), ("qsmc", _closed_loop_result(seed + 7, ok=not odd))]
+    time = np.arange(500) * 1e-3
+    wave = SimulationResult(
+        time,
+        np.cumsum(rng.normal(size=(500, 4)), axis=0),
+        np.sign(np.sin(20 * time)) * (3.0 + seed),
+        Status.SUCCESS if not odd else Status.NON_FINITE,
+        "" if not odd else "diverged",
+    )
+    pressure = np.linspace(0.0, 5e5 + 1e5 * seed, 20)
+    curve = FreeContraction(
+        np.concatenate([pressure, pressure[::-1]]),
+        np.concatenate([np.sqrt(pressure), np.sqrt(pressure[::-1]) * (1.1 if odd else 1.0)]) * 1e-5,
+        (Branch.PRESSURIZING,) * 20 + (Branch.DEPRESSURIZING,) * 20,
+    )
+    return {
+        "tracking": lambda path: plot.tracking_figure(
+            [(label, result, "") for label, result in runs],
+            f"tracking {seed}",
+            path,
+            command_limit=None if not odd else 0.5 * abs(runs[0][1].command).max(),
+            valve_bandwidth=50.0,
+        ),
+        "square wave": lambda path: plot.square_wave_figure(wave, f"wave {seed}", path),
+        "free contraction": lambda path: plot.free_contraction_figure(curve, f"preset {seed}", path),
+        "stiffness": lambda path: plot.stiffness_figure(
+            [(label, result, 100.0 * (seed + 1)) for label, result in runs], f"pushes {seed}", path
+        ),
+    }
+
+
+@pytest.mark.parametrize("kind", ["tracking", "square wave", "free contraction", "stiffness"])
+@pytest.mark.parametrize("seeds", [(1, 2), (2, 1)])
+def test_a_reused_figure_is_a_new_one_to_the_byte(tmp_path, kind, seeds):
+    first, second = seeds
+    plot._KEPT.figures = {}
+    _figure_cases(first)[kind](tmp_path / "first.png")
+    _figure_cases(second)[kind](tmp_path / "reused.png")  # the first one's figure, cleared
+    plot._KEPT.figures = {}
+    _figure_cases(second)[kind](tmp_path / "new.png")
+    assert (tmp_path / "reused.png").read_bytes() == (tmp_path / "new.png").read_bytes()
+    assert (tmp_path / "first.png").read_bytes() != (tmp_path / "new.png").read_bytes()

@@ -1,0 +1,76 @@
+"""The experiment runner's remembered runs (issue 17, reproduce speed): the final runs take
+the tuning's runs of the same gains, and the tuning scores each gain set once. Neither may
+change a number: the same inputs give the same bits."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from famsim.control.controller import Gains
+from famsim.experiments import run as run_module
+from famsim.experiments.run import RememberedRuns, gains_key, run_experiment
+from famsim.experiments.spec import load_experiment
+
+SMALL = Path(__file__).with_name("small.toml")
+
+
+def _same_bits(a: np.ndarray, b: np.ndarray) -> bool:
+    return a.shape == b.shape and a.dtype == b.dtype and a.tobytes() == b.tobytes()
+
+
+def test_remembered_runs_give_every_number_and_time_series_of_runs_made_afresh(monkeypatch):
+    spec = load_experiment(SMALL)
+    calls = [0]
+    simulate = run_module.simulate
+
+    def counted(*args, **kwargs):
+        calls[0] += 1
+        return simulate(*args, **kwargs)
+
+    monkeypatch.setattr(run_module, "simulate", counted)
+    remembered = run_experiment(spec)
+    with_memory = calls[0]
+    calls[0] = 0
+    # a key that never matches: no run is ever found again, every one is made
+    monkeypatch.setattr(run_module, "gains_key", lambda gains: object())
+    afresh = run_experiment(spec)
+    assert with_memory < calls[0]  # the memory saved runs...
+    tuned, fresh_tuned = remembered.tunings["qsmc"], afresh.tunings["qsmc"]
+    assert (
+        tuned.gains == fresh_tuned.gains and tuned.objective == fresh_tuned.objective
+    )  # ...and changed nothing
+    assert (tuned.evaluations, tuned.verifications) == (fresh_tuned.evaluations, fresh_tuned.verifications)
+    assert [s.to_dict() for s in tuned.history] == [s.to_dict() for s in fresh_tuned.history]
+    assert [r.to_dict() for r in remembered.runs] == [r.to_dict() for r in afresh.runs]
+    for mine, theirs in zip(remembered.runs, afresh.runs):
+        assert _same_bits(mine.result.record, theirs.result.record)
+
+
+def test_the_key_tells_apart_what_equality_would_not():
+    assert gains_key(Gains(lam=1.0)) == gains_key(Gains(lam=1.0))
+    assert gains_key(Gains(ki=0.0)) != gains_key(Gains(ki=-0.0))  # equal floats, different bits
+    assert gains_key(Gains(lam=1.0)) != gains_key(Gains(lam=math.nextafter(1.0, 2.0)))
+
+
+def test_only_the_record_and_the_start_are_kept_and_each_is_given_once():
+    memory = RememberedRuns()
+    start, first, second, rejected = (Gains(lam=v) for v in (1.0, 2.0, 3.0, 4.0))
+    memory.keep_start("law", "move", start, "start run")
+    memory.candidate("law", "move", first, 0.5, "first run")
+    memory.checked("law", first, {"step": "first step"}, True)
+    memory.record("law", first)
+    memory.candidate("law", "move", rejected, 0.2, "rejected run")
+    memory.checked("law", rejected, {}, False)  # over a limit on another trajectory
+    memory.candidate("law", "move", Gains(lam=9.0), 0.7, "worse than the record: not held")
+    memory.candidate("law", "move", second, 0.4, "second run")
+    memory.record("law", second)  # the record moves: the first set's runs go
+    assert memory.take("law", "move", first) is None and memory.take("law", "step", first) is None
+    assert memory.take("law", "move", rejected) is None
+    assert memory.take("law", "move", Gains(lam=9.0)) is None
+    assert memory.take("law", "move", Gains(lam=3.0)) == "second run"  # by value, not by object
+    assert memory.take("law", "move", second) is None  # given once
+    assert memory.take("law", "move", Gains(lam=1.0)) == "start run"
+    assert memory.take("other law", "move", second) is None
