@@ -41,11 +41,17 @@ def _kept_figure(kind: str, **subplots: object) -> tuple[plt.Figure, np.ndarray]
     on. ``_save`` draws it and leaves it open. ``kind`` names the layout, one figure per kind
     (tests/test_plot.py draws each famsim figure new and reused and compares the pixels).
     """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
     kept = getattr(_KEPT, "figures", None)
     if kept is None:
         kept = _KEPT.figures = {}
     if kind not in kept:
         figure, axes = plt.subplots(**subplots)
+        plt.close(
+            figure
+        )  # out of pyplot's list of open figures (kept by this thread), drawn on an Agg canvas
+        FigureCanvasAgg(figure)
         colors = [tuple(t.get_color() for t in (a.title, a._left_title, a._right_title)) for a in figure.axes]
         figure._famsim_kept = colors  # type: ignore[attr-defined]
         kept[kind] = (figure, axes)
