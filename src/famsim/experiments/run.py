@@ -158,11 +158,13 @@ class RememberedRuns:
     A run is deterministic: the same stand, law, trajectory and gains give the same result to
     the bit (the noise is seeded by the file). The final runs with the tuned gains repeat the
     runs the tuning made with them (on its ``tune_on`` trajectory, and on the others its
-    checks ran them on), and the seed's gains are often the tuning's start: those results
-    are taken from here instead of run again. Kept per law: the start's run on ``tune_on``
-    and the runs of the set that is the tuning's record (replaced when the record moves);
-    candidates are held only while they may still become the record. One
-    :func:`run_experiment` call's store: never shared between experiments or reproductions.
+    checks ran them on), and a run with the seed's gains on ``tune_on`` repeats the tuning's
+    start when the start is the seed's gains: those results are taken from here instead of
+    run again. Kept per law: the start's run on ``tune_on`` and the runs of the set that is
+    the tuning's record (replaced when the record moves); a candidate (a run within the
+    limits better than the record) is held only until the search has judged it, at most a
+    global stage's worth at once. One :func:`run_experiment` call's store: never shared
+    between experiments or reproductions.
     """
 
     def __init__(self) -> None:
