@@ -39,7 +39,7 @@ def _kept_figure(kind: str, **subplots: object) -> tuple[plt.Figure, np.ndarray]
     use: its lines, collections, patches, texts and legends removed, the titles emptied in
     their first colour, the colour cycle restarted, the data limits emptied and autoscaling
     on. ``_save`` draws it and leaves it open. ``kind`` names the layout, one figure per kind
-    (tests/test_plot.py draws each famsim figure new and reused and compares the pixels).
+    (tests/test_plot.py draws each kind new and reused and compares the PNG bytes).
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
@@ -48,9 +48,8 @@ def _kept_figure(kind: str, **subplots: object) -> tuple[plt.Figure, np.ndarray]
         kept = _KEPT.figures = {}
     if kind not in kept:
         figure, axes = plt.subplots(**subplots)
-        plt.close(
-            figure
-        )  # out of pyplot's list of open figures (kept by this thread), drawn on an Agg canvas
+        # out of pyplot's list of open figures (this thread keeps it), drawn on an Agg canvas of its own
+        plt.close(figure)
         FigureCanvasAgg(figure)
         colors = [tuple(t.get_color() for t in (a.title, a._left_title, a._right_title)) for a in figure.axes]
         figure._famsim_kept = colors  # type: ignore[attr-defined]

@@ -13,8 +13,8 @@ under +-20 % on the tube, friction and load, into ``DIR/robustness/`` and
 Speed (issue 17): the parts that need nothing from the control experiments (the validation,
 the Festo study, the joint experiments), each experiment's files and figures and, once the
 experiments are tuned, the calibrated stand run in two side processes while this one runs the
-experiments and their sweeps (:class:`_SideWork`); the work estimate checked before the start is kept beside the compile
-cache (:func:`reproduce_steps`). ``famsim warmup`` (:mod:`famsim.warmup`) compiles the
+experiments and their sweeps (:class:`_SideWork`); the work estimate checked before the start
+is kept beside the compile cache (:func:`reproduce_steps`). ``famsim warmup`` (:mod:`famsim.warmup`) compiles the
 kernels ahead, once after an install.
 """
 
