@@ -61,12 +61,12 @@ def test_only_the_record_and_the_start_are_kept_and_each_is_given_once():
     memory.keep_start("law", "move", start, "start run")
     memory.candidate("law", "move", first, 0.5, "first run")
     memory.checked("law", first, {"step": "first step"}, True)
-    memory.record("law", first)
+    memory.record("law", first, 0.5)
     memory.candidate("law", "move", rejected, 0.2, "rejected run")
     memory.checked("law", rejected, {}, False)  # over a limit on another trajectory
     memory.candidate("law", "move", Gains(lam=9.0), 0.7, "worse than the record: not held")
     memory.candidate("law", "move", second, 0.4, "second run")
-    memory.record("law", second)  # the record moves: the first set's runs go
+    memory.record("law", second, 0.4)  # the record moves: the first set's runs go
     assert memory.take("law", "move", first) is None and memory.take("law", "step", first) is None
     assert memory.take("law", "move", rejected) is None
     assert memory.take("law", "move", Gains(lam=9.0)) is None

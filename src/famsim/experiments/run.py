@@ -174,7 +174,7 @@ class RememberedRuns:
         self._candidates: dict[tuple[str, tuple], tuple[float, dict[str, ClosedLoopResult]]] = {}
 
     def keep_start(self, law: str, trajectory: str, gains: Gains, result: ClosedLoopResult) -> None:
-        """The tuning's run of its start (often the seed's gains)."""
+        """The tuning's run of its start (which may be the seed's gains)."""
         with self._lock:
             self._starts[(law, trajectory, gains_key(gains))] = result
 
@@ -196,12 +196,12 @@ class RememberedRuns:
             elif key in self._candidates:
                 self._candidates[key][1].update(results)
 
-    def record(self, law: str, gains: Gains) -> None:
-        """``gains`` is the law's record now: its runs kept in place of the old record's, and
-        the candidates it beats dropped."""
+    def record(self, law: str, gains: Gains, rms: float) -> None:
+        """``gains``, with ``rms`` [m], is the law's record now: its runs kept in place of the
+        old record's, and the candidates it beats dropped."""
         with self._lock:
             key = gains_key(gains)
-            rms, results = self._candidates.pop((law, key), (math.inf, {}))
+            _, results = self._candidates.pop((law, key), (rms, {}))
             self._records[law] = (key, rms, results)
             for name in [k for k, (r, _) in self._candidates.items() if k[0] == law and r >= rms]:
                 del self._candidates[name]
@@ -339,7 +339,9 @@ def tune_law(
         seed=spec.noise_seed,
         restarts=2,
         verify=verify if others else None,
-        on_record=None if remembered is None else (lambda gains: remembered.record(law.name, gains)),
+        on_record=None
+        if remembered is None
+        else (lambda gains, evaluation: remembered.record(law.name, gains, evaluation.rms_error_m)),
     )
 
 

@@ -190,7 +190,7 @@ def tune(
     restarts: int = 1,
     verify: Callable[[Gains], Evaluation] | None = None,
     on_evaluation: Callable[[int], None] | None = None,
-    on_record: Callable[[Gains], None] | None = None,
+    on_record: Callable[[Gains, Evaluation], None] | None = None,
 ) -> TuningResult:
     """Global stage, then coordinate search over the ``free`` gains (positive, in log space).
 
@@ -208,8 +208,8 @@ def tune(
     verify : gains -> :class:`Evaluation` on the other trajectories; a set the search would
         keep is kept only if ``verify`` finds it within the limits too
     on_record : called with each set that becomes the best within the limits (the same
-        object ``objective`` and ``verify`` were given), so that a caller may keep that
-        set's runs; it changes nothing in the search
+        object ``objective`` and ``verify`` were given) and its evaluation, so that a caller
+        may keep that set's runs; it changes nothing in the search
     """
     for name in free:
         value = getattr(start, name)
@@ -248,7 +248,7 @@ def tune(
                 )
         record[0], record[1] = gains, evaluation
         if on_record is not None:
-            on_record(gains)
+            on_record(gains, evaluation)
         return evaluation
 
     # the global stage: the file's start and `starts` draws around it
