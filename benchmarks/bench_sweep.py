@@ -433,8 +433,9 @@ def report(info: dict, runs: int, results: dict) -> str:
             "|---|---|---|---|---|---|---|",
         ]
         for name, (seconds, completed, cpu, loop_cpu) in rows.items():
+            ratio = "not run" if loop != loop else f"{loop / seconds:.2f}x"  # without the loop row
             lines.append(
-                f"| {name} | {seconds:.1f} | {runs / seconds:.1f} | {loop / seconds:.2f}x | "
+                f"| {name} | {seconds:.1f} | {runs / seconds:.1f} | {ratio} | "
                 f"{completed}/{runs} | {cpu:.1f} | {loop_cpu / runs * 1e3:.1f} + {(cpu - loop_cpu) / runs * 1e3:.1f} |"
             )
         scaled = best * TARGET_RUNS / runs
