@@ -134,3 +134,14 @@ def test_a_reused_figure_is_a_new_one_to_the_byte(tmp_path, kind, seeds):
     _figure_cases(second)[kind](tmp_path / "new.png")
     assert (tmp_path / "reused.png").read_bytes() == (tmp_path / "new.png").read_bytes()
     assert (tmp_path / "first.png").read_bytes() != (tmp_path / "new.png").read_bytes()
+
+
+def test_a_reused_figure_with_nothing_to_draw_is_a_new_one(tmp_path):
+    """A kept figure cleared for a run that drew nothing (every run refused) must not keep the
+    previous content's axis limits: the same PNG bytes as a new figure."""
+    plot._KEPT.figures = {}
+    plot.stiffness_figure([("a", _closed_loop_result(1), 100.0)], "t", tmp_path / "first.png")
+    plot.stiffness_figure([("a", None, 100.0)], "t", tmp_path / "reused.png")
+    plot._KEPT.figures = {}
+    plot.stiffness_figure([("a", None, 100.0)], "t", tmp_path / "new.png")
+    assert (tmp_path / "reused.png").read_bytes() == (tmp_path / "new.png").read_bytes()

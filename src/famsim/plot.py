@@ -65,6 +65,8 @@ def _kept_figure(kind: str, **subplots: object) -> tuple[plt.Figure, np.ndarray]
             axis.set_title("", loc=loc, color=color)
         axis.set_prop_cycle(None)
         axis.relim()
+        axis.set_xlim(0.0, 1.0, auto=None)  # a new axis's limits: autoscaling moves them only for new artists
+        axis.set_ylim(0.0, 1.0, auto=None)
         axis.set_autoscale_on(True)
     return figure, axes
 

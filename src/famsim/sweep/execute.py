@@ -262,19 +262,63 @@ def row_of(
 
 
 LANE_WIDTH = 64
-"""Runs per lock-step batch (:mod:`famsim.lanes`) when a sweep runs here or on Dask; 0 or 1:
-every run alone. The lanes' rows are the single runs' to the last bit (tests/sweep)."""
+"""Runs per lock-step batch (:mod:`famsim.lanes`) when a sweep runs here (on Dask, a batch is
+at most a chunk, ``chunk_size`` runs); 0 or 1: every run alone. The lanes' rows are the
+single runs' to the last bit (tests/sweep)."""
+
+LANE_RECORD_BYTES = 256 * 2**20
+"""[bytes] the most a batch's records may hold: a batch of long runs gets fewer lanes
+(64 lanes of a 20 s run at 1 kHz hold 154 MB; a run alone holds 1/64 of it)."""
 
 
 def lane_batches(context: SweepContext, cases: Sequence[RunCase], width: int) -> list[list[RunCase]]:
     """``cases`` in batches of at most ``width`` that share their law and scenario (what a
-    batch of lanes must share besides its stands' model codes), each in run-id order."""
+    batch of lanes must share besides its stands' model codes), each in run-id order. A group
+    whose runs cannot be lanes (a scenario with faults, or a first run the lanes refuse: a
+    hydraulic stand, timing jitter, ...) goes a run a batch, so that it keeps every thread."""
     groups: dict[tuple[str, str], list[RunCase]] = {}
     for case in cases:
         groups.setdefault((case.law, case.scenario), []).append(case)
-    return [
-        group[start : start + width] for group in groups.values() for start in range(0, len(group), width)
-    ]
+    batches: list[list[RunCase]] = []
+    for group in groups.values():
+        size = width if _fits_lanes(context, group[0]) else 1
+        batches += [group[start : start + size] for start in range(0, len(group), size)]
+    return batches
+
+
+def _lane_ready(context: SweepContext, case: RunCase) -> tuple[Any, Any, int]:
+    """``(ready, stand, samples)``: the case prepared for the lanes (a
+    :func:`famsim.lanes.lane_run`, or a string saying why not) with its drawn stand and its
+    sample count."""
+    from famsim import lanes
+    from famsim.simulate import steps_per_sample
+
+    if context.scenarios[case.scenario]:
+        return "faults", None, 0
+    try:
+        stand = stand_of(context, case)
+        plant, sensors, gains = stand
+        controller = controller_of(context, case.law, gains)
+        period = controller.sample_period
+        steps_per_sample(period, context.experiment.integrator_step, "controller sample period")
+        samples = steps_per_sample(context.trajectory.trajectory.duration, period, "run duration")
+        ready = lanes.lane_run(
+            plant,
+            controller,
+            context.trajectory.trajectory,
+            sensors,
+            context.experiment.integrator_step,
+            case.noise_seed,
+            context.experiment.method,
+            samples,
+        )
+    except Exception:  # noqa: BLE001 - the single run says why, in its own words
+        return "not prepared", None, 0
+    return ready, stand, samples
+
+
+def _fits_lanes(context: SweepContext, case: RunCase) -> bool:
+    return not isinstance(_lane_ready(context, case)[0], str)
 
 
 def execute_lanes(
@@ -286,38 +330,28 @@ def execute_lanes(
     case whose preparation fails (its row is then the single run's refusal or error), run
     alone through :func:`execute`. Every row is the single run's."""
     from famsim import lanes
-    from famsim.simulate import steps_per_sample
+    from famsim.closed_loop import RECORD_COLUMNS
 
     width = LANE_WIDTH if width is None else width
     if width < 2 or len(cases) < 2:
         return [execute(context, case) for case in cases]
-    experiment = context.experiment
     trajectory = context.trajectory.trajectory
-    dt, method = experiment.integrator_step, experiment.method
+    dt, method = context.experiment.integrator_step, context.experiment.method
     rows: dict[int, dict[str, Any]] = {}
     groups: dict[tuple, list[tuple[RunCase, tuple, Any]]] = {}
+    longest: dict[tuple, int] = {}
     for case in cases:
-        ready: Any = "faults"
-        if not context.scenarios[case.scenario]:
-            try:
-                stand = stand_of(context, case)
-                plant, sensors, gains = stand
-                controller = controller_of(context, case.law, gains)
-                period = controller.sample_period
-                steps_per_sample(period, dt, "controller sample period")
-                samples = steps_per_sample(trajectory.duration, period, "run duration")
-                ready = lanes.lane_run(
-                    plant, controller, trajectory, sensors, dt, case.noise_seed, method, samples
-                )
-            except Exception:  # noqa: BLE001 - the single run says why, in its own words
-                ready = "not prepared"
+        ready, stand, samples = _lane_ready(context, case)
         if isinstance(ready, str):
             rows[case.run_id] = execute(context, case)
         else:
             groups.setdefault(ready.key, []).append((case, stand, ready))
-    for members in groups.values():
-        for start in range(0, len(members), width):
-            part = members[start : start + width]
+            longest[ready.key] = max(longest.get(ready.key, 0), samples)
+    for key, members in groups.items():
+        lane_bytes = (longest[key] + 1) * RECORD_COLUMNS * 8
+        size = max(2, min(width, LANE_RECORD_BYTES // lane_bytes))
+        for start in range(0, len(members), size):
+            part = members[start : start + size]
             first_case, first_stand, first = part[0]
             try:
                 results = lanes.run_batch(
@@ -354,9 +388,11 @@ def run_local(
     """Run ``cases`` on ``workers`` threads here (default: the machine's cores), calling
     ``on_row`` from this thread as each run finishes. The cases go in batches of lanes
     (:func:`lane_batches`, ``width`` runs, default :data:`LANE_WIDTH`; below 2, one run a
-    job), each batch's rows as it finishes. At most two jobs per thread are queued ahead, so
-    an interrupted sweep leaves little started and unrecorded (the journal keeps every
-    finished run)."""
+    job), each batch's rows as it finishes. At most two jobs per thread are queued ahead.
+    Interrupted (Ctrl-C, or ``on_row`` failing), the jobs not started are cancelled and the
+    running ones are waited for and their rows recorded before the interruption goes on, so
+    no finished run is lost; a second interruption, or a kill, loses the jobs in flight (at
+    most a batch a thread), which a resume runs again."""
     threads = workers or os.cpu_count() or 1
     width = LANE_WIDTH if width is None else width
     if width >= 2:
@@ -369,20 +405,33 @@ def run_local(
         function, batch = job
         return pool.submit(function, context, batch)
 
+    recorded: set[int] = set()
+
+    def record(future: Any) -> None:
+        for row in future.result():
+            if row["run_id"] not in recorded:
+                on_row(row)
+                recorded.add(row["run_id"])
+
     with ThreadPoolExecutor(max_workers=threads) as pool:
         running = {submit(pool, job) for job in itertools.islice(pending, 2 * threads)}
+        done: set[Any] = set()
         try:
             while running:
                 done, running = wait(running, return_when=FIRST_COMPLETED)
                 for future in done:
-                    for row in future.result():
-                        on_row(row)
+                    record(future)
                     following = next(pending, None)
                     if following is not None:
                         running.add(submit(pool, following))
         except BaseException:
-            for future in running:
-                future.cancel()
+            started = [future for future in running if not future.cancel()]
+            try:  # what has run, or is running and cannot be stopped, goes to the journal
+                for future in (*done, *started):
+                    if future.exception() is None:
+                        record(future)
+            except BaseException:  # noqa: BLE001 - a second interruption or a failing journal
+                pass
             raise
 
 
