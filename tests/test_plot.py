@@ -136,6 +136,7 @@ def test_a_reused_figure_is_a_new_one_to_the_byte(tmp_path, kind, seeds):
     assert (tmp_path / "first.png").read_bytes() != (tmp_path / "new.png").read_bytes()
 
 
+@pytest.mark.filterwarnings("ignore:No artists with labels found")  # nothing to draw is the point
 def test_a_reused_figure_with_nothing_to_draw_is_a_new_one(tmp_path):
     """A kept figure cleared for a run that drew nothing (every run refused) must not keep the
     previous content's axis limits: the same PNG bytes as a new figure."""
