@@ -24,6 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
+from famsim.fields import flatten_mirror
+
 HERE = Path(__file__).resolve().parent
 SOURCE = HERE / "famsim_ref.c"
 CFLAGS = ("-std=c99", "-O2", "-ffp-contract=off")
@@ -218,18 +220,6 @@ def prepare(case: dict) -> Prepared:
 # ----------------------------------------------------------------------------- the case file
 
 
-def flatten(tree, prefix: str = "") -> dict[str, object]:  # noqa: ANN001 - a compiled mirror
-    """A compiled mirror as ``{"geometry.turns": 0.968, ...}`` (nested names joined by dots)."""
-    out: dict[str, object] = {}
-    for name in tree._fields:
-        value = getattr(tree, name)
-        if hasattr(value, "_fields"):
-            out.update(flatten(value, f"{prefix}{name}."))
-        else:
-            out[f"{prefix}{name}"] = value
-    return out
-
-
 def _number(value: float) -> str:
     return repr(float(value))  # shortest repr that reads back to the same double
 
@@ -261,7 +251,7 @@ def write_case(path: Path, prepared: Prepared) -> None:
     if prepared.controller.model is not None:
         trees.append(("model", model))
     for label, tree in trees:
-        for name, value in flatten(tree).items():
+        for name, value in flatten_mirror(tree).items():
             if isinstance(value, tuple):
                 if name == "load.disturbance_times":
                     count = tree.load.disturbance_times_count

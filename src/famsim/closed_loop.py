@@ -86,6 +86,42 @@ from famsim.trajectory import Trajectory, reference_at
     VALVE,
 ) = range(15)
 RECORD_COLUMNS = 15
+
+
+@njit
+def write_sample(
+    out: np.ndarray,
+    time: float,
+    z,  # noqa: ANN001 - the slider's state (x, xd, P, v), any indexable of floats
+    command: float,
+    reference,  # noqa: ANN001 - (x_D, xd_D, xdd_D, xddd_D)
+    measured_position: float,
+    measured_pressure: float,
+    measured_tension: float,
+    surface: float,
+    tension: float,
+) -> None:
+    """One sample of a closed-loop record into ``out`` (the columns above): ``time`` [s],
+    the state, the saturated ``command`` [V], the reference, the readings [m, Pa, N], the
+    law's ``surface`` and the load cell's ``tension`` [N]. The one row layout of every
+    slider runner (this module's loop and :mod:`famsim.lanes`)."""
+    out[TIME] = time
+    out[CONTRACTION] = z[0]
+    out[VELOCITY] = z[1]
+    out[PRESSURE] = z[2]
+    out[COMMAND] = command
+    out[DESIRED] = reference[0]
+    out[DESIRED_VELOCITY] = reference[1]
+    out[DESIRED_ACCELERATION] = reference[2]
+    out[DESIRED_JERK] = reference[3]
+    out[MEASURED_POSITION] = measured_position
+    out[MEASURED_PRESSURE] = measured_pressure
+    out[MEASURED_TENSION] = measured_tension
+    out[SURFACE] = surface
+    out[TENSION] = tension
+    out[VALVE] = z[3]
+
+
 _RATE_STEP = 1e-6  # [s] central difference of the load-cell force for the exact-state estimator
 
 
@@ -268,22 +304,10 @@ def run_closed_loop(
             if delayed:
                 applied = pending
                 pending = command
-            out = record[k]
-            out[TIME] = time
-            out[CONTRACTION] = z[0]
-            out[VELOCITY] = z[1]
-            out[PRESSURE] = z[2]
-            out[COMMAND] = plant_model.saturate_command(applied, p)
-            out[DESIRED] = reference[0]
-            out[DESIRED_VELOCITY] = reference[1]
-            out[DESIRED_ACCELERATION] = reference[2]
-            out[DESIRED_JERK] = reference[3]
-            out[MEASURED_POSITION] = measured_position
-            out[MEASURED_PRESSURE] = measured_pressure
-            out[MEASURED_TENSION] = measured_tension
-            out[SURFACE] = surface
-            out[TENSION] = tension
-            out[VALVE] = z[slider.VALVE]
+            write_sample(
+                record[k], time, z, plant_model.saturate_command(applied, p), reference,
+                measured_position, measured_pressure, measured_tension, surface, tension,
+            )  # fmt: skip
             if k == samples:
                 break
             valve_command, lag = applied, lag_rate

@@ -206,6 +206,19 @@ def compile_tree(value: Any) -> Any:
 # ---- names, values and the reference --------------------------------------------------------
 
 
+def flatten_mirror(tree: Any, prefix: str = "") -> dict[str, object]:
+    """A compiled mirror (:func:`compile_tree`) as ``{"geometry.turns": 0.968, ...}``: every
+    leaf by its dotted path, in the mirror's order (what a check of every field reads)."""
+    out: dict[str, object] = {}
+    for name in tree._fields:
+        value = getattr(tree, name)
+        if hasattr(value, "_fields"):
+            out.update(flatten_mirror(value, f"{prefix}{name}."))
+        else:
+            out[f"{prefix}{name}"] = value
+    return out
+
+
 def field_paths(cls: type, prefix: str = "") -> dict[str, tuple[tuple[str, ...], DeclaredField]]:
     """Every declared numeric field under ``cls`` by its public dotted name
     (``"tube.c1"``), with the attribute path that reaches it."""

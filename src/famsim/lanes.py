@@ -33,29 +33,16 @@ import numpy as np
 
 from famsim._jit import njit
 from famsim.closed_loop import (
-    COMMAND,
-    CONTRACTION,
-    DESIRED,
-    DESIRED_ACCELERATION,
-    DESIRED_JERK,
-    DESIRED_VELOCITY,
-    MEASURED_POSITION,
-    MEASURED_PRESSURE,
-    MEASURED_TENSION,
-    PRESSURE,
     RECORD_COLUMNS,
-    SURFACE,
-    TENSION,
-    TIME,
-    VALVE,
-    VELOCITY,
     ClosedLoopResult,
     simulate_closed_loop,
+    write_sample,
 )
 from famsim.control.base import CONTROLLER_STATE, PREVIOUS_COMMAND, limited_command
 from famsim.control.base import MAX_COMMAND as MAX_COMMAND_GAIN
 from famsim.control.controller import Controller, LawCode, controller_settle, controller_step
 from famsim.control.smc import qsmc_command
+from famsim.fields import flatten_mirror
 from famsim.fluid.pneumatic import _EDGE_FLOW
 from famsim.integrate import method as integration_method
 from famsim.params import PlantParameters
@@ -237,24 +224,13 @@ _SUPPORTED_CODES = {
 }
 
 
-def _flatten(tree, prefix: str = "") -> dict[str, object]:  # noqa: ANN001 - a compiled mirror
-    out: dict[str, object] = {}
-    for name in tree._fields:
-        value = getattr(tree, name)
-        if hasattr(value, "_fields"):
-            out.update(_flatten(value, f"{prefix}{name}."))
-        else:
-            out[f"{prefix}{name}"] = value
-    return out
-
-
 def lanes_refusal(params) -> str | None:  # noqa: ANN001 - a compiled plant mirror
     """Why the lanes cannot run the compiled plant ``params`` (one line), or None when they can.
 
     Every field of the mirror must be one the lanes read, one that must be zero (a model term
     they do not implement), or one they may ignore; a field this module does not know is
     refused, so that a term added to famsim's plant is never silently left out."""
-    for name, value in _flatten(params).items():
+    for name, value in flatten_mirror(params).items():
         if name in _SUPPORTED_CODES:
             codes, what = _SUPPORTED_CODES[name]
             if int(value) not in codes:
@@ -850,22 +826,11 @@ def run_lanes(
                 applied = pending[lane]
                 pending[lane] = command
             limit = q[MAX_COMMAND, lane]
-            out = records[lane, k_sample]
-            out[TIME] = time
-            out[CONTRACTION] = x
-            out[VELOCITY] = z[1, lane]
-            out[PRESSURE] = z[2, lane]
-            out[COMMAND] = min(max(applied, -limit), limit)
-            out[DESIRED] = reference[0]
-            out[DESIRED_VELOCITY] = reference[1]
-            out[DESIRED_ACCELERATION] = reference[2]
-            out[DESIRED_JERK] = reference[3]
-            out[MEASURED_POSITION] = measured_position
-            out[MEASURED_PRESSURE] = measured_pressure
-            out[MEASURED_TENSION] = measured_tension
-            out[SURFACE] = surface
-            out[TENSION] = tension
-            out[VALVE] = z[3, lane]
+            write_sample(
+                records[lane, k_sample], time, (x, z[1, lane], z[2, lane], z[3, lane]),
+                min(max(applied, -limit), limit), reference, measured_position,
+                measured_pressure, measured_tension, surface, tension,
+            )  # fmt: skip
             rows[lane] = k_sample + 1
             valve_command = applied
             if shaped:
