@@ -87,3 +87,79 @@ def test_warmup_refuses_a_number_of_processes_below_one(capsys):
     error = capsys.readouterr().err
     assert "--processes" in error and "0" in error and "1 or more" in error
     assert "Traceback" not in error
+
+
+def _held_job(folder: str, name: str) -> str:
+    """A side job that runs until ``folder/release`` appears (at most 20 s), noting that it
+    started and, however it ends, that it unwound."""
+    import time
+
+    marks = os.path.join(folder, name)
+    open(marks + ".started", "w").close()
+    try:
+        for _ in range(2000):
+            if os.path.exists(os.path.join(folder, "release")):
+                break
+            time.sleep(0.01)
+    finally:
+        open(marks + ".unwound", "w").close()
+    return name
+
+
+def _queued_job(folder: str) -> None:
+    open(os.path.join(folder, "queued.ran"), "w").close()
+
+
+def _wait_for(path: str) -> None:
+    import time
+
+    for _ in range(2000):
+        if os.path.exists(path):
+            return
+        time.sleep(0.01)
+    raise AssertionError(f"{path} never appeared")
+
+
+@pytest.fixture
+def forked(monkeypatch):
+    """Side processes forked (the jobs here are this module's functions, which a spawned
+    process would have to import again)."""
+    if not os.name == "posix":
+        pytest.skip("forked side processes are Linux's")
+    monkeypatch.setattr(reproduce, "_start_method", lambda: "fork")
+
+
+def test_an_interrupted_reproduction_stops_its_side_jobs_and_runs_none_queued(tmp_path, forked, monkeypatch):
+    """Ctrl-C (or a failure) in the reproduction stops the side processes' jobs (each unwinds
+    first: a file it was writing leaves no temporary file) and drops the queued ones; before,
+    the interrupted process waited for the running jobs to end and the side processes then
+    ran every job already queued, writing into the output folder after the interruption."""
+    folder = str(tmp_path)
+
+    def interrupted(out, experiments, joint_names, side):
+        jobs = [side.submit(_held_job, folder, f"held{i}") for i in range(reproduce.SIDE_PROCESSES)]
+        side.submit(_queued_job, folder)  # queued behind the held ones
+        for i in range(len(jobs)):
+            _wait_for(os.path.join(folder, f"held{i}.started"))
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(reproduce, "_reproduce", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        reproduce.reproduce(tmp_path / "out", [])
+    for i in range(reproduce.SIDE_PROCESSES):
+        assert os.path.exists(os.path.join(folder, f"held{i}.unwound"))  # stopped, and unwound
+    assert not os.path.exists(os.path.join(folder, "release"))  # (nothing released them)
+    assert not os.path.exists(os.path.join(folder, "queued.ran"))
+
+
+def test_ctrl_c_is_left_to_the_reproduction_not_its_waiting_side_process(forked, capfd):
+    """The terminal sends Ctrl-C to every process of the group: a side process waiting for
+    a job died of it with a traceback on the terminal (and its next job ran here)."""
+    side = reproduce._SideWork(processes=1)
+    try:
+        pid = side.submit(os.getpid).result()
+        os.kill(pid, signal.SIGINT)
+        assert side.submit(os.getpid).result() == pid  # the same side process, still there
+    finally:
+        side.close()
+    assert "Traceback" not in capfd.readouterr().err

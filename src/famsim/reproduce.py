@@ -21,6 +21,7 @@ kernels ahead, once after an install.
 from __future__ import annotations
 
 import dataclasses
+import os
 import re
 import sys
 import time
@@ -64,6 +65,65 @@ def _end_with_parent() -> None:
         pass
 
 
+class _Stopped(BaseException):
+    """Raised in a side process's job when its parent stops it (SIGTERM): a BaseException, so
+    that no ``except Exception`` of the job's keeps it going."""
+
+
+_IN_JOB = False
+"""Whether this (side) process is running a job (:func:`_side_call`) or waiting for one."""
+
+
+def _stop_side_process(signum: int, frame: object) -> None:
+    """A side process's SIGTERM: a job in progress unwinds first (every atomic write in flight
+    removes its temporary file, :mod:`famsim.files`), then the process ends; one waiting for a
+    job ends at once."""
+    if _IN_JOB:
+        raise _Stopped
+    os._exit(128 + signum)
+
+
+def _side_process_start() -> None:
+    """A side process's initializer (reproduction and warm-up): it ends with its parent
+    (Linux), stops on SIGTERM (:func:`_stop_side_process`) and leaves Ctrl-C to the parent.
+
+    The terminal sends Ctrl-C's SIGINT to the whole process group: a side process waiting
+    for a job would die with a traceback, and one running a job would pass the interruption
+    back as the job's outcome and go on to its next job (concurrent.futures runs every job
+    already queued), the parent waiting for it. Ignored here, the parent stops its side
+    processes itself (:meth:`_SideWork.close`)."""
+    import signal
+
+    if sys.platform.startswith("linux"):
+        _end_with_parent()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _stop_side_process)
+
+
+def _side_call(function: Callable[..., Any], *args: Any) -> Any:  # noqa: ANN401 - the function's
+    """In a side process: ``function(*args)``, marked as a job in progress (:func:`_stop_side_process`);
+    stopped, the process ends once the job has unwound."""
+    global _IN_JOB
+    _IN_JOB = True
+    try:
+        return function(*args)
+    except _Stopped:
+        os._exit(143)  # 128 + SIGTERM, as a process the signal ends
+    finally:
+        _IN_JOB = False
+
+
+def stop_processes(pool: Any) -> None:  # noqa: ANN401 - a ProcessPoolExecutor
+    """Stop ``pool``'s processes (SIGTERM: :func:`_stop_side_process`) and its queued jobs,
+    without waiting for their work: what an interrupted or failed parent does."""
+    for process in list((getattr(pool, "_processes", None) or {}).values()):
+        try:
+            process.terminate()
+        except (OSError, ValueError, AttributeError):  # already gone
+            pass
+    pool.shutdown(wait=True, cancel_futures=True)
+
+
 def _captured_call(function: Callable[..., Any], *args: Any) -> tuple[Any, str]:
     """In a side process: ``function(*args)`` and what it wrote to standard error (its
     progress lines, which would garble this process's, and its warnings, which are passed on)."""
@@ -72,7 +132,7 @@ def _captured_call(function: Callable[..., Any], *args: Any) -> tuple[Any, str]:
 
     stream = io.StringIO()
     with contextlib.redirect_stderr(stream):
-        result = function(*args)
+        result = _side_call(function, *args)
     return result, stream.getvalue()
 
 
@@ -119,7 +179,7 @@ class _SideWork:
             self.pool = ProcessPoolExecutor(
                 max_workers=processes,
                 mp_context=multiprocessing.get_context(_start_method()),
-                initializer=_end_with_parent if sys.platform.startswith("linux") else None,
+                initializer=_side_process_start,
             )
         except (OSError, ValueError, NotImplementedError):
             self.pool = None
@@ -133,9 +193,16 @@ class _SideWork:
                 future = None
         return _SideJob(function, args, future)
 
-    def close(self) -> None:
+    def close(self, stop: bool = False) -> None:
+        """Wait for the jobs running and end the side processes; with ``stop`` (the
+        reproduction was interrupted or failed), stop the running jobs and drop the queued
+        ones instead (:func:`stop_processes`): no side work goes on, or keeps this process
+        waiting, after Ctrl-C."""
         if self.pool is not None:
-            self.pool.shutdown(wait=True, cancel_futures=True)
+            if stop:
+                stop_processes(self.pool)
+            else:
+                self.pool.shutdown(wait=True, cancel_futures=True)
             self.pool = None
 
 
@@ -275,9 +342,12 @@ def reproduce(out: Path, experiments: list[str] | None = None) -> int:
     joint_names = [n for n in joint_experiments() if experiments is None or n in experiments]
     side = _SideWork()
     try:
-        return _reproduce(Path(out), experiments, joint_names, side)
-    finally:
-        side.close()
+        status = _reproduce(Path(out), experiments, joint_names, side)
+    except BaseException:  # Ctrl-C or a failure: the side work stops with it
+        side.close(stop=True)
+        raise
+    side.close()
+    return status
 
 
 def _run_experiments(specs: list, out: Path, side: _SideWork) -> tuple[list, list[_SideJob]]:

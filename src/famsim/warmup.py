@@ -18,7 +18,6 @@ loads them (a second warm-up takes seconds).
 from __future__ import annotations
 
 import os
-import sys
 import tempfile
 import time
 from collections.abc import Callable
@@ -101,6 +100,9 @@ GROUPS: dict[str, Callable[[], None]] = {
 
 GROUP_NAMES = tuple(GROUPS)
 
+ENDED_ABRUPTLY = "its process ended abruptly (out of memory, or killed)"
+"""Why a group whose compiling process died is not compiled (:func:`warmup`)."""
+
 
 def _compile_group(name: str) -> tuple[str, float, float]:
     """In a worker process: compile one group; its name, wall and CPU time [s]."""
@@ -109,59 +111,114 @@ def _compile_group(name: str) -> tuple[str, float, float]:
     return name, time.perf_counter() - started, time.process_time() - cpu
 
 
+def _cores() -> int:
+    """The cores this process may run on (its CPU affinity, which a container or ``taskset``
+    narrows; ``os.cpu_count`` counts the machine's)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # not on every system
+        return os.cpu_count() or 1
+
+
 def default_processes() -> int:
-    """One process per core, at most one per group."""
-    return max(1, min(len(GROUPS), os.cpu_count() or 1))
+    """One process per core this process may use, at most one per group."""
+    return max(1, min(len(GROUPS), _cores()))
+
+
+def _compile_in_processes(
+    names: list[str],
+    processes: int,
+    times: dict[str, tuple[float, float]],
+    failed: dict[str, str],
+    progress,  # noqa: ANN001 - famsim.progress.Progress
+) -> list[str]:
+    """Compile ``names`` in ``processes`` processes into ``times`` (each done group's wall
+    and CPU [s]) and ``failed`` (each failed group's error); returns the groups left
+    undone because a process ended abruptly (which breaks the whole pool)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
+
+    from famsim.reproduce import _side_call, _side_process_start, _start_method, stop_processes
+
+    pool = ProcessPoolExecutor(
+        max_workers=min(processes, len(names)),
+        mp_context=multiprocessing.get_context(_start_method()),
+        initializer=_side_process_start,
+    )
+    try:
+        futures = {pool.submit(_side_call, _compile_group, name): name for name in names}
+        for future in as_completed(futures):
+            name = futures[future]
+            try:
+                _, wall, cpu = future.result()
+            except BrokenProcessPool:
+                continue
+            except Exception as error:  # noqa: BLE001 - named, and the other groups compiled
+                failed[name] = f"{type(error).__name__}: {' '.join(str(error).split())[:300]}"
+                progress.advance(f"{name} failed")
+                continue
+            times[name] = (wall, cpu)
+            progress.advance(f"{name} ({wall:.0f} s)")
+    except BaseException:  # Ctrl-C: no group compiles on after it
+        stop_processes(pool)
+        raise
+    pool.shutdown(wait=True)
+    return [name for name in names if name not in times and name not in failed]
 
 
 def warmup(
-    processes: int | None = None, names: tuple[str, ...] = GROUP_NAMES
-) -> dict[str, tuple[float, float]]:
+    processes: int | None = None, names: tuple[str, ...] | None = None
+) -> tuple[dict[str, tuple[float, float]], dict[str, str]]:
     """Compile the groups ``names`` (default: all) in ``processes`` processes (default: one
-    per core); returns each group's (wall, CPU) time [s]. A progress line on standard error
-    counts the groups done."""
+    per core); returns each compiled group's (wall, CPU) time [s] and each failed group's
+    error. A group that fails leaves the others to compile. When a process ends abruptly
+    (out of memory, a signal), the groups it left undone are compiled again, each in a
+    process of its own, so that the one that ends its process is named. A progress line on
+    standard error counts the groups done. Nothing when ``FAMSIM_NOJIT=1``."""
     from famsim._jit import JIT_ENABLED
     from famsim.progress import Progress
 
     if not JIT_ENABLED:
-        return {}
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
-    from famsim.reproduce import _end_with_parent, _start_method
-
+        return {}, {}
+    names = tuple(GROUPS) if names is None else tuple(names)
     processes = max(1, processes or default_processes())
     times: dict[str, tuple[float, float]] = {}
+    failed: dict[str, str] = {}
     with Progress(len(names), "compiling") as progress:
-        with ProcessPoolExecutor(
-            max_workers=min(processes, len(names)),
-            mp_context=multiprocessing.get_context(_start_method()),
-            initializer=_end_with_parent if sys.platform.startswith("linux") else None,
-        ) as pool:
-            for future in as_completed([pool.submit(_compile_group, name) for name in names]):
-                name, wall, cpu = future.result()
-                times[name] = (wall, cpu)
-                progress.advance(f"{name} ({wall:.0f} s)")
-    return times
+        undone = _compile_in_processes(list(names), processes, times, failed, progress)
+        for name in undone:
+            if _compile_in_processes([name], 1, times, failed, progress):
+                failed[name] = ENDED_ABRUPTLY
+                progress.advance(f"{name} failed")
+    return times, failed
 
 
 def cmd_warmup(args) -> int:  # noqa: ANN001 - argparse.Namespace
-    """``famsim warmup``: compile, then one line with the time it took."""
-    from famsim.cli import UsageError
+    """``famsim warmup``: compile, then one line with the time it took, and one line for each
+    group that failed (exit status 1: its kernels compile when first run)."""
+    from famsim.cli import EXIT_FAILED_RUN, EXIT_OK, UsageError, warn
 
     if args.processes is not None and args.processes < 1:
         raise UsageError(f"--processes: {args.processes} is not a number of processes; give 1 or more")
     started = time.perf_counter()
-    times = warmup(args.processes)
-    if not times:
+    times, failed = warmup(args.processes)
+    if not times and not failed:
         print("famsim warmup: nothing to compile (FAMSIM_NOJIT is set)")
-        return 0
+        return EXIT_OK
     cpu = sum(c for _, c in times.values())
+    processes = min(args.processes or default_processes(), len(GROUPS))
     print(
-        f"compiled {len(times)} groups of kernels in {time.perf_counter() - started:.1f} s "
-        f"({cpu:.1f} s of CPU in {min(args.processes or default_processes(), len(times))} processes)"
+        f"compiled {len(times)} of {len(times) + len(failed)} groups of kernels in "
+        f"{time.perf_counter() - started:.1f} s ({cpu:.1f} s of CPU in {processes} processes)"
     )
-    return 0
+    warn(
+        [
+            f"warmup: group {name!r} was not compiled ({why}); its kernels compile when first run"
+            for name, why in failed.items()
+        ]
+    )
+    return EXIT_FAILED_RUN if failed else EXIT_OK
 
 
 def add_parser(commands) -> None:  # noqa: ANN001 - argparse's subparsers
