@@ -146,3 +146,13 @@ def test_a_reused_figure_with_nothing_to_draw_is_a_new_one(tmp_path):
     plot._KEPT.figures = {}
     plot.stiffness_figure([("a", None, 100.0)], "t", tmp_path / "new.png")
     assert (tmp_path / "reused.png").read_bytes() == (tmp_path / "new.png").read_bytes()
+
+
+def test_a_figure_that_cannot_be_drawn_is_closed_and_writes_nothing(tmp_path):
+    before = plt.get_fignums()
+    figure, axis = plt.subplots(figsize=(3, 2))
+    axis.set_title(r"$\frac{1}$")  # mathtext cannot lay it out: the draw fails
+    with pytest.raises(ValueError):
+        plot._save(figure, tmp_path / "f.png")
+    assert plt.get_fignums() == before  # not left open in pyplot's list
+    assert list(tmp_path.iterdir()) == []

@@ -163,3 +163,13 @@ def test_ctrl_c_is_left_to_the_reproduction_not_its_waiting_side_process(forked,
     finally:
         side.close()
     assert "Traceback" not in capfd.readouterr().err
+
+
+def test_no_choice_of_experiments_passes_for_another(counted_estimate):
+    """The kept estimate's key names the choice exactly: ["*"] is not every experiment, and
+    ["a", "b"] is not ["a,b"] (a choice joined by commas was both)."""
+    assert reproduce.reproduce_steps(None) == 1000.0
+    assert reproduce.reproduce_steps(["*"]) == 2000.0
+    assert reproduce.reproduce_steps(["a", "b"]) == 3000.0
+    assert reproduce.reproduce_steps(["a,b"]) == 4000.0
+    assert reproduce.reproduce_steps(None) == 1000.0

@@ -87,24 +87,26 @@ def _save(figure: plt.Figure, path: Path, dpi: float = FIGURE_DPI) -> Path:
     """
     from PIL import Image
 
-    figure.set_dpi(dpi)
-    canvas = figure.canvas
-    canvas.draw()
-    pixels = np.asarray(canvas.buffer_rgba())
-    drawn = (pixels != pixels[0, 0]).any(axis=2)  # the corner is background
-    rows, columns = np.flatnonzero(drawn.any(axis=1)), np.flatnonzero(drawn.any(axis=0))
     buffer = io.BytesIO()
-    height, width = drawn.shape
-    if rows.size and 0 < rows[0] and rows[-1] < height - 1 and 0 < columns[0] and columns[-1] < width - 1:
-        pad = int(round(_PAD_INCHES * dpi))
-        top, bottom = max(rows[0] - pad, 0), min(rows[-1] + 1 + pad, height)
-        left, right = max(columns[0] - pad, 0), min(columns[-1] + 1 + pad, width)
-        image = Image.fromarray(np.ascontiguousarray(pixels[top:bottom, left:right]))
-        image.save(buffer, format="png", compress_level=3, dpi=(dpi, dpi))
-    else:
-        figure.savefig(buffer, format="png", dpi=dpi, bbox_inches="tight")
-    if not hasattr(figure, "_famsim_kept"):
-        plt.close(figure)
+    try:
+        figure.set_dpi(dpi)
+        canvas = figure.canvas
+        canvas.draw()
+        pixels = np.asarray(canvas.buffer_rgba())
+        drawn = (pixels != pixels[0, 0]).any(axis=2)  # the corner is background
+        rows, columns = np.flatnonzero(drawn.any(axis=1)), np.flatnonzero(drawn.any(axis=0))
+        height, width = drawn.shape
+        if rows.size and 0 < rows[0] and rows[-1] < height - 1 and 0 < columns[0] and columns[-1] < width - 1:
+            pad = int(round(_PAD_INCHES * dpi))
+            top, bottom = max(rows[0] - pad, 0), min(rows[-1] + 1 + pad, height)
+            left, right = max(columns[0] - pad, 0), min(columns[-1] + 1 + pad, width)
+            image = Image.fromarray(np.ascontiguousarray(pixels[top:bottom, left:right]))
+            image.save(buffer, format="png", compress_level=3, dpi=(dpi, dpi))
+        else:
+            figure.savefig(buffer, format="png", dpi=dpi, bbox_inches="tight")
+    finally:  # closed even when drawing fails (a text matplotlib cannot lay out): no figure left open
+        if not hasattr(figure, "_famsim_kept"):
+            plt.close(figure)
     atomic_write_bytes(path, buffer.getvalue())
     return Path(path)
 

@@ -314,7 +314,8 @@ def reproduce_steps(chosen: list[str] | None) -> float:
 
     from famsim._jit import cache_folder
 
-    key = f"{_data_digest()}:{'*' if chosen is None else ','.join(chosen)}"
+    # the choice as JSON: no name can pass for another choice ("*" for all, "a,b" for two)
+    key = f"{_data_digest()}:{'*' if chosen is None else json.dumps(list(chosen))}"
     path = Path(cache_folder()) / "reproduce-steps.json"
     try:
         kept = json.loads(path.read_text())
