@@ -61,3 +61,17 @@ def test_one_process_per_core_this_process_may_use(monkeypatch):
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0})
     monkeypatch.setattr(os, "cpu_count", lambda: 64)
     assert warmup.default_processes() == 1
+
+
+def test_without_processes_the_groups_compile_here(stand_in_groups, monkeypatch):
+    """A system that cannot start processes (no /dev/shm, a sandbox) compiles in this
+    process (before, the pool's OSError ended the warm-up as a file error)."""
+    import concurrent.futures
+
+    def refused(*args, **kwargs):
+        raise OSError(38, "Function not implemented")
+
+    monkeypatch.setattr(concurrent.futures, "ProcessPoolExecutor", refused)
+    del stand_in_groups["ends its process"]  # it would end this process
+    times, failed = warmup.warmup(processes=2)
+    assert set(times) == {"first", "last"} and set(failed) == {"raises"}

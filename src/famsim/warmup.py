@@ -141,25 +141,32 @@ def _compile_in_processes(
 
     from famsim.reproduce import _side_call, _side_process_start, _start_method, stop_processes
 
-    pool = ProcessPoolExecutor(
-        max_workers=min(processes, len(names)),
-        mp_context=multiprocessing.get_context(_start_method()),
-        initializer=_side_process_start,
-    )
+    def record(name: str, outcome: Callable[[], tuple[str, float, float]]) -> None:
+        try:
+            _, wall, cpu = outcome()
+        except BrokenProcessPool:  # undone: the caller runs it again
+            return
+        except Exception as error:  # noqa: BLE001 - named, and the other groups compiled
+            failed[name] = f"{type(error).__name__}: {' '.join(str(error).split())[:300]}"
+            progress.advance(f"{name} failed")
+            return
+        times[name] = (wall, cpu)
+        progress.advance(f"{name} ({wall:.0f} s)")
+
+    try:
+        pool = ProcessPoolExecutor(
+            max_workers=min(processes, len(names)),
+            mp_context=multiprocessing.get_context(_start_method()),
+            initializer=_side_process_start,
+        )
+    except (OSError, ValueError, NotImplementedError):  # no processes here (no /dev/shm, a sandbox)
+        for name in names:  # compiled in this process, one group after another
+            record(name, lambda name=name: _compile_group(name))
+        return []
     try:
         futures = {pool.submit(_side_call, _compile_group, name): name for name in names}
         for future in as_completed(futures):
-            name = futures[future]
-            try:
-                _, wall, cpu = future.result()
-            except BrokenProcessPool:
-                continue
-            except Exception as error:  # noqa: BLE001 - named, and the other groups compiled
-                failed[name] = f"{type(error).__name__}: {' '.join(str(error).split())[:300]}"
-                progress.advance(f"{name} failed")
-                continue
-            times[name] = (wall, cpu)
-            progress.advance(f"{name} ({wall:.0f} s)")
+            record(futures[future], future.result)
     except BaseException:  # Ctrl-C: no group compiles on after it
         stop_processes(pool)
         raise
