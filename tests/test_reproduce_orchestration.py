@@ -173,3 +173,20 @@ def test_no_choice_of_experiments_passes_for_another(counted_estimate):
     assert reproduce.reproduce_steps(["a", "b"]) == 3000.0
     assert reproduce.reproduce_steps(["a,b"]) == 4000.0
     assert reproduce.reproduce_steps(None) == 1000.0
+
+
+def test_side_processes_that_cannot_start_leave_their_jobs_here(forked, monkeypatch):
+    """A fork the system refuses (memory, a process limit) raised OSError out of the
+    reproduction (a "file" error, exit 2); the jobs run here instead, as the docstring says."""
+    import errno
+
+    def refused():
+        raise OSError(errno.ENOMEM, "Cannot allocate memory")
+
+    side = reproduce._SideWork(processes=2)
+    monkeypatch.setattr(os, "fork", refused)
+    try:
+        jobs = [side.submit(os.getpid), side.submit(reproduce._mm, 0.002)]
+        assert jobs[0].result() == os.getpid() and jobs[1].result() == "2.000"
+    finally:
+        side.close()

@@ -191,6 +191,9 @@ class _SideWork:
                 future = self.pool.submit(_captured_call, function, *args)
             except RuntimeError:  # the pool broke before this job: run it here when asked
                 future = None
+            except OSError:  # a side process could not start (fork refused: memory, a process limit)
+                pool, self.pool = self.pool, None  # every job from here on, and any not done, run here
+                stop_processes(pool)
         return _SideJob(function, args, future)
 
     def close(self, stop: bool = False) -> None:
@@ -218,12 +221,13 @@ class _SideJob:
         self.function, self.args, self.future = function, args, future
 
     def result(self) -> Any:
+        from concurrent.futures import CancelledError
         from concurrent.futures.process import BrokenProcessPool
 
         if self.future is not None:
             try:
                 value, errors = self.future.result()
-            except BrokenProcessPool:
+            except (BrokenProcessPool, CancelledError):  # dropped when the side processes could not start
                 pass
             else:
                 for line in errors.splitlines():
