@@ -168,6 +168,8 @@ class _SideWork:
     process compiles what it runs (the side processes the joint loop, the open loop and the
     force maps, this one the slider's closed loop), each loading the others' work from the
     cache. When a side process cannot start or breaks, the jobs not done run here, in order.
+    Ctrl-C is this process's alone (:func:`_side_process_start`): interrupted, or failed, the
+    reproduction stops its side jobs and drops the queued ones (:meth:`close` with ``stop``).
     """
 
     def __init__(self, processes: int = SIDE_PROCESSES) -> None:

@@ -13,6 +13,11 @@ install (``make test`` does not: the suite compiles what it calls).
 
 Nothing is compiled when ``FAMSIM_NOJIT=1``; a group whose kernels are all in the cache
 loads them (a second warm-up takes seconds).
+
+A group that fails is named on standard error (exit status 1) and the others are compiled; a
+process that dies (out of memory, say) costs only its own group. The processes are one per
+core of this process's CPU affinity, and none where the system cannot start one (the groups
+then compile here, one after another). Ctrl-C stops them all.
 """
 
 from __future__ import annotations
