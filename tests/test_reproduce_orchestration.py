@@ -2,8 +2,9 @@
 
 The reproduction itself takes a minute and is not run here; these check the pieces its
 speed rests on: a job sent to a side process runs there and comes back with its warnings, a
-side process that dies costs nothing but the time (its jobs run here), and the estimate kept
-beside the compile cache is read back, recomputed when unreadable and kept per choice."""
+side process that dies or cannot start costs nothing but the time (its jobs run here), Ctrl-C
+is the reproduction's alone and stops its side jobs, and the estimate kept beside the compile
+cache is read back, recomputed when unreadable and kept per choice."""
 
 from __future__ import annotations
 
