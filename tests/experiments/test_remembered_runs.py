@@ -74,3 +74,24 @@ def test_only_the_record_and_the_start_are_kept_and_each_is_given_once():
     assert memory.take("law", "move", second) is None  # given once
     assert memory.take("law", "move", Gains(lam=1.0)) == "start run"
     assert memory.take("other law", "move", second) is None
+
+
+def test_a_global_stage_of_candidates_holds_only_the_best_few():
+    """A global stage scores every set before it judges one: each within the limits was held
+    (a 1,000-set stage of long runs held 1,000 records at once). The best few are held and
+    given; a set beyond them that becomes the record is run again (None here), never given
+    another's run."""
+    from famsim.experiments.run import HELD_CANDIDATES
+
+    memory = RememberedRuns()
+    sets = [Gains(lam=float(n)) for n in range(1, 51)]
+    rms = [0.01 * (1 + (7 * n) % 50) for n in range(50)]  # scored in any order (two threads)
+    for n, gains in enumerate(sets):
+        memory.candidate("law", "move", gains, rms[n], f"run {n}")
+    assert memory.held_results() <= HELD_CANDIDATES
+    best, worst = rms.index(min(rms)), rms.index(max(rms))
+    memory.record("law", sets[worst], rms[worst])  # (the better ones rejected on another trajectory)
+    assert memory.take("law", "move", sets[worst]) is None
+    memory.candidate("law", "move", sets[best], rms[best], f"run {best}")
+    memory.record("law", sets[best], rms[best])
+    assert memory.take("law", "move", sets[best]) == f"run {best}"

@@ -152,6 +152,14 @@ def gains_key(gains: Gains) -> tuple:
     )
 
 
+HELD_CANDIDATES = 4
+"""Candidates (:meth:`RememberedRuns.candidate`) of one law held at once, the best by RMS: a
+global stage scores all its sets before it judges them, best first, and holding every run of
+it would hold ``starts`` runs at once (a file may ask for 1,000; each run holds its whole
+record). A set beyond the best few that becomes the record has its final runs made again:
+the same numbers, a run more each."""
+
+
 class RememberedRuns:
     """Closed-loop results of one experiment's tuning kept for its final runs.
 
@@ -162,9 +170,9 @@ class RememberedRuns:
     start when the start is the seed's gains: those results are taken from here instead of
     run again. Kept per law: the start's run on ``tune_on`` and the runs of the set that is
     the tuning's record (replaced when the record moves); a candidate (a run within the
-    limits better than the record) is held only until the search has judged it, at most a
-    global stage's worth at once. One :func:`run_experiment` call's store: never shared
-    between experiments or reproductions.
+    limits better than the record) is held only until the search has judged it, at most
+    :data:`HELD_CANDIDATES` of a law at once (the best). One :func:`run_experiment` call's
+    store: never shared between experiments or reproductions.
     """
 
     def __init__(self) -> None:
@@ -186,6 +194,20 @@ class RememberedRuns:
         with self._lock:
             if rms < self._records.get(law, ((), math.inf, {}))[1]:
                 self._candidates[(law, gains_key(gains))] = (rms, {trajectory: result})
+                held = [key for key in self._candidates if key[0] == law]
+                if (
+                    len(held) > HELD_CANDIDATES
+                ):  # the worst one goes: it is run again if it is ever the record
+                    del self._candidates[max(held, key=lambda key: self._candidates[key][0])]
+
+    def held_results(self) -> int:
+        """How many closed-loop results are held (starts, records' runs and candidates' runs)."""
+        with self._lock:
+            return (
+                len(self._starts)
+                + sum(len(results) for _, _, results in self._records.values())
+                + sum(len(results) for _, results in self._candidates.values())
+            )
 
     def checked(self, law: str, gains: Gains, results: dict[str, ClosedLoopResult], accepted: bool) -> None:
         """The candidate's runs on the other trajectories, or its end when they reject it."""
