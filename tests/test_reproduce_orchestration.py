@@ -191,3 +191,21 @@ def test_side_processes_that_cannot_start_leave_their_jobs_here(forked, monkeypa
         assert jobs[0].result() == os.getpid() and jobs[1].result() == "2.000"
     finally:
         side.close()
+
+
+def _warns_then_fails(message: str) -> None:
+    from famsim.cli import warn
+
+    warn([message])
+    raise ValueError("the job's own error")
+
+
+def test_a_failing_side_job_passes_on_its_warnings_and_its_error(forked, capfd):
+    side = reproduce._SideWork(processes=1)
+    try:
+        job = side.submit(_warns_then_fails, "what led to the failure")
+        with pytest.raises(ValueError, match="the job's own error"):
+            job.result()
+    finally:
+        side.close()
+    assert "famsim: warning: what led to the failure" in capfd.readouterr().err

@@ -131,9 +131,20 @@ def _captured_call(function: Callable[..., Any], *args: Any) -> tuple[Any, str]:
     import io
 
     stream = io.StringIO()
-    with contextlib.redirect_stderr(stream):
-        result = _side_call(function, *args)
+    try:
+        with contextlib.redirect_stderr(stream):
+            result = _side_call(function, *args)
+    except BaseException:  # the warnings that came before the failure are not lost with it
+        _pass_on(stream.getvalue())
+        raise
     return result, stream.getvalue()
+
+
+def _pass_on(errors: str) -> None:
+    """A side job's standard error, its progress lines left out, onto this process's."""
+    for line in errors.splitlines():
+        if not _PROGRESS_LINE.search(line):  # warnings and the like, passed on
+            print(line, file=sys.stderr, flush=True)
 
 
 SIDE_PROCESSES = 2
@@ -232,9 +243,7 @@ class _SideJob:
             except (BrokenProcessPool, CancelledError):  # dropped when the side processes could not start
                 pass
             else:
-                for line in errors.splitlines():
-                    if not _PROGRESS_LINE.search(line):  # warnings and the like, passed on
-                        print(line, file=sys.stderr, flush=True)
+                _pass_on(errors)
                 return value
         return self.function(*self.args)
 
