@@ -58,3 +58,63 @@ def test_an_existing_version_prunes_nothing(tmp_path):
         (tmp_path / name).mkdir()
     _jit._prune_old_caches(str(tmp_path / "a"))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a", "b", "c"]
+
+
+def _racing_saves(tmp_path) -> dict:
+    """Two threads save two keys of one function's cache index at once: the first stops for
+    up to 0.5 s between reading the index and writing it (where a second process's save would
+    fall in), the second saves meanwhile. Returns what each key loads afterwards."""
+    import threading
+
+    from numba.core import caching
+
+    tmp_path.mkdir()
+    first_paused, second_done = threading.Event(), threading.Event()
+    stock_save_index = caching.IndexDataCacheFile._save_index
+
+    def save_index(self, overloads):  # noqa: ANN001, ANN202
+        if threading.current_thread().name == "first":
+            first_paused.set()
+            second_done.wait(timeout=0.5)  # with the lock, the second cannot finish meanwhile
+        return stock_save_index(self, overloads)
+
+    def cache_file():
+        return caching.IndexDataCacheFile(str(tmp_path), "model.f-1", ("stamp", 1))
+
+    def first():
+        cache_file().save(("signature a",), ("code for a",))
+
+    def second():
+        first_paused.wait(timeout=5.0)
+        cache_file().save(("signature b",), ("code for b",))
+        second_done.set()
+
+    caching.IndexDataCacheFile._save_index = save_index
+    try:
+        threads = [
+            threading.Thread(target=first, name="first"),
+            threading.Thread(target=second, name="second"),
+        ]
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join(timeout=10.0)
+    finally:
+        caching.IndexDataCacheFile._save_index = stock_save_index
+    return {key: cache_file().load((key,)) for key in ("signature a", "signature b")}
+
+
+def test_two_saves_at_once_keep_both_signatures_with_their_own_code(tmp_path):
+    pytest = __import__("pytest")
+    if not _jit.JIT_ENABLED or not _jit.install_cache_lock():
+        pytest.skip("numba's cache lock needs numba and fcntl")
+    loaded = _racing_saves(tmp_path / "locked")
+    assert loaded == {"signature a": ("code for a",), "signature b": ("code for b",)}
+    # numba's own, unlocked cache file loses the second signature in the same interleaving (so
+    # this test shows the lock, not the timing)
+    _jit.uninstall_cache_lock()
+    try:
+        unlocked = _racing_saves(tmp_path / "unlocked")
+    finally:
+        _jit.install_cache_lock()
+    assert unlocked != loaded

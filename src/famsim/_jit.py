@@ -11,6 +11,8 @@ otherwise leave a stale loop in ``simulate.py``'s cache. ``FAMSIM_CACHE_DIR`` mo
 
 On import, :func:`install_fast_inliner` makes numba's inlining of the model functions
 cheaper to compile (the same compiled code); ``FAMSIM_STOCK_INLINER=1`` keeps numba's own.
+:func:`install_cache_lock` serialises numba's cache writes across processes (``famsim
+warmup`` and ``famsim reproduce`` compile in several at once).
 """
 
 from __future__ import annotations
@@ -165,8 +167,63 @@ def uninstall_fast_inliner() -> None:
     _CALLEE_IR.clear()
 
 
+_STOCK_CACHE_FILE: dict[str, Callable[..., Any]] = {}
+
+
+def install_cache_lock() -> bool:
+    """Hold a file lock around each of numba's cache-index reads and writes (POSIX only).
+
+    numba's ``IndexDataCacheFile.save`` reads a function's index, picks the first free data
+    file number, writes the index, then the data, with no lock. Two processes compiling two
+    signatures of one function at once (the warm-up's and the reproduction's side processes
+    share a cache folder) can both pick number 1; whichever data file is written last then
+    sits under the other's index entry, and numba loads it for the wrong signature without
+    checking. With an exclusive ``flock`` over the save and a shared one over the load (a
+    lock file beside each index), each save sees the index the previous one wrote. Returns
+    whether the lock is installed (not where ``fcntl`` is missing, as on Windows)."""
+    try:
+        import fcntl
+    except ImportError:
+        return False
+    from numba.core import caching
+
+    if _STOCK_CACHE_FILE:
+        return True
+    cache_file = caching.IndexDataCacheFile
+    stock_save, stock_load = cache_file.save, cache_file.load
+
+    def locked(method: Callable[..., Any], mode: int) -> Callable[..., Any]:
+        def run(self, key, *data):  # noqa: ANN001, ANN202 - numba's cache file, key and payload
+            try:
+                lock = open(self._index_path + ".lock", "ab")  # noqa: SIM115 - held over the call
+            except OSError:  # a read-only cache folder: numba's own behaviour, unlocked
+                return method(self, key, *data)
+            with lock:
+                fcntl.flock(lock.fileno(), mode)
+                return method(self, key, *data)  # closing the file releases the lock
+
+        return run
+
+    _STOCK_CACHE_FILE.update(save=stock_save, load=stock_load)
+    cache_file.save = locked(stock_save, fcntl.LOCK_EX)
+    cache_file.load = locked(stock_load, fcntl.LOCK_SH)
+    return True
+
+
+def uninstall_cache_lock() -> None:
+    """numba's unlocked cache file again (for the test that shows the race)."""
+    if not _STOCK_CACHE_FILE:
+        return
+    from numba.core import caching
+
+    caching.IndexDataCacheFile.save = _STOCK_CACHE_FILE.pop("save")
+    caching.IndexDataCacheFile.load = _STOCK_CACHE_FILE.pop("load")
+
+
 if JIT_ENABLED:
     import numba.core.config
+
+    install_cache_lock()
 
     _prune_old_caches(cache_folder())
     numba.core.config.CACHE_DIR = cache_folder()
