@@ -195,9 +195,7 @@ class RememberedRuns:
             if rms < self._records.get(law, ((), math.inf, {}))[1]:
                 self._candidates[(law, gains_key(gains))] = (rms, {trajectory: result})
                 held = [key for key in self._candidates if key[0] == law]
-                if (
-                    len(held) > HELD_CANDIDATES
-                ):  # the worst one goes: it is run again if it is ever the record
+                if len(held) > HELD_CANDIDATES:  # the worst goes: run again if it is ever the record
                     del self._candidates[max(held, key=lambda key: self._candidates[key][0])]
 
     def held_results(self) -> int:
