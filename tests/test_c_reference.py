@@ -21,6 +21,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks" / "c_r
 
 import c_reference as reference  # noqa: E402
 
+from famsim.signal import SensorSettings  # noqa: E402
+
 pytestmark = pytest.mark.skipif(reference.compiler() is None, reason="no C compiler (cc, gcc or clang)")
 
 SHORT_RUN = 2.0  # [s] of each case's trajectory
@@ -96,6 +98,29 @@ def test_the_specialised_and_lean_builds_agree_and_refuse_other_models(tmp_path)
     assert reference.agreement(full_record, lean_record)["relative"] <= 1e-9
     refused = subprocess.run([str(special), str(tmp_path / "full.txt"), "1"], capture_output=True, text=True)
     assert refused.returncode == 2 and "specialised" in refused.stderr
+
+
+def test_the_c_reference_applies_a_delay_of_n_samples_as_famsim_does(program, tmp_path):
+    """A controller latency of 4 samples: the C ring against famsim's compiled one; past the
+    reference's 20 samples the case is refused."""
+    case = dict(reference.cases(duration=SHORT_RUN)["ham-full-smc"])
+    case.update(sensors=SensorSettings(position_resolution=1e-6, delay_samples=4))
+    prepared = reference.prepare(case)
+    result = prepared.simulate()
+    assert result.ok
+    np.testing.assert_array_equal(result.command[:4], 0.0)  # 0 V until the first command arrives
+    assert np.ptp(result.command) > 0.1
+    reference.write_case(tmp_path / "case.txt", prepared)
+    c_run = reference.run(program, tmp_path / "case.txt", 1, tmp_path / "record.bin")
+    assert c_run["status"] == 0
+    assert reference.agreement(result.record, c_run["record"])["relative"] <= 1e-9
+    text = (tmp_path / "case.txt").read_text(encoding="utf-8")
+    sensors_line = next(line for line in text.splitlines() if line.startswith("sensors "))
+    numbers = sensors_line.split()
+    numbers[1 + 6] = "21"
+    (tmp_path / "far.txt").write_text(text.replace(sensors_line, " ".join(numbers)), encoding="utf-8")
+    done = subprocess.run([str(program), str(tmp_path / "far.txt"), "1"], capture_output=True, text=True)
+    assert done.returncode == 2 and "computational delay" in done.stderr
 
 
 def test_the_c_reference_refuses_a_parameter_it_does_not_model(program, tmp_path):

@@ -110,7 +110,9 @@ def test_noise_is_repeatable_under_a_seed():
     "field, value, message",
     [
         ("position_noise", -1.0, "position_noise"),
-        ("delay_samples", 2, "delay_samples"),
+        ("delay_samples", 21, "delay_samples"),
+        ("delay_samples", -1, "delay_samples"),
+        ("delay_samples", 1.5, "delay_samples"),
     ],
 )
 def test_bad_sensor_settings_are_refused(field, value, message):

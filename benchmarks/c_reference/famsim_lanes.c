@@ -359,7 +359,7 @@ static void run_lanes(const Case *cs, const Plant *plants, const Lanes *q, doubl
                                                  measured_position, measured_pressure, measured_tension, reference,
                                                  sample_period, &cs->model, &surface);
             double applied = out_command;
-            if (cs->delayed) {
+            if (cs->delay == 1) {
                 applied = pending[l];
                 pending[l] = out_command;
             }
@@ -410,6 +410,7 @@ int main(int argc, char **argv)
     read_case(argv[1], &cs);
     if (cs.law != LAW_QSMC) fail("the lanes reference has the qSMC/PISMC law only", NULL);
     if (cs.plant.disturbance_count != 0) fail("the lanes reference has no disturbance table", NULL);
+    if (cs.delay > 1) fail("the lanes reference has a computational delay of 0 or 1 sample only", NULL);
     int repeat = atoi(argv[2]), check = argc > 3 && strcmp(argv[3], "check") == 0;
     if (repeat < 1) fail("REPEAT must be at least 1", NULL);
     for (int l = 0; l < W; l++) {

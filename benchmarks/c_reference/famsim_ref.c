@@ -53,6 +53,7 @@ enum { LAW_SMC = 0, LAW_QSMC = 1 };
 
 #define MAX_DISTURBANCE 32
 #define MAX_SEGMENTS 64
+#define MAX_DELAY_SAMPLES 20 /* famsim.signal.MAX_DELAY_SAMPLES */
 
 /* The compiled plant: famsim's mirror, read by name from the case file. */
 typedef struct {
@@ -660,7 +661,7 @@ static void reference_at(const double *segments, int count, double time, double 
 /* ---- the case and the loop ---------------------------------------------------------------- */
 typedef struct {
     Plant plant, model;
-    int law, samples, steps, segment_count, delayed;
+    int law, samples, steps, segment_count, delay; /* delay: samples of computational delay */
     double dt, gains[GAIN_SLOTS], coefficients[COEFFICIENTS], z0[4];
     double position_resolution, pressure_resolution, force_resolution;
     double segments[7 * MAX_SEGMENTS];
@@ -675,7 +676,9 @@ static int run_closed_loop(const Case *cs, double *record, int *rows)
 {
     const Plant *p = &cs->plant;
     double z[4], state[CONTROLLER_STATE], reference[4];
-    double sample_period = cs->steps * cs->dt, pending = 0.0;
+    double sample_period = cs->steps * cs->dt;
+    /* famsim.signal.delayed_command: the law's commands waiting out the delay, 0 V at the start */
+    double history[MAX_DELAY_SAMPLES > 0 ? MAX_DELAY_SAMPLES : 1] = {0.0};
     int samples = cs->samples;
     for (int i = 0; i < 4; i++) z[i] = cs->z0[i];
     for (int i = 0; i < (samples + 1) * RECORD_COLUMNS; i++) record[i] = NAN;
@@ -703,9 +706,10 @@ static int run_closed_loop(const Case *cs, double *record, int *rows)
                                          measured_pressure, measured_tension, reference, sample_period,
                                          &cs->model, &surface);
         double applied = command;
-        if (cs->delayed) {
-            applied = pending;
-            pending = command;
+        if (cs->delay > 0) {
+            int slot = k % cs->delay;
+            applied = history[slot];
+            history[slot] = command;
         }
         double *out = record + (size_t)k * RECORD_COLUMNS;
         out[R_TIME] = time;
@@ -917,7 +921,9 @@ static void read_case(const char *path, Case *cs)
             cs->position_resolution = sensors[0];
             cs->pressure_resolution = sensors[2];
             cs->force_resolution = sensors[4];
-            cs->delayed = (int)sensors[6] == 1;
+            cs->delay = (int)sensors[6];
+            if (cs->delay < 0 || cs->delay > MAX_DELAY_SAMPLES || (double)cs->delay != sensors[6])
+                fail("the computational delay must be a whole number of samples from 0 to 20", NULL);
         } else if (strcmp(key, "segments") == 0) {
             cs->segment_count = (int)read_number(file, key);
             if (cs->segment_count < 1 || cs->segment_count > MAX_SEGMENTS) fail("bad segment count", NULL);

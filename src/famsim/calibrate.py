@@ -12,7 +12,9 @@ DAC and ADCs, valve hysteresis, timing jitter, fill/vent asymmetry, supply droop
 valve's own critical pressure ratio, at typical datasheet values) with the reconstructed
 parameters of :data:`FITTED` fitted (:data:`PARAMETERS`: the valve's capacity, lag and dead
 band, its fill/vent asymmetry, the stand guide's friction and, for the hydraulic servo valve,
-its laminar transition).
+its laminar transition), at a controller latency of :data:`DELAY_KEY` samples (the experiment
+file's, or one fixed per fit: ``famsim calibrate --delay``, scanned over whole samples since
+the compass search moves real numbers).
 
 The fit is a compass search (:func:`pattern_search`, at most :data:`MAX_EVALUATIONS`
 candidate stands, every candidate a fixed number of closed-loop runs) from the realistic
@@ -131,7 +133,17 @@ MAX_EVALUATIONS = 60
 table): a compass search with few evaluations, where the former grid judged 30 fixed
 candidates of three parameters."""
 
-UNITS = {key: parameter.unit for key, parameter in PARAMETERS.items()}
+DELAY_KEY = "delay_samples"
+"""The calibrated stand's controller latency [samples] (:class:`famsim.signal.SensorSettings`'
+``delay_samples``): a whole number, so no compass-search parameter; a fit holds it fixed
+(:func:`calibrate`'s ``delay``) and a scan (:func:`calibrate_delays`) fits the others at each
+value [reconstructed: the seed gives its loop's rate, 1 kHz, not its latency]."""
+
+DELAY_SCAN = (1, 2, 3, 4, 5, 6)
+"""The latencies ``famsim calibrate --delay scan`` fits at [samples]: 1-6 ms at 1 kHz, a
+PC/DAQ loop's one sample to a slow one's several."""
+
+UNITS = {key: parameter.unit for key, parameter in PARAMETERS.items()} | {DELAY_KEY: ""}
 COMPARED = (
     "max_abs_error_m",
     "rms_error_m",
@@ -170,7 +182,10 @@ class StandCalibration:
         lines = [f"[{self.actuator}]", f'fitted_on = "{self.fitted_on}"']
         for key, value in self.values.items():
             unit = UNITS[key]
-            lines.append(f'{key} = "{value:.6g} {unit}"' if unit else f"{key} = {value:.6g}")
+            if key == DELAY_KEY:
+                lines.append(f"{key} = {int(value)}")
+            else:
+                lines.append(f'{key} = "{value:.6g} {unit}"' if unit else f"{key} = {value:.6g}")
         lines += [f"cost = {self.cost:.6g}", f"runs = {self.runs}", f'command = "{self.command}"']
         return "\n".join(lines) + "\n"
 
@@ -194,6 +209,15 @@ def load_calibrations(path: Path | None = None) -> dict[str, StandCalibration]:
                     f"choose from {', '.join(UNITS)}"
                 )
             unit = UNITS[key]
+            if key == DELAY_KEY:
+                try:
+                    from famsim.signal import check_delay_samples
+
+                    check_delay_samples(raw, f"{path}: `{actuator}.{key}`")
+                except ValueError as error:
+                    raise ConfigError(str(error)) from None
+                values[key] = int(raw)
+                continue
             values[key] = to_si(raw, unit, f"{actuator}.{key}", f'"1 {unit}"') if unit else float(raw)
         found[actuator] = StandCalibration(
             actuator,
@@ -208,7 +232,8 @@ def load_calibrations(path: Path | None = None) -> dict[str, StandCalibration]:
 
 def calibrated_stand(spec: ExperimentSpec, values: dict[str, float]) -> ExperimentSpec:
     """``spec`` on the realistic stand with the fitted ``values`` (keys of
-    :data:`PARAMETERS`; a key it lacks keeps the realistic stand's value)."""
+    :data:`PARAMETERS` and :data:`DELAY_KEY`; a key it lacks keeps the realistic stand's
+    value, the latency the file's)."""
     from famsim.stand import StandSettings, realistic_stand
 
     plant, sensors = realistic_stand(spec.plant, spec.sensors)  # first: a fitted 0 stays 0
@@ -237,6 +262,7 @@ def calibrated_stand(spec: ExperimentSpec, values: dict[str, float]) -> Experime
         sensors,
         valve_dead_band=values.get("valve_dead_band", sensors.valve_dead_band),
         valve_hysteresis=values.get("valve_hysteresis", sensors.valve_hysteresis),
+        delay_samples=int(values.get(DELAY_KEY, sensors.delay_samples)),
     )
     stand = StandSettings(
         plant, sensors, spec.sample_period, spec.integrator_step, spec.method, spec.noise_seed
@@ -402,31 +428,74 @@ def calibrate(
     on_candidate: Callable[[dict, float], None] | None = None,
     keys: tuple[str, ...] | None = None,
     max_evaluations: int = MAX_EVALUATIONS,
+    delay: int | None = None,
+    start: dict[str, float] | None = None,
 ) -> StandCalibration:
     """Fit ``actuator``'s stand (``keys``, default :data:`FITTED`) on its table
     (:data:`ACTUATORS`) by :func:`pattern_search` with at most ``max_evaluations``
-    candidates; ``workers`` threads run each candidate's closed-loop runs."""
+    candidates; ``workers`` threads run each candidate's closed-loop runs. ``delay``
+    [samples] holds the controller latency there (``None``: the file's, not written in the
+    result); ``start`` overrides the realistic stand's starting values of some keys."""
     from famsim.experiments.spec import load_experiment
 
     if actuator not in ACTUATORS:
         raise ConfigError(f"no calibration table for {actuator!r}; choose one of {', '.join(ACTUATORS)}")
     spec = load_experiment(ACTUATORS[actuator])
     laws = CALIBRATION_LAWS[actuator]
+    held = {} if delay is None else {DELAY_KEY: int(delay)}
 
     def judged(values: dict) -> float:
-        cost, _ = score(spec, values, laws, workers=workers)
+        cost, _ = score(spec, {**values, **held}, laws, workers=workers)
         if on_candidate is not None:
-            on_candidate(values, cost)
+            on_candidate({**values, **held}, cost)
         return cost
 
     keys = FITTED[actuator] if keys is None else keys
-    best, cost, evaluations = pattern_search(
-        judged, starting_values(spec, keys), max_evaluations=max_evaluations
-    )
+    first = starting_values(spec, keys)
+    first.update({k: v for k, v in (start or {}).items() if k in first})
+    best, cost, evaluations = pattern_search(judged, first, max_evaluations=max_evaluations)
     runs = evaluations * sum(1 for law, _ in _calibration_runs(spec) if law.name in laws)
+    option = "" if delay is None else f" --delay {int(delay)}"
     return StandCalibration(
-        actuator, best, spec.name, cost, runs, f"famsim calibrate {spec.name} --out calibration"
+        actuator,
+        {**best, **held},
+        spec.name,
+        cost,
+        runs,
+        f"famsim calibrate {spec.name}{option} --out calibration",
     )
+
+
+def calibrate_delays(
+    actuator: str, delays: tuple[int, ...] = DELAY_SCAN, **options
+) -> list[StandCalibration]:
+    """:func:`calibrate` at each latency of ``delays`` [samples], every other fitted
+    parameter re-fitted from the realistic stand at each: the fits in ``delays``' order (the
+    table's cost against the latency; the best is the lowest cost)."""
+    return [calibrate(actuator, delay=delay, **options) for delay in delays]
+
+
+def parse_delays(text: str) -> tuple[int, ...]:
+    """``--delay``'s value: one latency ``N``, a list ``1,3``, a range ``1-6`` or ``scan``
+    (:data:`DELAY_SCAN`) [samples]; a bad one is refused in one line."""
+    from famsim.signal import MAX_DELAY_SAMPLES
+
+    if text.strip() == "scan":
+        return DELAY_SCAN
+    found: list[int] = []
+    try:
+        for part in text.split(","):
+            low, _, high = part.strip().partition("-")
+            first, last = int(low), int(high) if high else int(low)
+            found += list(range(first, last + 1))
+    except ValueError:
+        found = []
+    if not found or any(not 0 <= n <= MAX_DELAY_SAMPLES for n in found):
+        raise ConfigError(
+            f"--delay ({text!r}) must be whole samples from 0 to {MAX_DELAY_SAMPLES}: N, a list "
+            "like 1,3, a range like 1-6, or scan"
+        )
+    return tuple(dict.fromkeys(found))
 
 
 def actuator_of(experiment: str) -> str:
@@ -453,17 +522,22 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     from famsim.files import atomic_write_text
 
     actuator = actuator_of(args.experiment)
+    delays = None if args.delay is None else parse_delays(args.delay)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rows: list[str] = []
-    keys = FITTED[actuator]
+    keys = FITTED[actuator] + (() if delays is None else (DELAY_KEY,))
     started = time.perf_counter()
 
     def seen(values: dict, cost: float) -> None:
         rows.append("| " + " | ".join(f"{values[k]:.4g}" for k in keys) + f" | {cost:.4g} |")
-        print(f"  {len(rows)}/{MAX_EVALUATIONS}: {values} cost {cost:.4g}", flush=True)
+        print(f"  {len(rows)}: {values} cost {cost:.4g}", flush=True)
 
-    result = calibrate(actuator, on_candidate=seen)
+    if delays is None:
+        fits = [calibrate(actuator, on_candidate=seen)]
+    else:
+        fits = calibrate_delays(actuator, delays, on_candidate=seen)
+    result = min(fits, key=lambda fit: fit.cost)
     elapsed = time.perf_counter() - started
     atomic_write_text(out / "stands.toml", result.to_toml())
     header = "| " + " | ".join(f"{k} [{UNITS[k]}]" if UNITS[k] else k for k in keys) + " | cost |"
@@ -472,9 +546,26 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
             f"# Calibration of the {actuator} stand on {result.fitted_on}",
             "",
             f"Best: {result.values}, cost {result.cost:.4g} (mean squared log factor), "
-            f"{result.runs} closed-loop runs in {elapsed:.0f} s (a compass search: the candidates in "
-            "the order judged).",
+            f"{sum(f.runs for f in fits)} closed-loop runs in {elapsed:.0f} s (a compass search: the "
+            "candidates in the order judged).",
             "",
+            *(
+                [
+                    "Cost against the controller latency (every other parameter re-fitted at each):",
+                    "",
+                    "| delay_samples | cost | " + " | ".join(FITTED[actuator]) + " |",
+                    "|---|---|" + "---|" * len(FITTED[actuator]),
+                    *(
+                        f"| {int(f.values[DELAY_KEY])} | {f.cost:.4g} | "
+                        + " | ".join(f"{f.values[k]:.4g}" for k in FITTED[actuator])
+                        + " |"
+                        for f in fits
+                    ),
+                    "",
+                ]
+                if delays is not None
+                else []
+            ),
             header,
             "|" + "---|" * (len(keys) + 1),
             *rows,
@@ -497,6 +588,12 @@ def add_parser(commands) -> None:  # noqa: ANN001 - argparse's subparsers
     )
     parser.add_argument("experiment", help=f"the table's experiment: {', '.join(ACTUATORS.values())}")
     parser.add_argument("--out", default="calibration", help="output folder (default: calibration)")
+    parser.add_argument(
+        "--delay",
+        default=None,
+        help="the controller latency in samples to fit at: N, a list 1,3, a range 1-6 or scan "
+        "(1-6; each re-fits the rest, the lowest cost is written); default the file's",
+    )
     parser.set_defaults(handler=cmd_calibrate)
 
 

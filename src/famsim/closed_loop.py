@@ -2,8 +2,9 @@
 
 At each sample ``k`` (every ``controller.sample_period``) the sensors read the plant, the
 controller computes a command, and the command is held (zero-order hold) over a whole
-number of integrator steps; with one sample of computational delay the command computed at
-``k`` is applied from ``k + 1``. A sample period that is not a whole multiple of the
+number of integrator steps; with a computational delay of N samples (``delay_samples``) the
+command computed at ``k`` is applied over sample ``k + N`` (0 V before), and the record's
+command column holds the applied command. A sample period that is not a whole multiple of the
 integrator step is refused (DESIGN.md principle 3). Everything per sample and per sub-step
 runs in one compiled loop: no interpreted Python runs inside a run (DESIGN.md, Speed).
 
@@ -58,6 +59,7 @@ from famsim.signal import (
     VALVE_HYSTERESIS,
     SensorSettings,
     dead_band,
+    delayed_command,
     jitter_steps,
     measure,
     noise_for,
@@ -229,8 +231,8 @@ def run_closed_loop(
     settled_position = measure(z[0], sensors[POSITION_RESOLUTION], sensors[POSITION_NOISE], noise[0, 0])
     settled_tension = measure(tension, sensors[FORCE_RESOLUTION], sensors[FORCE_NOISE], noise[0, 2])
     controller_settle(coefficients, state, settled_position, settled_tension)
-    delayed = int(sensors[DELAY_SAMPLES]) == 1
-    pending = 0.0
+    delay = int(sensors[DELAY_SAMPLES])
+    history = np.zeros(max(delay, 1))  # the law's commands waiting out the delay (0 V at the start)
     lag_rate = p.valve.lag_rate
     # the command path's stand effects (famsim.signal.SensorSettings), each skipped when off
     dac = sensors[DAC_RESOLUTION]
@@ -300,10 +302,7 @@ def run_closed_loop(
             )
             if dac > 0.0:
                 command = quantize(command, dac)
-            applied = command
-            if delayed:
-                applied = pending
-                pending = command
+            applied = delayed_command(history, k, delay, command)
             write_sample(
                 record[k], time, z, plant_model.saturate_command(applied, p), reference,
                 measured_position, measured_pressure, measured_tension, surface, tension,

@@ -276,6 +276,10 @@ def estimator_step(
 SENSOR_SLOTS = 11
 NOISE_CHANNELS = 3  # position, pressure, force
 
+MAX_DELAY_SAMPLES = 20
+"""The longest computational delay a stand takes, in samples (20 ms at 1 kHz: a PC/DAQ loop
+delays its command by 1-3 samples; past 20 a delay is a different stand, not a latency)."""
+
 
 @dataclass(frozen=True)
 class SensorSettings:
@@ -284,8 +288,10 @@ class SensorSettings:
     ``position_resolution`` [m]: encoder count (0: continuous); ``position_noise`` [m]:
     standard deviation of white noise (a string potentiometer); the same pair for the
     pressure transducer [Pa] and the load cell [N] (a resolution is also how an ADC's
-    quantisation is given: its step in the sensor's unit). ``delay_samples`` (0 or 1): the
-    command computed from sample k is applied from sample k + 1 (computational delay).
+    quantisation is given: its step in the sensor's unit). ``delay_samples`` (0 to
+    :data:`MAX_DELAY_SAMPLES`): the computational delay, the command the law computes at
+    sample k is applied over sample k + N (N = ``delay_samples``), and over samples 0 to N - 1
+    the applied command is 0 V (:func:`delayed_command`).
 
     The command path [reconstructed stand effects, each off at 0]: ``dac_resolution`` [V],
     the output card's step (the command is rounded to it); ``valve_hysteresis`` [V], the
@@ -333,9 +339,9 @@ class SensorSettings:
         0,
         unit="",
         example="1",
-        description="computational delay of the command: 0 or 1 sample",
+        description="computational delay of the command [samples]: the law's command at k acts over k + N",
         minimum=0.0,
-        maximum=1.0,
+        maximum=float(MAX_DELAY_SAMPLES),
         integer=True,
     )
     dac_resolution: float = declared(
@@ -383,8 +389,10 @@ class SensorSettings:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"sensor {name} must be zero or positive (got {value!r})")
-        if self.delay_samples not in (0, 1):
-            raise ValueError(f"sensor delay_samples must be 0 or 1 (got {self.delay_samples!r})")
+        delay = self.delay_samples
+        if isinstance(delay, float | np.floating) and math.isfinite(delay) and delay == int(delay):
+            object.__setattr__(self, "delay_samples", int(delay))  # a sweep's values are floats
+        check_delay_samples(self.delay_samples, "sensor delay_samples")
 
     def to_vector(self) -> np.ndarray:
         return np.array(
@@ -412,6 +420,58 @@ class SensorSettings:
     def shapes_command(self) -> bool:
         """Whether the valve's dead band or hysteresis acts (the loop skips them otherwise)."""
         return self.valve_dead_band > 0.0 or self.valve_hysteresis > 0.0
+
+
+def check_delay_samples(value: object, where: str) -> None:
+    """Refuse a ``delay_samples`` that is not a whole number from 0 to
+    :data:`MAX_DELAY_SAMPLES` (``where`` names the field in the one-line error)."""
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, int | np.integer)
+        or not (0 <= value <= MAX_DELAY_SAMPLES)
+    ):
+        raise ValueError(
+            f"{where} must be a whole number of samples from 0 to {MAX_DELAY_SAMPLES} (got {value!r}); "
+            "give the controller's latency in samples, e.g. 1"
+        )
+
+
+@njit
+def delayed_command(history: np.ndarray, sample: int, delay: int, command: float) -> float:
+    """The command applied over ``sample`` [V] with a computational delay of ``delay``
+    samples: the law's ``command`` of ``sample - delay``, 0 before it (``delay`` 0: ``command``
+    itself). ``history`` (at least ``delay`` slots, zeros at the run's start) is the ring the
+    law's commands wait in: slot ``sample % delay`` holds the command of ``sample - delay``,
+    which leaves it as this sample's enters. With ``delay`` 1 this is exactly a single
+    ``pending`` command that starts at 0."""
+    if delay <= 0:
+        return command
+    slot = sample % delay
+    applied = history[slot]
+    history[slot] = command
+    return applied
+
+
+class DelayLine:
+    """:func:`delayed_command` for a stand stepped from Python, ``width`` commands a sample
+    (a joint's two muscles): ``push(commands)`` returns the commands to apply now."""
+
+    def __init__(self, delay: int, width: int = 1) -> None:
+        self.delay = int(delay)
+        self.width = int(width)
+        self.reset()
+
+    def reset(self) -> None:
+        self.history = [(0.0,) * self.width] * max(self.delay, 1)
+        self.sample = 0
+
+    def push(self, commands: tuple) -> tuple:
+        sample, self.sample = self.sample, self.sample + 1
+        if self.delay <= 0:
+            return commands
+        slot = sample % self.delay
+        applied, self.history[slot] = self.history[slot], commands
+        return applied
 
 
 def sensor_noise(samples: int, seed: int) -> np.ndarray:

@@ -34,7 +34,16 @@ from famsim import plant as plant_model
 from famsim.integrate import method as integration_method
 from famsim.params import PlantParameters
 from famsim.rigs import slider
-from famsim.signal import SensorSettings, dead_band, jitter_steps, measure, noise_for, play, quantize
+from famsim.signal import (
+    DelayLine,
+    SensorSettings,
+    dead_band,
+    jitter_steps,
+    measure,
+    noise_for,
+    play,
+    quantize,
+)
 
 
 class Measurement(NamedTuple):
@@ -142,7 +151,7 @@ class SimulatedStand:
         self.state = resting_state(self.healthy, self.initial_position)
         slider.enforce_stop(self.state, self.healthy)
         self.sample = 0
-        self.pending = 0.0
+        self.delay = DelayLine(int(self.sensors.delay_samples))  # the command's latency, 0 V at the start
         self.applied = 0.0
         self.held = np.zeros(self.encoded.table.shape[0])
         self.readings = np.zeros(3)
@@ -198,9 +207,7 @@ class SimulatedStand:
             raise ValueError(f"the command must be finite (got {command!r} V)")
         if self.sensors.dac_resolution > 0.0:
             command = quantize(command, self.sensors.dac_resolution)
-        applied = command
-        if int(self.sensors.delay_samples) == 1:
-            applied, self.pending = self.pending, command
+        (applied,) = self.delay.push((command,))
         self.applied = applied
         plant = self._plant_now()
         lag, stuck = plant.valve.lag_rate, False

@@ -119,3 +119,15 @@ def test_unusable_arguments_are_refused_with_a_message():
     vector.reset(seed=0)
     with pytest.raises(ValueError, match="environment 1 must be finite"):
         vector.step(np.array([[0.0], [np.nan]], dtype=np.float32))
+
+
+def test_n_samples_of_delay_are_bit_identical_to_the_synchronous_vector():
+    """A controller latency of several samples (``delay_samples = 4``): the compiled vector's
+    ring per environment against each single environment's, through an auto-reset."""
+    sensors = SensorSettings(position_resolution=1e-6, pressure_noise=500.0, delay_samples=4)
+    compiled, synchronous = _both(2, preset="pam-23mm-full", trajectory=SHORT, sensors=sensors)
+    seen = _assert_same_rollout(compiled, synchronous, [3, 4], 230, action_seed=2)
+    assert seen["truncations"] == 2
+    joint = JointSensors(angle_resolution=1e-4, pressure_noise=500.0, delay_samples=3)
+    compiled, synchronous = _both(2, famsim.envs.JOINT_ID, trajectory=JOINT_SHORT, sensors=joint)
+    _assert_same_rollout(compiled, synchronous, [7, 8], 120, action_seed=1)

@@ -95,7 +95,8 @@ def _broken(edit) -> dict:
         (lambda d: d["laws"][0]["tuning"].update(free=["ki"]), "does not use gain 'ki'"),
         (lambda d: d["stand"].update(plant="pam-23mm-lineer"), "did you mean `pam-23mm-linear`"),
         (lambda d: d["laws"][0].update(law="smc"), "model-based"),
-        (lambda d: d["sensors"].update(delay_samples=2), "`sensors.delay_samples` (2)"),
+        (lambda d: d["sensors"].update(delay_samples=21), "`sensors.delay_samples` (21)"),
+        (lambda d: d["sensors"].update(delay_samples=1.5), "`sensors.delay_samples` (1.5)"),
         (
             lambda d: d["sensors"].update(position_noise="-1 um"),
             "`sensors`: sensor position_noise must be zero or positive",

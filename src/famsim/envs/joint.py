@@ -39,7 +39,7 @@ from famsim.integrate import method as integration_method
 from famsim.rigs import antagonist
 from famsim.rigs.antagonist import JointRig
 from famsim.rigs.joint_loop import JointSensors
-from famsim.signal import measure, sensor_noise
+from famsim.signal import DelayLine, measure, sensor_noise
 from famsim.simulate import steps_per_sample
 from famsim.trajectory import Trajectory, reference_at, square_like
 
@@ -137,7 +137,7 @@ class JointEnv(gymnasium.Env):
         antagonist.enforce_limits(self.state, self.parameters)
         self.sample = 0
         self.previous = np.zeros(2)
-        self.pending = np.zeros(2)
+        self.delay = DelayLine(int(self.sensors.delay_samples), 2)  # the commands' latency, 0 V at the start
         self.applied = np.zeros(2)
         self.history.clear()
         self._record()
@@ -149,9 +149,7 @@ class JointEnv(gymnasium.Env):
         shares = np.clip(np.asarray(action, dtype=float).reshape(-1)[:2], -1.0, 1.0)
         commands = shares * self.limits
         change = commands - self.previous
-        applied = commands
-        if int(self.sensors.delay_samples) == 1:
-            applied, self.pending = self.pending, commands
+        applied = self.delay.push(commands)
         self.applied = np.array(applied, dtype=float)
         a, b, c, stages = self.tableau
         status, _ = antagonist.advance(

@@ -35,7 +35,16 @@ from famsim.envs.base import FAILURE_REWARD
 from famsim.envs.slider import SliderEnv
 from famsim.plant import interaction_force
 from famsim.rigs import antagonist, slider
-from famsim.signal import dead_band, jitter_steps, measure, noise_for, play, quantize, sensor_noise
+from famsim.signal import (
+    dead_band,
+    delayed_command,
+    jitter_steps,
+    measure,
+    noise_for,
+    play,
+    quantize,
+    sensor_noise,
+)
 from famsim.trajectory import reference_at
 
 SLIDER_OBSERVATION_SIZE = 6
@@ -90,7 +99,7 @@ def step_stands(
     jitter: np.ndarray,
     p,
     sensor_vector: np.ndarray,
-    delayed: bool,
+    delay: int,
     shapes_command: bool,
     a: np.ndarray,
     b: np.ndarray,
@@ -129,10 +138,7 @@ def step_stands(
         command = share * limit
         change = command - previous_commands[index]
         sent = quantize(command, dac_resolution) if dac_resolution > 0.0 else command
-        now = sent
-        if delayed:
-            now = pending[index]
-            pending[index] = sent
+        now = delayed_command(pending[index], samples_done[index], delay, sent)
         applied[index] = now
         target = now
         if shapes_command:
@@ -216,7 +222,7 @@ def step_joints(
     p,
     limits: np.ndarray,
     sensor_vector: np.ndarray,
-    delayed: bool,
+    delay: int,
     a: np.ndarray,
     b: np.ndarray,
     c: np.ndarray,
@@ -234,8 +240,8 @@ def step_joints(
     errors: np.ndarray,
 ) -> None:
     """One sample of every joint environment whose ``stepping`` is set, in place, in
-    :meth:`famsim.envs.joint.JointEnv.step`'s order: the two commands (delayed by a sample
-    when ``delayed``), the rig's :func:`famsim.rigs.antagonist.advance` over the sample,
+    :meth:`famsim.envs.joint.JointEnv.step`'s order: the two commands (delayed by ``delay``
+    samples, :func:`famsim.signal.delayed_command`), the rig's :func:`famsim.rigs.antagonist.advance` over the sample,
     then the observation (float64), the reward, the status and the error [rad]."""
     for index in range(shares.shape[0]):
         if not stepping[index]:
@@ -244,11 +250,9 @@ def step_joints(
         extensor = min(max(shares[index, 1], -1.0), 1.0) * limits[1]
         change_f = flexor - previous_commands[index, 0]
         change_e = extensor - previous_commands[index, 1]
-        applied_f, applied_e = flexor, extensor
-        if delayed:
-            applied_f, applied_e = pending[index, 0], pending[index, 1]
-            pending[index, 0], pending[index, 1] = flexor, extensor
         sample = samples_done[index]
+        applied_f = delayed_command(pending[index, 0], sample, delay, flexor)
+        applied_e = delayed_command(pending[index, 1], sample, delay, extensor)
         status, _ = antagonist.advance(
             sample * sample_period, applied_f, applied_e, p, dt, a, b, c, stages, steps,
             states[index], work,
@@ -391,7 +395,8 @@ class SliderVectorEnv(_CompiledVector):
         count, rows = self.num_envs, stand.samples + 1
         self._rest: np.ndarray | None = None
         self.states = np.full((count, slider.STATE_COUNT), np.nan)
-        self._pending = np.zeros(count)
+        # the commands waiting out the delay, a ring per environment
+        self._pending = np.zeros((count, max(int(stand.sensors.delay_samples), 1)))
         self._spools = np.zeros(count)
         self._targets = np.zeros(count)
         self._applied = np.zeros(count)
@@ -409,7 +414,7 @@ class SliderVectorEnv(_CompiledVector):
         step_stands(
             shares[:, 0].copy(), stepping, self.states, self._pending, self._spools, self._targets,
             self._applied, self._previous, self._samples_done, self._noise, self._jitter,
-            self._plant, self._sensor_vector, int(sensors.delay_samples) == 1,
+            self._plant, self._sensor_vector, int(sensors.delay_samples),
             sensors.shapes_command, a, b, c, stages, self._stand.steps,
             self._stand.sample_period, self._stand.dt, self._segments,
             self.template.error_scale, self.template.command_penalty, self._rates,
@@ -493,7 +498,8 @@ class JointVectorEnv(_CompiledVector):
         self._segments = template.trajectory.segments
         count, rows = self.num_envs, template.samples + 1
         self.states = np.full((count, antagonist.STATE_COUNT), np.nan)
-        self._pending = np.zeros((count, 2))
+        # each muscle's commands waiting out the delay, a ring per environment
+        self._pending = np.zeros((count, 2, max(int(template.sensors.delay_samples), 1)))
         self._previous = np.zeros((count, 2))
         self._noise = np.zeros((count, rows, 3))
         self._observations = np.zeros((count, JOINT_OBSERVATION_SIZE))
@@ -505,7 +511,7 @@ class JointVectorEnv(_CompiledVector):
         step_joints(
             shares, stepping, self.states, self._pending, self._previous, self._samples_done,
             self._noise, env.parameters, env.limits, self._sensor_vector,
-            int(env.sensors.delay_samples) == 1, a, b, c, stages, env.steps, env.sample_period,
+            int(env.sensors.delay_samples), a, b, c, stages, env.steps, env.sample_period,
             env.dt, self._segments, env.error_scale, env.command_penalty, self._work,
             self._observations, self._rewards, self._statuses, self._errors,
         )  # fmt: skip

@@ -482,8 +482,10 @@ def _stand_text(spec: ExperimentSpec) -> str:
         sensors.append(f"pressure noise {s.pressure_noise / 1e3:g} kPa")
     if s.force_noise:
         sensors.append(f"load-cell noise {s.force_noise:g} N")
-    if s.delay_samples:
+    if s.delay_samples == 1:
         sensors.append("one sample of delay")
+    elif s.delay_samples:
+        sensors.append(f"{s.delay_samples} samples of delay")
     e = spec.estimator
     filters = [
         f"{label} {cutoff:g} Hz (order {order})"
@@ -587,9 +589,9 @@ def render_calibration(
 ) -> list[str]:
     """The report's section on the calibrated stand: ``pairs`` of (ideal, calibrated)
     outcomes of the same file; ``calibrations`` the stands (:mod:`famsim.calibrate`)."""
-    from famsim.calibrate import ACTUATORS, CALIBRATED_EVALUATIONS, PARAMETERS, UNITS
+    from famsim.calibrate import ACTUATORS, CALIBRATED_EVALUATIONS, UNITS
 
-    keys = [k for k in PARAMETERS if any(k in c.values for c in calibrations.values())]
+    keys = [k for k in UNITS if any(k in c.values for c in calibrations.values())]
     from famsim.experiments.run import SEED_UNITS
 
     lines = [
@@ -601,7 +603,8 @@ def render_calibration(
         "5 % supply droop, a pneumatic valve's critical pressure ratio 0.3: typical datasheet values, "
         "`famsim.stand`) with the valve's capacity, lag, dead band and fill/vent asymmetry, the stand guide's "
         "friction (and the hydraulic servo valve's laminar transition) fitted by a compass search on one "
-        "table per actuator "
+        "table per actuator, at the controller latency `delay_samples` of the stands file (the experiment "
+        "file's one sample where it gives none) "
         f"({', '.join(f'{a}: {n}' for a, n in ACTUATORS.items())}) with the seed's gains. The other tables are "
         "held out. Gains are never fitted to the seed's numbers: the tuned gains are tuned on the calibrated "
         f"stand by famsim's procedure (a search of at most {CALIBRATED_EVALUATIONS} runs a law from the ideal stand's tuned "

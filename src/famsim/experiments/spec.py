@@ -46,7 +46,7 @@ from famsim.fields import declared_fields
 from famsim.integrate import method as _integration_method
 from famsim.params import MAX_DISTURBANCE_POINTS, PlantParameters
 from famsim.preflight import PreflightError, check_run_size, check_trajectory
-from famsim.signal import EstimatorSettings, SensorSettings
+from famsim.signal import MAX_DELAY_SAMPLES, EstimatorSettings, SensorSettings
 from famsim.stand import StandSettings
 
 METRIC_UNITS: dict[str, str] = {
@@ -713,7 +713,7 @@ def _parse(document: dict[str, Any], source: str, folder: Path | None) -> Experi
     }
     if "delay_samples" in sensor_table:
         sensor_values["delay_samples"] = _integer(
-            sensor_table["delay_samples"], "sensors.delay_samples", 0, 1
+            sensor_table["delay_samples"], "sensors.delay_samples", 0, MAX_DELAY_SAMPLES
         )
     try:
         sensors = SensorSettings(**sensor_values)

@@ -11,9 +11,12 @@ channel 0 (:class:`SliderRig`); an antagonistic joint is the rig of
 those of :mod:`famsim.rigs.joint_loop` (angle, both pressures; the tensions as they are), the
 flexor on channel 0 and the extensor on channel 1 (:class:`JointRig`). Both are integrated
 with fixed steps; the wire, the clock, the lockstep and the venting are the same for both. The computational delay
-is not simulated: it is the real one, the command answering sample ``k`` reaching the stand
-before sample ``k + 1`` (one sample, as an experiment file's ``delay_samples = 1``), or
-later if the host or the wire is late.
+is not simulated up to one sample: it is the real one, the command answering sample ``k``
+reaching the stand before sample ``k + 1`` (one sample, as an experiment file's
+``delay_samples = 1``), or later if the host or the wire is late. A longer latency
+(``delay_samples = N > 1``, a slow DAQ path) is the wire's sample and ``N - 1`` more samples
+the rig holds each command it receives (:class:`famsim.signal.DelayLine`); ``delay_samples =
+0`` cannot undo the wire's sample and serves as 1.
 
 ``lockstep`` trades the clock for determinism, for tests and for checking a host's loop
 against ``famsim run``: the stand then takes sample ``k + 1`` only once the command answering
@@ -54,7 +57,7 @@ from famsim.hardware.realtime import (
     usage_entries,
 )
 from famsim.params import PlantParameters
-from famsim.signal import SensorSettings
+from famsim.signal import DelayLine, SensorSettings
 from famsim.stand import SimulatedStand, StandStopped
 
 LOOPBACK = "127.0.0.1"
@@ -99,8 +102,16 @@ class ServedRig(Protocol):
 _STATUS = re.compile(r"status (\d+)")
 
 
+def rig_delay(delay_samples: int) -> int:
+    """The samples a served rig itself holds a command for a stand's ``delay_samples``: the
+    wire makes the first sample (the answer to sample ``k`` acts from ``k + 1``), the rig the
+    rest (0 for a delay of 0 or 1, as before)."""
+    return max(int(delay_samples) - 1, 0)
+
+
 class SliderRig:
-    """A slider on channel 0: :class:`famsim.stand.SimulatedStand`, the delay left to the wire."""
+    """A slider on channel 0: :class:`famsim.stand.SimulatedStand`, one sample of the delay
+    left to the wire (:func:`rig_delay`)."""
 
     muscles = 1
 
@@ -108,7 +119,7 @@ class SliderRig:
         s = settings
         self.stand = SimulatedStand(
             s.plant,
-            replace(s.sensors, delay_samples=0),  # the wire makes the delay
+            replace(s.sensors, delay_samples=rig_delay(s.sensors.delay_samples)),  # the wire makes one sample
             sample_period=s.sample_period,
             dt=s.dt,
             duration=s.duration if duration is None else duration,
@@ -147,7 +158,7 @@ class JointSetup:
     """An antagonistic joint to serve: its compiled ``parameters``
     (:data:`famsim.rigs.antagonist.JointParameters`, the load torque included: the stand
     has the load the law does not know), ``sensors`` (:class:`famsim.rigs.joint_loop.JointSensors`;
-    their ``delay_samples`` is the wire's, not simulated) and the ``initial_state`` it rests
+    their ``delay_samples``' first sample is the wire's, the rest the rig's: :func:`rig_delay`) and the ``initial_state`` it rests
     in (:func:`famsim.rigs.antagonist.resting_state`)."""
 
     parameters: object
@@ -183,6 +194,7 @@ class JointRig:
         self.max_commands = (float(self.p.flexor.valve.max_command), float(self.p.extensor.valve.max_command))
         self.state = np.array(self.setup.initial_state, dtype=float)
         self.sample = 0
+        self.delay = DelayLine(rig_delay(self.setup.sensors.delay_samples), 2)
 
     def reset(self, seed: int) -> Reading:
         from famsim.rigs import antagonist
@@ -200,6 +212,7 @@ class JointRig:
                 f"the joint cannot start in its resting state: {antagonist.failure_message(status, 0.0, self.state)}"
             )
         self.sample = 0
+        self.delay.reset()
         return self._read()
 
     def _read(self) -> Reading:
@@ -218,8 +231,9 @@ class JointRig:
 
         a, b, c, stages = self.tableau
         time_ = self.sample * self.period
+        flexor, extensor = self.delay.push((float(commands[0]), float(commands[1])))
         status, taken = antagonist.advance(
-            time_, float(commands[0]), float(commands[1]), self.p, self.dt, a, b, c, stages, self.steps,
+            time_, flexor, extensor, self.p, self.dt, a, b, c, stages, self.steps,
             self.state, self.work,
         )  # fmt: skip
         self.sample += 1

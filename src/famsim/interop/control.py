@@ -562,7 +562,10 @@ def state_feedback_gains(
         by the sample period here to act on ``int(x - x_D) dt``)
     point : the operating point ``linear`` was taken at
     command_delay : samples (0 or 1) the stand holds a command before its valve gets it
-        (the stand's ``delay_samples``), for the law's valve estimate
+        (the stand's ``delay_samples``), for the law's valve estimate; the law's estimate
+        models one sample at most (:class:`famsim.control.statefeedback.StateFeedbackGains`
+        refuses more): on a stand with ``delay_samples`` N above 1, pass 1 and the estimate
+        leads the valve by N - 1 samples
     max_command : [V] the law's saturation
     params, holding_range, holding_points : with the slider's parameters and a range of
         contractions ``(low, high)`` [m], the law's pressure reference is the rig's own

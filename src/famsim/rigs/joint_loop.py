@@ -2,8 +2,8 @@
 
 As :mod:`famsim.closed_loop` for the slider: every sample the sensors read the angle and
 both pressures, the controller (:mod:`famsim.control.joint`) computes two commands, and
-they are held over a whole number of integrator steps (one sample later with
-``delay_samples = 1``). The valve lag is part of the rig's state. Everything per sample
+they are held over a whole number of integrator steps (N samples later with
+``delay_samples = N``, 0 V before: :func:`famsim.signal.delayed_command`). The valve lag is part of the rig's state. Everything per sample
 runs in one compiled loop.
 """
 
@@ -22,7 +22,7 @@ from famsim.control.joint import (
 )
 from famsim.integrate import method as integration_method
 from famsim.rigs import antagonist as rig
-from famsim.signal import measure
+from famsim.signal import check_delay_samples, delayed_command, measure
 from famsim.simulate import steps_per_sample
 from famsim.trajectory import Trajectory, reference_at
 
@@ -49,13 +49,23 @@ ANGLE_RESOLUTION, ANGLE_NOISE, PRESSURE_RESOLUTION, PRESSURE_NOISE, DELAY_SAMPLE
 class JointSensors:
     """The joint stand's sensors: an encoder (``angle_resolution`` [rad], white noise of
     ``angle_noise`` [rad]), two pressure transducers (``pressure_resolution``,
-    ``pressure_noise`` [Pa]), and ``delay_samples`` (0 or 1) of computational delay."""
+    ``pressure_noise`` [Pa]), and ``delay_samples`` (0 to
+    :data:`famsim.signal.MAX_DELAY_SAMPLES`) of computational delay: the commands computed at
+    sample k act over sample k + N."""
 
     angle_resolution: float = 0.0
     angle_noise: float = 0.0
     pressure_resolution: float = 0.0
     pressure_noise: float = 0.0
     delay_samples: int = 0
+
+    def __post_init__(self) -> None:
+        try:
+            check_delay_samples(self.delay_samples, "`sensors.delay_samples`")
+        except ValueError as error:
+            from famsim.config import ConfigError
+
+            raise ConfigError(str(error)) from None
 
     def to_vector(self) -> np.ndarray:
         return np.array(
@@ -146,8 +156,9 @@ def run_joint_loop(
     sample_period = steps * dt
     settled = measure(z[0], sensors[ANGLE_RESOLUTION], sensors[ANGLE_NOISE], noise[0, 0])
     joint_controller_settle(coefficients, state, settled)
-    delayed = int(sensors[DELAY_SAMPLES]) == 1
-    pending_f, pending_e = 0.0, 0.0
+    delay = int(sensors[DELAY_SAMPLES])
+    history_f = np.zeros(max(delay, 1))  # each muscle's commands waiting out the delay
+    history_e = np.zeros(max(delay, 1))
     status = rig.check_state(z, p)
     if status != 0:
         return record[:0], status, 0, z
@@ -176,10 +187,8 @@ def run_joint_loop(
             exact,
             exact_states,
         )
-        applied_f, applied_e = flexor, extensor
-        if delayed:
-            applied_f, applied_e = pending_f, pending_e
-            pending_f, pending_e = flexor, extensor
+        applied_f = delayed_command(history_f, k, delay, flexor)
+        applied_e = delayed_command(history_e, k, delay, extensor)
         tension_f, tension_e = _tensions(z[0], z[1], z[2], z[3], p)
         out = record[k]
         out[TIME] = time
