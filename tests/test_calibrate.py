@@ -9,6 +9,7 @@ import pytest
 
 from famsim.calibrate import (
     ACTUATORS,
+    DELAY_KEY,
     FITTED,
     PARAMETERS,
     actuator_of,
@@ -54,9 +55,11 @@ def test_the_shipped_calibration_is_complete_and_within_bounds():
     for actuator, calibration in calibrations.items():
         assert calibration.fitted_on == ACTUATORS[actuator]
         assert calibration.command.startswith(f"famsim calibrate {ACTUATORS[actuator]}")
-        assert tuple(calibration.values) == FITTED[actuator]
+        assert tuple(calibration.values) == FITTED[actuator] + (DELAY_KEY,)
+        assert calibration.values[DELAY_KEY] == 1  # the files' one sample (docs/calibration.md 4.5)
         for key, value in calibration.values.items():
-            assert PARAMETERS[key].low <= value <= PARAMETERS[key].high
+            if key != DELAY_KEY:
+                assert PARAMETERS[key].low <= value <= PARAMETERS[key].high
     # its TOML round-trips
     text = "\n".join(c.to_toml() for c in calibrations.values())
     assert set(tomllib.loads(text)) == set(ACTUATORS)

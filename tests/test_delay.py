@@ -179,3 +179,64 @@ def test_a_calibrated_latency_reaches_the_stand_and_round_trips(tmp_path):
     path.write_text(calibration.to_toml().replace("delay_samples = 3", "delay_samples = 2.5"))
     with pytest.raises(ConfigError, match="delay_samples"):
         load_calibrations(path)
+
+
+def test_the_joint_loop_with_n_samples_of_delay_is_the_served_joint_stepped_from_python():
+    """The compiled joint loop's rings against the served joint rig driven by the joint law's
+    own step from Python, the wire's sample applied here and the rig's N - 1 by the rig: the
+    same commands (the law's of 3 samples before) and the same angle read."""
+    from famsim.experiments.joint import load_joint_experiment, run_one
+    from famsim.hardware.joint_run import JointStep
+    from famsim.hardware.serve import JointSetup
+    from famsim.rigs import joint_loop
+    from famsim.rigs.antagonist import resting_state
+
+    spec = load_joint_experiment("joint-pam")
+    spec = dataclasses.replace(spec, sensors=dataclasses.replace(spec.sensors, delay_samples=3))
+    law, trajectory, total = spec.laws[0], spec.trajectories[0], spec.pressure_sums[0]
+    simulated = run_one(spec, law, trajectory, total)
+    assert simulated.status == "success"
+    record = simulated.result.record
+    p = spec.rig.parameters(load_torque=trajectory.load_torque, load_time=trajectory.load_time)
+    rest = resting_state(p, trajectory.trajectory.initial_position, total)
+    settings = ServeSettings(
+        joint=JointSetup(p, spec.sensors, tuple(float(v) for v in rest)),
+        sample_period=spec.sample_period,
+        dt=spec.integrator_step,
+        method=spec.method,
+        seed=spec.noise_seed,
+        duration=trajectory.trajectory.duration,
+    )
+    rig = settings.rig()
+    step = JointStep(spec, law, law.gains.replace(pressure_sum=total))
+    reading = rig.reset(spec.noise_seed)
+    state = step.init(reading.position)
+    wire = (0.0, 0.0)  # the wire's sample: the answer to k acts from k + 1
+    computed, angles = [], []
+    for k in range(record.shape[0] - 1):
+        time = k * step.sample_period
+        angles.append(reading.position)
+        answer = step.step(
+            state,
+            time,
+            reading.position,
+            *reading.pressure,
+            reference_at(trajectory.trajectory.segments, time),
+        )
+        computed.append(answer)
+        reading = rig.step(wire)
+        wire = answer
+    computed = np.array(computed)
+    np.testing.assert_array_equal(angles, record[:-1, joint_loop.MEASURED_ANGLE])
+    np.testing.assert_array_equal(record[:-1, joint_loop.FLEXOR_COMMAND], _shifted(computed[:, 0], 3))
+    np.testing.assert_array_equal(record[:-1, joint_loop.EXTENSOR_COMMAND], _shifted(computed[:, 1], 3))
+    assert np.ptp(record[:, joint_loop.ANGLE]) > 0.5  # it moved [rad]
+
+
+def test_calibrate_refuses_a_bad_delay_in_one_line(tmp_path, capsys):
+    from famsim.cli import main
+
+    assert main(["calibrate", "ham-impedance", "--delay", "25", "--out", str(tmp_path / "out")]) == 2
+    error = capsys.readouterr().err.strip()
+    assert "--delay ('25')" in error and "\n" not in error and "Traceback" not in error
+    assert not (tmp_path / "out" / "stands.toml").exists()
