@@ -14,6 +14,7 @@ from famsim.closed_loop import simulate_closed_loop, with_valve_bandwidth
 from famsim.config import load_plant
 from famsim.control import Controller, Gains
 from famsim.lanes import lanes_refusal, simulate_lanes
+from famsim.params import FrictionModel, StiffnessModel
 from famsim.signal import EstimatorSettings, SensorSettings
 from famsim.simulate import Status
 from famsim.trajectory import transition
@@ -24,6 +25,11 @@ ESTIMATOR = EstimatorSettings(position_cutoff=300.0, derivative_cutoff=300.0)
 QSMC = Controller("qsmc", Gains(lam=40.0, eta=20.0, phi=0.05, kp=0.002), 1e-3, ESTIMATOR)
 MOVE = transition(8e-3, 12e-3, 0.5)
 STAND = SensorSettings(position_resolution=1e-6, position_noise=5e-6, pressure_noise=500.0, delay_samples=1)
+GUIDED_FULL = FULL.replace(
+    load=dataclasses.replace(
+        FULL.load, guide_friction=2.0, guide_breakaway=2.6, stribeck_velocity=2e-3, stick_velocity=5e-4
+    )
+)
 
 
 def _varied(plant, **factors):  # noqa: ANN001, ANN202 - a PlantParameters and its copy
@@ -35,12 +41,12 @@ def _varied(plant, **factors):  # noqa: ANN001, ANN202 - a PlantParameters and i
     return plant
 
 
-def _assert_same_runs(results, plants, controllers, sensors, seeds):  # noqa: ANN001
+def _assert_same_runs(results, plants, controllers, sensors, seeds, trajectory=MOVE):  # noqa: ANN001
     """Every lane is its single run: every column of every row, the status, the failure
     time and state, the message."""
     for index, result in enumerate(results):
         single = simulate_closed_loop(
-            plants[index], controllers[index], MOVE, sensors=sensors[index], dt=1e-4, seed=seeds[index]
+            plants[index], controllers[index], trajectory, sensors=sensors[index], dt=1e-4, seed=seeds[index]
         )
         np.testing.assert_array_equal(result.record, single.record, err_msg=f"run {index}")
         assert result.status == single.status, index
@@ -119,12 +125,16 @@ def test_the_refusal_names_unknown_fields_and_unsupported_models():
     assert lanes_refusal(FULL.compiled()) is None
     extended = namedtuple("Extended", (*mirror._fields, "new_term"))(*mirror, 1.0)
     assert "new_term is unknown" in lanes_refusal(extended)
-    ham = load_plant("ham-a12-full").compiled()
-    assert "fluid.kind" in lanes_refusal(ham) or "valve.model" in lanes_refusal(ham)
-    guided = FULL.replace(
-        load=dataclasses.replace(FULL.load, guide_friction=2.0, stick_velocity=5e-4)
-    ).compiled()
-    assert lanes_refusal(guided).startswith("plant field load.guide_friction = 2.0")
+    assert lanes_refusal(load_plant("ham-a12-full").compiled()) is None
+    assert lanes_refusal(GUIDED_FULL.compiled()) is None
+    own_ratio = FULL.replace(valve=dataclasses.replace(FULL.valve, critical_pressure_ratio=0.3)).compiled()
+    assert lanes_refusal(own_ratio).startswith("plant field valve.critical_pressure_ratio = 0.3")
+    piecewise = FULL.replace(
+        tube=dataclasses.replace(FULL.tube, model=StiffnessModel.PIECEWISE, extension_stiffness=1e4)
+    )
+    assert "tube.model = 2: the lanes have the linear and Mooney-Rivlin tubes only" in lanes_refusal(
+        piecewise.compiled()
+    )
 
 
 def test_the_lanes_passes_are_compiled_to_packed_simd_instructions():
@@ -142,7 +152,9 @@ def test_the_lanes_passes_are_compiled_to_packed_simd_instructions():
     calls = {
         lanes._geometry_and_chamber: (q, 1, z, t),
         lanes._tube_and_friction: (q, 1, 1, t),
-        lanes._acceleration: (q, t, k, 0),
+        lanes._acceleration: (q, 0, t, k, 0),
+        lanes._hydraulic_geometry_and_chamber: (q, 1, z, t),
+        lanes._pressure_rate: (q, 2, 1, t, k, 0),  # the servo valve with the flow effects
     }
     for function, arguments in calls.items():
         fresh = numba.njit(error_model="numpy", cache=False)(function.py_func)
@@ -150,3 +162,143 @@ def test_the_lanes_passes_are_compiled_to_packed_simd_instructions():
         assembly = "\n".join(fresh.inspect_asm().values())
         packed = re.findall(r"\bv(?:mul|add|sub|div)pd\s+[^\n]*%[yz]mm", assembly)
         assert len(packed) > 4, function.__name__
+
+
+# ---- the HAM stand, the stand's effects, Coulomb friction, a delay of N samples -------------
+
+HAM = with_valve_bandwidth(load_plant("ham-a12-full"), 100.0)
+HAM_LINEAR = with_valve_bandwidth(load_plant("ham-a12-linear"), 100.0)
+HAM_MOVE = transition(8e-3, 14e-3, 0.3)
+PID = Controller("pid", Gains(kp=2000.0, ki=100.0, kd=4.0, derivative_pole=100.0), 1e-3, ESTIMATOR)
+HAM_SMC = Controller("ham-smc", Gains(lam=60.0, eta=20.0, phi=0.05, kp=1.0), 1e-3, ESTIMATOR, model=HAM)
+
+
+def _lane_counts(monkeypatch) -> list[int]:  # noqa: ANN001
+    """The size of every batch ``famsim.lanes.run_batch`` runs from now on: that the runs
+    did go in lanes (a refused run would go singly, its own reference)."""
+    sizes: list[int] = []
+    run_batch = lanes.run_batch
+
+    def counting(runs, *arguments):  # noqa: ANN001, ANN002, ANN202
+        sizes.append(len(runs))
+        return run_batch(runs, *arguments)
+
+    monkeypatch.setattr(lanes, "run_batch", counting)
+    return sizes
+
+
+def _with(plant, **changes):  # noqa: ANN001, ANN202 - a PlantParameters and its copy
+    """``plant`` with fields replaced (``valve_flow_asymmetry=0.1``)."""
+    tables: dict[str, dict[str, object]] = {}
+    for name, value in changes.items():
+        table, field = name.split("_", 1)
+        tables.setdefault(table, {})[field] = value
+    return plant.replace(
+        **{table: dataclasses.replace(getattr(plant, table), **f) for table, f in tables.items()}
+    )
+
+
+def test_ham_lanes_are_their_single_runs(monkeypatch):  # noqa: ANN001
+    """The full HAM (Mooney-Rivlin tube with C3, seed friction, stretching braid, hydraulic
+    chamber with entrained air, servo valve with its laminar band) and the linear HAM (rigid
+    braid), under PID, the HAM SMC observing with the full model and qSMC, one lane with
+    air-free oil and one too light for RK4 at 0.1 ms (it fails mid-run)."""
+    plants = [
+        _varied(HAM, tube_c1=0.85, load_moving_mass=1.1),
+        HAM,
+        _with(_varied(HAM, friction_coefficient=1.2), fluid_air_fraction=0.0),
+        _varied(HAM, load_moving_mass=1e-4),
+        _varied(HAM_LINEAR, tube_stiffness=0.9),
+        HAM_LINEAR,
+        _varied(HAM, load_damping=1.1),
+    ]
+    ham_qsmc = dataclasses.replace(QSMC, gains=Gains(lam=40.0, eta=20.0, phi=0.05, kp=2.0))
+    controllers = [PID, HAM_SMC, PID, PID, PID, PID, ham_qsmc]
+    seeds = [1, 2, 3, 4, 5, 6, 7]
+    sensors = [STAND] * len(plants)
+    batched = _lane_counts(monkeypatch)
+    results = simulate_lanes(plants, controllers, HAM_MOVE, sensors=sensors, dt=1e-4, seeds=seeds)
+    assert sorted(batched) == [1, 1, 2, 3]  # by law and model: SMC, qSMC, PID on the linear and full HAM
+    _assert_same_runs(results, plants, controllers, sensors, seeds, HAM_MOVE)
+    assert [result.ok for result in results] == [True, True, True, False, True, True, True]
+    # both of the servo valve's branches are met: venting within its 1 MPa laminar band
+    # (P - P_t below it), filling turbulent (P_s - P above it)
+    pressure, command = results[0].pressure, results[0].command
+    assert command.min() < 0.0 < command.max()
+    assert pressure.max() < 1e6 < HAM.fluid.supply_pressure - pressure.max()
+    assert not np.array_equal(results[0].record, results[1].record)
+
+
+def test_the_stands_flow_effects_and_guide_friction_in_lanes_are_their_single_runs(monkeypatch):  # noqa: ANN001
+    """The valve's fill/vent asymmetry, the supply's droop and the stand's guide friction
+    (Stribeck and breakaway terms, its exp and tanh) on each valve (linear, orifice, servo),
+    each alone and together, and Coulomb friction on the full PAM: lanes with and without
+    them run in batches of their own, every run its single run."""
+    effects = {"valve_flow_asymmetry": -0.15, "valve_supply_droop": 0.05}
+    guide = {"load_guide_friction": 2.0, "load_guide_breakaway": 2.6, "load_stribeck_velocity": 2e-3}
+    stick = {"load_stick_velocity": 5e-4}
+    coulomb = _with(FULL, friction_model=FrictionModel.COULOMB, friction_coefficient=0.1)
+    plants = [
+        _with(LINEAR, **effects),
+        _with(LINEAR, **effects, **guide, **stick),
+        _with(FULL, valve_flow_asymmetry=0.1),
+        _with(FULL, valve_supply_droop=0.05, **guide, **stick),
+        _with(FULL, load_guide_friction=3.0, load_stick_velocity=5e-4),  # no breakaway above F_c
+        _with(coulomb, friction_smoothing_velocity=1e-3),
+        _with(HAM, **effects, load_guide_friction=4.0, load_guide_breakaway=5.2,
+              load_stribeck_velocity=2e-3, load_stick_velocity=2e-3),
+    ]  # fmt: skip
+    controllers = [QSMC] * 6 + [PID]
+    sensors = [dataclasses.replace(STAND, dac_resolution=0.01, valve_dead_band=0.2, valve_hysteresis=0.1)] * 7
+    seeds = list(range(21, 28))
+    trajectory = transition(8e-3, 12e-3, 0.3)
+    for plant in plants:
+        assert lanes_refusal(plant.compiled()) is None
+    batched = _lane_counts(monkeypatch)
+    results = simulate_lanes(plants, controllers, trajectory, sensors=sensors, dt=1e-4, seeds=seeds)
+    assert sum(batched) == len(plants)  # every run in lanes (batches by model codes)
+    _assert_same_runs(results, plants, controllers, sensors, seeds, trajectory)
+    assert all(result.ok for result in results)
+    plain = simulate_closed_loop(FULL, QSMC, trajectory, sensors=sensors[3], dt=1e-4, seed=seeds[3])
+    assert not np.array_equal(results[3].record, plain.record)  # the effects act
+
+
+def _delayed(sensors: SensorSettings, samples: int) -> SensorSettings:
+    """``sensors`` with a delay of ``samples`` samples, past SensorSettings' own check (0 or 1
+    until the single-run loop has N: issue 14's branch)."""
+    delayed = dataclasses.replace(sensors, delay_samples=0)
+    object.__setattr__(delayed, "delay_samples", samples)
+    return delayed
+
+
+def test_a_delay_of_n_samples_applies_each_command_n_samples_late(monkeypatch):  # noqa: ANN001
+    """On a stand whose valve passes no flow the plant cannot feel the command, so the law
+    computes the same commands whatever the delay: with a delay of N samples, the applied
+    command (and the valve lag driven by it) is the undelayed run's N samples later, 0
+    before; the plant's states are the same bits."""
+    blind = [
+        _with(LINEAR, valve_flow_gain=0.0),
+        _varied(_with(LINEAR, valve_flow_gain=0.0), load_moving_mass=1.2),
+    ]
+    trajectory = transition(8e-3, 12e-3, 0.05)
+    batched = _lane_counts(monkeypatch)
+    runs = {
+        delay: simulate_lanes(blind, QSMC, trajectory, sensors=_delayed(STAND, delay), dt=1e-4, seeds=[5, 6])
+        for delay in (0, 1, 2, 3)
+    }
+    assert batched == [2, 2, 2, 2]
+    from famsim.closed_loop import COMMAND, VALVE
+
+    for lane in range(2):
+        undelayed = runs[0][lane].record
+        assert np.count_nonzero(undelayed[:, COMMAND]) > 40  # the law acts
+        for delay in (1, 2, 3):
+            record = runs[delay][lane].record
+            others = [column for column in range(record.shape[1]) if column not in (COMMAND, VALVE)]
+            np.testing.assert_array_equal(record[:, others], undelayed[:, others])
+            np.testing.assert_array_equal(record[:delay, COMMAND], 0.0)
+            np.testing.assert_array_equal(record[delay:, COMMAND], undelayed[:-delay, COMMAND])
+            np.testing.assert_array_equal(record[:delay, VALVE], 0.0)
+            np.testing.assert_array_equal(record[delay:, VALVE], undelayed[:-delay, VALVE])
+    # one sample of delay is the single run's (the identity above then holds for N = 2, 3)
+    _assert_same_runs(runs[1], blind, [QSMC] * 2, [_delayed(STAND, 1)] * 2, [5, 6], trajectory)

@@ -116,14 +116,32 @@ LANES = 64
     GRAVITY_FORCE,
     CONTRACTION_STOP,
     LAG_DECAY,
-) = range(33)
-PREPARED_FIELDS = 33
+    BULK_MODULUS,
+    AIR_FRACTION,
+    AIR_ATMOSPHERIC,
+    LIQUID_FRACTION,
+    DENSITY,
+    TANK_PRESSURE,
+    LAMINAR_DROP,
+    LAMINAR_SLOPE,
+    SUPPLY_DROOP,
+    FILL_FACTOR,
+    VENT_FACTOR,
+    GUIDE_KINETIC,
+    GUIDE_BREAKAWAY,
+    BREAKAWAY_EXCESS,
+    STRIBECK_VELOCITY,
+    STICK_VELOCITY,
+    SMOOTHING_VELOCITY,
+) = range(50)
+PREPARED_FIELDS = 50
 
 # model codes (famsim.plant's)
 _LINEAR_TUBE, _MOONEY_RIVLIN = 0, 1
-_NO_FRICTION, _SEED_FRICTION = 0, 1
-_LINEAR_VALVE, _ORIFICE_VALVE = 0, 1
-(TUBE_CODE, FRICTION_CODE, BRAID_CODE, VALVE_CODE) = range(4)
+_NO_FRICTION, _SEED_FRICTION, _COULOMB_FRICTION = 0, 1, 2
+_PNEUMATIC, _HYDRAULIC = 0, 1
+_LINEAR_VALVE, _ORIFICE_VALVE, _SERVO_VALVE = 0, 1, 2
+(TUBE_CODE, FRICTION_CODE, BRAID_CODE, VALVE_CODE, FLUID_CODE, GUIDE_CODE, FLOW_EFFECTS_CODE) = range(7)
 
 _INVERSE_SQRT3 = 1.0 / math.sqrt(3.0)  # famsim.geometry's
 _CRITICAL_PRESSURE_RATIO = 0.528
@@ -159,6 +177,10 @@ _READ_FIELDS = frozenset(
         "fluid.polytropic_index",
         "fluid.gas_constant",
         "fluid.temperature",
+        "fluid.bulk_modulus",
+        "fluid.air_fraction",
+        "fluid.density",
+        "fluid.tank_pressure",
         "valve.model",
         "valve.max_command",
         "valve.flow_gain",
@@ -166,6 +188,14 @@ _READ_FIELDS = frozenset(
         "valve.area_gain",
         "valve.discharge_coefficient",
         "valve.lag_rate",
+        "valve.laminar_pressure_drop",
+        "valve.flow_asymmetry",
+        "valve.supply_droop",
+        "friction.smoothing_velocity",
+        "load.guide_friction",
+        "load.guide_breakaway",
+        "load.stribeck_velocity",
+        "load.stick_velocity",
         "load.moving_mass",
         "load.damping",
         "load.environment_stiffness",
@@ -179,12 +209,9 @@ _ZERO_FIELDS = {
     "tube.c20": "the tube's second-order (Yeoh) term",
     "mullins.r": "Mullins softening",
     "ends.model": "end effects",
-    "valve.flow_asymmetry": "the valve's fill/vent asymmetry",
-    "valve.supply_droop": "the supply's droop",
     "valve.critical_pressure_ratio": "the valve's own critical pressure ratio",
     "load.disturbance_times_count": "a scripted disturbance",
     "load.disturbance_tensions_count": "a scripted disturbance",
-    "load.guide_friction": "the stand's guide friction",
 }
 _UNREAD_FIELDS = frozenset(
     {
@@ -199,28 +226,22 @@ _UNREAD_FIELDS = frozenset(
         "load.disturbance_tensions",
         "tube.extension_stiffness",
         "tube.extension_damping",
-        "friction.smoothing_velocity",
-        "fluid.bulk_modulus",
-        "fluid.density",
-        "fluid.tank_pressure",
-        "fluid.air_fraction",
-        "valve.laminar_pressure_drop",
         "mullins.m",
         "mullins.beta",
         "mullins.prior_contraction",
         "ends.factor",
         "ends.deficit",
         "ends.decay",
-        "load.guide_breakaway",
-        "load.stribeck_velocity",
-        "load.stick_velocity",
     }
 )
 _SUPPORTED_CODES = {
     "tube.model": ((_LINEAR_TUBE, _MOONEY_RIVLIN), "the linear and Mooney-Rivlin tubes"),
-    "friction.model": ((_NO_FRICTION, _SEED_FRICTION), "no friction and the seed's friction"),
-    "fluid.kind": ((0,), "the pneumatic chamber"),
-    "valve.model": ((_LINEAR_VALVE, _ORIFICE_VALVE), "the linear and orifice valves"),
+    "friction.model": (
+        (_NO_FRICTION, _SEED_FRICTION, _COULOMB_FRICTION),
+        "no friction, the seed's and the Coulomb friction",
+    ),
+    "fluid.kind": ((_PNEUMATIC, _HYDRAULIC), "the pneumatic and hydraulic chambers"),
+    "valve.model": ((_LINEAR_VALVE, _ORIFICE_VALVE, _SERVO_VALVE), "the linear, orifice and servo valves"),
 }
 
 
@@ -243,13 +264,19 @@ def lanes_refusal(params) -> str | None:  # noqa: ANN001 - a compiled plant mirr
     return None
 
 
-def model_codes(params) -> tuple[int, int, int, int]:  # noqa: ANN001 - a compiled plant mirror
-    """``(tube, friction, braid deformation, valve)`` model codes: a batch shares them."""
+def model_codes(params) -> tuple[int, ...]:  # noqa: ANN001 - a compiled plant mirror
+    """``(tube, friction, braid deformation, valve, fluid, guide friction, flow effects)``
+    model codes (the last two 0 or 1: a guide friction; a valve asymmetry or supply droop):
+    a batch shares them, so that a pass carries no code for a term its batch does not have."""
+    valve = params.valve
     return (
         int(params.tube.model),
         int(params.friction.model),
         int(bool(params.braid.deformation)),
-        int(params.valve.model),
+        int(valve.model),
+        int(params.fluid.kind),
+        int(params.load.guide_friction > 0.0),
+        int(valve.flow_asymmetry != 0.0 or valve.supply_droop != 0.0),
     )
 
 
@@ -305,15 +332,53 @@ def prepare_lane(prepared: np.ndarray, lane: int, params, dt: float) -> None:  #
     column[CONTRACTION_STOP] = params.contraction_stop
     lag_rate = valve.lag_rate
     column[LAG_DECAY] = math.exp(-lag_rate * dt) if lag_rate > 0.0 else 0.0
+    # the hydraulic chamber (famsim.fluid.hydraulic.effective_bulk_modulus's parameter-only terms)
+    column[BULK_MODULUS] = fluid.bulk_modulus
+    column[AIR_FRACTION] = fluid.air_fraction
+    column[AIR_ATMOSPHERIC] = fluid.air_fraction * fluid.atmospheric_pressure
+    column[LIQUID_FRACTION] = 1.0 - fluid.air_fraction
+    # the servo valve (famsim.fluid.hydraulic.orifice_velocity's laminar slope, under numba's
+    # error model: a zero laminar band gives an infinite slope, which is then never taken)
+    column[DENSITY] = fluid.density
+    column[TANK_PRESSURE] = fluid.tank_pressure
+    column[LAMINAR_DROP] = valve.laminar_pressure_drop
+    with np.errstate(all="ignore"):
+        column[LAMINAR_SLOPE] = np.sqrt(np.divide(2.0, fluid.density * valve.laminar_pressure_drop))
+    # the stand's flow effects (famsim.fluid.supply): 1 +- a is exactly 1 without asymmetry
+    column[SUPPLY_DROOP] = valve.supply_droop
+    column[FILL_FACTOR] = 1.0 + valve.flow_asymmetry
+    column[VENT_FACTOR] = 1.0 - valve.flow_asymmetry
+    # the stand's guide friction (famsim.muscle.friction.guide_friction_force) and the Coulomb
+    # friction's smoothing velocity (famsim.muscle.friction.friction_force)
+    column[GUIDE_KINETIC] = load.guide_friction
+    column[GUIDE_BREAKAWAY] = load.guide_breakaway
+    column[BREAKAWAY_EXCESS] = load.guide_breakaway - load.guide_friction
+    column[STRIBECK_VELOCITY] = load.stribeck_velocity
+    column[STICK_VELOCITY] = load.stick_velocity
+    column[SMOOTHING_VELOCITY] = friction.smoothing_velocity
 
 
 # ---- the right-hand side over the lanes: famsim.plant.derivatives, pass by pass -------------
 # scratch rows
-(_COMMAND, _LENGTH, _BRAID, _DRIFT, _PER_FLOW, _ACTUATION, _TUBE, _FRICTION, _SCALE, _RATIO, _SEVENTH) = (
-    range(11)
-)
-_SX, _SV, _SP = 11, 12, 13
-_SCRATCH_ROWS = 14
+(
+    _COMMAND,
+    _LENGTH,
+    _BRAID,
+    _DRIFT,
+    _PER_FLOW,
+    _ACTUATION,
+    _TUBE,
+    _FRICTION,
+    _SCALE,
+    _RATIO,
+    _SEVENTH,
+    _FORCE,
+    _GUIDE,
+    _SUPPLY,
+    _FACTOR,
+) = range(15)
+_SX, _SV, _SP = 15, 16, 17
+_SCRATCH_ROWS = 18
 """Rows of the lanes' scratch array ``t`` [row, lane]: what one pass of the right-hand side
 hands the next, and the stage's state (``_SX``, ``_SV``, ``_SP``). The passes index these
 arrays directly: a view of an array costs numba a reference count at every pass."""
@@ -375,9 +440,74 @@ def _geometry_and_chamber(q, braid_deformation, z, t):
 
 
 @njit
+def _hydraulic_geometry_and_chamber(q, braid_deformation, z, t):
+    """:func:`_geometry_and_chamber` for the hydraulic chamber (famsim.plant.chamber_volume_at,
+    famsim.fluid.hydraulic.effective_bulk_modulus and chamber_pressure_coefficients): the
+    same geometry, the oil's bulk modulus instead of the gas law, its air-free branch a
+    select. (No helper function in the loops: a call left in a loop keeps it scalar.)"""
+    lanes = t.shape[1]
+    if braid_deformation:
+        for lane in range(lanes):
+            limit = q[MAX_COMMAND, lane]
+            pressure = t[_SP, lane]
+            length = q[RELAXED_LENGTH, lane] - t[_SX, lane]
+            braid0 = q[BRAID_LENGTH, lane]
+            stiffness = q[BRAID_STIFFNESS, lane]
+            denominator = 1.0 - braid0 * max(pressure, 0.0) * length / stiffness
+            braid = math.inf if denominator <= 0.0 else braid0 / denominator
+            per_area = q[PER_AREA, lane]
+            along_length = (braid * braid - 3.0 * length * length) * per_area
+            total = length * (braid * braid - length * length) * per_area + q[DEAD_VOLUME, lane]
+            loaded = not (pressure <= 0.0)
+            scale = braid * braid / stiffness
+            braid_per_pressure = scale * length if loaded else 0.0
+            braid_per_length = scale * pressure if loaded else 0.0
+            along_braid = braid * length / q[BRAID_VOLUME_DENOMINATOR, lane]
+            per_contraction = -(along_length + along_braid * braid_per_length)
+            per_pressure = along_braid * braid_per_pressure
+            liquid_modulus = q[BULK_MODULUS, lane]
+            absolute = max(pressure + q[ATMOSPHERIC_PRESSURE, lane], 1.0)
+            air = q[AIR_ATMOSPHERIC, lane] / absolute
+            liquid = q[LIQUID_FRACTION, lane]
+            mixed = liquid_modulus * (liquid + air) / (liquid + air * liquid_modulus / absolute)
+            modulus = liquid_modulus if q[AIR_FRACTION, lane] <= 0.0 else mixed
+            flow_scale = modulus / total / (1.0 + modulus * per_pressure / total)
+            t[_DRIFT, lane] = -flow_scale * per_contraction * t[_SV, lane]
+            t[_PER_FLOW, lane] = flow_scale
+            t[_ACTUATION, lane] = pressure * ((3.0 * length * length - braid * braid) * per_area)
+            t[_COMMAND, lane] = min(max(z[3, lane], -limit), limit)
+            t[_LENGTH, lane] = length
+            t[_BRAID, lane] = braid
+    else:
+        for lane in range(lanes):
+            limit = q[MAX_COMMAND, lane]
+            pressure = t[_SP, lane]
+            length = q[RELAXED_LENGTH, lane] - t[_SX, lane]
+            braid = q[BRAID_LENGTH, lane]
+            per_area = q[PER_AREA, lane]
+            along_length = (braid * braid - 3.0 * length * length) * per_area
+            total = length * (braid * braid - length * length) * per_area + q[DEAD_VOLUME, lane]
+            per_contraction = -along_length
+            liquid_modulus = q[BULK_MODULUS, lane]
+            absolute = max(pressure + q[ATMOSPHERIC_PRESSURE, lane], 1.0)
+            air = q[AIR_ATMOSPHERIC, lane] / absolute
+            liquid = q[LIQUID_FRACTION, lane]
+            mixed = liquid_modulus * (liquid + air) / (liquid + air * liquid_modulus / absolute)
+            modulus = liquid_modulus if q[AIR_FRACTION, lane] <= 0.0 else mixed
+            flow_scale = modulus / total / (1.0 + modulus * 0.0 / total)
+            t[_DRIFT, lane] = -flow_scale * per_contraction * t[_SV, lane]
+            t[_PER_FLOW, lane] = flow_scale
+            t[_ACTUATION, lane] = pressure * ((3.0 * length * length - braid * braid) * per_area)
+            t[_COMMAND, lane] = min(max(z[3, lane], -limit), limit)
+            t[_LENGTH, lane] = length
+            t[_BRAID, lane] = braid
+
+
+@njit
 def _tube_and_friction(q, tube_model, friction_model, t):
     """The tube's force (famsim.muscle.stiffness) and the braid's friction
-    (famsim.muscle.friction, the seed's form) for every lane."""
+    (famsim.muscle.friction: the seed's form, or Coulomb's with its tanh taken by the scalar
+    libm in a loop of its own) for every lane."""
     lanes = t.shape[1]
     if tube_model == _LINEAR_TUBE:
         for lane in range(lanes):
@@ -414,21 +544,62 @@ def _tube_and_friction(q, tube_model, friction_model, t):
             braid = t[_BRAID, lane]
             sliding = t[_SV, lane] * (1.0 + length / math.sqrt(braid * braid - length * length))
             t[_FRICTION, lane] = q[FRICTION_NORMAL, lane] * max(t[_SP, lane], 0.0) * sliding
+    elif friction_model == _COULOMB_FRICTION:
+        for lane in range(lanes):
+            length = t[_LENGTH, lane]
+            braid = t[_BRAID, lane]
+            sliding = t[_SV, lane] * (1.0 + length / math.sqrt(braid * braid - length * length))
+            t[_FRICTION, lane] = sliding / q[SMOOTHING_VELOCITY, lane]
+        for lane in range(lanes):
+            normal = q[FRICTION_NORMAL, lane] * max(t[_SP, lane], 0.0)
+            t[_FRICTION, lane] = normal * math.tanh(t[_FRICTION, lane])
     else:
         for lane in range(lanes):
             t[_FRICTION, lane] = 0.0
 
 
 @njit
-def _acceleration(q, t, k, s):
-    """The load's acceleration, held at zero against a stop (famsim.plant._stopped_acceleration)."""
-    for lane in range(t.shape[1]):
+def _acceleration(q, guided, t, k, s):
+    """The load's acceleration, held at zero against a stop (famsim.plant._stopped_acceleration);
+    with ``guided`` (every lane has a guide friction) the stand's guide friction
+    (famsim.muscle.friction.guide_friction_force) acts on the force first, its exp and tanh
+    taken by the scalar libm in a loop of its own."""
+    lanes = t.shape[1]
+    if not guided:
+        for lane in range(lanes):
+            contraction, velocity = t[_SX, lane], t[_SV, lane]
+            spring = q[ENVIRONMENT_STIFFNESS, lane] * (contraction - q[ENVIRONMENT_REST, lane])
+            external = q[GRAVITY_FORCE, lane] + (spring + 0.0)
+            force = (
+                t[_ACTUATION, lane]
+                - t[_TUBE, lane]
+                - q[DAMPING, lane] * velocity
+                - t[_FRICTION, lane]
+                - external
+            )
+            stop = q[CONTRACTION_STOP, lane]
+            resting = (contraction <= 0.0) & (velocity <= 0.0) & (force < 0.0)
+            stopped = (stop > 0.0) & (contraction >= stop) & (velocity >= 0.0) & (force > 0.0)
+            k[0, s, lane] = velocity
+            k[1, s, lane] = 0.0 if resting | stopped else force / q[MOVING_MASS, lane]
+        return
+    for lane in range(lanes):
         contraction, velocity = t[_SX, lane], t[_SV, lane]
         spring = q[ENVIRONMENT_STIFFNESS, lane] * (contraction - q[ENVIRONMENT_REST, lane])
         external = q[GRAVITY_FORCE, lane] + (spring + 0.0)
-        force = (
+        t[_FORCE, lane] = (
             t[_ACTUATION, lane] - t[_TUBE, lane] - q[DAMPING, lane] * velocity - t[_FRICTION, lane] - external
         )
+    for lane in range(lanes):
+        velocity = t[_SV, lane]
+        level = q[GUIDE_KINETIC, lane]
+        if q[GUIDE_BREAKAWAY, lane] > level:
+            ratio = velocity / q[STRIBECK_VELOCITY, lane]
+            level += q[BREAKAWAY_EXCESS, lane] * math.exp(-ratio * ratio)
+        t[_GUIDE, lane] = level * math.tanh(velocity / q[STICK_VELOCITY, lane])
+    for lane in range(lanes):
+        force = t[_FORCE, lane] - t[_GUIDE, lane]
+        contraction, velocity = t[_SX, lane], t[_SV, lane]
         stop = q[CONTRACTION_STOP, lane]
         resting = (contraction <= 0.0) & (velocity <= 0.0) & (force < 0.0)
         stopped = (stop > 0.0) & (contraction >= stop) & (velocity >= 0.0) & (force > 0.0)
@@ -437,25 +608,55 @@ def _acceleration(q, t, k, s):
 
 
 @njit
-def _pressure_rate(q, valve_model, t, k, s):
+def _pressure_rate(q, valve_model, flow_effects, t, k, s):
     """``Pd = drift + per_flow * valve gain * u`` for every lane (famsim.plant.valve_gain:
-    the linear valve, or the orifice valve in three passes, its logarithm and exponential in
-    the middle one by the scalar libm, lane by lane)."""
+    the linear valve; the orifice valve in three passes, its logarithm and exponential in
+    the middle one by the scalar libm, lane by lane; the servo valve with its laminar band).
+    With ``flow_effects`` (famsim.fluid.supply) a first pass gives each lane its drooped
+    supply and its side's asymmetry factor (exactly 1 without asymmetry)."""
     lanes = t.shape[1]
+    if flow_effects:
+        for lane in range(lanes):
+            command = t[_COMMAND, lane]
+            supply = q[SUPPLY_PRESSURE, lane]
+            droop = q[SUPPLY_DROOP, lane]
+            opening = abs(command) / q[MAX_COMMAND, lane]
+            drooped = supply * (1.0 - droop * min(max(opening, 0.0), 1.0))
+            t[_SUPPLY, lane] = drooped if droop != 0.0 else supply  # read on the filling side only
+            t[_FACTOR, lane] = q[FILL_FACTOR, lane] if command >= 0.0 else q[VENT_FACTOR, lane]
     if valve_model == _LINEAR_VALVE:
         for lane in range(lanes):
             command = t[_COMMAND, lane]
             pressure = t[_SP, lane]
-            margin = q[SUPPLY_PRESSURE, lane] - pressure if command >= 0.0 else pressure
+            supply = t[_SUPPLY, lane] if flow_effects else q[SUPPLY_PRESSURE, lane]
+            margin = supply - pressure if command >= 0.0 else pressure
             fraction = min(max(margin / q[LIMIT_BAND, lane], 0.0), 1.0)
-            gain = t[_PER_FLOW, lane] * (q[FLOW_GAIN, lane] * fraction)
+            valve = q[FLOW_GAIN, lane] * fraction
+            valve = valve * t[_FACTOR, lane] if flow_effects else valve
+            gain = t[_PER_FLOW, lane] * valve
+            k[2, s, lane] = t[_DRIFT, lane] + gain * command
+        return
+    if valve_model == _SERVO_VALVE:  # famsim.fluid.hydraulic.servo_valve_gain, orifice_velocity
+        for lane in range(lanes):
+            command = t[_COMMAND, lane]
+            pressure = t[_SP, lane]
+            supply = t[_SUPPLY, lane] if flow_effects else q[SUPPLY_PRESSURE, lane]
+            drop = supply - pressure if command >= 0.0 else pressure - q[TANK_PRESSURE, lane]
+            magnitude = abs(drop)
+            turbulent = math.copysign(math.sqrt(2.0 * magnitude / q[DENSITY, lane]), drop)
+            laminar = drop * q[LAMINAR_SLOPE, lane]
+            velocity = turbulent if magnitude >= q[LAMINAR_DROP, lane] else laminar
+            valve = q[VALVE_AREA, lane] * velocity
+            valve = valve * t[_FACTOR, lane] if flow_effects else valve
+            gain = t[_PER_FLOW, lane] * valve
             k[2, s, lane] = t[_DRIFT, lane] + gain * command
         return
     for lane in range(lanes):
         atmospheric = q[ATMOSPHERIC_PRESSURE, lane]
         chamber = t[_SP, lane] + atmospheric
         fill = t[_COMMAND, lane] >= 0.0
-        upstream = q[SUPPLY_PRESSURE, lane] + atmospheric if fill else chamber
+        supply = t[_SUPPLY, lane] if flow_effects else q[SUPPLY_PRESSURE, lane]
+        upstream = supply + atmospheric if fill else chamber
         downstream = chamber if fill else atmospheric
         reverse = downstream > upstream
         high = downstream if reverse else upstream
@@ -477,7 +678,9 @@ def _pressure_rate(q, valve_model, t, k, s):
         edge = scale * _EDGE_FLOW * (1.0 - ratio) / (1.0 - _SUBSONIC_LINEAR_RATIO)
         inner = subsonic if ratio <= _SUBSONIC_LINEAR_RATIO else edge
         flux = choked if ratio <= _CRITICAL_PRESSURE_RATIO else inner
-        gain = t[_PER_FLOW, lane] * (q[VALVE_AREA, lane] * flux)
+        valve = q[VALVE_AREA, lane] * flux
+        valve = valve * t[_FACTOR, lane] if flow_effects else valve
+        gain = t[_PER_FLOW, lane] * valve
         k[2, s, lane] = t[_DRIFT, lane] + gain * t[_COMMAND, lane]
 
 
@@ -522,13 +725,17 @@ def _rates(q, codes, z, t, k, s):
     not needed), the stage's state in ``t``'s rows ``_SX``, ``_SV``, ``_SP`` and the valve in
     ``z[3]``; the rates go to ``k[:, s]``."""
     if codes[TUBE_CODE] == _LINEAR_TUBE and codes[FRICTION_CODE] == _NO_FRICTION and not codes[BRAID_CODE]:
-        if codes[VALVE_CODE] == _LINEAR_VALVE:  # the seed's linear PAM: one pass, no intermediates
+        plain = codes[FLUID_CODE] == _PNEUMATIC and not codes[GUIDE_CODE] and not codes[FLOW_EFFECTS_CODE]
+        if plain and codes[VALVE_CODE] == _LINEAR_VALVE:  # the seed's linear PAM: one pass
             _linear_pam_rates(q, z, t, k, s)
             return
-    _geometry_and_chamber(q, codes[BRAID_CODE], z, t)
+    if codes[FLUID_CODE] == _HYDRAULIC:
+        _hydraulic_geometry_and_chamber(q, codes[BRAID_CODE], z, t)
+    else:
+        _geometry_and_chamber(q, codes[BRAID_CODE], z, t)
     _tube_and_friction(q, codes[TUBE_CODE], codes[FRICTION_CODE], t)
-    _acceleration(q, t, k, s)
-    _pressure_rate(q, codes[VALVE_CODE], t, k, s)
+    _acceleration(q, codes[GUIDE_CODE], t, k, s)
+    _pressure_rate(q, codes[VALVE_CODE], codes[FLOW_EFFECTS_CODE], t, k, s)
 
 
 @njit
@@ -722,7 +929,6 @@ def run_lanes(
     status = np.zeros(lanes, dtype=np.int64)
     failed_step = np.zeros(lanes, dtype=np.int64)
     states = np.zeros((lanes, CONTROLLER_STATE))
-    pending = np.zeros(lanes)
     commands = np.zeros(lanes)
     spool = np.zeros(lanes)
     t = np.zeros((_SCRATCH_ROWS, lanes))
@@ -733,7 +939,10 @@ def run_lanes(
     m = np.zeros((7, lanes))
     sample_period = steps * dt
     braid_deformation = codes[BRAID_CODE]
-    delayed = int(sensors[DELAY_SAMPLES]) == 1
+    # the command path's delay of N samples: lane i's command of sample k waits in
+    # delayed[k % N, i] until sample k + N applies it; before that the applied command is 0
+    delay = int(sensors[DELAY_SAMPLES])
+    delayed = np.zeros((max(delay, 1), lanes))
     dac = sensors[DAC_RESOLUTION]
     valve_dead_band = sensors[VALVE_DEAD_BAND]
     valve_hysteresis = sensors[VALVE_HYSTERESIS]
@@ -822,9 +1031,10 @@ def run_lanes(
             if dac > 0.0:
                 command = quantize(command, dac)
             applied = command
-            if delayed:
-                applied = pending[lane]
-                pending[lane] = command
+            if delay > 0:
+                slot = k_sample % delay
+                applied = delayed[slot, lane]
+                delayed[slot, lane] = command
             limit = q[MAX_COMMAND, lane]
             write_sample(
                 records[lane, k_sample], time, (x, z[1, lane], z[2, lane], z[3, lane]),
