@@ -8,7 +8,7 @@ sweeps do (the same documents, seeds and drawn fields), then times, alternating 
 round by round so that every row sees the same machine load:
 
 - **single runs, 1 thread**: ``simulate_closed_loop`` for each run in a plain loop (the peer);
-- **simulate_batch, 2 threads**: the same single runs on a thread pool (what sweeps do today);
+- **simulate_batch, 2 threads**: the same single runs on a thread pool (``lanes=False``: every run alone);
 - **lanes, width W, T threads**: ``famsim.lanes.simulate_lanes`` with batches of ``W`` runs
   per compiled call spread over ``T`` threads.
 
@@ -44,6 +44,15 @@ if str(HERE) not in sys.path:
 
 from bench_open_loop import load_average, machine, update_readme  # noqa: E402
 from bench_sweep import STAND_TARGETS, document  # noqa: E402
+
+
+def target_text(stand: str) -> str:
+    """The stand's issue-17 target as a phrase (the HAM stands have none)."""
+    target = STAND_TARGETS.get(stand)
+    return (
+        "no target" if target is None else f"target {target:g} s for {PROJECTED_RUNS} runs on {CORES} cores"
+    )
+
 
 BEGIN_MARK = "<!-- lanes results:begin (written by bench_lanes.py --update-readme) -->"
 END_MARK = "<!-- lanes results:end -->"
@@ -116,7 +125,7 @@ def many(function, case: dict, **options) -> list:  # noqa: ANN001 - simulate_ba
 def batch(case: dict, workers: int) -> list:
     from famsim.batch import simulate_batch
 
-    return many(simulate_batch, case, workers=workers)
+    return many(simulate_batch, case, workers=workers, lanes=False)
 
 
 def lanes(case: dict, width: int, workers: int) -> list:
@@ -185,7 +194,7 @@ def report(info: dict, runs: int, rounds: int, results: dict, load_end: str) -> 
         single_best = min(cpu for cpu, _ in times["single runs, 1 thread"]) / runs
         lines += [
             "",
-            f"**{stand} stand** (target {STAND_TARGETS[stand]:g} s for {PROJECTED_RUNS} runs on {CORES} cores; "
+            f"**{stand} stand** ({target_text(stand)}; "
             f"{result['completed']}/{runs} runs completed). Bit-identical to the single runs (every column, "
             "status, failure time and state): "
             + ", ".join(f"width {w}: {same}/{total}" for w, (same, total) in result["evidence"].items())

@@ -39,8 +39,9 @@ each in a fresh process (``PYTHONPATH`` on that tree's ``src``), so that before 
 meet the same machine in the same run.
 
 Run: ``.venv/bin/python benchmarks/bench_sweep.py [--runs 1000] [--rows loop,1,2,dask]
-[--stands linear,full] [--revision main] [--update-readme]`` (rows: ``loop,1,2,lanes1,lanes2,dask``). Not a test: pytest never
-collects it.
+[--stands linear,full,ham,ham-smc] [--revision main] [--update-readme]`` (rows: ``loop,1,2,lanes1,lanes2,dask``);
+``--robustness`` measures ``famsim reproduce``'s robustness sweeps instead, every run alone and in
+lanes. Not a test: pytest never collects it.
 """
 
 from __future__ import annotations
@@ -78,29 +79,33 @@ ROWS = {
 has lanes); the lanes rows run them in lock step (famsim.lanes, ``LANE_WIDTH`` as shipped)."""
 
 
+_FULL_FIELDS = ("tube.c1", "tube.c2", "tube.c3", "friction.coefficient", "load.moving_mass")
 STANDS = {
-    "full": (
-        "pam-case-study-1",
-        ("tube.c1", "tube.c2", "tube.c3", "friction.coefficient", "load.moving_mass"),
-    ),
+    "full": ("pam-case-study-1", _FULL_FIELDS, "qsmc", "square"),
     "linear": (
         str(HERE / "pam-qsmc-linear-stand.toml"),
         ("tube.stiffness", "load.moving_mass", "load.damping"),
+        "qsmc",
+        "square",
     ),
+    "ham": ("ham-position", _FULL_FIELDS, "pid", "square-22"),
+    "ham-smc": ("ham-position", _FULL_FIELDS, "smc", "square-22"),
 }
-"""The experiment's own stand (the full PAM model) and the linear PAM stand of the closed-loop
-benchmark's PAM qSMC case, each with the fields its model has drawn within +-20 %."""
+"""``(experiment, fields drawn within +-20 %, law, trajectory)`` of each stand: the PAM
+experiment's own stand (the full PAM model) and the linear PAM stand of the closed-loop
+benchmark's PAM qSMC case under qSMC; the HAM position experiment's full HAM stand under its
+PID and its model-based HAM SMC (the HAM stands' lanes: issue 17 part 2, second half)."""
 
 
 def document(runs: int, stand: str) -> dict:
-    experiment, fields = STANDS[stand]
+    experiment, fields, law, trajectory = STANDS[stand]
     vary = [{"field": f"plant.{field}", "relative": 0.2} for field in fields]
     return {
         "sweep": {
-            "name": f"bench-pam-qsmc-{stand}",
+            "name": f"bench-{law}-{stand}",
             "experiment": experiment,
-            "trajectory": "square",
-            "laws": ["qsmc"],
+            "trajectory": trajectory,
+            "laws": [law],
             "gains": "tuning-start",
             "samples": runs,
             "seed": 1,
@@ -200,6 +205,7 @@ def sweep_seconds(
                 spec, folder, workers=workers, scheduler=scheduler, figures=False, progress=False
             )
             completed = sum(row["status"] == "success" for row in outcome.rows)
+            sweep_seconds.last_runs = len(outcome.rows)  # type: ignore[attr-defined]
             return outcome.elapsed, completed, time.process_time() - started_cpu
     finally:
         if shipped is not None:
@@ -252,6 +258,58 @@ def bench_stand(stand: str, runs: int, distributed, chosen: list[str]) -> tuple[
     return rows, first, cluster_start
 
 
+def bench_robustness(workers: int = 2) -> list[tuple[str, int, float, float, float, float, int]]:
+    """``famsim reproduce``'s robustness sweeps (the built-in sweeps of ``famsim.sweep``'s
+    data, every experiment's), each run with its laws' tuning-start gains (the tuned gains
+    are what reproduce hands them; the cost per run is alike) every run alone and then in
+    lanes, on ``workers`` threads: ``(sweep, runs, seconds alone, CPU seconds alone, seconds
+    in lanes, CPU seconds in lanes, runs that went in lanes)`` per sweep."""
+    import dataclasses
+
+    from famsim import lanes
+    from famsim.sweep.spec import builtin_sweeps, load_sweep
+
+    laned = [0]
+    run_batch = lanes.run_batch
+
+    def counting(runs, *arguments):  # noqa: ANN001, ANN002, ANN202
+        laned[0] += len(runs)
+        return run_batch(runs, *arguments)
+
+    lanes.run_batch = counting
+    rows = []
+    for name in builtin_sweeps():
+        spec = dataclasses.replace(load_sweep(name), gain_source="tuning-start")
+        alone, alone_cpu = sweep_seconds(spec, workers=workers, lanes=False)[::2]
+        laned[0] = 0
+        together, together_cpu = sweep_seconds(spec, workers=workers, lanes=True)[::2]
+        runs = sweep_seconds.last_runs  # type: ignore[attr-defined]
+        rows.append((name, runs, alone, alone_cpu, together, together_cpu, laned[0]))
+        print(f"{name}: done", file=sys.stderr, flush=True)
+    lanes.run_batch = run_batch
+    return rows
+
+
+def report_robustness(info: dict, rows: list) -> str:
+    lines = [
+        f"{info['date']}. famsim {info['revision']}, source digest {info['digest']}; load average at the start "
+        f"{info['load_start']}, at the end {info['load_end']}. `famsim reproduce`'s robustness sweeps, tuning-start "
+        "gains, 2 threads, each sweep every run alone, then in lanes (after a warm-up of both):",
+        "",
+        "| sweep | runs | alone: seconds | alone: CPU seconds | lanes: seconds | lanes: CPU seconds | runs in lanes |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for name, runs, alone, alone_cpu, together, together_cpu, laned in rows:
+        lines.append(
+            f"| {name} | {runs} | {alone:.1f} | {alone_cpu:.1f} | {together:.1f} | {together_cpu:.1f} | {laned} |"
+        )
+    totals = [sum(row[index] for row in rows) for index in (1, 2, 3, 4, 5, 6)]
+    lines.append(
+        f"| all | {totals[0]} | {totals[1]:.1f} | {totals[2]:.1f} | {totals[3]:.1f} | {totals[4]:.1f} | {totals[5]} |"
+    )
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument(
@@ -274,9 +332,22 @@ def main(argv: list[str] | None = None) -> None:
         "--update-readme", action="store_true", help="rewrite the sweep section of benchmarks/README.md"
     )
     parser.add_argument(
+        "--robustness",
+        action="store_true",
+        help="instead: famsim reproduce's robustness sweeps, every run alone and in lanes (2 threads)",
+    )
+    parser.add_argument(
         "--json", action="store_true", help=argparse.SUPPRESS
     )  # one tree's rows, for --revision
     args = parser.parse_args(argv)
+    if args.robustness:
+        info = machine()
+        info["digest"] = source_digest()
+        rows = bench_robustness()  # the first sweeps' compilation: warm the cache before timing
+        rows = bench_robustness()
+        info["load_end"] = load_average()
+        print(report_robustness(info, rows))
+        return
     chosen = args.rows.split(",")
     stands = args.stands.split(",")
 
@@ -407,6 +478,12 @@ STAND_TEXT = {
     "moving mass and damping drawn within +-20 %)",
     "full": "the experiment's own full PAM stand (`pam-case-study-1`: `pam-23mm-full`, Mooney-Rivlin tube with C3, "
     "friction, braid deformation, ISO 6358 valve; C1, C2, C3, friction and moving mass drawn within +-20 %)",
+    "ham": "the HAM position experiment's full HAM stand (`ham-position`: `ham-a12-full`, Mooney-Rivlin tube with "
+    "C3, friction, braid deformation, hydraulic chamber with entrained air, servo valve with its laminar band, "
+    "100 Hz; C1, C2, C3, friction and moving mass drawn within +-20 %) under PID (its tuning start) on the 20 s "
+    "square-22",
+    "ham-smc": "the same full HAM stand under the model-based HAM SMC (6.51, observing with the full HAM model; "
+    "its tuning start) on the 20 s square-22",
 }
 
 
@@ -416,8 +493,8 @@ def report(info: dict, runs: int, results: dict) -> str:
         f"numba {info['numba']}; famsim {info['revision']}, source digest {info['digest']}; "
         f"load average at the start {info['load_start']}, at the end {info['load_end']}.",
         "",
-        f"{runs} Monte Carlo runs of qSMC on the square trajectory (20 s each at 1 kHz control and 10 kHz RK4, "
-        "encoder, pressure noise, one sample of delay, 100 Hz valve), on two stands.",
+        f"{runs} Monte Carlo runs of each stand's law on a square-like trajectory (20 s each at 1 kHz control and "
+        "10 kHz RK4, encoder, pressure noise, one sample of delay, 100 Hz valve).",
     ]
     for stand, (rows, first, cluster_start) in results.items():
         loop = rows.get(ROWS["loop"], (float("nan"),))[0]
@@ -441,7 +518,8 @@ def report(info: dict, runs: int, results: dict) -> str:
         scaled = best * TARGET_RUNS / runs
         measured = "" if runs == TARGET_RUNS else f" (scaled from {runs} runs)"
         lines.append("")
-        for target, issue in ((TARGET_SECONDS, "issue 5"), (STAND_TARGETS[stand], "issue 17")):
+        targets = ((TARGET_SECONDS, "issue 5"), (STAND_TARGETS.get(stand), "issue 17"))
+        for target, issue in [(target, issue) for target, issue in targets if target is not None]:
             verdict = "met" if scaled <= target else "not met"
             lines.append(
                 f"Target ({issue}): {TARGET_RUNS} runs in at most {target:g} s. Fastest here: {scaled:.1f} s "

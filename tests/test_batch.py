@@ -29,10 +29,13 @@ def _softer(factor: float):
     return PLANT.replace(tube=dataclasses.replace(PLANT.tube, stiffness=PLANT.tube.stiffness * factor))
 
 
-def test_a_batch_equals_its_single_runs_bit_for_bit():
+@pytest.mark.parametrize("lanes", [True, False])
+def test_a_batch_equals_its_single_runs_bit_for_bit(lanes):  # noqa: ANN001
     plants = [_softer(f) for f in (0.8, 1.0, 1.2, 0.9)]
     seeds = [3, 4, 5, 6]
-    batch = simulate_batch(plants, CONTROLLER, MOVE, sensors=NOISY, dt=1e-4, seeds=seeds, workers=2)
+    batch = simulate_batch(
+        plants, CONTROLLER, MOVE, sensors=NOISY, dt=1e-4, seeds=seeds, workers=2, lanes=lanes
+    )
     for plant, seed, result in zip(plants, seeds, batch):
         single = simulate_closed_loop(plant, CONTROLLER, MOVE, sensors=NOISY, dt=1e-4, seed=seed)
         np.testing.assert_array_equal(result.record, single.record)
@@ -63,3 +66,44 @@ def test_mismatched_lengths_are_refused():
         simulate_batch([PLANT, PLANT], CONTROLLER, MOVE, sensors=NOISY, dt=1e-4, seeds=[1, 2, 3])
     with pytest.raises(ValueError, match="at least one seed"):
         simulate_batch(PLANT, CONTROLLER, MOVE, sensors=NOISY, dt=1e-4, seeds=[])
+
+
+def test_a_batch_runs_in_lanes_what_fits_them_and_the_rest_alone(monkeypatch):  # noqa: ANN001
+    """Runs of one law go in lanes, split over the two threads (two batches of two); a run the
+    lanes refuse (the exact-state estimator) goes alone; every result is its single run's and
+    is reported once, from the thread that ran it."""
+    import threading
+
+    from famsim import lanes
+
+    sizes = []
+    run_batch = lanes.run_batch
+
+    def counting(runs, *arguments):  # noqa: ANN001, ANN002, ANN202
+        sizes.append(len(runs))
+        return run_batch(runs, *arguments)
+
+    monkeypatch.setattr(lanes, "run_batch", counting)
+    exact = dataclasses.replace(CONTROLLER, estimator=EstimatorSettings(exact=True))
+    plants = [_softer(f) for f in (0.8, 1.0, 1.2, 0.9, 1.1)]
+    controllers = [CONTROLLER, CONTROLLER, exact, CONTROLLER, CONTROLLER]
+    seeds = [3, 4, 5, 6, 7]
+    reported = []
+    batch = simulate_batch(
+        plants,
+        controllers,
+        MOVE,
+        sensors=NOISY,
+        dt=1e-4,
+        seeds=seeds,
+        workers=2,
+        on_result=lambda index, result: reported.append((index, threading.current_thread().name, result)),
+    )
+    assert sizes == [2, 2]
+    assert sorted(index for index, _, _ in reported) == [0, 1, 2, 3, 4]
+    assert all(name != threading.main_thread().name for _, name, _ in reported)
+    assert all(result is batch[index] for index, _, result in reported)
+    for plant, controller, seed, result in zip(plants, controllers, seeds, batch):
+        single = simulate_closed_loop(plant, controller, MOVE, sensors=NOISY, dt=1e-4, seed=seed)
+        np.testing.assert_array_equal(result.record, single.record)
+        assert result.status == single.status

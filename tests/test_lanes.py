@@ -17,6 +17,7 @@ from famsim.lanes import lanes_refusal, simulate_lanes
 from famsim.params import FrictionModel, StiffnessModel
 from famsim.signal import EstimatorSettings, SensorSettings
 from famsim.simulate import Status
+from famsim.stand import realistic_stand
 from famsim.trajectory import transition
 
 LINEAR = with_valve_bandwidth(load_plant("pam-23mm-linear"), 100.0)
@@ -127,8 +128,6 @@ def test_the_refusal_names_unknown_fields_and_unsupported_models():
     assert "new_term is unknown" in lanes_refusal(extended)
     assert lanes_refusal(load_plant("ham-a12-full").compiled()) is None
     assert lanes_refusal(GUIDED_FULL.compiled()) is None
-    own_ratio = FULL.replace(valve=dataclasses.replace(FULL.valve, critical_pressure_ratio=0.3)).compiled()
-    assert lanes_refusal(own_ratio).startswith("plant field valve.critical_pressure_ratio = 0.3")
     piecewise = FULL.replace(
         tube=dataclasses.replace(FULL.tube, model=StiffnessModel.PIECEWISE, extension_stiffness=1e4)
     )
@@ -232,12 +231,17 @@ def test_ham_lanes_are_their_single_runs(monkeypatch):  # noqa: ANN001
 def test_the_stands_flow_effects_and_guide_friction_in_lanes_are_their_single_runs(monkeypatch):  # noqa: ANN001
     """The valve's fill/vent asymmetry, the supply's droop and the stand's guide friction
     (Stribeck and breakaway terms, its exp and tanh) on each valve (linear, orifice, servo),
-    each alone and together, and Coulomb friction on the full PAM: lanes with and without
-    them run in batches of their own, every run its single run."""
+    each alone and together, an orifice valve's own critical pressure ratio, Coulomb friction
+    on the full PAM, and the realistic stand (famsim.stand.realistic_stand) but for its
+    timing jitter (which the lanes refuse): lanes with and without them run in batches of
+    their own, every run its single run."""
     effects = {"valve_flow_asymmetry": -0.15, "valve_supply_droop": 0.05}
     guide = {"load_guide_friction": 2.0, "load_guide_breakaway": 2.6, "load_stribeck_velocity": 2e-3}
     stick = {"load_stick_velocity": 5e-4}
     coulomb = _with(FULL, friction_model=FrictionModel.COULOMB, friction_coefficient=0.1)
+    realistic, realistic_sensors = realistic_stand(GUIDED_FULL, STAND)
+    realistic_sensors = dataclasses.replace(realistic_sensors, timing_jitter=0.0)
+    assert realistic.valve.critical_pressure_ratio > 0.0 and realistic.valve.supply_droop > 0.0
     plants = [
         _with(LINEAR, **effects),
         _with(LINEAR, **effects, **guide, **stick),
@@ -245,12 +249,15 @@ def test_the_stands_flow_effects_and_guide_friction_in_lanes_are_their_single_ru
         _with(FULL, valve_supply_droop=0.05, **guide, **stick),
         _with(FULL, load_guide_friction=3.0, load_stick_velocity=5e-4),  # no breakaway above F_c
         _with(coulomb, friction_smoothing_velocity=1e-3),
+        _with(FULL, valve_critical_pressure_ratio=0.3),
+        realistic,
         _with(HAM, **effects, load_guide_friction=4.0, load_guide_breakaway=5.2,
               load_stribeck_velocity=2e-3, load_stick_velocity=2e-3),
     ]  # fmt: skip
-    controllers = [QSMC] * 6 + [PID]
-    sensors = [dataclasses.replace(STAND, dac_resolution=0.01, valve_dead_band=0.2, valve_hysteresis=0.1)] * 7
-    seeds = list(range(21, 28))
+    controllers = [QSMC] * 8 + [PID]
+    shaped = dataclasses.replace(STAND, dac_resolution=0.01, valve_dead_band=0.2, valve_hysteresis=0.1)
+    sensors = [shaped] * 7 + [realistic_sensors, shaped]
+    seeds = list(range(21, 30))
     trajectory = transition(8e-3, 12e-3, 0.3)
     for plant in plants:
         assert lanes_refusal(plant.compiled()) is None
@@ -302,3 +309,45 @@ def test_a_delay_of_n_samples_applies_each_command_n_samples_late(monkeypatch): 
             np.testing.assert_array_equal(record[delay:, VALVE], undelayed[:-delay, VALVE])
     # one sample of delay is the single run's (the identity above then holds for N = 2, 3)
     _assert_same_runs(runs[1], blind, [QSMC] * 2, [_delayed(STAND, 1)] * 2, [5, 6], trajectory)
+
+
+def test_the_right_hand_side_in_lanes_is_famsims_at_every_branch():
+    """The lanes' right-hand side against famsim.plant.derivatives at states chosen to meet
+    every branch of every model (the stops, each valve's sides, its subsonic edge within
+    0.5 % of equalisation, reverse flow, the servo valve's laminar band on both sides,
+    saturated commands), one state a lane: the same bits. Pressures [Pa gauge]: the PAM's
+    supply is 620 kPa (the linear valve's limit band 10 kPa), the HAM's 7 MPa (laminar below
+    a 1 MPa drop)."""
+    import itertools
+
+    from famsim import plant as plant_model
+
+    effects = {"valve_flow_asymmetry": 0.1, "valve_supply_droop": 0.05}
+    guide = {"load_guide_friction": 2.0, "load_guide_breakaway": 2.6, "load_stribeck_velocity": 2e-3}
+    stands = [
+        (LINEAR, (5e3, 2e5, 6.15e5, 6.3e5)),
+        (_with(LINEAR, **effects, **guide, load_stick_velocity=5e-4), (5e3, 2e5, 6.15e5)),
+        (FULL, (1e2, 3e5, 6.2e5 - 1e2, 6.3e5)),
+        (_with(FULL, valve_critical_pressure_ratio=0.3, **effects), (1e2, 3e5, 6.2e5 - 1e2, 6.3e5)),
+        (_with(FULL, friction_model=FrictionModel.COULOMB, friction_smoothing_velocity=1e-3), (1e2, 3e5)),
+        (HAM, (-1e3, 5e5, 3e6, 6.5e6, 7.2e6, 8.5e6)),
+        (_with(HAM_LINEAR, fluid_air_fraction=0.0, **effects), (5e5, 3e6, 6.5e6, 7.2e6, 8.5e6)),
+    ]
+    for stand, pressures in stands:
+        params = stand.compiled()
+        states = list(
+            itertools.product(
+                (0.0, 5e-3, 2e-2), (-0.05, -1e-3, 0.0, 2e-4, 0.05), pressures, (-12.0, -4.0, 0.0, 3.0, 12.0)
+            )
+        )
+        width = len(states)
+        q = np.empty((lanes.PREPARED_FIELDS, width))
+        for lane in range(width):
+            lanes.prepare_lane(q, lane, params, 1e-4)
+        z, t, k = np.zeros((4, width)), np.zeros((lanes._SCRATCH_ROWS, width)), np.zeros((3, 4, width))
+        for lane, (x, v, p, u) in enumerate(states):
+            t[lanes._SX, lane], t[lanes._SV, lane], t[lanes._SP, lane], z[3, lane] = x, v, p, u
+        lanes._rates(q, np.array(lanes.model_codes(params), dtype=np.int64), z, t, k, 0)
+        for lane, (x, v, p, u) in enumerate(states):
+            expected = plant_model.derivatives(0.0, x, v, p, u, params)
+            np.testing.assert_array_equal(k[:, 0, lane], expected, err_msg=f"{stand.tube.model} {x, v, p, u}")

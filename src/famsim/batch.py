@@ -1,9 +1,11 @@
 """Many closed-loop runs at once: parameter sets and seeds of one closed loop, in parallel.
 
-Every run goes through :func:`famsim.closed_loop.simulate_closed_loop`, whose compiled loop
-releases the GIL, so threads run them side by side on the machine's cores and each result
-is the very result of the single run (a test holds them equal to the last bit). The batch
-is the unit issue 5's sweeps build on.
+The runs that fit them go in lanes (:func:`famsim.lanes.simulate_lanes`: runs of one law
+and model combination in lock step, SIMD across runs), the others (a model term or estimator
+the lanes do not have) through :func:`famsim.closed_loop.simulate_closed_loop`, a run a job;
+the compiled loops release the GIL, so threads run the jobs side by side on the machine's
+cores. Each result is the very result of the single run (tests hold them equal to the last
+bit). The batch is the unit issue 5's sweeps build on.
 """
 
 from __future__ import annotations
@@ -44,13 +46,16 @@ def simulate_batch(
     method: str = "rk4",
     workers: int | None = None,
     on_result: Callable[[int, ClosedLoopResult], None] | None = None,
+    lanes: bool = True,
 ) -> list[ClosedLoopResult]:
     """Run ``len(seeds)`` closed loops, run ``i`` with ``plants[i]``, ``controllers[i]``,
     ``sensors[i]`` and ``seeds[i]`` (a single plant, controller or sensor set is shared).
 
     Each plant carries its valve's lag (``valve.bandwidth``). ``workers``: threads (default: the machine's cores). ``on_result(i, result)`` is called
-    as each run finishes, from a worker thread. Results come back in run order; a run that
-    fails is a result with its status, like a single run's.
+    as each run finishes, from a worker thread (the runs of one batch of lanes finish
+    together). ``lanes`` False runs every run alone (the same results, more time). Results
+    come back in run order; a run that fails is a result with its status, like a single
+    run's.
     """
     count = len(seeds)
     if count == 0:
@@ -61,6 +66,20 @@ def simulate_batch(
     threads = workers or os.cpu_count() or 1
     if threads < 1:
         raise ValueError(f"workers must be at least 1 (got {workers})")
+    if lanes:
+        from famsim.lanes import simulate_lanes
+
+        return simulate_lanes(
+            plant_list,
+            controller_list,
+            trajectory,
+            sensors=sensor_list,
+            dt=dt,
+            seeds=seeds,
+            method=method,
+            workers=threads,
+            on_result=on_result,
+        )
 
     def run(index: int) -> ClosedLoopResult:
         result = simulate_closed_loop(

@@ -14,11 +14,19 @@ part 1's specialisation per model combination, here per pass). The per-sample wo
 the estimator's filters and the law: famsim's own :func:`controller_step`, the command path)
 stays scalar, lane by lane.
 
+The models the lanes have: the pneumatic and the hydraulic chamber (the oil's entrained air
+included); the linear, orifice (with or without its own critical pressure ratio) and servo
+valves (the laminar band included); the linear and Mooney-Rivlin tubes with C3; no friction,
+the seed's and Coulomb's; the rigid and the stretching braid; the stand's flow effects (the
+valve's fill/vent asymmetry, the supply's droop) and its guide friction; the command path
+(a delay of N samples, DAC step, dead band, hysteresis).
+
 Every lane's record, status, failure step and state are bit-identical to
 :func:`famsim.closed_loop.simulate_closed_loop`'s for the same run: the same expressions in
-the same order (no fastmath), the orifice valve's logarithm and exponential taken by the
-scalar libm lane by lane between two vectorised passes (vector forms of them round
-differently; see benchmarks/README.md). A plant this module does not implement is refused
+the same order (no fastmath), the transcendental functions (the orifice valve's logarithm
+and exponential, the guide friction's exponential and tanh, Coulomb's tanh) taken by the
+scalar libm lane by lane in loops of their own between vectorised passes (vector forms of
+them round differently; see benchmarks/README.md). A plant this module does not implement is refused
 by :func:`lanes_refusal` field by field (an unknown field is refused too, so that a model
 term added to famsim later cannot be silently left out); :func:`simulate_lanes` runs refused
 or unfitting runs singly.
@@ -27,7 +35,7 @@ or unfitting runs singly.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -133,14 +141,18 @@ LANES = 64
     STRIBECK_VELOCITY,
     STICK_VELOCITY,
     SMOOTHING_VELOCITY,
-) = range(50)
-PREPARED_FIELDS = 50
+    CRITICAL_RATIO,
+    ONE_MINUS_CRITICAL,
+    EDGE_SHAPE,
+) = range(53)
+PREPARED_FIELDS = 53
 
 # model codes (famsim.plant's)
 _LINEAR_TUBE, _MOONEY_RIVLIN = 0, 1
 _NO_FRICTION, _SEED_FRICTION, _COULOMB_FRICTION = 0, 1, 2
 _PNEUMATIC, _HYDRAULIC = 0, 1
 _LINEAR_VALVE, _ORIFICE_VALVE, _SERVO_VALVE = 0, 1, 2
+_OWN_RATIO_VALVE = 3  # the lanes' own code: an orifice valve with its own critical pressure ratio
 (TUBE_CODE, FRICTION_CODE, BRAID_CODE, VALVE_CODE, FLUID_CODE, GUIDE_CODE, FLOW_EFFECTS_CODE) = range(7)
 
 _INVERSE_SQRT3 = 1.0 / math.sqrt(3.0)  # famsim.geometry's
@@ -191,6 +203,7 @@ _READ_FIELDS = frozenset(
         "valve.laminar_pressure_drop",
         "valve.flow_asymmetry",
         "valve.supply_droop",
+        "valve.critical_pressure_ratio",
         "friction.smoothing_velocity",
         "load.guide_friction",
         "load.guide_breakaway",
@@ -209,7 +222,6 @@ _ZERO_FIELDS = {
     "tube.c20": "the tube's second-order (Yeoh) term",
     "mullins.r": "Mullins softening",
     "ends.model": "end effects",
-    "valve.critical_pressure_ratio": "the valve's own critical pressure ratio",
     "load.disturbance_times_count": "a scripted disturbance",
     "load.disturbance_tensions_count": "a scripted disturbance",
 }
@@ -266,14 +278,17 @@ def lanes_refusal(params) -> str | None:  # noqa: ANN001 - a compiled plant mirr
 
 def model_codes(params) -> tuple[int, ...]:  # noqa: ANN001 - a compiled plant mirror
     """``(tube, friction, braid deformation, valve, fluid, guide friction, flow effects)``
-    model codes (the last two 0 or 1: a guide friction; a valve asymmetry or supply droop):
+    model codes (the valve's 3 for an orifice valve with its own critical pressure ratio; the
+    last two 0 or 1: a guide friction; a valve asymmetry or supply droop):
     a batch shares them, so that a pass carries no code for a term its batch does not have."""
     valve = params.valve
     return (
         int(params.tube.model),
         int(params.friction.model),
         int(bool(params.braid.deformation)),
-        int(valve.model),
+        _OWN_RATIO_VALVE
+        if int(valve.model) == _ORIFICE_VALVE and valve.critical_pressure_ratio > 0.0
+        else int(valve.model),
         int(params.fluid.kind),
         int(params.load.guide_friction > 0.0),
         int(valve.flow_asymmetry != 0.0 or valve.supply_droop != 0.0),
@@ -356,6 +371,14 @@ def prepare_lane(prepared: np.ndarray, lane: int, params, dt: float) -> None:  #
     column[STRIBECK_VELOCITY] = load.stribeck_velocity
     column[STICK_VELOCITY] = load.stick_velocity
     column[SMOOTHING_VELOCITY] = friction.smoothing_velocity
+    # an orifice valve's own critical pressure ratio b (famsim.fluid.pneumatic.valve_flow_function,
+    # _elliptic_shape at the subsonic edge)
+    critical = valve.critical_pressure_ratio
+    column[CRITICAL_RATIO] = critical
+    column[ONE_MINUS_CRITICAL] = 1.0 - critical
+    with np.errstate(all="ignore"):
+        reduced = np.divide(_SUBSONIC_LINEAR_RATIO - critical, 1.0 - critical)
+        column[EDGE_SHAPE] = np.sqrt(max(1.0 - reduced * reduced, 0.0))
 
 
 # ---- the right-hand side over the lanes: famsim.plant.derivatives, pass by pass -------------
@@ -611,7 +634,8 @@ def _acceleration(q, guided, t, k, s):
 def _pressure_rate(q, valve_model, flow_effects, t, k, s):
     """``Pd = drift + per_flow * valve gain * u`` for every lane (famsim.plant.valve_gain:
     the linear valve; the orifice valve in three passes, its logarithm and exponential in
-    the middle one by the scalar libm, lane by lane; the servo valve with its laminar band).
+    the middle one by the scalar libm, lane by lane; an orifice valve with its own critical
+    pressure ratio, square roots only; the servo valve with its laminar band).
     With ``flow_effects`` (famsim.fluid.supply) a first pass gives each lane its drooped
     supply and its side's asymmetry factor (exactly 1 without asymmetry)."""
     lanes = t.shape[1]
@@ -632,6 +656,31 @@ def _pressure_rate(q, valve_model, flow_effects, t, k, s):
             margin = supply - pressure if command >= 0.0 else pressure
             fraction = min(max(margin / q[LIMIT_BAND, lane], 0.0), 1.0)
             valve = q[FLOW_GAIN, lane] * fraction
+            valve = valve * t[_FACTOR, lane] if flow_effects else valve
+            gain = t[_PER_FLOW, lane] * valve
+            k[2, s, lane] = t[_DRIFT, lane] + gain * command
+        return
+    if valve_model == _OWN_RATIO_VALVE:  # famsim.fluid.pneumatic.valve_flow_function (ISO 6358)
+        for lane in range(lanes):
+            atmospheric = q[ATMOSPHERIC_PRESSURE, lane]
+            chamber = t[_SP, lane] + atmospheric
+            command = t[_COMMAND, lane]
+            fill = command >= 0.0
+            supply = t[_SUPPLY, lane] if flow_effects else q[SUPPLY_PRESSURE, lane]
+            upstream = supply + atmospheric if fill else chamber
+            downstream = chamber if fill else atmospheric
+            reverse = downstream > upstream
+            high = downstream if reverse else upstream
+            low = upstream if reverse else downstream
+            choked = (-1.0 if reverse else 1.0) * _CHOKED_FLOW_CONSTANT * high / q[SQRT_TEMPERATURE, lane]
+            ratio = low / high
+            critical = q[CRITICAL_RATIO, lane]
+            reduced = (ratio - critical) / q[ONE_MINUS_CRITICAL, lane]
+            subsonic = choked * math.sqrt(max(1.0 - reduced * reduced, 0.0))
+            edge = choked * q[EDGE_SHAPE, lane] * (1.0 - ratio) / (1.0 - _SUBSONIC_LINEAR_RATIO)
+            inner = subsonic if ratio <= _SUBSONIC_LINEAR_RATIO else edge
+            flux = choked if ratio <= critical else inner
+            valve = q[VALVE_AREA, lane] * flux
             valve = valve * t[_FACTOR, lane] if flow_effects else valve
             gain = t[_PER_FLOW, lane] * valve
             k[2, s, lane] = t[_DRIFT, lane] + gain * command
@@ -1174,6 +1223,11 @@ def run_batch(
     return results
 
 
+RECORD_BYTES = 256 * 2**20
+"""[bytes] the most one batch's records may hold in :func:`simulate_lanes` (the sweeps' bound,
+``famsim.sweep.execute.LANE_RECORD_BYTES``): a batch of long runs gets fewer lanes."""
+
+
 def simulate_lanes(
     plants: Sequence[PlantParameters],
     controllers: Controller | Sequence[Controller],
@@ -1185,13 +1239,17 @@ def simulate_lanes(
     method: str = "rk4",
     width: int = LANES,
     workers: int = 1,
+    on_result: Callable[[int, ClosedLoopResult], None] | None = None,
 ) -> list[ClosedLoopResult]:
     """:func:`famsim.closed_loop.simulate_closed_loop` for every run ``i`` (``plants[i]``,
     ``controllers[i]``, ``sensors[i]``, ``seeds[i]``; a single controller or sensor set is
-    shared), the runs that fit the lanes in lock step, ``width`` at a time, grouped by what a
-    batch must share (model codes, law, filters, sensors); the others singly. ``workers``
-    threads run the batches (the compiled loop releases the GIL). Each result is the single
-    run's, bit for bit."""
+    shared), the runs that fit the lanes in lock step, grouped by what a batch must share
+    (model codes, law, filters, sensors) in batches of at most ``width`` runs (fewer for long
+    runs: :data:`RECORD_BYTES`; a group smaller than ``workers`` full batches is split evenly
+    over the threads); the others (:func:`lane_run`'s refusals) singly, a run a job.
+    ``workers`` threads run the jobs (the compiled loops release the GIL);
+    ``on_result(i, result)`` is called from the thread that ran it as each run's result is
+    ready (a batch's together). Each result is the single run's, bit for bit."""
     count = len(plants)
     controller_list = [controllers] * count if isinstance(controllers, Controller) else list(controllers)
     sensor_list = [sensors] * count if isinstance(sensors, SensorSettings) else list(sensors)
@@ -1199,6 +1257,7 @@ def simulate_lanes(
         raise ValueError("plants, controllers, sensors and seeds must be as many")
     results: list[ClosedLoopResult | None] = [None] * count
     groups: dict[tuple, list[tuple[int, LaneRun]]] = {}
+    jobs: list[int | list[tuple[int, LaneRun]]] = []  # a run alone, or a batch of lanes
     for index in range(count):
         samples = steps_per_sample(trajectory.duration, controller_list[index].sample_period, "run duration")
         ready = lane_run(
@@ -1212,40 +1271,52 @@ def simulate_lanes(
             samples,
         )
         if isinstance(ready, str):
-            results[index] = simulate_closed_loop(
-                plants[index],
-                controller_list[index],
-                trajectory,
-                sensors=sensor_list[index],
-                dt=dt,
-                seed=int(seeds[index]),
-                method=method,
-            )
+            jobs.append(index)
         else:
             groups.setdefault(ready.key, []).append((index, ready))
-    batches = [
-        members[start : start + width]
-        for members in groups.values()
-        for start in range(0, len(members), width)
-    ]
+    for members in groups.values():
+        samples = members[0][1].key[-1]
+        size = max(1, min(width, RECORD_BYTES // ((samples + 1) * RECORD_COLUMNS * 8)))
+        if workers > 1:  # keep every thread busy: a small group goes in one batch a thread
+            size = min(size, max(1, -(-len(members) // workers)))
+        jobs[:0] = [members[start : start + size] for start in range(0, len(members), size)]
 
-    def run(part: list[tuple[int, LaneRun]]) -> None:
-        first_index = part[0][0]
-        samples = part[0][1].key[-1]
-        outcome = run_batch(
-            [run for _, run in part], trajectory, sensor_list[first_index], dt, method, samples
-        )
-        for (index, _), result in zip(part, outcome):
+    def run(job: int | list[tuple[int, LaneRun]]) -> None:
+        if isinstance(job, int):
+            index = job
+            done = [
+                (
+                    index,
+                    simulate_closed_loop(
+                        plants[index],
+                        controller_list[index],
+                        trajectory,
+                        sensors=sensor_list[index],
+                        dt=dt,
+                        seed=int(seeds[index]),
+                        method=method,
+                    ),
+                )
+            ]
+        else:
+            first_index, first = job[0]
+            outcome = run_batch(
+                [run for _, run in job], trajectory, sensor_list[first_index], dt, method, first.key[-1]
+            )
+            done = [(index, result) for (index, _), result in zip(job, outcome)]
+        for index, result in done:
             results[index] = result
+            if on_result is not None:
+                on_result(index, result)
 
-    if workers > 1 and len(batches) > 1:
+    if workers > 1 and len(jobs) > 1:
         from concurrent.futures import ThreadPoolExecutor
 
         with ThreadPoolExecutor(max_workers=workers) as pool:
-            list(pool.map(run, batches))
+            list(pool.map(run, jobs))
     else:
-        for part in batches:
-            run(part)
+        for job in jobs:
+            run(job)
     return results  # type: ignore[return-value]
 
 
