@@ -351,3 +351,22 @@ def test_the_right_hand_side_in_lanes_is_famsims_at_every_branch():
         for lane, (x, v, p, u) in enumerate(states):
             expected = plant_model.derivatives(0.0, x, v, p, u, params)
             np.testing.assert_array_equal(k[:, 0, lane], expected, err_msg=f"{stand.tube.model} {x, v, p, u}")
+
+
+@pytest.mark.parametrize("delay", [2, 3])
+def test_a_delay_of_n_samples_in_lanes_is_the_single_runs(monkeypatch, delay):  # noqa: ANN001
+    """Once the single-run loop has a delay of N samples (issue 14's branch; until then
+    SensorSettings takes 0 or 1 and this test is skipped): every lane with N = 2, 3 is its
+    single run, on the full PAM under qSMC and the full HAM under PID, and the runs do go in
+    lanes (a refusal of ``delay_samples > 1`` left in famsim.lanes fails here)."""
+    try:
+        sensors = dataclasses.replace(STAND, delay_samples=delay)
+    except ValueError:
+        pytest.skip("the single-run loop has a delay of 0 or 1 sample only (before issue 14's branch)")
+    plants = [_varied(FULL, tube_c1=0.9), FULL, HAM, _varied(HAM, load_moving_mass=1.2)]
+    controllers = [QSMC, QSMC, PID, PID]
+    seeds = [31, 32, 33, 34]
+    batched = _lane_counts(monkeypatch)
+    results = simulate_lanes(plants, controllers, HAM_MOVE, sensors=sensors, dt=1e-4, seeds=seeds)
+    assert batched == [2, 2]
+    _assert_same_runs(results, plants, controllers, [sensors] * 4, seeds, HAM_MOVE)

@@ -404,10 +404,14 @@ _SX, _SV, _SP = 15, 16, 17
 _SCRATCH_ROWS = 18
 """Rows of the lanes' scratch array ``t`` [row, lane]: what one pass of the right-hand side
 hands the next, and the stage's state (``_SX``, ``_SV``, ``_SP``). The passes index these
-arrays directly: a view of an array costs numba a reference count at every pass."""
+arrays directly: a view of an array costs numba a reference count at every pass. Each pass
+is compiled once on its own (``inline="never"``), not inlined into the loop: inlined, the
+HAM's and the stand's passes took the lanes' first compilation from 17 to 28 s of CPU; on
+their own the whole process's compilation is 16 s shorter, and a call per pass and stage
+costs nothing measurable (benchmarks/README.md)."""
 
 
-@njit
+@njit(inline="never")
 def _geometry_and_chamber(q, braid_deformation, z, t):
     """Saturated command, length, braid, the chamber's pressure drift and per-flow gain and
     the Gaylord force, for every lane (famsim.plant.braid_state, chamber_volume_at,
@@ -462,7 +466,7 @@ def _geometry_and_chamber(q, braid_deformation, z, t):
             t[_BRAID, lane] = braid
 
 
-@njit
+@njit(inline="never")
 def _hydraulic_geometry_and_chamber(q, braid_deformation, z, t):
     """:func:`_geometry_and_chamber` for the hydraulic chamber (famsim.plant.chamber_volume_at,
     famsim.fluid.hydraulic.effective_bulk_modulus and chamber_pressure_coefficients): the
@@ -526,7 +530,7 @@ def _hydraulic_geometry_and_chamber(q, braid_deformation, z, t):
             t[_BRAID, lane] = braid
 
 
-@njit
+@njit(inline="never")
 def _tube_and_friction(q, tube_model, friction_model, t):
     """The tube's force (famsim.muscle.stiffness) and the braid's friction
     (famsim.muscle.friction: the seed's form, or Coulomb's with its tanh taken by the scalar
@@ -581,7 +585,7 @@ def _tube_and_friction(q, tube_model, friction_model, t):
             t[_FRICTION, lane] = 0.0
 
 
-@njit
+@njit(inline="never")
 def _acceleration(q, guided, t, k, s):
     """The load's acceleration, held at zero against a stop (famsim.plant._stopped_acceleration);
     with ``guided`` (every lane has a guide friction) the stand's guide friction
@@ -630,7 +634,7 @@ def _acceleration(q, guided, t, k, s):
         k[1, s, lane] = 0.0 if resting | stopped else force / q[MOVING_MASS, lane]
 
 
-@njit
+@njit(inline="never")
 def _pressure_rate(q, valve_model, flow_effects, t, k, s):
     """``Pd = drift + per_flow * valve gain * u`` for every lane (famsim.plant.valve_gain:
     the linear valve; the orifice valve in three passes, its logarithm and exponential in
@@ -733,7 +737,7 @@ def _pressure_rate(q, valve_model, flow_effects, t, k, s):
         k[2, s, lane] = t[_DRIFT, lane] + gain * t[_COMMAND, lane]
 
 
-@njit
+@njit(inline="never")
 def _linear_pam_rates(q, z, t, k, s):
     """:func:`_rates` for the linear tube, no friction, a rigid braid and the linear valve (the
     seed's linear PAM) in one pass: the same expressions as the passes, without handing
