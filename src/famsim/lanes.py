@@ -1032,6 +1032,7 @@ def run_lanes(
         time = k_sample * sample_period
         reference = reference_at(segments, time)
         row = min(k_sample, last_row)
+        slot = k_sample % delay if delay > 0 else 0  # the delay ring's slot of this sample
         if across:
             _sense_and_estimate(q, z, sensors, noise, row, coefficients, estimator, sample_period, m)
         for lane in range(lanes):
@@ -1085,7 +1086,6 @@ def run_lanes(
                 command = quantize(command, dac)
             applied = command
             if delay > 0:
-                slot = k_sample % delay
                 applied = delayed[slot, lane]
                 delayed[slot, lane] = command
             limit = q[MAX_COMMAND, lane]
