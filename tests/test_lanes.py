@@ -271,11 +271,8 @@ def test_the_stands_flow_effects_and_guide_friction_in_lanes_are_their_single_ru
 
 
 def _delayed(sensors: SensorSettings, samples: int) -> SensorSettings:
-    """``sensors`` with a delay of ``samples`` samples, past SensorSettings' own check (0 or 1
-    until the single-run loop has N: issue 14's branch)."""
-    delayed = dataclasses.replace(sensors, delay_samples=0)
-    object.__setattr__(delayed, "delay_samples", samples)
-    return delayed
+    """``sensors`` with a delay of ``samples`` samples."""
+    return dataclasses.replace(sensors, delay_samples=samples)
 
 
 def test_a_delay_of_n_samples_applies_each_command_n_samples_late(monkeypatch):  # noqa: ANN001
@@ -355,14 +352,10 @@ def test_the_right_hand_side_in_lanes_is_famsims_at_every_branch():
 
 @pytest.mark.parametrize("delay", [2, 3])
 def test_a_delay_of_n_samples_in_lanes_is_the_single_runs(monkeypatch, delay):  # noqa: ANN001
-    """Once the single-run loop has a delay of N samples (issue 14's branch; until then
-    SensorSettings takes 0 or 1 and this test is skipped): every lane with N = 2, 3 is its
-    single run, on the full PAM under qSMC and the full HAM under PID, and the runs do go in
-    lanes (a refusal of ``delay_samples > 1`` left in famsim.lanes fails here)."""
-    try:
-        sensors = dataclasses.replace(STAND, delay_samples=delay)
-    except ValueError:
-        pytest.skip("the single-run loop has a delay of 0 or 1 sample only (before issue 14's branch)")
+    """With a delay of N = 2, 3 samples every lane is its single run, on the full PAM under
+    qSMC and the full HAM under PID, and the runs do go in lanes (a refusal of
+    ``delay_samples > 1`` in famsim.lanes fails here)."""
+    sensors = dataclasses.replace(STAND, delay_samples=delay)
     plants = [_varied(FULL, tube_c1=0.9), FULL, HAM, _varied(HAM, load_moving_mass=1.2)]
     controllers = [QSMC, QSMC, PID, PID]
     seeds = [31, 32, 33, 34]

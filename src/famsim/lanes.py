@@ -1147,8 +1147,6 @@ def lane_run(
         return "the exact-state estimator is not in the lanes"
     if sensors.timing_jitter > 0.0:
         return "timing jitter is not in the lanes"
-    if sensors.delay_samples > 1:
-        return "a computational delay of more than one sample is not in the lanes"
     params = plant.compiled()
     refusal = lanes_refusal(params)
     if refusal is not None:
