@@ -81,3 +81,19 @@ def test_the_rule_would_reject_the_previous_smc(written):
         key[len("flexor_") :]: value for key, value in run.activity.items() if key.startswith("flexor_")
     }
     assert LIMITS.violations(activity)[0] > 0.0
+
+
+@pytest.mark.parametrize("delay", [1.5, "2", -1, 21])
+def test_a_joint_delay_that_is_not_a_whole_number_of_samples_is_refused_by_name(tmp_path, delay):
+    """The joint file's ``sensors.delay_samples`` goes to JointSensors' check as written: 1.5
+    was read as 1 (``int``) before, silently."""
+    import tomllib
+
+    from famsim.config import ConfigError
+    from famsim.experiments.joint import joint_experiment_folder, parse_joint_experiment
+
+    source = joint_experiment_folder() / "joint-pam.toml"
+    document = tomllib.loads(source.read_text(encoding="utf-8"))
+    document.setdefault("sensors", {})["delay_samples"] = delay
+    with pytest.raises(ConfigError, match=r"sensors\.delay_samples.*whole number"):
+        parse_joint_experiment(document, "joint-pam", source.parent)

@@ -292,7 +292,7 @@ def _parse(document: dict[str, Any], source: str, folder: Path | None) -> JointE
             pressure_noise=to_si(
                 sensors.get("pressure_noise", "0 kPa"), "Pa", "sensors.pressure_noise", '"1 kPa"'
             ),
-            delay_samples=int(sensors.get("delay_samples", 0)),
+            delay_samples=sensors.get("delay_samples", 0),  # JointSensors checks it (1.5 is no delay)
         ),
         estimator=EstimatorSettings(
             position_cutoff=to_si(
