@@ -27,3 +27,19 @@ def with_changes(plant, **sections):
     if "dead_volume" in sections:
         changes["dead_volume"] = sections["dead_volume"]
     return dataclasses.replace(plant, **changes)
+
+
+def count_lane_batches(monkeypatch) -> list[int]:  # noqa: ANN001 - pytest's monkeypatch
+    """The size of every batch ``famsim.lanes.run_batch`` runs from now on, appended as it
+    runs: that runs did go in lanes (a refused run goes singly, its own reference)."""
+    from famsim import lanes
+
+    sizes: list[int] = []
+    run_batch = lanes.run_batch
+
+    def counting(runs, *arguments):  # noqa: ANN001, ANN002, ANN202
+        sizes.append(len(runs))
+        return run_batch(runs, *arguments)
+
+    monkeypatch.setattr(lanes, "run_batch", counting)
+    return sizes

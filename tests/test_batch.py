@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from conftest import count_lane_batches
 from famsim.batch import simulate_batch
 from famsim.closed_loop import simulate_closed_loop
 from famsim.config import load_plant
@@ -74,16 +75,7 @@ def test_a_batch_runs_in_lanes_what_fits_them_and_the_rest_alone(monkeypatch):  
     is reported once, from the thread that ran it."""
     import threading
 
-    from famsim import lanes
-
-    sizes = []
-    run_batch = lanes.run_batch
-
-    def counting(runs, *arguments):  # noqa: ANN001, ANN002, ANN202
-        sizes.append(len(runs))
-        return run_batch(runs, *arguments)
-
-    monkeypatch.setattr(lanes, "run_batch", counting)
+    sizes = count_lane_batches(monkeypatch)
     exact = dataclasses.replace(CONTROLLER, estimator=EstimatorSettings(exact=True))
     plants = [_softer(f) for f in (0.8, 1.0, 1.2, 0.9, 1.1)]
     controllers = [CONTROLLER, CONTROLLER, exact, CONTROLLER, CONTROLLER]

@@ -9,6 +9,7 @@ from collections import namedtuple
 import numpy as np
 import pytest
 
+from conftest import count_lane_batches
 from famsim import lanes
 from famsim.closed_loop import simulate_closed_loop, with_valve_bandwidth
 from famsim.config import load_plant
@@ -172,20 +173,6 @@ PID = Controller("pid", Gains(kp=2000.0, ki=100.0, kd=4.0, derivative_pole=100.0
 HAM_SMC = Controller("ham-smc", Gains(lam=60.0, eta=20.0, phi=0.05, kp=1.0), 1e-3, ESTIMATOR, model=HAM)
 
 
-def _lane_counts(monkeypatch) -> list[int]:  # noqa: ANN001
-    """The size of every batch ``famsim.lanes.run_batch`` runs from now on: that the runs
-    did go in lanes (a refused run would go singly, its own reference)."""
-    sizes: list[int] = []
-    run_batch = lanes.run_batch
-
-    def counting(runs, *arguments):  # noqa: ANN001, ANN002, ANN202
-        sizes.append(len(runs))
-        return run_batch(runs, *arguments)
-
-    monkeypatch.setattr(lanes, "run_batch", counting)
-    return sizes
-
-
 def _with(plant, **changes):  # noqa: ANN001, ANN202 - a PlantParameters and its copy
     """``plant`` with fields replaced (``valve_flow_asymmetry=0.1``)."""
     tables: dict[str, dict[str, object]] = {}
@@ -215,7 +202,7 @@ def test_ham_lanes_are_their_single_runs(monkeypatch):  # noqa: ANN001
     controllers = [PID, HAM_SMC, PID, PID, PID, PID, ham_qsmc]
     seeds = [1, 2, 3, 4, 5, 6, 7]
     sensors = [STAND] * len(plants)
-    batched = _lane_counts(monkeypatch)
+    batched = count_lane_batches(monkeypatch)
     results = simulate_lanes(plants, controllers, HAM_MOVE, sensors=sensors, dt=1e-4, seeds=seeds)
     assert sorted(batched) == [1, 1, 2, 3]  # by law and model: SMC, qSMC, PID on the linear and full HAM
     _assert_same_runs(results, plants, controllers, sensors, seeds, HAM_MOVE)
@@ -261,7 +248,7 @@ def test_the_stands_flow_effects_and_guide_friction_in_lanes_are_their_single_ru
     trajectory = transition(8e-3, 12e-3, 0.3)
     for plant in plants:
         assert lanes_refusal(plant.compiled()) is None
-    batched = _lane_counts(monkeypatch)
+    batched = count_lane_batches(monkeypatch)
     results = simulate_lanes(plants, controllers, trajectory, sensors=sensors, dt=1e-4, seeds=seeds)
     assert sum(batched) == len(plants)  # every run in lanes (batches by model codes)
     _assert_same_runs(results, plants, controllers, sensors, seeds, trajectory)
@@ -285,7 +272,7 @@ def test_a_delay_of_n_samples_applies_each_command_n_samples_late(monkeypatch): 
         _varied(_with(LINEAR, valve_flow_gain=0.0), load_moving_mass=1.2),
     ]
     trajectory = transition(8e-3, 12e-3, 0.05)
-    batched = _lane_counts(monkeypatch)
+    batched = count_lane_batches(monkeypatch)
     runs = {
         delay: simulate_lanes(blind, QSMC, trajectory, sensors=_delayed(STAND, delay), dt=1e-4, seeds=[5, 6])
         for delay in (0, 1, 2, 3)
@@ -359,7 +346,7 @@ def test_a_delay_of_n_samples_in_lanes_is_the_single_runs(monkeypatch, delay):  
     plants = [_varied(FULL, tube_c1=0.9), FULL, HAM, _varied(HAM, load_moving_mass=1.2)]
     controllers = [QSMC, QSMC, PID, PID]
     seeds = [31, 32, 33, 34]
-    batched = _lane_counts(monkeypatch)
+    batched = count_lane_batches(monkeypatch)
     results = simulate_lanes(plants, controllers, HAM_MOVE, sensors=sensors, dt=1e-4, seeds=seeds)
     assert batched == [2, 2]
     _assert_same_runs(results, plants, controllers, [sensors] * 4, seeds, HAM_MOVE)

@@ -4,25 +4,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from famsim import lanes
+from conftest import count_lane_batches
 from famsim.sweep import execute as sweep_execute
 from famsim.sweep import load_sweep
 from famsim.sweep.execute import execute, execute_lanes, expand, lane_batches, make_context
 
 HERE = Path(__file__).parent
-
-
-def _batch_sizes(monkeypatch) -> list[int]:  # noqa: ANN001
-    """The size of every batch ``famsim.lanes.run_batch`` runs from now on, appended as it runs."""
-    sizes: list[int] = []
-    run_batch = lanes.run_batch
-
-    def counting(runs, *arguments):  # noqa: ANN001, ANN002, ANN202
-        sizes.append(len(runs))
-        return run_batch(runs, *arguments)
-
-    monkeypatch.setattr(lanes, "run_batch", counting)
-    return sizes
 
 
 def test_rows_of_runs_in_lanes_are_the_single_runs_rows(monkeypatch):  # noqa: ANN001
@@ -32,7 +19,7 @@ def test_rows_of_runs_in_lanes_are_the_single_runs_rows(monkeypatch):  # noqa: A
     spec = load_sweep(HERE / "small_sweep.toml")
     context = make_context(spec, {law.name: law.tuning_start for law in spec.laws})
     cases = expand(spec)[:24]
-    batched = _batch_sizes(monkeypatch)
+    batched = count_lane_batches(monkeypatch)
     in_lanes = execute_lanes(context, cases, width=4)
     single = [execute(context, case) for case in cases]
     assert in_lanes == single
@@ -110,6 +97,6 @@ def test_a_batch_of_long_runs_gets_fewer_lanes(monkeypatch):  # noqa: ANN001
     samples = sweep_execute._lane_ready(context, cases[0])[2]
     assert samples > 0
     monkeypatch.setattr(sweep_execute, "LANE_RECORD_BYTES", 3 * (samples + 1) * RECORD_COLUMNS * 8)
-    batched = _batch_sizes(monkeypatch)
+    batched = count_lane_batches(monkeypatch)
     assert execute_lanes(context, cases, width=8) == [execute(context, case) for case in cases]
     assert max(batched) == 3
