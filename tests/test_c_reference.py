@@ -135,36 +135,26 @@ def test_the_c_reference_refuses_a_parameter_it_does_not_model(program, tmp_path
     assert "plant.tube.new_term" in done.stderr
 
 
-def test_the_c_reference_reads_the_valves_own_critical_ratio_and_refuses_it_on(program, tmp_path):
-    """The orifice valve's ISO 6358 ``b`` (a realistic stand's effect) is read at its default 0
-    and refused when set: the reference has the ideal nozzle's law only."""
-    prepared = reference.prepare(reference.cases(duration=0.2)["pam-linear-qsmc-ideal"])
+@pytest.mark.parametrize(
+    ("case", "field", "value", "named"),
+    [
+        # the orifice valve's ISO 6358 ``b``: the reference has the ideal nozzle's law only
+        ("pam-linear-qsmc-ideal", "plant.valve.critical_pressure_ratio", "0.3", "critical pressure ratio"),
+        # the stand's guide friction: the reference has no friction on the load
+        ("ham-full-smc", "plant.load.guide_friction", "4.0", "guide friction"),
+    ],
+)
+def test_the_c_reference_reads_a_realistic_stands_effect_and_refuses_it_on(
+    program, tmp_path, case, field, value, named
+):
+    """A realistic stand's effect the reference does not have is read at its default 0 and
+    refused (exit 2, named) when set."""
+    prepared = reference.prepare(reference.cases(duration=0.2)[case])
     case_file = tmp_path / "case.txt"
     reference.write_case(case_file, prepared)
     text = case_file.read_text(encoding="utf-8")
-    assert "plant.valve.critical_pressure_ratio 0.0\n" in text
-    case_file.write_text(
-        text.replace(
-            "plant.valve.critical_pressure_ratio 0.0\n", "plant.valve.critical_pressure_ratio 0.3\n"
-        ),
-        encoding="utf-8",
-    )
+    assert f"{field} 0.0\n" in text
+    case_file.write_text(text.replace(f"{field} 0.0\n", f"{field} {value}\n"), encoding="utf-8")
     done = subprocess.run([str(program), str(case_file), "1"], capture_output=True, text=True)
     assert done.returncode == 2
-    assert "critical pressure ratio" in done.stderr
-
-
-def test_the_c_reference_reads_the_stands_guide_friction_and_refuses_it_on(program, tmp_path):
-    """The stand's guide friction (``load.guide_friction``, a realistic stand's effect) is read
-    at its default 0 and refused when set: the reference has no friction on the load."""
-    prepared = reference.prepare(reference.cases(duration=0.2)["ham-full-smc"])
-    case_file = tmp_path / "case.txt"
-    reference.write_case(case_file, prepared)
-    text = case_file.read_text(encoding="utf-8")
-    assert "plant.load.guide_friction 0.0\n" in text
-    case_file.write_text(
-        text.replace("plant.load.guide_friction 0.0\n", "plant.load.guide_friction 4.0\n"), encoding="utf-8"
-    )
-    done = subprocess.run([str(program), str(case_file), "1"], capture_output=True, text=True)
-    assert done.returncode == 2
-    assert "guide friction" in done.stderr
+    assert named in done.stderr
