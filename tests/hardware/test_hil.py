@@ -2,7 +2,8 @@
 
 Each simulator is a subprocess started with the others (module fixture); each run is a few
 seconds of real time. Nothing here asserts timing: a loaded machine makes a run late, and
-what is asserted holds for a late run too (the watchdog's 20 samples). The comparisons with
+what is asserted holds for a late run too (the watchdog's test waits 250 samples, past any
+stall of this VM, for a silence longer still). The comparisons with
 ``famsim run`` (tracking, fitting the log back) run against a ``--lockstep`` stand, whose
 samples wait for the host's answers, so that a late loop cannot move them.
 """
@@ -53,7 +54,12 @@ def servers(experiment: Path):
             # lockstep: its samples wait for the host, so no stall of the machine (this VM's
             # reach 90 ms) may vent it or trip the host's watchdog: the test is of commands
             "track": ["--lockstep", "--command-timeout", "2 s"],
-            "watchdog": ["--loss", "0.05", "--silence", "1 s,50 ms", "--wire-seed", "3"],
+            # a silence longer than the host's watchdog (250 samples, WATCHFUL), which is longer
+            # than any stall of this VM, and a stand patient past both: only the silence trips it
+            "watchdog": [
+                *["--loss", "0.05", "--silence", "1 s,600 ms", "--wire-seed", "3"],
+                *["--command-timeout", "2 s"],
+            ],
             "limit": ["--command-timeout", "2 s"],  # the limit, not a stall, must stop it
             # two sessions at once, so off the cores the others are pinned to, with timeouts
             # no stall of a loaded machine reaches (the timeouts are not what they test)
@@ -173,21 +179,31 @@ def test_the_hil_log_fits_back_to_the_simulators_parameters(tracked, experiment,
         assert low <= value <= high, (name, value, estimates[name])
 
 
-def test_packet_loss_and_silence_trip_the_watchdog_and_the_stand_vents(servers, experiment, tmp_path):
-    """5% of datagrams lost each way does not stop the run (fewer than 20 in a row); the
-    50 ms without measurements from 1 s does: the host vents and the stand reports it."""
+WATCHFUL = "[safety]\nwatchdog_samples = 250\n"
+
+
+def test_packet_loss_and_silence_trip_the_watchdog_and_the_stand_vents(servers, tmp_path):
+    """5% of datagrams lost each way does not stop the run (fewer than 250 in a row); the
+    600 ms without measurements from 1 s does: the host vents and the stand reports it.
+
+    The watchdog waits 250 samples, not the default 20: a stall of this VM (90 ms measured)
+    would trip 20 before the silence, and the test would be of the machine."""
+    watchful = short_experiment(tmp_path, WATCHFUL, name="watchful.toml")
     out = tmp_path / "run"
-    code = stand_run(experiment, servers["watchdog"].device, out, "--gains", "seed")
+    code = stand_run(watchful, servers["watchdog"].device, out, "--gains", "seed")
     assert code == 1
     (entry,) = json.loads((out / "results.json").read_text())
     assert entry["status"] == "stopped"
-    assert entry["message"].startswith("watchdog: no measurement from the stand for 20 samples")
+    assert entry["message"].startswith("watchdog: no measurement from the stand for 250 samples")
     trace = np.genfromtxt(out / "trace.csv", delimiter=",", names=True)
     fresh = trace["fresh_1"]
     assert np.count_nonzero(fresh[:900] == 0.0) > 10  # measurements were lost before the silence
     summary = servers["watchdog"].summary()
+    # the stand's clock reached the silence, and 5% of its ~1,000 measurements before it were lost
+    assert summary["samples"] >= 1000
     assert summary["measurements_dropped"] > 10
     assert summary["vented"] and summary["vent_reason"] == "the host sent the vent command"
+    assert 1.0 <= summary["vent_time_s"] <= 1.6  # vented within the silence, not before it
     assert summary["ended_by"] == "the host stopped the run"
 
 
