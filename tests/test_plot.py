@@ -156,3 +156,131 @@ def test_a_figure_that_cannot_be_drawn_is_closed_and_writes_nothing(tmp_path):
         plot._save(figure, tmp_path / "f.png")
     assert plt.get_fignums() == before  # not left open in pyplot's list
     assert list(tmp_path.iterdir()) == []
+
+
+# ---- the min/max envelope of long lines, the PNG writer, the titles' placement ----
+
+
+def _spans_of(x, spans):
+    return np.minimum(((x - x[0]) * (spans / (x[-1] - x[0]))).astype(int), spans - 1)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_envelope_keeps_each_spans_first_lowest_highest_and_last_point(seed):
+    rng = np.random.default_rng(seed)
+    x = np.sort(rng.uniform(0.0, 7.0, 20_001))
+    y = np.cumsum(rng.normal(size=x.size))
+    y[rng.integers(0, x.size, 30)] += rng.normal(scale=200.0, size=30)  # spikes a stride would miss
+    y[5000:6000] = np.where(np.arange(1000) % 2, 10.0, -10.0)  # a chattering band
+    spans = 640
+    kept_x, kept_y = plot.envelope(x, y, spans)
+    assert kept_x.size <= 4 * spans and kept_x.size < x.size / 5
+    # the kept points are points of the line, in its order
+    where = np.searchsorted(x, kept_x)
+    assert (np.diff(where) > 0).all() and (x[where] == kept_x).all() and (y[where] == kept_y).all()
+    span, kept_span = _spans_of(x, spans), _spans_of(kept_x, spans)
+    for number in np.unique(span):
+        original, kept = y[span == number], kept_y[kept_span == number]
+        assert kept.min() == original.min() and kept.max() == original.max()
+        assert kept[0] == original[0] and kept[-1] == original[-1]
+
+
+def test_envelope_returns_a_line_it_cannot_shorten_whole():
+    x = np.linspace(0.0, 1.0, 1000)
+    y = np.sin(40 * x)
+    for line, spans in (((x, y), 250), ((x[::-1], y), 10), ((x, np.where(x > 0.5, np.nan, y)), 10)):
+        kept_x, kept_y = plot.envelope(*line, spans)
+        assert kept_x.size == 1000 and np.array_equal(kept_y, line[1], equal_nan=True)
+
+
+def _column_extents(pixels):
+    drawn = (pixels[..., :3] < 128).all(axis=2)  # the dark line, not the light grid
+    rows = np.where(drawn, np.arange(drawn.shape[0])[:, None], -1)
+    return rows.max(axis=0), np.where(drawn, rows, drawn.shape[0]).min(axis=0)
+
+
+@pytest.mark.parametrize("steps", [False, True])
+def test_a_long_line_drawn_from_its_envelope_covers_the_same_pixel_rows(steps):
+    """Each pixel column of the plot reaches the same highest and lowest row (within a pixel)
+    whether the line is drawn from all 20,001 samples or from its envelope."""
+    rng = np.random.default_rng(5)
+    time = np.arange(20_001) * 1e-3
+    values = np.cumsum(rng.normal(size=time.size)) * 0.1
+    values[rng.integers(0, time.size, 20)] += 30.0  # single-sample spikes
+    values[8000:9000] = np.where(np.arange(1000) % 3, 8.0, -8.0)  # chattering
+    images = []
+    for decimated in (False, True):
+        figure, axis = plt.subplots(figsize=(7, 3))
+        if decimated:
+            (line,) = plot._plot_line(axis, time, values, "-", steps=steps, color="black", lw=0.8)
+            assert line.get_xdata().size < time.size / 4
+        elif steps:
+            axis.step(time, values, where="post", color="black", lw=0.8)
+        else:
+            axis.plot(time, values, "-", color="black", lw=0.8)
+        figure.set_dpi(plot.FIGURE_DPI)
+        figure.canvas.draw()
+        images.append(np.asarray(figure.canvas.buffer_rgba()).copy())
+        plt.close(figure)
+    (top_all, bottom_all), (top_kept, bottom_kept) = map(_column_extents, images)
+    inside = top_all >= 0
+    assert inside.sum() > 500 and (inside == (top_kept >= 0)).all()
+    assert np.abs(top_all - top_kept)[inside].max() <= 1
+    assert np.abs(bottom_all - bottom_kept)[inside].max() <= 1
+
+
+def test_png_bytes_decode_to_the_same_pixels_and_resolution():
+    rng = np.random.default_rng(2)
+    pixels = rng.integers(0, 256, size=(37, 53, 4), dtype=np.uint8)
+    image = Image.open(io.BytesIO(plot.png_bytes(pixels, 110)))
+    assert image.mode == "RGBA" and np.array_equal(np.asarray(image), pixels)
+    assert image.info["dpi"] == pytest.approx((110, 110), abs=0.01)
+
+
+def _titled_figures():
+    """Figures whose titles matplotlib places where famsim leaves them, and figures whose
+    titles it moves up (an offset text on the y axis, ticks on top, a twin axes)."""
+
+    def figure_with(extra):
+        figure, axes = plt.subplots(2, 1, figsize=(5, 4), sharex=True)
+        for axis in axes:
+            axis.plot(np.linspace(0.0, 1.0, 30), np.linspace(0.0, 1.0, 30) ** 2)
+            axis.set_title("a title\non two lines", fontsize=9)
+            axis.set_title("left", loc="left", fontsize=9)  # where an offset text is
+        extra(axes)
+        return figure
+
+    def offset(axes):
+        axes[1].lines[0].remove()
+        axes[1].plot([0.0, 1.0], [1e5, 1e5 + 1e-2])  # y labels as offsets from 1e5
+        axes[1].relim()
+
+    def twin(axes):
+        axes[0].twinx().plot([0.0, 1.0], [3.0, 4.0])
+
+    return {
+        "plain": lambda axes: None,
+        "offset text": offset,
+        "ticks on top": lambda axes: axes[1].xaxis.tick_top(),  # the labelled x axis
+        "label on top": lambda axes: (axes[0].set_xlabel("x"), axes[0].xaxis.set_label_position("top")),
+        "twin": twin,
+    }, figure_with
+
+
+@pytest.mark.parametrize("case", ["plain", "offset text", "ticks on top", "label on top", "twin"])
+def test_draw_places_titles_and_ticks_as_matplotlib_does(case):
+    cases, figure_with = _titled_figures()
+    drawn, heights = [], []
+    for draw in (plot._draw, lambda figure: figure.canvas.draw()):
+        figure = figure_with(cases[case])
+        figure.set_dpi(plot.FIGURE_DPI)
+        draw(figure)
+        drawn.append(np.asarray(figure.canvas.buffer_rgba()).copy())
+        # the axes' own tick layout is back
+        assert not any(
+            "_update_ticks" in vars(a.xaxis) or "_update_ticks" in vars(a.yaxis) for a in figure.axes
+        )
+        heights.append([a.title.get_position()[1] for a in figure.axes])
+        plt.close(figure)
+    assert np.array_equal(drawn[0], drawn[1]) and heights[0] == heights[1]
+    assert (max(heights[1]) > 1.0) == (case in ("offset text", "ticks on top", "label on top"))

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import io
+import struct
 import threading
+import zlib
 from pathlib import Path
 from typing import NamedTuple
 
@@ -71,6 +73,44 @@ def _kept_figure(kind: str, **subplots: object) -> tuple[plt.Figure, np.ndarray]
     return figure, axes
 
 
+def png_bytes(pixels: np.ndarray, dpi: float) -> bytes:
+    """8-bit RGBA ``pixels`` (rows from the top, shape ``(height, width, 4)``) as the bytes of
+    a PNG file whose resolution is ``dpi`` [dots per inch].
+
+    Written here rather than by Pillow: Pillow tries the PNG row filters on every row to keep
+    the best, which is most of its time, while a figure (flat background, thin lines, text)
+    compresses as well unfiltered. Measured on the 105 figures of a reproduction: unfiltered,
+    zlib level 3, 8.7 MB in 0.52 s of CPU; Pillow at its level 3, 8.9 MB in 1.29 s. Lossless
+    either way (tests/test_plot.py decodes the file back to the same pixels).
+    """
+    pixels = np.ascontiguousarray(pixels, dtype=np.uint8)
+    height, width, channels = pixels.shape
+    if channels != 4:
+        raise ValueError(f"png_bytes takes RGBA pixels (4 channels), got {channels}")
+    rows = np.empty((height, 1 + 4 * width), dtype=np.uint8)
+    rows[:, 0] = 0  # each row's filter byte: none
+    rows[:, 1:] = pixels.reshape(height, 4 * width)
+    per_metre = int(round(dpi / 0.0254))
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    return b"".join(
+        (
+            b"\x89PNG\r\n\x1a\n",
+            chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 6, 0, 0, 0)),  # 8-bit RGBA
+            chunk(b"pHYs", struct.pack(">IIB", per_metre, per_metre, 1)),  # pixels per metre
+            chunk(b"IDAT", zlib.compress(rows.tobytes(), _PNG_COMPRESSION)),
+            chunk(b"IEND", b""),
+        )
+    )
+
+
+_PNG_COMPRESSION = 3
+"""zlib's level for the figures' PNG files (:func:`png_bytes`): level 6 makes them 16 %
+smaller in twice the time."""
+
+
 def _save(figure: plt.Figure, path: Path, dpi: float = FIGURE_DPI) -> Path:
     """Write ``figure`` as a PNG cropped to what is drawn (as ``bbox_inches="tight"``), and close it.
 
@@ -85,23 +125,22 @@ def _save(figure: plt.Figure, path: Path, dpi: float = FIGURE_DPI) -> Path:
     placed wholly outside the figure's area (which savefig's tight box would take in) leaves
     no pixel to see and is not shown: famsim's figures draw inside theirs.
     """
-    from PIL import Image
-
     buffer = io.BytesIO()
     try:
         figure.set_dpi(dpi)
         canvas = figure.canvas
-        canvas.draw()
+        _draw(figure)
         pixels = np.asarray(canvas.buffer_rgba())
-        drawn = (pixels != pixels[0, 0]).any(axis=2)  # the corner is background
+        # one 32-bit word a pixel: compared at once, not channel by channel; the corner is background
+        words = pixels.view(np.uint32).reshape(pixels.shape[:2])
+        drawn = words != words[0, 0]
         rows, columns = np.flatnonzero(drawn.any(axis=1)), np.flatnonzero(drawn.any(axis=0))
         height, width = drawn.shape
         if rows.size and 0 < rows[0] and rows[-1] < height - 1 and 0 < columns[0] and columns[-1] < width - 1:
             pad = int(round(_PAD_INCHES * dpi))
             top, bottom = max(rows[0] - pad, 0), min(rows[-1] + 1 + pad, height)
             left, right = max(columns[0] - pad, 0), min(columns[-1] + 1 + pad, width)
-            image = Image.fromarray(np.ascontiguousarray(pixels[top:bottom, left:right]))
-            image.save(buffer, format="png", compress_level=3, dpi=(dpi, dpi))
+            buffer.write(png_bytes(pixels[top:bottom, left:right], dpi))
         else:
             figure.savefig(buffer, format="png", dpi=dpi, bbox_inches="tight")
     finally:  # closed even when drawing fails (a text matplotlib cannot lay out): no figure left open
@@ -109,6 +148,133 @@ def _save(figure: plt.Figure, path: Path, dpi: float = FIGURE_DPI) -> Path:
             plt.close(figure)
     atomic_write_bytes(path, buffer.getvalue())
     return Path(path)
+
+
+def _draw(figure: plt.Figure) -> None:
+    """``figure.canvas.draw()``, with the axes' titles placed where matplotlib would place them
+    at less cost.
+
+    Before drawing an axes matplotlib moves its titles up past what could overlap them: the
+    x axis's ticks and label when they are on top, and the y axis's offset text (``1e-3``,
+    ``+5e2``), for which it lays out every tick of the y axis once more (a tenth of a
+    tracking figure's time). famsim's axes have their x ticks at the bottom and rarely an
+    offset text, and then the titles stay at the top of the axes (``y = 1``). So the
+    figure is drawn with its titles there; when an axes with a title turns out to have
+    something the titles would have been moved for (seen after the draw: an offset text,
+    x ticks, tick labels or label on top, a twin or child axes), it is drawn again with matplotlib's
+    placement, and the picture is the one matplotlib draws either way.
+    """
+    placed = []
+    for axes in figure.axes:
+        titles = (axes.title, axes._left_title, axes._right_title)
+        if axes._autotitlepos is False or not any(t.get_text() for t in titles):
+            continue  # placed by hand, or nothing to place
+        for title in titles:
+            title.set_position((title.get_position()[0], 1.0))  # where matplotlib starts
+        axes._autotitlepos = False
+        placed.append(axes)
+    # An axis lays out its ticks (locations, labels, their boxes) to draw them, and again to
+    # place its label past them; within one draw nothing moves in between, so the second
+    # layout is the first one's result (the same tick objects, the same texts).
+    laid_out: dict[int, list] = {}
+    axes_axis = [axis for axes in figure.axes for axis in axes._axis_map.values()]
+    for axis in axes_axis:
+
+        def update_ticks(axis: matplotlib.axis.Axis = axis, lay_out=axis._update_ticks) -> list:  # noqa: ANN001
+            if id(axis) not in laid_out:
+                laid_out[id(axis)] = lay_out()
+            return laid_out[id(axis)]
+
+        axis._update_ticks = update_ticks
+    try:
+        figure.canvas.draw()
+    finally:
+        for axes in placed:
+            axes._autotitlepos = None  # matplotlib's own placement again
+        for axis in axes_axis:
+            del axis._update_ticks  # the class's method again
+    moved = [
+        axes
+        for axes in placed
+        if axes.child_axes
+        or len(axes._twinned_axes.get_siblings(axes)) > 1
+        or len(figure._align_label_groups["title"].get_siblings(axes)) > 1
+        or axes.xaxis.get_label_position() == "top"
+        or any(t.tick2line.get_visible() or t.label2.get_visible() for t in _drawn_ticks(axes.xaxis))
+        or (axes.yaxis.offsetText.get_visible() and axes.yaxis.offsetText.get_text())
+    ]
+    if moved:
+        figure.canvas.draw()
+
+
+def _drawn_ticks(axis: matplotlib.axis.Axis) -> list:
+    """The ticks ``axis`` drew (it makes its tick objects when it first lays them out)."""
+    return [
+        *axis.majorTicks[: len(axis.get_majorticklocs())],
+        *axis.minorTicks[: len(axis.get_minorticklocs())],
+    ]
+
+
+def envelope(x: np.ndarray, y: np.ndarray, spans: int) -> tuple[np.ndarray, np.ndarray]:
+    """The points of the line ``(x, y)`` that draw it the same at a resolution of ``spans``
+    equal spans of x: each span's first, lowest, highest and last point, in their order
+    (the M4 aggregation of Jugel et al., VLDB 2014).
+
+    With spans no wider than a pixel column, a line through the kept points covers the same
+    pixels as the whole line: within a span it reaches the same lowest and highest value
+    (a peak, a spike, a chattering band stay as they are, where a stride would drop them),
+    and from one span to the next it takes the original segment (last point to first). A
+    20 s run at 1 kHz has 20,001 samples for a plot about 640 pixels wide: the kept line has
+    at most 4 points a span. ``x`` must be finite and non-decreasing and ``y`` finite;
+    otherwise (or when there are no more than 4 points a span) the line is returned whole.
+    """
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    count = x.shape[0]
+    if count <= 4 * spans or y.shape != x.shape or not (np.isfinite(x).all() and np.isfinite(y).all()):
+        return x, y
+    reach = x[-1] - x[0]
+    if not reach > 0.0 or (np.diff(x) < 0.0).any():
+        return x, y
+    span = np.minimum(((x - x[0]) * (spans / reach)).astype(np.int64), spans - 1)
+    starts = np.flatnonzero(np.concatenate(([True], span[1:] != span[:-1])))
+    ends = np.concatenate((starts[1:], [count])) - 1
+    lengths = ends - starts + 1
+    index = np.arange(count)
+    lowest = np.minimum.reduceat(
+        np.where(y == np.repeat(np.minimum.reduceat(y, starts), lengths), index, count), starts
+    )
+    highest = np.minimum.reduceat(
+        np.where(y == np.repeat(np.maximum.reduceat(y, starts), lengths), index, count), starts
+    )
+    kept = np.zeros(count, dtype=bool)
+    for chosen in (starts, lowest, highest, ends):
+        kept[chosen] = True
+    return x[kept], y[kept]
+
+
+def _plot_line(
+    axis: plt.Axes,
+    x: np.ndarray,
+    y: np.ndarray,
+    *style: str,
+    steps: bool = False,
+    dpi: float = FIGURE_DPI,
+    **line: object,
+) -> list:
+    """``axis.plot(x, y, *style, **line)`` (``axis.step(x, y, where="post", ...)`` with
+    ``steps``) through :func:`envelope`, with spans of half the axis's pixel column at ``dpi``
+    (a figure's layout is set before its lines are drawn: its axes keep their positions), so
+    that a line of tens of thousands of samples is drawn from a few thousand points and looks
+    the same. Steps are drawn as the line matplotlib's ``steps-post`` draws: each value held
+    until the next sample's time."""
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if steps and x.shape[0] > 1:
+        x, y = np.repeat(x, 2)[1:], np.repeat(y, 2)[:-1]
+    columns = axis.get_position().width * axis.figure.get_figwidth() * dpi
+    x, y = envelope(x, y, int(np.ceil(2.0 * columns)))
+    return axis.plot(x, y, *style, **line)
 
 
 def free_contraction_figure(curve: FreeContraction, title: str, path: Path) -> Path:
@@ -128,11 +294,11 @@ def free_contraction_figure(curve: FreeContraction, title: str, path: Path) -> P
 def square_wave_figure(result: SimulationResult, title: str, path: Path) -> Path:
     """Command, pressure and contraction against time."""
     figure, axes = _kept_figure("square wave", nrows=3, ncols=1, figsize=(7, 6), sharex=True)
-    axes[0].step(result.time, result.command, where="post")
+    _plot_line(axes[0], result.time, result.command, steps=True)
     axes[0].set_ylabel("command [V]")
-    axes[1].plot(result.time, result.pressure / 1e3)
+    _plot_line(axes[1], result.time, result.pressure / 1e3)
     axes[1].set_ylabel("pressure [kPa]")
-    axes[2].plot(result.time, result.contraction * 1e3)
+    _plot_line(axes[2], result.time, result.contraction * 1e3)
     axes[2].set_ylabel("contraction [mm]")
     axes[2].set_xlabel("time [s]")
     for axis in axes:
@@ -176,10 +342,10 @@ def tracking_figure(
             notes.append(f"{label}: {message}")
             continue
         if not drawn_reference:
-            top.plot(result.time, result.desired * 1e3, "-", color="black", lw=1.2, label="desired")
+            _plot_line(top, result.time, result.desired * 1e3, "-", color="black", lw=1.2, label="desired")
             drawn_reference = True
-        top.plot(result.time, result.contraction * 1e3, "--", lw=1.2, color=color, label=label)
-        error_axis.plot(result.time, result.error * 1e3, "--", lw=1.0, color=color, label=label)
+        _plot_line(top, result.time, result.contraction * 1e3, "--", lw=1.2, color=color, label=label)
+        _plot_line(error_axis, result.time, result.error * 1e3, "--", lw=1.0, color=color, label=label)
         command_label = label
         if command_limit is not None and result.record.shape[0] > 1:
             activity = command_activity(
@@ -189,10 +355,17 @@ def tracking_figure(
                 f"{label}: {activity.saturated_fraction:.0%} saturated, "
                 f"{activity.sign_changes_per_s:.3g} valve reversals/s"
             )
-        command_axis.step(
-            result.time, result.command, where="post", lw=0.7, color=color, alpha=0.85, label=command_label
+        _plot_line(
+            command_axis,
+            result.time,
+            result.command,
+            steps=True,
+            lw=0.7,
+            color=color,
+            alpha=0.85,
+            label=command_label,
         )
-        pressure_axis.plot(result.time, result.pressure / 1e3, "-", lw=0.9, color=color, label=label)
+        _plot_line(pressure_axis, result.time, result.pressure / 1e3, "-", lw=0.9, color=color, label=label)
         if not result.ok:
             notes.append(f"{label}: {result.message}")
     if command_limit is not None:
@@ -345,13 +518,13 @@ def dynamic_comparison_figure(
 ) -> Path:
     """Command, then measured and modelled pressure and contraction against time."""
     figure, axes = plt.subplots(3, 1, figsize=(7, 6), sharex=True)
-    axes[0].step(time, command, where="post")
+    _plot_line(axes[0], time, command, steps=True)
     axes[0].set_ylabel("command [V]")
-    axes[1].plot(time, pressure / 1e3, label="data")
-    axes[1].plot(time, model_pressure / 1e3, "--", label="model")
+    _plot_line(axes[1], time, pressure / 1e3, label="data")
+    _plot_line(axes[1], time, model_pressure / 1e3, "--", label="model")
     axes[1].set_ylabel("pressure [kPa]")
-    axes[2].plot(time, contraction * 1e3, label="data")
-    axes[2].plot(time, model_contraction * 1e3, "--", label="model")
+    _plot_line(axes[2], time, contraction * 1e3, label="data")
+    _plot_line(axes[2], time, model_contraction * 1e3, "--", label="model")
     axes[2].set_ylabel("contraction [mm]")
     axes[2].set_xlabel("time [s]")
     for axis in axes:
@@ -364,7 +537,7 @@ def dynamic_comparison_figure(
 def dynamic_error_figure(time, error_percent, threshold: float, title: str, path: Path) -> Path:  # noqa: ANN001
     """Model minus data contraction as % of the maximum stroke against time."""
     figure, axis = plt.subplots(figsize=(7, 3))
-    axis.plot(time, error_percent)
+    _plot_line(axis, time, error_percent)
     _error_axis(axis, threshold, "time [s]", f"{title} (dashed: seed's mean {threshold:g}%)")
     return _save(figure, path)
 

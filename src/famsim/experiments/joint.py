@@ -447,22 +447,25 @@ def run_joint_experiment(spec: JointExperimentSpec) -> JointOutcome:
 # ---- writing -----------------------------------------------------------------------------------
 
 
+JOINT_FIGURE_DPI = 100
+"""Resolution of the joint experiments' PNG files [dots per inch]."""
+
+
 def _figures(outcome: JointOutcome, folder: Path) -> list[str]:
-    import io
+    """The joint's figures (angle, error, pressures and tensions over time per trajectory and
+    pressure sum; stiffness against the pressure sum) into ``folder``: their names.
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from famsim.files import atomic_write_bytes
+    Drawn once and cropped by :func:`famsim.plot._save` (not ``savefig(bbox_inches="tight")``,
+    which lays a figure out three times), the runs' lines through :func:`famsim.plot._plot_line`
+    (each pixel column's lowest and highest value kept, from a few thousand points)."""
+    from famsim.plot import _plot_line, _save, plt
 
     def save(figure, name: str) -> str:  # noqa: ANN001
-        buffer = io.BytesIO()
-        figure.savefig(buffer, format="png", dpi=100, bbox_inches="tight")
-        plt.close(figure)
-        atomic_write_bytes(folder / name, buffer.getvalue())
+        _save(figure, folder / name, dpi=JOINT_FIGURE_DPI)
         return name
+
+    def line(axis, time, values, *style, **kwargs) -> None:  # noqa: ANN001
+        _plot_line(axis, time, values, *style, dpi=JOINT_FIGURE_DPI, **kwargs)
 
     names = []
     for trajectory in outcome.spec.trajectories:
@@ -476,23 +479,33 @@ def _figures(outcome: JointOutcome, folder: Path) -> list[str]:
                 continue
             figure, axes = plt.subplots(4, 1, figsize=(8, 9), sharex=True)
             first = runs[0].result
-            axes[0].plot(first.time, np.degrees(first.desired), "k--", label="desired")
+            line(axes[0], first.time, np.degrees(first.desired), "k--", label="desired")
             for run in runs:
                 record = run.result.record
-                axes[0].plot(run.result.time, np.degrees(run.result.angle), label=run.law)
-                axes[1].plot(run.result.time, np.degrees(run.result.error), label=run.law)
-                axes[2].plot(
-                    run.result.time, record[:, joint_loop.FLEXOR_PRESSURE] / 1e3, label=f"{run.law} flexor"
+                line(axes[0], run.result.time, np.degrees(run.result.angle), label=run.law)
+                line(axes[1], run.result.time, np.degrees(run.result.error), label=run.law)
+                line(
+                    axes[2],
+                    run.result.time,
+                    record[:, joint_loop.FLEXOR_PRESSURE] / 1e3,
+                    label=f"{run.law} flexor",
                 )
-                axes[2].plot(
+                line(
+                    axes[2],
                     run.result.time,
                     record[:, joint_loop.EXTENSOR_PRESSURE] / 1e3,
                     "--",
                     label=f"{run.law} extensor",
                 )
-                axes[3].plot(run.result.time, record[:, joint_loop.FLEXOR_TENSION], label=f"{run.law} flexor")
-                axes[3].plot(
-                    run.result.time, record[:, joint_loop.EXTENSOR_TENSION], "--", label=f"{run.law} extensor"
+                line(
+                    axes[3], run.result.time, record[:, joint_loop.FLEXOR_TENSION], label=f"{run.law} flexor"
+                )
+                line(
+                    axes[3],
+                    run.result.time,
+                    record[:, joint_loop.EXTENSOR_TENSION],
+                    "--",
+                    label=f"{run.law} extensor",
                 )
             for axis, label in zip(axes, ("angle [deg]", "error [deg]", "pressure [kPa]", "tension [N]")):
                 axis.set_ylabel(label)
