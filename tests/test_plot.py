@@ -213,7 +213,7 @@ def test_a_long_line_drawn_from_its_envelope_covers_the_same_pixel_rows(steps):
         figure, axis = plt.subplots(figsize=(7, 3))
         if decimated:
             (line,) = plot._plot_line(axis, time, values, "-", steps=steps, color="black", lw=0.8)
-            assert line.get_xdata().size < time.size / 4
+            assert line._famsim_envelope[0].size < time.size / 4 and line.get_xdata().size >= time.size
         elif steps:
             axis.step(time, values, where="post", color="black", lw=0.8)
         else:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import io
 import struct
 import threading
@@ -10,6 +11,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 import matplotlib
+import matplotlib.lines
 import numpy as np
 
 matplotlib.use("Agg")
@@ -263,18 +265,38 @@ def _plot_line(
     **line: object,
 ) -> list:
     """``axis.plot(x, y, *style, **line)`` (``axis.step(x, y, where="post", ...)`` with
-    ``steps``) through :func:`envelope`, with spans of half the axis's pixel column at ``dpi``
-    (a figure's layout is set before its lines are drawn: its axes keep their positions), so
-    that a line of tens of thousands of samples is drawn from a few thousand points and looks
-    the same. Steps are drawn as the line matplotlib's ``steps-post`` draws: each value held
-    until the next sample's time."""
+    ``steps``), drawn through :func:`envelope` with spans of half the axis's pixel column at
+    ``dpi`` (a figure's layout is set before its lines are drawn: its axes keep their
+    positions), so that a line of tens of thousands of samples is drawn from a few thousand
+    points and looks the same.
+
+    Only the drawing takes the envelope: the line keeps all its samples for everything else
+    matplotlib does with it (the data limits, and a legend at ``loc="best"``, which counts
+    the samples under each place it could go; from the envelope's points it could choose
+    another). Steps are the path matplotlib's ``steps-post`` draws: each value held until
+    the next sample's time."""
     x = np.asarray(x, dtype=float)
     y = np.asarray(y, dtype=float)
     if steps and x.shape[0] > 1:
         x, y = np.repeat(x, 2)[1:], np.repeat(y, 2)[:-1]
+    lines = axis.plot(x, y, *style, **line)
     columns = axis.get_position().width * axis.figure.get_figwidth() * dpi
-    x, y = envelope(x, y, int(np.ceil(2.0 * columns)))
-    return axis.plot(x, y, *style, **line)
+    drawn = envelope(x, y, int(np.ceil(2.0 * columns)))
+    if drawn[0].shape[0] < x.shape[0]:
+        (kept,) = lines
+        kept._famsim_envelope = drawn  # type: ignore[attr-defined]
+        kept.draw = functools.partial(_draw_envelope, kept)  # type: ignore[method-assign]
+    return lines
+
+
+def _draw_envelope(line: matplotlib.lines.Line2D, renderer: object) -> None:
+    """Draw ``line`` from its envelope (:func:`_plot_line`), then give it its samples back."""
+    samples = line.get_xdata(orig=True), line.get_ydata(orig=True)
+    line.set_data(*line._famsim_envelope)  # type: ignore[attr-defined]
+    try:
+        matplotlib.lines.Line2D.draw(line, renderer)
+    finally:
+        line.set_data(*samples)
 
 
 def free_contraction_figure(curve: FreeContraction, title: str, path: Path) -> Path:
