@@ -38,7 +38,7 @@ def test_a_free_gain_without_a_positive_start_is_refused():
 
 # ---- command limits, the global stage and restarts ------------------------------------------------
 
-from famsim.experiments.tuning import LIMITS, CommandLimits, Evaluation  # noqa: E402
+from famsim.experiments.tuning import FAILED, LIMITS, CommandLimits, Evaluation  # noqa: E402
 
 
 def _chattering_above(threshold: float):
@@ -119,3 +119,67 @@ def test_a_set_the_other_trajectories_reject_is_not_kept():
     assert any(
         "on another trajectory: sign changes 30/s" in step.evaluation.reason for step in result.history
     )
+
+
+# ---- the batch objective (runs in lanes) and speculation --------------------------------------
+
+
+def _a_valley(gains: Gains) -> Evaluation:
+    """A valley along lam * kp with a limit on lam, refused gains below lam = 0.5: a search
+    that moves on both gains, crosses a limit and meets a refusal."""
+    if gains.lam < 0.5:
+        raise ValueError("the law refuses lam below 0.5")
+    x, y = math.log(gains.lam), math.log(gains.kp)
+    excess, reason = LIMITS.violations({"sign_changes_per_s": gains.lam / 3.0})
+    return Evaluation(0.1 + (x + y - 1.0) ** 2 + 0.1 * (x - y) ** 2, excess, reason)
+
+
+def _steps(result) -> list[dict]:
+    return [step.to_dict() for step in result.history]
+
+
+def test_a_batch_objective_and_speculation_make_the_very_same_search():
+    """The batch objective scores what the search knows together in one call (the whole
+    global stage); speculation scores each round's steps ahead. Neither may change a
+    decision: the same history, counts and result as the plain objective's."""
+    calls: list[int] = []
+
+    def many(candidates: list[Gains]) -> list[Evaluation]:
+        calls.append(len(candidates))
+        out = []
+        for gains in candidates:
+            try:
+                out.append(_a_valley(gains))
+            except ValueError:
+                out.append(FAILED)
+        return out
+
+    def verify(gains: Gains) -> Evaluation:
+        return Evaluation(0.0, 0.5, "too fast") if gains.kp > 8.0 else Evaluation(0.0)
+
+    options = dict(max_evaluations=70, starts=8, spread=20.0, restarts=2, verify=verify)
+    start = Gains(lam=2.0, kp=0.5)
+    plain = tune(_a_valley, start, ["lam", "kp"], **options)
+    batched = tune(_a_valley, start, ["lam", "kp"], evaluate_many=many, **options)
+    assert calls[0] == 9  # the start and the 8 draws in one call
+    calls.clear()
+    ahead = tune(_a_valley, start, ["lam", "kp"], evaluate_many=many, speculate=True, **options)
+    assert any(count == 4 for count in calls)  # both gains' steps from a round's start at once
+    assert any(step.evaluation == FAILED for step in plain.history)  # the search met a refused set
+    assert any(step.evaluation.excess > 0.0 for step in plain.history)  # and sets over a limit
+    assert plain.gains.lam != start.lam and plain.gains.kp != start.kp  # it moved on both gains
+    for other in (batched, ahead):
+        assert _steps(other) == _steps(plain)
+        assert (other.gains, other.objective, other.within_limits) == (
+            plain.gains,
+            plain.objective,
+            plain.within_limits,
+        )
+        assert (other.evaluations, other.verifications) == (plain.evaluations, plain.verifications)
+    assert 0 < ahead.speculation_used <= ahead.speculated
+    assert batched.speculated == plain.speculated == 0
+
+
+def test_a_batch_objective_must_answer_every_set():
+    with pytest.raises(ValueError, match="gave 1 evaluations for 3 gain sets"):
+        tune(lambda g: 0.0, Gains(lam=1.0), ["lam"], starts=2, evaluate_many=lambda sets: [0.0])

@@ -3,8 +3,11 @@ trajectory, judged by the same metrics.
 
 Order of work: each law is tuned on the file's ``tune_on`` trajectory (:mod:`tuning`), then
 every (law, trajectory) runs once with the seed's gains, if the seed gives them, and once
-with the tuned gains. Runs go two at a time (the compiled runner releases the GIL). A run
-that fails is kept, with its status and message, and its metrics over the part it completed.
+with the tuned gains. Runs known together (a global stage's sets, the final runs) go through
+:func:`simulate_many`: runs of one law and trajectory in lanes (:mod:`famsim.lanes`, the same
+results to the bit) when there are enough of them for lanes to pay (:data:`LANES_FROM`), the
+others two at a time (the compiled runner releases the GIL). A run that fails is kept, with
+its status and message, and its metrics over the part it completed.
 """
 
 from __future__ import annotations
@@ -13,16 +16,17 @@ import dataclasses
 import math
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from famsim.batch import simulate_batch
 from famsim.closed_loop import ClosedLoopResult, simulate_closed_loop
 from famsim.control.controller import Controller, Gains
 from famsim.experiments.spec import ExperimentSpec, LawRun, TrajectorySpec
-from famsim.experiments.tuning import LIMITS, Evaluation, TuningResult, tune
+from famsim.experiments.tuning import FAILED, LIMITS, Evaluation, TuningResult, tune
 from famsim.metrics import apparent_stiffness, command_activity, rms_error, tracking_metrics
 
 SEED, TUNED = "seed", "tuned"
@@ -87,6 +91,115 @@ def simulate(spec: ExperimentSpec, law: LawRun, trajectory: TrajectorySpec, gain
         seed=spec.noise_seed,
         method=spec.method,
     )
+
+
+LANES_FROM = 8
+"""The fewest runs of one law and trajectory that :func:`simulate_many` puts in lanes, and
+the fewest a batch of lanes gets. Measured on the HAM and PAM stands of the experiments
+(CPU per run against single runs, the same runs, 2026-12-16): 2.5-2.7 times at 1 lane,
+1.55 at 2, 1.12-1.15 at 4, 0.91-0.95 at 8, 0.74 at 16; a batch costs about two single runs
+more than its lanes (the lanes' passes over a few lanes): fewer runs than this go singly."""
+
+RunJob = tuple[LawRun, TrajectorySpec, Gains]
+
+
+def simulate_many(
+    spec: ExperimentSpec, jobs: Sequence[RunJob], *, workers: int = 2, lanes: bool = True
+) -> list[ClosedLoopResult | ValueError]:
+    """:func:`simulate` for every ``(law, trajectory, gains)`` job: its result, or the
+    ValueError it raises (gains the law refuses, a start the stand cannot hold), in order.
+
+    The jobs of one law and trajectory go in lanes (:func:`famsim.batch.simulate_batch`)
+    when there are at least :data:`LANES_FROM` of them and the lanes take the stand (a run
+    they refuse, timing jitter say, runs singly), in at most ``workers`` batches of
+    :data:`LANES_FROM` runs at least; the other jobs run singly. ``workers`` threads run the
+    batches and the single runs. ``lanes`` False runs every job singly. Every result is the
+    single run's, bit for bit."""
+    results: list[ClosedLoopResult | ValueError | None] = [None] * len(jobs)
+    groups: dict[tuple[int, str], list[int]] = {}
+    for index, (law, trajectory, _) in enumerate(jobs):
+        groups.setdefault((id(law), trajectory.name), []).append(index)
+    units: list[list[int]] = []  # a batch of lanes (several jobs) or a single run (one)
+    singles: list[list[int]] = []
+    for members in groups.values():
+        if lanes and len(members) >= LANES_FROM and _lanes_take(spec, jobs[members[0]]):
+            count = max(1, min(workers, len(members) // LANES_FROM))
+            units.extend(members[part::count] for part in range(count))
+        else:
+            singles.extend([index] for index in members)
+    units.extend(singles)  # the batches first: they are the longest
+
+    def single(index: int) -> None:
+        law, trajectory, gains = jobs[index]
+        try:
+            results[index] = simulate(spec, law, trajectory, gains)
+        except ValueError as error:
+            results[index] = error
+
+    def run(unit: list[int]) -> None:
+        if len(unit) == 1:
+            single(unit[0])
+            return
+        law, trajectory, _ = jobs[unit[0]]
+        members, controllers = [], []
+        for index in unit:
+            try:
+                controllers.append(controller_for(spec, law, jobs[index][2]))
+                members.append(index)
+            except ValueError as error:  # gains the law refuses: as the single run would raise
+                results[index] = error
+        if not members:
+            return
+        try:
+            batch = simulate_batch(
+                spec.plant_for(trajectory),
+                controllers,
+                trajectory.trajectory,
+                sensors=spec.sensors,
+                dt=spec.integrator_step,
+                seeds=[spec.noise_seed] * len(members),
+                method=spec.method,
+                workers=1,
+            )
+        except ValueError:  # each run alone raises (or not) as it would
+            for index in members:
+                single(index)
+            return
+        for index, result in zip(members, batch):
+            results[index] = result
+
+    if workers > 1 and len(units) > 1:
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            list(pool.map(run, units))
+    else:
+        for unit in units:
+            run(unit)
+    return results  # type: ignore[return-value]
+
+
+def _lanes_take(spec: ExperimentSpec, job: RunJob) -> bool:
+    """Whether the lanes run this job's stand, law and trajectory (every gain set of them
+    alike: the lanes refuse by plant, sensors and estimator, never by gains)."""
+    from famsim.lanes import lane_run
+    from famsim.simulate import steps_per_sample
+
+    law, trajectory, gains = job
+    try:
+        controller = controller_for(spec, law, gains)
+        samples = steps_per_sample(trajectory.trajectory.duration, controller.sample_period, "run duration")
+        ready = lane_run(
+            spec.plant_for(trajectory),
+            controller,
+            trajectory.trajectory,
+            spec.sensors,
+            spec.integrator_step,
+            spec.noise_seed,
+            spec.method,
+            samples,
+        )
+    except ValueError:  # the single runs say why
+        return False
+    return not isinstance(ready, str)
 
 
 def run_metrics(
@@ -243,11 +356,17 @@ def outcome_of(
     gains: Gains,
     gains_kind: str,
     remembered: RememberedRuns | None = None,
+    *,
+    result: ClosedLoopResult | ValueError | None = None,
 ) -> RunOutcome:
     """One run's outcome; its result taken from ``remembered`` when the tuning made the same
-    run (:class:`RememberedRuns`), run here otherwise."""
-    result = None if remembered is None else remembered.take(law.name, trajectory.name, gains)
+    run (:class:`RememberedRuns`), or given (``result``: the run's result or the ValueError
+    it raised, from :func:`simulate_many`), run here otherwise."""
+    if result is None and remembered is not None:
+        result = remembered.take(law.name, trajectory.name, gains)
     try:
+        if isinstance(result, ValueError):
+            raise result
         if result is None:
             result = simulate(spec, law, trajectory, gains)
     except ValueError as error:  # a start the plant cannot rest at, say: recorded, not raised
@@ -291,12 +410,18 @@ def tune_law(
     workers: int = 2,
     on_evaluation: Callable[[int], None] | None = None,
     remembered: RememberedRuns | None = None,
+    *,
+    lanes: bool = True,
+    speculate: bool = False,
 ) -> TuningResult:
     """Tune ``law`` on the experiment's ``tune_on`` trajectory: RMS error within the command
     limits (:mod:`famsim.experiments.tuning`), a global stage of ``law.tuning_starts`` sets,
     and every set the search keeps checked on the file's other trajectories that do not
     demand saturation. With ``remembered``, the runs the final runs will repeat are kept
-    there (:class:`RememberedRuns`); the tuning is the same."""
+    there (:class:`RememberedRuns`); the tuning is the same. The sets the search scores
+    together run through :func:`simulate_many` (in lanes where they pay; ``lanes`` False:
+    singly); ``speculate`` scores each round's steps ahead (:func:`tune`). Neither changes
+    the tuning."""
     trajectory = spec.trajectory(spec.tune_on)
     others = [t for t in spec.trajectories if t.name != spec.tune_on and not t.demands_saturation]
 
@@ -312,6 +437,21 @@ def tune_law(
         scores[key] = _objective(gains)
         return scores[key]
 
+    def objective_many(candidates: list[Gains]) -> list[Evaluation]:
+        """The batch objective: what ``objective`` gives each set (FAILED for a set the law
+        refuses), the sets not scored before run together."""
+        keys = [gains_key(gains) for gains in candidates]
+        fresh: dict[tuple, Gains] = {}
+        for key, gains in zip(keys, candidates):
+            if key not in scores:
+                fresh.setdefault(key, gains)
+        runs = simulate_many(
+            spec, [(law, trajectory, g) for g in fresh.values()], workers=workers, lanes=lanes
+        )
+        for (key, gains), result in zip(fresh.items(), runs):
+            scores[key] = FAILED if isinstance(result, ValueError) else _scored(gains, result)
+        return [scores[key] for key in keys]
+
     def verify(gains: Gains) -> Evaluation:
         key = gains_key(gains)
         if key in checks:
@@ -322,7 +462,9 @@ def tune_law(
         return checks[key]
 
     def _objective(gains: Gains) -> Evaluation:
-        result = simulate(spec, law, trajectory, gains)
+        return _scored(gains, simulate(spec, law, trajectory, gains))
+
+    def _scored(gains: Gains, result: ClosedLoopResult) -> Evaluation:
         judged = _judged(spec, trajectory, result, gains)
         if remembered is not None:
             if gains is law.tuning_start:
@@ -333,13 +475,13 @@ def tune_law(
 
     def _verify(gains: Gains) -> Evaluation:
         worst = Evaluation(0.0)
-        try:
-            with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
-                results = list(pool.map(lambda t: (t, simulate(spec, law, t, gains)), others))
-        except ValueError:  # the tuning counts the gains refused
+        runs = simulate_many(spec, [(law, t, gains) for t in others], workers=workers, lanes=lanes)
+        refusal = next((run for run in runs if isinstance(run, ValueError)), None)
+        if refusal is not None:  # the tuning counts the gains refused
             if remembered is not None:
                 remembered.checked(law.name, gains, {}, False)
-            raise
+            raise refusal
+        results = list(zip(others, runs))
         for other, result in results:
             judged = _judged(spec, other, result, gains)
             if judged.excess > worst.excess or not math.isfinite(judged.rms_error_m):
@@ -362,6 +504,8 @@ def tune_law(
         on_record=None
         if remembered is None
         else (lambda gains, evaluation: remembered.record(law.name, gains, evaluation.rms_error_m)),
+        evaluate_many=objective_many,
+        speculate=speculate,
     )
 
 
@@ -392,12 +536,20 @@ def warm_started(spec: ExperimentSpec, tunings: dict[str, TuningResult], evaluat
 
 
 def run_experiment(
-    spec: ExperimentSpec, *, workers: int = 2, on_progress: Callable[[int, str], None] | None = None
+    spec: ExperimentSpec,
+    *,
+    workers: int = 2,
+    on_progress: Callable[[int, str], None] | None = None,
+    lanes: bool = True,
+    speculate: bool = False,
 ) -> ExperimentOutcome:
     """Tune every law, then run every (law, trajectory) with seed, seed-units and tuned gains.
 
     ``on_progress(units, what)`` is called as work completes (units sum to
-    :func:`work_units` at most).
+    :func:`work_units` at most). Runs known together go in lanes where they pay
+    (:func:`simulate_many`; ``lanes`` False: every run singly); ``speculate`` scores each
+    tuning round's steps ahead (:func:`famsim.experiments.tuning.tune`). Neither changes a
+    number.
     """
     started = time.perf_counter()
     tunings: dict[str, TuningResult] = {}
@@ -413,7 +565,9 @@ def run_experiment(
                 on_progress(min(evaluations, budget) - min(done, budget), f"tuning {spec.name}/{law.name}")
             done = evaluations
 
-        tunings[law.name] = tune_law(spec, law, workers, advanced, remembered)
+        tunings[law.name] = tune_law(
+            spec, law, workers, advanced, remembered, lanes=lanes, speculate=speculate
+        )
         if on_progress is not None and done < budget:
             on_progress(budget - done, f"tuned {spec.name}/{law.name}")
     jobs = []
@@ -425,12 +579,19 @@ def run_experiment(
                 jobs.append((law, trajectory, law.seed_units_gains, SEED_UNITS))
             jobs.append((law, trajectory, tunings[law.name].gains, TUNED))
 
-    def run(job: tuple) -> RunOutcome:
-        outcome = outcome_of(spec, *job, remembered)
+    # the runs the tuning made are taken from `remembered`; the others run together
+    given = [remembered.take(law.name, trajectory.name, gains) for law, trajectory, gains, _ in jobs]
+    missing = [index for index, result in enumerate(given) if result is None]
+    made = simulate_many(spec, [jobs[index][:3] for index in missing], workers=workers, lanes=lanes)
+    for index, result in zip(missing, made):
+        given[index] = result
+
+    def judged(index: int) -> RunOutcome:
+        outcome = outcome_of(spec, *jobs[index], result=given[index])
         if on_progress is not None:
             on_progress(1, f"{spec.name}/{outcome.law}/{outcome.trajectory} ({outcome.gains_kind})")
         return outcome
 
     with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
-        runs = list(pool.map(run, jobs))
+        runs = list(pool.map(judged, range(len(jobs))))
     return ExperimentOutcome(spec, runs, tunings, time.perf_counter() - started)

@@ -7,6 +7,9 @@ that as a coordinate search in log space: for each free gain in the given order 
 the gain times and divided by a factor, keeps a change that lowers the objective and keeps
 going in that direction while it helps; a round that changes nothing shrinks the factor.
 The two trial runs of each step run in parallel (the compiled runner releases the GIL).
+A caller that can run several sets at once (in lanes, :mod:`famsim.lanes`) gives
+``evaluate_many``, a batch objective: every group of sets the search knows together (the
+global stage's, a step's pair, a walk's two steps ahead) goes to it in one call.
 
 **The rule** (what a real valve survives). A gain set is judged first by whether its command
 stays within :class:`CommandLimits`: at most 5 % of samples at the command limit; at most 10
@@ -40,6 +43,7 @@ Every evaluation, and why each rejected one was rejected, is in :attr:`TuningRes
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -160,7 +164,10 @@ class Step:
 class TuningResult:
     """The tuned ``gains``, their ``objective`` value (RMS error [m]), whether they are
     ``within_limits``, the number of ``evaluations`` (runs on the tuning trajectory;
-    ``verifications`` counts the runs on the others) and every evaluation in ``history``."""
+    ``verifications`` counts the runs on the others) and every evaluation in ``history``.
+    ``speculated`` counts the sets scored ahead of the search (``speculate``) and
+    ``speculation_used`` those of them the search then reached; neither is in
+    ``evaluations``, which counts the search's own runs, speculation or not."""
 
     gains: Gains
     objective: float
@@ -169,6 +176,8 @@ class TuningResult:
     within_limits: bool = True
     reason: str = ""
     verifications: int = 0
+    speculated: int = 0
+    speculation_used: int = 0
 
     @property
     def rejected(self) -> int:
@@ -191,6 +200,8 @@ def tune(
     verify: Callable[[Gains], Evaluation] | None = None,
     on_evaluation: Callable[[int], None] | None = None,
     on_record: Callable[[Gains, Evaluation], None] | None = None,
+    evaluate_many: Callable[[list[Gains]], Sequence[Evaluation | float]] | None = None,
+    speculate: bool = False,
 ) -> TuningResult:
     """Global stage, then coordinate search over the ``free`` gains (positive, in log space).
 
@@ -210,6 +221,15 @@ def tune(
     on_record : called with each set that becomes the best within the limits (the same
         object ``objective`` and ``verify`` were given) and its evaluation, so that a caller
         may keep that set's runs; it changes nothing in the search
+    evaluate_many : the batch objective: a list of gain sets -> their evaluations in order
+        (what ``objective`` gives each; :data:`FAILED` for a set the law refuses). Given, it
+        scores every group of sets the search knows together in one call (``objective`` is
+        then not called); the search, its decisions and its result are the same
+    speculate : with ``evaluate_many``, score the up and down steps of every free gain from
+        each round's start in one call before the round walks them one by one, and take the
+        search's runs from them where it reaches the same sets (it does until a gain moves:
+        the later gains then step from the moved set, and their sets scored ahead are
+        wasted). The search's decisions, ``evaluations`` and ``history`` are unchanged
     """
     for name in free:
         value = getattr(start, name)
@@ -219,15 +239,46 @@ def tune(
     verifications = 0
     history: list[Step] = []
     safe = _safe(objective)
+    ahead_of_search: dict[tuple, Evaluation] = {}  # sets scored ahead (speculate), by their bits
+    scored: set[tuple] = set()  # the bits of every set scored
+    speculated = speculation_used = 0
+
+    def run_many(candidates: list[Gains]) -> list[Evaluation]:
+        if evaluate_many is None:
+            with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
+                return list(pool.map(safe, candidates))
+        values = list(evaluate_many(candidates))
+        if len(values) != len(candidates):
+            raise ValueError(f"evaluate_many gave {len(values)} evaluations for {len(candidates)} gain sets")
+        return [_checked(value) for value in values]
 
     def score(candidates: list[Gains]) -> list[Evaluation]:
-        nonlocal evaluations
-        with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
-            values = list(pool.map(safe, candidates))
+        nonlocal evaluations, speculation_used
+        keys = [_bits(gains) for gains in candidates]
+        values: list[Evaluation | None] = [ahead_of_search.pop(key, None) for key in keys]
+        speculation_used += sum(value is not None for value in values)
+        missing = [index for index, value in enumerate(values) if value is None]
+        if missing:
+            for index, value in zip(missing, run_many([candidates[index] for index in missing])):
+                values[index] = value
+        scored.update(keys)
         evaluations += len(candidates)
         if on_evaluation is not None:
             on_evaluation(evaluations)
-        return values
+        return values  # type: ignore[return-value]
+
+    def score_ahead(candidates: list[Gains]) -> None:
+        """Score ``candidates`` the search has not scored yet, for :func:`score` to take."""
+        nonlocal speculated
+        fresh: dict[tuple, Gains] = {}
+        for gains in candidates:
+            key = _bits(gains)
+            if key not in scored and key not in ahead_of_search:
+                fresh.setdefault(key, gains)
+        if len(fresh) < 2:  # one set is no batch: the search scores it with its pair
+            return
+        ahead_of_search.update(zip(fresh, run_many(list(fresh.values()))))
+        speculated += len(fresh)
 
     record: list = [None, None]  # the best set within the limits on every trajectory, and its evaluation
 
@@ -285,6 +336,15 @@ def tune(
         while factor >= smallest_factor and evaluations + 2 <= budget:
             improved = False
             round_start = best
+            if speculate and evaluate_many is not None:
+                reach = free[: max(0, (budget - evaluations) // 2)]  # the gains the budget lets it step
+                score_ahead(
+                    [
+                        best.replace(**{name: getattr(best, name) * change})
+                        for name in reach
+                        for change in (factor, 1.0 / factor)
+                    ]
+                )
             for name in free:
                 if evaluations + 2 > budget:  # a step costs two runs
                     break
@@ -361,7 +421,17 @@ def tune(
             if not improved:
                 factor = math.sqrt(factor)
     if record[0] is not None:
-        return TuningResult(record[0], record[1].rms_error_m, evaluations, history, True, "", verifications)
+        return TuningResult(
+            record[0],
+            record[1].rms_error_m,
+            evaluations,
+            history,
+            True,
+            "",
+            verifications,
+            speculated,
+            speculation_used,
+        )
     return TuningResult(
         best,
         best_score.rms_error_m,
@@ -370,6 +440,8 @@ def tune(
         False,
         best_score.reason or "no set within the limits found",
         verifications,
+        speculated,
+        speculation_used,
     )
 
 
@@ -384,15 +456,30 @@ def _helps(trial: Evaluation, than: Evaluation) -> bool:
     return trial.penalised() < (1.0 - MIN_GAIN) * than.penalised()
 
 
+def _checked(value: Evaluation | float) -> Evaluation:
+    """An objective's answer as an :class:`Evaluation`: a plain score is an RMS error within
+    all limits; a failed run (no finite error) is :data:`FAILED`."""
+    if not isinstance(value, Evaluation):
+        value = float(value)
+        return Evaluation(value) if math.isfinite(value) else FAILED
+    return value if math.isfinite(value.rms_error_m) else FAILED
+
+
 def _safe(objective: Callable[[Gains], Evaluation | float]) -> Callable[[Gains], Evaluation]:
     def run(gains: Gains) -> Evaluation:
         try:
             value = objective(gains)
         except ValueError:  # gains the law refuses
             return FAILED
-        if not isinstance(value, Evaluation):
-            value = float(value)
-            return Evaluation(value) if math.isfinite(value) else FAILED
-        return value if math.isfinite(value.rms_error_m) else FAILED
+        return _checked(value)
 
     return run
+
+
+def _bits(gains: Gains) -> tuple:
+    """Every field of ``gains`` by its exact bits (a float's 8 bytes: -0.0 is not 0.0), so
+    that a set scored ahead is taken only for the very same set."""
+    return tuple(
+        np.float64(value).tobytes() if isinstance(value, float) else value
+        for value in dataclasses.astuple(gains)
+    )
