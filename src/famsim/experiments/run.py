@@ -95,10 +95,13 @@ def simulate(spec: ExperimentSpec, law: LawRun, trajectory: TrajectorySpec, gain
 
 LANES_FROM = 8
 """The fewest runs of one law and trajectory that :func:`simulate_many` puts in lanes, and
-the fewest a batch of lanes gets. Measured on the HAM and PAM stands of the experiments
-(CPU per run against single runs, the same runs, 2026-12-16): 2.5-2.7 times at 1 lane,
-1.55 at 2, 1.12-1.15 at 4, 0.91-0.95 at 8, 0.74 at 16; a batch costs about two single runs
-more than its lanes (the lanes' passes over a few lanes): fewer runs than this go singly."""
+the fewest a batch of lanes gets. Measured on the stands of ham-position (SMC, sine-0.25)
+and pam-case-study-1 (SMC, square), CPU per run in lanes against the same runs made singly,
+2026-12-16 on 2 shared cores: 2.6-3.0 times at 1 lane, 1.6-1.7 at 2, 1.14-1.17 at 4,
+0.85-0.90 at 8, 0.75-0.78 at 16, 0.63-0.70 at 32. A batch costs about two single runs more
+than its lanes would at full width (the lanes' passes, vectorised over few lanes, lose to
+the scalar loop specialised per model): fewer runs than this go singly. The tuner's groups
+are mostly pairs, which is why only the global stage (13 sets) goes in lanes today."""
 
 RunJob = tuple[LawRun, TrajectorySpec, Gains]
 

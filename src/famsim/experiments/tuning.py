@@ -229,7 +229,11 @@ def tune(
         each round's start in one call before the round walks them one by one, and take the
         search's runs from them where it reaches the same sets (it does until a gain moves:
         the later gains then step from the moved set, and their sets scored ahead are
-        wasted). The search's decisions, ``evaluations`` and ``history`` are unchanged
+        wasted). The search's decisions, ``evaluations`` and ``history`` are unchanged.
+        Measured on the built-in experiments (2026-12-16): 225 sets scored ahead, 150 of them
+        reached (a third wasted, 75 runs more than the search's 704), and the batches of 2-10
+        sets are too narrow for the lanes to pay back the waste: 10 % more CPU in all, so
+        ``run_experiment`` leaves it off
     """
     for name in free:
         value = getattr(start, name)
