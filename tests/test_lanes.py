@@ -220,7 +220,7 @@ def test_the_stands_flow_effects_and_guide_friction_in_lanes_are_their_single_ru
     (Stribeck and breakaway terms, its exp and tanh) on each valve (linear, orifice, servo),
     each alone and together, an orifice valve's own critical pressure ratio, Coulomb friction
     on the full PAM, and the realistic stand (famsim.stand.realistic_stand) but for its
-    timing jitter (which the lanes refuse): lanes with and without them run in batches of
+    timing jitter (tested on its own below): lanes with and without them run in batches of
     their own, every run its single run."""
     effects = {"valve_flow_asymmetry": -0.15, "valve_supply_droop": 0.05}
     guide = {"load_guide_friction": 2.0, "load_guide_breakaway": 2.6, "load_stribeck_velocity": 2e-3}
@@ -350,3 +350,51 @@ def test_a_delay_of_n_samples_in_lanes_is_the_single_runs(monkeypatch, delay):  
     results = simulate_lanes(plants, controllers, HAM_MOVE, sensors=sensors, dt=1e-4, seeds=seeds)
     assert batched == [2, 2]
     _assert_same_runs(results, plants, controllers, [sensors] * 4, seeds, HAM_MOVE)
+
+
+# ---- timing jitter: each lane's update of a sample late by its own drawn steps ---------------
+
+
+def _calibrated_stand(name: str):  # noqa: ANN202 - an ExperimentSpec
+    from famsim.calibrate import calibrated_spec
+    from famsim.experiments.spec import load_experiment
+
+    return calibrated_spec(load_experiment(name))
+
+
+@pytest.mark.parametrize("jitter", [None, 5e-4])
+def test_timing_jitter_in_lanes_is_the_single_runs(monkeypatch, jitter):  # noqa: ANN001
+    """The calibrated stands of the full PAM (pam-case-study-1) and the full HAM
+    (ham-impedance): the realistic stand's 0.1 ms of controller timing jitter (each sample's
+    update 0 or 1 integrator step late) with the fitted valve, guide friction, dead band and
+    delay; and the same with 0.5 ms (0-5 steps late). Every lane its single run, every run
+    in lanes (a refusal of timing jitter in famsim.lanes fails here), and the jitter acts:
+    without it the records differ."""
+    from famsim.signal import jitter_steps
+
+    pam, ham = _calibrated_stand("pam-case-study-1"), _calibrated_stand("ham-impedance")
+    pam_sensors, ham_sensors = pam.sensors, ham.sensors
+    assert pam_sensors.timing_jitter > 0.0 and ham_sensors.timing_jitter > 0.0
+    if jitter is not None:
+        pam_sensors = dataclasses.replace(pam_sensors, timing_jitter=jitter)
+        ham_sensors = dataclasses.replace(ham_sensors, timing_jitter=jitter)
+    pam_qsmc = Controller("qsmc", QSMC.gains, pam.sample_period, pam.estimator)
+    pam_pid = Controller("pid", Gains(kp=600.0, ki=50.0, kd=2.0, derivative_pole=100.0), pam.sample_period)
+    ham_pid = Controller("pid", PID.gains, ham.sample_period, ham.estimator)
+    plants = [pam.plant, _varied(pam.plant, load_moving_mass=1.2), pam.plant, ham.plant,
+              _varied(ham.plant, tube_c1=0.9)]  # fmt: skip
+    controllers = [pam_qsmc, pam_qsmc, pam_pid, ham_pid, ham_pid]
+    sensors = [pam_sensors] * 3 + [ham_sensors] * 2
+    seeds = [41, 42, 43, 44, 45]
+    trajectory = transition(8e-3, 12e-3, 0.3)
+    lates = jitter_steps(pam_sensors, 301, 1e-4, 10, seeds[0])
+    assert lates.min() == 0 and lates.max() == round(pam_sensors.timing_jitter / 1e-4)  # late and on time
+    batched = count_lane_batches(monkeypatch)
+    results = simulate_lanes(plants, controllers, trajectory, sensors=sensors, dt=1e-4, seeds=seeds)
+    assert sorted(batched) == [1, 2, 2]  # qSMC and PID on the PAM, PID on the HAM: every run in lanes
+    _assert_same_runs(results, plants, controllers, sensors, seeds, trajectory)
+    assert all(result.ok for result in results)
+    steady = [dataclasses.replace(s, timing_jitter=0.0) for s in sensors]
+    unjittered = simulate_lanes(plants, controllers, trajectory, sensors=steady, dt=1e-4, seeds=seeds)
+    for result, plain in zip(results, unjittered, strict=True):
+        assert not np.array_equal(result.record, plain.record)

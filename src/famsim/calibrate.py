@@ -605,28 +605,64 @@ limit cycle at rest), a 40-run one reaches x0.6-2.5 and bands x3.7-4.5 (docs/cal
 section 4): the tuned numbers must be the tuning's, not the budget's."""
 
 
+def calibrated_run_spec(outcome, calibrations: dict[str, StandCalibration] | None = None):  # noqa: ANN001, ANN201
+    """``outcome``'s file on its calibrated stand, its laws warm-started from ``outcome``'s
+    tunings (:data:`CALIBRATED_EVALUATIONS` runs each), or ``None`` when the file names no
+    calibrated stand: what :func:`run_calibrated` runs for it."""
+    from famsim.experiments.run import warm_started
+
+    spec = calibrated_spec(outcome.spec, calibrations)
+    return None if spec is None else warm_started(spec, outcome.tunings, CALIBRATED_EVALUATIONS)
+
+
+def run_calibrated_one(
+    outcome,  # noqa: ANN001 - an ExperimentOutcome on the ideal stand
+    calibrations: dict[str, StandCalibration] | None = None,
+    *,
+    workers: int = 2,
+    on_progress: Callable[[int, str], None] | None = None,
+):  # noqa: ANN201 - an ExperimentOutcome or None
+    """One experiment of :func:`run_calibrated`: ``outcome``'s file on its calibrated stand,
+    its laws tuned there from ``outcome``'s tuned gains (the calibrated outcome), or ``None``
+    when the file names no calibrated stand. It needs nothing but ``outcome`` (its spec and
+    tunings), so a reproduction runs it as soon as that experiment is done."""
+    from famsim.experiments.run import run_experiment
+
+    spec = calibrated_run_spec(outcome, calibrations)
+    if spec is None:
+        return None
+    return run_experiment(spec, workers=workers, on_progress=on_progress)
+
+
+def write_calibrated(pairs: list[tuple], out: Path) -> None:
+    """``out/calibrated.json``: every calibrated run of ``pairs`` (``(ideal, calibrated)``), in order."""
+    from famsim.experiments.report import results_document
+    from famsim.files import write_json
+
+    write_json(Path(out) / "calibrated.json", results_document([c for _, c in pairs]))
+
+
 def run_calibrated(outcomes: list, out: Path | None = None, *, workers: int = 2) -> list[tuple]:
     """Each outcome's file again on its calibrated stand (files without ``stand.calibration``
     are skipped), its laws tuned there from the ideal stand's tuned gains: ``(ideal,
-    calibrated)`` pairs; with ``out``, every calibrated run into ``out/calibrated.json``."""
-    from famsim.experiments.report import results_document
-    from famsim.experiments.run import run_experiment, warm_started, work_units
-    from famsim.files import write_json
+    calibrated)`` pairs; with ``out``, every calibrated run into ``out/calibrated.json``
+    (:func:`write_calibrated`). One experiment at a time (:func:`run_calibrated_one`)."""
+    from famsim.experiments.run import work_units
     from famsim.progress import Progress
 
     calibrations = load_calibrations()
-    jobs = []
-    for outcome in outcomes:
-        spec = calibrated_spec(outcome.spec, calibrations)
-        if spec is not None:
-            jobs.append((outcome, warm_started(spec, outcome.tunings, CALIBRATED_EVALUATIONS)))
+    jobs = [(outcome, calibrated_run_spec(outcome, calibrations)) for outcome in outcomes]
+    jobs = [(outcome, spec) for outcome, spec in jobs if spec is not None]
     pairs = []
     with Progress(sum(work_units(spec) for _, spec in jobs), "calibrated stand") as progress:
-        for outcome, spec in jobs:
-            calibrated = run_experiment(
-                spec, workers=workers, on_progress=lambda count, what: progress.advance(what, count)
+        for outcome, _ in jobs:
+            calibrated = run_calibrated_one(
+                outcome,
+                calibrations,
+                workers=workers,
+                on_progress=lambda count, what: progress.advance(what, count),
             )
             pairs.append((outcome, calibrated))
     if out is not None:
-        write_json(Path(out) / "calibrated.json", results_document([c for _, c in pairs]))
+        write_calibrated(pairs, out)
     return pairs

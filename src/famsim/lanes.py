@@ -19,7 +19,8 @@ included); the linear, orifice (with or without its own critical pressure ratio)
 valves (the laminar band included); the linear and Mooney-Rivlin tubes with C3; no friction,
 the seed's and Coulomb's; the rigid and the stretching braid; the stand's flow effects (the
 valve's fill/vent asymmetry, the supply's droop) and its guide friction; the command path
-(a delay of N samples, DAC step, dead band, hysteresis).
+(a delay of N samples, DAC step, dead band, hysteresis) and the controller's timing jitter
+(each lane's update of a sample late by its own drawn number of integrator steps).
 
 Every lane's record, status, failure step and state are bit-identical to
 :func:`famsim.closed_loop.simulate_closed_loop`'s for the same run: the same expressions in
@@ -79,6 +80,7 @@ from famsim.signal import (
     VELOCITY_FILTER,
     SensorSettings,
     dead_band,
+    jitter_steps,
     measure,
     play,
     quantize,
@@ -810,19 +812,47 @@ def _lane_status(q, braid_deformation, lane, x, v, P, valve):
 
 
 @njit
-def _advance_lanes(q, codes, commands, dt, a, b, stages, steps, first_step, z, status, failed_step, k, t):
+def _advance_lanes(
+    q,
+    codes,
+    commands,
+    dt,
+    a,
+    b,
+    stages,
+    steps,
+    first_step,
+    z,
+    status,
+    failed_step,
+    k,
+    t,
+    jittered,
+    late,
+    held,
+):
     """famsim.rigs.slider.advance for every lane still running (``status`` 0): ``steps`` RK
     steps under each lane's held command, the valve's lag split off, the stops and the range
     check after every step. A lane that breaks a limit keeps the state that broke it, its
     status and ``failed_step``, and is left alone from then on. ``z`` [state, lane], ``k``
-    [rate, stage, lane], ``t`` the scratch rows."""
+    [rate, stage, lane], ``t`` the scratch rows. With ``jittered`` (timing jitter), lane
+    ``i``'s first ``late[i]`` steps hold ``held[i]``, the sample before's valve target, and
+    the rest ``commands[i]``: the single run's sample in two parts
+    (famsim.closed_loop.run_closed_loop), as one loop, since the lanes' right-hand side does
+    not read the time."""
     lanes = z.shape[1]
     braid_deformation = codes[BRAID_CODE]
     for step in range(steps):
-        for lane in range(lanes):
-            command = commands[lane]
-            moved = command + q[LAG_DECAY, lane] * (z[3, lane] - command)
-            z[3, lane] = moved if status[lane] == 0 else z[3, lane]
+        if jittered:
+            for lane in range(lanes):
+                command = commands[lane] if step >= late[lane] else held[lane]
+                moved = command + q[LAG_DECAY, lane] * (z[3, lane] - command)
+                z[3, lane] = moved if status[lane] == 0 else z[3, lane]
+        else:
+            for lane in range(lanes):
+                command = commands[lane]
+                moved = command + q[LAG_DECAY, lane] * (z[3, lane] - command)
+                z[3, lane] = moved if status[lane] == 0 else z[3, lane]
         for rate in range(3):
             for stage in range(4):
                 for lane in range(lanes):
@@ -968,11 +998,14 @@ def run_lanes(
     a: np.ndarray,
     b: np.ndarray,
     stages: int,
+    jitter: np.ndarray,
 ):
     """famsim.closed_loop.run_closed_loop for the lanes of the prepared plant ``q``
-    ([field, lane]), without faults or timing jitter: ``z0`` [lane, state], ``gains``
-    [lane, slot], ``noise`` [lane, sample, channel]; the law, filter coefficients, sensors,
-    trajectory and integrator are the batch's. Returns ``(records [lane, sample, column],
+    ([field, lane]), without faults: ``z0`` [lane, state], ``gains`` [lane, slot], ``noise``
+    [lane, sample, channel], ``jitter`` [sample, lane] the integrator steps by which each
+    lane's update of each sample comes late (:func:`famsim.signal.jitter_steps`; no rows:
+    no timing jitter); the law, filter coefficients, sensors, trajectory and integrator are
+    the batch's. Returns ``(records [lane, sample, column],
     rows, status, failed step, state [state, lane])``: lane ``i``'s record is
     ``records[i, :rows[i]]``."""
     lanes = q.shape[1]
@@ -1000,6 +1033,10 @@ def run_lanes(
     valve_dead_band = sensors[VALVE_DEAD_BAND]
     valve_hysteresis = sensors[VALVE_HYSTERESIS]
     shaped = valve_dead_band > 0.0 or valve_hysteresis > 0.0
+    # timing jitter: this sample's late steps and the valve target before (0 V at the start)
+    jittered = jitter.shape[0] > 0
+    late = np.zeros(lanes, dtype=np.int64)
+    held = np.zeros(lanes)
     running = 0
     for lane in range(lanes):
         x, v, P, valve = z0[lane, 0], z0[lane, 1], z0[lane, 2], z0[lane, 3]
@@ -1102,9 +1139,16 @@ def run_lanes(
             commands[lane] = valve_command
         if k_sample == samples:
             break
+        if jittered:
+            for lane in range(lanes):
+                late[lane] = jitter[k_sample, lane]
         _advance_lanes(
-            q, codes, commands, dt, a, b, stages, steps, k_sample * steps, z, status, failed_step, k, t
-        )
+            q, codes, commands, dt, a, b, stages, steps, k_sample * steps, z, status, failed_step, k, t,
+            jittered, late, held,
+        )  # fmt: skip
+        if jittered:
+            for lane in range(lanes):
+                held[lane] = commands[lane]
         running = 0
         for lane in range(lanes):
             if status[lane] == 0:
@@ -1120,13 +1164,14 @@ def run_lanes(
 
 class LaneRun:
     """One run made ready for the lanes: its compiled plant, controller, initial state,
-    gains, noise and seed (what :func:`famsim.closed_loop.simulate_closed_loop` prepares)."""
+    gains, noise, timing jitter (``None`` without) and seed (what
+    :func:`famsim.closed_loop.simulate_closed_loop` prepares)."""
 
-    __slots__ = ("params", "controller", "z0", "gains", "noise", "key", "codes")
+    __slots__ = ("params", "controller", "z0", "gains", "noise", "key", "codes", "jitter")
 
-    def __init__(self, params, controller, z0, gains, noise, key, codes) -> None:  # noqa: ANN001
+    def __init__(self, params, controller, z0, gains, noise, key, codes, jitter=None) -> None:  # noqa: ANN001
         self.params, self.controller, self.z0, self.gains = params, controller, z0, gains
-        self.noise, self.key, self.codes = noise, key, codes
+        self.noise, self.key, self.codes, self.jitter = noise, key, codes, jitter
 
 
 def lane_run(
@@ -1145,8 +1190,6 @@ def lane_run(
 
     if controller.estimator.exact:
         return "the exact-state estimator is not in the lanes"
-    if sensors.timing_jitter > 0.0:
-        return "timing jitter is not in the lanes"
     params = plant.compiled()
     refusal = lanes_refusal(params)
     if refusal is not None:
@@ -1156,6 +1199,10 @@ def lane_run(
     gains = controller.gain_vector()
     gains[MAX_COMMAND_GAIN] = min(gains[MAX_COMMAND_GAIN], plant.valve.max_command)
     codes = model_codes(params)
+    jitter = None  # the batch shares its sensors, so every lane has jitter or none
+    if sensors.timing_jitter > 0.0:
+        steps = steps_per_sample(controller.sample_period, dt, "controller sample period")
+        jitter = jitter_steps(sensors, samples + 1, dt, steps, seed)
     key = (
         codes,
         controller.code,
@@ -1166,7 +1213,7 @@ def lane_run(
         float(dt),
         int(samples),
     )
-    return LaneRun(params, controller, z0, gains, noise, key, codes)
+    return LaneRun(params, controller, z0, gains, noise, key, codes, jitter)
 
 
 def run_batch(
@@ -1186,6 +1233,10 @@ def run_batch(
     z0 = np.ascontiguousarray(np.stack([run.z0 for run in runs]))
     gains = np.ascontiguousarray(np.stack([run.gains for run in runs]))
     noise = np.ascontiguousarray(np.stack([run.noise for run in runs]))
+    if first.jitter is None:
+        jitter = np.zeros((0, lanes), dtype=np.int64)
+    else:  # [sample, lane]: a sample's lanes side by side
+        jitter = np.ascontiguousarray(np.stack([run.jitter for run in runs], axis=1), dtype=np.int64)
     a, b, _, stages = integration_method(method).padded()
     controller = first.controller
     sample_period = controller.sample_period
@@ -1207,6 +1258,7 @@ def run_batch(
         a,
         b,
         stages,
+        jitter,
     )
     results = []
     for lane in range(lanes):

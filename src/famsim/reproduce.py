@@ -366,20 +366,27 @@ def reproduce(out: Path, experiments: list[str] | None = None) -> int:
     return status
 
 
-def _run_experiments(specs: list, out: Path, side: _SideWork) -> tuple[list, list[_SideJob]]:
-    """Each experiment run here, its files and figures written by the side process while the
-    next one runs; ``out/results.json`` (as :func:`famsim.experiments.run_and_write` writes)."""
+def _run_experiments(
+    specs: list, out: Path, side: _SideWork
+) -> tuple[list, list[_SideJob], list[tuple[int, _SideJob]]]:
+    """Each experiment run here, and as soon as it is done, in the side processes while the
+    next one runs: its run on the calibrated stand (:func:`_calibrated_one`, which needs
+    only this experiment's tunings) and its files and figures; ``out/results.json`` (as
+    :func:`famsim.experiments.run_and_write` writes). Returns the outcomes, the writes and
+    the calibrated jobs, each with its outcome's index."""
     from famsim.experiments import run_experiment, work_units
     from famsim.experiments.report import results_document, write_experiment_files
 
-    outcomes, writes = [], []
+    outcomes, writes, calibrated = [], [], []
     with Progress(sum(work_units(s) for s in specs), "experiments") as progress:
         for spec in specs:
             outcome = run_experiment(spec, on_progress=lambda count, what: progress.advance(what, count))
+            if spec.calibration:  # the longer job first: it starts sooner
+                calibrated.append((len(outcomes), side.submit(_calibrated_one, _without_series(outcome))))
             writes.append(side.submit(write_experiment_files, outcome, out / "experiments" / spec.name))
             outcomes.append(outcome)
     write_json(out / "results.json", results_document(outcomes))
-    return outcomes, writes
+    return outcomes, writes, calibrated
 
 
 def _reproduce(out: Path, experiments: list[str] | None, joint_names: list[str], side: _SideWork) -> int:
@@ -400,21 +407,20 @@ def _reproduce(out: Path, experiments: list[str] | None, joint_names: list[str],
 
     for spec in specs:
         warn([f"{spec.name}: {w}" for w in spec.warnings])
-    outcomes, writes = _run_experiments(specs, out, side) if specs else ([], [])
-    from famsim.calibrate import load_calibrations  # the calibrated stand (issue 14)
+    outcomes, writes, calibrated_jobs = _run_experiments(specs, out, side) if specs else ([], [], [])
+    from famsim.calibrate import load_calibrations, write_calibrated  # the calibrated stand (issue 14)
     from famsim.experiments.report import render_calibration
-
-    # the calibrated stand in a side process, beside the robustness sweeps here
-    calibrated_job = (
-        side.submit(_calibrated_stand, [_without_series(o) for o in outcomes], out) if outcomes else None
-    )
     from famsim.sweep.robustness import render_section as render_robustness
     from famsim.sweep.robustness import run_studies, studies_document
 
+    # the robustness sweeps here, beside the side processes' calibrated runs and files
     studies = run_studies(outcomes, out) if outcomes else []
     if studies:
         write_json(out / "robustness.json", studies_document(studies))
-    calibrated = [] if calibrated_job is None else [(outcomes[i], c) for i, c in calibrated_job.result()]
+    calibrated = [(outcomes[i], job.result()) for i, job in calibrated_jobs]
+    calibrated = [(ideal, c) for ideal, c in calibrated if c is not None]
+    if outcomes:
+        write_calibrated(calibrated, out)
     rows, validation_elapsed = validation.result()
     festo = festo_job.result()
     joint_text = joints.result()  # hook: joint experiments
@@ -454,14 +460,15 @@ def _without_series(outcome: Any) -> Any:  # noqa: ANN401 - an ExperimentOutcome
     return dataclasses.replace(outcome, runs=[dataclasses.replace(r, result=None) for r in outcome.runs])
 
 
-def _calibrated_stand(outcomes: list, out: Path) -> list[tuple[int, Any]]:
-    """The calibrated stand (:func:`famsim.calibrate.run_calibrated`) into ``out``: for each
-    ``(ideal, calibrated)`` pair the ideal outcome's index in ``outcomes`` and the calibrated
-    outcome without its time series (the report reads its metrics)."""
-    from famsim.calibrate import run_calibrated
+def _calibrated_one(outcome: Any) -> Any:  # noqa: ANN401 - ExperimentOutcomes
+    """One experiment on its calibrated stand (:func:`famsim.calibrate.run_calibrated_one`),
+    without its time series (the report and ``calibrated.json`` read its metrics), or
+    ``None`` when its file names no calibrated stand. A side job of its own per experiment:
+    :func:`famsim.calibrate.run_calibrated`'s outcomes, one at a time."""
+    from famsim.calibrate import run_calibrated_one
 
-    pairs = run_calibrated(outcomes, out)
-    return [(next(i for i, o in enumerate(outcomes) if o is ideal), _without_series(c)) for ideal, c in pairs]
+    calibrated = run_calibrated_one(outcome)
+    return None if calibrated is None else _without_series(calibrated)
 
 
 def _joint_sections(out: Path, names: list[str]) -> str:

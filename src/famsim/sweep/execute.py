@@ -275,7 +275,8 @@ def lane_batches(context: SweepContext, cases: Sequence[RunCase], width: int) ->
     """``cases`` in batches of at most ``width`` that share their law and scenario (what a
     batch of lanes must share besides its stands' model codes), each in run-id order. A group
     whose runs cannot be lanes (a scenario with faults, or a first run the lanes refuse: a
-    hydraulic stand, timing jitter, ...) goes a run a batch, so that it keeps every thread."""
+    model term they do not have, the exact-state estimator, ...) goes a run a batch, so that
+    it keeps every thread."""
     groups: dict[tuple[str, str], list[RunCase]] = {}
     for case in cases:
         groups.setdefault((case.law, case.scenario), []).append(case)
