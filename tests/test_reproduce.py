@@ -1,10 +1,15 @@
 """``famsim reproduce``'s schedule: each experiment's run on the calibrated stand goes to the
-side processes as soon as that experiment is done (it needs nothing else)."""
+side processes as soon as that experiment is done (it needs nothing else), ahead of the side
+jobs waiting; a job is sent only when a side process is free, so that this process can run
+the ones still waiting once its own work is done."""
 
 from __future__ import annotations
 
 import json
+import os
 from types import SimpleNamespace
+
+import pytest
 
 from famsim import experiments, reproduce
 from famsim.control import Gains
@@ -32,19 +37,19 @@ def test_each_calibrated_run_is_submitted_as_soon_as_its_experiment_is_done(monk
     monkeypatch.setattr(experiments, "work_units", lambda spec: 1)
 
     class Side:
-        def submit(self, function, *args):  # noqa: ANN001, ANN002, ANN202
-            events.append((function.__name__, args[0].spec.name))
+        def submit(self, function, *args, urgent=False):  # noqa: ANN001, ANN002, ANN202
+            events.append((function.__name__ + (" (urgent)" if urgent else ""), args[0].spec.name))
             return reproduce._SideJob(function, args, None)
 
     outcomes, writes, calibrated = reproduce._run_experiments(specs, tmp_path, Side())
     assert events == [
         ("run", "a"),
-        ("_calibrated_one", "a"),
+        ("_calibrated_one (urgent)", "a"),
         ("write_experiment_files", "a"),
         ("run", "b"),
         ("write_experiment_files", "b"),
         ("run", "c"),
-        ("_calibrated_one", "c"),
+        ("_calibrated_one (urgent)", "c"),
         ("write_experiment_files", "c"),
     ]
     assert [index for index, _ in calibrated] == [0, 2]
@@ -56,3 +61,62 @@ def test_each_calibrated_run_is_submitted_as_soon_as_its_experiment_is_done(monk
     assert len(writes) == 3
     rows = json.loads((tmp_path / "results.json").read_text())
     assert [row["experiment"] for row in rows] == ["a", "b", "c"]
+
+
+def _note(folder: str, name: str) -> int:
+    """A side job that notes its name (in the order the jobs ran) and returns its process."""
+    with open(os.path.join(folder, "order.txt"), "a") as notes:
+        notes.write(name + "\n")
+    return os.getpid()
+
+
+def _held(folder: str) -> int:
+    """A side job that runs until ``folder/release`` appears (at most 20 s)."""
+    import time
+
+    open(os.path.join(folder, "held.started"), "w").close()
+    for _ in range(2000):
+        if os.path.exists(os.path.join(folder, "release")):
+            break
+        time.sleep(0.01)
+    return os.getpid()
+
+
+def _wait_for(path: str) -> None:
+    import time
+
+    for _ in range(2000):
+        if os.path.exists(path):
+            return
+        time.sleep(0.01)
+    raise AssertionError(f"{path} never appeared")
+
+
+def test_urgent_side_jobs_go_first_and_waiting_ones_can_run_here(tmp_path, monkeypatch):  # noqa: ANN001
+    """One side process, held busy: three jobs wait, the last submitted urgent. The waiting
+    job taken here (:meth:`_SideWork.take`: the last of the queue) runs here, once; released,
+    the side process runs the urgent job before the one submitted before it."""
+    if os.name != "posix":
+        pytest.skip("forked side processes are Linux's")
+    monkeypatch.setattr(reproduce, "_start_method", lambda: "fork")  # this module's jobs, not imported again
+    folder = str(tmp_path)
+    side = reproduce._SideWork(processes=1)
+    try:
+        held = side.submit(_held, folder)
+        _wait_for(os.path.join(folder, "held.started"))
+        first = side.submit(_note, folder, "first")
+        last = side.submit(_note, folder, "last")
+        urgent = side.submit(_note, folder, "urgent", urgent=True)
+        assert side.take() is last
+        assert last.run_here() == os.getpid()
+        assert side.waiting == [urgent, first]
+        open(os.path.join(folder, "release"), "w").close()
+        side_pid = held.result()
+        assert side_pid != os.getpid()
+        assert urgent.result() == side_pid and first.result() == side_pid
+        assert last.result() == os.getpid()  # run once, here
+        order = (tmp_path / "order.txt").read_text().split()
+        assert order == ["last", "urgent", "first"]
+        assert side.take() is None
+    finally:
+        side.close()

@@ -11,9 +11,9 @@ under +-20 % on the tube, friction and load, into ``DIR/robustness/`` and
 ``DIR/robustness.json``.
 
 Speed (issue 17): the parts that need nothing from the control experiments (the validation,
-the Festo study, the joint experiments), each experiment's files and figures and, once the
-experiments are tuned, the calibrated stand run in two side processes while this one runs the
-experiments and their sweeps (:class:`_SideWork`); the work estimate checked before the start
+the Festo study, the joint experiments) and, as soon as each experiment is done, its run on the
+calibrated stand and its files and figures run in two side processes while this one runs the
+experiments and their sweeps, then takes the side jobs still waiting (:class:`_SideWork`); the work estimate checked before the start
 is kept beside the compile cache (:func:`reproduce_steps`). ``famsim warmup`` (:mod:`famsim.warmup`) compiles the
 kernels ahead, once after an install.
 """
@@ -169,11 +169,13 @@ class _SideWork:
     that, and it holds the GIL: beside the experiments' compiled runs it would take turns
     with their Python parts in one process).
 
-    The control experiments and their robustness sweeps run in this process meanwhile (the
-    calibrated stand, which needs only the experiments' tunings, in a side process beside
-    the sweeps), two runs at a time in two threads (the compiled loops release the
-    GIL). Two side processes beside those two threads: on two cores each side then gets
-    about one core, which is about its share of the work, so that both end together. Each
+    The control experiments and their robustness sweeps run in this process meanwhile, two
+    runs at a time in two threads (the compiled loops release the GIL); each experiment's
+    run on the calibrated stand, which needs only that experiment's tunings, is a side job
+    as soon as the experiment is done, sent ahead of the jobs waiting (``urgent``: the
+    longest jobs first, so that the last ones are short). A job is sent only when a side
+    process is free, so that once this process's own work is done it takes the jobs still
+    waiting (:meth:`take`, the last first) and the three processes end close together. Each
     job's result is the same as run here (the same functions on the same inputs, the
     experiment outcomes passed by pickling, which keeps every float). On a cold cache each
     process compiles what it runs (the side processes the joint loop, the open loop and the
@@ -185,8 +187,14 @@ class _SideWork:
 
     def __init__(self, processes: int = SIDE_PROCESSES) -> None:
         import multiprocessing
+        import threading
         from concurrent.futures import ProcessPoolExecutor
 
+        self.processes = processes
+        self.lock = threading.RLock()  # re-entered when a job is done by the time its callback is added
+        self.waiting: list[_SideJob] = []  # submitted, not yet sent: the most urgent first
+        self.sent = 0  # jobs sent and not yet done
+        self.stopped = False
         self.pool = None
         try:
             self.pool = ProcessPoolExecutor(
@@ -197,23 +205,67 @@ class _SideWork:
         except (OSError, ValueError, NotImplementedError):
             self.pool = None
 
-    def submit(self, function: Callable[..., Any], *args: Any) -> _SideJob:
-        future = None
-        if self.pool is not None:
+    def submit(self, function: Callable[..., Any], *args: Any, urgent: bool = False) -> _SideJob:
+        """``function(*args)`` as a side job: sent to a side process as soon as one is free,
+        an ``urgent`` one before the others waiting (each kind in the order submitted)."""
+        job = _SideJob(function, args, None, self)
+        with self.lock:
+            if self.pool is not None and not self.stopped:
+                place = len(self.waiting)
+                if urgent:
+                    place = next((i for i, other in enumerate(self.waiting) if not other.urgent), place)
+                job.urgent = urgent
+                self.waiting.insert(place, job)
+                self._send()
+        return job
+
+    def _send(self) -> None:
+        """Send waiting jobs while a side process is free (under ``lock``). A job is sent only
+        when a process can start it, so that one waiting can still run here
+        (:meth:`take`): the pool itself queues jobs ahead, beyond reach."""
+        while self.waiting and self.pool is not None and not self.stopped and self.sent < self.processes:
+            job = self.waiting.pop(0)
             try:
-                future = self.pool.submit(_captured_call, function, *args)
-            except RuntimeError:  # the pool broke before this job: run it here when asked
-                future = None
+                job.future = self.pool.submit(_captured_call, job.function, *job.args)
+            except RuntimeError:  # the pool broke before this job: it runs here when asked
+                continue
             except OSError:  # a side process could not start (fork refused: memory, a process limit)
                 pool, self.pool = self.pool, None  # every job from here on, and any not done, run here
+                self.waiting.clear()
                 stop_processes(pool)
-        return _SideJob(function, args, future)
+                return
+            self.sent += 1
+            job.future.add_done_callback(self._done)
+
+    def _done(self, future: Any) -> None:  # noqa: ANN401 - a concurrent.futures.Future
+        """A sent job is done (from the pool's thread): the next waiting one goes."""
+        with self.lock:
+            self.sent -= 1
+            self._send()
+
+    def take(self) -> _SideJob | None:
+        """The last job still waiting for a side process, taken out of the queue to be run
+        here (:meth:`_SideJob.result`), or ``None``: what this process does once its own
+        work is done, so that the last job ends earlier."""
+        with self.lock:
+            return self.waiting.pop() if self.waiting else None
+
+    def _claim(self, job: _SideJob) -> bool:
+        """Whether ``job`` is still waiting: then it is taken out of the queue to run here."""
+        with self.lock:
+            if job in self.waiting:
+                self.waiting.remove(job)
+                return True
+            return False
 
     def close(self, stop: bool = False) -> None:
         """Wait for the jobs running and end the side processes; with ``stop`` (the
         reproduction was interrupted or failed), stop the running jobs and drop the queued
         ones instead (:func:`stop_processes`): no side work goes on, or keeps this process
         waiting, after Ctrl-C."""
+        with self.lock:
+            self.stopped = True
+            self.waiting.clear()
         if self.pool is not None:
             if stop:
                 stop_processes(self.pool)
@@ -228,15 +280,27 @@ _PROGRESS_LINE = re.compile(r" \[[#-]+\] \d+/\d+ ")
 
 class _SideJob:
     """One job of :class:`_SideWork`: ``result()`` waits for it, passes on its warnings, and
-    runs it here when the side process could not."""
+    runs it here when the side process could not, or when no side process has taken it yet."""
 
-    def __init__(self, function: Callable[..., Any], args: tuple, future: Any) -> None:
-        self.function, self.args, self.future = function, args, future
+    def __init__(
+        self, function: Callable[..., Any], args: tuple, future: Any, side: _SideWork | None = None
+    ) -> None:
+        self.function, self.args, self.future, self.side = function, args, future, side
+        self.urgent = False
+        self.ran_here, self.value = False, None
+
+    def run_here(self) -> Any:  # noqa: ANN401 - the job's result
+        """Run the job in this process (once) and keep its result."""
+        if not self.ran_here:
+            self.value, self.ran_here = self.function(*self.args), True
+        return self.value
 
     def result(self) -> Any:
         from concurrent.futures import CancelledError
         from concurrent.futures.process import BrokenProcessPool
 
+        if self.ran_here or (self.side is not None and self.side._claim(self)):  # taken, or still waiting
+            return self.run_here()
         if self.future is not None:
             try:
                 value, errors = self.future.result()
@@ -245,7 +309,7 @@ class _SideJob:
             else:
                 _pass_on(errors)
                 return value
-        return self.function(*self.args)
+        return self.run_here()
 
 
 def validate_presets(out: Path) -> tuple[list[dict], float]:
@@ -381,8 +445,9 @@ def _run_experiments(
     with Progress(sum(work_units(s) for s in specs), "experiments") as progress:
         for spec in specs:
             outcome = run_experiment(spec, on_progress=lambda count, what: progress.advance(what, count))
-            if spec.calibration:  # the longer job first: it starts sooner
-                calibrated.append((len(outcomes), side.submit(_calibrated_one, _without_series(outcome))))
+            if spec.calibration:  # the longest job, ahead of every job waiting: it starts first
+                job = side.submit(_calibrated_one, _without_series(outcome), urgent=True)
+                calibrated.append((len(outcomes), job))
             writes.append(side.submit(write_experiment_files, outcome, out / "experiments" / spec.name))
             outcomes.append(outcome)
     write_json(out / "results.json", results_document(outcomes))
@@ -417,6 +482,9 @@ def _reproduce(out: Path, experiments: list[str] | None, joint_names: list[str],
     studies = run_studies(outcomes, out) if outcomes else []
     if studies:
         write_json(out / "robustness.json", studies_document(studies))
+    # this process's own work done: it takes the side jobs still waiting, the last first
+    while (job := side.take()) is not None:
+        job.run_here()
     calibrated = [(outcomes[i], job.result()) for i, job in calibrated_jobs]
     calibrated = [(ideal, c) for ideal, c in calibrated if c is not None]
     if outcomes:
