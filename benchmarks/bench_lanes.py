@@ -19,8 +19,12 @@ runs on 2 cores is ``1000 * CPU per run / 2``: what the row would take with both
 itself. Before timing, every lanes result is compared with its single run, every column
 of every row to the last bit.
 
+``--jitter SECONDS`` gives every run that much controller timing jitter (the calibrated
+stands' is 1e-4: each sample's update 0 or 1 integrator step late), which the lanes run
+since issue 17's jitter work (before, each such run went alone).
+
 Run: ``.venv/bin/python benchmarks/bench_lanes.py [--runs 48] [--rounds 3]
-[--widths 8,16,32] [--stands linear,full] [--update-readme] [--compile-only] [--c-only]``. Not a test: pytest never
+[--widths 8,16,32] [--stands linear,full] [--jitter 1e-4] [--update-readme] [--compile-only] [--c-only]``. Not a test: pytest never
 collects it.
 """
 
@@ -59,9 +63,12 @@ END_MARK = "<!-- lanes results:end -->"
 PROJECTED_RUNS, CORES = 1000, 2
 
 
-def stand_runs(stand: str, runs: int) -> dict:
+def stand_runs(stand: str, runs: int, jitter: float = 0.0) -> dict:
     """The sweep's runs of ``stand``: per-run plants, controllers, sensors and seeds, and the
-    shared trajectory, step and method (as ``bench_sweep.py``'s plain loop builds them)."""
+    shared trajectory, step and method (as ``bench_sweep.py``'s plain loop builds them);
+    ``jitter`` [s] > 0 gives every run's sensors that much timing jitter."""
+    import dataclasses
+
     from famsim.control.controller import Controller
     from famsim.sweep.execute import expand
     from famsim.sweep.spec import apply_values, parse_sweep
@@ -76,7 +83,7 @@ def stand_runs(stand: str, runs: int) -> dict:
         controllers.append(
             Controller(law.law, gains, experiment.sample_period, experiment.estimator, model=law.model)
         )
-        sensors.append(sensor)
+        sensors.append(dataclasses.replace(sensor, timing_jitter=jitter) if jitter > 0.0 else sensor)
         seeds.append(case.noise_seed)
     return {
         "plants": plants,
@@ -157,8 +164,8 @@ def identical(ours: list, singles: list) -> tuple[int, int]:
     return same, len(singles)
 
 
-def bench_stand(stand: str, runs: int, rounds: int, widths: list[int]) -> dict:
-    case = stand_runs(stand, runs)
+def bench_stand(stand: str, runs: int, rounds: int, widths: list[int], jitter: float = 0.0) -> dict:
+    case = stand_runs(stand, runs, jitter)
     rows = {
         "single runs, 1 thread": lambda: single_loop(case),
         "simulate_batch, 2 threads": lambda: batch(case, 2),
@@ -344,6 +351,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--widths", default="8,16,32", help="lanes widths (default 8,16,32)")
     parser.add_argument("--stands", default="linear,full", help="stands: linear, full (default both)")
     parser.add_argument(
+        "--jitter", type=float, default=0.0, help="every run's controller timing jitter [s] (default 0)"
+    )
+    parser.add_argument(
         "--update-readme", action="store_true", help="rewrite the results in benchmarks/README.md"
     )
     parser.add_argument(
@@ -368,8 +378,13 @@ def main(argv: list[str] | None = None) -> None:
     info = machine()
     info["cpu_count"] = os.cpu_count()
     widths = [int(w) for w in args.widths.split(",")]
-    results = {stand: bench_stand(stand, args.runs, args.rounds, widths) for stand in args.stands.split(",")}
+    results = {
+        stand: bench_stand(stand, args.runs, args.rounds, widths, args.jitter)
+        for stand in args.stands.split(",")
+    }
     text = report(info, args.runs, args.rounds, results, load_average())
+    if args.jitter > 0.0:
+        text = f"Every run with {args.jitter:g} s of controller timing jitter.\n\n" + text
     if compiled is not None:
         text += (
             f"\n\nCompilation on an empty cache (a fresh process): the lanes (`run_lanes` and its passes) {compiled['own_cpu_s']:.1f} s of "
