@@ -273,6 +273,8 @@ def test_draw_places_titles_and_ticks_as_matplotlib_does(case):
     drawn, heights = [], []
     for draw in (plot._draw, lambda figure: figure.canvas.draw()):
         figure = figure_with(cases[case])
+        if not plot._draws_faster(figure):
+            pytest.skip("this matplotlib lacks the private attributes of _draw's shortcut (it draws plainly)")
         figure.set_dpi(plot.FIGURE_DPI)
         draw(figure)
         drawn.append(np.asarray(figure.canvas.buffer_rgba()).copy())
@@ -284,3 +286,20 @@ def test_draw_places_titles_and_ticks_as_matplotlib_does(case):
         plt.close(figure)
     assert np.array_equal(drawn[0], drawn[1]) and heights[0] == heights[1]
     assert (max(heights[1]) > 1.0) == (case in ("offset text", "ticks on top", "label on top"))
+
+
+def test_draw_without_matplotlibs_private_attributes_draws_plainly(monkeypatch):
+    """A matplotlib release without one of the attributes ``_draw`` relies on: the plain draw,
+    the same picture, no error."""
+    cases, figure_with = _titled_figures()
+    pictures = []
+    for hide in (False, True):
+        figure = figure_with(cases["offset text"])
+        figure.set_dpi(plot.FIGURE_DPI)
+        if hide:
+            monkeypatch.setattr(plot, "_PRIVATE_AXES", (*plot._PRIVATE_AXES, "_not_in_any_release"))
+            assert not plot._draws_faster(figure)
+        plot._draw(figure)
+        pictures.append(np.asarray(figure.canvas.buffer_rgba()).copy())
+        plt.close(figure)
+    assert np.array_equal(pictures[0], pictures[1])

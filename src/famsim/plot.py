@@ -166,6 +166,9 @@ def _draw(figure: plt.Figure) -> None:
     x ticks, tick labels or label on top, a twin or child axes), it is drawn again with matplotlib's
     placement, and the picture is the one matplotlib draws either way.
     """
+    if not _draws_faster(figure):
+        figure.canvas.draw()
+        return
     placed = []
     for axes in figure.axes:
         titles = (axes.title, axes._left_title, axes._right_title)
@@ -207,6 +210,20 @@ def _draw(figure: plt.Figure) -> None:
     ]
     if moved:
         figure.canvas.draw()
+
+
+_PRIVATE_AXES = ("_left_title", "_right_title", "_autotitlepos", "_axis_map", "_twinned_axes")
+"""matplotlib's private attributes :func:`_draw` relies on (3.8-3.11); a release without one
+draws the plain way (the same picture, at matplotlib's own cost), never fails."""
+
+
+def _draws_faster(figure: plt.Figure) -> bool:
+    """Whether ``figure``'s matplotlib has what :func:`_draw`'s shortcut needs."""
+    return hasattr(figure, "_align_label_groups") and all(
+        all(hasattr(axes, name) for name in _PRIVATE_AXES)
+        and all(hasattr(axis, "_update_ticks") for axis in axes._axis_map.values())
+        for axes in figure.axes
+    )
 
 
 def _drawn_ticks(axis: matplotlib.axis.Axis) -> list:
