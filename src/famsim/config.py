@@ -194,6 +194,9 @@ def to_si(value: Any, unit: str, where: str, example: str) -> float:
         )
     if not isinstance(value, str):
         raise ConfigError(f"`{where}`: {value!r} is not a quantity; write e.g. {example}")
+    known = _CONVERTED.get((value, unit))
+    if known is not None:
+        return known
     registry = _units()
     if len(value) > MAX_QUANTITY_LENGTH:
         raise ConfigError(
@@ -220,7 +223,20 @@ def to_si(value: Any, unit: str, where: str, example: str) -> float:
     magnitude = float(converted.magnitude)
     if not math.isfinite(magnitude):
         raise ConfigError(f"`{where}`: {value!r} is not finite; give a finite value, e.g. {example}")
+    if len(_CONVERTED) >= MAX_CONVERTED:
+        _CONVERTED.clear()
+    _CONVERTED[(value, unit)] = magnitude
     return magnitude
+
+
+_CONVERTED: dict[tuple[str, str], float] = {}
+"""``(quantity text, SI unit) -> value`` of every conversion :func:`to_si` made in this
+process: pint's own answer to the same question, kept (parsing a quantity costs pint about
+0.15 ms, and a reproduction reads the same few dozen quantities of the presets and
+experiment files hundreds of times). Only successes are kept; a text that fails is read
+again, and its error written with its own field's name."""
+MAX_CONVERTED = 4096
+"""Conversions kept at most (the memory is emptied when full)."""
 
 
 class _Table:

@@ -56,7 +56,9 @@ from famsim._jit import njit
 from famsim.data import HELD_PRESSURE_TOLERANCE, DataError, ForceMapData
 from famsim.data import read_force_map as read_force_map_file
 from famsim.fields import compile_tree
+from famsim.geometry import BraidGeometry
 from famsim.identify import (
+    SLOTS,
     FitError,
     FitResult,
     LeastSquaresResult,
@@ -88,12 +90,21 @@ def _holding_contraction(
     """The contraction [m] nearest ``measured`` at which the model holds ``force`` [N] at
     ``pressure`` [Pa]: from ``measured``, steps of ``step`` [m] outwards on both sides
     (within ``[low, high]``) to the first sign change, refined by bisection; the nearer of
-    the two roots. NaN when the model never holds that force in range."""
+    the two roots, a tie to the longer contraction's (the ``+step`` side). NaN when the
+    model never holds that force in range.
+
+    The side the residual's sign at ``measured`` points to is searched first (the residual
+    falls with the contraction: a positive one has its root at larger contractions), and
+    the other side's walk stops once it is farther out than the root found: searching the
+    ``+step`` side first, as before, walked a root on the other side's whole range first
+    (150 steps on the Festo catalogs). The root chosen is the same either way, to the bit
+    (``tests/test_forcemap.py`` compares it with the ``+step``-first search)."""
     start = static_residual(measured, pressure, 1.0, force, p)
     if start == 0.0:
         return measured
     best = math.nan
-    for direction in (1.0, -1.0):
+    first = 1.0 if start > 0.0 else -1.0
+    for direction in (first, -first):
         a, fa = measured, start
         while True:
             b = a + direction * step
@@ -112,12 +123,18 @@ def _holding_contraction(
                     if ended:  # the halving is at its end: every further step leaves a and b as they are
                         break
                 root = 0.5 * (a + b)
-                if math.isnan(best) or abs(root - measured) < abs(best - measured):
+                if math.isnan(best):
                     best = root
+                else:  # the second side's root: kept when nearer, or as near on the +step side
+                    distance, nearest = abs(root - measured), abs(best - measured)
+                    if distance < nearest or (distance == nearest and direction > 0.0):
+                        best = root
                 break
             a, fa = b, fb
-            if not math.isnan(best) and abs(a - measured) >= abs(best - measured):
-                break  # the other side's root is already nearer
+            if not math.isnan(best):  # every root further out on this side is at least this far
+                reach, nearest = abs(a - measured), abs(best - measured)
+                if reach > nearest or (reach == nearest and direction < 0.0):
+                    break  # the other side's root is nearer (or as near, and wins the tie)
     return best
 
 
@@ -517,6 +534,105 @@ def _compiled_beside(trial: PlantParameters, base: PlantParameters, base_mirror:
     return base_mirror._replace(**changes)
 
 
+class _TrialMirrors:
+    """``values -> (geometry, compiled mirror)`` of a force-map fit's trial plants: what
+    :func:`famsim.identify.with_values` and :func:`_compiled_beside` give, with each changed
+    section built and compiled once per set of its own values.
+
+    A finite-difference Jacobian moves one parameter at a time, so most of a trial's sections
+    (the geometry, the tube, the end model) have the values of an earlier trial: they are
+    taken from a small memory keyed by the bits of their values. A section is made as
+    ``with_values`` makes it (the braid angle and ``L0`` through ``BraidGeometry.from_angle``,
+    every other parameter by ``dataclasses.replace`` of the base plant's section, in the
+    order of ``names``), so the mirror is the same, value for value. ``None`` from
+    :meth:`for_plant` when a name is not in a section (a top-level value): the fit then builds
+    each trial plant whole."""
+
+    KEPT = 64
+    """Values of one section kept (a Jacobian needs two: the point's and one step's)."""
+
+    def __init__(self, plant: PlantParameters, names: Sequence[str]) -> None:
+        self.plant = plant
+        self.base_mirror = plant.compiled()
+        self.sections: dict[str, list[int]] = {}
+        for index, name in enumerate(names):
+            section = "geometry" if name in ("braid_angle", "relaxed_length") else SLOTS[name].section
+            self.sections.setdefault(section, []).append(index)
+        self.names = tuple(names)
+        self.kept: dict[str, dict[bytes, tuple]] = {section: {} for section in self.sections}
+
+    @classmethod
+    def for_plant(cls, plant: PlantParameters, names: Sequence[str]) -> _TrialMirrors | None:
+        mirror_fields = plant.compiled()._fields
+        for name in names:
+            section = "geometry" if name in ("braid_angle", "relaxed_length") else SLOTS[name].section
+            if section == "" or section not in mirror_fields:
+                return None
+        if getattr(type(plant), "COMPILED_DERIVED", ()):
+            return None  # a derived top-level value would follow the sections: build it whole
+        return cls(plant, names)
+
+    def _section(self, section: str, indices: list[int], values: np.ndarray) -> tuple:
+        key = values[indices].tobytes()
+        kept = self.kept[section]
+        found = kept.get(key)
+        if found is None:
+            own = {self.names[i]: float(values[i]) for i in indices}
+            if section == "geometry":
+                g = self.plant.geometry
+                made = BraidGeometry.from_angle(
+                    own.get("relaxed_length", g.relaxed_length),
+                    g.relaxed_diameter,
+                    own.get("braid_angle", g.relaxed_braid_angle),
+                )
+            else:
+                made = getattr(self.plant, section)
+                for name, value in own.items():
+                    made = dataclasses.replace(made, **{SLOTS[name].attribute: value})
+            if len(kept) >= self.KEPT:
+                kept.clear()
+            found = kept[key] = (made, compile_tree(made))
+        return found
+
+    def __call__(self, values: np.ndarray) -> tuple[BraidGeometry, tuple]:
+        """The trial's geometry and its compiled mirror for SI ``values`` (in ``names`` order)."""
+        values = np.asarray(values, dtype=float)
+        geometry = self.plant.geometry
+        changes = {}
+        for section, indices in self.sections.items():
+            made, mirror = self._section(section, indices, values)
+            changes[section] = mirror
+            if section == "geometry":
+                geometry = made
+        return geometry, self.base_mirror._replace(**changes)
+
+
+class _CompiledEntry:
+    """A compiled function called through numba's entry for the types of its first call's
+    arguments, without the dispatcher's typing of every argument at every call (a compiled
+    plant is a tree of named tuples: typing it took 13 us a call, 80 % of the call of a
+    small one). Every call must pass arguments of the first call's types (a fit's residual
+    does: the same arrays and a mirror of one layout); interpreted (``FAMSIM_NOJIT``), the
+    function itself."""
+
+    def __init__(self, function) -> None:  # noqa: ANN001 - a numba dispatcher or a function
+        self.function = function
+        self.entry = None
+
+    def __call__(self, *args):  # noqa: ANN002, ANN204
+        if self.entry is not None:
+            return self.entry(*args)
+        out = self.function(*args)  # compiled or loaded for these types here
+        overloads = getattr(self.function, "overloads", None)
+        entry = None
+        if overloads:
+            signature = tuple(self.function.typeof_pyval(a) for a in args)
+            found = overloads.get(signature)
+            entry = getattr(found, "entry_point", None)
+        self.entry = entry if entry is not None else self.function
+        return out
+
+
 METRICS = ("both", "stroke", "force")
 """What a force-map fit minimises (module docstring)."""
 
@@ -567,23 +683,28 @@ def fit_force_map(
     channel_names = {"force": ["force"], "stroke": ["stroke"], "both": ["stroke", "force"]}[metric]
 
     base_mirror = plant.compiled()
+    trials = _TrialMirrors.for_plant(plant, names)
+    holding_all, forces = _CompiledEntry(_holding_all), _CompiledEntry(_forces)
 
     def channels(values: np.ndarray) -> list[np.ndarray]:
-        trial = vector(values)
-        p = _compiled_beside(trial, plant, base_mirror)
+        if trials is not None:
+            geometry, p = trials(values)
+        else:
+            trial = vector(values)
+            geometry, p = trial.geometry, _compiled_beside(trial, plant, base_mirror)
         out = []
         if "relaxed_length" in names:  # the data are lengths: every contraction moves with L0
-            trial_length = trial.geometry.relaxed_length
+            trial_length = geometry.relaxed_length
             x_all = np.concatenate([m.contraction_at(trial_length) for m in maps])
             x_hold = x_all[pressurised]
         else:
             trial_length, x_all, x_hold = length, contractions, x_held
         if metric != "force":
-            low = -(trial.geometry.braid_length - trial_length) * (1.0 - 1e-6)
-            high = trial.geometry.contraction_limit * (1.0 - 1e-6)
-            out.append(_holding_all(p, p_held, f_held, x_hold, low, high, 2e-3 * trial_length) - x_hold)
+            low = -(geometry.braid_length - trial_length) * (1.0 - 1e-6)
+            high = geometry.contraction_limit * (1.0 - 1e-6)
+            out.append(holding_all(p, p_held, f_held, x_hold, low, high, 2e-3 * trial_length) - x_hold)
         if metric != "stroke":
-            out.append(_forces(p, pressures, x_all, signs) - measured)
+            out.append(forces(p, pressures, x_all, signs) - measured)
         return out
 
     best: LeastSquaresResult | None = None

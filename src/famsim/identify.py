@@ -45,7 +45,7 @@ from famsim.data import DynamicData, QuasiStaticData
 from famsim.geometry import BraidGeometry
 from famsim.params import FrictionModel, PlantParameters, StiffnessModel, ValveModel
 from famsim.quasistatic import EquilibriumError, static_residual
-from famsim.quasistatic import _upper_bracket as quasistatic_upper_bracket
+from famsim.quasistatic import _compiled_upper_bracket as _upper_bracket
 
 QUASI_STATIC_THRESHOLD = 5.0
 """[% of max stroke] the seed's quasi-static accuracy: maximum error at most 5% [seed 8.1.1]."""
@@ -69,9 +69,8 @@ def _residual(contraction: float, pressure: float, sign: float, tension: float, 
     return static_residual(contraction, pressure, sign, tension, p)
 
 
-# the reference solver's bracket search, compiled here so that the whole rest-state solve
-# runs inside compiled code (from Python, each of its 80 steps would cross into numba)
-_upper_bracket = njit(inline="never")(quasistatic_upper_bracket)
+# _upper_bracket: the reference solver's bracket search, compiled (in famsim.quasistatic),
+# so that the whole rest-state solve runs inside compiled code
 
 
 @njit(inline="never")

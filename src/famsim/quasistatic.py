@@ -67,6 +67,12 @@ def _upper_bracket(pressure: float, p) -> float:
     return low
 
 
+# compiled: from Python each of its 80 halvings crossed into numba twice (a millisecond a
+# rest state, most of the validation's free-contraction curves); the same operations on the
+# same floats, so the same bracket to the bit (tests/test_quasistatic.py compares them)
+_compiled_upper_bracket = njit(inline="never")(_upper_bracket)
+
+
 def equilibrium_contraction(
     p: PlantParameters,
     pressure: float,
@@ -91,7 +97,7 @@ def equilibrium_contraction(
         def residual(x: float) -> float:
             return static_residual(x, pressure, sign, tension, p)
 
-    high = _upper_bracket(pressure, p)
+    high = _compiled_upper_bracket(pressure, p)
     at_rest = residual(0.0)
     if at_rest <= 0.0:
         if p.tube.model != StiffnessModel.PIECEWISE:
