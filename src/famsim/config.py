@@ -15,7 +15,7 @@ import math
 import tomllib
 from dataclasses import dataclass
 from enum import IntEnum
-from functools import lru_cache
+from functools import cache, lru_cache
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -410,7 +410,7 @@ def _read(cls: type, table: _Table, skip: tuple[str, ...] = (), units: dict[str,
     half of the reader (units, bounds, choices, flags, lists and defaults all come from the
     declarations). Fields the table does not give keep their declared defaults."""
     values: dict[str, Any] = {}
-    for entry in declared_fields(cls):
+    for entry in _declared(cls):
         declaration = entry.declaration
         if (
             not declaration.in_toml
@@ -433,6 +433,13 @@ def _read(cls: type, table: _Table, skip: tuple[str, ...] = (), units: dict[str,
         elif declaration.needed_by == ALL and cls not in _SELECTOR_CLASSES:
             table.number(key)  # reports the missing key
     return values
+
+
+@cache
+def _declared(cls: type) -> tuple:
+    """:func:`famsim.fields.declared_fields` of ``cls``, resolved once a process (resolving
+    the type hints was most of reading a preset once its quantities are known)."""
+    return tuple(declared_fields(cls))
 
 
 _SELECTOR_CLASSES = (TubeParameters, FrictionParameters, FluidParameters, ValveParameters)

@@ -633,6 +633,9 @@ class _CompiledEntry:
         return out
 
 
+RECENT_ANSWERS = 8
+"""Residuals a force-map fit keeps for the parameter values it was asked last."""
+
 METRICS = ("both", "stroke", "force")
 """What a force-map fit minimises (module docstring)."""
 
@@ -685,8 +688,19 @@ def fit_force_map(
     base_mirror = plant.compiled()
     trials = _TrialMirrors.for_plant(plant, names)
     holding_all, forces = _CompiledEntry(_holding_all), _CompiledEntry(_forces)
+    # the last few answers by the bits of their values: the estimator asks again for points
+    # it had (its start, each pass's end, the cost of each start below; 5 % of the calls)
+    recent: dict[bytes, list[np.ndarray]] = {}
 
     def channels(values: np.ndarray) -> list[np.ndarray]:
+        key = np.asarray(values, dtype=float).tobytes()
+        if key not in recent:
+            if len(recent) >= RECENT_ANSWERS:
+                del recent[next(iter(recent))]
+            recent[key] = answer(values)
+        return [r.copy() for r in recent[key]]
+
+    def answer(values: np.ndarray) -> list[np.ndarray]:
         if trials is not None:
             geometry, p = trials(values)
         else:

@@ -250,7 +250,7 @@ def robust_least_squares(
     penalty so the optimizer steps away from them.
     """
     from scipy.optimize import least_squares
-    from scipy.stats import t as student
+    from scipy.special import stdtrit
 
     scale = np.array([u.scale for u in unknowns])
     lower = np.array([u.lower for u in unknowns]) / scale
@@ -305,7 +305,10 @@ def robust_least_squares(
     covariance = np.full((unknown_count, unknown_count), np.nan)
     if free.size and not rank_deficient:
         covariance[np.ix_(free, free)] = variance * np.linalg.inv(jacobian.T @ jacobian)
-    quantile = float(student.ppf(0.975, dof))
+    # Student's t quantile: scipy.stats.t.ppf(0.975, dof) is this function (its _ppf) times a
+    # unit scale plus a zero location, the same bits (tests/test_identify.py), without
+    # importing scipy.stats (a third of a second a process)
+    quantile = float(stdtrit(dof, 0.975))
     estimates = {}
     for index, unknown in enumerate(unknowns):
         value = float(second.x[index] * scale[index])
