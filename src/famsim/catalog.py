@@ -203,13 +203,14 @@ def fit_catalog(
     """One fit of the study (module docstring) on ``data`` (default: the catalog without its
     :data:`SUSPECT_POINTS`); ``metric`` as :func:`famsim.forcemap.fit_force_map`,
     ``second_order`` adds the tube's C20."""
-    plant = start_plant(muscle, end_model, second_order=second_order)
-    return fit_force_map(
-        plant,
-        [fitting_data(muscle) if data is None else data],
+    return _fitted(
+        muscle,
+        end_model,
+        second_order,
+        fitting_data(muscle) if data is None else data,
         _parameters(end_model, fit_angle, second_order),
-        starts_deg=ANGLE_STARTS_DEG if fit_angle else (),
-        metric=metric,
+        ANGLE_STARTS_DEG if fit_angle else (),
+        metric,
     )
 
 
@@ -217,14 +218,56 @@ def preset_fit(muscle: str, data: ForceMapData | None = None) -> FitResult:
     """The fit a preset is written from (:data:`PRESET_MODELS`), on lengths and forces
     together, on ``data`` (default: the catalog without its :data:`SUSPECT_POINTS`)."""
     end_model, second_order, names = PRESET_MODELS[muscle]
-    plant = start_plant(muscle, end_model, second_order=second_order)
-    return fit_force_map(
-        plant,
-        [fitting_data(muscle) if data is None else data],
+    return _fitted(
+        muscle,
+        end_model,
+        second_order,
+        fitting_data(muscle) if data is None else data,
         names,
-        starts_deg=ANGLE_STARTS_DEG,
-        metric="both",
+        ANGLE_STARTS_DEG,
+        "both",
     )
+
+
+_FITS: dict[tuple, FitResult] = {}
+"""The fits made in this process, by everything they depend on (:func:`_fitted`)."""
+KEPT_FITS = 128
+
+
+def _data_key(data: ForceMapData) -> tuple:
+    """Every field of ``data``, arrays by their type, shape and bits."""
+    key = []
+    for item in dataclasses.fields(data):
+        value = getattr(data, item.name)
+        if isinstance(value, np.ndarray):
+            value = (value.dtype.str, value.shape, value.tobytes())
+        key.append(value)
+    return tuple(key)
+
+
+def _fitted(
+    muscle: str,
+    end_model: str,
+    second_order: bool,
+    data: ForceMapData,
+    names: tuple[str, ...],
+    starts_deg: tuple[float, ...],
+    metric: str,
+) -> FitResult:
+    """:func:`famsim.forcemap.fit_force_map` from :func:`start_plant`, made once a process for
+    the same muscle, model, data, parameters, starts and metric: each preset's fit
+    (:func:`preset_fit`) is also one of the study's (:func:`catalog_study`, its model with the
+    braid angle fitted), and ``famsim reproduce`` makes both. A deterministic computation,
+    kept: the same result, value for value (the result is shared: read it, do not change it)."""
+    key = (muscle, end_model, second_order, _data_key(data), tuple(names), tuple(starts_deg), metric)
+    found = _FITS.get(key)
+    if found is None:
+        plant = start_plant(muscle, end_model, second_order=second_order)
+        found = fit_force_map(plant, [data], names, starts_deg=starts_deg, metric=metric)
+        if len(_FITS) >= KEPT_FITS:
+            _FITS.clear()
+        _FITS[key] = found
+    return found
 
 
 STUDY_TUBES = (("Mooney-Rivlin + C3", False), ("+ Yeoh C20", True))

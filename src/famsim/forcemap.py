@@ -69,7 +69,7 @@ from famsim.identify import (
 )
 from famsim.muscle.end_effects import EndModel
 from famsim.params import PlantParameters, StiffnessModel, compiled
-from famsim.quasistatic import static_residual
+from famsim.quasistatic import compiled_entry, static_residual
 
 FORCE_MAP_THRESHOLD = 3.0
 """[%] the issue's target: max error at most 3% of stroke and 3% of maximum force."""
@@ -608,29 +608,20 @@ class _TrialMirrors:
 
 
 class _CompiledEntry:
-    """A compiled function called through numba's entry for the types of its first call's
-    arguments, without the dispatcher's typing of every argument at every call (a compiled
-    plant is a tree of named tuples: typing it took 13 us a call, 80 % of the call of a
-    small one). Every call must pass arguments of the first call's types (a fit's residual
-    does: the same arrays and a mirror of one layout); interpreted (``FAMSIM_NOJIT``), the
-    function itself."""
+    """A compiled function called through its compiled entry for the types of its first
+    call's arguments (:func:`famsim.quasistatic.compiled_entry`: a fit's residual called the
+    kernels 15,000 times, typing the plant's tree each time). Every call must pass arguments
+    of the first call's types, as a fit's residual does (the same arrays, and mirrors of one
+    layout)."""
 
     def __init__(self, function) -> None:  # noqa: ANN001 - a numba dispatcher or a function
         self.function = function
         self.entry = None
 
     def __call__(self, *args):  # noqa: ANN002, ANN204
-        if self.entry is not None:
-            return self.entry(*args)
-        out = self.function(*args)  # compiled or loaded for these types here
-        overloads = getattr(self.function, "overloads", None)
-        entry = None
-        if overloads:
-            signature = tuple(self.function.typeof_pyval(a) for a in args)
-            found = overloads.get(signature)
-            entry = getattr(found, "entry_point", None)
-        self.entry = entry if entry is not None else self.function
-        return out
+        if self.entry is None:
+            self.entry = compiled_entry(self.function, *args)
+        return self.entry(*args)
 
 
 RECENT_ANSWERS = 8

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import Enum
+from typing import Any
 
 import numpy as np
 from scipy.optimize import brentq
@@ -53,6 +54,45 @@ def static_residual(
     return force - friction_sign * holding - external_tension
 
 
+def compiled_entry(function: Any, *args: Any) -> Any:
+    """``function``'s compiled entry for the types of ``args`` (compiled, or loaded from the
+    cache, by a first call when it has none yet): the same compiled code the dispatcher calls
+    for them, without its typing of every argument at every call (a compiled plant is a tree
+    of named tuples: typing it costs about 10 us, more than a small function's own work).
+    Every call must pass arguments of the types of ``args``. Interpreted
+    (``FAMSIM_NOJIT``), or when numba offers no entry, ``function`` itself."""
+    overloads = getattr(function, "overloads", None)
+    if overloads is None:
+        return function
+    signature = tuple(_numba_type(a) for a in args)
+    found = overloads.get(signature)
+    if found is None:
+        function(*args)
+        found = overloads.get(signature)
+    entry = getattr(found, "entry_point", None)
+    return function if entry is None else entry
+
+
+_NUMBA_TYPES: dict[bytes, Any] = {}
+
+
+def _numba_type(value: Any) -> Any:
+    """numba's type of an argument, remembered by the fingerprint numba's own dispatcher
+    keys its types by (as :func:`famsim.closed_loop.numba_type`, not imported from there so
+    that a fit does not load the closed loop): typing a plant's tree afresh costs 0.25 ms."""
+    from numba import typeof
+    from numba._dispatcher import compute_fingerprint
+
+    try:
+        key = compute_fingerprint(value)
+    except (TypeError, ValueError, NotImplementedError):
+        return typeof(value)
+    kind = _NUMBA_TYPES.get(key)
+    if kind is None:
+        kind = _NUMBA_TYPES[key] = typeof(value)
+    return kind
+
+
 def _upper_bracket(pressure: float, p) -> float:
     """A contraction just short of the braid limit, where the residual is negative."""
     low, high = 0.0, p.geometry.relaxed_length
@@ -87,15 +127,17 @@ def equilibrium_contraction(
     """
     sign = branch.friction_sign
     p = compiled(p)
+    static = compiled_entry(static_residual, 0.0, pressure, sign, 0.0, p)
     if external_tension is None:
+        interaction = compiled_entry(interaction_force, 0.0, 0.0, p)
 
         def residual(x: float) -> float:
-            return static_residual(x, pressure, sign, p.load.gravity_force + interaction_force(0.0, x, p), p)
+            return static(x, pressure, sign, p.load.gravity_force + interaction(0.0, x, p), p)
     else:
         tension = float(external_tension)
 
         def residual(x: float) -> float:
-            return static_residual(x, pressure, sign, tension, p)
+            return static(x, pressure, sign, tension, p)
 
     high = _compiled_upper_bracket(pressure, p)
     at_rest = residual(0.0)
