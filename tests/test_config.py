@@ -738,3 +738,50 @@ def test_file_that_is_not_utf8_is_a_config_error(tmp_path: Path) -> None:
         load_plant(path)
     assert str(path) in str(caught.value)
     assert "utf-8" in str(caught.value).lower()
+
+
+QUANTITIES = [
+    ("20 degC", "K"),  # offset units: pint's autoconvert to the base unit
+    ("68 degF", "K"),
+    ("-40 degC", "K"),
+    ("25 deg", "rad"),
+    ("0.436 rad", "rad"),
+    ("101.325 kPa", "Pa"),
+    ("6 bar", "Pa"),
+    ("87 psi", "Pa"),
+    ("1.5 mm^2", "m^2"),
+    ("2 cm^3", "m^3"),
+    ("30 N*s/m", "N*s/m"),
+    ("3 N/mm", "N/m"),
+    ("0.5 kg", "kg"),
+    ("1e-3 kg/(s*V)", "kg/(s*V)"),
+    ("300 Hz", "Hz"),
+    ("25 %", ""),
+    (" 12.5 mm ", "m"),
+    ("0.1 in", "m"),
+]
+
+
+@pytest.mark.parametrize("text, unit", QUANTITIES)
+def test_a_remembered_conversion_is_pints_own_to_the_bit(text: str, unit: str) -> None:
+    from famsim.config import _CONVERTED, _units, to_si
+
+    registry = _units()
+    pint_value = float(registry.Quantity(text.strip()).to(unit or "dimensionless").magnitude)
+    _CONVERTED.pop((text, unit), None)
+    first = to_si(text, unit, "table.key", '"1 m"')
+    assert (text, unit) in _CONVERTED  # the second reading is the memory's
+    second = to_si(text, unit, "table.key", '"1 m"')
+    assert first.hex() == pint_value.hex() == second.hex()
+
+
+def test_a_quantity_that_fails_fails_again_with_its_own_field() -> None:
+    from famsim.config import _CONVERTED, to_si
+
+    for where in ("geometry.braid_angle", "tube.c3"):
+        with pytest.raises(ConfigError, match=rf"`{where}`: '25 %' is not an angle"):
+            to_si("25 %", "rad", where, '"25 deg"')
+    assert ("25 %", "rad") not in _CONVERTED
+    to_si("5 mm", "m", "geometry.relaxed_length", '"5 mm"')
+    with pytest.raises(ConfigError, match=r"`load.moving_mass`: '5 mm' is not a mass"):
+        to_si("5 mm", "kg", "load.moving_mass", '"1 kg"')  # the same text, another unit

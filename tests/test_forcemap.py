@@ -505,3 +505,125 @@ def test_the_holding_contraction_is_that_of_sixty_halvings_to_the_bit():
     ]
     assert np.isfinite(fast).sum() > 10
     assert np.asarray(slow).tobytes() == fast.tobytes()
+
+
+def _holding_plus_side_first(p, pressure, force, measured, low, high, step):
+    """The holding contraction as forcemap searched it before it took the residual's side
+    first: the ``+step`` side walked first, to its end when its root was on the other side."""
+    from famsim.quasistatic import static_residual
+
+    start = static_residual(measured, pressure, 1.0, force, p)
+    if start == 0.0:
+        return measured
+    best = math.nan
+    for direction in (1.0, -1.0):
+        a, fa = measured, start
+        while True:
+            b = a + direction * step
+            if b < low or b > high:
+                break
+            fb = static_residual(b, pressure, 1.0, force, p)
+            if math.isfinite(fb) and math.isfinite(fa) and (fb > 0.0) != (fa > 0.0):
+                for _ in range(60):
+                    middle = 0.5 * (a + b)
+                    fm = static_residual(middle, pressure, 1.0, force, p)
+                    ended = middle == a or middle == b
+                    if (fm > 0.0) == (fa > 0.0):
+                        a, fa = middle, fm
+                    else:
+                        b = middle
+                    if ended:
+                        break
+                root = 0.5 * (a + b)
+                if math.isnan(best) or abs(root - measured) < abs(best - measured):
+                    best = root
+                break
+            a, fa = b, fb
+            if not math.isnan(best) and abs(a - measured) >= abs(best - measured):
+                break
+    return best
+
+
+@pytest.mark.parametrize("scale", [1.03, 0.97, 1.0])
+def test_the_holding_search_from_the_residuals_side_finds_the_plus_side_first_root_to_the_bit(scale):
+    from famsim.forcemap import _holding_all, pressurised_points
+    from famsim.quasistatic import static_residual
+
+    plant = load_plant("festo-dmsp-20")
+    data = catalog("festo-dmsp-20")
+    keep = pressurised_points(data)
+    length = plant.geometry.relaxed_length
+    measured = data.contraction_at(length)[keep]
+    # forces off the model's curve either way (roots on both sides of the measured length),
+    # and a few it holds nowhere (NaN)
+    pressures = data.pressure[keep]
+    forces = data.force[keep] * scale
+    forces[:3] = np.nan
+    low = -(plant.geometry.braid_length - length) * (1.0 - 1e-6)
+    high = plant.geometry.contraction_limit * (1.0 - 1e-6)
+    p = plant.compiled()
+    sides = np.array([static_residual(x, P, 1.0, F, p) > 0.0 for P, F, x in zip(pressures, forces, measured)])
+    assert sides.any() and not sides.all()  # both sides searched first somewhere
+    fast = _holding_all(p, pressures, forces, measured, low, high, 2e-3 * length)
+    reference = [
+        _holding_plus_side_first(p, *args, low, high, 2e-3 * length)
+        for args in zip(pressures, forces, measured)
+    ]
+    assert np.isnan(fast[:3]).all() and np.isfinite(fast).sum() > 10
+    assert np.asarray(reference).tobytes() == fast.tobytes()
+
+
+def test_a_fits_remembered_trial_sections_compile_to_what_the_whole_trial_gives():
+    from famsim.forcemap import _compiled_beside, _TrialMirrors
+    from famsim.identify import _channels_vector
+
+    plant = load_plant("festo-dmsp-20")
+    base = plant.compiled()
+    names = ("braid_angle", "c1", "c2", "c3", "c20", "end_deficit", "end_decay", "relaxed_length")
+    trials = _TrialMirrors.for_plant(plant, names)
+    vector = _channels_vector(plant, list(names))
+    start = np.array([0.42, 1.1e5, 2e4, 0.6, -3e3, 0.4, 0.03, 0.3])
+    points = [start] + [
+        start * np.where(np.arange(len(names)) == i, 1.0 + 1e-7, 1.0) for i in range(len(names))
+    ]
+    for values in points + points[::-1]:  # the second pass from the memory
+        geometry, mirror = trials(values)
+        trial = vector(values)
+        assert geometry == trial.geometry
+        assert repr(mirror) == repr(_compiled_beside(trial, plant, base)) == repr(trial.compiled())
+    assert sum(len(kept) for kept in trials.kept.values()) < 2 * len(points)  # sections were reused
+    assert _TrialMirrors.for_plant(plant, ("c1", "dead_volume")) is None  # a top-level value: whole trials
+
+
+def test_a_force_map_fit_gives_the_same_bits_without_its_memories_and_compiled_entries(monkeypatch):
+    import famsim.forcemap as forcemap
+
+    plant = load_plant("festo-dmsp-40")
+    data = fitting_data("festo-dmsp-40")
+    data = data.select(np.isin(data.pressure, [0.0, 3e5, 6e5]))
+    names = ("braid_angle", "c1")
+
+    def fit():
+        result = forcemap.fit_force_map(plant, [data], names, metric="both")
+        return result.to_dict(), result.accuracy.displacement_errors.tobytes()
+
+    remembered = fit()
+    monkeypatch.setattr(forcemap._TrialMirrors, "for_plant", classmethod(lambda cls, plant, names: None))
+    monkeypatch.setattr(forcemap, "RECENT_ANSWERS", 0)
+    monkeypatch.setattr(forcemap, "_CompiledEntry", lambda function: function)
+    assert fit() == remembered
+
+
+def test_a_catalog_fit_is_made_once_and_each_preset_fit_is_the_studys():
+    from famsim.catalog import _FITS, _parameters
+
+    for end_model, second_order, names in PRESET_MODELS.values():
+        # the study's fitted-angle fit of the preset's model is the preset's own fit
+        assert _parameters(end_model, True, second_order) == names
+    _FITS.clear()
+    data = fitting_data("festo-dmsp-40")
+    first = fit_catalog("festo-dmsp-40", "none", False, data)
+    assert fit_catalog("festo-dmsp-40", "none", False, data) is first
+    other = data.select(data.pressure > 0.0)
+    assert fit_catalog("festo-dmsp-40", "none", False, other) is not first  # other data, another fit
+    assert len(_FITS) == 2

@@ -269,3 +269,11 @@ def _toml(document: dict) -> str:
     from famsim.config import document_to_toml
 
     return document_to_toml(document, "a header\nof two lines")
+
+
+def test_the_students_quantile_is_scipy_stats_own_to_the_bit():
+    from scipy.special import stdtrit
+    from scipy.stats import t as student
+
+    for dof in list(range(1, 400)) + [1000, 4321, 100000]:
+        assert float(stdtrit(dof, 0.975)).hex() == float(student.ppf(0.975, dof)).hex()

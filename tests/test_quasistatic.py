@@ -128,3 +128,52 @@ def test_no_equilibrium_is_an_error_that_names_the_fix():
     )
     with pytest.raises(EquilibriumError, match="extension_stiffness"):
         equilibrium_contraction(plant.compiled(), 0.0)
+
+
+def test_the_compiled_bracket_search_is_the_interpreted_one_to_the_bit():
+    from famsim.quasistatic import _compiled_upper_bracket, _upper_bracket
+
+    for name in PRESETS:
+        p = load_plant(name).compiled()
+        for pressure in np.linspace(0.0, p.fluid.supply_pressure, 7):
+            assert _compiled_upper_bracket(float(pressure), p) == _upper_bracket(float(pressure), p)
+
+
+def _rest_states(names):
+    out = []
+    for name in names:
+        plant = load_plant(name)
+        for pressure in np.linspace(0.0, plant.fluid.rated_pressure, 5)[1:]:
+            for branch in Branch:
+                for tension in (None, 0.0, 20.0):
+                    try:
+                        out.append(equilibrium_contraction(plant, pressure, branch, tension))
+                    except EquilibriumError as error:
+                        out.append(str(error))
+    return out
+
+
+def test_rest_states_through_compiled_entries_are_those_through_the_dispatcher(monkeypatch):
+    import famsim.quasistatic as quasistatic
+
+    names = PRESETS[:6]
+    fast = _rest_states(names)
+    monkeypatch.setattr(quasistatic, "compiled_entry", lambda function, *args: function)
+    monkeypatch.setattr(quasistatic, "_compiled_upper_bracket", quasistatic._upper_bracket)
+    slow = _rest_states(names)
+    assert sum(isinstance(x, float) and x > 0.0 for x in fast) > 20
+
+    def bits(values):
+        return [float(x).hex() if not isinstance(x, str) else x for x in values]
+
+    assert bits(fast) == bits(slow)
+
+
+def test_a_compiled_entry_answers_as_its_dispatcher_for_the_same_types():
+    from famsim.quasistatic import compiled_entry
+
+    p = load_plant(PRESETS[0]).compiled()
+    entry = compiled_entry(static_residual, 0.0, 2e5, 1.0, 0.0, p)
+    assert entry is not static_residual or not hasattr(static_residual, "overloads")
+    for x in (0.0, 0.003, 0.01, -0.002):
+        assert entry(x, 2e5, 1.0, 5.0, p) == static_residual(x, 2e5, 1.0, 5.0, p)

@@ -685,11 +685,14 @@ def fit_force_map(
 
     def channels(values: np.ndarray) -> list[np.ndarray]:
         key = np.asarray(values, dtype=float).tobytes()
-        if key not in recent:
-            if len(recent) >= RECENT_ANSWERS:
-                del recent[next(iter(recent))]
-            recent[key] = answer(values)
-        return [r.copy() for r in recent[key]]
+        found = recent.get(key)
+        if found is None:
+            found = answer(values)
+            if RECENT_ANSWERS > 0:
+                if len(recent) >= RECENT_ANSWERS:
+                    del recent[next(iter(recent))]
+                recent[key] = found
+        return [r.copy() for r in found]
 
     def answer(values: np.ndarray) -> list[np.ndarray]:
         if trials is not None:
