@@ -593,6 +593,7 @@ def test_a_fits_remembered_trial_sections_compile_to_what_the_whole_trial_gives(
         assert repr(mirror) == repr(_compiled_beside(trial, plant, base)) == repr(trial.compiled())
     assert sum(len(kept) for kept in trials.kept.values()) < 2 * len(points)  # sections were reused
     assert _TrialMirrors.for_plant(plant, ("c1", "dead_volume")) is None  # a top-level value: whole trials
+    assert _TrialMirrors.for_plant(plant, ("braid_angle", "relaxed_diameter")) is None
 
 
 def test_a_force_map_fit_gives_the_same_bits_without_its_memories_and_compiled_entries(monkeypatch):

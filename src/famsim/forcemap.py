@@ -543,8 +543,8 @@ class _TrialMirrors:
     (the geometry, the tube, the end model) have the values of an earlier trial: they are
     taken from a small memory keyed by the bits of their values. A section is made as
     ``with_values`` makes it (the braid angle and ``L0`` through ``BraidGeometry.from_angle``,
-    every other parameter by ``dataclasses.replace`` of the base plant's section, in the
-    order of ``names``), so the mirror is the same, value for value. ``None`` from
+    every other parameter by ``dataclasses.replace`` of the base plant's section), so the
+    mirror is the same, value for value. ``None`` from
     :meth:`for_plant` when a name is not in a section (a top-level value): the fit then builds
     each trial plant whole."""
 
@@ -566,7 +566,9 @@ class _TrialMirrors:
         mirror_fields = plant.compiled()._fields
         for name in names:
             section = "geometry" if name in ("braid_angle", "relaxed_length") else SLOTS[name].section
-            if section == "" or section not in mirror_fields:
+            if section in ("", "geometry") and name not in ("braid_angle", "relaxed_length"):
+                return None  # a top-level value, or a geometry value with_values replaces alone
+            if section not in mirror_fields:
                 return None
         if getattr(type(plant), "COMPILED_DERIVED", ()):
             return None  # a derived top-level value would follow the sections: build it whole
@@ -585,10 +587,11 @@ class _TrialMirrors:
                     g.relaxed_diameter,
                     own.get("braid_angle", g.relaxed_braid_angle),
                 )
-            else:
-                made = getattr(self.plant, section)
-                for name, value in own.items():
-                    made = dataclasses.replace(made, **{SLOTS[name].attribute: value})
+            else:  # one replace of all its values: the object with_values's one at a time makes
+                made = dataclasses.replace(
+                    getattr(self.plant, section),
+                    **{SLOTS[name].attribute: value for name, value in own.items()},
+                )
             if len(kept) >= self.KEPT:
                 kept.clear()
             found = kept[key] = (made, compile_tree(made))
