@@ -15,7 +15,7 @@ import math
 import tomllib
 from dataclasses import dataclass
 from enum import IntEnum
-from functools import lru_cache
+from functools import cache, lru_cache
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -194,6 +194,9 @@ def to_si(value: Any, unit: str, where: str, example: str) -> float:
         )
     if not isinstance(value, str):
         raise ConfigError(f"`{where}`: {value!r} is not a quantity; write e.g. {example}")
+    known = _CONVERTED.get((value, unit))
+    if known is not None:
+        return known
     registry = _units()
     if len(value) > MAX_QUANTITY_LENGTH:
         raise ConfigError(
@@ -220,7 +223,20 @@ def to_si(value: Any, unit: str, where: str, example: str) -> float:
     magnitude = float(converted.magnitude)
     if not math.isfinite(magnitude):
         raise ConfigError(f"`{where}`: {value!r} is not finite; give a finite value, e.g. {example}")
+    if len(_CONVERTED) >= MAX_CONVERTED:
+        _CONVERTED.clear()
+    _CONVERTED[(value, unit)] = magnitude
     return magnitude
+
+
+_CONVERTED: dict[tuple[str, str], float] = {}
+"""``(quantity text, SI unit) -> value`` of every conversion :func:`to_si` made in this
+process: pint's own answer to the same question, kept (parsing a quantity costs pint about
+0.15 ms, and a reproduction reads the same few dozen quantities of the presets and
+experiment files hundreds of times). Only successes are kept; a text that fails is read
+again, and its error written with its own field's name."""
+MAX_CONVERTED = 4096
+"""Conversions kept at most (the memory is emptied when full)."""
 
 
 class _Table:
@@ -394,7 +410,7 @@ def _read(cls: type, table: _Table, skip: tuple[str, ...] = (), units: dict[str,
     half of the reader (units, bounds, choices, flags, lists and defaults all come from the
     declarations). Fields the table does not give keep their declared defaults."""
     values: dict[str, Any] = {}
-    for entry in declared_fields(cls):
+    for entry in _declared(cls):
         declaration = entry.declaration
         if (
             not declaration.in_toml
@@ -417,6 +433,13 @@ def _read(cls: type, table: _Table, skip: tuple[str, ...] = (), units: dict[str,
         elif declaration.needed_by == ALL and cls not in _SELECTOR_CLASSES:
             table.number(key)  # reports the missing key
     return values
+
+
+@cache
+def _declared(cls: type) -> tuple:
+    """:func:`famsim.fields.declared_fields` of ``cls``, resolved once a process (resolving
+    the type hints was most of reading a preset once its quantities are known)."""
+    return tuple(declared_fields(cls))
 
 
 _SELECTOR_CLASSES = (TubeParameters, FrictionParameters, FluidParameters, ValveParameters)

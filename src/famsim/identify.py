@@ -45,7 +45,7 @@ from famsim.data import DynamicData, QuasiStaticData
 from famsim.geometry import BraidGeometry
 from famsim.params import FrictionModel, PlantParameters, StiffnessModel, ValveModel
 from famsim.quasistatic import EquilibriumError, static_residual
-from famsim.quasistatic import _upper_bracket as quasistatic_upper_bracket
+from famsim.quasistatic import _compiled_upper_bracket as _upper_bracket
 
 QUASI_STATIC_THRESHOLD = 5.0
 """[% of max stroke] the seed's quasi-static accuracy: maximum error at most 5% [seed 8.1.1]."""
@@ -69,9 +69,8 @@ def _residual(contraction: float, pressure: float, sign: float, tension: float, 
     return static_residual(contraction, pressure, sign, tension, p)
 
 
-# the reference solver's bracket search, compiled here so that the whole rest-state solve
-# runs inside compiled code (from Python, each of its 80 steps would cross into numba)
-_upper_bracket = njit(inline="never")(quasistatic_upper_bracket)
+# _upper_bracket: the reference solver's bracket search, compiled (in famsim.quasistatic),
+# so that the whole rest-state solve runs inside compiled code
 
 
 @njit(inline="never")
@@ -251,7 +250,7 @@ def robust_least_squares(
     penalty so the optimizer steps away from them.
     """
     from scipy.optimize import least_squares
-    from scipy.stats import t as student
+    from scipy.special import stdtrit
 
     scale = np.array([u.scale for u in unknowns])
     lower = np.array([u.lower for u in unknowns]) / scale
@@ -306,7 +305,10 @@ def robust_least_squares(
     covariance = np.full((unknown_count, unknown_count), np.nan)
     if free.size and not rank_deficient:
         covariance[np.ix_(free, free)] = variance * np.linalg.inv(jacobian.T @ jacobian)
-    quantile = float(student.ppf(0.975, dof))
+    # Student's t quantile: scipy.stats.t.ppf(0.975, dof) is this function (its _ppf) times a
+    # unit scale plus a zero location, the same bits (tests/test_identify.py), without
+    # importing scipy.stats (a third of a second a process)
+    quantile = float(stdtrit(dof, 0.975))
     estimates = {}
     for index, unknown in enumerate(unknowns):
         value = float(second.x[index] * scale[index])
