@@ -452,9 +452,11 @@ def test_a_fit_trial_compiles_to_the_tree_a_whole_compilation_gives():
         assert repr(_compiled_beside(trial, plant, base)) != repr(base)
 
 
-def _holding_by_sixty_halvings(p, pressure, force, measured, low, high, step):
-    """The holding contraction as forcemap computed it before its bisection stopped at its
-    fixed point: always 60 halvings."""
+def _holding_plus_side_first(p, pressure, force, measured, low, high, step, halvings_end=True):
+    """The holding contraction as forcemap searched it before it took the residual's side
+    first: the ``+step`` side walked first, to its end when its root was on the other side;
+    without ``halvings_end``, as it was before its bisection stopped at its fixed point
+    (always 60 halvings)."""
     from famsim.quasistatic import static_residual
 
     start = static_residual(measured, pressure, 1.0, force, p)
@@ -472,10 +474,13 @@ def _holding_by_sixty_halvings(p, pressure, force, measured, low, high, step):
                 for _ in range(60):
                     middle = 0.5 * (a + b)
                     fm = static_residual(middle, pressure, 1.0, force, p)
+                    ended = middle == a or middle == b
                     if (fm > 0.0) == (fa > 0.0):
                         a, fa = middle, fm
                     else:
                         b = middle
+                    if ended and halvings_end:
+                        break
                 root = 0.5 * (a + b)
                 if math.isnan(best) or abs(root - measured) < abs(best - measured):
                     best = root
@@ -500,48 +505,11 @@ def test_the_holding_contraction_is_that_of_sixty_halvings_to_the_bit():
     p = plant.compiled()
     fast = _holding_all(p, pressures, forces, measured, low, high, 2e-3 * length)
     slow = [
-        _holding_by_sixty_halvings(p, *args, low, high, 2e-3 * length)
+        _holding_plus_side_first(p, *args, low, high, 2e-3 * length, halvings_end=False)
         for args in zip(pressures, forces, measured)
     ]
     assert np.isfinite(fast).sum() > 10
     assert np.asarray(slow).tobytes() == fast.tobytes()
-
-
-def _holding_plus_side_first(p, pressure, force, measured, low, high, step):
-    """The holding contraction as forcemap searched it before it took the residual's side
-    first: the ``+step`` side walked first, to its end when its root was on the other side."""
-    from famsim.quasistatic import static_residual
-
-    start = static_residual(measured, pressure, 1.0, force, p)
-    if start == 0.0:
-        return measured
-    best = math.nan
-    for direction in (1.0, -1.0):
-        a, fa = measured, start
-        while True:
-            b = a + direction * step
-            if b < low or b > high:
-                break
-            fb = static_residual(b, pressure, 1.0, force, p)
-            if math.isfinite(fb) and math.isfinite(fa) and (fb > 0.0) != (fa > 0.0):
-                for _ in range(60):
-                    middle = 0.5 * (a + b)
-                    fm = static_residual(middle, pressure, 1.0, force, p)
-                    ended = middle == a or middle == b
-                    if (fm > 0.0) == (fa > 0.0):
-                        a, fa = middle, fm
-                    else:
-                        b = middle
-                    if ended:
-                        break
-                root = 0.5 * (a + b)
-                if math.isnan(best) or abs(root - measured) < abs(best - measured):
-                    best = root
-                break
-            a, fa = b, fb
-            if not math.isnan(best) and abs(a - measured) >= abs(best - measured):
-                break
-    return best
 
 
 @pytest.mark.parametrize("scale", [1.03, 0.97, 1.0])
