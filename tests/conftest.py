@@ -43,3 +43,15 @@ def count_lane_batches(monkeypatch) -> list[int]:  # noqa: ANN001 - pytest's mon
 
     monkeypatch.setattr(lanes, "run_batch", counting)
     return sizes
+
+
+def wait_for_file(path: str) -> None:
+    """Until ``path`` exists (another process's mark), at most 20 s; an AssertionError then."""
+    import os
+    import time
+
+    for _ in range(2000):
+        if os.path.exists(path):
+            return
+        time.sleep(0.01)
+    raise AssertionError(f"{path} never appeared")

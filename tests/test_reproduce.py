@@ -11,6 +11,7 @@ from types import SimpleNamespace
 
 import pytest
 
+from conftest import wait_for_file
 from famsim import experiments, reproduce
 from famsim.control import Gains
 from famsim.experiments.run import ExperimentOutcome, RunOutcome
@@ -82,16 +83,6 @@ def _held(folder: str) -> int:
     return os.getpid()
 
 
-def _wait_for(path: str) -> None:
-    import time
-
-    for _ in range(2000):
-        if os.path.exists(path):
-            return
-        time.sleep(0.01)
-    raise AssertionError(f"{path} never appeared")
-
-
 def test_urgent_side_jobs_go_first_and_waiting_ones_can_run_here(tmp_path, monkeypatch):  # noqa: ANN001
     """One side process, held busy: three jobs wait, the last submitted urgent. The waiting
     job taken here (:meth:`_SideWork.take`: the last of the queue) runs here, once; released,
@@ -103,7 +94,7 @@ def test_urgent_side_jobs_go_first_and_waiting_ones_can_run_here(tmp_path, monke
     side = reproduce._SideWork(processes=1)
     try:
         held = side.submit(_held, folder)
-        _wait_for(os.path.join(folder, "held.started"))
+        wait_for_file(os.path.join(folder, "held.started"))
         first = side.submit(_note, folder, "first")
         last = side.submit(_note, folder, "last")
         urgent = side.submit(_note, folder, "urgent", urgent=True)

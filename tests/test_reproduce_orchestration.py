@@ -13,6 +13,7 @@ import signal
 
 import pytest
 
+from conftest import wait_for_file
 from famsim import reproduce
 
 
@@ -111,16 +112,6 @@ def _queued_job(folder: str) -> None:
     open(os.path.join(folder, "queued.ran"), "w").close()
 
 
-def _wait_for(path: str) -> None:
-    import time
-
-    for _ in range(2000):
-        if os.path.exists(path):
-            return
-        time.sleep(0.01)
-    raise AssertionError(f"{path} never appeared")
-
-
 @pytest.fixture
 def forked(monkeypatch):
     """Side processes forked (the jobs here are this module's functions, which a spawned
@@ -141,7 +132,7 @@ def test_an_interrupted_reproduction_stops_its_side_jobs_and_runs_none_queued(tm
         jobs = [side.submit(_held_job, folder, f"held{i}") for i in range(reproduce.SIDE_PROCESSES)]
         side.submit(_queued_job, folder)  # queued behind the held ones
         for i in range(len(jobs)):
-            _wait_for(os.path.join(folder, f"held{i}.started"))
+            wait_for_file(os.path.join(folder, f"held{i}.started"))
         raise KeyboardInterrupt
 
     monkeypatch.setattr(reproduce, "_reproduce", interrupted)
