@@ -410,10 +410,19 @@ arrays directly: a view of an array costs numba a reference count at every pass.
 is compiled once on its own (``inline="never"``), not inlined into the loop: inlined, the
 HAM's and the stand's passes took the lanes' first compilation from 17 to 28 s of CPU; on
 their own the whole process's compilation is 16 s shorter, and a call per pass and stage
-costs nothing measurable (benchmarks/README.md)."""
+costs nothing measurable (benchmarks/README.md).
+
+The passes, :func:`_advance_lanes` (a sample's integrator steps) and :func:`_sense_and_estimate`
+are compiled without numba's reference counting (``_nrt=False``: they allocate nothing, and
+read and write arrays their caller owns). With it, every array handed to a function or
+bound to a name in inlined code cost an atomic increment and decrement, dozens per
+integrator step whatever the lane count: measured with perf on 2026-12-16, a 1-lane batch
+of pam-case-study-1 spent a quarter of its process's samples (imports included) in
+``NRT_incref``/``NRT_decref``. That was most of the fixed cost per batch that made small
+batches lose to single runs (famsim.experiments.run.LANES_FROM)."""
 
 
-@njit(inline="never")
+@njit(inline="never", _nrt=False)
 def _geometry_and_chamber(q, braid_deformation, z, t):
     """Saturated command, length, braid, the chamber's pressure drift and per-flow gain and
     the Gaylord force, for every lane (famsim.plant.braid_state, chamber_volume_at,
@@ -468,7 +477,7 @@ def _geometry_and_chamber(q, braid_deformation, z, t):
             t[_BRAID, lane] = braid
 
 
-@njit(inline="never")
+@njit(inline="never", _nrt=False)
 def _hydraulic_geometry_and_chamber(q, braid_deformation, z, t):
     """:func:`_geometry_and_chamber` for the hydraulic chamber (famsim.plant.chamber_volume_at,
     famsim.fluid.hydraulic.effective_bulk_modulus and chamber_pressure_coefficients): the
@@ -532,7 +541,7 @@ def _hydraulic_geometry_and_chamber(q, braid_deformation, z, t):
             t[_BRAID, lane] = braid
 
 
-@njit(inline="never")
+@njit(inline="never", _nrt=False)
 def _tube_and_friction(q, tube_model, friction_model, t):
     """The tube's force (famsim.muscle.stiffness) and the braid's friction
     (famsim.muscle.friction: the seed's form, or Coulomb's with its tanh taken by the scalar
@@ -587,7 +596,7 @@ def _tube_and_friction(q, tube_model, friction_model, t):
             t[_FRICTION, lane] = 0.0
 
 
-@njit(inline="never")
+@njit(inline="never", _nrt=False)
 def _acceleration(q, guided, t, k, s):
     """The load's acceleration, held at zero against a stop (famsim.plant._stopped_acceleration);
     with ``guided`` (every lane has a guide friction) the stand's guide friction
@@ -636,7 +645,7 @@ def _acceleration(q, guided, t, k, s):
         k[1, s, lane] = 0.0 if resting | stopped else force / q[MOVING_MASS, lane]
 
 
-@njit(inline="never")
+@njit(inline="never", _nrt=False)
 def _pressure_rate(q, valve_model, flow_effects, t, k, s):
     """``Pd = drift + per_flow * valve gain * u`` for every lane (famsim.plant.valve_gain:
     the linear valve; the orifice valve in three passes, its logarithm and exponential in
@@ -739,7 +748,7 @@ def _pressure_rate(q, valve_model, flow_effects, t, k, s):
         k[2, s, lane] = t[_DRIFT, lane] + gain * t[_COMMAND, lane]
 
 
-@njit(inline="never")
+@njit(inline="never", _nrt=False)
 def _linear_pam_rates(q, z, t, k, s):
     """:func:`_rates` for the linear tube, no friction, a rigid braid and the linear valve (the
     seed's linear PAM) in one pass: the same expressions as the passes, without handing
@@ -811,7 +820,7 @@ def _lane_status(q, braid_deformation, lane, x, v, P, valve):
     return code if finite else 1
 
 
-@njit
+@njit(inline="never", _nrt=False)
 def _advance_lanes(
     q,
     codes,
@@ -930,7 +939,7 @@ _MEASURED_POSITION, _MEASURED_PRESSURE, _MEASURED_TENSION, _TENSION, _POSITION, 
 )
 
 
-@njit
+@njit(inline="never", _nrt=False)
 def _sense_and_estimate(q, z, sensors, noise, row, coefficients, estimator, sample_period, m):
     """The sensors (famsim.signal.measure) and the stand's estimator
     (famsim.signal.estimator_step) for every lane at once, the estimator's states in
