@@ -862,9 +862,9 @@ def _advance_lanes(
                 command = commands[lane]
                 moved = command + q[LAG_DECAY, lane] * (z[3, lane] - command)
                 z[3, lane] = moved if status[lane] == 0 else z[3, lane]
-        for rate in range(3):
-            for stage in range(4):
-                for lane in range(lanes):
+        for lane in range(lanes):  # one loop, not 12: a loop's entry is paid per step, not per lane
+            for rate in range(3):
+                for stage in range(4):
                     k[rate, stage, lane] = 0.0
         for s in range(stages):
             a0, a1, a2 = a[s, 0], a[s, 1], a[s, 2]
