@@ -24,7 +24,9 @@ stands' is 1e-4: each sample's update 0 or 1 integrator step late), which the la
 since issue 17's jitter work (before, each such run went alone).
 
 Run: ``.venv/bin/python benchmarks/bench_lanes.py [--runs 48] [--rounds 3]
-[--widths 8,16,32] [--stands linear,full] [--jitter 1e-4] [--update-readme] [--compile-only] [--c-only]``. Not a test: pytest never
+[--widths 8,16,32] [--stands linear,full] [--jitter 1e-4] [--update-readme] [--compile-only] [--c-only]
+[--narrow]``; ``--narrow`` times narrow batches (widths 1,2,4,8,16 unless given) on the
+experiments' stands against single runs: the numbers behind ``famsim.experiments.run.LANES_FROM``. Not a test: pytest never
 collects it.
 """
 
@@ -274,6 +276,81 @@ def compile_cost() -> dict:
     }
 
 
+def map_list(function, items: list) -> list:  # noqa: ANN001 - a callable
+    """``[function(item) for item in items]``."""
+    return [function(item) for item in items]
+
+
+EXPERIMENT_CASES = (("ham-position", "smc", "sine-0.25"), ("pam-case-study-1", "smc", "square"))
+"""The experiments' stands on which ``famsim.experiments.run.LANES_FROM`` is measured."""
+
+
+def narrow_batches(widths: list[int], rounds: int = 3) -> str:
+    """CPU per run of one batch of ``W`` lanes on one thread (``simulate_lanes``) against the
+    same runs made singly (``famsim.experiments.run.simulate``), on :data:`EXPERIMENT_CASES`'
+    stands with ``W`` gain sets (the tuning start's first gain stepped by 1 % a set): the
+    numbers behind ``LANES_FROM``. Best of ``rounds``; every lanes result is first checked
+    against its single run, to the last bit."""
+    import dataclasses
+    import functools
+
+    from famsim.experiments.run import controller_for, simulate
+    from famsim.experiments.spec import load_experiment
+    from famsim.lanes import simulate_lanes
+
+    lines = [
+        "| experiment, law, trajectory | single run: CPU [ms] | "
+        + " | ".join(f"{w} lanes" for w in widths)
+        + " |"
+    ]
+    lines.append("|---|---:|" + "---:|" * len(widths))
+    for name, law_name, trajectory_name in EXPERIMENT_CASES:
+        spec = load_experiment(name)
+        law = next(law for law in spec.laws if law.name == law_name)
+        trajectory = next(t for t in spec.trajectories if t.name == trajectory_name)
+        start = law.tuning_start
+        first = next(iter(start.to_dict()))
+        gains = [
+            dataclasses.replace(start, **{first: getattr(start, first) * (1.0 + 0.01 * i)})
+            for i in range(max(widths))
+        ]
+
+        def batch(sets: list, spec=spec, law=law, trajectory=trajectory) -> list:  # noqa: ANN001
+            return simulate_lanes(
+                [spec.plant_for(trajectory)] * len(sets),
+                [controller_for(spec, law, g) for g in sets],
+                trajectory.trajectory,
+                sensors=spec.sensors,
+                dt=spec.integrator_step,
+                seeds=[spec.noise_seed] * len(sets),
+                method=spec.method,
+                workers=1,
+            )
+
+        singles = [simulate(spec, law, trajectory, g) for g in gains]
+        for width in widths:
+            same, total = identical(batch(gains[:width]), singles[:width])
+            if same != total:
+                raise SystemExit(f"{name}: {total - same} of {width} lanes differ from their single runs")
+        single_cpu, lanes_cpu = [], {w: [] for w in widths}
+        for _ in range(rounds):
+            cpu, _, _ = timed(
+                functools.partial(map_list, functools.partial(simulate, spec, law, trajectory), gains[:4])
+            )
+            single_cpu.append(cpu / 4)
+            for width in widths:
+                runs = width * max(1, -(-8 // width))  # at least 8 runs, in full batches
+                cpu, _, _ = timed(functools.partial(map_list, batch, [gains[:width]] * (runs // width)))
+                lanes_cpu[width].append(cpu / runs)
+        best = min(single_cpu)
+        lines.append(
+            f"| {name}, {law_name}, {trajectory_name} | {best * 1e3:.1f} | "
+            + " | ".join(f"{min(lanes_cpu[w]) / best:.2f}x" for w in widths)
+            + " |"
+        )
+    return "\n".join(lines)
+
+
 C_CASES = ("pam-linear-qsmc-ideal", "pam-full-qsmc")
 
 
@@ -364,12 +441,25 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--c-only", action="store_true", help="only the C lanes reference (c_reference/famsim_lanes.c)"
     )
+    parser.add_argument(
+        "--narrow",
+        action="store_true",
+        help="only narrow batches on the experiments' stands against single runs (LANES_FROM's numbers)",
+    )
     args = parser.parse_args(argv)
     if args.compile_child:
         compile_child(args.compile_child)
         return
     if args.c_only:
         print(c_lanes([8, 16, 32]))
+        return
+    if args.narrow:
+        print(
+            narrow_batches(
+                [int(w) for w in (args.widths if args.widths != "8,16,32" else "1,2,4,8,16").split(",")],
+                args.rounds,
+            )
+        )
         return
     compiled = None if args.no_compile else compile_cost()
     if args.compile_only:

@@ -96,16 +96,31 @@ def simulate(spec: ExperimentSpec, law: LawRun, trajectory: TrajectorySpec, gain
 LANES_FROM = 7
 """The fewest runs of one law and trajectory that :func:`simulate_many` puts in lanes, and
 the fewest a batch of lanes gets. Measured on the stands of ham-position (SMC, sine-0.25)
-and pam-case-study-1 (SMC, square), CPU per run in lanes (one batch, one thread) against the
-same runs made singly, 2026-12-16 on 2 shared cores, after the lanes' inner functions lost
-numba's reference counting (famsim.lanes: before, 2.6-3.1 times at 1 lane, 1.6-1.7 at 2,
-1.13-1.17 at 4, 0.82-0.90 at 8, 0.72-0.78 at 16): 1.86-1.97 times at 1 lane, 1.20-1.25 at
-2, 1.03-1.05 at 3, 0.97-0.98 at 4, 0.93-0.94 at 5, 0.91-0.94 at 6 and 7, 0.78-0.83 at 8,
-0.73-0.77 at 13, 0.67-0.69 at 16. A pair still costs a fifth more in lanes than as two
-single runs, so pairs go singly; a batch pays from 5 runs, and much more from 8, where the
-passes' loops take their vector bodies. Since this is also the fewest runs a batch gets when a group is
-split over the threads, 7 is the smallest number that pays and keeps the global stage's 13
-sets one batch (0.73-0.77 against 0.91-0.94 for two batches of 6 and 7: the reproduction is
+and pam-case-study-1 (SMC, square): CPU per run in one batch of lanes on one thread
+(``simulate_lanes``) against the same runs made singly, before and after the lanes' inner
+functions lost numba's reference counting (:mod:`famsim.lanes`), side by side in one run,
+2026-12-16 on 2 shared cores:
+
+=====  =========  =========
+lanes  before     after
+=====  =========  =========
+1      2.7-2.9    1.7-1.8
+2      1.5-1.7    1.14-1.18
+3                 1.02-1.03
+4      1.13-1.16  0.96
+5                 0.92-0.95
+6                 0.91-0.93
+7                 0.89-0.92
+8      0.83-0.85  0.76-0.80
+13                0.73-0.76
+16     0.72-0.73  0.66-0.69
+=====  =========  =========
+
+A pair still costs about a sixth more in lanes than as two single runs, so pairs go singly;
+a batch pays from 4-5 runs, and much more from 8, where more of the passes' loops take
+their vector bodies. Since this is also the fewest runs a batch gets when a group is split
+over the threads, 7 is the smallest number that pays and keeps the global stage's 13 sets
+one batch (0.73-0.76 against about 0.9 for two batches of 6 and 7: the reproduction is
 CPU-bound, its side processes share the cores)."""
 
 RunJob = tuple[LawRun, TrajectorySpec, Gains]
