@@ -2,6 +2,8 @@
 
 import os
 
+import pytest
+
 from famsim import _jit
 
 
@@ -118,3 +120,24 @@ def test_two_saves_at_once_keep_both_signatures_with_their_own_code(tmp_path):
     finally:
         _jit.install_cache_lock()
     assert unlocked != loaded
+
+
+def test_a_private_jit_option_this_numba_does_not_know_is_dropped(monkeypatch):
+    """famsim.lanes compiles its passes with numba's private ``_nrt=False``; a numba without
+    that option compiles them with reference counting instead of failing."""
+    import numpy as np
+
+    if not _jit.JIT_ENABLED:
+        pytest.skip("FAMSIM_NOJIT: nothing is compiled")
+    assert _jit._numba_knows("_nrt")  # this numba reads it: the lanes use it
+    monkeypatch.setattr(_jit, "_numba_knows", lambda option: False)
+
+    def total(values):
+        result = 0.0
+        for value in values:
+            result += value
+        return result
+
+    compiled = _jit.njit(total, _nrt=False, cache=False)
+    assert compiled(np.arange(4.0)) == 6.0
+    assert "_nrt" not in compiled.targetoptions

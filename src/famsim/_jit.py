@@ -231,6 +231,16 @@ if JIT_ENABLED:
         install_fast_inliner()
 
 
+def _numba_knows(option: str) -> bool:
+    """Whether this numba's CPU target reads the jit option ``option`` (a private one, such
+    as ``_nrt``, may go in a release: numba refuses unknown options when it compiles)."""
+    try:
+        from numba.core.options import DefaultOptions
+    except ImportError:
+        return False
+    return hasattr(DefaultOptions, option)
+
+
 def njit(function: Callable[..., Any] | None = None, **options: Any) -> Any:
     """Compile ``function`` with numba unless disabled.
 
@@ -248,6 +258,8 @@ def njit(function: Callable[..., Any] | None = None, **options: Any) -> Any:
 
         settings = {"cache": True, "error_model": "numpy", "inline": "always"}
         settings.update(options)
+        if "_nrt" in settings and not _numba_knows("_nrt"):
+            del settings["_nrt"]  # a private option (famsim.lanes): without it, the same code with refcounts
         return numba.njit(**settings)(inner)
 
     if function is not None:
