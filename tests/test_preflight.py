@@ -176,3 +176,73 @@ def test_run_refuses_a_bad_trajectory_with_exit_2_and_prints_warnings(tmp_path, 
     assert main(["run", str(bad), "--out", str(tmp_path / "out")]) == 2
     assert "famsim: error:" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+def test_the_flow_demand_finds_each_rest_once_and_the_same_as_point_by_point(monkeypatch):  # noqa: ANN001
+    """A reference that holds (a step: flat before and after) repeats positions; the flow
+    demand finds the rest pressure of each distinct position once, and its answer is the one
+    found by solving every point (the rests of the same position are the same, bit for bit)."""
+    import math
+
+    import numpy as np
+
+    import famsim.closed_loop as closed_loop
+    from famsim.trajectory import step
+
+    plant = load_plant("pam-23mm-full")
+    reference = step(4e-3, 14e-3, 2.0, 6.0)  # 4 mm to 14 mm at 2 s, 6 s long
+    solved = []
+    original = closed_loop.resting_state
+
+    def counted(params, contraction):  # noqa: ANN001, ANN202
+        solved.append(contraction)
+        return original(params, contraction)
+
+    monkeypatch.setattr(closed_loop, "resting_state", counted)
+    share, when = flow_demand(plant, reference)
+    positions = reference.evaluate(np.linspace(0.0, reference.duration, 200)).position
+    assert sorted(solved) == sorted(set(positions.tolist()))  # each distinct position once
+    assert len(solved) < len(positions)  # and the holds' repeats not again
+    monkeypatch.setattr(closed_loop, "resting_state", original)
+    # point by point, as before the memory: every point's rest solved
+    vector = plant.compiled()
+    pressures = np.array([original(vector, float(x))[2] for x in positions])
+    rebuilt = _share_from(plant, reference, pressures)
+    assert (share, when) == rebuilt
+    assert math.isfinite(share)
+
+
+def _share_from(plant, reference, pressure):  # noqa: ANN001, ANN202
+    """:func:`flow_demand`'s peak from given rest pressures (its loop, written out)."""
+    import math
+
+    import numpy as np
+
+    from famsim.plant import derivatives
+    from famsim.preflight import LOW_PRESSURE_SHARE
+
+    time = np.linspace(0.0, reference.duration, 200)
+    ref = reference.evaluate(time)
+    needed = np.gradient(pressure, time)
+    limit, low = plant.valve.max_command, LOW_PRESSURE_SHARE * plant.fluid.supply_pressure
+    peak, at = 0.0, 0.0
+    for k in range(200):
+        if (ref.velocity[k] == 0.0 and needed[k] == 0.0) or (needed[k] < 0.0 and pressure[k] < low):
+            continue
+        command = limit if needed[k] > 0.0 else -limit
+        given = derivatives(
+            float(time[k]),
+            float(ref.position[k]),
+            float(ref.velocity[k]),
+            float(pressure[k]),
+            command,
+            plant.compiled(),
+        )[2]
+        share = (
+            (math.inf if needed[k] != 0.0 else 0.0)
+            if given == 0.0 or (given > 0.0) != (needed[k] > 0.0)
+            else needed[k] / given
+        )
+        if share > peak:
+            peak, at = share, float(time[k])
+    return peak, at

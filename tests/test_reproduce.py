@@ -15,13 +15,15 @@ from conftest import wait_for_file
 from famsim import experiments, reproduce
 from famsim.control import Gains
 from famsim.experiments.run import ExperimentOutcome, RunOutcome
+from famsim.sweep import robustness
 
 
 def test_each_calibrated_run_is_submitted_as_soon_as_its_experiment_is_done(monkeypatch, tmp_path):  # noqa: ANN001
-    """Three experiments, the second without a calibrated stand: after each experiment runs
-    (here a stand-in that records it), its calibrated run (if any) and then its files go to
-    the side work, before the next experiment runs; the calibrated jobs carry their
-    outcome's index and the outcome without its time series."""
+    """Three experiments, the second without a calibrated stand or a robustness sweep: after
+    each experiment runs (here a stand-in that records it), its calibrated run (if any), its
+    robustness sweeps and then its files go to the side work, before the next experiment
+    runs; the calibrated jobs carry their outcome's index and the outcome without its time
+    series, the sweeps' jobs come back in the sweeps' order."""
     events: list[tuple[str, str]] = []
     specs = [
         SimpleNamespace(name="a", calibration="pam"),
@@ -36,23 +38,37 @@ def test_each_calibrated_run_is_submitted_as_soon_as_its_experiment_is_done(monk
 
     monkeypatch.setattr(experiments, "run_experiment", run_experiment)
     monkeypatch.setattr(experiments, "work_units", lambda spec: 1)
+    # the robustness sweeps, in their own order: two of c's before a's, none of b's
+    sweeps = [
+        SimpleNamespace(name=f"{e}-{i}", experiment=SimpleNamespace(name=e)) for e, i in ("c1", "a1", "c2")
+    ]
+    monkeypatch.setattr(robustness, "studies_for", lambda names: sweeps if names == ["a", "b", "c"] else [])
 
     class Side:
         def submit(self, function, *args, urgent=False):  # noqa: ANN001, ANN002, ANN202
-            events.append((function.__name__ + (" (urgent)" if urgent else ""), args[0].spec.name))
+            what = args[0].name if function is robustness.run_study else args[0].spec.name
+            events.append((function.__name__ + (" (urgent)" if urgent else ""), what))
             return reproduce._SideJob(function, args, None)
 
-    outcomes, writes, calibrated = reproduce._run_experiments(specs, tmp_path, Side())
+    outcomes, writes, calibrated, studies = reproduce._run_experiments(specs, tmp_path, Side())
     assert events == [
         ("run", "a"),
         ("_calibrated_one (urgent)", "a"),
+        ("run_study", "a-1"),
         ("write_experiment_files", "a"),
         ("run", "b"),
         ("write_experiment_files", "b"),
         ("run", "c"),
         ("_calibrated_one (urgent)", "c"),
+        ("run_study", "c-1"),
+        ("run_study", "c-2"),
         ("write_experiment_files", "c"),
     ]
+    # the studies' jobs in studies_for's order, each with its experiment's outcome, no time series
+    assert [job.args[0].name for job in studies] == ["c-1", "a-1", "c-2"]
+    assert [job.args[1].spec.name for job in studies] == ["c", "a", "c"]
+    assert [run.result for job in studies for run in job.args[1].runs] == [None] * 3
+    assert all(job.args[2] == tmp_path for job in studies)
     assert [index for index, _ in calibrated] == [0, 2]
     assert [outcomes[index].spec.name for index, _ in calibrated] == ["a", "c"]
     sent = [job.args[0] for _, job in calibrated]

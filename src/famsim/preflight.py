@@ -235,7 +235,18 @@ def flow_demand(plant, trajectory, points: int = 200) -> tuple[float, float]:  #
     params = vector
     time = np.linspace(0.0, trajectory.duration, points)
     reference = trajectory.evaluate(time)
-    pressure = np.array([resting_state(vector, float(x))[2] for x in reference.position])
+    # a reference holds its positions for a while: about half of the points repeat one before,
+    # and each rest is a root find (the same answer for the same position, bit for bit)
+    # (keyed by the bits: 0.0 and -0.0 stay apart, a NaN finds itself)
+    rests: dict[str, float] = {}
+    pressures = []
+    for x in reference.position.tolist():
+        key = x.hex()
+        found = rests.get(key)
+        if found is None:
+            found = rests[key] = float(resting_state(vector, x)[2])
+        pressures.append(found)
+    pressure = np.array(pressures)
     needed = np.gradient(pressure, time)
     limit = plant.valve.max_command
     low_pressure = LOW_PRESSURE_SHARE * plant.fluid.supply_pressure

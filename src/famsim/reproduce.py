@@ -12,8 +12,9 @@ under +-20 % on the tube, friction and load, into ``DIR/robustness/`` and
 
 Speed (issue 17): the parts that need nothing from the control experiments (the validation,
 the Festo study, the joint experiments) and, as soon as each experiment is done, its run on the
-calibrated stand and its files and figures run in two side processes while this one runs the
-experiments and their sweeps, then takes the side jobs still waiting (:class:`_SideWork`); the work estimate checked before the start
+calibrated stand, its robustness sweeps and its files and figures run in two side processes while
+this one runs the experiments, then takes the side jobs still waiting (:class:`_SideWork`); the
+work estimate checked before the start
 is kept beside the compile cache (:func:`reproduce_steps`). ``famsim warmup`` (:mod:`famsim.warmup`) compiles the
 kernels ahead, once after an install.
 """
@@ -169,10 +170,12 @@ class _SideWork:
     that, and it holds the GIL: beside the experiments' compiled runs it would take turns
     with their Python parts in one process).
 
-    The control experiments and their robustness sweeps run in this process meanwhile, two
-    runs at a time in two threads (the compiled loops release the GIL); each experiment's
-    run on the calibrated stand, which needs only that experiment's tunings, is a side job
-    as soon as the experiment is done, sent ahead of the jobs waiting (``urgent``: the
+    The control experiments run in this process meanwhile, two runs at a time in two
+    threads (the compiled loops release the GIL); each experiment's robustness sweeps, which
+    need only its tunings, are side jobs as soon as it is done (run in the main process after
+    every experiment, they left it the longest path: the side processes idled at the end), and
+    its run on the calibrated stand, which needs only the tunings too, is a side job
+    sent ahead of the jobs waiting (``urgent``: the
     longest jobs first, so that the last ones are short). A job is sent only when a side
     process is free, so that once this process's own work is done it takes the jobs still
     waiting (:meth:`take`, the last first) and the three processes end close together. Each
@@ -368,14 +371,9 @@ def _work_steps(chosen: list[str] | None) -> float:
 def _data_digest() -> str:
     """A hash of the package's TOML files (the presets, experiments, sweeps, joints, stands),
     which the source hash of the compile cache does not cover."""
-    import hashlib
+    from famsim.experiments.spec import package_data_digest
 
-    digest = hashlib.sha256()
-    package = Path(__file__).resolve().parent
-    for path in sorted(package.rglob("*.toml")):
-        digest.update(path.relative_to(package).as_posix().encode())
-        digest.update(path.read_bytes())
-    return digest.hexdigest()[:16]
+    return package_data_digest()
 
 
 def reproduce_steps(chosen: list[str] | None) -> float:
@@ -420,6 +418,7 @@ def reproduce(out: Path, experiments: list[str] | None = None) -> int:
     from famsim.experiments.joint import joint_experiments  # hook: joint experiments
 
     joint_names = [n for n in joint_experiments() if experiments is None or n in experiments]
+    _load_before_fork()
     side = _SideWork()
     try:
         status = _reproduce(Path(out), experiments, joint_names, side)
@@ -430,28 +429,52 @@ def reproduce(out: Path, experiments: list[str] | None = None) -> int:
     return status
 
 
+def _load_before_fork() -> None:
+    """Load what every process of the reproduction loads (scipy's optimizers and filters,
+    matplotlib, pint's unit registry) once, here, when the side processes are forked: each
+    would load it again (about a second of CPU a process on this machine's cores), and a
+    forked process starts with what this one has. Nothing when they are spawned."""
+    if _start_method() != "fork":
+        return
+    import scipy.optimize  # noqa: F401 - loaded for the side processes
+    import scipy.signal  # noqa: F401
+
+    import famsim.plot  # noqa: F401 - matplotlib
+    from famsim.config import _units
+
+    _units()
+
+
 def _run_experiments(
     specs: list, out: Path, side: _SideWork
-) -> tuple[list, list[_SideJob], list[tuple[int, _SideJob]]]:
+) -> tuple[list, list[_SideJob], list[tuple[int, _SideJob]], list[_SideJob]]:
     """Each experiment run here, and as soon as it is done, in the side processes while the
     next one runs: its run on the calibrated stand (:func:`_calibrated_one`, which needs
-    only this experiment's tunings) and its files and figures; ``out/results.json`` (as
-    :func:`famsim.experiments.run_and_write` writes). Returns the outcomes, the writes and
-    the calibrated jobs, each with its outcome's index."""
+    only this experiment's tunings), its robustness sweeps
+    (:func:`famsim.sweep.robustness.run_study`, which need only its tunings too) and its files
+    and figures; ``out/results.json`` (as :func:`famsim.experiments.run_and_write` writes).
+    Returns the outcomes, the writes, the calibrated jobs, each with its outcome's index, and
+    the robustness studies' jobs in :func:`famsim.sweep.robustness.studies_for`'s order."""
     from famsim.experiments import run_experiment, work_units
     from famsim.experiments.report import results_document, write_experiment_files
+    from famsim.sweep.robustness import run_study, studies_for
 
-    outcomes, writes, calibrated = [], [], []
+    sweeps = studies_for([spec.name for spec in specs])
+    outcomes, writes, calibrated, studies = [], [], [], {}
     with Progress(sum(work_units(s) for s in specs), "experiments") as progress:
         for spec in specs:
             outcome = run_experiment(spec, on_progress=lambda count, what: progress.advance(what, count))
+            light = _without_series(outcome)
             if spec.calibration:  # the longest job, ahead of every job waiting: it starts first
-                job = side.submit(_calibrated_one, _without_series(outcome), urgent=True)
+                job = side.submit(_calibrated_one, light, urgent=True)
                 calibrated.append((len(outcomes), job))
+            for index, sweep in enumerate(sweeps):
+                if sweep.experiment.name == spec.name:
+                    studies[index] = side.submit(run_study, sweep, light, out)
             writes.append(side.submit(write_experiment_files, outcome, out / "experiments" / spec.name))
             outcomes.append(outcome)
     write_json(out / "results.json", results_document(outcomes))
-    return outcomes, writes, calibrated
+    return outcomes, writes, calibrated, [studies[index] for index in sorted(studies)]
 
 
 def _reproduce(out: Path, experiments: list[str] | None, joint_names: list[str], side: _SideWork) -> int:
@@ -472,19 +495,20 @@ def _reproduce(out: Path, experiments: list[str] | None, joint_names: list[str],
 
     for spec in specs:
         warn([f"{spec.name}: {w}" for w in spec.warnings])
-    outcomes, writes, calibrated_jobs = _run_experiments(specs, out, side) if specs else ([], [], [])
+    outcomes, writes, calibrated_jobs, study_jobs = (
+        _run_experiments(specs, out, side) if specs else ([], [], [], [])
+    )
     from famsim.calibrate import load_calibrations, write_calibrated  # the calibrated stand (issue 14)
     from famsim.experiments.report import render_calibration
     from famsim.sweep.robustness import render_section as render_robustness
-    from famsim.sweep.robustness import run_studies, studies_document
+    from famsim.sweep.robustness import studies_document
 
-    # the robustness sweeps here, beside the side processes' calibrated runs and files
-    studies = run_studies(outcomes, out) if outcomes else []
-    if studies:
-        write_json(out / "robustness.json", studies_document(studies))
     # this process's own work done: it takes the side jobs still waiting, the last first
     while (job := side.take()) is not None:
         job.run_here()
+    studies = [job.result() for job in study_jobs]  # the robustness sweeps (run_studies's, in its order)
+    if studies:
+        write_json(out / "robustness.json", studies_document(studies))
     calibrated = [(outcomes[i], job.result()) for i, job in calibrated_jobs]
     calibrated = [(ideal, c) for ideal, c in calibrated if c is not None]
     if outcomes:

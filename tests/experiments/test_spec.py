@@ -126,3 +126,46 @@ def test_bad_files_are_refused_with_the_field_and_the_fix(edit, message):
         parse_experiment(_broken(edit), "small.toml", SMALL.parent)
     assert message in str(caught.value)
     assert str(caught.value).startswith("small.toml: ")
+
+
+def test_a_builtin_experiment_is_read_once_until_the_package_data_change(monkeypatch):  # noqa: ANN001
+    """The same spec object for the same built-in name; another spec, of equal content, once
+    the package's TOML files hash differently (an edited preset or experiment file)."""
+    import pickle
+
+    import famsim.experiments.spec as spec_module
+
+    first = load_experiment("pam-impedance")
+    assert load_experiment("pam-impedance") is first
+    assert load_experiment("ham-position") is not first
+    monkeypatch.setattr(spec_module, "package_data_digest", lambda: "an edited package")
+    again = load_experiment("pam-impedance")
+    assert again is not first
+    assert pickle.dumps(again) == pickle.dumps(first)  # read again: the same values
+    assert load_experiment("pam-impedance") is again
+
+
+def test_the_package_data_digest_follows_every_toml_file(tmp_path, monkeypatch):  # noqa: ANN001
+    import famsim.experiments.spec as spec_module
+
+    assert spec_module.package_data_digest() == spec_module.package_data_digest()
+    fake = tmp_path / "famsim"
+    (fake / "experiments").mkdir(parents=True)
+    (fake / "presets").mkdir()
+    (fake / "presets" / "a.toml").write_text("x = 1\n")
+    monkeypatch.setattr(spec_module, "__file__", str(fake / "experiments" / "spec.py"))
+    before = spec_module.package_data_digest()
+    (fake / "presets" / "a.toml").write_text("x = 2\n")
+    assert spec_module.package_data_digest() != before
+
+
+def test_an_experiment_file_given_by_path_is_read_every_time(tmp_path):  # noqa: ANN001
+    path = tmp_path / "mine.toml"
+    path.write_text(SMALL.read_text())
+    first = load_experiment(path)
+    assert load_experiment(path) is not first
+    text = SMALL.read_text()
+    changed = text.replace('name = "small"', 'name = "changed"')
+    assert changed != text
+    path.write_text(changed)
+    assert load_experiment(path).name == "changed"

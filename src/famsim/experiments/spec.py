@@ -855,21 +855,51 @@ def builtin_path(name: str) -> Path:
     return Path(str(resources.files("famsim") / "experiments" / "data" / f"{name}.toml"))
 
 
+def package_data_digest() -> str:
+    """A hash of the package's TOML files (the presets, experiments, sweeps, joints, stands):
+    what a built-in experiment is read from (a few ms to compute)."""
+    import hashlib
+
+    digest = hashlib.sha256()
+    package = Path(__file__).resolve().parent.parent
+    for path in sorted(package.rglob("*.toml")):
+        digest.update(path.relative_to(package).as_posix().encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+_BUILTIN_LOADED: dict[str, tuple[str, ExperimentSpec]] = {}
+"""``name -> (package_data_digest(), spec)`` of the built-in experiments this process has read:
+a reproduction reads each twice (its experiments, then their robustness sweeps), and reading one
+costs a tenth of a second (the checks of each trajectory: rest states, the valve's flow)."""
+
+
 def load_experiment(name_or_path: str | Path) -> ExperimentSpec:
-    """A built-in experiment by name, or an experiment file by path, validated."""
+    """A built-in experiment by name, or an experiment file by path, validated.
+
+    A built-in experiment is read once per process and the same (frozen) spec returned after,
+    for as long as none of the package's TOML files changes (:func:`package_data_digest`);
+    a file given by path is read every time."""
     text_name = str(name_or_path)
     if text_name in builtin_experiments():
-        path = builtin_path(text_name)
-        source = f"experiment {text_name}"
-    else:
-        path = Path(text_name)
-        source = text_name
-        if not path.is_file():
-            hint = _suggest(text_name, builtin_experiments())
-            raise ConfigError(
-                f"{text_name}: no such experiment file; {hint}built-in experiments: "
-                f"{', '.join(builtin_experiments())}"
-            )
+        digest = package_data_digest()
+        kept = _BUILTIN_LOADED.get(text_name)
+        if kept is not None and kept[0] == digest:
+            return kept[1]
+        spec = _load_experiment_file(builtin_path(text_name), f"experiment {text_name}")
+        _BUILTIN_LOADED[text_name] = (digest, spec)
+        return spec
+    path = Path(text_name)
+    if not path.is_file():
+        hint = _suggest(text_name, builtin_experiments())
+        raise ConfigError(
+            f"{text_name}: no such experiment file; {hint}built-in experiments: "
+            f"{', '.join(builtin_experiments())}"
+        )
+    return _load_experiment_file(path, text_name)
+
+
+def _load_experiment_file(path: Path, source: str) -> ExperimentSpec:
     try:
         document = tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as error:

@@ -49,18 +49,24 @@ def run_studies(outcomes: list[Any], out: Path, progress: bool = True) -> list[R
     """Run the robustness sweep of each experiment outcome (``ExperimentOutcome``) with its
     tuned gains, into ``out/robustness/<sweep>``."""
     by_name = {outcome.spec.name: outcome for outcome in outcomes}
-    studies = []
-    for spec in studies_for(list(by_name)):
-        experiment = by_name[spec.experiment.name]
-        gains = {law.name: experiment.tunings[law.name].gains for law in spec.laws}
-        folder = f"robustness/{spec.name}"
-        result = run_sweep(spec, out / folder, gains=gains, progress=progress, restart=True)
-        nominal = {}
-        for law in spec.laws:
-            run = experiment.run(law.name, spec.trajectory.name, "tuned")
-            nominal[law.name] = None if run is None else run.metrics.get("rms_error_m")
-        studies.append(RobustnessStudy(spec, result, nominal, folder))
-    return studies
+    return [
+        run_study(spec, by_name[spec.experiment.name], out, progress) for spec in studies_for(list(by_name))
+    ]
+
+
+def run_study(spec: SweepSpec, experiment: Any, out: Path, progress: bool = True) -> RobustnessStudy:  # noqa: ANN401
+    """One robustness sweep ``spec`` with the tuned gains of its experiment's outcome
+    (``ExperimentOutcome``; its runs' time series are not needed), into
+    ``out/robustness/<sweep>``: one study of :func:`run_studies`, which ``famsim reproduce``
+    runs as a side job as soon as the experiment is done."""
+    gains = {law.name: experiment.tunings[law.name].gains for law in spec.laws}
+    folder = f"robustness/{spec.name}"
+    result = run_sweep(spec, Path(out) / folder, gains=gains, progress=progress, restart=True)
+    nominal = {}
+    for law in spec.laws:
+        run = experiment.run(law.name, spec.trajectory.name, "tuned")
+        nominal[law.name] = None if run is None else run.metrics.get("rms_error_m")
+    return RobustnessStudy(spec, result, nominal, folder)
 
 
 def _um(value: float | None) -> str:
