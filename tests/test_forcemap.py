@@ -596,3 +596,19 @@ def test_a_catalog_fit_is_made_once_and_each_preset_fit_is_the_studys():
     other = data.select(data.pressure > 0.0)
     assert fit_catalog("festo-dmsp-40", "none", False, other) is not first  # other data, another fit
     assert len(_FITS) == 2
+
+
+def test_a_fits_plain_sections_are_put_in_their_base_mirror_and_the_others_built():
+    """The tube and the end model check and derive nothing: a trial's mirror of them is the
+    base mirror with the fitted floats put in (the test above compares it with a whole
+    compilation); a section that derives compiled values (the valve's gain, the load's
+    weight) or a value that is not a plain float is built and compiled as before."""
+    from famsim.forcemap import _plain_section, _TrialMirrors
+
+    plant = load_plant("festo-dmsp-20")
+    trials = _TrialMirrors.for_plant(plant, ("braid_angle", "c1", "c3", "end_deficit"))
+    assert trials.plain == {"tube": True, "ends": True}
+    assert _plain_section(plant, "valve", ["max_area"]) is False  # COMPILED_DERIVED
+    assert _plain_section(plant, "load", ["moving_mass"]) is False  # a __post_init__
+    assert _plain_section(plant, "ends", ["model"]) is False  # a choice, not a float
+    assert _plain_section(plant, "tube", ["no_such_field"]) is False

@@ -55,7 +55,7 @@ import numpy as np
 from famsim._jit import njit
 from famsim.data import HELD_PRESSURE_TOLERANCE, DataError, ForceMapData
 from famsim.data import read_force_map as read_force_map_file
-from famsim.fields import compile_tree
+from famsim.fields import PADDED_LENGTH, compile_tree
 from famsim.geometry import BraidGeometry
 from famsim.identify import (
     SLOTS,
@@ -560,6 +560,12 @@ class _TrialMirrors:
             self.sections.setdefault(section, []).append(index)
         self.names = tuple(names)
         self.kept: dict[str, dict[bytes, tuple]] = {section: {} for section in self.sections}
+        # the sections whose mirror is the base's with the fitted values put in (_plain_section)
+        self.plain = {
+            section: _plain_section(self.plant, section, [SLOTS[self.names[i]].attribute for i in indices])
+            for section, indices in self.sections.items()
+            if section != "geometry"
+        }
 
     @classmethod
     def for_plant(cls, plant: PlantParameters, names: Sequence[str]) -> _TrialMirrors | None:
@@ -580,6 +586,15 @@ class _TrialMirrors:
         found = kept.get(key)
         if found is None:
             own = {self.names[i]: float(values[i]) for i in indices}
+            if self.plain.get(section):  # the base section's mirror, the fitted values put in
+                made = None  # (only the geometry's object is read: __call__)
+                mirror = getattr(self.base_mirror, section)._replace(
+                    **{SLOTS[name].attribute: value for name, value in own.items()}
+                )
+                if len(kept) >= self.KEPT:
+                    kept.clear()
+                found = kept[key] = (made, mirror)
+                return found
             if section == "geometry":
                 g = self.plant.geometry
                 made = BraidGeometry.from_angle(
@@ -608,6 +623,29 @@ class _TrialMirrors:
             if section == "geometry":
                 geometry = made
         return geometry, self.base_mirror._replace(**changes)
+
+
+def _plain_section(plant: PlantParameters, section: str, attributes: list[str]) -> bool:
+    """Whether the compiled mirror of ``plant``'s ``section`` with new values of
+    ``attributes`` is its base mirror with those values put in, value for value: what
+    :func:`famsim.fields.compile_tree` makes of ``dataclasses.replace(section, ...)`` when the
+    section's class checks and derives nothing (no ``__post_init__``, no compiled derived
+    values) and each attribute is a plain float of the mirror (not a nested table, a padded
+    tuple, a choice or a flag). Building and compiling each trial's section object was a
+    third of a force-map fit's own time (tests/test_forcemap.py compares the two)."""
+    from typing import get_type_hints
+
+    value = getattr(plant, section, None)
+    cls = type(value)
+    if not dataclasses.is_dataclass(value) or hasattr(cls, "__post_init__"):
+        return False
+    if getattr(cls, "COMPILED_DERIVED", ()):
+        return False
+    hints = get_type_hints(cls)
+    declared = {item.name for item in dataclasses.fields(cls)}
+    return all(
+        name in declared and hints[name] is float and (cls, name) not in PADDED_LENGTH for name in attributes
+    )
 
 
 class _CompiledEntry:
