@@ -196,3 +196,61 @@ def test_the_root_find_calls_the_same_compiled_net_force():
         assert direct(0.0, 9e-3, 0.0, pressure, params) == plant_model._outlined_net_force(
             0.0, 9e-3, 0.0, pressure, params
         )
+
+
+# ---- abandoning a run whose RMS error is sure to end above a bound ------------------------------
+
+import math  # noqa: E402
+
+from famsim.closed_loop import ABANDON_MARGIN  # noqa: E402
+from famsim.metrics import rms_error  # noqa: E402
+from famsim.simulate import Status  # noqa: E402
+
+LONGER = transition(8e-3, 14e-3, 0.2)  # run for 0.6 s: the muscle moves, then holds
+RUN = dict(sensors=NOISY, dt=1e-4, seed=2, duration=0.6)
+
+
+def _first_stop(full, bound: float) -> int:
+    """The first sample before the last at which the running trapezoid of e^2 (in units of half
+    a sample period, summed in the loop's order) exceeds the bound's, or -1."""
+    square = full.error**2
+    sums = np.cumsum(square[1:] + square[:-1])  # sums[k - 1]: up to sample k
+    samples = full.record.shape[0] - 1
+    over = np.flatnonzero(sums[:-1] > 2.0 * samples * bound * bound * (1.0 + ABANDON_MARGIN))
+    return int(over[0]) + 1 if over.size else -1
+
+
+def test_an_abandoned_run_stops_where_its_bound_passes_and_is_the_full_runs_first_rows():
+    full = simulate_closed_loop(PLANT, QSMC, LONGER, **RUN)
+    rms = rms_error(full.error, time=full.time)
+    for share in (0.3, 0.7, 0.95):
+        bound = share * rms
+        stop = _first_stop(full, bound)
+        assert 0 < stop < full.record.shape[0] - 1
+        cut = simulate_closed_loop(PLANT, QSMC, LONGER, **RUN, stop_at_rms=bound)
+        assert cut.status == Status.ABANDONED and not cut.ok
+        assert cut.record.shape[0] == stop + 1
+        np.testing.assert_array_equal(cut.record, full.record[: stop + 1])
+        assert cut.failure_time == pytest.approx(stop * 1e-3)
+        # its bound is the trapezoid so far over the whole run: above the bound asked, below the run's
+        duration = full.time[-1]
+        expected = math.sqrt(np.trapezoid(cut.error**2, cut.time) / duration)
+        assert cut.rms_error_bound == pytest.approx(expected, rel=1e-12)
+        assert bound < cut.rms_error_bound <= rms
+        assert f"abandoned at t = {cut.failure_time:.6g} s of 0.6 s" in cut.message
+
+
+def test_a_bound_at_or_above_the_runs_rms_error_or_infinite_changes_nothing():
+    full = simulate_closed_loop(PLANT, QSMC, LONGER, **RUN)
+    rms = rms_error(full.error, time=full.time)
+    for bound in (rms, 1.01 * rms, math.inf):
+        same = simulate_closed_loop(PLANT, QSMC, LONGER, **RUN, stop_at_rms=bound)
+        assert same.status == Status.SUCCESS and same.message == full.message
+        np.testing.assert_array_equal(same.record, full.record)
+        assert math.isnan(same.rms_error_bound)
+
+
+@pytest.mark.parametrize("bound", [0.0, -1e-3, math.nan])
+def test_a_bound_that_is_not_a_positive_error_is_refused(bound):
+    with pytest.raises(ValueError, match="stop_at_rms must be a positive RMS error in m"):
+        simulate_closed_loop(PLANT, QSMC, SHORT, sensors=NOISY, dt=1e-4, stop_at_rms=bound)

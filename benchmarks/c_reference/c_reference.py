@@ -213,6 +213,7 @@ def prepare(case: dict) -> Prepared:
         encoded.phase_starts,
         encoded.phase_variants,
         jitter_steps(case["sensors"], samples + 1, dt, steps, 1),
+        math.inf,  # stop_at_rms: never abandoned, as simulate_closed_loop's default
     )
     return Prepared(plant, controller, trajectory, case["sensors"], duration, arguments)
 

@@ -124,6 +124,14 @@ def write_sample(
     out[VALVE] = z[3]
 
 
+ABANDONED = int(Status.ABANDONED)  # the compiled loop's status code of an abandoned run
+ABANDON_MARGIN = 1e-9
+"""The relative margin by which the running lower bound of a run's mean square error must
+exceed ``stop_at_rms^2`` before :func:`run_closed_loop` abandons it: far above the rounding
+by which the loop's sum differs from the trapezoid of :func:`famsim.metrics.rms_error`
+(summation order, the sample times' rounding: about 1e-11 relative for 20,000 samples), so
+that an abandoned run's RMS error recomputed from its record is above the bound too."""
+
 _RATE_STEP = 1e-6  # [s] central difference of the load-cell force for the exact-state estimator
 
 
@@ -205,6 +213,7 @@ def run_closed_loop(
     phase_starts: np.ndarray,
     phase_variants: np.ndarray,
     jitter: np.ndarray,
+    stop_at_rms: float,
 ):
     """The compiled loop over the slider rig (:mod:`famsim.rigs.slider`, the valve's lag a
     state). ``plant_variants`` are compiled plants, the healthy one first; ``faults`` and
@@ -216,6 +225,16 @@ def run_closed_loop(
     comes late (:func:`famsim.signal.jitter_steps`). Returns ``(record (samples + 1,
     RECORD_COLUMNS), status, failed step, failed
     state)``; on a failure the record stops at the last good sample.
+
+    ``stop_at_rms`` [m] abandons the run (status :data:`ABANDONED`, the record up to the
+    sample it stopped at, bit for bit the full run's first rows) once its RMS tracking error
+    over the whole run can no longer end at or below it: the running trapezoid of ``e^2``
+    (``e`` the record's contraction minus its desired contraction, the samples ``k *
+    sample_period`` apart) over the samples so far, divided by the whole run's duration, is
+    a lower bound of the run's mean square (every term is >= 0), and the run stops at the
+    first sample before the last where that bound exceeds ``stop_at_rms^2`` by the relative
+    margin :data:`ABANDON_MARGIN`. ``inf`` never stops. The check is one multiply-add and a
+    compare a sample.
 
     The plant is picked once per phase, not per sample: a plant chosen per sample cost 7 %
     of a run without faults (20 s PAM qSMC, 30.1 ms against 28.0 ms, measured)."""
@@ -254,6 +273,11 @@ def run_closed_loop(
     status = slider.check_state(z, p)
     if status != 0:
         return record[:0], status, 0, z
+    # twice the trapezoid of e^2 in units of the sample period, against twice the whole run's
+    # samples times the bound's square (inf: never)
+    stop_square_sum = 2.0 * samples * stop_at_rms * stop_at_rms * (1.0 + ABANDON_MARGIN)
+    square_sum = 0.0
+    previous_square = 0.0
     phases = phase_starts.shape[0]
     for phase in range(phases):
         plant = plant_variants[phase_variants[phase]]
@@ -307,8 +331,15 @@ def run_closed_loop(
                 record[k], time, z, plant_model.saturate_command(applied, p), reference,
                 measured_position, measured_pressure, measured_tension, surface, tension,
             )  # fmt: skip
+            deviation = z[0] - reference[0]
+            square = deviation * deviation
+            if k > 0:
+                square_sum += square + previous_square
+            previous_square = square
             if k == samples:
                 break
+            if square_sum > stop_square_sum:
+                return record[: k + 1], ABANDONED, k * steps, z
             valve_command, lag = applied, lag_rate
             if shaped:
                 limit = plant.valve.max_command
@@ -440,7 +471,10 @@ class ClosedLoopResult:
 
     ``record`` has one row per sample and the columns named by this module's constants;
     the properties below name them. ``status``, ``message``, ``failure_time`` [s] and
-    ``failure_state`` say how the run ended (DESIGN.md principle 6).
+    ``failure_state`` say how the run ended (DESIGN.md principle 6). A run abandoned on
+    ``stop_at_rms`` (:func:`simulate_closed_loop`, status ``ABANDONED``) has its record up to
+    where it stopped and ``rms_error_bound`` [m], the lower bound of the whole run's RMS
+    error it stopped on (NaN for any other run).
     """
 
     record: np.ndarray
@@ -449,6 +483,7 @@ class ClosedLoopResult:
     sample_period: float
     failure_time: float = math.nan
     failure_state: np.ndarray = field(default_factory=lambda: np.full(slider.STATE_COUNT, np.nan))
+    rms_error_bound: float = math.nan
 
     @property
     def ok(self) -> bool:
@@ -522,6 +557,7 @@ def simulate_closed_loop(
     valve_bandwidth: float | None = None,
     faults: Sequence[Fault] = (),
     raise_on_failure: bool = False,
+    stop_at_rms: float = math.inf,
 ) -> ClosedLoopResult:
     """Run ``plant`` under ``controller`` tracking ``trajectory``.
 
@@ -544,6 +580,16 @@ def simulate_closed_loop(
         boundaries (see :mod:`famsim.faults` for what each does); sensor faults need the
         stand's estimator, not an exact one. Without faults the run is exactly the run
         without this argument.
+    raise_on_failure : raise :class:`famsim.simulate.SimulationError` for a run that does
+        not complete (an abandoned one included)
+    stop_at_rms : [m] abandon the run as soon as its RMS tracking error over the whole
+        duration (:func:`famsim.metrics.rms_error` with the time, the number a search
+        compares) is sure to end above this: the running trapezoid of the squared error
+        over the whole duration is a lower bound of the mean square, and the run stops at
+        the first sample where it exceeds ``stop_at_rms^2`` (by a relative
+        :data:`ABANDON_MARGIN`). The result then has status ``ABANDONED``, its record up to
+        that sample (the full run's first rows, bit for bit) and ``rms_error_bound``.
+        Default ``inf``: never; the run is then exactly the run without this argument
     """
     sample_period = controller.sample_period
     steps = steps_per_sample(sample_period, dt, "controller sample period")
@@ -556,6 +602,11 @@ def simulate_closed_loop(
     if initial_state is None:
         initial_state = _remembered_resting_state(params, trajectory.initial_position)
     z0 = np.ascontiguousarray(initial_state, dtype=float)
+    stop_at_rms = float(stop_at_rms)
+    if not stop_at_rms > 0.0:
+        raise ValueError(
+            f"stop_at_rms must be a positive RMS error in m, or inf for never (got {stop_at_rms!r})"
+        )
     a, b, c, stages = integration_method(method).padded()
     noise = _remembered_noise(sensors, samples + 1, seed)
     gains = controller.gain_vector()
@@ -596,18 +647,29 @@ def simulate_closed_loop(
         encoded.phase_starts,
         encoded.phase_variants,
         jitter_steps(sensors, samples + 1, dt, steps, seed),
+        stop_at_rms,
     )
     status = Status(int(status_code))
     failed = status != Status.SUCCESS
     failure_time = failed_step * dt if failed else math.nan
     failure_state = np.array(failed_state) if failed else np.full(slider.STATE_COUNT, np.nan)
+    message = _failure_message(status, failure_time, failure_state)
+    bound = math.nan
+    if status == Status.ABANDONED:
+        error = record[:, CONTRACTION] - record[:, DESIRED]
+        bound = math.sqrt(float(np.trapezoid(error**2, record[:, TIME])) / (samples * sample_period))
+        message = (
+            f"abandoned at t = {failure_time:.6g} s of {samples * sample_period:.6g} s: its RMS error "
+            f"over the whole run is already at least {bound:.6g} m, above the bound {stop_at_rms:.6g} m"
+        )
     result = ClosedLoopResult(
         record,
         status,
-        _failure_message(status, failure_time, failure_state),
+        message,
         sample_period,
         failure_time,
         failure_state,
+        bound,
     )
     if raise_on_failure and failed:
         raise SimulationError(result)  # type: ignore[arg-type]

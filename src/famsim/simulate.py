@@ -34,6 +34,7 @@ class Status(IntEnum):
     NEGATIVE_PRESSURE = plant_model.STATUS_NEGATIVE_PRESSURE  #: absolute pressure below zero
     BRAID_LIMIT = plant_model.STATUS_BRAID_LIMIT  #: contraction reached the neutral braid angle
     SOLVER_FAILED = 10  #: the adaptive reference solver gave up
+    ABANDONED = 11  #: stopped on purpose: the run's RMS error could no longer end below the caller's bound
 
     def describe(self) -> str:
         return {
@@ -42,6 +43,7 @@ class Status(IntEnum):
             Status.NEGATIVE_PRESSURE: "the absolute pressure fell below zero",
             Status.BRAID_LIMIT: "the contraction reached the braid's limit (54.74 deg, zero Gaylord force)",
             Status.SOLVER_FAILED: "the adaptive solver failed",
+            Status.ABANDONED: "abandoned: its RMS error over the whole run is already above the bound asked for",
         }[self]
 
 

@@ -151,3 +151,67 @@ def test_a_run_is_identical_under_the_same_seed(outcome):
     for first, second in zip(outcome.runs, again.runs):
         np.testing.assert_array_equal(first.result.record, second.result.record)
     assert not math.isnan(outcome.tunings["qsmc"].objective)
+
+
+# ---- the tuning's runs stopped early -----------------------------------------------------------
+
+
+def test_abandoning_the_tunings_losing_runs_moves_no_number(outcome):
+    """``run_experiment`` abandons the search's runs that cannot change it (the default): the
+    tuned gains, the history's decisions and every final run are those of whole runs."""
+    whole = run_experiment(load_experiment(SMALL), abandon=False)
+    cut, full = outcome.tunings["qsmc"], whole.tunings["qsmc"]
+    assert cut.abandoned > 0 and full.abandoned == 0
+    assert (cut.gains, cut.objective, cut.evaluations) == (full.gains, full.objective, full.evaluations)
+    assert [(s.stage, s.gain, s.kept) for s in cut.history] == [
+        (s.stage, s.gain, s.kept) for s in full.history
+    ]
+    for a, b in zip(outcome.runs, whole.runs):
+        assert (a.law, a.trajectory, a.gains_kind, a.status, a.metrics) == (
+            b.law,
+            b.trajectory,
+            b.gains_kind,
+            b.status,
+            b.metrics,
+        )
+        np.testing.assert_array_equal(a.result.record, b.result.record)
+
+
+def test_the_score_cache_runs_an_abandoned_set_again_under_a_looser_bound(monkeypatch):
+    """An abandoned score is a lower bound valid for bounds at or below it: the cache answers
+    those, and runs the set again for a looser one."""
+    import famsim.experiments.run as run_module
+    from famsim.experiments.tuning import TuningResult
+
+    spec = load_experiment(SMALL)
+    law = spec.laws[0]
+    given = {}
+
+    def capture(objective, start, free, **options):  # noqa: ANN001, ANN202
+        given["many"] = options["evaluate_many"]
+        return TuningResult(start, 0.0, 0)
+
+    monkeypatch.setattr(run_module, "tune", capture)
+    run_module.tune_law(spec, law)
+    runs: list[list[float]] = []
+    real = run_module.simulate_many
+
+    def counted(spec, jobs, **options):  # noqa: ANN001, ANN202
+        runs.append(list(options["stops"]))
+        return real(spec, jobs, **options)
+
+    monkeypatch.setattr(run_module, "simulate_many", counted)
+    gains = law.tuning_start.replace(lam=2.0 * law.tuning_start.lam)
+    trajectory = spec.trajectory(spec.tune_on)
+    rms = run_module._judged(
+        spec, trajectory, run_module.simulate(spec, law, trajectory, gains), gains
+    ).rms_error_m
+    many = given["many"]
+    first = many([gains], [0.5 * rms])[0]
+    assert first.abandoned and 0.5 * rms <= first.rms_error_m < rms and len(runs) == 1
+    assert many([gains], [0.4 * rms])[0] is first and len(runs) == 1  # a tighter bound: the score answers
+    assert many([gains], [first.rms_error_m])[0] is first and len(runs) == 1
+    again = many([gains], [2.0 * rms])[0]  # looser than its lower bound: run again, whole this time
+    assert runs == [[0.5 * rms], [2.0 * rms]]
+    assert not again.abandoned and again.rms_error_m == rms
+    assert many([gains], [0.5 * rms])[0] is again and len(runs) == 2  # a whole run's score answers any bound

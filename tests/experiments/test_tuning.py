@@ -183,3 +183,118 @@ def test_a_batch_objective_and_speculation_make_the_very_same_search():
 def test_a_batch_objective_must_answer_every_set():
     with pytest.raises(ValueError, match="gave 1 evaluations for 3 gain sets"):
         tune(lambda g: 0.0, Gains(lam=1.0), ["lam"], starts=2, evaluate_many=lambda sets: [0.0])
+
+
+# ---- runs stopped early (abandon) ---------------------------------------------------------------
+
+import numpy as np  # noqa: E402
+
+SAMPLES = 200
+
+
+def _accumulating(gains: Gains, stop: float = math.inf) -> Evaluation:
+    """:func:`_a_valley`'s landscape as a run: its squared error accrues over ``SAMPLES``
+    unevenly (how much early depends on the gains), its RMS error the trapezoid's; with a
+    finite ``stop`` [m] the run stops at the first sample before the last where the running
+    trapezoid over the whole run exceeds ``stop^2``, scoring that lower bound, abandoned."""
+    if gains.lam < 0.5:
+        raise ValueError("the law refuses lam below 0.5")
+    x, y = math.log(gains.lam), math.log(gains.kp)
+    level = 0.1 + (x + y - 1.0) ** 2 + 0.1 * (x - y) ** 2
+    squares = level**2 * (1.0 + 0.9 * np.sin(3.0 * x + y + np.arange(SAMPLES + 1) / 15.0))
+    sums = np.cumsum(0.5 * (squares[1:] + squares[:-1]))
+    over = np.flatnonzero(sums[:-1] > stop * stop * SAMPLES * (1.0 + 1e-9))
+    if over.size:
+        k = int(over[0]) + 1
+        return Evaluation(math.sqrt(sums[k - 1] / SAMPLES), 0.0, f"abandoned at sample {k}", abandoned=True)
+    excess, reason = LIMITS.violations({"sign_changes_per_s": gains.lam / 3.0})
+    return Evaluation(math.sqrt(sums[-1] / SAMPLES), excess, reason)
+
+
+def _verify_kp(gains: Gains) -> Evaluation:
+    return Evaluation(0.0, 0.5, "too fast") if gains.kp > 8.0 else Evaluation(0.0)
+
+
+def _batch(objective, bounds: list | None = None):  # noqa: ANN001, ANN202
+    def many(candidates: list[Gains], stops: list[float] | None = None) -> list[Evaluation]:
+        stops = [math.inf] * len(candidates) if stops is None else stops
+        if bounds is not None:
+            bounds.extend(stops)
+        out = []
+        for gains, stop in zip(candidates, stops):
+            try:
+                out.append(objective(gains, stop))
+            except ValueError:
+                out.append(FAILED)
+        return out
+
+    return many
+
+
+def test_abandoning_runs_that_cannot_change_the_search_changes_no_decision():
+    """With ``abandon`` the search's losing runs stop early; the result, the counts and every
+    decision (each history entry's set and whether it was kept) are the whole runs' search's,
+    and each abandoned entry's error is a lower bound of the whole run's."""
+    options = dict(max_evaluations=90, starts=8, spread=20.0, restarts=2, verify=_verify_kp)
+    start = Gains(lam=2.0, kp=0.5)
+    whole = tune(_accumulating, start, ["lam", "kp"], evaluate_many=_batch(_accumulating), **options)
+    bounds: list[float] = []
+    batched = tune(
+        _accumulating,
+        start,
+        ["lam", "kp"],
+        evaluate_many=_batch(_accumulating, bounds),
+        abandon=True,
+        **options,
+    )
+    single = tune(_accumulating, start, ["lam", "kp"], abandon=True, **options)
+    assert whole.abandoned == 0 and not any(
+        math.isfinite(b) for b in bounds[:9]
+    )  # the global stage runs whole
+    assert any(step.evaluation.excess > 0.0 for step in whole.history)  # the search crossed a limit
+    assert whole.gains != start
+    for cut in (batched, single):
+        assert cut.abandoned >= 10  # most losing runs stop early
+        assert (cut.gains, cut.objective, cut.within_limits, cut.reason) == (
+            whole.gains,
+            whole.objective,
+            whole.within_limits,
+            whole.reason,
+        )
+        assert (cut.evaluations, cut.verifications) == (whole.evaluations, whole.verifications)
+        assert len(cut.history) == len(whole.history)
+        decisions = [(s.stage, s.gain, s.to_dict()["value"], s.kept) for s in whole.history]
+        assert [(s.stage, s.gain, s.to_dict()["value"], s.kept) for s in cut.history] == decisions
+        for kept, step in zip(whole.history, cut.history):
+            if step.evaluation.abandoned:
+                assert not kept.kept and step.evaluation.reason.startswith("abandoned at sample")
+                assert step.evaluation.rms_error_m <= kept.evaluation.rms_error_m
+                assert step.to_dict()["abandoned"] is True
+            else:
+                assert step.to_dict() == kept.to_dict()
+
+
+def test_a_run_abandoned_below_its_bound_is_refused():
+    def early(gains: Gains, stop: float = math.inf) -> Evaluation:
+        return (
+            Evaluation(0.5 * stop, 0.0, "too early", abandoned=True)
+            if math.isfinite(stop)
+            else Evaluation(1.0)
+        )
+
+    with pytest.raises(ValueError, match="abandoned a run at an RMS error bound of 0.5 m, below the 1.0 m"):
+        tune(early, Gains(lam=1.0), ["lam"], abandon=True)
+
+
+def test_speculation_runs_every_set_whole():
+    bounds: list[float] = []
+    ahead = tune(
+        _accumulating,
+        Gains(lam=2.0, kp=0.5),
+        ["lam", "kp"],
+        evaluate_many=_batch(_accumulating, bounds),
+        speculate=True,
+        abandon=True,
+        max_evaluations=40,
+    )
+    assert ahead.abandoned == 0 and bounds and all(b == math.inf for b in bounds)

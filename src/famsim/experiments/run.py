@@ -28,6 +28,7 @@ from famsim.control.controller import Controller, Gains
 from famsim.experiments.spec import ExperimentSpec, LawRun, TrajectorySpec
 from famsim.experiments.tuning import FAILED, LIMITS, Evaluation, TuningResult, tune
 from famsim.metrics import apparent_stiffness, command_activity, rms_error, tracking_metrics
+from famsim.simulate import Status
 
 SEED, TUNED = "seed", "tuned"
 SEED_UNITS = "seed-units"
@@ -80,8 +81,16 @@ def controller_for(spec: ExperimentSpec, law: LawRun, gains: Gains) -> Controlle
     return Controller(law.law, gains, spec.sample_period, spec.estimator, model=law.model)
 
 
-def simulate(spec: ExperimentSpec, law: LawRun, trajectory: TrajectorySpec, gains: Gains) -> ClosedLoopResult:
-    """One closed-loop run of the experiment's stand."""
+def simulate(
+    spec: ExperimentSpec,
+    law: LawRun,
+    trajectory: TrajectorySpec,
+    gains: Gains,
+    *,
+    stop_at_rms: float = math.inf,
+) -> ClosedLoopResult:
+    """One closed-loop run of the experiment's stand; ``stop_at_rms`` [m] abandons it once its
+    RMS error is sure to end above that (:func:`famsim.closed_loop.simulate_closed_loop`)."""
     return simulate_closed_loop(
         spec.plant_for(trajectory),
         controller_for(spec, law, gains),
@@ -90,6 +99,7 @@ def simulate(spec: ExperimentSpec, law: LawRun, trajectory: TrajectorySpec, gain
         dt=spec.integrator_step,
         seed=spec.noise_seed,
         method=spec.method,
+        stop_at_rms=stop_at_rms,
     )
 
 
@@ -127,7 +137,12 @@ RunJob = tuple[LawRun, TrajectorySpec, Gains]
 
 
 def simulate_many(
-    spec: ExperimentSpec, jobs: Sequence[RunJob], *, workers: int = 2, lanes: bool = True
+    spec: ExperimentSpec,
+    jobs: Sequence[RunJob],
+    *,
+    workers: int = 2,
+    lanes: bool = True,
+    stops: Sequence[float] | None = None,
 ) -> list[ClosedLoopResult | ValueError]:
     """:func:`simulate` for every ``(law, trajectory, gains)`` job: its result, or the
     ValueError it raises (gains the law refuses, a start the stand cannot hold), in order.
@@ -137,13 +152,18 @@ def simulate_many(
     they refuse, timing jitter say, runs singly), in at most ``workers`` batches of
     :data:`LANES_FROM` runs at least; the other jobs run singly. ``workers`` threads run the
     batches and the single runs. ``lanes`` False runs every job singly. Every result is the
-    single run's, bit for bit."""
+    single run's, bit for bit. ``stops`` [m], one per job: the ``stop_at_rms`` of each
+    (:func:`simulate`; default inf, never); a job with a finite one runs singly (the lanes
+    do not stop a run early; only the tuning's pairs, which run singly anyway, have one)."""
     results: list[ClosedLoopResult | ValueError | None] = [None] * len(jobs)
     groups: dict[tuple[int, str], list[int]] = {}
+    stop = [math.inf] * len(jobs) if stops is None else [float(value) for value in stops]
+    stopped = [index for index in range(len(jobs)) if math.isfinite(stop[index])]
     for index, (law, trajectory, _) in enumerate(jobs):
-        groups.setdefault((id(law), trajectory.name), []).append(index)
+        if not math.isfinite(stop[index]):
+            groups.setdefault((id(law), trajectory.name), []).append(index)
     units: list[list[int]] = []  # a batch of lanes (several jobs) or a single run (one)
-    singles: list[list[int]] = []
+    singles: list[list[int]] = [[index] for index in stopped]
     for members in groups.values():
         if lanes and len(members) >= LANES_FROM and _lanes_take(spec, jobs[members[0]]):
             count = max(1, min(workers, len(members) // LANES_FROM))
@@ -155,7 +175,7 @@ def simulate_many(
     def single(index: int) -> None:
         law, trajectory, gains = jobs[index]
         try:
-            results[index] = simulate(spec, law, trajectory, gains)
+            results[index] = simulate(spec, law, trajectory, gains, stop_at_rms=stop[index])
         except ValueError as error:
             results[index] = error
 
@@ -309,6 +329,10 @@ class RememberedRuns:
     limits better than the record) is held only until the search has judged it, at most
     :data:`HELD_CANDIDATES` of a law at once (the best). One :func:`run_experiment` call's
     store: never shared between experiments or reproductions.
+
+    An abandoned run (the tuning's ``abandon``) is never held: it is not accepted, so it is
+    never a candidate, the record or a check; the start's run is the global stage's, which
+    runs whole. So the final runs taken from here are the same with and without it.
     """
 
     def __init__(self) -> None:
@@ -414,7 +438,10 @@ def _judged(
     spec: ExperimentSpec, trajectory: TrajectorySpec, result: ClosedLoopResult, gains: Gains
 ) -> Evaluation:
     """A tuning run's score: its time-averaged RMS error (the number results.json reports)
-    and how far its command goes over :data:`LIMITS` (none on a trajectory that demands it)."""
+    and how far its command goes over :data:`LIMITS` (none on a trajectory that demands it).
+    An abandoned run (``stop_at_rms``) scores its lower bound, labelled abandoned."""
+    if result.status == Status.ABANDONED:
+        return Evaluation(result.rms_error_bound, 0.0, f"{trajectory.name}: {result.message}", abandoned=True)
     if not result.ok:
         return Evaluation(math.inf, math.inf, f"the run failed: {result.message}")
     rms = rms_error(result.error, time=result.time)
@@ -436,6 +463,7 @@ def tune_law(
     *,
     lanes: bool = True,
     speculate: bool = False,
+    abandon: bool = True,
 ) -> TuningResult:
     """Tune ``law`` on the experiment's ``tune_on`` trajectory: RMS error within the command
     limits (:mod:`famsim.experiments.tuning`), a global stage of ``law.tuning_starts`` sets,
@@ -443,8 +471,16 @@ def tune_law(
     demand saturation. With ``remembered``, the runs the final runs will repeat are kept
     there (:class:`RememberedRuns`); the tuning is the same. The sets the search scores
     together run through :func:`simulate_many` (in lanes where they pay; ``lanes`` False:
-    singly); ``speculate`` scores each round's steps ahead (:func:`tune`). Neither changes
-    the tuning."""
+    singly); ``speculate`` scores each round's steps ahead (:func:`tune`); ``abandon`` stops
+    the search's runs that cannot change it (:func:`tune`; the closed loop's ``stop_at_rms``).
+    None of them changes the tuned gains or the search's decisions.
+
+    The search comes back to sets it has run (a step down after a step up, a walk's run
+    ahead): the same gains give the same run, so each set's score is kept and given again.
+    An abandoned score is only a lower bound, valid for any bound at or below it: a set the
+    search comes back to with a looser bound (above the score's lower bound: the second
+    restart's origin worse than the first restart's end, say) runs again, with the new
+    bound."""
     trajectory = spec.trajectory(spec.tune_on)
     others = [t for t in spec.trajectories if t.name != spec.tune_on and not t.demands_saturation]
 
@@ -453,25 +489,36 @@ def tune_law(
     scores: dict[tuple, Evaluation] = {}
     checks: dict[tuple, Evaluation] = {}
 
-    def objective(gains: Gains) -> Evaluation:
+    def known(key: tuple, stop: float) -> bool:
+        """Whether the kept score of ``key`` answers a run with bound ``stop`` [m]: a whole
+        run's always, an abandoned one's only if its lower bound is at or above ``stop``."""
+        return key in scores and (not scores[key].abandoned or scores[key].rms_error_m >= stop)
+
+    def objective(gains: Gains, stop: float = math.inf) -> Evaluation:
         key = gains_key(gains)
-        if key in scores:
-            return scores[key]
-        scores[key] = _objective(gains)
+        if not known(key, stop):
+            scores[key] = _objective(gains, stop)
         return scores[key]
 
-    def objective_many(candidates: list[Gains]) -> list[Evaluation]:
+    def objective_many(candidates: list[Gains], stops: Sequence[float] | None = None) -> list[Evaluation]:
         """The batch objective: what ``objective`` gives each set (FAILED for a set the law
-        refuses), the sets not scored before run together."""
+        refuses), the sets not scored before (or abandoned below their bound, ``stops`` [m],
+        default inf) run together."""
         keys = [gains_key(gains) for gains in candidates]
-        fresh: dict[tuple, Gains] = {}
-        for key, gains in zip(keys, candidates):
-            if key not in scores:
-                fresh.setdefault(key, gains)
+        stops = [math.inf] * len(candidates) if stops is None else list(stops)
+        fresh: dict[tuple, tuple[Gains, float]] = {}
+        for key, gains, stop in zip(keys, candidates, stops):
+            if not known(key, stop):  # a set twice runs once, with the looser bound
+                first, earlier = fresh.get(key, (gains, stop))
+                fresh[key] = (first, max(stop, earlier))
         runs = simulate_many(
-            spec, [(law, trajectory, g) for g in fresh.values()], workers=workers, lanes=lanes
+            spec,
+            [(law, trajectory, g) for g, _ in fresh.values()],
+            workers=workers,
+            lanes=lanes,
+            stops=[stop for _, stop in fresh.values()],
         )
-        for (key, gains), result in zip(fresh.items(), runs):
+        for (key, (gains, _)), result in zip(fresh.items(), runs):
             scores[key] = FAILED if isinstance(result, ValueError) else _scored(gains, result)
         return [scores[key] for key in keys]
 
@@ -484,8 +531,8 @@ def tune_law(
         checks[key] = _verify(gains)
         return checks[key]
 
-    def _objective(gains: Gains) -> Evaluation:
-        return _scored(gains, simulate(spec, law, trajectory, gains))
+    def _objective(gains: Gains, stop: float = math.inf) -> Evaluation:
+        return _scored(gains, simulate(spec, law, trajectory, gains, stop_at_rms=stop))
 
     def _scored(gains: Gains, result: ClosedLoopResult) -> Evaluation:
         judged = _judged(spec, trajectory, result, gains)
@@ -529,6 +576,7 @@ def tune_law(
         else (lambda gains, evaluation: remembered.record(law.name, gains, evaluation.rms_error_m)),
         evaluate_many=objective_many,
         speculate=speculate,
+        abandon=abandon,
     )
 
 
@@ -565,14 +613,16 @@ def run_experiment(
     on_progress: Callable[[int, str], None] | None = None,
     lanes: bool = True,
     speculate: bool = False,
+    abandon: bool = True,
 ) -> ExperimentOutcome:
     """Tune every law, then run every (law, trajectory) with seed, seed-units and tuned gains.
 
     ``on_progress(units, what)`` is called as work completes (units sum to
     :func:`work_units` at most). Runs known together go in lanes where they pay
     (:func:`simulate_many`; ``lanes`` False: every run singly); ``speculate`` scores each
-    tuning round's steps ahead (:func:`famsim.experiments.tuning.tune`). Neither changes a
-    number.
+    tuning round's steps ahead and ``abandon`` stops the tuning's runs that cannot change it
+    (:func:`famsim.experiments.tuning.tune`). None of them changes a tuned gain or a final
+    run's number (only the tuning history's abandoned entries differ).
     """
     started = time.perf_counter()
     tunings: dict[str, TuningResult] = {}
@@ -589,7 +639,7 @@ def run_experiment(
             done = evaluations
 
         tunings[law.name] = tune_law(
-            spec, law, workers, advanced, remembered, lanes=lanes, speculate=speculate
+            spec, law, workers, advanced, remembered, lanes=lanes, speculate=speculate, abandon=abandon
         )
         if on_progress is not None and done < budget:
             on_progress(budget - done, f"tuned {spec.name}/{law.name}")

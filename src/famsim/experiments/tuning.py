@@ -39,6 +39,15 @@ gain sets drawn as a Latin hypercube in log space within ``spread`` times and di
 the file's start (seeded, so the same file tunes the same way); the coordinate search then
 runs from the ``restarts`` best of them, each with an equal share of the remaining budget.
 Every evaluation, and why each rejected one was rejected, is in :attr:`TuningResult.history`.
+
+**Runs stopped early** (``abandon``, which :func:`famsim.experiments.run.run_experiment`
+turns on). Most of the search's runs lose (one of a step's pair, the walk's run ahead, the
+pattern's). A run's mean square error only grows as the run goes on (the trapezoid of
+``e^2`` so far, over the whole duration, bounds it from below), so a run whose bound has
+passed both the error it must beat to move the search and the record's is stopped there:
+it could not have changed anything. The tuned gains, the evaluations and every decision are
+the same as without it, bit for bit (the argument is in :func:`tune`); the history labels
+such runs ``abandoned``, with the time they stopped at and their RMS error as a lower bound.
 """
 
 from __future__ import annotations
@@ -107,15 +116,21 @@ PENALTY = 10.0
 @dataclass(frozen=True)
 class Evaluation:
     """One candidate's score: ``rms_error_m`` [m] (inf for a failed run), ``excess`` over the
-    command limits (0 within them) and ``reason`` (why rejected; "" if not)."""
+    command limits (0 within them) and ``reason`` (why rejected; "" if not).
+
+    An ``abandoned`` evaluation is a run stopped early (``tune``'s ``abandon``): its
+    ``rms_error_m`` is only a lower bound of the whole run's, its ``excess`` unknown (0
+    here, so that :meth:`penalised` is a lower bound too), its ``reason`` says where and why
+    it stopped; it is never accepted."""
 
     rms_error_m: float
     excess: float = 0.0
     reason: str = ""
+    abandoned: bool = False
 
     @property
     def accepted(self) -> bool:
-        return self.excess == 0.0 and math.isfinite(self.rms_error_m)
+        return self.excess == 0.0 and math.isfinite(self.rms_error_m) and not self.abandoned
 
     def key(self) -> tuple[int, float, float]:
         """Sort key: failed runs last, then sets over a limit by how far over, then RMS error."""
@@ -138,7 +153,8 @@ FAILED = Evaluation(math.inf, math.inf, "the run failed or the law refused the g
 class Step:
     """One evaluation of the tuning: ``stage`` ("start", "global", "search", "verify"), the
     ``gain`` changed (or "" for a whole set), its new ``value`` (SI; NaN for a whole set),
-    the evaluation, and whether the search ``kept`` the set."""
+    the evaluation, and whether the search ``kept`` the set. In :meth:`to_dict`,
+    ``abandoned`` says the run was stopped early, its ``rms_error_m`` a lower bound."""
 
     stage: str
     gain: str
@@ -157,6 +173,7 @@ class Step:
             "over_limits": self.evaluation.excess if math.isfinite(self.evaluation.excess) else None,
             "kept": self.kept,
             "rejected_because": self.evaluation.reason,
+            "abandoned": self.evaluation.abandoned,
         }
 
 
@@ -167,7 +184,8 @@ class TuningResult:
     ``verifications`` counts the runs on the others) and every evaluation in ``history``.
     ``speculated`` counts the sets scored ahead of the search (``speculate``) and
     ``speculation_used`` those of them the search then reached; neither is in
-    ``evaluations``, which counts the search's own runs, speculation or not."""
+    ``evaluations``, which counts the search's own runs, speculation or not. ``abandoned``
+    counts the search's runs stopped early (``abandon``), each one of ``evaluations``."""
 
     gains: Gains
     objective: float
@@ -181,7 +199,13 @@ class TuningResult:
 
     @property
     def rejected(self) -> int:
-        return sum(1 for step in self.history if step.evaluation.reason)
+        """Evaluations rejected (over a limit, or failed); an abandoned run is not known to be."""
+        return sum(1 for step in self.history if step.evaluation.reason and not step.evaluation.abandoned)
+
+    @property
+    def abandoned(self) -> int:
+        """The search's runs stopped early (:func:`tune`'s ``abandon``)."""
+        return sum(1 for step in self.history if step.evaluation.abandoned)
 
 
 def tune(
@@ -202,6 +226,7 @@ def tune(
     on_record: Callable[[Gains, Evaluation], None] | None = None,
     evaluate_many: Callable[[list[Gains]], Sequence[Evaluation | float]] | None = None,
     speculate: bool = False,
+    abandon: bool = False,
 ) -> TuningResult:
     """Global stage, then coordinate search over the ``free`` gains (positive, in log space).
 
@@ -234,6 +259,51 @@ def tune(
         reached (a third wasted, 75 runs more than the search's 704), and the batches of 2-10
         sets are too narrow for the lanes to pay back the waste: 10 % more CPU in all, so
         ``run_experiment`` leaves it off
+    abandon : let the search's runs stop as soon as they cannot change the search (see
+        *Abandoned runs* below): ``objective`` and ``evaluate_many`` then take a second
+        argument, the RMS error [m] (one per set for ``evaluate_many``; inf: run it whole)
+        that the run's whole-run RMS error must stay at or below for it to matter, and may
+        answer an :class:`Evaluation` with ``abandoned`` True whose ``rms_error_m`` is a
+        lower bound of the run's at least that bound (anything else is refused). The tuned
+        gains, ``evaluations``, ``verifications`` and every decision are those of the search
+        without it. Off with ``speculate`` (the sets scored ahead have no bound yet)
+
+    Abandoned runs
+    --------------
+    A search run changes nothing when (a) it cannot move the search: its penalised error is
+    at least the move's threshold, ``(1 - MIN_GAIN)`` times the current best's (:func:`_helps`),
+    and (b) it cannot become the record: it is not accepted, or its RMS error is at least the
+    record's (``consider``). The penalised error is at least the RMS error, so a run whose
+    RMS error is at least ``max(threshold, record's RMS error)`` changes nothing, and its
+    runner may stop it as soon as a lower bound of its RMS error passes that (the closed
+    loop's running trapezoid of ``e^2`` over the whole duration,
+    :func:`famsim.closed_loop.simulate_closed_loop`'s ``stop_at_rms``). Each group of runs
+    gets the bounds known when it starts:
+
+    - the up/down pair of a step: ``(1 - MIN_GAIN) * best`` and the record. The pick (the
+      lower penalised error of the two) compares the abandoned run's lower bound: when one
+      run is abandoned and the other helps, the helping one is below the threshold and the
+      abandoned one above it, so the pick is the same; when neither helps the search does
+      not move whichever is picked (only the order of the pair's two history entries may
+      then differ from the search without abandonment, which lists the worse first);
+    - the walk's two steps ahead: the first must beat ``(1 - MIN_GAIN) * best``; the second
+      is reached only if the first moved, and must then beat ``(1 - MIN_GAIN)`` times the
+      first, below ``(1 - MIN_GAIN) * ((1 - MIN_GAIN) * best)``, its bound (a necessary
+      condition); both are judged as records right away, against a record no worse than the
+      one at launch, which bounds them;
+    - the pattern move's two: both must beat ``(1 - MIN_GAIN) * best``; the pick is the
+      lower penalised error, and as for the pair an abandoned run is above the threshold,
+      so it is picked only when neither helps and the search stops the pattern either way;
+    - the global stage (every set scored before any threshold exists) and any group before
+      the first record is found run whole.
+
+    An abandoned run is never accepted, so it is never verified, never the record and never
+    the best (the best moves only to a set that helps); a caller's cache of scores must run
+    an abandoned set again when the search comes back to it with a looser bound (the second
+    restart's origin worse than the first's end, say), since its lower bound says nothing
+    above what it stopped at (:func:`famsim.experiments.run.tune_law`). In
+    :attr:`TuningResult.history` an abandoned run is labelled (``abandoned``), its
+    ``reason`` says where it stopped and why, and its RMS error is a lower bound.
     """
     for name in free:
         value = getattr(start, name)
@@ -242,28 +312,43 @@ def tune(
     evaluations = 0
     verifications = 0
     history: list[Step] = []
-    safe = _safe(objective)
+    abandoning = abandon and not speculate
+    safe = _safe(objective, abandoning)
     ahead_of_search: dict[tuple, Evaluation] = {}  # sets scored ahead (speculate), by their bits
     scored: set[tuple] = set()  # the bits of every set scored
     speculated = speculation_used = 0
 
-    def run_many(candidates: list[Gains]) -> list[Evaluation]:
+    def run_many(candidates: list[Gains], stops: list[float] | None = None) -> list[Evaluation]:
+        stops = [math.inf] * len(candidates) if stops is None else stops
         if evaluate_many is None:
             with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
-                return list(pool.map(safe, candidates))
-        values = list(evaluate_many(candidates))
-        if len(values) != len(candidates):
-            raise ValueError(f"evaluate_many gave {len(values)} evaluations for {len(candidates)} gain sets")
-        return [_checked(value) for value in values]
+                evaluated = list(pool.map(safe, candidates, stops))
+        else:
+            values = list(evaluate_many(candidates, stops) if abandoning else evaluate_many(candidates))
+            if len(values) != len(candidates):
+                raise ValueError(
+                    f"evaluate_many gave {len(values)} evaluations for {len(candidates)} gain sets"
+                )
+            evaluated = [_checked(value) for value in values]
+        for value, stop in zip(evaluated, stops):
+            if value.abandoned and not value.rms_error_m >= stop:
+                raise ValueError(
+                    f"the objective abandoned a run at an RMS error bound of {value.rms_error_m!r} m, "
+                    f"below the {stop!r} m it was given: it may stop a run only above that"
+                )
+        return evaluated
 
-    def score(candidates: list[Gains]) -> list[Evaluation]:
+    def score(candidates: list[Gains], stops: list[float] | None = None) -> list[Evaluation]:
+        """The evaluations of ``candidates``; ``stops`` [m] (with ``abandon``) the RMS errors
+        above which each may be abandoned (default: none)."""
         nonlocal evaluations, speculation_used
         keys = [_bits(gains) for gains in candidates]
         values: list[Evaluation | None] = [ahead_of_search.pop(key, None) for key in keys]
         speculation_used += sum(value is not None for value in values)
         missing = [index for index, value in enumerate(values) if value is None]
         if missing:
-            for index, value in zip(missing, run_many([candidates[index] for index in missing])):
+            chosen = None if stops is None else [stops[index] for index in missing]
+            for index, value in zip(missing, run_many([candidates[index] for index in missing], chosen)):
                 values[index] = value
         scored.update(keys)
         evaluations += len(candidates)
@@ -285,6 +370,14 @@ def tune(
         speculated += len(fresh)
 
     record: list = [None, None]  # the best set within the limits on every trajectory, and its evaluation
+
+    def stop_above(move: float) -> float:
+        """[m] The RMS error at or above which a run changes nothing: one whose penalised error
+        must be below ``move`` to move the search, and whose RMS error below the record's to
+        become it (inf: run it whole; always without ``abandon`` or before any record)."""
+        if not abandoning or record[1] is None:
+            return math.inf
+        return max(move, record[1].rms_error_m)
 
     def consider(gains: Gains, evaluation: Evaluation) -> Evaluation:
         """Keep ``gains`` as the record if it is within the limits and beats it (checked on the
@@ -354,7 +447,10 @@ def tune(
                     break
                 value = getattr(best, name)
                 up, down = best.replace(**{name: value * factor}), best.replace(**{name: value / factor})
-                up_score, down_score = (consider(g, e) for g, e in zip((up, down), score([up, down])))
+                stop = stop_above((1.0 - MIN_GAIN) * best_score.penalised())
+                up_score, down_score = (
+                    consider(g, e) for g, e in zip((up, down), score([up, down], [stop] * 2))
+                )
                 if up_score.penalised() <= down_score.penalised():
                     direction, trial, trial_score, other, other_score = factor, up, up_score, down, down_score
                 else:
@@ -400,7 +496,9 @@ def tune(
                         # the walk runs two steps ahead at once (the two cores); the second counts only
                         # if the first helps
                         ahead = [best.replace(**{name: getattr(best, name) * direction**k}) for k in (1, 2)]
-                        pending = [(g, consider(g, e)) for g, e in zip(ahead, score(ahead))]
+                        move = (1.0 - MIN_GAIN) * best_score.penalised()
+                        stops = [stop_above(move), stop_above((1.0 - MIN_GAIN) * move)]
+                        pending = [(g, consider(g, e)) for g, e in zip(ahead, score(ahead, stops))]
                     trial, trial_score = pending.pop(0)
             if improved and len(free) > 1:
                 # a pattern move (Hooke and Jeeves): the gains the round changed move on together, once and
@@ -413,7 +511,8 @@ def tune(
                     ahead = [
                         best.replace(**{n: getattr(best, n) * r**k for n, r in ratio.items()}) for k in (1, 2)
                     ]
-                    ahead_scores = [consider(g, e) for g, e in zip(ahead, score(ahead))]
+                    stop = stop_above((1.0 - MIN_GAIN) * best_score.penalised())
+                    ahead_scores = [consider(g, e) for g, e in zip(ahead, score(ahead, [stop] * 2))]
                     pick = min(range(2), key=lambda k: ahead_scores[k].penalised())
                     for gains, evaluation in zip(ahead, ahead_scores):
                         history.append(
@@ -469,10 +568,13 @@ def _checked(value: Evaluation | float) -> Evaluation:
     return value if math.isfinite(value.rms_error_m) else FAILED
 
 
-def _safe(objective: Callable[[Gains], Evaluation | float]) -> Callable[[Gains], Evaluation]:
-    def run(gains: Gains) -> Evaluation:
+def _safe(objective: Callable, with_stop: bool = False) -> Callable[..., Evaluation]:
+    """``objective`` answering an :class:`Evaluation` and FAILED for gains the law refuses;
+    ``with_stop``: called with the run's abandonment bound [m] as its second argument."""
+
+    def run(gains: Gains, stop: float = math.inf) -> Evaluation:
         try:
-            value = objective(gains)
+            value = objective(gains, stop) if with_stop else objective(gains)
         except ValueError:  # gains the law refuses
             return FAILED
         return _checked(value)
