@@ -43,7 +43,21 @@ def test_remembered_runs_give_every_number_and_time_series_of_runs_made_afresh(m
         tuned.gains == fresh_tuned.gains and tuned.objective == fresh_tuned.objective
     )  # ...and changed nothing
     assert (tuned.evaluations, tuned.verifications) == (fresh_tuned.evaluations, fresh_tuned.verifications)
-    assert [s.to_dict() for s in tuned.history] == [s.to_dict() for s in fresh_tuned.history]
+    # the same entries; a run the tuning abandoned (a lower bound, valid for the bound it ran
+    # with) may be one the cache answered whole, or abandoned at another bound, afresh
+    assert len(tuned.history) == len(fresh_tuned.history)
+    for mine, theirs in zip(tuned.history, fresh_tuned.history):
+        if mine.evaluation.abandoned or theirs.evaluation.abandoned:
+            assert (mine.stage, mine.gain, mine.to_dict()["value"], mine.kept) == (
+                theirs.stage,
+                theirs.gain,
+                theirs.to_dict()["value"],
+                theirs.kept,
+            )
+            cut, whole = sorted((mine, theirs), key=lambda step: not step.evaluation.abandoned)
+            assert cut.evaluation.rms_error_m <= whole.evaluation.rms_error_m or whole.evaluation.abandoned
+        else:
+            assert mine.to_dict() == theirs.to_dict()
     assert [r.to_dict() for r in remembered.runs] == [r.to_dict() for r in afresh.runs]
     for mine, theirs in zip(remembered.runs, afresh.runs):
         assert _same_bits(mine.result.record, theirs.result.record)

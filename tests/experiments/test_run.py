@@ -197,7 +197,8 @@ def test_the_score_cache_runs_an_abandoned_set_again_under_a_looser_bound(monkey
     real = run_module.simulate_many
 
     def counted(spec, jobs, **options):  # noqa: ANN001, ANN202
-        runs.append(list(options["stops"]))
+        if jobs:  # the sets it has to run (none when the cache answers them all)
+            runs.append(list(options["stops"]))
         return real(spec, jobs, **options)
 
     monkeypatch.setattr(run_module, "simulate_many", counted)
