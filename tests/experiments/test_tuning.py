@@ -206,7 +206,9 @@ def _accumulating(gains: Gains, stop: float = math.inf) -> Evaluation:
     over = np.flatnonzero(sums[:-1] > stop * stop * SAMPLES * (1.0 + 1e-9))
     if over.size:
         k = int(over[0]) + 1
-        return Evaluation(math.sqrt(sums[k - 1] / SAMPLES), 0.0, f"abandoned at sample {k}", abandoned=True)
+        return Evaluation(
+            math.sqrt(sums[k - 1] / SAMPLES), 0.0, f"abandoned at sample {k}", abandoned=True, ran=k / SAMPLES
+        )
     excess, reason = LIMITS.violations({"sign_changes_per_s": gains.lam / 3.0})
     return Evaluation(math.sqrt(sums[-1] / SAMPLES), excess, reason)
 

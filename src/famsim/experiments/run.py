@@ -441,7 +441,13 @@ def _judged(
     and how far its command goes over :data:`LIMITS` (none on a trajectory that demands it).
     An abandoned run (``stop_at_rms``) scores its lower bound, labelled abandoned."""
     if result.status == Status.ABANDONED:
-        return Evaluation(result.rms_error_bound, 0.0, f"{trajectory.name}: {result.message}", abandoned=True)
+        return Evaluation(
+            result.rms_error_bound,
+            0.0,
+            f"{trajectory.name}: {result.message}",
+            abandoned=True,
+            ran=result.failure_time / trajectory.trajectory.duration,
+        )
     if not result.ok:
         return Evaluation(math.inf, math.inf, f"the run failed: {result.message}")
     rms = rms_error(result.error, time=result.time)

@@ -121,12 +121,14 @@ class Evaluation:
     An ``abandoned`` evaluation is a run stopped early (``tune``'s ``abandon``): its
     ``rms_error_m`` is only a lower bound of the whole run's, its ``excess`` unknown (0
     here, so that :meth:`penalised` is a lower bound too), its ``reason`` says where and why
-    it stopped; it is never accepted."""
+    it stopped and ``ran`` the share of the run it made (0 to 1; 1 for a whole run); it is
+    never accepted."""
 
     rms_error_m: float
     excess: float = 0.0
     reason: str = ""
     abandoned: bool = False
+    ran: float = 1.0
 
     @property
     def accepted(self) -> bool:
@@ -144,6 +146,14 @@ class Evaluation:
     def penalised(self) -> float:
         """The score the search moves on: the RMS error times ``1 + PENALTY * excess``."""
         return self.rms_error_m * (1.0 + PENALTY * self.excess) if math.isfinite(self.excess) else math.inf
+
+    def foreseen(self) -> float:
+        """:meth:`penalised`, and for an abandoned run its bound carried to the whole run at
+        the rate it accrued (``rms / sqrt(ran)``, at least the bound): how a step's pair
+        orders two runs that both lose when one of them was abandoned (:func:`tune`)."""
+        if not self.abandoned:
+            return self.penalised()
+        return self.penalised() / math.sqrt(self.ran) if self.ran > 0.0 else math.inf
 
 
 FAILED = Evaluation(math.inf, math.inf, "the run failed or the law refused the gains")
@@ -281,11 +291,13 @@ def tune(
     gets the bounds known when it starts:
 
     - the up/down pair of a step: ``(1 - MIN_GAIN) * best`` and the record. The pick (the
-      lower penalised error of the two) compares the abandoned run's lower bound: when one
-      run is abandoned and the other helps, the helping one is below the threshold and the
+      lower penalised error of the two) compares an abandoned run's
+      :meth:`Evaluation.foreseen` error, at least its lower bound: when one run is
+      abandoned and the other helps, the helping one is below the threshold and the
       abandoned one above it, so the pick is the same; when neither helps the search does
-      not move whichever is picked (only the order of the pair's two history entries may
-      then differ from the search without abandonment, which lists the worse first);
+      not move whichever is picked. Only the order of such a pair's two history entries
+      (the search lists the worse first) rests on the foreseen error, a guess: it may differ
+      from the search's without abandonment;
     - the walk's two steps ahead: the first must beat ``(1 - MIN_GAIN) * best``; the second
       is reached only if the first moved, and must then beat ``(1 - MIN_GAIN)`` times the
       first, below ``(1 - MIN_GAIN) * ((1 - MIN_GAIN) * best)``, its bound (a necessary
@@ -451,7 +463,7 @@ def tune(
                 up_score, down_score = (
                     consider(g, e) for g, e in zip((up, down), score([up, down], [stop] * 2))
                 )
-                if up_score.penalised() <= down_score.penalised():
+                if up_score.foreseen() <= down_score.foreseen():
                     direction, trial, trial_score, other, other_score = factor, up, up_score, down, down_score
                 else:
                     direction, trial, trial_score, other, other_score = (
