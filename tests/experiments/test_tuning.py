@@ -233,6 +233,28 @@ def _batch(objective, bounds: list | None = None):  # noqa: ANN001, ANN202
     return many
 
 
+def _decision(step) -> tuple:  # noqa: ANN001 - a Step
+    return (step.stage, step.gain, step.to_dict()["value"], step.kept)
+
+
+def _aligned(cut: list, whole: list) -> list:
+    """``cut``'s history in ``whole``'s order: the same decisions, entry by entry, except that
+    the two entries of a step's pair that both lost, one of them abandoned, may come in the
+    other order (the search lists the worse first, which an abandoned run only foresees)."""
+    cut = list(cut)
+    for index in range(len(cut)):
+        if _decision(cut[index]) == _decision(whole[index]):
+            continue
+        pair = cut[index : index + 2]
+        assert len(pair) == 2 and [_decision(s) for s in pair[::-1]] == [
+            _decision(s) for s in whole[index : index + 2]
+        ]
+        assert pair[0].gain == pair[1].gain and not (pair[0].kept or pair[1].kept)
+        assert pair[0].evaluation.abandoned or pair[1].evaluation.abandoned
+        cut[index : index + 2] = pair[::-1]
+    return cut
+
+
 def test_abandoning_runs_that_cannot_change_the_search_changes_no_decision():
     """With ``abandon`` the search's losing runs stop early; the result, the counts and every
     decision (each history entry's set and whether it was kept) are the whole runs' search's,
@@ -265,9 +287,7 @@ def test_abandoning_runs_that_cannot_change_the_search_changes_no_decision():
         )
         assert (cut.evaluations, cut.verifications) == (whole.evaluations, whole.verifications)
         assert len(cut.history) == len(whole.history)
-        decisions = [(s.stage, s.gain, s.to_dict()["value"], s.kept) for s in whole.history]
-        assert [(s.stage, s.gain, s.to_dict()["value"], s.kept) for s in cut.history] == decisions
-        for kept, step in zip(whole.history, cut.history):
+        for kept, step in zip(whole.history, _aligned(cut.history, whole.history)):
             if step.evaluation.abandoned:
                 assert not kept.kept and step.evaluation.reason.startswith("abandoned at sample")
                 assert step.evaluation.rms_error_m <= kept.evaluation.rms_error_m
