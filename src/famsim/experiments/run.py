@@ -441,23 +441,31 @@ def _judged(
     and how far its command goes over :data:`LIMITS` (none on a trajectory that demands it).
     An abandoned run (``stop_at_rms``) scores its lower bound, labelled abandoned."""
     if result.status == Status.ABANDONED:
+        so_far = 0.0  # the part made so far against the limits: a guess, for ordering a losing pair
+        if not trajectory.demands_saturation and result.record.shape[0] >= 2:
+            so_far, _ = LIMITS.violations(_activity(spec, result, gains))
         return Evaluation(
             result.rms_error_bound,
             0.0,
             f"{trajectory.name}: {result.message}",
             abandoned=True,
             ran=result.failure_time / trajectory.trajectory.duration,
+            excess_so_far=so_far,
         )
     if not result.ok:
         return Evaluation(math.inf, math.inf, f"the run failed: {result.message}")
     rms = rms_error(result.error, time=result.time)
     if trajectory.demands_saturation:
         return Evaluation(rms)
-    activity = command_activity(
+    excess, reason = LIMITS.violations(_activity(spec, result, gains))
+    return Evaluation(rms, excess, f"{trajectory.name}: {reason}" if reason else "")
+
+
+def _activity(spec: ExperimentSpec, result: ClosedLoopResult, gains: Gains) -> dict[str, float | None]:
+    """The command activity of a run's record (:func:`famsim.metrics.command_activity`)."""
+    return command_activity(
         result.time, result.command, limit=command_limit(spec, gains), valve_bandwidth=spec.valve_bandwidth
     ).to_dict()
-    excess, reason = LIMITS.violations(activity)
-    return Evaluation(rms, excess, f"{trajectory.name}: {reason}" if reason else "")
 
 
 def tune_law(

@@ -121,14 +121,16 @@ class Evaluation:
     An ``abandoned`` evaluation is a run stopped early (``tune``'s ``abandon``): its
     ``rms_error_m`` is only a lower bound of the whole run's, its ``excess`` unknown (0
     here, so that :meth:`penalised` is a lower bound too), its ``reason`` says where and why
-    it stopped and ``ran`` the share of the run it made (0 to 1; 1 for a whole run); it is
-    never accepted."""
+    it stopped, ``ran`` the share of the run it made (0 to 1; 1 for a whole run) and
+    ``excess_so_far`` the excess of that part over the limits (a guess of the whole run's,
+    for :meth:`foreseen` only); it is never accepted."""
 
     rms_error_m: float
     excess: float = 0.0
     reason: str = ""
     abandoned: bool = False
     ran: float = 1.0
+    excess_so_far: float = 0.0
 
     @property
     def accepted(self) -> bool:
@@ -148,12 +150,15 @@ class Evaluation:
         return self.rms_error_m * (1.0 + PENALTY * self.excess) if math.isfinite(self.excess) else math.inf
 
     def foreseen(self) -> float:
-        """:meth:`penalised`, and for an abandoned run its bound carried to the whole run at
-        the rate it accrued (``rms / sqrt(ran)``, at least the bound): how a step's pair
-        orders two runs that both lose when one of them was abandoned (:func:`tune`)."""
+        """:meth:`penalised`, and for an abandoned run a guess of it: its bound carried to the
+        whole run at the rate it accrued (``rms / sqrt(ran)``) times ``1 + PENALTY *
+        excess_so_far``, at least its lower bound. How a step's pair orders two runs that both
+        lose when one of them was abandoned (:func:`tune`); no decision rests on it."""
         if not self.abandoned:
             return self.penalised()
-        return self.penalised() / math.sqrt(self.ran) if self.ran > 0.0 else math.inf
+        if not (self.ran > 0.0 and math.isfinite(self.excess_so_far)):
+            return math.inf
+        return self.rms_error_m / math.sqrt(self.ran) * (1.0 + PENALTY * max(0.0, self.excess_so_far))
 
 
 FAILED = Evaluation(math.inf, math.inf, "the run failed or the law refused the gains")
