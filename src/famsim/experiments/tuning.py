@@ -47,7 +47,8 @@ pattern's). A run's mean square error only grows as the run goes on (the trapezo
 passed both the error it must beat to move the search and the record's is stopped there:
 it could not have changed anything. The tuned gains, the evaluations and every decision are
 the same as without it, bit for bit (the argument is in :func:`tune`); the history labels
-such runs ``abandoned``, with the time they stopped at and their RMS error as a lower bound.
+such runs ``abandoned``, with the time they stopped at and their RMS error as a lower bound
+(and a step's pair that both lose, one abandoned, may be listed in the other order).
 """
 
 from __future__ import annotations
