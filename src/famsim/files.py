@@ -228,9 +228,10 @@ def write_csv(path: Path, columns: Mapping[str, Sequence[Any]]) -> None:
     writer.writerow(headers)
     arrays = [columns[h] for h in headers]
     if headers and all(isinstance(a, np.ndarray) and a.ndim == 1 and a.dtype.kind == "f" for a in arrays):
-        # all floats: the same text as row by row below ("%.12g" is _format's f"{:.12g}"), in one call
-        row = ",".join(["%.12g"] * len(arrays)) + "\n"
-        buffer.write((row * lengths.pop()) % tuple(np.column_stack(arrays).ravel().tolist()))
+        # all floats: the same text as row by row below ("%.12g" is _format's f"{:.12g}"), compiled
+        from famsim.csvtext import table_text
+
+        buffer.write(table_text(np.column_stack(arrays), 12))
     else:
         for row in zip(*arrays):
             writer.writerow([_format(value) for value in row])

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from famsim.csvtext import table_text
 from famsim.experiments.run import SEED, TUNED, ExperimentOutcome, RunOutcome, command_limit
 from famsim.experiments.spec import METRIC_UNITS, Claim, ExperimentSpec
 from famsim.experiments.tuning import LIMITS
@@ -72,10 +73,9 @@ def write_time_series(path: Path, outcome: RunOutcome) -> None:
         column_name("tension", "N"): result.tension,
         column_name("surface", "law unit"): result.surface,
     }
-    table = np.column_stack(list(columns.values()))
-    # the text np.savetxt(fmt="%.10g", delimiter=",") writes, formatted in one call, not row by row
-    row = ",".join(["%.10g"] * table.shape[1]) + "\n"
-    atomic_write_text(path, ",".join(columns) + "\n" + (row * table.shape[0]) % tuple(table.ravel().tolist()))
+    # the text np.savetxt(fmt="%.10g", delimiter=",") writes, by a compiled loop (famsim.csvtext)
+    body = table_text(np.column_stack(list(columns.values())), 10)
+    atomic_write_text(path, ",".join(columns) + "\n" + body)
 
 
 def write_experiment_files(outcome: ExperimentOutcome, folder: Path, *, figures: bool = True) -> None:
