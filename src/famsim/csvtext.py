@@ -88,6 +88,7 @@ def _write(values, mantissa, exponent, decided, extra, offsets, columns, precisi
     """The text of ``values`` (rows of ``columns``) into ``out``: its length in bytes."""
     position = 0
     undecided = 0
+    column = 0
     digits = np.empty(precision, dtype=np.uint8)
     for i in range(values.shape[0]):
         if not decided[i]:
@@ -105,8 +106,9 @@ def _write(values, mantissa, exponent, decided, extra, offsets, columns, precisi
                 position += 1
             else:
                 for j in range(precision - 1, -1, -1):
-                    digits[j] = 48 + m % 10
-                    m //= 10
+                    quotient = m // 10  # one division a digit (m is positive)
+                    digits[j] = 48 + (m - 10 * quotient)
+                    m = quotient
                 kept = precision
                 while kept > 1 and digits[kept - 1] == 48:
                     kept -= 1
@@ -151,7 +153,12 @@ def _write(values, mantissa, exponent, decided, extra, offsets, columns, precisi
                     out[position] = 48 + (size // 10) % 10
                     out[position + 1] = 48 + size % 10
                     position += 2
-        out[position] = 10 if (i + 1) % columns == 0 else 44  # "\n" after a row, "," between values
+        column += 1
+        if column == columns:  # "\n" after a row, "," between values
+            out[position] = 10
+            column = 0
+        else:
+            out[position] = 44
         position += 1
     return position
 
