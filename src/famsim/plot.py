@@ -191,6 +191,8 @@ def _draw(figure: plt.Figure) -> None:
             return laid_out[id(axis)]
 
         axis._update_ticks = update_ticks
+    renderer = figure.canvas.get_renderer()  # the one the draw takes (kept while size and dpi are)
+    cached = _texts_cached(renderer)
     try:
         figure.canvas.draw()
     finally:
@@ -198,6 +200,8 @@ def _draw(figure: plt.Figure) -> None:
             axes._autotitlepos = None  # matplotlib's own placement again
         for axis in axes_axis:
             del axis._update_ticks  # the class's method again
+        if not cached:
+            _uncache_texts(renderer)
     moved = [
         axes
         for axes in placed
@@ -209,7 +213,152 @@ def _draw(figure: plt.Figure) -> None:
         or (axes.yaxis.offsetText.get_visible() and axes.yaxis.offsetText.get_text())
     ]
     if moved:
-        figure.canvas.draw()
+        cached = _texts_cached(renderer)
+        try:
+            figure.canvas.draw()
+        finally:
+            if not cached:
+                _uncache_texts(renderer)
+
+
+class _TextCache(threading.local):
+    """This thread's laid-out texts and rendered glyphs (:func:`_texts_cached`)."""
+
+    def __init__(self) -> None:
+        self.layouts: dict = {}
+        self.glyphs: dict = {}
+        self.extents: dict = {}
+
+
+_TEXTS = _TextCache()
+_TEXT_CACHE_ENTRIES = 50_000
+"""Entries a cache of :data:`_TEXTS` holds before it is emptied (a glyph bitmap is about
+100 bytes: a few MB at most)."""
+
+
+def _texts_cached(renderer: object) -> bool:
+    """Give the Agg ``renderer`` (for the one draw) a ``draw_text`` and a
+    ``get_text_width_height_descent`` that keep what they compute: ``False`` (nothing to undo)
+    when it already has them or its matplotlib lacks what they need.
+
+    A figure's texts are mostly the same from one figure to the next (tick labels, axis
+    labels, legends), and matplotlib lays each one out (FreeType's shaping) and renders each
+    of its glyphs anew at every draw: a fifth of a figure's time. Kept here: a text's layout
+    by its font's properties, size, resolution and string; a glyph's bitmap by its font file,
+    size, resolution, transform and the position's fraction of a pixel (1/64 pixel, as
+    FreeType places it), drawn where its whole pixels put it. FreeType renders an outline
+    moved by whole pixels into the same bitmap moved by those pixels, so the picture is the
+    one matplotlib draws (tests/test_plot.py compares the pixels with and without).
+    """
+    from matplotlib.backends import backend_agg
+
+    if "draw_text" in vars(renderer) or not all(
+        hasattr(renderer, name) for name in ("_prepare_font", "_renderer", "height", "dpi")
+    ):
+        return False
+    if not hasattr(backend_agg, "get_hinting_flag") or not hasattr(backend_agg, "RenderMode"):
+        return False
+    renderer.draw_text = functools.partial(_draw_text, renderer)  # type: ignore[attr-defined]
+    renderer.get_text_width_height_descent = functools.partial(_text_extent, renderer)  # type: ignore[attr-defined]
+    return True
+
+
+def _uncache_texts(renderer: object) -> None:
+    del renderer.draw_text  # type: ignore[attr-defined]
+    del renderer.get_text_width_height_descent  # type: ignore[attr-defined]
+
+
+def _font_key(prop: object) -> tuple | None:
+    """What a FontProperties is (its ``__hash__``'s tuple), or None when it cannot be a key."""
+    key = tuple(getattr(prop, "__dict__", {}).items())
+    try:
+        hash(key)
+    except TypeError:
+        return None
+    return key if key else None
+
+
+def _text_extent(renderer, s, prop, ismath):  # noqa: ANN001, ANN202 - matplotlib's signature
+    from matplotlib.backends.backend_agg import RendererAgg, get_hinting_flag
+
+    font = _font_key(prop) if ismath is False else None
+    if font is None:
+        return RendererAgg.get_text_width_height_descent(renderer, s, prop, ismath)
+    key = (font, renderer.dpi, s, get_hinting_flag())
+    extent = _TEXTS.extents.get(key)
+    if extent is None:
+        if len(_TEXTS.extents) > _TEXT_CACHE_ENTRIES:
+            _TEXTS.extents.clear()
+        extent = _TEXTS.extents[key] = RendererAgg.get_text_width_height_descent(renderer, s, prop, ismath)
+    return extent
+
+
+def _draw_text(renderer, gc, x, y, s, prop, angle, ismath=False, mtext=None):  # noqa: ANN001, ANN202
+    """matplotlib 3.11's ``RendererAgg.draw_text`` for plain text, with :data:`_TEXTS`."""
+    import math
+
+    from matplotlib.backends.backend_agg import RendererAgg, RenderMode, get_hinting_flag
+
+    font_key = _font_key(prop) if not ismath else None
+    features = mtext.get_fontfeatures() if mtext is not None else None
+    language = mtext.get_language() if mtext is not None else None
+    try:
+        key = (font_key, renderer.dpi, s, get_hinting_flag(), features, language)
+        hash(key)
+    except TypeError:
+        font_key = None
+    if font_key is None:
+        return RendererAgg.draw_text(renderer, gc, x, y, s, prop, angle, ismath, mtext)
+    flags = key[3]
+    size = prop.get_size_in_points()
+    items = _TEXTS.layouts.get(key)
+    if items is None:
+        if len(_TEXTS.layouts) > _TEXT_CACHE_ENTRIES:
+            _TEXTS.layouts.clear()
+        font = renderer._prepare_font(prop)
+        items = _TEXTS.layouts[key] = [
+            (item.ft_object, item.glyph_index, item.x, item.y)
+            for item in font._layout(s, flags=flags, features=features, language=language)
+        ]
+    cos = math.cos(math.radians(angle))
+    sin = math.sin(math.radians(angle))
+    matrix = (0x10000 * np.array([[cos, -sin], [sin, cos]])).round().astype(int)
+    matrix_key = tuple(matrix.ravel().tolist())
+    antialiased = gc.get_antialiased()
+    height = renderer.height
+    for ft_object, glyph_index, dx, dy in items:  # dy is upwards, as FreeType's y
+        across = round(0x40 * (x + dx * cos - dy * sin))
+        up = round(0x40 * (height - y + dx * sin + dy * cos))
+        glyph_key = (
+            ft_object.fname,
+            size,
+            renderer.dpi,
+            glyph_index,
+            matrix_key,
+            across & 63,
+            up & 63,
+            flags,
+            antialiased,
+        )
+        glyph = _TEXTS.glyphs.get(glyph_key)
+        if glyph is None:
+            if len(_TEXTS.glyphs) > _TEXT_CACHE_ENTRIES:
+                _TEXTS.glyphs.clear()
+            ft_object.set_size(size, renderer.dpi)
+            ft_object._set_transform(matrix, [across & 63, up & 63])
+            bitmap = ft_object._render_glyph(
+                glyph_index, flags, RenderMode.NORMAL if antialiased else RenderMode.MONO
+            )
+            buffer = np.array(bitmap.buffer)  # a copy: FreeType reuses its bitmap
+            if not antialiased:
+                buffer *= 0xFF
+            glyph = _TEXTS.glyphs[glyph_key] = (buffer, bitmap.left, bitmap.top)
+        buffer, left, top = glyph
+        # draw_text_image's y is downwards and the bitmap's bottom side
+        renderer._renderer.draw_text_image(
+            buffer, left + (across >> 6), int(height) - (top + (up >> 6)) + buffer.shape[0], 0, gc
+        )
+    return None
 
 
 _PRIVATE_AXES = ("_left_title", "_right_title", "_autotitlepos", "_axis_map", "_twinned_axes")
