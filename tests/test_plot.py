@@ -303,3 +303,37 @@ def test_draw_without_matplotlibs_private_attributes_draws_plainly(monkeypatch):
         pictures.append(np.asarray(figure.canvas.buffer_rgba()).copy())
         plt.close(figure)
     assert np.array_equal(pictures[0], pictures[1])
+
+
+def _text_figure(shift: float):
+    """Texts of every kind _draw's text cache meets: the same strings at many fractions of a
+    pixel, rotated, bold, in other sizes, not antialiased, mathtext, multi-line, and a legend."""
+    figure, axis = plt.subplots(figsize=(5, 4))
+    axis.plot([0.0, 1.0], [0.0, 1.0], label="a line ±5 %")
+    for i in range(12):
+        axis.text(0.05 + 0.0731 * i + shift, 0.1 + 0.0617 * i, "tick 0.25", fontsize=7 + i % 3)
+    axis.text(0.5, 0.5, "rotated", rotation=90)
+    axis.text(0.3, 0.7, "slanted", rotation=37, weight="bold")
+    axis.text(0.6, 0.2, "not smoothed", antialiased=False)
+    axis.text(0.2, 0.85, r"$\sigma^2$ and text")
+    axis.set_title("two\nlines", fontsize=9)
+    axis.set_ylabel("contraction [mm]")
+    axis.legend(fontsize=8)
+    figure.set_dpi(plot.FIGURE_DPI)
+    return figure
+
+
+def test_draw_caches_texts_and_glyphs_without_changing_a_pixel():
+    plot._TEXTS.__init__()  # a cold cache
+    for shift in (0.0, 0.0013, 0.0037):  # the first draw fills the cache, the next ones read it
+        pictures = []
+        for draw in (plot._draw, lambda figure: figure.canvas.draw()):
+            figure = _text_figure(shift)
+            draw(figure)
+            pictures.append(np.asarray(figure.canvas.buffer_rgba()).copy())
+            renderer = figure.canvas.get_renderer()
+            assert "draw_text" not in vars(renderer)  # the renderer's own methods are back
+            plt.close(figure)
+        assert np.array_equal(pictures[0], pictures[1])
+    if plot._draws_faster(_text_figure(0.0)):
+        assert plot._TEXTS.glyphs and plot._TEXTS.layouts  # the cache was used

@@ -200,7 +200,7 @@ def _draw(figure: plt.Figure) -> None:
             axes._autotitlepos = None  # matplotlib's own placement again
         for axis in axes_axis:
             del axis._update_ticks  # the class's method again
-        if not cached:
+        if cached:
             _uncache_texts(renderer)
     moved = [
         axes
@@ -217,7 +217,7 @@ def _draw(figure: plt.Figure) -> None:
         try:
             figure.canvas.draw()
         finally:
-            if not cached:
+            if cached:
                 _uncache_texts(renderer)
 
 
@@ -228,6 +228,7 @@ class _TextCache(threading.local):
         self.layouts: dict = {}
         self.glyphs: dict = {}
         self.extents: dict = {}
+        self.heights: dict = {}
 
 
 _TEXTS = _TextCache()
@@ -260,12 +261,14 @@ def _texts_cached(renderer: object) -> bool:
         return False
     renderer.draw_text = functools.partial(_draw_text, renderer)  # type: ignore[attr-defined]
     renderer.get_text_width_height_descent = functools.partial(_text_extent, renderer)  # type: ignore[attr-defined]
+    renderer._get_font_height_metrics = functools.partial(_font_height_metrics, renderer)  # type: ignore[attr-defined]
     return True
 
 
 def _uncache_texts(renderer: object) -> None:
     del renderer.draw_text  # type: ignore[attr-defined]
     del renderer.get_text_width_height_descent  # type: ignore[attr-defined]
+    del renderer._get_font_height_metrics  # type: ignore[attr-defined]
 
 
 def _font_key(prop: object) -> tuple | None:
@@ -291,6 +294,36 @@ def _text_extent(renderer, s, prop, ismath):  # noqa: ANN001, ANN202 - matplotli
             _TEXTS.extents.clear()
         extent = _TEXTS.extents[key] = RendererAgg.get_text_width_height_descent(renderer, s, prop, ismath)
     return extent
+
+
+def _font_height_metrics(renderer, prop):  # noqa: ANN001, ANN202 - matplotlib's hook
+    """A font's ascent, descent and line gap [pixels], as matplotlib 3.11's ``Text._get_layout``
+    reads them from the font's tables when the renderer has no ``_get_font_height_metrics``
+    (``(None, None, None)`` when the font has neither table: matplotlib then measures "lp"),
+    kept by font properties and resolution."""
+    from matplotlib.font_manager import fontManager, get_font
+
+    font_key = _font_key(prop)
+    key = (font_key, renderer.dpi)
+    metrics = _TEXTS.heights.get(key) if font_key is not None else None
+    if metrics is None:
+        metrics = (None, None, None)
+        font = get_font(fontManager._find_fonts_by_props(prop))
+        for table_name, gap_key, ascent_key, descent_key in (
+            ("OS/2", "sTypoLineGap", "sTypoAscender", "sTypoDescender"),
+            ("hhea", "lineGap", "ascent", "descent"),
+        ):
+            table = font.get_sfnt_table(table_name)
+            if table is None:
+                continue
+            scale = (
+                1 / font.get_sfnt_table("head")["unitsPerEm"] * prop.get_size_in_points() * renderer.dpi / 72
+            )
+            metrics = (table[ascent_key] * scale, -table[descent_key] * scale, table[gap_key] * scale)
+            break
+        if font_key is not None:
+            _TEXTS.heights[key] = metrics
+    return metrics
 
 
 def _draw_text(renderer, gc, x, y, s, prop, angle, ismath=False, mtext=None):  # noqa: ANN001, ANN202
