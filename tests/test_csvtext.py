@@ -29,6 +29,10 @@ AWKWARD = [
     1e32,
     1e-13,
     1e-14,
+    3.5e-35,
+    1e-36,
+    9.87654321e52,
+    1e54,
     1e100,
     1e-100,
     9999999999.5,  # an exact tie at the 10th digit, carried into an 11th
@@ -64,11 +68,11 @@ def samples() -> list[np.ndarray]:
     digits = rng.integers(10**9, 10**10, 20000)
     return [
         np.array(AWKWARD).reshape(-1, 1),
-        np.array(AWKWARD).reshape(-1, 8),
-        # decimal ties one place past the 10th digit, over 45 decades: the band Python decides
-        ((digits + 0.5) * 10.0 ** rng.integers(-20, 25, digits.size)).reshape(-1, 4),
-        # every magnitude from 1e-16 to 1e34, both signs
-        (rng.standard_normal(40000) * 10.0 ** rng.uniform(-16, 34, 40000)).reshape(-1, 8),
+        np.array(AWKWARD).reshape(-1, 4),
+        # decimal ties one place past the 10th digit, over 100 decades: the band Python decides
+        ((digits + 0.5) * 10.0 ** rng.integers(-50, 50, digits.size)).reshape(-1, 4),
+        # every magnitude from 1e-40 to 1e60 (scaled in one operation, in two, or by Python), both signs
+        (rng.standard_normal(60000) * 10.0 ** rng.uniform(-40, 60, 60000)).reshape(-1, 8),
         # values with exactly 10 significant digits, and their neighbours one ulp away
         np.concatenate(
             [

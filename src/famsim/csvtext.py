@@ -7,12 +7,13 @@ it cannot decide exactly back to Python's own formatting, so that the text is th
 
 - A value ``a`` is scaled to ``s = a * 10**k`` with ``10**(p - 1) <= s < 10**p`` for ``p``
   significant digits, in one correctly rounded operation (``10**|k|`` is exact for
-  ``|k| <= 22``), so ``s`` is within half a unit in its last place (at most
-  ``10**p * 2**-53``) of the exact product. Its ``p`` digits are ``s`` rounded to an
-  integer, unless its fraction is within ``10**p * 2**-51`` of one half, where the exact
-  product could round either way (or is an exact tie, which ``%g`` rounds to even).
-- Those values, the ones whose ``k`` is out of that range (below about ``1e-13`` or above
-  ``1e31`` at 10 digits, subnormals among them), NaN and the infinities are formatted by
+  ``|k| <= 22``), or two for ``22 < |k| <= 44`` (by ``10**22``, then the rest), so ``s``
+  is within ``10**p * 2**-52`` of the exact product (one rounding: half that). Its ``p``
+  digits are ``s`` rounded to an integer, unless its fraction is within ``10**p * 2**-50``
+  of one half, where the exact product could round either way (or is an exact tie, which
+  ``%g`` rounds to even).
+- Those values, the ones whose ``k`` is out of that range (below about ``1e-35`` or above
+  ``1e53`` at 10 digits, subnormals among them), NaN and the infinities are formatted by
   Python's ``"%.*g"`` and copied in.
 
 The rest follows ``%g``'s rules: fixed notation for a decimal exponent from -4 to ``p - 1``,
@@ -32,6 +33,14 @@ _POWERS_OF_TEN = np.array([10.0**k for k in range(23)])
 """``10**k`` for ``k = 0..22``: every one exactly a double."""
 
 
+@njit
+def _scaled(a, k, powers):  # noqa: ANN001, ANN202 - floats
+    """``a * 10**k`` for ``|k| <= 44``: one correctly rounded operation for ``|k| <= 22``, two beyond."""
+    if k >= 0:
+        return a * powers[k] if k <= 22 else (a * powers[22]) * powers[k - 22]
+    return a / powers[-k] if k >= -22 else (a / powers[22]) / powers[-k - 22]
+
+
 @njit(inline="never")
 def _digits(values, precision, powers):  # noqa: ANN001, ANN202 - arrays
     """Each value's ``precision`` digits as an integer and its decimal exponent, and whether
@@ -42,7 +51,7 @@ def _digits(values, precision, powers):  # noqa: ANN001, ANN202 - arrays
     decided = np.zeros(count, dtype=np.bool_)
     lower = powers[precision - 1]
     upper = powers[precision]
-    band = upper * 2.0**-51
+    band = upper * 2.0**-50
     smallest = np.int64(10) ** (precision - 1)
     largest = np.int64(10) ** precision
     for i in range(count):
@@ -55,18 +64,18 @@ def _digits(values, precision, powers):  # noqa: ANN001, ANN202 - arrays
         a = abs(x)
         e = int(np.floor(np.log10(a)))
         k = precision - 1 - e
-        if k > 22 or k < -22:
+        if k > 44 or k < -44:
             continue
-        scaled = a * powers[k] if k >= 0 else a / powers[-k]
+        scaled = _scaled(a, k, powers)
         # log10 can be one off next to a power of ten: one step back (the rounding below
         # settles a scaled value that lands on the other side of the range)
         step = 1 if scaled >= upper else (-1 if scaled < lower else 0)
         if step:
             e += step
             k -= step
-            if k > 22 or k < -22:
+            if k > 44 or k < -44:
                 continue
-            scaled = a * powers[k] if k >= 0 else a / powers[-k]
+            scaled = _scaled(a, k, powers)
         whole = np.floor(scaled)
         fraction = scaled - whole
         if abs(fraction - 0.5) <= band:
