@@ -164,7 +164,8 @@ def _draw(figure: plt.Figure) -> None:
     figure is drawn with its titles there; when an axes with a title turns out to have
     something the titles would have been moved for (seen after the draw: an offset text,
     x ticks, tick labels or label on top, a twin or child axes), it is drawn again with matplotlib's
-    placement, and the picture is the one matplotlib draws either way.
+    placement, and the picture is the one matplotlib draws either way. Its texts are drawn
+    from a cache of laid-out texts and rendered glyphs (:func:`_texts_cached`).
     """
     if not _draws_faster(figure):
         figure.canvas.draw()
@@ -257,7 +258,15 @@ def _texts_cached(renderer: object) -> bool:
         hasattr(renderer, name) for name in ("_prepare_font", "_renderer", "height", "dpi")
     ):
         return False
-    if not hasattr(backend_agg, "get_hinting_flag") or not hasattr(backend_agg, "RenderMode"):
+    from matplotlib import ft2font
+
+    # matplotlib's per-glyph drawing (3.11), which _draw_text follows: an older release renders
+    # a string at once, and draws its own way
+    if not (
+        all(hasattr(backend_agg, name) for name in ("get_hinting_flag", "RenderMode"))
+        and hasattr(backend_agg.RendererAgg, "_draw_text_glyphs_and_boxes")
+        and all(hasattr(ft2font.FT2Font, name) for name in ("_layout", "_render_glyph", "_set_transform"))
+    ):
         return False
     renderer.draw_text = functools.partial(_draw_text, renderer)  # type: ignore[attr-defined]
     renderer.get_text_width_height_descent = functools.partial(_text_extent, renderer)  # type: ignore[attr-defined]
