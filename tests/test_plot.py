@@ -335,5 +335,5 @@ def test_draw_caches_texts_and_glyphs_without_changing_a_pixel():
             assert "draw_text" not in vars(renderer)  # the renderer's own methods are back
             plt.close(figure)
         assert np.array_equal(pictures[0], pictures[1])
-    if plot._draws_faster(_text_figure(0.0)):
+    if plot._draws_faster(_text_figure(0.0)) and plot._MATPLOTLIB_RELEASE == (3, 11):
         assert plot._TEXTS.glyphs and plot._TEXTS.layouts  # the cache was used

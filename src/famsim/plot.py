@@ -238,6 +238,10 @@ _TEXT_CACHE_ENTRIES = 50_000
 100 bytes: a few MB at most)."""
 
 
+_MATPLOTLIB_RELEASE = tuple(int(part) for part in matplotlib.__version__.split(".")[:2] if part.isdigit())
+"""matplotlib's (major, minor) release: the text cache of :func:`_draw` follows 3.11's drawing."""
+
+
 def _texts_cached(renderer: object) -> bool:
     """Give the Agg ``renderer`` (for the one draw) a ``draw_text`` and a
     ``get_text_width_height_descent`` that keep what they compute: ``False`` (nothing to undo)
@@ -261,9 +265,11 @@ def _texts_cached(renderer: object) -> bool:
     from matplotlib import ft2font
 
     # matplotlib's per-glyph drawing (3.11), which _draw_text follows: an older release renders
-    # a string at once, and draws its own way
+    # a string at once, and draws its own way; a later one may change the private functions it
+    # copies, so only the release it was checked on (tests/test_plot.py) takes it
     if not (
-        all(hasattr(backend_agg, name) for name in ("get_hinting_flag", "RenderMode"))
+        _MATPLOTLIB_RELEASE == (3, 11)
+        and all(hasattr(backend_agg, name) for name in ("get_hinting_flag", "RenderMode"))
         and hasattr(backend_agg.RendererAgg, "_draw_text_glyphs_and_boxes")
         and all(hasattr(ft2font.FT2Font, name) for name in ("_layout", "_render_glyph", "_set_transform"))
     ):
