@@ -65,11 +65,15 @@ def compile_open_loop() -> None:
 
 
 def compile_force_maps() -> None:
-    """The force-map fits' residuals of the Festo study."""
+    """The force-map fits' residuals of the Festo study, and the CSV writer's formatting
+    (:mod:`famsim.csvtext`), which every reproduction's time series use."""
     import numpy as np
 
     from famsim import forcemap
     from famsim.config import load_plant
+    from famsim.csvtext import table_text
+
+    table_text(np.array([[0.5, -1e-40], [1e300, 3.0]]))
 
     festo = forcemap.compiled(load_plant("festo-dmsp-20"))
     points = np.array([2e5, 4e5])
