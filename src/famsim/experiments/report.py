@@ -388,7 +388,6 @@ def _activity_section(outcome: ExperimentOutcome) -> list[str]:
             f"| {run.law} | {run.gains_kind} | {run.trajectory} | "
             f"{'yes' if trajectory.demands_saturation else 'no'} | " + " | ".join(cells) + f" | {within} |"
         )
-    tuned = [t for t in outcome.tunings.values() if not t.within_limits]
     for name, tuning in outcome.tunings.items():
         if not tuning.within_limits:
             lines.append(f"\n- {name}: the tuning found no gain set within the limits ({tuning.reason}).")
@@ -396,7 +395,9 @@ def _activity_section(outcome: ExperimentOutcome) -> list[str]:
         over = [
             step.evaluation
             for step in tuning.history
-            if step.evaluation.reason and math.isfinite(step.evaluation.rms_error_m)
+            if step.evaluation.reason
+            and math.isfinite(step.evaluation.rms_error_m)
+            and not step.evaluation.abandoned  # its RMS error only a lower bound
         ]
         best_over = min(over, key=lambda e: e.rms_error_m, default=None)
         if best_over is not None and best_over.rms_error_m < tuning.objective:
@@ -412,8 +413,10 @@ def _activity_section(outcome: ExperimentOutcome) -> list[str]:
         + ", ".join(
             f"{name} {count} of {outcome.tunings[name].evaluations}" for name, count in rejected.items()
         )
-        + "."
-        + ("" if not tuned else ""),
+        + ". Stopped early, since their error had already passed what they had to beat (not "
+        + "known to be rejected or not): "
+        + ", ".join(f"{name} {t.abandoned}" for name, t in outcome.tunings.items())
+        + ".",
     ]
     if spec.warnings:
         lines += ["", "Checks before the runs:", ""] + [f"- {warning}" for warning in spec.warnings]
