@@ -195,7 +195,8 @@ def table_text(table: np.ndarray, precision: int = 10) -> str:
     texts = [(f"%.{precision}g" % value).encode("ascii") for value in left]
     offsets = np.zeros(len(texts) + 1, dtype=np.int64)
     offsets[1:] = np.cumsum([len(text) for text in texts], dtype=np.int64)
-    extra = np.frombuffer(b"".join(texts), dtype=np.uint8) if texts else np.zeros(0, dtype=np.uint8)
+    # read-only whether empty or not: one compiled version of _write
+    extra = np.frombuffer(b"".join(texts), dtype=np.uint8)
     out = np.empty(values.shape[0] * (precision + 8) + extra.shape[0], dtype=np.uint8)
     length = _write(values, mantissa, exponent, decided, extra, offsets, columns, precision, out)
     return out[:length].tobytes().decode("ascii")
