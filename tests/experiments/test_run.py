@@ -12,10 +12,12 @@ import numpy as np
 import pytest
 
 from famsim.config import ConfigError
+from famsim.control.controller import Gains
 from famsim.experiments import run_and_write
 from famsim.experiments.report import claim_verdict, render_report
-from famsim.experiments.run import SEED, TUNED, run_experiment
+from famsim.experiments.run import SEED, TUNED, StagedChecks, gains_key, run_experiment
 from famsim.experiments.spec import METRIC_UNITS, Claim, load_experiment, parse_experiment
+from famsim.experiments.tuning import Evaluation, tune
 
 SMALL = Path(__file__).with_name("small.toml")
 
@@ -216,3 +218,87 @@ def test_the_score_cache_runs_an_abandoned_set_again_under_a_looser_bound(monkey
     assert runs == [[0.5 * rms], [2.0 * rms]]
     assert not again.abandoned and again.rms_error_m == rms
     assert many([gains], [0.5 * rms])[0] is again and len(runs) == 2  # a whole run's score answers any bound
+
+
+# ---- checks on the other trajectories in stages (StagedChecks) --------------------------------
+
+
+def _fake_runs(excesses: dict[str, float], made: list[list[str]]):  # noqa: ANN202
+    """``run`` for :meth:`StagedChecks.check`: each trajectory's judged run over the limits by
+    ``excesses``, every call's names logged in ``made``."""
+
+    def run(names: list[str]) -> dict[str, Evaluation]:
+        made.append(list(names))
+        return {n: Evaluation(0.0, excesses[n], f"{n}: over" if excesses[n] else "") for n in names}
+
+    return run
+
+
+def test_a_check_stopped_early_is_a_lower_bound_completed_under_a_looser_threshold():
+    checks = StagedChecks(["a", "b", "c"])
+    made: list[list[str]] = []
+    first = checks.check(("one",), _fake_runs({"a": 0.0, "b": 2.0, "c": 0.0}, made))  # no stages: all
+    assert made == [["a", "b", "c"]] and first.excess == 2.0 and checks.last_rejecting == "b"
+    made.clear()
+    excesses = {"a": 0.0, "b": 3.0, "c": 5.0}
+    run = _fake_runs(excesses, made)
+    strict = checks.check(("two",), run, lambda found: found.excess >= 1.0)
+    assert made == [["b"]]  # the last rejecting trajectory alone, and that settles it
+    assert strict.excess == 3.0 and not strict.accepted
+    assert (
+        strict.reason
+        == "b: over (2 other trajectories not run: already too far over the limits to beat the best)"
+    )
+    assert checks.check(("two",), run, lambda found: found.excess >= 2.0) is not None and made == [["b"]]
+    looser = checks.check(("two",), run, lambda found: found.excess >= 10.0)  # 3 no longer settles it
+    assert made == [["b"], ["a", "c"]]  # only the trajectories it had not run
+    whole = StagedChecks(["a", "b", "c"]).check(("two",), _fake_runs(excesses, []))
+    assert looser == whole and looser.excess == 5.0 and looser.reason == "c: over"
+    assert checks.check(("two",), run) == whole and len(made) == 2  # complete: given again, nothing run
+    assert checks.runs == 3 + 3
+
+
+def test_checks_in_stages_make_the_same_search_as_whole_checks():
+    """A tuning whose sets the other trajectories reject by varied amounts: checked in stages
+    (stopped where a rejection settles the set) it finds the same gains with the same counts
+    and the same evaluations, and runs fewer checks; a stopped check's excess is at most the
+    whole check's."""
+
+    def objective(gains: Gains) -> Evaluation:
+        x, y = math.log(gains.lam), math.log(gains.kp)
+        return Evaluation(0.1 + (x + y - 4.0) ** 2 + 0.1 * (x - y) ** 2)
+
+    def excesses(gains: Gains) -> dict[str, float]:
+        return {
+            "near": 0.0,
+            "fast": max(0.0, gains.kp / 4.0 - 1.0),
+            "slow": max(0.0, 0.5 * (gains.lam / 6.0 - 1.0)),
+            "both": 0.3 if gains.kp * gains.lam > 30.0 else 0.0,
+        }
+
+    def tuned(staged: bool):  # noqa: ANN202
+        checks = StagedChecks(["near", "fast", "slow", "both"])
+
+        def verify(gains: Gains, settled=None) -> Evaluation:  # noqa: ANN001
+            return checks.check(gains_key(gains), _fake_runs(excesses(gains), []), settled)
+
+        options = dict(max_evaluations=80, starts=8, spread=20.0, restarts=2, verify=verify)
+        return tune(
+            objective, Gains(lam=1.0, kp=1.0), ["lam", "kp"], verify_in_stages=staged, **options
+        ), checks
+
+    (whole, whole_checks), (staged, staged_checks) = tuned(False), tuned(True)
+    assert (staged.gains, staged.objective, staged.within_limits) == (whole.gains, whole.objective, True)
+    assert (staged.evaluations, staged.verifications) == (whole.evaluations, whole.verifications)
+    stopped = [s for s in staged.history if "not run" in s.evaluation.reason]
+    assert stopped and staged_checks.runs < whole_checks.runs
+
+    def entry(step) -> tuple:  # noqa: ANN001
+        return (step.stage, step.gain, repr(step.value), step.evaluation.rms_error_m, step.kept)
+
+    for a, b in zip(sorted(whole.history, key=entry), sorted(staged.history, key=entry), strict=True):
+        assert entry(a) == entry(b)
+        if "not run" in b.evaluation.reason:
+            assert 0.0 < b.evaluation.excess <= a.evaluation.excess
+        else:
+            assert b.evaluation == a.evaluation

@@ -332,7 +332,9 @@ class RememberedRuns:
 
     An abandoned run (the tuning's ``abandon``) is never held: it is not accepted, so it is
     never a candidate, the record or a check; the start's run is the global stage's, which
-    runs whole. So the final runs taken from here are the same with and without it.
+    runs whole. So the final runs taken from here are the same with and without it. Nor is a
+    check stopped early (``tune_law``'s checks in stages) ever held: it stops only at a
+    rejection, and a rejected set's runs are dropped whether or not its other trajectories ran.
     """
 
     def __init__(self) -> None:
@@ -468,6 +470,74 @@ def _activity(spec: ExperimentSpec, result: ClosedLoopResult, gains: Gains) -> d
     ).to_dict()
 
 
+class StagedChecks:
+    """One law's checks of gain sets on the other trajectories (``others``, names in the
+    file's order), in stages, and each set's judged runs kept (:func:`tune_law`).
+
+    :meth:`check` runs first, alone, the trajectory that rejected the law's last rejected
+    set (the rejections of a law come mostly from one: ham-position's square-22, say); if
+    that rejects the set by enough to settle it (``settled``, from :func:`tune`'s
+    ``verify_in_stages``: its penalised error already at or above the set's move
+    threshold) the others are not run; otherwise the rest run together. The answer is the
+    worst over the trajectories judged, taken in the file's order (the first of equal
+    excesses, the last failed run), so a check run whole answers what it would without
+    stages, whatever order its runs came in.
+
+    Each set's judged runs are kept (the same gains give the same runs). A check stopped
+    early holds a lower bound of the worst excess: it is given again only while ``settled``
+    says it settles the set; asked under a looser threshold (or with none) it runs the
+    trajectories not run yet and answers the worst of all. A set any trajectory rejects is
+    rejected for good, so a check stopped early is never accepted.
+    """
+
+    def __init__(self, others: Sequence[str]) -> None:
+        self.others = list(others)
+        self._judged: dict[tuple, dict[str, Evaluation]] = {}
+        self.last_rejecting = ""  # the trajectory that rejected the last rejected set
+        self.runs = 0  # runs made
+
+    def check(
+        self,
+        key: tuple,
+        run: Callable[[list[str]], dict[str, Evaluation]],
+        settled: Callable[[Evaluation], bool] | None = None,
+    ) -> Evaluation:
+        """The worst evaluation of set ``key`` on the other trajectories; ``run(names)``
+        makes and judges those runs together (raising ValueError for gains refused), and
+        ``settled`` (None: run them all at once) says whether a rejection found settles it.
+        A check stopped early says so in its ``reason``."""
+        judged = self._judged.setdefault(key, {})
+        missing = [name for name in self.others if name not in judged]
+        first = [name for name in missing if name == self.last_rejecting]
+        rest = [name for name in missing if name not in first]
+        for stage in [first, rest] if settled is not None and first and rest else [missing]:
+            if settled is not None and judged and settled(self._worst(judged)[1]):
+                break  # the runs so far settle it: the worst excess is at least theirs
+            if stage:
+                made = run(stage)
+                judged.update(made)
+                self.runs += len(made)
+        name, worst = self._worst(judged)
+        if not worst.accepted:
+            self.last_rejecting = name
+        unrun = len(self.others) - len(judged)
+        if unrun:  # stopped early: its excess a lower bound of the worst
+            others = "1 other trajectory" if unrun == 1 else f"{unrun} other trajectories"
+            return dataclasses.replace(
+                worst,
+                reason=f"{worst.reason} ({others} not run: already too far over the limits to beat the best)",
+            )
+        return worst
+
+    def _worst(self, judged: dict[str, Evaluation]) -> tuple[str, Evaluation]:
+        name, worst = "", Evaluation(0.0)
+        for other in self.others:
+            value = judged.get(other)
+            if value is not None and (value.excess > worst.excess or not math.isfinite(value.rms_error_m)):
+                name, worst = other, value
+        return name, worst
+
+
 def tune_law(
     spec: ExperimentSpec,
     law: LawRun,
@@ -478,6 +548,7 @@ def tune_law(
     lanes: bool = True,
     speculate: bool = False,
     abandon: bool = True,
+    stage_checks: bool = True,
 ) -> TuningResult:
     """Tune ``law`` on the experiment's ``tune_on`` trajectory: RMS error within the command
     limits (:mod:`famsim.experiments.tuning`), a global stage of ``law.tuning_starts`` sets,
@@ -486,22 +557,37 @@ def tune_law(
     there (:class:`RememberedRuns`); the tuning is the same. The sets the search scores
     together run through :func:`simulate_many` (in lanes where they pay; ``lanes`` False:
     singly); ``speculate`` scores each round's steps ahead (:func:`tune`); ``abandon`` stops
-    the search's runs that cannot change it (:func:`tune`; the closed loop's ``stop_at_rms``).
-    None of them changes the tuned gains or the search's decisions.
+    the search's runs that cannot change it (:func:`tune`; the closed loop's ``stop_at_rms``);
+    ``stage_checks`` verifies in stages (below; :func:`tune`'s ``verify_in_stages``). None of
+    them changes the tuned gains or the search's decisions.
+
+    Checks in stages: a set the search would keep is checked first on the other trajectory
+    that last rejected one of the law's sets (alone: the rejections of a law come mostly
+    from one trajectory, ham-position's square-22 say), and if that rejects it by enough to
+    settle it (:func:`tune`: its penalised error already at or above the set's move
+    threshold) the others are not run; otherwise the rest run together and the worst of all
+    is the answer, as without stages (the same one: the worst is taken over the trajectories
+    in the file's order, whatever order they ran in). A set any trajectory rejects is
+    rejected for good, so its candidate's runs are dropped (:meth:`RememberedRuns.checked`)
+    whether it was checked whole or not, and only an accepted set, always checked whole in
+    one call, gives its runs there.
 
     The search comes back to sets it has run (a step down after a step up, a walk's run
     ahead): the same gains give the same run, so each set's score is kept and given again.
     An abandoned score is only a lower bound, valid for any bound at or below it: a set the
     search comes back to with a looser bound (above the score's lower bound: the second
     restart's origin worse than the first restart's end, say) runs again, with the new
-    bound."""
+    bound. Likewise each set's check keeps the judged run of every other trajectory it made:
+    a check stopped early is a lower bound of the worst excess, given again only while it
+    settles the set; asked under a looser threshold it runs the trajectories it had not
+    run and answers the worst of all."""
     trajectory = spec.trajectory(spec.tune_on)
     others = [t for t in spec.trajectories if t.name != spec.tune_on and not t.demands_saturation]
 
     # the search comes back to sets it has run (a step down after a step up, a walk's run ahead):
     # the same gains give the same run, so each set's score is computed once
     scores: dict[tuple, Evaluation] = {}
-    checks: dict[tuple, Evaluation] = {}
+    checks = StagedChecks([t.name for t in others])
 
     def known(key: tuple, stop: float) -> bool:
         """Whether the kept score of ``key`` answers a run with bound ``stop`` [m]: a whole
@@ -536,14 +622,19 @@ def tune_law(
             scores[key] = FAILED if isinstance(result, ValueError) else _scored(gains, result)
         return [scores[key] for key in keys]
 
-    def verify(gains: Gains) -> Evaluation:
-        key = gains_key(gains)
-        if key in checks:
-            if remembered is not None:
-                remembered.checked(law.name, gains, {}, checks[key].accepted)
-            return checks[key]
-        checks[key] = _verify(gains)
-        return checks[key]
+    def verify(gains: Gains, settled: Callable[[Evaluation], bool] | None = None) -> Evaluation:
+        """The worst of ``gains``' runs on the other trajectories (:class:`StagedChecks`)."""
+        ran: dict[str, ClosedLoopResult] = {}
+
+        def run(names: list[str]) -> dict[str, Evaluation]:
+            stage = [t for t in others if t.name in names]
+            ran.update(_verify(gains, stage))
+            return {t.name: _judged(spec, t, ran[t.name], gains) for t in stage}
+
+        worst = checks.check(gains_key(gains), run, settled)
+        if remembered is not None:
+            remembered.checked(law.name, gains, ran, worst.accepted)
+        return worst
 
     def _objective(gains: Gains, stop: float = math.inf) -> Evaluation:
         return _scored(gains, simulate(spec, law, trajectory, gains, stop_at_rms=stop))
@@ -557,22 +648,15 @@ def tune_law(
                 remembered.candidate(law.name, trajectory.name, gains, judged.rms_error_m, result)
         return judged
 
-    def _verify(gains: Gains) -> Evaluation:
-        worst = Evaluation(0.0)
-        runs = simulate_many(spec, [(law, t, gains) for t in others], workers=workers, lanes=lanes)
+    def _verify(gains: Gains, stage: list[TrajectorySpec]) -> dict[str, ClosedLoopResult]:
+        """The results of ``gains`` on the ``stage``'s trajectories, run together."""
+        runs = simulate_many(spec, [(law, t, gains) for t in stage], workers=workers, lanes=lanes)
         refusal = next((run for run in runs if isinstance(run, ValueError)), None)
         if refusal is not None:  # the tuning counts the gains refused
             if remembered is not None:
                 remembered.checked(law.name, gains, {}, False)
             raise refusal
-        results = list(zip(others, runs))
-        for other, result in results:
-            judged = _judged(spec, other, result, gains)
-            if judged.excess > worst.excess or not math.isfinite(judged.rms_error_m):
-                worst = judged
-        if remembered is not None:
-            remembered.checked(law.name, gains, {t.name: r for t, r in results}, worst.accepted)
-        return worst
+        return {t.name: r for t, r in zip(stage, runs)}
 
     return tune(
         objective,
@@ -591,6 +675,7 @@ def tune_law(
         evaluate_many=objective_many,
         speculate=speculate,
         abandon=abandon,
+        verify_in_stages=stage_checks,
     )
 
 
@@ -628,6 +713,7 @@ def run_experiment(
     lanes: bool = True,
     speculate: bool = False,
     abandon: bool = True,
+    stage_checks: bool = True,
 ) -> ExperimentOutcome:
     """Tune every law, then run every (law, trajectory) with seed, seed-units and tuned gains.
 
@@ -635,8 +721,10 @@ def run_experiment(
     :func:`work_units` at most). Runs known together go in lanes where they pay
     (:func:`simulate_many`; ``lanes`` False: every run singly); ``speculate`` scores each
     tuning round's steps ahead and ``abandon`` stops the tuning's runs that cannot change it
-    (:func:`famsim.experiments.tuning.tune`). None of them changes a tuned gain or a final
-    run's number (only the tuning history's abandoned entries differ).
+    (:func:`famsim.experiments.tuning.tune`), and ``stage_checks`` checks the sets on the
+    other trajectories in stages (:func:`tune_law`). None of them changes a tuned gain or a
+    final run's number (only the tuning history's abandoned entries and checks stopped early
+    differ).
     """
     started = time.perf_counter()
     tunings: dict[str, TuningResult] = {}
@@ -653,7 +741,15 @@ def run_experiment(
             done = evaluations
 
         tunings[law.name] = tune_law(
-            spec, law, workers, advanced, remembered, lanes=lanes, speculate=speculate, abandon=abandon
+            spec,
+            law,
+            workers,
+            advanced,
+            remembered,
+            lanes=lanes,
+            speculate=speculate,
+            abandon=abandon,
+            stage_checks=stage_checks,
         )
         if on_progress is not None and done < budget:
             on_progress(budget - done, f"tuned {spec.name}/{law.name}")

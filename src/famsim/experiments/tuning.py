@@ -49,6 +49,9 @@ it could not have changed anything. The tuned gains, the evaluations and every d
 the same as without it, bit for bit (the argument is in :func:`tune`); the history labels
 such runs ``abandoned``, with the time they stopped at and their RMS error as a lower bound
 (and a step's pair that both lose, one abandoned, may be listed in the other order).
+Likewise ``verify_in_stages`` lets the check on the other trajectories stop at a rejection
+that already leaves the set unable to move the search (see :func:`tune`): the same
+decisions, the history's excess of such a set a lower bound.
 """
 
 from __future__ import annotations
@@ -243,6 +246,7 @@ def tune(
     evaluate_many: Callable[[list[Gains]], Sequence[Evaluation | float]] | None = None,
     speculate: bool = False,
     abandon: bool = False,
+    verify_in_stages: bool = False,
 ) -> TuningResult:
     """Global stage, then coordinate search over the ``free`` gains (positive, in log space).
 
@@ -283,6 +287,33 @@ def tune(
         lower bound of the run's at least that bound (anything else is refused). The tuned
         gains, ``evaluations``, ``verifications`` and every decision are those of the search
         without it. Off with ``speculate`` (the sets scored ahead have no bound yet)
+    verify_in_stages : ``verify`` then takes a second argument, ``settled``: a predicate
+        on an :class:`Evaluation` over the limits that says whether a rejection with at
+        least that excess already settles the set (see *Verification in stages* below).
+        ``verify`` may then stop at a rejection ``found`` with ``settled(found)`` True and
+        answer it (its excess a lower bound of the worst). The tuned gains,
+        ``evaluations``, ``verifications`` and every decision are those of the search
+        without it
+
+    Verification in stages
+    ----------------------
+    A rejection on another trajectory makes the set's score ``Evaluation(rms, max(excess,
+    1e-9))`` (``rms`` its tuning error, ``excess`` the worst over the other trajectories).
+    Whether the set becomes the record rests only on whether any trajectory rejects it; its
+    excess matters only where the search compares its penalised error, which only grows
+    with the excess. So a rejection found on some of the trajectories, whose penalised error
+    is already at least the set's move threshold (the one ``score``'s bounds use: the pair's
+    and the pattern's ``(1 - MIN_GAIN) * best``, the walk's ``(1 - MIN_GAIN)`` times that
+    for its second step ahead), settles the set: the true worst excess is at least the one
+    found, so the set does not help whatever the other trajectories give. A stopped set
+    never moves the search, so the best (and every threshold after) is always a set
+    verified whole; a pair's or a pattern's pick between a set that helps and a stopped one
+    is the same (the stopped one's lower bound is at least the threshold, above the other's
+    error); when neither helps the search does not move whichever is picked, and only the
+    order of the pair's two history entries may differ (as for an abandoned run). The global
+    stage's sets are verified whole (their penalised errors choose the restarts' origins).
+    Such a set's history entry gives the excess found (a lower bound) and says the other
+    trajectories were not run.
 
     Abandoned runs
     --------------
@@ -397,21 +428,36 @@ def tune(
             return math.inf
         return max(move, record[1].rms_error_m)
 
-    def consider(gains: Gains, evaluation: Evaluation) -> Evaluation:
+    def consider(gains: Gains, evaluation: Evaluation, move: float = math.inf) -> Evaluation:
         """Keep ``gains`` as the record if it is within the limits and beats it (checked on the
-        other trajectories first); returns the evaluation with any rejection found there."""
+        other trajectories first); returns the evaluation with any rejection found there.
+        ``move`` [m]: the penalised error the set must stay below to move the search (inf:
+        its penalised error matters whatever it is), with ``verify_in_stages`` the bound at
+        or above which a rejection settles it."""
         nonlocal verifications
         if not evaluation.accepted or (
             record[1] is not None and evaluation.rms_error_m >= record[1].rms_error_m
         ):
             return evaluation
+
+        def rejected(other: Evaluation) -> Evaluation:
+            return Evaluation(
+                evaluation.rms_error_m, max(other.excess, 1e-9), f"on another trajectory: {other.reason}"
+            )
+
+        def settled(found: Evaluation) -> bool:
+            """Whether a rejection with at least ``found``'s excess leaves the set unable to move
+            the search (it cannot be the record either: it is rejected)."""
+            return not found.accepted and math.isfinite(move) and rejected(found).penalised() >= move
+
         if verify is not None:
             verifications += 1
-            other = _safe(verify)(gains)
+            if verify_in_stages:
+                other = _safe(lambda g: verify(g, settled))(gains)
+            else:
+                other = _safe(verify)(gains)
             if not other.accepted:
-                return Evaluation(
-                    evaluation.rms_error_m, max(other.excess, 1e-9), f"on another trajectory: {other.reason}"
-                )
+                return rejected(other)
         record[0], record[1] = gains, evaluation
         if on_record is not None:
             on_record(gains, evaluation)
@@ -465,9 +511,10 @@ def tune(
                     break
                 value = getattr(best, name)
                 up, down = best.replace(**{name: value * factor}), best.replace(**{name: value / factor})
-                stop = stop_above((1.0 - MIN_GAIN) * best_score.penalised())
+                move = (1.0 - MIN_GAIN) * best_score.penalised()
+                stop = stop_above(move)
                 up_score, down_score = (
-                    consider(g, e) for g, e in zip((up, down), score([up, down], [stop] * 2))
+                    consider(g, e, move) for g, e in zip((up, down), score([up, down], [stop] * 2))
                 )
                 if up_score.foreseen() <= down_score.foreseen():
                     direction, trial, trial_score, other, other_score = factor, up, up_score, down, down_score
@@ -515,8 +562,12 @@ def tune(
                         # if the first helps
                         ahead = [best.replace(**{name: getattr(best, name) * direction**k}) for k in (1, 2)]
                         move = (1.0 - MIN_GAIN) * best_score.penalised()
-                        stops = [stop_above(move), stop_above((1.0 - MIN_GAIN) * move)]
-                        pending = [(g, consider(g, e)) for g, e in zip(ahead, score(ahead, stops))]
+                        moves = [move, (1.0 - MIN_GAIN) * move]
+                        stops = [stop_above(bound) for bound in moves]
+                        pending = [
+                            (g, consider(g, e, bound))
+                            for g, e, bound in zip(ahead, score(ahead, stops), moves)
+                        ]
                     trial, trial_score = pending.pop(0)
             if improved and len(free) > 1:
                 # a pattern move (Hooke and Jeeves): the gains the round changed move on together, once and
@@ -529,8 +580,9 @@ def tune(
                     ahead = [
                         best.replace(**{n: getattr(best, n) * r**k for n, r in ratio.items()}) for k in (1, 2)
                     ]
-                    stop = stop_above((1.0 - MIN_GAIN) * best_score.penalised())
-                    ahead_scores = [consider(g, e) for g, e in zip(ahead, score(ahead, [stop] * 2))]
+                    move = (1.0 - MIN_GAIN) * best_score.penalised()
+                    stop = stop_above(move)
+                    ahead_scores = [consider(g, e, move) for g, e in zip(ahead, score(ahead, [stop] * 2))]
                     pick = min(range(2), key=lambda k: ahead_scores[k].penalised())
                     for gains, evaluation in zip(ahead, ahead_scores):
                         history.append(
