@@ -313,7 +313,9 @@ def tune(
     order of the pair's two history entries may differ (as for an abandoned run). The global
     stage's sets are verified whole (their penalised errors choose the restarts' origins).
     Such a set's history entry gives the excess found (a lower bound) and says the other
-    trajectories were not run.
+    trajectories were not run; one that a trajectory not run would have refused (a start
+    that stand cannot hold) scores that rejection instead of :data:`FAILED`, both at or
+    above the threshold.
 
     Abandoned runs
     --------------
