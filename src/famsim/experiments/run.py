@@ -488,6 +488,14 @@ class StagedChecks:
     says it settles the set; asked under a looser threshold (or with none) it runs the
     trajectories not run yet and answers the worst of all. A set any trajectory rejects is
     rejected for good, so a check stopped early is never accepted.
+
+    Measured on :func:`run_experiment`, 2026-12-16, 2 shared cores, staged and whole
+    alternated four times: ham-position (4 other trajectories) makes 89 check runs against
+    116 (9 of its 38 checks stopped after square-22, 3 runs saved each; none completed
+    later), process CPU 5.40-6.35 s against 6.06-6.36 s, wall 3.97-4.87 s against
+    3.62-3.85 s (the lone first stage leaves a thread idle); ham-impedance saves none (each
+    law's one rejection is its first, with no trajectory remembered yet): 2.75-2.86 s
+    against 2.75-2.94 s.
     """
 
     def __init__(self, others: Sequence[str]) -> None:
