@@ -586,30 +586,24 @@ class _TrialMirrors:
         found = kept.get(key)
         if found is None:
             own = {self.names[i]: float(values[i]) for i in indices}
+            attributes = {SLOTS[name].attribute: value for name, value in own.items()}
             if self.plain.get(section):  # the base section's mirror, the fitted values put in
                 made = None  # (only the geometry's object is read: __call__)
-                mirror = getattr(self.base_mirror, section)._replace(
-                    **{SLOTS[name].attribute: value for name, value in own.items()}
-                )
-                if len(kept) >= self.KEPT:
-                    kept.clear()
-                found = kept[key] = (made, mirror)
-                return found
-            if section == "geometry":
+                mirror = getattr(self.base_mirror, section)._replace(**attributes)
+            elif section == "geometry":
                 g = self.plant.geometry
                 made = BraidGeometry.from_angle(
                     own.get("relaxed_length", g.relaxed_length),
                     g.relaxed_diameter,
                     own.get("braid_angle", g.relaxed_braid_angle),
                 )
+                mirror = compile_tree(made)
             else:  # one replace of all its values: the object with_values's one at a time makes
-                made = dataclasses.replace(
-                    getattr(self.plant, section),
-                    **{SLOTS[name].attribute: value for name, value in own.items()},
-                )
+                made = dataclasses.replace(getattr(self.plant, section), **attributes)
+                mirror = compile_tree(made)
             if len(kept) >= self.KEPT:
                 kept.clear()
-            found = kept[key] = (made, compile_tree(made))
+            found = kept[key] = (made, mirror)
         return found
 
     def __call__(self, values: np.ndarray) -> tuple[BraidGeometry, tuple]:
