@@ -200,3 +200,52 @@ def test_a_failing_side_job_passes_on_its_warnings_and_its_error(forked, capfd):
     finally:
         side.close()
     assert "famsim: warning: what led to the failure" in capfd.readouterr().err
+
+
+SETTLED_CHECK = r"""
+import ctypes, gc, sys
+import numpy as np
+from famsim import reproduce
+
+class MallInfo2(ctypes.Structure):  # glibc >= 2.33
+    _fields_ = [(name, ctypes.c_size_t) for name in (
+        "arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks", "fsmblks", "uordblks",
+        "fordblks", "keepcost")]
+
+libc = ctypes.CDLL(None)
+try:
+    libc.mallinfo2.restype = MallInfo2
+except AttributeError:
+    print("no mallinfo2"); sys.exit(0)
+
+def mapped_alone(megabytes):
+    # blocks mapped from the system on their own for a record of that size, while it is alive
+    earlier = libc.mallinfo2().hblks
+    record = np.ones(megabytes * 131072)
+    count = libc.mallinfo2().hblks - earlier
+    del record
+    return count
+
+before = mapped_alone(48)
+reproduce._settle_process()
+after = [mapped_alone(megabytes) for megabytes in (5, 48, 5)]
+print(before, after, gc.get_threshold()[0], gc.get_freeze_count() > 0)
+"""
+
+
+@pytest.mark.skipif(not os.uname().sysname == "Linux", reason="glibc's mallopt and mallinfo2 (Linux)")
+def test_a_settled_process_keeps_records_on_its_heap_and_collects_less_often():
+    import subprocess
+    import sys
+
+    # in a process of its own: the settings stay for the life of the process that takes them
+    done = subprocess.run([sys.executable, "-c", SETTLED_CHECK], capture_output=True, text=True, check=True)
+    if done.stdout.startswith("no mallinfo2"):
+        pytest.skip("this C library has no mallinfo2")
+    before, rest = done.stdout.split(" [", 1)
+    after, threshold, frozen = rest.split("] ")[0], *rest.split("] ")[1].split()
+    # by default a 48 MB block is mapped on its own; settled, records below 64 MiB come from the heap
+    assert int(before) >= 1
+    assert [int(value) for value in after.split(", ")] == [0, 0, 0]
+    assert int(threshold) == reproduce.YOUNG_OBJECTS_PER_COLLECTION
+    assert frozen == "True"

@@ -264,7 +264,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                 )
     _check_work(reproduce_steps(chosen), "famsim reproduce")
     announce_compilation()
-    return reproduce(out, chosen)
+    return reproduce(out, chosen, settle=True)
 
 
 def cmd_experiments(args: argparse.Namespace) -> int:

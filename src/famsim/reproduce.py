@@ -412,13 +412,18 @@ def reproduce_steps(chosen: list[str] | None) -> float:
     return steps
 
 
-def reproduce(out: Path, experiments: list[str] | None = None) -> int:
+def reproduce(out: Path, experiments: list[str] | None = None, *, settle: bool = False) -> int:
     """Run it all into ``out``; ``experiments`` limits the control part to those built-in
-    experiment names (default: all). Returns the exit status."""
+    experiment names (default: all). ``settle`` (the CLI's): first settle this process's
+    memory allocator and garbage collector for the run (:func:`_settle_process`), for good:
+    a process that goes on after the reproduction should leave it False. Returns the exit
+    status."""
     from famsim.experiments.joint import joint_experiments  # hook: joint experiments
 
     joint_names = [n for n in joint_experiments() if experiments is None or n in experiments]
     _load_before_fork()
+    if settle:
+        _settle_process()
     side = _SideWork()
     try:
         status = _reproduce(Path(out), experiments, joint_names, side)
@@ -427,6 +432,58 @@ def reproduce(out: Path, experiments: list[str] | None = None) -> int:
         raise
     side.close()
     return status
+
+
+HELD_FREE_MEMORY = 1 << 30
+"""[bytes] Freed memory the C library keeps for reuse before it returns any to the system
+during a reproduction (:func:`_settle_process`)."""
+
+LARGE_ALLOCATION = 1 << 26
+"""[bytes] Allocations from this size on are mapped from the system on their own
+(:func:`_settle_process`); below it they come from the heap, and are reused."""
+
+YOUNG_OBJECTS_PER_COLLECTION = 10_000
+"""Allocations of container objects between two collections of the youngest generation
+during a reproduction (Python's default: 700)."""
+
+
+def _settle_process() -> None:
+    """Settle this process for a long run of many like runs, for the rest of its life (its
+    side processes inherit it).
+    Nothing here changes a number; it measured -0.2 to -0.6 s of wall and about 0.5 s of
+    system time on a warm reproduction (benchmarks/README.md, "The ninth session").
+
+    - Memory: every closed-loop run allocates its record (megabytes) and frees it. With its
+      defaults glibc maps such blocks from the system on their own and returns freed memory
+      at the heap's top, so each run's record is faulted in and zeroed page by page again
+      (about 1.5 % of the reproduction's CPU was the kernel's page faults). Blocks below
+      :data:`LARGE_ALLOCATION` now come from the heap and up to :data:`HELD_FREE_MEMORY` of
+      freed memory is kept for the next run (the peak resident memory did not grow:
+      0.74-0.76 GB against 0.77-0.79 GB). Linux's glibc only (``mallopt``); elsewhere
+      nothing.
+    - Python's collector: the imported modules' objects (numba's, scipy's, matplotlib's:
+      hundreds of thousands) are moved out of the collector's generations (``gc.freeze``),
+      so no full collection walks them again, and the youngest generation is collected
+      every :data:`YOUNG_OBJECTS_PER_COLLECTION` allocations instead of 700 (the figures
+      allocate millions of short-lived objects): the collector's share of the CPU went
+      from about 2.2 % to 0.9 %.
+    """
+    import gc
+
+    gc.collect()
+    gc.freeze()
+    _, middle, oldest = gc.get_threshold()
+    gc.set_threshold(YOUNG_OBJECTS_PER_COLLECTION, middle, oldest)
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+
+        mallopt = ctypes.CDLL(None).mallopt  # glibc's; musl has none
+    except (OSError, AttributeError):
+        return
+    mallopt(-3, LARGE_ALLOCATION)  # M_MMAP_THRESHOLD
+    mallopt(-1, HELD_FREE_MEMORY)  # M_TRIM_THRESHOLD
 
 
 def _load_before_fork() -> None:
