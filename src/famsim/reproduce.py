@@ -450,23 +450,25 @@ during a reproduction (Python's default: 700)."""
 def _settle_process() -> None:
     """Settle this process for a long run of many like runs, for the rest of its life (its
     side processes inherit it).
-    Nothing here changes a number; it measured -0.2 to -0.6 s of wall and about 0.5 s of
-    system time on a warm reproduction (benchmarks/README.md, "The ninth session").
+
+    Nothing here changes a number. On a warm reproduction (benchmarks/README.md, "The ninth
+    session") it took the page faults from 609,000 to 392,000 and the system time down by
+    0.3 s in each of 7 alternating pairs; the wall time moved within the machine's noise
+    (median -0.2 s, pairs +0.1 to -2.5 s), the peak resident memory by about +30 MB.
 
     - Memory: every closed-loop run allocates its record (megabytes) and frees it. With its
       defaults glibc maps such blocks from the system on their own and returns freed memory
       at the heap's top, so each run's record is faulted in and zeroed page by page again
       (about 1.5 % of the reproduction's CPU was the kernel's page faults). Blocks below
       :data:`LARGE_ALLOCATION` now come from the heap and up to :data:`HELD_FREE_MEMORY` of
-      freed memory is kept for the next run (the peak resident memory did not grow:
-      0.74-0.76 GB against 0.77-0.79 GB). Linux's glibc only (``mallopt``); elsewhere
+      freed memory is kept for the next run. Linux's glibc only (``mallopt``); elsewhere
       nothing.
     - Python's collector: the imported modules' objects (numba's, scipy's, matplotlib's:
       hundreds of thousands) are moved out of the collector's generations (``gc.freeze``),
       so no full collection walks them again, and the youngest generation is collected
       every :data:`YOUNG_OBJECTS_PER_COLLECTION` allocations instead of 700 (the figures
       allocate millions of short-lived objects): the collector's share of the CPU went
-      from about 2.2 % to 0.9 %.
+      from about 2.2 % to 0.9 % (perf, sampled over all processes).
     """
     import gc
 
