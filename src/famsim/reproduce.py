@@ -452,9 +452,9 @@ def _settle_process() -> None:
     side processes inherit it).
 
     Nothing here changes a number. On a warm reproduction (benchmarks/README.md, "The ninth
-    session") it took the page faults from 609,000 to 392,000 and the system time down by
-    0.3 s in each of 7 alternating pairs; the wall time moved within the machine's noise
-    (median -0.2 s, pairs +0.1 to -2.5 s), the peak resident memory by about +30 MB.
+    session") it took the page faults from 609,000 to 392,000 and the system time down in
+    each of 7 alternating pairs (by 0.19-0.51 s); the wall time moved within the machine's
+    noise (median -0.2 s, pairs +0.1 to -2.5 s), the peak resident memory by about +40 MB.
 
     - Memory: every closed-loop run allocates its record (megabytes) and frees it. With its
       defaults glibc maps such blocks from the system on their own and returns freed memory
@@ -464,7 +464,7 @@ def _settle_process() -> None:
       freed memory is kept for the next run. Linux's glibc only (``mallopt``); elsewhere
       nothing.
     - Python's collector: the imported modules' objects (numba's, scipy's, matplotlib's:
-      hundreds of thousands) are moved out of the collector's generations (``gc.freeze``),
+      about 183,000) are moved out of the collector's generations (``gc.freeze``),
       so no full collection walks them again, and the youngest generation is collected
       every :data:`YOUNG_OBJECTS_PER_COLLECTION` allocations instead of 700 (the figures
       allocate millions of short-lived objects): the collector's share of the CPU went
