@@ -203,7 +203,7 @@ def test_a_failing_side_job_passes_on_its_warnings_and_its_error(forked, capfd):
 
 
 SETTLED_CHECK = r"""
-import ctypes, gc, sys
+import ctypes, gc, json, sys
 import numpy as np
 from famsim import reproduce
 
@@ -229,12 +229,14 @@ def mapped_alone(megabytes):
 before = mapped_alone(48)
 reproduce._settle_process()
 after = [mapped_alone(megabytes) for megabytes in (5, 48, 5)]
-print(before, after, gc.get_threshold()[0], gc.get_freeze_count() > 0)
+print(json.dumps({"before": before, "after": after, "threshold": gc.get_threshold()[0],
+                  "frozen": gc.get_freeze_count()}))
 """
 
 
 @pytest.mark.skipif(not os.uname().sysname == "Linux", reason="glibc's mallopt and mallinfo2 (Linux)")
 def test_a_settled_process_keeps_records_on_its_heap_and_collects_less_often():
+    import json
     import subprocess
     import sys
 
@@ -242,10 +244,9 @@ def test_a_settled_process_keeps_records_on_its_heap_and_collects_less_often():
     done = subprocess.run([sys.executable, "-c", SETTLED_CHECK], capture_output=True, text=True, check=True)
     if done.stdout.startswith("no mallinfo2"):
         pytest.skip("this C library has no mallinfo2")
-    before, rest = done.stdout.split(" [", 1)
-    after, threshold, frozen = rest.split("] ")[0], *rest.split("] ")[1].split()
+    found = json.loads(done.stdout)
     # by default a 48 MB block is mapped on its own; settled, records below 64 MiB come from the heap
-    assert int(before) >= 1
-    assert [int(value) for value in after.split(", ")] == [0, 0, 0]
-    assert int(threshold) == reproduce.YOUNG_OBJECTS_PER_COLLECTION
-    assert frozen == "True"
+    assert found["before"] >= 1
+    assert found["after"] == [0, 0, 0]
+    assert found["threshold"] == reproduce.YOUNG_OBJECTS_PER_COLLECTION
+    assert found["frozen"] > 0
